@@ -1,0 +1,81 @@
+// Bindings for curve evaluation (src/curves).
+#include <nanobind/stl/string.h>
+
+#include "bindings/ndarray_util.hpp"
+#include "curves/curves.hpp"
+
+namespace nb = nanobind;
+using namespace hairusd;
+using namespace hairusd::bind;
+
+namespace {
+
+Topology make_topology(int type, int basis, int wrap) {
+    require(type >= 0 && type <= 1 && basis >= 0 && basis <= 2 && wrap >= 0 && wrap <= 2,
+            "unknown curve type/basis/wrap code");
+    return Topology{CurveType(type), Basis(basis), Wrap(wrap)};
+}
+
+Out<int32_t> segment_counts(In<int32_t> counts, int type, int basis, int wrap) {
+    Topology topo = make_topology(type, basis, wrap);
+    const size_t C = counts.size();
+    std::vector<int32_t> out(C);
+    for (size_t c = 0; c < C; ++c) out[c] = segment_count(topo, counts.data()[c]);
+    return to_numpy(std::move(out), {C});
+}
+
+Out<int32_t> varying_counts(In<int32_t> counts, int type, int basis, int wrap) {
+    Topology topo = make_topology(type, basis, wrap);
+    const size_t C = counts.size();
+    std::vector<int32_t> out(C);
+    for (size_t c = 0; c < C; ++c) out[c] = varying_count(topo, counts.data()[c]);
+    return to_numpy(std::move(out), {C});
+}
+
+nb::tuple evaluate_py(In<float> values, int interp, In<int32_t> counts, int type, int basis, int wrap,
+                      In<int32_t> sample_curve, In<float> sample_u, bool with_derivative) {
+    Topology topo = make_topology(type, basis, wrap);
+    require(interp >= 0 && interp <= 3, "unknown interpolation code");
+    require(sample_curve.size() == sample_u.size(), "sample_curve and sample_u differ in length");
+    const size_t K = values.ndim() <= 1 ? 1 : row_width(values);
+    const size_t S = sample_u.size();
+    PrimvarView pv{values.data(), values.ndim() == 0 ? 1 : values.shape(0), int(K), Interp(interp)};
+    std::vector<float> out(S * K), der(with_derivative ? S * K : 0);
+    {
+        nb::gil_scoped_release release;
+        evaluate(topo, counts.data(), counts.size(), pv, sample_curve.data(), sample_u.data(), S,
+                 out.data(), with_derivative ? der.data() : nullptr);
+    }
+    std::vector<size_t> shape = values.ndim() <= 1 ? std::vector<size_t>{S} : std::vector<size_t>{S, K};
+    auto o = to_numpy(std::move(out), shape);
+    if (!with_derivative) return nb::make_tuple(o, nb::none());
+    return nb::make_tuple(o, to_numpy(std::move(der), shape));
+}
+
+nb::tuple uniform_samples_py(In<int32_t> counts, int type, int basis, int wrap, int per_segment) {
+    Topology topo = make_topology(type, basis, wrap);
+    std::vector<int32_t> cid;
+    std::vector<float> u;
+    {
+        nb::gil_scoped_release release;
+        uniform_samples(topo, counts.data(), counts.size(), per_segment, cid, u);
+    }
+    const size_t n = u.size();
+    return nb::make_tuple(to_numpy(std::move(cid), {n}), to_numpy(std::move(u), {n}));
+}
+
+}  // namespace
+
+void bind_curves(nb::module_& m) {
+    m.def("segment_counts", &segment_counts, nb::arg("counts"), nb::arg("type"), nb::arg("basis"),
+          nb::arg("wrap"), "Segments per curve (never negative).");
+    m.def("varying_counts", &varying_counts, nb::arg("counts"), nb::arg("type"), nb::arg("basis"),
+          nb::arg("wrap"), "Varying primvar values per curve under the USD rule.");
+    m.def("evaluate", &evaluate_py, nb::arg("values"), nb::arg("interp"), nb::arg("counts"),
+          nb::arg("type"), nb::arg("basis"), nb::arg("wrap"), nb::arg("sample_curve"),
+          nb::arg("sample_u"), nb::arg("with_derivative") = false,
+          "Evaluate a primvar (or the points, interp=vertex) at samples (curve, u); returns (values, d/du).");
+    m.def("uniform_samples", &uniform_samples_py, nb::arg("counts"), nb::arg("type"), nb::arg("basis"),
+          nb::arg("wrap"), nb::arg("per_segment"),
+          "Evenly spaced parameter samples, per_segment per segment plus each curve's end.");
+}

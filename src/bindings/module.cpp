@@ -1,0 +1,11 @@
+// The hairusd._core extension module: each concern registers its functions.
+#include <nanobind/nanobind.h>
+
+namespace nb = nanobind;
+
+void bind_curves(nb::module_& m);
+
+NB_MODULE(_core, m) {
+    m.doc() = "hairusd C++ core: curve evaluation, tessellation, shading, raster, bake";
+    bind_curves(m);
+}

@@ -1,0 +1,48 @@
+// Helpers shared by the binding files: numpy arrays in and out without copies.
+#pragma once
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+
+#include <cstddef>
+#include <initializer_list>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace hairusd::bind {
+namespace nb = nanobind;
+
+template <class T>
+using In = nb::ndarray<const T, nb::c_contig, nb::device::cpu>;
+template <class T>
+using Out = nb::ndarray<nb::numpy, T>;
+
+// Moves a std::vector into a numpy array that owns it.
+template <class T>
+Out<T> to_numpy(std::vector<T>&& v, std::initializer_list<size_t> shape) {
+    auto* heap = new std::vector<T>(std::move(v));
+    nb::capsule owner(heap, [](void* p) noexcept { delete static_cast<std::vector<T>*>(p); });
+    return Out<T>(heap->data(), shape.size(), shape.begin(), owner);
+}
+
+template <class T>
+Out<T> to_numpy(std::vector<T>&& v, const std::vector<size_t>& shape) {
+    auto* heap = new std::vector<T>(std::move(v));
+    nb::capsule owner(heap, [](void* p) noexcept { delete static_cast<std::vector<T>*>(p); });
+    return Out<T>(heap->data(), shape.size(), shape.data(), owner);
+}
+
+inline size_t rows(const nb::ndarray<>& a) { return a.ndim() == 0 ? 1 : a.shape(0); }
+
+template <class A>
+size_t row_width(const A& a) {
+    size_t w = 1;
+    for (size_t i = 1; i < a.ndim(); ++i) w *= a.shape(i);
+    return w;
+}
+
+inline void require(bool ok, const std::string& what) {
+    if (!ok) throw std::invalid_argument(what);
+}
+
+}  // namespace hairusd::bind

@@ -1,0 +1,217 @@
+// Curve evaluation for every USD basis x wrap (see curves.hpp).
+#include "curves/curves.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/parallel.hpp"
+
+namespace hairusd {
+namespace {
+
+// Basis matrices for P(t) = [t^3 t^2 t 1] M [P0 P1 P2 P3]^T (RenderMan/USD).
+constexpr float kBezier[4][4] = {{-1, 3, -3, 1}, {3, -6, 3, 0}, {-3, 3, 0, 0}, {1, 0, 0, 0}};
+constexpr float kBSpline[4][4] = {{-1.f / 6, 3.f / 6, -3.f / 6, 1.f / 6},
+                                  {3.f / 6, -6.f / 6, 3.f / 6, 0},
+                                  {-3.f / 6, 0, 3.f / 6, 0},
+                                  {1.f / 6, 4.f / 6, 1.f / 6, 0}};
+constexpr float kCatmullRom[4][4] = {
+    {-0.5f, 1.5f, -1.5f, 0.5f}, {1.f, -2.5f, 2.f, -0.5f}, {-0.5f, 0, 0.5f, 0}, {0, 1.f, 0, 0}};
+
+const float (*basis_matrix(Basis b))[4] {
+    switch (b) {
+        case Basis::BSpline: return kBSpline;
+        case Basis::CatmullRom: return kCatmullRom;
+        default: return kBezier;
+    }
+}
+
+inline void cubic_weights(const float (*m)[4], float t, float w[4], float dw[4]) {
+    const float T[4] = {t * t * t, t * t, t, 1.f};
+    const float dT[4] = {3 * t * t, 2 * t, 1.f, 0.f};
+    for (int k = 0; k < 4; ++k) {
+        w[k] = T[0] * m[0][k] + T[1] * m[1][k] + T[2] * m[2][k] + T[3] * m[3][k];
+        dw[k] = dT[0] * m[0][k] + dT[1] * m[1][k] + dT[2] * m[2][k];
+    }
+}
+
+// Split u into (segment, t) with u clamped to [0, nseg].
+inline void locate(float u, int nseg, int& seg, float& t) {
+    if (!(u > 0.f)) u = 0.f;  // also maps NaN to 0
+    if (u > float(nseg)) u = float(nseg);
+    seg = std::min(int(std::floor(u)), nseg - 1);
+    t = u - float(seg);
+}
+
+int pinned_alt_varying(const Topology& topo, int n) { return topo.pinned() ? std::max(0, n - 2) : -1; }
+
+}  // namespace
+
+int segment_count(const Topology& topo, int n) {
+    if (n <= 0) return 0;
+    if (topo.type == CurveType::Linear) {
+        if (topo.periodic()) return n >= 2 ? n : 0;
+        return std::max(0, n - 1);
+    }
+    if (topo.pinned()) return std::max(0, n - 1);
+    const int step = topo.vstep();
+    if (topo.periodic()) return n >= 3 ? n / step : 0;
+    return n >= 4 ? (n - 4) / step + 1 : 0;
+}
+
+int varying_count(const Topology& topo, int n) {
+    const int s = segment_count(topo, n);
+    if (s == 0) return n > 0 ? 1 : 0;
+    return topo.periodic() ? s : s + 1;
+}
+
+std::vector<int64_t> prefix_offsets(const int32_t* counts, size_t curves) {
+    std::vector<int64_t> off(curves + 1, 0);
+    for (size_t c = 0; c < curves; ++c) off[c + 1] = off[c] + std::max<int32_t>(0, counts[c]);
+    return off;
+}
+
+void evaluate(const Topology& topo, const int32_t* counts, size_t curves, const PrimvarView& pv,
+              const int32_t* sample_curve, const float* sample_u, size_t samples, float* out,
+              float* deriv) {
+    const int K = pv.components;
+    std::vector<int64_t> voff = prefix_offsets(counts, curves);
+    // varying layout: standard (one per segment boundary) or the pinned n-2 reading
+    std::vector<int64_t> yoff;
+    std::vector<int32_t> ycount;
+    if (pv.interp == Interp::Varying) {
+        yoff.assign(curves + 1, 0);
+        ycount.assign(curves, 0);
+        int64_t standard = 0, alt = 0;
+        for (size_t c = 0; c < curves; ++c) {
+            standard += varying_count(topo, counts[c]);
+            alt += topo.pinned() ? pinned_alt_varying(topo, counts[c]) : varying_count(topo, counts[c]);
+        }
+        const bool use_alt = int64_t(pv.value_count) != standard && int64_t(pv.value_count) == alt;
+        for (size_t c = 0; c < curves; ++c) {
+            ycount[c] = use_alt ? pinned_alt_varying(topo, counts[c]) : varying_count(topo, counts[c]);
+            yoff[c + 1] = yoff[c] + ycount[c];
+        }
+    }
+    const float(*M)[4] = basis_matrix(topo.basis);
+    const int step = topo.vstep();
+
+    parallel_for(samples, [&](size_t b, size_t e, unsigned) {
+        std::vector<float> ext(size_t(2) * K);
+        for (size_t s = b; s < e; ++s) {
+            float* o = out + s * K;
+            float* d = deriv ? deriv + s * K : nullptr;
+            if (d) std::fill(d, d + K, 0.f);
+            const int32_t c = sample_curve[s];
+            if (c < 0 || size_t(c) >= curves || pv.value_count == 0) {
+                std::fill(o, o + K, std::nanf(""));
+                continue;
+            }
+            const int n = std::max(0, counts[c]);
+            const int nseg = segment_count(topo, n);
+            const float* v = pv.values;
+            if (pv.interp == Interp::Constant) {
+                std::copy(v, v + K, o);
+                continue;
+            }
+            if (pv.interp == Interp::Uniform) {
+                std::copy(v + size_t(c) * K, v + size_t(c) * K + K, o);
+                continue;
+            }
+            if (pv.interp == Interp::Varying) {
+                const int m = ycount[c];
+                const float* base = v + yoff[c] * K;
+                if (m <= 1 || nseg == 0) {
+                    if (m >= 1) std::copy(base, base + K, o);
+                    else std::fill(o, o + K, std::nanf(""));
+                    continue;
+                }
+                float u = sample_u[s];
+                if (!(u > 0.f)) u = 0.f;
+                if (u > float(nseg)) u = float(nseg);
+                const int spans = topo.periodic() ? m : m - 1;
+                const float p = u * float(spans) / float(nseg);
+                const int i = std::min(int(std::floor(p)), spans - 1);
+                const float t = p - float(i);
+                const float* a = base + size_t(i) * K;
+                const float* z = base + size_t((i + 1) % m) * K;
+                for (int k = 0; k < K; ++k) o[k] = a[k] + t * (z[k] - a[k]);
+                continue;
+            }
+            // vertex: the curve's own basis
+            const float* P = v + voff[c] * K;
+            if (nseg == 0) {
+                if (n >= 1) std::copy(P, P + K, o);
+                else std::fill(o, o + K, std::nanf(""));
+                continue;
+            }
+            int seg;
+            float t;
+            locate(sample_u[s], nseg, seg, t);
+            if (topo.type == CurveType::Linear) {
+                const float* a = P + size_t(seg) * K;
+                const float* z = P + size_t((seg + 1) % n) * K;
+                for (int k = 0; k < K; ++k) {
+                    o[k] = a[k] + t * (z[k] - a[k]);
+                    if (d) d[k] = z[k] - a[k];
+                }
+                continue;
+            }
+            float w[4], dw[4];
+            cubic_weights(M, t, w, dw);
+            const int base = seg * step;
+            const float* q[4];
+            if (topo.pinned()) {
+                // phantom end points by reflection (the schema's definition): 2 P0 - P1
+                for (int j = 0; j < 4; ++j) {
+                    const int idx = base - 1 + j;
+                    if (idx < 0) {
+                        for (int k = 0; k < K; ++k) ext[k] = 2.f * P[k] - P[K + k];
+                        q[j] = ext.data();
+                    } else if (idx >= n) {
+                        const float* l = P + size_t(n - 1) * K;
+                        for (int k = 0; k < K; ++k) ext[K + k] = 2.f * l[k] - l[k - K];
+                        q[j] = ext.data() + K;
+                    } else {
+                        q[j] = P + size_t(idx) * K;
+                    }
+                }
+            } else {
+                for (int j = 0; j < 4; ++j) {
+                    int idx = base + j;
+                    if (topo.periodic()) idx %= n;
+                    q[j] = P + size_t(idx) * K;
+                }
+            }
+            for (int k = 0; k < K; ++k) {
+                o[k] = w[0] * q[0][k] + w[1] * q[1][k] + w[2] * q[2][k] + w[3] * q[3][k];
+                if (d) d[k] = dw[0] * q[0][k] + dw[1] * q[1][k] + dw[2] * q[2][k] + dw[3] * q[3][k];
+            }
+        }
+    }, 1024);
+}
+
+void uniform_samples(const Topology& topo, const int32_t* counts, size_t curves, int per_segment,
+                     std::vector<int32_t>& curve_out, std::vector<float>& u_out) {
+    per_segment = std::max(1, per_segment);
+    size_t total = 0;
+    for (size_t c = 0; c < curves; ++c) {
+        const int s = segment_count(topo, counts[c]);
+        if (s > 0) total += size_t(s) * per_segment + 1;
+    }
+    curve_out.resize(total);
+    u_out.resize(total);
+    size_t w = 0;
+    for (size_t c = 0; c < curves; ++c) {
+        const int s = segment_count(topo, counts[c]);
+        if (s <= 0) continue;
+        const int m = s * per_segment;
+        for (int i = 0; i <= m; ++i) {
+            curve_out[w] = int32_t(c);
+            u_out[w] = float(i) / float(per_segment);
+            ++w;
+        }
+    }
+}
+
+}  // namespace hairusd

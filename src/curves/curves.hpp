@@ -1,0 +1,63 @@
+// Curve evaluation: the spline maths of UsdGeomBasisCurves, kept apart from the
+// shape code (tessellation, bake) that uses it. Every basis x wrap of USD:
+// linear, cubic bezier / bspline / catmullRom; nonperiodic, periodic, pinned.
+//
+// A curve parameter u runs over [0, segments]: floor(u) picks the segment and
+// the fraction is the local parameter t in [0, 1].
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+namespace hairusd {
+
+enum class CurveType : int { Linear = 0, Cubic = 1 };
+enum class Basis : int { Bezier = 0, BSpline = 1, CatmullRom = 2 };
+enum class Wrap : int { Nonperiodic = 0, Periodic = 1, Pinned = 2 };
+enum class Interp : int { Constant = 0, Uniform = 1, Varying = 2, Vertex = 3 };
+
+struct Topology {
+    CurveType type = CurveType::Cubic;
+    Basis basis = Basis::Bezier;
+    Wrap wrap = Wrap::Nonperiodic;
+
+    int vstep() const { return type == CurveType::Linear ? 1 : (basis == Basis::Bezier ? 3 : 1); }
+    // bezier and linear treat pinned as nonperiodic (USD spec)
+    bool pinned() const { return wrap == Wrap::Pinned && type == CurveType::Cubic && basis != Basis::Bezier; }
+    bool periodic() const { return wrap == Wrap::Periodic; }
+};
+
+// Segments of one curve of n points; never negative (usd-core's
+// ComputeSegmentCounts goes negative for too-short curves: those have none).
+int segment_count(const Topology& topo, int n);
+
+// Number of values a varying primvar has for a curve of n points under the
+// USD rule (one per segment boundary; periodic curves share the last).
+int varying_count(const Topology& topo, int n);
+
+// Per-curve offsets into a vertex (or varying) array: size curves+1.
+std::vector<int64_t> prefix_offsets(const int32_t* counts, size_t curves);
+
+// Evaluates a K-component primvar at samples (curve index, u). `values` is laid
+// out per `interp`; for vertex data the curve basis is used, for varying data
+// linear interpolation between segment boundaries. `alt_varying` accepts the
+// other reading of pinned varying data (n - 2 values per curve): values are
+// spread evenly over the curve's parameter range. Writes out[s*K + k]; when
+// `deriv` is non-null it receives d/du of the same (vertex data only, else 0).
+struct PrimvarView {
+    const float* values = nullptr;
+    size_t value_count = 0;  // number of K-tuples
+    int components = 1;
+    Interp interp = Interp::Vertex;
+};
+
+void evaluate(const Topology& topo, const int32_t* counts, size_t curves, const PrimvarView& pv,
+              const int32_t* sample_curve, const float* sample_u, size_t samples, float* out,
+              float* deriv);
+
+// Uniform parameter samples: `per_segment` samples per segment plus the end of
+// each nonperiodic curve. Returns sample curve ids and u.
+void uniform_samples(const Topology& topo, const int32_t* counts, size_t curves, int per_segment,
+                     std::vector<int32_t>& curve_out, std::vector<float>& u_out);
+
+}  // namespace hairusd
