@@ -1,0 +1,119 @@
+"""The command line: `hairusd info | bake | render | preview` (DESIGN §4).
+
+argparse from the standard library: the contract is small and stable, and it
+needs no dependency. Errors: one line on stderr, exit 2 for bad input or
+usage, 1 for an internal fault; --debug shows the traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+
+from hairusd.errors import Diagnostics, InputError
+
+
+def _frames(text: str) -> tuple[float, float]:
+    try:
+        a, b = text.split(":")
+        return float(a), float(b)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected A:B, got '{text}'") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hairusd", description="Hair and fur for USD stages.")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("info", help="what the stage holds: hair prims, cameras, lights, render settings")
+    p.add_argument("stage")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--frame", type=float, help="time code to read (default: start frame)")
+    p.add_argument("--strict", action="store_true", help="a bad prim is an error, not a warning")
+
+    p = sub.add_parser("bake", help="bake voxel self-shadow normals and depths into the stage")
+    p.add_argument("stage")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--output", metavar="LAYER", help="write a new root layer that sublayers the original")
+    g.add_argument("--in-place", action="store_true", help="write into the stage's root layer")
+    p.add_argument("--resolution", type=int, help="voxels on the longest axis (default: from point density)")
+    p.add_argument("--directions", type=int, default=64, help="escape directions per voxel (default 64)")
+    p.add_argument("--frames", type=_frames, metavar="A:B", help="bake frames A..B as time samples")
+    p.add_argument("--json-stats", metavar="FILE")
+    p.add_argument("--strict", action="store_true")
+
+    p = sub.add_parser("render", help="render the stage's hair to OpenEXR (+ PNG)")
+    p.add_argument("stage", nargs="?", help="stage to render (default: the bundled sample stage)")
+    p.add_argument("-o", "--output", metavar="OUT.exr")
+    p.add_argument("--camera", metavar="PRIM")
+    p.add_argument("--settings", metavar="PRIM")
+    p.add_argument("--resolution", type=int, nargs=2, metavar=("W", "H"))
+    p.add_argument("--spp", type=int, help="samples per pixel (default 4)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--frame", type=float)
+    g.add_argument("--frames", type=_frames, metavar="A:B")
+    p.add_argument("--float", action="store_true", help="32-bit float EXR instead of half")
+    p.add_argument("--json-stats", metavar="FILE")
+    p.add_argument("--strict", action="store_true")
+
+    p = sub.add_parser("preview", help="interactive self-shadow and depth-range viewer")
+    p.add_argument("stage")
+    p.add_argument("--screenshot", metavar="OUT.png")
+    p.add_argument("--depth-range", type=float, nargs=2, metavar=("LO", "HI"))
+    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"))
+    return parser
+
+
+def _cmd_info(args) -> int:
+    from hairusd.info import collect_info, format_info, info_json
+
+    diag = Diagnostics(strict=args.strict, echo=not args.json)
+    info = collect_info(args.stage, time=args.frame, diagnostics=diag)
+    print(info_json(info) if args.json else format_info(info))
+    return 0
+
+
+def _not_built(name: str):
+    def run(args) -> int:
+        raise InputError(f"'hairusd {name}' is not built yet in this version")
+    return run
+
+
+def _command(name: str):
+    if name == "info":
+        return _cmd_info
+    try:
+        module = __import__(f"hairusd.commands.{name}", fromlist=["run"])
+    except ModuleNotFoundError as exc:
+        if exc.name == f"hairusd.commands.{name}" or exc.name == "hairusd.commands":
+            return _not_built(name)
+        raise
+    return module.run
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(_command(args.command)(args) or 0)
+    except InputError as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"hairusd: error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # output piped into head & co.
+        return 0
+    except KeyboardInterrupt:
+        print("hairusd: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # an internal fault: say so on one line
+        if args.debug:
+            traceback.print_exc()
+        print(f"hairusd: internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
+              file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,102 @@
+"""`hairusd info`: what a stage holds, as hairusd reads it (after validation)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from hairusd.scene.pipeline import build_scene
+from hairusd.scene.prims import HairPrim
+
+
+def _hair_summary(hair: HairPrim) -> dict:
+    widths = None
+    if hair.widths is not None and hair.widths.values.size:
+        wv = hair.widths.values[np.isfinite(hair.widths.values)]
+        widths = {
+            "interpolation": hair.widths.interpolation,
+            "inferred": not hair.widths.interpolation_authored,
+            "min": float(wv.min()) if wv.size else None,
+            "max": float(wv.max()) if wv.size else None,
+            "source": hair.widths.name,
+        }
+    return {
+        "path": hair.path,
+        "curves": hair.curve_count,
+        "points": hair.point_count,
+        "type": hair.curve_type,
+        "basis": hair.basis,
+        "wrap": hair.wrap,
+        "widths": widths,
+        "normals": hair.normals.interpolation if hair.normals is not None else None,
+        "primvars": hair.primvar_names,
+        "root_uv": hair.root_uv_name if hair.root_uv is not None else None,
+        "hair_api": hair.has_hair_api,
+        "baked": hair.baked,
+        "self_shadow_scale": hair.self_shadow_scale,
+        "hairtypes": [ht.path if ht else None for ht in hair.hair_types],
+        "nonfinite_points": hair.nonfinite_points,
+        "instance": hair.instance,
+    }
+
+
+def collect_info(stage_path, time=None, diagnostics=None) -> dict:
+    scene = build_scene(stage_path, time=time, diagnostics=diagnostics)
+    hair = [_hair_summary(h) for h in scene.hair_prims()]
+    return {
+        "stage": scene.stage_path,
+        "meters_per_unit": scene.meters_per_unit,
+        "up_axis": scene.up_axis,
+        "time": None if scene.time.IsDefault() else scene.time.GetValue(),
+        "hair": hair,
+        "totals": {"prims": len(hair), "curves": sum(h["curves"] for h in hair),
+                   "points": sum(h["points"] for h in hair)},
+        "meshes": [{"path": m.path, "triangles": int(len(m.triangles)), "closed": m.closed}
+                   for m in scene.meshes()],
+        "cameras": [{"path": c.path, "projection": c.projection, "focal_length": c.focal_length,
+                     "horizontal_aperture": c.horizontal_aperture, "vertical_aperture": c.vertical_aperture,
+                     "clipping_range": list(c.clipping_range)} for c in scene.cameras()],
+        "lights": [{"path": li.path, "kind": li.kind, "intensity": li.intensity, "exposure": li.exposure,
+                    "color": list(li.color)} for li in scene.lights()],
+        "render_settings": [{"path": r.path, "default": r.is_stage_default, "camera": r.camera,
+                             "resolution": list(r.resolution),
+                             "products": [p.product_name for p in r.products]}
+                            for r in scene.render_settings()],
+        "warnings": list(scene.diagnostics.lines),
+    }
+
+
+def format_info(info: dict) -> str:
+    out = [f"stage {info['stage']}  (metersPerUnit {info['meters_per_unit']:g}, upAxis {info['up_axis']}"
+           + (f", time {info['time']:g})" if info["time"] is not None else ")")]
+    t = info["totals"]
+    out.append(f"hair: {t['prims']} prims, {t['curves']} curves, {t['points']} points")
+    for h in info["hair"]:
+        w = h["widths"]
+        wtxt = (f"widths {w['interpolation']}{' (inferred)' if w['inferred'] else ''} "
+                f"{w['min']:.4g}..{w['max']:.4g}" if w and w["min"] is not None else "no widths")
+        flags = [x for x, on in (("HairAPI", h["hair_api"]), ("baked", h["baked"])) if on]
+        out.append(f"  {h['path']}: {h['curves']} curves, {h['points']} points, {h['type']} {h['basis']} "
+                   f"{h['wrap']}, {wtxt}" + (f" [{', '.join(flags)}]" if flags else ""))
+        if h["primvars"]:
+            out.append(f"    primvars: {', '.join(h['primvars'])}")
+        if h["hairtypes"]:
+            out.append(f"    hairtypes: {', '.join(p or '(missing)' for p in h['hairtypes'])}")
+    for m in info["meshes"]:
+        out.append(f"mesh {m['path']}: {m['triangles']} triangles{' (closed)' if m['closed'] else ''}")
+    for c in info["cameras"]:
+        out.append(f"camera {c['path']}: {c['projection']}, focal {c['focal_length']:g}, "
+                   f"aperture {c['horizontal_aperture']:g}x{c['vertical_aperture']:g}")
+    for li in info["lights"]:
+        out.append(f"light {li['path']}: {li['kind']}, intensity {li['intensity']:g}, exposure {li['exposure']:g}")
+    for r in info["render_settings"]:
+        out.append(f"render settings {r['path']}{' (stage default)' if r['default'] else ''}: "
+                   f"{r['resolution'][0]}x{r['resolution'][1]}, camera {r['camera']}, "
+                   f"products {', '.join(r['products']) or '-'}")
+    if info["warnings"]:
+        out.append(f"{len(info['warnings'])} warning(s) (printed above)")
+    return "\n".join(out)
+
+
+def info_json(info: dict) -> str:
+    return json.dumps(info, indent=2)

@@ -1,0 +1,169 @@
+"""Prim records: what the stage scene index hands to filters and delegates.
+
+Plain data, read once from USD and never flattened: arrays are numpy views of
+the USD arrays (float32/int32), transforms are float64 4x4 in USD's row-vector
+convention (p_world = [p, 1] @ to_world). Rprims (hair, mesh) and sprims
+(camera, light, render settings) follow Hydra's split.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+CURVE_TYPES = ("linear", "cubic")
+BASES = ("bezier", "bspline", "catmullRom")
+WRAPS = ("nonperiodic", "periodic", "pinned")
+INTERPOLATIONS = ("constant", "uniform", "varying", "vertex")
+
+
+@dataclass
+class Primvar:
+    """One primvar as authored: values (flattened when indexed) and interpolation."""
+
+    name: str
+    values: np.ndarray
+    interpolation: str
+    interpolation_authored: bool = True
+
+    @property
+    def interp_code(self) -> int:
+        return INTERPOLATIONS.index(self.interpolation)
+
+
+@dataclass
+class HairType:
+    """A HairType prim: what a group of hairs shares (colour/opacity along the strand, Kajiya-Kay)."""
+
+    path: str
+    color: np.ndarray  # (S, 3) samples root -> tip
+    color_maps: list[str]  # resolved paths, "" where the constant applies
+    opacity: np.ndarray  # (S,)
+    opacity_maps: list[str]
+    diffuse: float = 0.8
+    specular: float = 0.3
+    specular_exponent: float = 60.0
+    specular_color: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    shadow_density: float = 1.0
+    width_scale: float = 1.0
+    cull_fade_angle: float = 60.0
+    cull_angle: float = 90.0
+
+
+@dataclass
+class HairPrim:
+    """A BasisCurves prim (or one instance of it) in object space."""
+
+    path: str
+    source: str  # the layer file the prim's points come from, for messages
+    points: np.ndarray  # (N, 3) float32
+    counts: np.ndarray  # (C,) int32
+    curve_type: str
+    basis: str
+    wrap: str
+    to_world: np.ndarray  # (4, 4) float64
+    widths: Primvar | None = None
+    normals: Primvar | None = None
+    display_color: Primvar | None = None
+    display_opacity: Primvar | None = None
+    # The next four are Primvars as read; scene.validate resolves them to arrays:
+    hairtype: Primvar | np.ndarray | None = None  # (C,) int32, -1 = no hairtype
+    hair_types: list[HairType | None] = field(default_factory=list)
+    root_uv: Primvar | np.ndarray | None = None  # (C, 2) float32
+    root_uv_name: str | None = None
+    self_shadow_normal: Primvar | np.ndarray | None = None  # (N, 3) float32, object space
+    self_shadow_depth: Primvar | np.ndarray | None = None  # (N,) float32
+    self_shadow_scale: float | None = None
+    has_hair_api: bool = False
+    primvar_names: list[str] = field(default_factory=list)
+    instance: int | None = None  # PointInstancer instance index, when instanced
+    prototype_key: str = ""  # shared by every instance of the same geometry
+    nonfinite_points: int = 0
+
+    @property
+    def codes(self) -> tuple[int, int, int]:
+        """(type, basis, wrap) as the core's integer codes."""
+        return (CURVE_TYPES.index(self.curve_type), BASES.index(self.basis), WRAPS.index(self.wrap))
+
+    @property
+    def curve_count(self) -> int:
+        return int(self.counts.shape[0])
+
+    @property
+    def point_count(self) -> int:
+        return int(self.points.shape[0])
+
+    @property
+    def baked(self) -> bool:
+        return self.self_shadow_normal is not None and self.self_shadow_depth is not None
+
+
+@dataclass
+class MeshPrim:
+    """A triangulated mesh: occludes hair and acts as skin."""
+
+    path: str
+    points: np.ndarray  # (N, 3) float32
+    triangles: np.ndarray  # (T, 3) int32 indices into points
+    to_world: np.ndarray
+    display_color: tuple[float, float, float] = (0.5, 0.5, 0.5)
+    closed: bool = False
+
+
+@dataclass
+class CameraPrim:
+    path: str
+    to_world: np.ndarray  # camera to world, float64; camera looks down -Z, +Y up
+    projection: str  # "perspective" | "orthographic"
+    focal_length: float  # in tenths of a scene unit
+    horizontal_aperture: float
+    vertical_aperture: float
+    horizontal_aperture_offset: float = 0.0
+    vertical_aperture_offset: float = 0.0
+    clipping_range: tuple[float, float] = (1.0, 1.0e6)
+
+
+@dataclass
+class LightPrim:
+    path: str
+    kind: str  # distant | sphere | rect | disk | dome | cylinder | other
+    to_world: np.ndarray
+    color: tuple[float, float, float]
+    intensity: float
+    exposure: float
+    radius: float = 0.5
+    width: float = 1.0
+    height: float = 1.0
+    angle: float = 0.53
+    normalize: bool = False
+    shadow: bool = True
+    texture: str = ""
+
+    @property
+    def radiance(self) -> np.ndarray:
+        """colour x intensity x 2^exposure."""
+        return np.asarray(self.color, np.float64) * self.intensity * (2.0 ** self.exposure)
+
+
+@dataclass
+class RenderProductRecord:
+    path: str
+    product_name: str
+    camera: str | None = None
+    resolution: tuple[int, int] | None = None
+    pixel_aspect_ratio: float | None = None
+    aspect_ratio_conform_policy: str | None = None
+    data_window_ndc: tuple[float, float, float, float] | None = None
+
+
+@dataclass
+class RenderSettingsRecord:
+    path: str
+    camera: str | None
+    resolution: tuple[int, int]
+    pixel_aspect_ratio: float
+    aspect_ratio_conform_policy: str
+    data_window_ndc: tuple[float, float, float, float]
+    included_purposes: list[str]
+    products: list[RenderProductRecord]
+    is_stage_default: bool = False

@@ -1,0 +1,198 @@
+"""The validation filter: our own size rules for BasisCurves data (DESIGN §5).
+
+First filter of the chain (scene.pipeline). Resolves every primvar's
+interpolation (inferred from its size when the metadata is missing: OpenUSD's
+own test files author one width without it), checks sizes against the
+topology with the core's segment counts (never usd-core's
+ComputeVaryingDataSize, which is wrong for pinned and short curves), reduces
+the root uv and hairtype to one value per curve, and skips a prim whose data
+cannot be trusted with one warning line naming it (an error with --strict).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hairusd import _core
+from hairusd.errors import Diagnostics
+from hairusd.scene.prims import HairPrim, Primvar
+
+
+@dataclass(frozen=True)
+class PrimvarSizes:
+    """Expected value counts per interpolation for one prim's topology."""
+
+    constant: int
+    uniform: int
+    varying: int
+    varying_pinned_alt: int | None  # the other reading of pinned varying data (n - 2 per curve)
+    vertex: int
+
+    @classmethod
+    def of(cls, hair: HairPrim) -> "PrimvarSizes":
+        t, b, w = hair.codes
+        counts = np.ascontiguousarray(hair.counts, np.int32)
+        varying = int(_core.varying_counts(counts, t, b, w).sum())
+        pinned = hair.wrap == "pinned" and hair.curve_type == "cubic" and hair.basis != "bezier"
+        alt = int(np.maximum(counts.astype(np.int64) - 2, 0).sum()) if pinned else None
+        return cls(1, int(counts.size), varying, alt, int(counts.astype(np.int64).sum()))
+
+    def matches(self, interpolation: str, size: int) -> bool:
+        if interpolation == "varying" and self.varying_pinned_alt is not None and size == self.varying_pinned_alt:
+            return True
+        return size == getattr(self, interpolation)
+
+
+def resolve_interpolation(pv: Primvar, sizes: PrimvarSizes) -> tuple[str | None, bool]:
+    """(interpolation the data has, whether that contradicts the authored one).
+
+    None when the size fits no interpolation. Authored metadata wins when the
+    size fits it; a one-value primvar is constant (Storm's reading); otherwise
+    a size that fits another interpolation is read as that one (DCC exports
+    write vertex-sized data marked varying), flagged so the caller warns.
+    """
+    n = int(pv.values.shape[0]) if pv.values.ndim else 1
+    interp = "vertex" if pv.interpolation == "faceVarying" else pv.interpolation
+    if pv.interpolation_authored:
+        if sizes.matches(interp, n):
+            return interp, False
+        if n == 1:
+            return "constant", False
+    for candidate in ("constant", "vertex", "varying", "uniform"):
+        if sizes.matches(candidate, n):
+            return candidate, pv.interpolation_authored
+    return None, False
+
+
+def _per_curve(pv: Primvar, hair: HairPrim) -> np.ndarray:
+    """One value per curve: the root value for vertex/varying data."""
+    vals = pv.values
+    C = hair.curve_count
+    if pv.interpolation == "constant":
+        return np.repeat(vals[:1], C, axis=0)
+    if pv.interpolation == "uniform":
+        return vals
+    if pv.interpolation == "vertex":
+        starts = np.concatenate([[0], np.cumsum(hair.counts[:-1], dtype=np.int64)])
+        return vals[starts]
+    t, b, w = hair.codes
+    per = _core.varying_counts(np.ascontiguousarray(hair.counts, np.int32), t, b, w).astype(np.int64)
+    if vals.shape[0] != per.sum():  # pinned n-2 reading
+        per = np.maximum(hair.counts.astype(np.int64) - 2, 0)
+    starts = np.concatenate([[0], np.cumsum(per[:-1])])
+    return vals[np.minimum(starts, max(len(vals) - 1, 0))]
+
+
+class ValidationFilter:
+    """Scene filter: keeps the hair prims whose data is consistent, resolved."""
+
+    def __init__(self, source, diagnostics: Diagnostics):
+        self._source = source
+        self.diagnostics = diagnostics
+        self._hair: list[HairPrim] | None = None
+
+    def __getattr__(self, name):  # everything but hair passes through unchanged
+        return getattr(self._source, name)
+
+    def hair_prims(self) -> list[HairPrim]:
+        if self._hair is None:
+            self._hair = []
+            checked: dict[str, HairPrim | None] = {}
+            for hair in self._source.hair_prims():
+                # instances of one prototype share their arrays: check those once
+                key = hair.prototype_key
+                if key not in checked:
+                    checked[key] = validate_hair(hair, self.diagnostics)
+                ok = checked[key]
+                if ok is not None:
+                    self._hair.append(ok if ok is hair else _share_resolved(ok, hair))
+        return self._hair
+
+
+def _share_resolved(resolved: HairPrim, instance: HairPrim) -> HairPrim:
+    out = HairPrim(**{**resolved.__dict__})
+    out.path, out.to_world, out.instance = instance.path, instance.to_world, instance.instance
+    return out
+
+
+def validate_hair(hair: HairPrim, diag: Diagnostics) -> HairPrim | None:
+    """Check and resolve one hair prim in place; None (after one warning) when it is unusable."""
+    where = (hair.source, hair.path)
+    counts = hair.counts
+    if counts.min() < 0:
+        diag.bad_prim(*where, "negative curveVertexCounts")
+        return None
+    total = int(counts.astype(np.int64).sum())
+    if total != hair.point_count:
+        diag.bad_prim(*where, f"curveVertexCounts sum to {total} but there are {hair.point_count} points")
+        return None
+    bad = ~np.isfinite(hair.points).all(axis=1)
+    hair.nonfinite_points = int(bad.sum())
+    if hair.nonfinite_points:
+        diag.warn(f"{hair.source}: {hair.path}: {hair.nonfinite_points} NaN/inf points; "
+                  "the segments that use them are not drawn")
+    t, b, w = hair.codes
+    segs = _core.segment_counts(np.ascontiguousarray(counts, np.int32), t, b, w)
+    short = int(((segs == 0) & (counts > 0)).sum())
+    if short:
+        diag.warn(f"{hair.source}: {hair.path}: {short} curve(s) too short for {hair.curve_type} "
+                  f"{hair.basis} {hair.wrap} (no segment); not drawn")
+    sizes = PrimvarSizes.of(hair)
+
+    def resolve(pv: Primvar | None, label: str, components: int) -> Primvar | None | bool:
+        if pv is None:
+            return None
+        interp, reinterpreted = resolve_interpolation(pv, sizes)
+        n = int(pv.values.shape[0])
+        if interp is None:
+            authored = f"authored {pv.interpolation}; " if pv.interpolation_authored else ""
+            diag.bad_prim(*where, f"{label} has {n} values, which fits no interpolation "
+                          f"({authored}constant 1, uniform {sizes.uniform}, varying {sizes.varying}, "
+                          f"vertex {sizes.vertex})")
+            return False
+        if reinterpreted:
+            diag.warn(f"{hair.source}: {hair.path}: {label} is marked {pv.interpolation} but its {n} values "
+                      f"fit {interp}; read as {interp}")
+        values = pv.values.reshape(n, components) if components > 1 else pv.values.reshape(n)
+        return Primvar(pv.name, np.ascontiguousarray(values), interp, pv.interpolation_authored)
+
+    resolved = {}
+    for attr, label, k in (("widths", "widths", 1), ("normals", "normals", 3),
+                           ("display_color", "displayColor", 3), ("display_opacity", "displayOpacity", 1),
+                           ("root_uv", hair.root_uv_name or "st", 2), ("hairtype", "primvars:hairtype", 1),
+                           ("self_shadow_normal", "selfShadow:normal", 3),
+                           ("self_shadow_depth", "selfShadow:depth", 1)):
+        value = getattr(hair, attr)
+        pv = resolve(value, label, k) if isinstance(value, Primvar) else value
+        if pv is False:
+            return None
+        resolved[attr] = pv
+    for attr in ("self_shadow_normal", "self_shadow_depth"):
+        pv = resolved[attr]
+        if isinstance(pv, Primvar) and pv.interpolation not in ("vertex", "constant"):
+            diag.bad_prim(*where, f"{pv.name} must be vertex data ({sizes.vertex} values)")
+            return None
+    hair.widths, hair.normals = resolved["widths"], resolved["normals"]
+    hair.display_color, hair.display_opacity = resolved["display_color"], resolved["display_opacity"]
+    if hair.widths is not None:
+        wv = hair.widths.values
+        bad_widths = int((~(wv >= 0)).sum())  # zero is a legitimate taper; negative or NaN is not
+        if bad_widths:
+            diag.warn(f"{hair.source}: {hair.path}: {bad_widths} widths are negative or NaN; "
+                      "those parts are not drawn")
+    if isinstance(resolved["root_uv"], Primvar):
+        hair.root_uv = np.ascontiguousarray(_per_curve(resolved["root_uv"], hair), np.float32)
+    if isinstance(resolved["hairtype"], Primvar):
+        ht = _per_curve(resolved["hairtype"], hair).astype(np.int32)
+        out_of_range = (ht < 0) | (ht >= len(hair.hair_types))
+        if out_of_range.any() and hair.hair_types:
+            diag.warn(f"{hair.source}: {hair.path}: {int(out_of_range.sum())} hairtype ids outside "
+                      f"0..{len(hair.hair_types) - 1}; those hairs use displayColor")
+        hair.hairtype = np.where(out_of_range, -1, ht).astype(np.int32)
+    for attr, k in (("self_shadow_normal", 3), ("self_shadow_depth", 1)):
+        pv = resolved[attr]
+        if isinstance(pv, Primvar):
+            vals = pv.values if pv.interpolation == "vertex" else np.repeat(pv.values[:1], sizes.vertex, axis=0)
+            setattr(hair, attr, np.ascontiguousarray(vals, np.float32))
+    return hair

@@ -1,0 +1,1 @@
+"""Reading USD stages into the scene records of hairusd.scene, and writing back."""

@@ -1,0 +1,527 @@
+"""The stage scene index: one traversal of a USD stage into prim records.
+
+First stage of the pipeline (DESIGN §2): stage -> *stage scene index* ->
+filters -> delegate. Reads only what a render or bake needs, at one time
+code, without flattening: BasisCurves (also through native instances and
+PointInstancers), meshes (triangulated), cameras, UsdLux lights, UsdRender
+settings. Sizes are checked later by ``scene.validate``; this module reports
+only what it cannot read at all.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+from pxr import Sdf, Tf, Usd, UsdGeom, UsdLux, UsdRender
+
+import hairusd  # noqa: F401  (registers the schema before any stage opens)
+from hairusd import tokens
+from hairusd.errors import Diagnostics, InputError
+from hairusd.scene.prims import (
+    BASES,
+    CURVE_TYPES,
+    INTERPOLATIONS,
+    WRAPS,
+    CameraPrim,
+    HairPrim,
+    HairType,
+    LightPrim,
+    MeshPrim,
+    Primvar,
+    RenderProductRecord,
+    RenderSettingsRecord,
+)
+
+RENDERED_PURPOSES = ("default", "render")
+_LIGHT_KINDS = {
+    "DistantLight": "distant",
+    "SphereLight": "sphere",
+    "RectLight": "rect",
+    "DiskLight": "disk",
+    "DomeLight": "dome",
+    "DomeLight_1": "dome",
+    "CylinderLight": "cylinder",
+}
+
+
+def open_stage(path: str | os.PathLike) -> Usd.Stage:
+    """Open a stage file, or raise InputError with one line saying why not."""
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise InputError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise InputError(f"{path}: is a directory, not a USD stage")
+    if not os.access(path, os.R_OK):
+        raise InputError(f"{path}: not readable (permission denied)")
+    try:
+        stage = Usd.Stage.Open(path)
+    except Tf.ErrorException as exc:
+        raise InputError(f"{path}: cannot open as a USD stage: {_usd_error_text(exc)}") from None
+    if stage is None:
+        raise InputError(f"{path}: cannot open as a USD stage")
+    return stage
+
+
+def _usd_error_text(exc: Exception) -> str:
+    """The human part of a Tf error: drop the 'Error in ... at line N in file F :' prefix."""
+    first = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "unreadable")
+    return first.split(" : ", 1)[-1].strip() if " : " in first else first
+
+
+def default_time(stage: Usd.Stage) -> Usd.TimeCode:
+    """The stage's start frame when it has a time range, else the default time."""
+    if stage.HasAuthoredTimeCodeRange():
+        return Usd.TimeCode(stage.GetStartTimeCode())
+    return Usd.TimeCode.Default()
+
+
+def _np(value, dtype) -> np.ndarray | None:
+    if value is None:
+        return None
+    arr = np.asarray(value)
+    if arr.dtype != dtype:
+        arr = arr.astype(dtype)
+    return arr
+
+
+def _matrix(m) -> np.ndarray:
+    return np.array(m, dtype=np.float64).reshape(4, 4)
+
+
+def _source_of(prim: Usd.Prim) -> str:
+    """The file the prim's strongest opinion lives in (for messages)."""
+    stack = prim.GetPrimStack()
+    for spec in stack:
+        ident = spec.layer.realPath or spec.layer.identifier
+        if ident:
+            return ident
+    return prim.GetStage().GetRootLayer().identifier
+
+
+@dataclass
+class StageSceneIndex:
+    """Pull interface over a stage at one time code (Hydra's stage scene index)."""
+
+    stage: Usd.Stage
+    time: Usd.TimeCode = field(default_factory=Usd.TimeCode.Default)
+    diagnostics: Diagnostics = field(default_factory=Diagnostics)
+    purposes: tuple[str, ...] = RENDERED_PURPOSES
+
+    @property
+    def stage_path(self) -> str:
+        return self.stage.GetRootLayer().realPath or self.stage.GetRootLayer().identifier
+
+    @property
+    def meters_per_unit(self) -> float:
+        return float(UsdGeom.GetStageMetersPerUnit(self.stage))
+
+    @property
+    def up_axis(self) -> str:
+        return str(UsdGeom.GetStageUpAxis(self.stage))
+
+    # -- traversal -----------------------------------------------------------------
+    @cached_property
+    def _xform_cache(self) -> UsdGeom.XformCache:
+        return UsdGeom.XformCache(self.time)
+
+    @cached_property
+    def _prims(self) -> dict[str, list[Usd.Prim]]:
+        found: dict[str, list[Usd.Prim]] = {
+            "curves": [], "mesh": [], "camera": [], "light": [], "settings": [], "instancer": []}
+        it = iter(Usd.PrimRange.Stage(self.stage, Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)))
+        for prim in it:
+            img = UsdGeom.Imageable(prim)
+            if img:
+                vis = img.GetVisibilityAttr().Get(self.time)
+                if vis == UsdGeom.Tokens.invisible:
+                    it.PruneChildren()
+                    continue
+            if prim.IsA(UsdGeom.PointInstancer):
+                found["instancer"].append(prim)
+                it.PruneChildren()  # prototypes are drawn only through the instancer
+                continue
+            if prim.IsA(UsdGeom.BasisCurves):
+                found["curves"].append(prim)
+            elif prim.IsA(UsdGeom.Mesh):
+                found["mesh"].append(prim)
+            elif prim.IsA(UsdGeom.Camera):
+                found["camera"].append(prim)
+            elif prim.IsA(UsdRender.Settings):
+                found["settings"].append(prim)
+            elif prim.HasAPI(UsdLux.LightAPI):
+                found["light"].append(prim)
+        return found
+
+    def _rendered_purpose(self, prim: Usd.Prim) -> bool:
+        return UsdGeom.Imageable(prim).ComputePurpose() in self.purposes
+
+    # -- rprims --------------------------------------------------------------------
+    def hair_prims(self) -> list[HairPrim]:
+        return self._hair
+
+    @cached_property
+    def _hair(self) -> list[HairPrim]:
+        out: list[HairPrim] = []
+        for prim in self._prims["curves"]:
+            if not self._rendered_purpose(prim):
+                continue
+            hair = self._read_curves(prim, self._xform_cache.GetLocalToWorldTransform(prim))
+            if hair is not None:
+                out.append(hair)
+        for instancer in self._prims["instancer"]:
+            out.extend(self._instanced_curves(instancer))
+        return out
+
+    @cached_property
+    def _hair_type_cache(self) -> dict[str, HairType | None]:
+        return {}
+
+    def _read_curves(self, prim: Usd.Prim, to_world, prototype_key: str | None = None) -> HairPrim | None:
+        curves = UsdGeom.BasisCurves(prim)
+        path = str(prim.GetPath())
+        source = _source_of(prim)
+        t = self.time
+        points = _np(curves.GetPointsAttr().Get(t), np.float32)
+        counts = _np(curves.GetCurveVertexCountsAttr().Get(t), np.int32)
+        if counts is None or counts.size == 0:
+            if points is not None and len(points):
+                self.diagnostics.bad_prim(source, path, "points but no curveVertexCounts")
+            return None
+        if points is None or points.size == 0:
+            self.diagnostics.bad_prim(source, path, f"{counts.size} curves but no points")
+            return None
+        points = points.reshape(-1, 3)
+        curve_type = str(curves.GetTypeAttr().Get(t) or "cubic")
+        basis = str(curves.GetBasisAttr().Get(t) or "bezier")  # Houdini writes "" on linear curves
+        wrap = str(curves.GetWrapAttr().Get(t) or "nonperiodic")
+        if curve_type not in CURVE_TYPES or basis not in BASES or wrap not in WRAPS:
+            self.diagnostics.bad_prim(source, path, f"unknown curve type/basis/wrap {curve_type}/{basis}/{wrap}")
+            return None
+        pv_api = UsdGeom.PrimvarsAPI(prim)
+        hair = HairPrim(
+            path=path, source=source, points=points, counts=counts, curve_type=curve_type,
+            basis=basis, wrap=wrap, to_world=_matrix(to_world),
+            prototype_key=prototype_key or (str(prim.GetPrimInPrototype().GetPath())
+                                            if prim.IsInstanceProxy() else path),
+        )
+        hair.primvar_names = sorted(str(p.GetPrimvarName()) for p in pv_api.GetAuthoredPrimvars())
+        hair.widths = self._primvar_or_attr(pv_api, prim, tokens.PRIMVARS_WIDTHS, tokens.WIDTHS, np.float32)
+        hair.normals = self._primvar_or_attr(pv_api, prim, tokens.PRIMVARS_NORMALS, tokens.NORMALS, np.float32)
+        hair.display_color = self._primvar(pv_api, tokens.DISPLAY_COLOR, np.float32)
+        hair.display_opacity = self._primvar(pv_api, tokens.DISPLAY_OPACITY, np.float32)
+        for name in tokens.ROOT_UV:
+            uv = self._primvar(pv_api, name, np.float32)
+            if uv is not None:
+                hair.root_uv_name = name
+                vals = uv.values.reshape(len(uv.values), -1)
+                uv.values = np.ascontiguousarray(vals[:, :2]) if vals.shape[1] >= 2 else None
+                if uv.values is not None:
+                    hair.root_uv = uv  # resolved to one uv per curve by scene.validate
+                break
+        ht = self._primvar(pv_api, tokens.HAIRTYPE, np.int32)
+        if ht is not None:
+            hair.hairtype = ht
+        hair.has_hair_api = prim.HasAPI(tokens.HAIR_API) or "HairAPI" in prim.GetAppliedSchemas()
+        rel = prim.GetRelationship(tokens.HAIR_TYPES_REL)
+        if rel:
+            for target in rel.GetForwardedTargets():
+                hair.hair_types.append(self._hair_type(target, source, path))
+        n = self._first_primvar(pv_api, (tokens.SELF_SHADOW_NORMAL, *tokens.SELF_SHADOW_NORMAL_ALT), np.float32)
+        d = self._first_primvar(pv_api, (tokens.SELF_SHADOW_DEPTH, *tokens.SELF_SHADOW_DEPTH_ALT), np.float32)
+        if n is not None and d is not None:
+            hair.self_shadow_normal = n
+            hair.self_shadow_depth = d
+            scale = prim.GetAttribute(tokens.SELF_SHADOW_SCALE)
+            hair.self_shadow_scale = float(scale.Get()) if scale and scale.HasAuthoredValue() else 1.0
+        return hair
+
+    def _instanced_curves(self, instancer_prim: Usd.Prim) -> list[HairPrim]:
+        instancer = UsdGeom.PointInstancer(instancer_prim)
+        t = self.time
+        protos = instancer.GetPrototypesRel().GetForwardedTargets()
+        indices = _np(instancer.GetProtoIndicesAttr().Get(t), np.int64)
+        if indices is None or not protos:
+            return []
+        xforms = instancer.ComputeInstanceTransformsAtTime(t, t)
+        mask = instancer.ComputeMaskAtTime(t)
+        world = _matrix(self._xform_cache.GetLocalToWorldTransform(instancer_prim))
+        inst_m = np.array([_matrix(m) for m in xforms]) if len(xforms) else np.zeros((0, 4, 4))
+        out: list[HairPrim] = []
+        for proto_index, proto_path in enumerate(protos):
+            proto = self.stage.GetPrimAtPath(proto_path)
+            if not proto:
+                self.diagnostics.warn(f"{self.stage_path}: {instancer_prim.GetPath()}: prototype {proto_path} not found")
+                continue
+            proto_local = _matrix(UsdGeom.Xformable(proto).GetLocalTransformation(t)) \
+                if UsdGeom.Xformable(proto) else np.eye(4)
+            for prim in Usd.PrimRange(proto, Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)):
+                if not prim.IsA(UsdGeom.BasisCurves) or not self._rendered_purpose(prim):
+                    continue
+                rel, _ = self._xform_cache.ComputeRelativeTransform(prim, proto)
+                hair = self._read_curves(prim, rel, prototype_key=str(prim.GetPath()))
+                if hair is None:
+                    continue
+                local = hair.to_world @ proto_local
+                for i in np.nonzero(indices == proto_index)[0]:
+                    if mask and not mask[i]:
+                        continue
+                    if i >= len(inst_m):
+                        break
+                    copy = HairPrim(**{**hair.__dict__})
+                    copy.path = f"{instancer_prim.GetPath()}[{i}]{prim.GetPath()}"
+                    copy.to_world = local @ inst_m[i] @ world
+                    copy.instance = int(i)
+                    out.append(copy)
+        return out
+
+    def _primvar(self, api: UsdGeom.PrimvarsAPI, name: str, dtype) -> Primvar | None:
+        pv = api.GetPrimvar(name[len("primvars:"):] if name.startswith("primvars:") else name)
+        if not pv or not pv.HasAuthoredValue():
+            return None
+        values = pv.ComputeFlattened(self.time)
+        if values is None:
+            return None
+        arr = _np(values, dtype)
+        if arr.ndim == 0:
+            arr = arr.reshape(1)
+        return Primvar(name, arr, str(pv.GetInterpolation()), bool(pv.HasAuthoredInterpolation()))
+
+    def _first_primvar(self, api, names, dtype) -> Primvar | None:
+        for name in names:
+            pv = self._primvar(api, name, dtype)
+            if pv is not None:
+                return pv
+        return None
+
+    def _primvar_or_attr(self, api, prim, primvar_name, attr_name, dtype) -> Primvar | None:
+        pv = self._primvar(api, primvar_name, dtype)
+        if pv is not None:
+            return pv
+        attr = prim.GetAttribute(attr_name)
+        if not attr or not attr.HasAuthoredValue():
+            return None
+        arr = _np(attr.Get(self.time), dtype)
+        if arr is None:
+            return None
+        authored = attr.HasMetadata("interpolation")
+        interp = str(attr.GetMetadata("interpolation")) if authored else "vertex"
+        return Primvar(attr_name, arr, interp if interp in INTERPOLATIONS else "vertex", authored)
+
+    def _hair_type(self, path: Sdf.Path, source: str, hair_path: str) -> HairType | None:
+        key = str(path)
+        if key in self._hair_type_cache:
+            return self._hair_type_cache[key]
+        prim = self.stage.GetPrimAtPath(path)
+        record = None
+        if not prim:
+            self.diagnostics.warn(f"{source}: {hair_path}: hairusd:hairTypes target {path} not found; "
+                                  "its hairs use displayColor")
+        else:
+            record = read_hair_type(prim, self.time, self.diagnostics)
+        self._hair_type_cache[key] = record
+        return record
+
+    def meshes(self) -> list[MeshPrim]:
+        return self._meshes
+
+    @cached_property
+    def _meshes(self) -> list[MeshPrim]:
+        out = []
+        for prim in self._prims["mesh"]:
+            if not self._rendered_purpose(prim):
+                continue
+            mesh = read_mesh(prim, self.time, self._xform_cache.GetLocalToWorldTransform(prim), self.diagnostics)
+            if mesh is not None:
+                out.append(mesh)
+        return out
+
+    # -- sprims --------------------------------------------------------------------
+    def cameras(self) -> list[CameraPrim]:
+        return [read_camera(p, self.time) for p in self._prims["camera"]]
+
+    def lights(self) -> list[LightPrim]:
+        return [read_light(p, self.time, self._xform_cache.GetLocalToWorldTransform(p)) for p in self._prims["light"]]
+
+    def render_settings(self) -> list[RenderSettingsRecord]:
+        default = UsdRender.Settings.GetStageRenderSettings(self.stage)
+        default_path = str(default.GetPath()) if default else None
+        records = [read_render_settings(p, self.time, str(p.GetPath()) == default_path)
+                   for p in self._prims["settings"]]
+        return sorted(records, key=lambda r: not r.is_stage_default)
+
+
+def read_hair_type(prim: Usd.Prim, time, diagnostics: Diagnostics) -> HairType:
+    def get(name, fallback):
+        attr = prim.GetAttribute(name)
+        value = attr.Get(time) if attr else None
+        return fallback if value is None else value
+
+    def maps(name, count):
+        attr = prim.GetAttribute(name)
+        paths = list(attr.Get(time) or []) if attr else []
+        resolved = []
+        for asset in paths[:count]:
+            if not asset.path:
+                resolved.append("")
+            elif asset.resolvedPath:
+                resolved.append(asset.resolvedPath)
+            else:
+                diagnostics.warn(f"{_source_of(prim)}: {prim.GetPath()}: texture '{asset.path}' not found; "
+                                 "the constant sample is used")
+                resolved.append("")
+        return resolved + [""] * (count - len(resolved))
+
+    color = np.asarray(get(tokens.HT_COLOR, [(0.35, 0.22, 0.12)]), np.float32).reshape(-1, 3)
+    opacity = np.asarray(get(tokens.HT_OPACITY, [1.0]), np.float32).reshape(-1)
+    if color.shape[0] == 0:
+        color = np.array([[0.35, 0.22, 0.12]], np.float32)
+    if opacity.shape[0] == 0:
+        opacity = np.ones(1, np.float32)
+    return HairType(
+        path=str(prim.GetPath()), color=color, color_maps=maps(tokens.HT_COLOR_MAPS, len(color)),
+        opacity=opacity, opacity_maps=maps(tokens.HT_OPACITY_MAPS, len(opacity)),
+        diffuse=float(get(tokens.HT_DIFFUSE, 0.8)), specular=float(get(tokens.HT_SPECULAR, 0.3)),
+        specular_exponent=float(get(tokens.HT_SPECULAR_EXPONENT, 60.0)),
+        specular_color=tuple(float(c) for c in get(tokens.HT_SPECULAR_COLOR, (1.0, 1.0, 1.0))),
+        shadow_density=float(get(tokens.HT_SHADOW_DENSITY, 1.0)),
+        width_scale=float(get(tokens.HT_WIDTH_SCALE, 1.0)),
+        cull_fade_angle=float(get(tokens.HT_CULL_FADE_ANGLE, 60.0)),
+        cull_angle=float(get(tokens.HT_CULL_ANGLE, 90.0)),
+    )
+
+
+def triangulate(face_counts: np.ndarray, face_indices: np.ndarray) -> np.ndarray:
+    """Fan-triangulate polygons (vectorised); faces of fewer than 3 vertices are dropped."""
+    face_counts = face_counts.astype(np.int64)
+    starts = np.concatenate([[0], np.cumsum(face_counts)[:-1]])
+    tris_per_face = np.maximum(face_counts - 2, 0)
+    total = int(tris_per_face.sum())
+    face_of_tri = np.repeat(np.arange(len(face_counts)), tris_per_face)
+    first_tri = np.concatenate([[0], np.cumsum(tris_per_face)[:-1]])
+    k = np.arange(total) - first_tri[face_of_tri] + 1
+    base = starts[face_of_tri]
+    tri = np.stack([face_indices[base], face_indices[base + k], face_indices[base + k + 1]], axis=1)
+    return tri.astype(np.int32)
+
+
+def is_closed(triangles: np.ndarray) -> bool:
+    """Every undirected edge shared by exactly two triangles (a watertight surface)."""
+    if len(triangles) == 0:
+        return False
+    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    e.sort(axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    return bool(np.all(counts == 2))
+
+
+def read_mesh(prim: Usd.Prim, time, to_world, diagnostics: Diagnostics) -> MeshPrim | None:
+    mesh = UsdGeom.Mesh(prim)
+    path, source = str(prim.GetPath()), _source_of(prim)
+    points = _np(mesh.GetPointsAttr().Get(time), np.float32)
+    counts = _np(mesh.GetFaceVertexCountsAttr().Get(time), np.int64)
+    indices = _np(mesh.GetFaceVertexIndicesAttr().Get(time), np.int64)
+    if points is None or counts is None or indices is None or len(points) == 0:
+        return None
+    points = points.reshape(-1, 3)
+    if counts.sum() != len(indices) or (len(indices) and (indices.min() < 0 or indices.max() >= len(points))):
+        diagnostics.bad_prim(source, path, "faceVertexCounts/faceVertexIndices do not match the points")
+        return None
+    if not np.all(np.isfinite(points)):
+        diagnostics.bad_prim(source, path, f"{int((~np.isfinite(points)).any(axis=1).sum())} NaN/inf points")
+        return None
+    tris = triangulate(counts, indices)
+    color = (0.5, 0.5, 0.5)
+    dc = UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayColor")
+    if dc and dc.HasAuthoredValue():
+        vals = np.asarray(dc.ComputeFlattened(time), np.float32).reshape(-1, 3)
+        if len(vals):
+            color = tuple(float(c) for c in vals.mean(axis=0))
+    return MeshPrim(path=path, points=points, triangles=tris, to_world=_matrix(to_world),
+                    display_color=color, closed=is_closed(tris))
+
+
+def read_camera(prim: Usd.Prim, time) -> CameraPrim:
+    cam = UsdGeom.Camera(prim).GetCamera(time)
+    clip = cam.clippingRange
+    return CameraPrim(
+        path=str(prim.GetPath()), to_world=_matrix(cam.transform),
+        projection="orthographic" if cam.projection == cam.Orthographic else "perspective",
+        focal_length=float(cam.focalLength), horizontal_aperture=float(cam.horizontalAperture),
+        vertical_aperture=float(cam.verticalAperture),
+        horizontal_aperture_offset=float(cam.horizontalApertureOffset),
+        vertical_aperture_offset=float(cam.verticalApertureOffset),
+        clipping_range=(float(clip.min), float(clip.max)),
+    )
+
+
+def read_light(prim: Usd.Prim, time, to_world) -> LightPrim:
+    light = UsdLux.LightAPI(prim)
+
+    def get(name, fallback):
+        attr = prim.GetAttribute(name)
+        value = attr.Get(time) if attr else None
+        return fallback if value is None else value
+
+    color = np.array(light.GetColorAttr().Get(time) or (1.0, 1.0, 1.0), np.float64)
+    if light.GetEnableColorTemperatureAttr().Get(time):
+        color = color * np.array(UsdLux.BlackbodyTemperatureAsRgb(light.GetColorTemperatureAttr().Get(time)))
+    shadow = prim.GetAttribute("inputs:shadow:enable")
+    texture = get("inputs:texture:file", None)
+    return LightPrim(
+        path=str(prim.GetPath()), kind=_LIGHT_KINDS.get(prim.GetTypeName(), "other"),
+        to_world=_matrix(to_world), color=tuple(float(c) for c in color),
+        intensity=float(light.GetIntensityAttr().Get(time) or 0.0),
+        exposure=float(light.GetExposureAttr().Get(time) or 0.0),
+        radius=float(get("inputs:radius", 0.5)), width=float(get("inputs:width", 1.0)),
+        height=float(get("inputs:height", 1.0)), angle=float(get("inputs:angle", 0.53)),
+        normalize=bool(light.GetNormalizeAttr().Get(time) or False),
+        shadow=bool(shadow.Get(time)) if shadow and shadow.HasAuthoredValue() else True,
+        texture=(texture.resolvedPath or texture.path) if texture else "",
+    )
+
+
+def _vec(value, n, fallback):
+    return tuple(float(v) for v in value) if value is not None and len(value) == n else fallback
+
+
+def read_render_settings(prim: Usd.Prim, time, is_default: bool) -> RenderSettingsRecord:
+    settings = UsdRender.Settings(prim)
+
+    def target(rel):
+        targets = rel.GetForwardedTargets() if rel else []
+        return str(targets[0]) if targets else None
+
+    products = []
+    for ppath in settings.GetProductsRel().GetForwardedTargets():
+        pprim = prim.GetStage().GetPrimAtPath(ppath)
+        if not pprim:
+            continue
+        product = UsdRender.Product(pprim)
+
+        def authored(attr):
+            return attr.Get(time) if attr and attr.HasAuthoredValue() else None
+
+        res = authored(product.GetResolutionAttr())
+        dw = authored(product.GetDataWindowNDCAttr())
+        par = authored(product.GetPixelAspectRatioAttr())
+        policy = authored(product.GetAspectRatioConformPolicyAttr())
+        products.append(RenderProductRecord(
+            path=str(ppath), product_name=str(product.GetProductNameAttr().Get(time) or ""),
+            camera=target(product.GetCameraRel()),
+            resolution=(int(res[0]), int(res[1])) if res is not None else None,
+            pixel_aspect_ratio=float(par) if par is not None else None,
+            aspect_ratio_conform_policy=str(policy) if policy is not None else None,
+            data_window_ndc=_vec(dw, 4, None) if dw is not None else None,
+        ))
+    res = settings.GetResolutionAttr().Get(time) or (2048, 1080)
+    return RenderSettingsRecord(
+        path=str(prim.GetPath()), camera=target(settings.GetCameraRel()),
+        resolution=(int(res[0]), int(res[1])),
+        pixel_aspect_ratio=float(settings.GetPixelAspectRatioAttr().Get(time) or 1.0),
+        aspect_ratio_conform_policy=str(settings.GetAspectRatioConformPolicyAttr().Get(time) or "expandAperture"),
+        data_window_ndc=_vec(settings.GetDataWindowNDCAttr().Get(time), 4, (0.0, 0.0, 1.0, 1.0)),
+        included_purposes=[str(p) for p in (settings.GetIncludedPurposesAttr().Get(time) or ["default", "render"])],
+        products=products, is_stage_default=is_default,
+    )
