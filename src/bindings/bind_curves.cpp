@@ -1,6 +1,10 @@
 // Bindings for curve evaluation (src/curves).
 #include <nanobind/stl/string.h>
 
+#include <algorithm>
+#include <stdexcept>
+#include <string>
+
 #include "bindings/ndarray_util.hpp"
 #include "curves/curves.hpp"
 
@@ -32,6 +36,25 @@ Out<int32_t> varying_counts(In<int32_t> counts, int type, int basis, int wrap) {
     return to_numpy(std::move(out), {C});
 }
 
+// Rows a primvar needs for the core to index it without reading past its end; the pinned
+// n - 2 reading of varying data is accepted too (see curves.hpp).
+bool enough_values(const Topology& topo, const int32_t* counts, size_t C, Interp interp, size_t have,
+                   size_t& need) {
+    int64_t standard = 0, alt = 0;
+    for (size_t c = 0; c < C; ++c) {
+        const int n = std::max<int32_t>(0, counts[c]);
+        if (interp == Interp::Vertex) standard += n;
+        if (interp == Interp::Varying) {
+            standard += varying_count(topo, n);
+            alt += topo.pinned() ? std::max(0, n - 2) : varying_count(topo, n);
+        }
+    }
+    if (interp == Interp::Constant) standard = 1;
+    if (interp == Interp::Uniform) standard = int64_t(C);
+    need = size_t(standard);
+    return have == 0 || have >= need || (interp == Interp::Varying && int64_t(have) == alt);
+}
+
 nb::tuple evaluate_py(In<float> values, int interp, In<int32_t> counts, int type, int basis, int wrap,
                       In<int32_t> sample_curve, In<float> sample_u, bool with_derivative) {
     Topology topo = make_topology(type, basis, wrap);
@@ -40,6 +63,10 @@ nb::tuple evaluate_py(In<float> values, int interp, In<int32_t> counts, int type
     const size_t K = values.ndim() <= 1 ? 1 : row_width(values);
     const size_t S = sample_u.size();
     PrimvarView pv{values.data(), values.ndim() == 0 ? 1 : values.shape(0), int(K), Interp(interp)};
+    size_t need = 0;
+    if (!enough_values(topo, counts.data(), counts.size(), pv.interp, pv.value_count, need))
+        throw std::invalid_argument("values has " + std::to_string(pv.value_count) + " rows; the curves need " +
+                                    std::to_string(need) + " for this interpolation");
     std::vector<float> out(S * K), der(with_derivative ? S * K : 0);
     {
         nb::gil_scoped_release release;

@@ -71,17 +71,14 @@ std::vector<int64_t> prefix_offsets(const int32_t* counts, size_t curves) {
     return off;
 }
 
-void evaluate(const Topology& topo, const int32_t* counts, size_t curves, const PrimvarView& pv,
-              const int32_t* sample_curve, const float* sample_u, size_t samples, float* out,
-              float* deriv) {
-    const int K = pv.components;
-    std::vector<int64_t> voff = prefix_offsets(counts, curves);
-    // varying layout: standard (one per segment boundary) or the pinned n-2 reading
-    std::vector<int64_t> yoff;
-    std::vector<int32_t> ycount;
-    if (pv.interp == Interp::Varying) {
-        yoff.assign(curves + 1, 0);
-        ycount.assign(curves, 0);
+PrimvarSampler::PrimvarSampler(const Topology& topo, const int32_t* counts, size_t curves,
+                               const PrimvarView& pv)
+    : topo_(topo), counts_(counts), curves_(curves), pv_(pv) {
+    if (pv.interp == Interp::Vertex) {
+        off_ = prefix_offsets(counts, curves);
+    } else if (pv.interp == Interp::Varying) {
+        off_.assign(curves + 1, 0);
+        ycount_.assign(curves, 0);
         int64_t standard = 0, alt = 0;
         for (size_t c = 0; c < curves; ++c) {
             standard += varying_count(topo, counts[c]);
@@ -89,105 +86,97 @@ void evaluate(const Topology& topo, const int32_t* counts, size_t curves, const 
         }
         const bool use_alt = int64_t(pv.value_count) != standard && int64_t(pv.value_count) == alt;
         for (size_t c = 0; c < curves; ++c) {
-            ycount[c] = use_alt ? pinned_alt_varying(topo, counts[c]) : varying_count(topo, counts[c]);
-            yoff[c + 1] = yoff[c] + ycount[c];
+            ycount_[c] = use_alt ? pinned_alt_varying(topo, counts[c]) : varying_count(topo, counts[c]);
+            off_[c + 1] = off_[c] + ycount_[c];
         }
     }
-    const float(*M)[4] = basis_matrix(topo.basis);
-    const int step = topo.vstep();
+}
 
-    parallel_for(samples, [&](size_t b, size_t e, unsigned) {
-        std::vector<float> ext(size_t(2) * K);
-        for (size_t s = b; s < e; ++s) {
-            float* o = out + s * K;
-            float* d = deriv ? deriv + s * K : nullptr;
-            if (d) std::fill(d, d + K, 0.f);
-            const int32_t c = sample_curve[s];
-            if (c < 0 || size_t(c) >= curves || pv.value_count == 0) {
-                std::fill(o, o + K, std::nanf(""));
-                continue;
-            }
-            const int n = std::max(0, counts[c]);
-            const int nseg = segment_count(topo, n);
-            const float* v = pv.values;
-            if (pv.interp == Interp::Constant) {
-                std::copy(v, v + K, o);
-                continue;
-            }
-            if (pv.interp == Interp::Uniform) {
-                std::copy(v + size_t(c) * K, v + size_t(c) * K + K, o);
-                continue;
-            }
-            if (pv.interp == Interp::Varying) {
-                const int m = ycount[c];
-                const float* base = v + yoff[c] * K;
-                if (m <= 1 || nseg == 0) {
-                    if (m >= 1) std::copy(base, base + K, o);
-                    else std::fill(o, o + K, std::nanf(""));
-                    continue;
-                }
-                float u = sample_u[s];
-                if (!(u > 0.f)) u = 0.f;
-                if (u > float(nseg)) u = float(nseg);
-                const int spans = topo.periodic() ? m : m - 1;
-                const float p = u * float(spans) / float(nseg);
-                const int i = std::min(int(std::floor(p)), spans - 1);
-                const float t = p - float(i);
-                const float* a = base + size_t(i) * K;
-                const float* z = base + size_t((i + 1) % m) * K;
-                for (int k = 0; k < K; ++k) o[k] = a[k] + t * (z[k] - a[k]);
-                continue;
-            }
-            // vertex: the curve's own basis
-            const float* P = v + voff[c] * K;
-            if (nseg == 0) {
-                if (n >= 1) std::copy(P, P + K, o);
-                else std::fill(o, o + K, std::nanf(""));
-                continue;
-            }
-            int seg;
-            float t;
-            locate(sample_u[s], nseg, seg, t);
-            if (topo.type == CurveType::Linear) {
-                const float* a = P + size_t(seg) * K;
-                const float* z = P + size_t((seg + 1) % n) * K;
-                for (int k = 0; k < K; ++k) {
-                    o[k] = a[k] + t * (z[k] - a[k]);
-                    if (d) d[k] = z[k] - a[k];
-                }
-                continue;
-            }
-            float w[4], dw[4];
-            cubic_weights(M, t, w, dw);
-            const int base = seg * step;
-            const float* q[4];
-            if (topo.pinned()) {
-                // phantom end points by reflection (the schema's definition): 2 P0 - P1
-                for (int j = 0; j < 4; ++j) {
-                    const int idx = base - 1 + j;
-                    if (idx < 0) {
-                        for (int k = 0; k < K; ++k) ext[k] = 2.f * P[k] - P[K + k];
-                        q[j] = ext.data();
-                    } else if (idx >= n) {
-                        const float* l = P + size_t(n - 1) * K;
-                        for (int k = 0; k < K; ++k) ext[K + k] = 2.f * l[k] - l[k - K];
-                        q[j] = ext.data() + K;
-                    } else {
-                        q[j] = P + size_t(idx) * K;
-                    }
-                }
-            } else {
-                for (int j = 0; j < 4; ++j) {
-                    int idx = base + j;
-                    if (topo.periodic()) idx %= n;
-                    q[j] = P + size_t(idx) * K;
-                }
-            }
-            for (int k = 0; k < K; ++k) {
-                o[k] = w[0] * q[0][k] + w[1] * q[1][k] + w[2] * q[2][k] + w[3] * q[3][k];
-                if (d) d[k] = dw[0] * q[0][k] + dw[1] * q[1][k] + dw[2] * q[2][k] + dw[3] * q[3][k];
-            }
+void PrimvarSampler::eval(int32_t c, float u, float* o, float* d) const {
+    const int K = pv_.components;
+    if (d) std::fill(d, d + K, 0.f);
+    if (c < 0 || size_t(c) >= curves_ || !valid()) {
+        std::fill(o, o + K, std::nanf(""));
+        return;
+    }
+    const float* v = pv_.values;
+    if (pv_.interp == Interp::Constant) {
+        std::copy(v, v + K, o);
+        return;
+    }
+    if (pv_.interp == Interp::Uniform) {
+        std::copy(v + size_t(c) * K, v + size_t(c) * K + K, o);
+        return;
+    }
+    const int n = std::max(0, counts_[c]);
+    const int nseg = segment_count(topo_, n);
+    if (pv_.interp == Interp::Varying) {
+        const int m = ycount_[c];
+        const float* base = v + off_[c] * K;
+        if (m <= 1 || nseg == 0) {
+            if (m >= 1) std::copy(base, base + K, o);
+            else std::fill(o, o + K, std::nanf(""));
+            return;
         }
+        if (!(u > 0.f)) u = 0.f;
+        if (u > float(nseg)) u = float(nseg);
+        const int spans = topo_.periodic() ? m : m - 1;
+        const float p = u * float(spans) / float(nseg);
+        const int i = std::min(int(std::floor(p)), spans - 1);
+        const float t = p - float(i);
+        const float* a = base + size_t(i) * K;
+        const float* z = base + size_t((i + 1) % m) * K;
+        for (int k = 0; k < K; ++k) o[k] = a[k] + t * (z[k] - a[k]);
+        return;
+    }
+    // vertex: the curve's own basis
+    const float* P = v + off_[c] * K;
+    if (nseg == 0) {
+        if (n >= 1) std::copy(P, P + K, o);
+        else std::fill(o, o + K, std::nanf(""));
+        return;
+    }
+    int seg;
+    float t;
+    locate(u, nseg, seg, t);
+    if (topo_.type == CurveType::Linear) {
+        const float* a = P + size_t(seg) * K;
+        const float* z = P + size_t((seg + 1) % n) * K;
+        for (int k = 0; k < K; ++k) {
+            o[k] = a[k] + t * (z[k] - a[k]);
+            if (d) d[k] = z[k] - a[k];
+        }
+        return;
+    }
+    float w[4], dw[4];
+    cubic_weights(basis_matrix(topo_.basis), t, w, dw);
+    const int base = seg * topo_.vstep();
+    for (int k = 0; k < K; ++k) {
+        float q[4];
+        for (int j = 0; j < 4; ++j) {
+            int idx = base + j;
+            if (topo_.pinned()) {
+                idx -= 1;  // phantom end points by reflection (the schema's definition): 2 P0 - P1
+                if (idx < 0) { q[j] = 2.f * P[k] - P[K + k]; continue; }
+                if (idx >= n) { q[j] = 2.f * P[size_t(n - 1) * K + k] - P[size_t(n - 2) * K + k]; continue; }
+            } else if (topo_.periodic()) {
+                idx %= n;
+            }
+            q[j] = P[size_t(idx) * K + k];
+        }
+        o[k] = w[0] * q[0] + w[1] * q[1] + w[2] * q[2] + w[3] * q[3];
+        if (d) d[k] = dw[0] * q[0] + dw[1] * q[1] + dw[2] * q[2] + dw[3] * q[3];
+    }
+}
+
+void evaluate(const Topology& topo, const int32_t* counts, size_t curves, const PrimvarView& pv,
+              const int32_t* sample_curve, const float* sample_u, size_t samples, float* out,
+              float* deriv) {
+    const int K = pv.components;
+    PrimvarSampler sampler(topo, counts, curves, pv);
+    parallel_for(samples, [&](size_t b, size_t e, unsigned) {
+        for (size_t s = b; s < e; ++s)
+            sampler.eval(sample_curve[s], sample_u[s], out + s * K, deriv ? deriv + s * K : nullptr);
     }, 1024);
 }
 

@@ -51,6 +51,25 @@ struct PrimvarView {
     Interp interp = Interp::Vertex;
 };
 
+// Evaluates one primvar on single curves: offsets precomputed once, so callers
+// that walk curve by curve (tessellation) pay O(1) per evaluation.
+class PrimvarSampler {
+public:
+    PrimvarSampler(const Topology& topo, const int32_t* counts, size_t curves, const PrimvarView& pv);
+    bool valid() const { return pv_.values != nullptr && pv_.value_count > 0; }
+    int components() const { return pv_.components; }
+    // out[K]; deriv[K] (vertex data only, else zeros) when non-null
+    void eval(int32_t curve, float u, float* out, float* deriv = nullptr) const;
+
+private:
+    Topology topo_;
+    const int32_t* counts_;
+    size_t curves_;
+    PrimvarView pv_;
+    std::vector<int64_t> off_;      // vertex offsets, or varying offsets
+    std::vector<int32_t> ycount_;   // varying values per curve
+};
+
 void evaluate(const Topology& topo, const int32_t* counts, size_t curves, const PrimvarView& pv,
               const int32_t* sample_curve, const float* sample_u, size_t samples, float* out,
               float* deriv);

@@ -1,0 +1,662 @@
+// Self-shadow bake: voxel extinction grid, skin blocking, one semi-Lagrangian
+// sweep per direction, interpolation to the points. See bake.hpp for the model.
+//
+// The sweep. For a direction d with dominant axis a (|d_a| largest), a ray from
+// a voxel centre reaches the next plane perpendicular to a after a path of
+// L = h / |d_a|, at a point offset by d_b/|d_a| and d_c/|d_a| voxels (both in
+// [-1, 1]) in the two other axes. So, visiting planes from the exit side,
+//   T(v) = sigma(v) L + bilinear(T, previous plane, v + d L)
+// gives every voxel the optical depth to the grid exit at once (O(voxels) per
+// direction; the bilinear weights are the same for the whole sweep). The value
+// reported for v counts its own voxel as half a step: tau = sigma(v) L/2 + T_up.
+// Skin is a second channel: B(v) = max(blocked(v), bilinear(B, upstream)) is the
+// fraction of the (numerically diffused) beam that hits skin; a direction is an
+// escape when B_up < 0.5. Tracking blocking as a fraction rather than as an
+// infinite tau keeps the shadow edge of the skin where the ray is (the scheme's
+// diffusion blurs it symmetrically) instead of growing by a voxel per plane.
+// The own voxel's skin is left out of the reported test (B_up, not B(v)), so a
+// skin voxel's value is "escape from its centre, own skin ignored": that is what
+// hair roots sitting in skin voxels use when no free voxel is around them.
+//
+// Per voxel the sweeps keep the least tau and its direction packed in one int:
+// the float bits of tau (non-negative, so ordered as integers) with the low
+// bits replaced by the direction index. Two such keys: the least escaping tau
+// (B_up < 0.5) and the least tau ignoring skin (the enclosed fallback).
+//
+// Threads: directions are independent, so workers take directions and keep their
+// own key arrays (merged by min afterwards); a plane of a 128^3 grid is ~16 us of
+// work, too little to split across threads per plane.
+#include "bake/bake.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+#include "common/parallel.hpp"
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+
+namespace hairusd {
+namespace {
+
+constexpr int32_t kNoKey = std::numeric_limits<int32_t>::max();
+constexpr double kPi = 3.14159265358979323846;
+constexpr float kMaxTau = 1e37f;     // keeps the exponent of packed keys below inf/NaN
+constexpr double kMaxSigma = 1e30;   // keeps sums of sigma * L finite
+constexpr double kMemoryLimit = 6.0 * (1ull << 30);  // bytes the grid may use
+
+struct Grid {
+    int64_t n[3] = {0, 0, 0};
+    double origin[3] = {0, 0, 0};
+    double h = 0, inv_h = 0;
+    int64_t voxels() const { return n[0] * n[1] * n[2]; }
+    int64_t index(int64_t x, int64_t y, int64_t z) const { return x + n[0] * (y + n[1] * z); }
+};
+
+inline bool finite3(const float* p) {
+    return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]);
+}
+
+inline float clean_weight(float w) { return (std::isfinite(w) && w > 0.f) ? w : 0.f; }
+
+// Voxel containing p (clamped into the grid).
+inline int64_t voxel_of(const Grid& g, const float* p) {
+    int64_t ijk[3];
+    for (int a = 0; a < 3; ++a) {
+        double c = std::floor((double(p[a]) - g.origin[a]) * g.inv_h);
+        ijk[a] = int64_t(std::clamp(c, 0.0, double(g.n[a] - 1)));
+    }
+    return g.index(ijk[0], ijk[1], ijk[2]);
+}
+
+inline float key_tau(int32_t key, uint32_t dir_mask) {
+    uint32_t u = uint32_t(key) & ~dir_mask;
+    float f;
+    std::memcpy(&f, &u, sizeof f);
+    return f;
+}
+
+// Permuted layout for sweeps along axis a: planes perpendicular to a are
+// contiguous. (tb, tc) are the other two axes in increasing order.
+struct Layout {
+    int a;
+    int64_t n0, n1, n2;  // fast transverse, slow transverse, planes
+};
+
+Layout layout_for(const Grid& g, int a) {
+    if (a == 0) return {0, g.n[1], g.n[2], g.n[0]};
+    if (a == 1) return {1, g.n[0], g.n[2], g.n[1]};
+    return {2, g.n[0], g.n[1], g.n[2]};
+}
+
+inline int64_t canonical(const Grid& g, int a, int64_t tb, int64_t tc, int64_t k) {
+    if (a == 0) return g.index(k, tb, tc);
+    if (a == 1) return g.index(tb, k, tc);
+    return g.index(tb, tc, k);
+}
+
+template <class T>
+void permute(const Grid& g, const Layout& L, const T* src, T* dst) {
+    parallel_for(size_t(L.n2), [&](size_t b, size_t e, unsigned) {
+        for (int64_t k = int64_t(b); k < int64_t(e); ++k)
+            for (int64_t tc = 0; tc < L.n1; ++tc) {
+                T* out = dst + (k * L.n1 + tc) * L.n0;
+                for (int64_t tb = 0; tb < L.n0; ++tb) out[tb] = src[canonical(g, L.a, tb, tc, k)];
+            }
+    }, 1);
+}
+
+struct SweepDir {
+    double ob, oc;  // transverse offsets (voxels) per plane step, in [-1, 1]
+    double step;    // path length per plane step
+    int sign;       // +1: upstream is plane k+1
+    int32_t id;     // direction index
+};
+
+// One direction over the whole grid (permuted layout). work: 4 padded planes.
+void sweep(const float* __restrict sig, const float* __restrict blk, const Layout& L, const SweepDir& sd,
+           uint32_t dir_mask, int32_t* __restrict kv, int32_t* __restrict ka, float* work) {
+    const int64_t S = L.n0 + 2, plane = S * (L.n1 + 2);
+    std::fill(work, work + 4 * plane, 0.f);
+    float* pT = work;
+    float* pB = work + plane;
+    float* cT = work + 2 * plane;
+    float* cB = work + 3 * plane;
+
+    int fb = int(std::floor(sd.ob)), fc = int(std::floor(sd.oc));
+    double fx = sd.ob - fb, fy = sd.oc - fc;
+    if (fb >= 1) { fb = 0; fx = 1.0; }
+    if (fc >= 1) { fc = 0; fy = 1.0; }
+    const float w00 = float((1 - fx) * (1 - fy)), w10 = float(fx * (1 - fy));
+    const float w01 = float((1 - fx) * fy), w11 = float(fx * fy);
+    const float Lf = float(sd.step), halfL = 0.5f * Lf;
+    const uint32_t keep = ~dir_mask, id = uint32_t(sd.id);
+
+    for (int64_t s = 0; s < L.n2; ++s) {
+        const int64_t k = sd.sign > 0 ? L.n2 - 1 - s : s;
+        for (int64_t tc = 0; tc < L.n1; ++tc) {
+            const float* __restrict t0 = pT + (tc + 1 + fc) * S + 1 + fb;
+            const float* __restrict t1 = t0 + S;
+            const float* __restrict b0 = pB + (tc + 1 + fc) * S + 1 + fb;
+            const float* __restrict b1 = b0 + S;
+            float* __restrict ot = cT + (tc + 1) * S + 1;
+            float* __restrict obk = cB + (tc + 1) * S + 1;
+            const int64_t base = (k * L.n1 + tc) * L.n0;
+            const float* __restrict sg = sig + base;
+            const float* __restrict bl = blk + base;
+            int32_t* __restrict KV = kv + base;
+            int32_t* __restrict KA = ka + base;
+            for (int64_t t = 0; t < L.n0; ++t) {
+                const float upT = w00 * t0[t] + w10 * t0[t + 1] + w01 * t1[t] + w11 * t1[t + 1];
+                const float upB = w00 * b0[t] + w10 * b0[t + 1] + w01 * b1[t] + w11 * b1[t + 1];
+                const float sv = sg[t];
+                ot[t] = sv * Lf + upT;
+                obk[t] = std::max(bl[t], upB);
+                const float tau = std::min(halfL * sv + upT, kMaxTau);
+                uint32_t u;
+                std::memcpy(&u, &tau, sizeof u);
+                const int32_t key = int32_t((u & keep) | id);
+                KA[t] = std::min(KA[t], key);
+                const int32_t kvc = upB < 0.5f ? key : kNoKey;
+                KV[t] = std::min(KV[t], kvc);
+            }
+        }
+        std::swap(pT, cT);
+        std::swap(pB, cB);
+    }
+}
+
+struct PointCounts {
+    int64_t enclosed = 0, fallback = 0, skin = 0, invalid = 0;
+};
+
+}  // namespace
+
+std::vector<double> bake_directions(int k) {
+    if (k < 1) return {};
+    std::vector<double> d(size_t(k) * 3);
+    const double golden = kPi * (3.0 - std::sqrt(5.0));
+    for (int i = 0; i < k; ++i) {
+        double z = 1.0 - (2.0 * i + 1.0) / k;
+        double r = std::sqrt(std::max(0.0, 1.0 - z * z));
+        double phi = golden * i;
+        d[3 * i] = r * std::cos(phi);
+        d[3 * i + 1] = r * std::sin(phi);
+        d[3 * i + 2] = z;
+    }
+    return d;
+}
+
+BakeResult bake_self_shadow(const float* points, const float* weights, size_t n, const float* tris,
+                            size_t t, const BakeParams& params, float* normals, float* depth) {
+    if (params.resolution < 1 || params.resolution > kMaxBakeResolution)
+        throw std::invalid_argument("bake: resolution must be in 1.." + std::to_string(kMaxBakeResolution));
+    if (params.directions < 1 || params.directions > kMaxBakeDirections)
+        throw std::invalid_argument("bake: directions must be in 1.." + std::to_string(kMaxBakeDirections));
+    if (params.padding < 0 || params.padding > 1024)
+        throw std::invalid_argument("bake: padding must be in 0..1024");
+
+    static const bool timing = std::getenv("HAIRUSD_BAKE_TIMING") != nullptr;
+    auto t_last = std::chrono::steady_clock::now();
+    auto lap = [&](const char* what) {
+        if (!timing) return;
+        auto now = std::chrono::steady_clock::now();
+        std::fprintf(stderr, "bake %-12s %8.3f s\n", what, std::chrono::duration<double>(now - t_last).count());
+        t_last = now;
+    };
+    BakeResult res;
+    const int K = params.directions;
+    res.directions = K;
+    const unsigned workers = worker_count();
+
+    // ---- 1. valid points, bounding box -------------------------------------------------
+    std::vector<double> wmin(size_t(workers) * 3, std::numeric_limits<double>::infinity());
+    std::vector<double> wmax(size_t(workers) * 3, -std::numeric_limits<double>::infinity());
+    std::vector<double> wabs(workers, 0.0), wwt(workers, 0.0);
+    std::vector<int64_t> wvalid(workers, 0);
+    parallel_for(n, [&](size_t b, size_t e, unsigned w) {
+        double lo[3] = {wmin[3 * w], wmin[3 * w + 1], wmin[3 * w + 2]};
+        double hi[3] = {wmax[3 * w], wmax[3 * w + 1], wmax[3 * w + 2]};
+        double mabs = 0, mw = 0;
+        int64_t cnt = 0;
+        for (size_t i = b; i < e; ++i) {
+            const float* p = points + 3 * i;
+            if (!finite3(p)) continue;
+            ++cnt;
+            for (int a = 0; a < 3; ++a) {
+                lo[a] = std::min(lo[a], double(p[a]));
+                hi[a] = std::max(hi[a], double(p[a]));
+                mabs = std::max(mabs, std::fabs(double(p[a])));
+            }
+            mw = std::max(mw, double(clean_weight(weights[i])));
+        }
+        for (int a = 0; a < 3; ++a) { wmin[3 * w + a] = lo[a]; wmax[3 * w + a] = hi[a]; }
+        wabs[w] = mabs;
+        wwt[w] = mw;
+        wvalid[w] = cnt;
+    });
+    double lo[3], hi[3], maxabs = 0, maxw = 0;
+    int64_t valid = 0;
+    for (int a = 0; a < 3; ++a) {
+        lo[a] = std::numeric_limits<double>::infinity();
+        hi[a] = -lo[a];
+    }
+    for (unsigned w = 0; w < workers; ++w) {
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = std::min(lo[a], wmin[3 * w + a]);
+            hi[a] = std::max(hi[a], wmax[3 * w + a]);
+        }
+        maxabs = std::max(maxabs, wabs[w]);
+        maxw = std::max(maxw, wwt[w]);
+        valid += wvalid[w];
+    }
+    res.invalid_points = int64_t(n) - valid;
+    if (valid == 0) {
+        for (size_t i = 0; i < n; ++i) {
+            normals[3 * i] = 0.f;
+            normals[3 * i + 1] = 0.f;
+            normals[3 * i + 2] = 1.f;
+            depth[i] = 0.f;
+        }
+        return res;
+    }
+
+    lap("bbox");
+    // ---- 2. the grid ---------------------------------------------------------------------
+    Grid g;
+    double ext = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
+    // A zero-size box (all points in one voxel) still needs a voxel size: a
+    // thousandth of the coordinates' magnitude, or the hair's own scale.
+    double min_ext = std::max(1e-3 * maxabs, std::sqrt(maxw));
+    if (!(min_ext > 0) || !std::isfinite(min_ext)) min_ext = 1e-3;
+    ext = std::max(ext, min_ext);
+    g.h = ext / params.resolution;
+    g.inv_h = 1.0 / g.h;
+    for (int a = 0; a < 3; ++a) {
+        double cells = std::ceil((hi[a] - lo[a]) * g.inv_h - 1e-6);
+        int64_t na = std::clamp<int64_t>(int64_t(cells), 1, params.resolution);
+        g.n[a] = na + 2 * int64_t(params.padding);
+        g.origin[a] = 0.5 * (lo[a] + hi[a]) - 0.5 * double(g.n[a]) * g.h;
+    }
+    const int64_t V = g.voxels();
+    {
+        // canonical sigma, blocked, 2 keys, flags; one permuted copy; 2 key arrays
+        // per direction worker; deposit partials (8 bytes) before the sweep.
+        double bytes = double(V) * (4 + 4 + 8 + 1 + 8 + 8.0 * std::min<unsigned>(workers, 4));
+        if (bytes > kMemoryLimit || V > (int64_t(1) << 31))
+            throw std::invalid_argument(
+                "bake: a " + std::to_string(g.n[0]) + "x" + std::to_string(g.n[1]) + "x" +
+                std::to_string(g.n[2]) + " voxel grid needs about " +
+                std::to_string(int(bytes / double(1 << 20))) + " MiB; lower the resolution");
+    }
+    for (int a = 0; a < 3; ++a) {
+        res.grid[a] = g.n[a];
+        res.origin[a] = g.origin[a];
+    }
+    res.voxel_size = g.h;
+
+    // ---- 3. extinction: sigma = pi/4 * sum(weights) / voxel volume -----------------------
+    std::vector<float> sigma(size_t(V), 0.f);
+    {
+        const size_t cap = std::max<size_t>(1, size_t((256u << 20) / (8 * double(V))));
+        const size_t P = std::max<size_t>(1, std::min<size_t>({size_t(workers), cap, n / 65536 + 1}));
+        std::vector<std::vector<double>> part(P);
+        parallel_for(P, [&](size_t b, size_t e, unsigned) {
+            for (size_t p = b; p < e; ++p) {
+                part[p].assign(size_t(V), 0.0);
+                double* acc = part[p].data();
+                const size_t i0 = n * p / P, i1 = n * (p + 1) / P;
+                for (size_t i = i0; i < i1; ++i) {
+                    const float* q = points + 3 * i;
+                    if (!finite3(q)) continue;
+                    acc[voxel_of(g, q)] += clean_weight(weights[i]);
+                }
+            }
+        }, 1);
+        const double scale = 0.25 * kPi / (g.h * g.h * g.h);
+        parallel_for(size_t(V), [&](size_t b, size_t e, unsigned) {
+            for (size_t v = b; v < e; ++v) {
+                double s = 0;
+                for (size_t p = 0; p < P; ++p) s += part[p][v];
+                sigma[v] = float(std::min(kMaxSigma, s * scale));
+            }
+        });
+    }
+
+    lap("deposit");
+    // ---- 4. skin voxels: triangle-box overlap (separating axes) -------------------------
+    // blk: 0 free, 1 skin, 2 inside (set by the flood fill)
+    std::vector<uint8_t> blk(size_t(V), 0);
+    if (t > 0) {
+        std::vector<float> tv(t * 9);
+        std::vector<int32_t> tb(t * 6);
+        parallel_for(t, [&](size_t b, size_t e, unsigned) {
+            for (size_t i = b; i < e; ++i) {
+                const float* src = tris + 9 * i;
+                bool ok = true;
+                double lo3[3] = {1e300, 1e300, 1e300}, hi3[3] = {-1e300, -1e300, -1e300};
+                for (int v = 0; v < 3; ++v)
+                    for (int a = 0; a < 3; ++a) {
+                        double c = (double(src[3 * v + a]) - g.origin[a]) * g.inv_h;
+                        if (!std::isfinite(c)) ok = false;
+                        tv[9 * i + 3 * v + a] = float(c);
+                        lo3[a] = std::min(lo3[a], c);
+                        hi3[a] = std::max(hi3[a], c);
+                    }
+                for (int a = 0; a < 3 && ok; ++a) {
+                    double l = std::floor(lo3[a] - 1e-3), h = std::floor(hi3[a] + 1e-3);
+                    if (h < 0 || l > double(g.n[a] - 1)) ok = false;
+                    tb[6 * i + a] = int32_t(std::max(0.0, l));
+                    tb[6 * i + 3 + a] = int32_t(std::min(double(g.n[a] - 1), h));
+                }
+                if (!ok) tb[6 * i] = 1, tb[6 * i + 3] = 0;  // empty range
+            }
+        });
+        // Workers own z-slabs of the grid, so writes never race.
+        parallel_for(size_t(g.n[2]), [&](size_t zb, size_t ze, unsigned) {
+            for (size_t i = 0; i < t; ++i) {
+                const int32_t* bb = &tb[6 * i];
+                if (bb[0] > bb[3]) continue;
+                const int64_t z0 = std::max<int64_t>(bb[2], int64_t(zb));
+                const int64_t z1 = std::min<int64_t>(bb[5], int64_t(ze) - 1);
+                if (z0 > z1) continue;
+                double P[3][3];
+                for (int v = 0; v < 3; ++v)
+                    for (int a = 0; a < 3; ++a) P[v][a] = tv[9 * i + 3 * v + a];
+                double E[3][3];
+                for (int a = 0; a < 3; ++a) {
+                    E[0][a] = P[1][a] - P[0][a];
+                    E[1][a] = P[2][a] - P[1][a];
+                    E[2][a] = P[0][a] - P[2][a];
+                }
+                const double nrm[3] = {E[0][1] * E[1][2] - E[0][2] * E[1][1],
+                                       E[0][2] * E[1][0] - E[0][0] * E[1][2],
+                                       E[0][0] * E[1][1] - E[0][1] * E[1][0]};
+                const double hs = 0.5 + 1e-4;  // a hair conservative
+                for (int64_t z = z0; z <= z1; ++z)
+                    for (int64_t y = bb[1]; y <= bb[4]; ++y)
+                        for (int64_t x = bb[0]; x <= bb[3]; ++x) {
+                            const int64_t vi = g.index(x, y, z);
+                            if (blk[vi]) continue;
+                            const double c[3] = {x + 0.5, y + 0.5, z + 0.5};
+                            double Q[3][3];
+                            for (int v = 0; v < 3; ++v)
+                                for (int a = 0; a < 3; ++a) Q[v][a] = P[v][a] - c[a];
+                            bool sep = false;
+                            // box face normals
+                            for (int a = 0; a < 3 && !sep; ++a) {
+                                double mn = std::min({Q[0][a], Q[1][a], Q[2][a]});
+                                double mx = std::max({Q[0][a], Q[1][a], Q[2][a]});
+                                sep = mn > hs || mx < -hs;
+                            }
+                            // triangle plane
+                            if (!sep) {
+                                double d = nrm[0] * Q[0][0] + nrm[1] * Q[0][1] + nrm[2] * Q[0][2];
+                                double r = hs * (std::fabs(nrm[0]) + std::fabs(nrm[1]) + std::fabs(nrm[2]));
+                                sep = std::fabs(d) > r;
+                            }
+                            // edge x box axis
+                            for (int ei = 0; ei < 3 && !sep; ++ei)
+                                for (int a = 0; a < 3 && !sep; ++a) {
+                                    // axis = unit_a x E[ei]
+                                    double ax[3] = {0, 0, 0};
+                                    const int a1 = (a + 1) % 3, a2 = (a + 2) % 3;
+                                    ax[a1] = -E[ei][a2];
+                                    ax[a2] = E[ei][a1];
+                                    double p0 = ax[a1] * Q[0][a1] + ax[a2] * Q[0][a2];
+                                    double p1 = ax[a1] * Q[1][a1] + ax[a2] * Q[1][a2];
+                                    double p2 = ax[a1] * Q[2][a1] + ax[a2] * Q[2][a2];
+                                    double r = hs * (std::fabs(ax[a1]) + std::fabs(ax[a2]));
+                                    sep = std::min({p0, p1, p2}) > r || std::max({p0, p1, p2}) < -r;
+                                }
+                            if (!sep) blk[vi] = 1;
+                        }
+            }
+        }, 1);
+    }
+
+    lap("skin");
+    // ---- 5. inside of closed skin: flood fill from the boundary over non-skin ------------
+    {
+        std::vector<uint32_t> queue;
+        queue.reserve(size_t(std::min<int64_t>(V, 1 << 22)));
+        auto seed = [&](int64_t vi) {
+            if (blk[vi] == 0) {
+                blk[vi] = 3;
+                queue.push_back(uint32_t(vi));
+            }
+        };
+        const int64_t nx = g.n[0], ny = g.n[1], nz = g.n[2];
+        for (int64_t z = 0; z < nz; ++z)
+            for (int64_t y = 0; y < ny; ++y) {
+                if (z == 0 || z == nz - 1 || y == 0 || y == ny - 1) {
+                    for (int64_t x = 0; x < nx; ++x) seed(g.index(x, y, z));
+                } else {
+                    seed(g.index(0, y, z));
+                    seed(g.index(nx - 1, y, z));
+                }
+            }
+        for (size_t qi = 0; qi < queue.size(); ++qi) {
+            const int64_t vi = queue[qi];
+            const int64_t x = vi % nx, y = (vi / nx) % ny, z = vi / (nx * ny);
+            if (x > 0) seed(vi - 1);
+            if (x < nx - 1) seed(vi + 1);
+            if (y > 0) seed(vi - nx);
+            if (y < ny - 1) seed(vi + nx);
+            if (z > 0) seed(vi - nx * ny);
+            if (z < nz - 1) seed(vi + nx * ny);
+        }
+    }
+    lap("flood");
+    std::vector<float> blocked(static_cast<size_t>(V));
+    {
+        std::vector<int64_t> cs(workers, 0), ci(workers, 0);
+        parallel_for(size_t(V), [&](size_t b, size_t e, unsigned w) {
+            int64_t s = 0, in = 0;
+            for (size_t v = b; v < e; ++v) {
+                uint8_t c = blk[v];
+                c = c == 1 ? 1 : (c == 3 ? 0 : 2);
+                s += c == 1;
+                in += c == 2;
+                blk[v] = c;
+                blocked[v] = c ? 1.f : 0.f;
+            }
+            cs[w] = s;
+            ci[w] = in;
+        });
+        for (unsigned w = 0; w < workers; ++w) {
+            res.skin_voxels += cs[w];
+            res.inside_voxels += ci[w];
+        }
+    }
+
+    lap("classify");
+    // ---- 6. directions and sweeps --------------------------------------------------------
+    const std::vector<double> dirs = bake_directions(K);
+    uint32_t dir_mask = 0;
+    while (dir_mask < uint32_t(K - 1)) dir_mask = (dir_mask << 1) | 1u;
+
+    std::vector<int32_t> keyV(size_t(V), kNoKey), keyA(size_t(V), kNoKey);
+    for (int a = 0; a < 3; ++a) {
+        std::vector<SweepDir> group;
+        for (int i = 0; i < K; ++i) {
+            const double* d = &dirs[3 * i];
+            int dom = 0;
+            for (int c = 1; c < 3; ++c)
+                if (std::fabs(d[c]) > std::fabs(d[dom])) dom = c;
+            if (dom != a) continue;
+            const int b = a == 0 ? 1 : 0, c = a == 2 ? 1 : 2;
+            const double da = std::fabs(d[a]);
+            group.push_back({d[b] / da, d[c] / da, g.h / da, d[a] > 0 ? 1 : -1, int32_t(i)});
+        }
+        if (group.empty()) continue;
+        const Layout L = layout_for(g, a);
+        std::vector<float> psig, pblk;
+        const float* sg = sigma.data();
+        const float* bl = blocked.data();
+        if (a != 2) {
+            psig.resize(size_t(V));
+            pblk.resize(size_t(V));
+            permute(g, L, sigma.data(), psig.data());
+            permute(g, L, blocked.data(), pblk.data());
+            sg = psig.data();
+            bl = pblk.data();
+        }
+        const size_t cap = std::max<size_t>(1, size_t(double(1ull << 30) / (8.0 * double(V))));
+        const size_t W = std::max<size_t>(1, std::min<size_t>({size_t(workers), group.size(), cap}));
+        std::vector<std::vector<int32_t>> kv(W), ka(W);
+        const size_t plane = size_t((L.n0 + 2) * (L.n1 + 2));
+        parallel_for(W, [&](size_t b, size_t e, unsigned) {
+            std::vector<float> work(4 * plane);
+            for (size_t w = b; w < e; ++w) {
+                kv[w].assign(size_t(V), kNoKey);
+                ka[w].assign(size_t(V), kNoKey);
+                for (size_t j = w; j < group.size(); j += W)
+                    sweep(sg, bl, L, group[j], dir_mask, kv[w].data(), ka[w].data(), work.data());
+            }
+        }, 1);
+        parallel_for(size_t(L.n2), [&](size_t b, size_t e, unsigned) {
+            for (int64_t k = int64_t(b); k < int64_t(e); ++k)
+                for (int64_t tc = 0; tc < L.n1; ++tc)
+                    for (int64_t tbi = 0; tbi < L.n0; ++tbi) {
+                        const size_t p = size_t((k * L.n1 + tc) * L.n0 + tbi);
+                        const size_t c = size_t(canonical(g, a, tbi, tc, k));
+                        int32_t mv = keyV[c], ma = keyA[c];
+                        for (size_t w = 0; w < W; ++w) {
+                            mv = std::min(mv, kv[w][p]);
+                            ma = std::min(ma, ka[w][p]);
+                        }
+                        keyV[c] = mv;
+                        keyA[c] = ma;
+                    }
+        }, 1);
+    }
+    sigma = std::vector<float>();
+    blocked = std::vector<float>();
+
+    lap("sweeps");
+    // The enclosed depth: the largest escapable tau of the grid.
+    {
+        std::vector<float> wm(workers, 0.f);
+        parallel_for(size_t(V), [&](size_t b, size_t e, unsigned w) {
+            float m = 0.f;
+            for (size_t v = b; v < e; ++v)
+                if (keyV[v] != kNoKey) m = std::max(m, key_tau(keyV[v], dir_mask));
+            wm[w] = m;
+        });
+        for (float m : wm) res.max_depth = std::max(res.max_depth, double(m));
+    }
+    const float max_depth = float(res.max_depth);
+
+    lap("maxdepth");
+    // ---- 7. interpolation to the points -------------------------------------------------
+    std::vector<PointCounts> counts(workers);
+    parallel_for(n, [&](size_t b, size_t e, unsigned w) {
+        PointCounts pc;
+        for (size_t i = b; i < e; ++i) {
+            const float* p = points + 3 * i;
+            float* out = normals + 3 * i;
+            if (!finite3(p)) {
+                out[0] = 0.f, out[1] = 0.f, out[2] = 1.f;
+                depth[i] = 0.f;
+                ++pc.invalid;
+                continue;
+            }
+            int64_t i0[3];
+            double f[3];
+            for (int a = 0; a < 3; ++a) {
+                double gc = (double(p[a]) - g.origin[a]) * g.inv_h - 0.5;
+                double fl = std::floor(gc);
+                i0[a] = int64_t(fl);
+                f[a] = gc - fl;
+            }
+            int64_t cidx[8];
+            double cw[8];
+            uint8_t cb[8];
+            for (int c = 0; c < 8; ++c) {
+                const int dx = c & 1, dy = (c >> 1) & 1, dz = (c >> 2) & 1;
+                const int64_t x = i0[0] + dx, y = i0[1] + dy, z = i0[2] + dz;
+                cw[c] = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
+                if (x < 0 || y < 0 || z < 0 || x >= g.n[0] || y >= g.n[1] || z >= g.n[2]) {
+                    cidx[c] = -1;
+                    continue;
+                }
+                cidx[c] = g.index(x, y, z);
+                cb[c] = blk[size_t(cidx[c])];
+            }
+            // pass 1: free voxels with an escape; pass 2 (the point sits in skin):
+            // skin voxels with an escape from their centre.
+            bool use[8];
+            int used = 0;
+            const int64_t own = voxel_of(g, p);
+            for (int pass = 0; pass < 2 && used == 0; ++pass) {
+                if (pass == 1 && blk[size_t(own)] != 1) break;
+                for (int c = 0; c < 8; ++c) {
+                    use[c] = cidx[c] >= 0 && (pass == 0 ? cb[c] == 0 : cb[c] != 0) &&
+                             keyV[size_t(cidx[c])] != kNoKey;
+                    used += use[c];
+                }
+                if (used && pass == 1) ++pc.skin;
+            }
+            if (used == 0) {
+                // enclosed: least tau ignoring skin from the own voxel, the grid's deepest tau
+                const int32_t key = keyA[size_t(own)];
+                if (key != kNoKey) {
+                    const double* d = &dirs[3 * size_t(key & int32_t(dir_mask))];
+                    out[0] = float(d[0]), out[1] = float(d[1]), out[2] = float(d[2]);
+                } else {
+                    out[0] = 0.f, out[1] = 0.f, out[2] = 1.f;
+                }
+                depth[i] = max_depth;
+                ++pc.enclosed;
+                continue;
+            }
+            double wsum = 0;
+            for (int c = 0; c < 8; ++c)
+                if (use[c]) wsum += cw[c];
+            const double floor_w = wsum > 1e-6 ? 0.0 : 1e-4;  // point on a blocked voxel's centre
+            double nv[3] = {0, 0, 0}, tau = 0, tw = 0, best_w = -1;
+            int best = -1;
+            for (int c = 0; c < 8; ++c) {
+                if (!use[c]) continue;
+                const double wc = cw[c] + floor_w;
+                const int32_t key = keyV[size_t(cidx[c])];
+                const double* d = &dirs[3 * size_t(key & int32_t(dir_mask))];
+                nv[0] += wc * d[0];
+                nv[1] += wc * d[1];
+                nv[2] += wc * d[2];
+                tau += wc * key_tau(key, dir_mask);
+                tw += wc;
+                if (wc > best_w) best_w = wc, best = c;
+            }
+            for (double& x : nv) x /= tw;
+            tau /= tw;
+            double len = std::sqrt(nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]);
+            if (!(len >= 1e-3)) {
+                const double* d = &dirs[3 * size_t(keyV[size_t(cidx[best])] & int32_t(dir_mask))];
+                nv[0] = d[0], nv[1] = d[1], nv[2] = d[2];
+                len = 1.0;
+                ++pc.fallback;
+            }
+            out[0] = float(nv[0] / len), out[1] = float(nv[1] / len), out[2] = float(nv[2] / len);
+            depth[i] = float(std::min(tau, double(std::numeric_limits<float>::max())));
+        }
+        counts[w].enclosed += pc.enclosed;
+        counts[w].fallback += pc.fallback;
+        counts[w].skin += pc.skin;
+        counts[w].invalid += pc.invalid;
+    });
+    for (const PointCounts& pc : counts) {
+        res.enclosed_points += pc.enclosed;
+        res.fallback_points += pc.fallback;
+        res.skin_points += pc.skin;
+    }
+    lap("points");
+    return res;
+}
+
+}  // namespace hairusd

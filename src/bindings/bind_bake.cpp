@@ -1,0 +1,67 @@
+// Bindings for the self-shadow bake (src/bake).
+#include "bake/bake.hpp"
+#include "bindings/ndarray_util.hpp"
+
+namespace nb = nanobind;
+using namespace hairusd;
+using namespace hairusd::bind;
+
+namespace {
+
+nb::dict bake_self_shadow_py(In<float> points, In<float> weights, In<float> skin_triangles, int resolution,
+                             int directions, int padding) {
+    require(points.size() == 0 || (points.ndim() == 2 && points.shape(1) == 3),
+            "bake_self_shadow: points must be float32[N, 3]");
+    const size_t N = points.size() == 0 ? 0 : points.shape(0);
+    require(weights.size() == N, "bake_self_shadow: weights must be float32[N], one per point");
+    require(skin_triangles.size() == 0 ||
+                (skin_triangles.ndim() == 3 && skin_triangles.shape(1) == 3 && skin_triangles.shape(2) == 3),
+            "bake_self_shadow: skin_triangles must be float32[T, 3, 3]");
+    const size_t T = skin_triangles.size() / 9;
+    BakeParams params;
+    params.resolution = resolution;
+    params.directions = directions;
+    params.padding = padding;
+    std::vector<float> normals(N * 3), depth(N);
+    BakeResult r;
+    {
+        nb::gil_scoped_release release;
+        r = bake_self_shadow(points.data(), weights.data(), N, skin_triangles.data(), T, params,
+                             normals.data(), depth.data());
+    }
+    nb::dict d;
+    d["normals"] = to_numpy(std::move(normals), {N, size_t(3)});
+    d["depth"] = to_numpy(std::move(depth), {N});
+    d["grid"] = nb::make_tuple(r.grid[0], r.grid[1], r.grid[2]);
+    d["origin"] = nb::make_tuple(r.origin[0], r.origin[1], r.origin[2]);
+    d["voxel_size"] = r.voxel_size;
+    d["skin_voxels"] = r.skin_voxels;
+    d["inside_voxels"] = r.inside_voxels;
+    d["enclosed_points"] = r.enclosed_points;
+    d["fallback_points"] = r.fallback_points;
+    d["skin_points"] = r.skin_points;
+    d["invalid_points"] = r.invalid_points;
+    d["max_depth"] = r.max_depth;
+    d["directions"] = r.directions;
+    return d;
+}
+
+Out<float> bake_directions_py(int k) {
+    require(k >= 1 && k <= kMaxBakeDirections, "bake_directions: k must be in 1..8192");
+    std::vector<double> d = bake_directions(k);
+    std::vector<float> f(d.begin(), d.end());
+    return to_numpy(std::move(f), {size_t(k), size_t(3)});
+}
+
+}  // namespace
+
+void bind_bake(nb::module_& m) {
+    m.def("bake_self_shadow", &bake_self_shadow_py, nb::arg("points"), nb::arg("weights"),
+          nb::arg("skin_triangles"), nb::arg("resolution"), nb::arg("directions"), nb::arg("padding") = 2,
+          "Self-shadow bake: per point a unit escape normal and the optical depth (absolute, not\n"
+          "normalised) along it. weights: hair area per point (segment length x width).\n"
+          "Returns a dict: normals, depth, grid, origin, voxel_size, skin_voxels, inside_voxels,\n"
+          "enclosed_points, fallback_points, skin_points, invalid_points, max_depth, directions.");
+    m.def("bake_directions", &bake_directions_py, nb::arg("k"),
+          "The k deterministic unit directions (Fibonacci sphere) the bake sweeps, float32[k, 3].");
+}

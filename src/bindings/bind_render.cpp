@@ -1,0 +1,190 @@
+// Bindings for tessellation, shading and compositing (src/tessellate, src/raster).
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+
+#include <optional>
+
+#include "bindings/ndarray_util.hpp"
+#include "raster/composite.hpp"
+#include "tessellate/ribbons.hpp"
+
+namespace nb = nanobind;
+using namespace hairusd;
+using namespace hairusd::bind;
+
+namespace {
+
+PrimvarView view_of(const std::optional<In<float>>& a, int interp, int components) {
+    PrimvarView v;
+    if (!a || a->size() == 0) return v;
+    require(interp >= 0 && interp <= 3, "unknown interpolation code");
+    require(a->size() % size_t(components) == 0, "primvar size is not a multiple of its components");
+    v.values = a->data();
+    v.value_count = a->size() / size_t(components);
+    v.components = components;
+    v.interp = Interp(interp);
+    return v;
+}
+
+ViewParams view_from(const nb::dict& d) {
+    ViewParams v;
+    v.width = nb::cast<int>(d["width"]);
+    v.height = nb::cast<int>(d["height"]);
+    v.sx = nb::cast<double>(d["sx"]);
+    v.sy = nb::cast<double>(d["sy"]);
+    v.cx = nb::cast<double>(d["cx"]);
+    v.cy = nb::cast<double>(d["cy"]);
+    v.ortho = nb::cast<bool>(d["ortho"]);
+    v.near_clip = nb::cast<double>(d["near"]);
+    v.far_clip = nb::cast<double>(d["far"]);
+    return v;
+}
+
+std::vector<LightParams> lights_from(const nb::list& lights) {
+    std::vector<LightParams> out;
+    for (nb::handle h : lights) {
+        nb::dict d = nb::cast<nb::dict>(h);
+        LightParams l;
+        l.kind = LightKind(nb::cast<int>(d["kind"]));
+        auto v3 = [&](const char* k) {
+            auto t = nb::cast<std::vector<float>>(d[k]);
+            require(t.size() == 3, std::string("light ") + k + " needs 3 values");
+            return Vec3{t[0], t[1], t[2]};
+        };
+        l.direction = v3("direction");
+        l.position = v3("position");
+        l.radiance = v3("radiance");
+        l.area = nb::cast<float>(d["area"]);
+        out.push_back(l);
+    }
+    return out;
+}
+
+nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int type, int basis, int wrap,
+                       In<double> to_camera, const nb::dict& view, const nb::list& lights,
+                       std::optional<In<float>> widths, int widths_interp, std::optional<In<float>> color,
+                       int color_interp, std::optional<In<float>> opacity, int opacity_interp,
+                       std::optional<In<float>> normals, int normals_interp, std::optional<In<float>> ss_normal,
+                       std::optional<In<float>> ss_depth, float ss_scale, std::optional<In<float>> curve_shading,
+                       std::vector<float> shading, float width_scale, float fallback_width, float tolerance_px,
+                       float min_width_px, bool adaptive, int fixed_subdivisions, int id_base) {
+    require(to_camera.size() == 16, "to_camera must be a 4x4 matrix");
+    require(points.size() % 3 == 0, "points must be (N, 3)");
+    require(shading.size() == 7, "shading = (kd, ks, exponent, spec r, g, b, density)");
+    HairInput in;
+    in.topo = Topology{CurveType(type), Basis(basis), Wrap(wrap)};
+    in.points = points.data();
+    in.counts = counts.data();
+    in.curves = counts.size();
+    int64_t total = 0;
+    for (size_t c = 0; c < in.curves; ++c) total += std::max(0, counts.data()[c]);
+    require(total == int64_t(points.size() / 3), "curve vertex counts do not sum to the number of points");
+    std::copy(to_camera.data(), to_camera.data() + 16, in.to_camera);
+    in.widths = view_of(widths, widths_interp, 1);
+    in.color = view_of(color, color_interp, 3);
+    in.opacity = view_of(opacity, opacity_interp, 1);
+    in.normals = view_of(normals, normals_interp, 3);
+    if (ss_normal && ss_depth && ss_normal->size() == size_t(total) * 3 && ss_depth->size() == size_t(total)) {
+        in.ss_normal = ss_normal->data();
+        in.ss_depth = ss_depth->data();
+    }
+    if (curve_shading && curve_shading->size() == in.curves * 8) in.curve_shading = curve_shading->data();
+    in.shading.kk = {shading[0], shading[1], shading[2]};
+    in.shading.specular_color = {shading[3], shading[4], shading[5]};
+    in.shading.shadow_density = shading[6];
+    in.shading.self_shadow_scale = ss_scale;
+    in.width_scale = width_scale;
+    in.fallback_width = fallback_width;
+    in.tolerance_px = tolerance_px;
+    in.min_width_px = min_width_px;
+    in.adaptive = adaptive;
+    in.fixed_subdivisions = fixed_subdivisions;
+    in.id_base = id_base;
+    ViewParams vp = view_from(view);
+    std::vector<LightParams> lp = lights_from(lights);
+    TessellateStats st;
+    {
+        nb::gil_scoped_release release;
+        tessellate_and_shade(in, vp, lp, out, st);
+    }
+    nb::dict d;
+    d["curves_drawn"] = st.curves_drawn;
+    d["samples"] = st.samples;
+    d["segments"] = st.segments;
+    d["clipped_samples"] = st.clipped_samples;
+    return d;
+}
+
+nb::dict rasterize_py(const Ribbons& ribbons, int width, int height, std::optional<In<float>> mesh_tris,
+                      std::optional<In<float>> mesh_colors, int tile, bool early_termination, bool binning) {
+    require(width >= 1 && height >= 1, "resolution must be at least 1x1");
+    require(double(width) * double(height) <= 1.0e9, "resolution too large to fit in memory");
+    Framebuffer fb;
+    MeshLayer mesh;
+    bool has_mesh = mesh_tris && mesh_tris->size() > 0;
+    RasterStats st;
+    RasterOptions opt;
+    opt.tile = tile;
+    opt.early_termination = early_termination;
+    opt.binning = binning;
+    {
+        nb::gil_scoped_release release;
+        fb.resize(width, height);
+        if (has_mesh) {
+            require(mesh_colors && mesh_colors->size() * 3 == mesh_tris->size(), "one colour per triangle");
+            raster_meshes(mesh_tris->data(), mesh_colors->data(), mesh_tris->size() / 9, width, height, mesh);
+        }
+        raster_hair(ribbons, has_mesh ? &mesh : nullptr, opt, fb, st);
+    }
+    const size_t W = size_t(width), H = size_t(height);
+    nb::dict d;
+    d["rgba"] = to_numpy(std::move(fb.rgba), {H, W, size_t(4)});
+    d["depth"] = to_numpy(std::move(fb.depth), {H, W});
+    d["hair_id"] = to_numpy(std::move(fb.hair_id), {H, W});
+    d["transmittance"] = to_numpy(std::move(fb.transmittance), {H, W});
+    d["fragments"] = st.fragments;
+    d["composited"] = st.composited;
+    d["bin_entries"] = st.bin_entries;
+    d["max_depth_complexity"] = st.max_depth_complexity;
+    return d;
+}
+
+}  // namespace
+
+void bind_render(nb::module_& m) {
+    nb::class_<Ribbons>(m, "Ribbons", "Screen-space ribbon vertices of many strips, shaded.")
+        .def(nb::init<>())
+        .def_prop_ro("vertex_count", &Ribbons::vertex_count)
+        .def_prop_ro("segments", [](const Ribbons& r) { return r.segments; })
+        .def_prop_ro("strips", [](const Ribbons& r) { return r.strip_start.empty() ? 0 : r.strip_start.size() - 1; })
+        .def("arrays", [](const Ribbons& r) {
+            nb::dict d;
+            d["x"] = to_numpy(std::vector<float>(r.x), {r.x.size()});
+            d["y"] = to_numpy(std::vector<float>(r.y), {r.y.size()});
+            d["z"] = to_numpy(std::vector<float>(r.z), {r.z.size()});
+            d["r"] = to_numpy(std::vector<float>(r.r), {r.r.size()});
+            d["rgb"] = to_numpy(std::vector<float>(r.rgb), {r.x.size(), size_t(3)});
+            d["alpha"] = to_numpy(std::vector<float>(r.alpha), {r.alpha.size()});
+            d["id"] = to_numpy(std::vector<int32_t>(r.id), {r.id.size()});
+            d["strip_start"] = to_numpy(std::vector<int64_t>(r.strip_start), {r.strip_start.size()});
+            return d;
+        }, "Copies of the vertex arrays (for tests and debugging).");
+    m.def("tessellate", &tessellate_py, nb::arg("out"), nb::arg("points"), nb::arg("counts"), nb::arg("type"),
+          nb::arg("basis"), nb::arg("wrap"), nb::arg("to_camera"), nb::arg("view"), nb::arg("lights"),
+          nb::arg("widths").none() = nb::none(), nb::arg("widths_interp") = 0,
+          nb::arg("color").none() = nb::none(), nb::arg("color_interp") = 0,
+          nb::arg("opacity").none() = nb::none(), nb::arg("opacity_interp") = 0,
+          nb::arg("normals").none() = nb::none(), nb::arg("normals_interp") = 0,
+          nb::arg("ss_normal").none() = nb::none(), nb::arg("ss_depth").none() = nb::none(),
+          nb::arg("ss_scale") = 1.f, nb::arg("curve_shading").none() = nb::none(),
+          nb::arg("shading") = std::vector<float>{0.8f, 0.3f, 60.f, 1.f, 1.f, 1.f, 1.f},
+          nb::arg("width_scale") = 1.f, nb::arg("fallback_width") = 0.f, nb::arg("tolerance_px") = 0.5f,
+          nb::arg("min_width_px") = 0.f, nb::arg("adaptive") = true, nb::arg("fixed_subdivisions") = 8,
+          nb::arg("id_base") = 0,
+          "Tessellate one prim's curves into camera-facing ribbons, shaded per vertex, appended to `out`.");
+    m.def("rasterize", &rasterize_py, nb::arg("ribbons"), nb::arg("width"), nb::arg("height"),
+          nb::arg("mesh_triangles").none() = nb::none(), nb::arg("mesh_colors").none() = nb::none(),
+          nb::arg("tile") = 32, nb::arg("early_termination") = true, nb::arg("binning") = true,
+          "Composite ribbons (front to back, exact order) over opaque mesh triangles.");
+}

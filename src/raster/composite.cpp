@@ -1,0 +1,268 @@
+// Tile-binned ribbon rasterisation with exact per-pixel depth sorting (see composite.hpp).
+#include "raster/composite.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <limits>
+#include <numeric>
+
+#include "common/parallel.hpp"
+
+namespace hairusd {
+namespace {
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+// Length of [d - r, d + r] inside [-0.5, 0.5]: the box-filtered coverage of a
+// ribbon of half-width r whose centre line is d pixels from the pixel centre.
+inline float cross_coverage(float d, float r) {
+    const float lo = std::max(-0.5f, d - r), hi = std::min(0.5f, d + r);
+    return std::clamp(hi - lo, 0.f, 1.f);
+}
+
+struct Fragment {
+    float z;
+    float r, g, b, a;  // premultiplied
+    float trans;
+    int32_t id;
+    uint16_t pixel;
+};
+
+}  // namespace
+
+void Framebuffer::resize(int w, int h) {
+    width = w;
+    height = h;
+    const size_t n = size_t(w) * size_t(h);
+    rgba.assign(n * 4, 0.f);
+    depth.assign(n, kInf);
+    hair_id.assign(n, -1);
+    transmittance.assign(n, 1.f);
+}
+
+void raster_meshes(const float* tris, const float* colors, size_t count, int width, int height, MeshLayer& out) {
+    const size_t n = size_t(width) * size_t(height);
+    out.depth.assign(n, kInf);
+    out.rgb.assign(n * 3, 0.f);
+    for (size_t t = 0; t < count; ++t) {
+        const float* v = tris + t * 9;
+        bool ok = true;
+        for (int k = 0; k < 9; ++k) ok = ok && std::isfinite(v[k]);
+        if (!ok || v[2] <= 0.f || v[5] <= 0.f || v[8] <= 0.f) continue;
+        const float x0 = v[0], y0 = v[1], x1 = v[3], y1 = v[4], x2 = v[6], y2 = v[7];
+        const float area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0);
+        if (!(std::fabs(area) > 1e-12f)) continue;
+        const int xa = std::max(0, int(std::floor(std::min({x0, x1, x2}) - 0.5f)));
+        const int xb = std::min(width - 1, int(std::ceil(std::max({x0, x1, x2}) + 0.5f)));
+        const int ya = std::max(0, int(std::floor(std::min({y0, y1, y2}) - 0.5f)));
+        const int yb = std::min(height - 1, int(std::ceil(std::max({y0, y1, y2}) + 0.5f)));
+        const float iz0 = 1.f / v[2], iz1 = 1.f / v[5], iz2 = 1.f / v[8];
+        for (int py = ya; py <= yb; ++py) {
+            for (int px = xa; px <= xb; ++px) {
+                const float qx = px + 0.5f, qy = py + 0.5f;
+                float w0 = ((x1 - qx) * (y2 - qy) - (x2 - qx) * (y1 - qy)) / area;
+                float w1 = ((x2 - qx) * (y0 - qy) - (x0 - qx) * (y2 - qy)) / area;
+                float w2 = 1.f - w0 - w1;
+                if (w0 < 0.f || w1 < 0.f || w2 < 0.f) continue;
+                const float z = 1.f / (w0 * iz0 + w1 * iz1 + w2 * iz2);
+                const size_t p = size_t(py) * width + px;
+                if (z < out.depth[p]) {
+                    out.depth[p] = z;
+                    out.rgb[p * 3 + 0] = colors[t * 3 + 0];
+                    out.rgb[p * 3 + 1] = colors[t * 3 + 1];
+                    out.rgb[p * 3 + 2] = colors[t * 3 + 2];
+                }
+            }
+        }
+    }
+}
+
+void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Framebuffer& fb,
+                 RasterStats& stats) {
+    const int W = fb.width, H = fb.height, TS = std::max(4, opt.tile);
+    const size_t nv = R.vertex_count();
+    // joint directions: the shared edge of two trapezoids is perpendicular to the
+    // mean of their screen directions
+    std::vector<float> mx(nv, 1.f), my(nv, 0.f);
+    const size_t strips = R.strip_start.empty() ? 0 : R.strip_start.size() - 1;
+    parallel_for(strips, [&](size_t b, size_t e, unsigned) {
+        for (size_t s = b; s < e; ++s) {
+            const int64_t a = R.strip_start[s], z = R.strip_start[s + 1];
+            for (int64_t i = a; i < z; ++i) {
+                float dx = 0, dy = 0;
+                for (int64_t j : {i - 1, i}) {  // segments (i-1, i) and (i, i+1)
+                    if (j < a || j + 1 >= z) continue;
+                    float ex = R.x[j + 1] - R.x[j], ey = R.y[j + 1] - R.y[j];
+                    const float l = std::hypot(ex, ey);
+                    if (l > 1e-6f) { dx += ex / l; dy += ey / l; }
+                }
+                const float l = std::hypot(dx, dy);
+                if (l > 1e-6f) { mx[i] = dx / l; my[i] = dy / l; }
+            }
+        }
+    }, 256);
+    // segment list: segment k starts at vertex seg[k]
+    std::vector<uint32_t> seg;
+    seg.reserve(R.segments);
+    for (size_t s = 0; s < strips; ++s)
+        for (int64_t i = R.strip_start[s]; i + 1 < R.strip_start[s + 1]; ++i) seg.push_back(uint32_t(i));
+    const int tx = (W + TS - 1) / TS, ty = (H + TS - 1) / TS, ntiles = tx * ty;
+    auto bounds = [&](uint32_t i, int& x0, int& x1, int& y0, int& y1) {
+        const float ra = R.r[i] + 1.f, rb = R.r[i + 1] + 1.f;
+        const float lx = std::min(R.x[i] - ra, R.x[i + 1] - rb), hx = std::max(R.x[i] + ra, R.x[i + 1] + rb);
+        const float ly = std::min(R.y[i] - ra, R.y[i + 1] - rb), hy = std::max(R.y[i] + ra, R.y[i + 1] + rb);
+        if (!(hx >= 0.f && lx < float(W) && hy >= 0.f && ly < float(H))) return false;
+        x0 = std::max(0, int(std::floor(lx)));
+        x1 = std::min(W - 1, int(std::floor(hx)));
+        y0 = std::max(0, int(std::floor(ly)));
+        y1 = std::min(H - 1, int(std::floor(hy)));
+        return true;
+    };
+    // binning: count, prefix, fill
+    std::vector<int64_t> bin_start(size_t(ntiles) + 1, 0);
+    std::vector<uint32_t> bins;
+    if (opt.binning) {
+        for (uint32_t k = 0; k < seg.size(); ++k) {
+            int x0, x1, y0, y1;
+            if (!bounds(seg[k], x0, x1, y0, y1)) continue;
+            for (int j = y0 / TS; j <= y1 / TS; ++j)
+                for (int i = x0 / TS; i <= x1 / TS; ++i) ++bin_start[size_t(j) * tx + i + 1];
+        }
+        std::partial_sum(bin_start.begin(), bin_start.end(), bin_start.begin());
+        bins.resize(size_t(bin_start.back()));
+        std::vector<int64_t> fill(bin_start.begin(), bin_start.end() - 1);
+        for (uint32_t k = 0; k < seg.size(); ++k) {
+            int x0, x1, y0, y1;
+            if (!bounds(seg[k], x0, x1, y0, y1)) continue;
+            for (int j = y0 / TS; j <= y1 / TS; ++j)
+                for (int i = x0 / TS; i <= x1 / TS; ++i) bins[size_t(fill[size_t(j) * tx + i]++)] = k;
+        }
+        stats.bin_entries += int64_t(bins.size());
+    }
+
+    std::atomic<int> next_tile{0};
+    std::atomic<int64_t> total_frags{0}, total_comp{0}, max_dc{0};
+    const unsigned workers = worker_count();
+    auto work = [&](size_t, size_t, unsigned) {
+        std::vector<Fragment> frags;
+        std::vector<uint32_t> order;
+        std::vector<int32_t> per_pixel(size_t(TS) * TS + 1);
+        int64_t my_frags = 0, my_comp = 0, my_max = 0;
+        for (int tile; (tile = next_tile.fetch_add(1)) < ntiles;) {
+            const int tx0 = (tile % tx) * TS, ty0 = (tile / tx) * TS;
+            const int tx1 = std::min(W, tx0 + TS), ty1 = std::min(H, ty0 + TS);
+            frags.clear();
+            const int64_t nb = opt.binning ? bin_start[tile + 1] - bin_start[tile] : int64_t(seg.size());
+            for (int64_t q = 0; q < nb; ++q) {
+                const uint32_t i = seg[opt.binning ? bins[size_t(bin_start[tile] + q)] : uint32_t(q)];
+                int x0, x1, y0, y1;
+                if (!bounds(i, x0, x1, y0, y1)) continue;
+                x0 = std::max(x0, tx0); x1 = std::min(x1, tx1 - 1);
+                y0 = std::max(y0, ty0); y1 = std::min(y1, ty1 - 1);
+                if (x0 > x1 || y0 > y1) continue;
+                const uint32_t j = i + 1;
+                const float ax = R.x[i], ay = R.y[i], dx = R.x[j] - ax, dy = R.y[j] - ay;
+                const float l2 = dx * dx + dy * dy, len = std::sqrt(l2);
+                const bool dot_like = len < 1e-4f;
+                // the strip's ends are cut square; interior joints on the bisector
+                const bool first = (i == 0) || std::binary_search(R.strip_start.begin(), R.strip_start.end(), int64_t(i));
+                const bool last = std::binary_search(R.strip_start.begin(), R.strip_start.end(), int64_t(j) + 1);
+                const float m0x = first || dot_like ? dx / std::max(len, 1e-20f) : mx[i];
+                const float m0y = first || dot_like ? dy / std::max(len, 1e-20f) : my[i];
+                const float m1x = last || dot_like ? dx / std::max(len, 1e-20f) : mx[j];
+                const float m1y = last || dot_like ? dy / std::max(len, 1e-20f) : my[j];
+                for (int py = y0; py <= y1; ++py) {
+                    for (int px = x0; px <= x1; ++px) {
+                        const float qx = px + 0.5f - ax, qy = py + 0.5f - ay;
+                        float t, dist;
+                        if (dot_like) {
+                            t = 0.f;
+                            dist = std::hypot(qx, qy);
+                        } else {
+                            if (qx * m0x + qy * m0y < 0.f) continue;
+                            if ((qx - dx) * m1x + (qy - dy) * m1y >= 0.f) continue;
+                            t = std::clamp((qx * dx + qy * dy) / l2, 0.f, 1.f);
+                            dist = std::fabs(qx * dy - qy * dx) / len;
+                        }
+                        const float rad = R.r[i] + t * (R.r[j] - R.r[i]);
+                        const float cov = cross_coverage(dist, rad);
+                        if (cov <= 0.f) continue;
+                        const float z = R.z[i] + t * (R.z[j] - R.z[i]);
+                        const size_t pix = size_t(py) * W + px;
+                        if (mesh && !(z < mesh->depth[pix])) continue;
+                        const float a = cov * (R.alpha[i] + t * (R.alpha[j] - R.alpha[i]));
+                        if (!(a > 0.f)) continue;
+                        Fragment f;
+                        f.z = z;
+                        f.r = a * (R.rgb[i * 3 + 0] + t * (R.rgb[j * 3 + 0] - R.rgb[i * 3 + 0]));
+                        f.g = a * (R.rgb[i * 3 + 1] + t * (R.rgb[j * 3 + 1] - R.rgb[i * 3 + 1]));
+                        f.b = a * (R.rgb[i * 3 + 2] + t * (R.rgb[j * 3 + 2] - R.rgb[i * 3 + 2]));
+                        f.a = std::min(a, 1.f);
+                        f.trans = R.transmittance[i] + t * (R.transmittance[j] - R.transmittance[i]);
+                        f.id = R.id[i];
+                        f.pixel = uint16_t((py - ty0) * TS + (px - tx0));
+                        frags.push_back(f);
+                    }
+                }
+            }
+            my_frags += int64_t(frags.size());
+            // counting sort by pixel, then depth order within each pixel
+            std::fill(per_pixel.begin(), per_pixel.end(), 0);
+            for (const Fragment& f : frags) ++per_pixel[f.pixel + 1];
+            std::partial_sum(per_pixel.begin(), per_pixel.end(), per_pixel.begin());
+            order.resize(frags.size());
+            {
+                std::vector<int32_t> pos(per_pixel.begin(), per_pixel.end() - 1);
+                for (uint32_t k = 0; k < frags.size(); ++k) order[size_t(pos[frags[k].pixel]++)] = k;
+            }
+            for (int py = ty0; py < ty1; ++py) {
+                for (int px = tx0; px < tx1; ++px) {
+                    const int lp = (py - ty0) * TS + (px - tx0);
+                    const int32_t b = per_pixel[lp], e = per_pixel[lp + 1];
+                    my_max = std::max<int64_t>(my_max, e - b);
+                    std::sort(order.begin() + b, order.begin() + e,
+                              [&](uint32_t u, uint32_t v) { return frags[u].z < frags[v].z; });
+                    float T = 1.f, cr = 0, cg = 0, cb = 0, trans = 0, best = 0;
+                    int32_t id = -1;
+                    float zfirst = kInf;
+                    for (int32_t k = b; k < e; ++k) {
+                        const Fragment& f = frags[order[size_t(k)]];
+                        if (k == b) zfirst = f.z;
+                        cr += T * f.r; cg += T * f.g; cb += T * f.b;
+                        const float w = T * f.a;
+                        trans += w * f.trans;
+                        if (w > best) { best = w; id = f.id; }
+                        T *= (1.f - f.a);
+                        ++my_comp;
+                        if (opt.early_termination && T < opt.opaque_threshold) break;
+                    }
+                    const size_t pix = size_t(py) * W + px;
+                    float alpha = 1.f - T;
+                    fb.transmittance[pix] = alpha > 0.f ? trans / alpha : 1.f;
+                    float depth = zfirst;
+                    if (mesh && std::isfinite(mesh->depth[pix])) {
+                        cr += T * mesh->rgb[pix * 3]; cg += T * mesh->rgb[pix * 3 + 1]; cb += T * mesh->rgb[pix * 3 + 2];
+                        alpha = 1.f;
+                        depth = std::min(depth, mesh->depth[pix]);
+                    }
+                    fb.rgba[pix * 4 + 0] = cr; fb.rgba[pix * 4 + 1] = cg; fb.rgba[pix * 4 + 2] = cb;
+                    fb.rgba[pix * 4 + 3] = alpha;
+                    fb.depth[pix] = depth;
+                    fb.hair_id[pix] = id;
+                }
+            }
+        }
+        total_frags += my_frags;
+        total_comp += my_comp;
+        int64_t cur = max_dc.load();
+        while (my_max > cur && !max_dc.compare_exchange_weak(cur, my_max)) {}
+    };
+    parallel_for(workers, work, 1);
+    stats.fragments += total_frags.load();
+    stats.composited += total_comp.load();
+    stats.tiles += ntiles;
+    stats.max_depth_complexity = std::max(stats.max_depth_complexity, max_dc.load());
+}
+
+}  // namespace hairusd

@@ -1,0 +1,51 @@
+// Rasterisation and exact front-to-back compositing of hair ribbons over opaque meshes.
+//
+// Ribbons are binned into 32x32 tiles; each tile (in parallel) gathers its
+// fragments, sorts them by depth per pixel and composites front to back,
+// stopping once a pixel is opaque. Coverage across a ribbon is analytic (the
+// overlap of the ribbon's cross-section with the pixel), so thin and sub-pixel
+// hair is antialiased without supersampling; along the ribbon, consecutive
+// trapezoids share their joint edge (the bisector), so there are no cracks and
+// no double coverage.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "tessellate/ribbons.hpp"
+
+namespace hairusd {
+
+struct Framebuffer {
+    int width = 0, height = 0;
+    std::vector<float> rgba;      // premultiplied, 4 per pixel
+    std::vector<float> depth;     // nearest visible surface (inf where none)
+    std::vector<int32_t> hair_id; // hair contributing most (-1 where none)
+    std::vector<float> transmittance;  // composited self-shadow transmittance of the hair
+    void resize(int w, int h);
+};
+
+struct MeshLayer {  // an opaque layer drawn first: depth and colour per pixel
+    std::vector<float> depth;  // inf where empty
+    std::vector<float> rgb;
+};
+
+struct RasterOptions {
+    int tile = 32;
+    bool early_termination = true;
+    bool binning = true;  // false: every tile considers every segment (the plain path, for benchmarks)
+    float opaque_threshold = 1e-4f;  // a pixel is done once its transmittance is below this
+};
+
+struct RasterStats {
+    int64_t fragments = 0, composited = 0, tiles = 0, bin_entries = 0;
+    int64_t max_depth_complexity = 0;
+};
+
+// Rasterises triangles (camera-projected: x, y pixels, z depth, 9 floats each) with
+// per-triangle colour into a mesh layer: z-buffer, one sample at each pixel centre.
+void raster_meshes(const float* tris, const float* colors, size_t count, int width, int height, MeshLayer& out);
+
+void raster_hair(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt, Framebuffer& fb,
+                 RasterStats& stats);
+
+}  // namespace hairusd

@@ -1,0 +1,251 @@
+// Adaptive ribbon tessellation with per-vertex Kajiya-Kay shading (see ribbons.hpp).
+#include "tessellate/ribbons.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/parallel.hpp"
+
+namespace hairusd {
+namespace {
+
+struct CamPoint {
+    double x, y, z;
+};
+
+inline CamPoint to_cam(const double* M, const float* p) {
+    return {p[0] * M[0] + p[1] * M[4] + p[2] * M[8] + M[12], p[0] * M[1] + p[1] * M[5] + p[2] * M[9] + M[13],
+            p[0] * M[2] + p[1] * M[6] + p[2] * M[10] + M[14]};
+}
+inline Vec3 to_cam_dir(const double* M, const float* v) {
+    return {float(v[0] * M[0] + v[1] * M[4] + v[2] * M[8]), float(v[0] * M[1] + v[1] * M[5] + v[2] * M[9]),
+            float(v[0] * M[2] + v[1] * M[6] + v[2] * M[10])};
+}
+
+// Projects to pixels; returns false behind the near plane or beyond the far plane.
+inline bool project(const ViewParams& v, const CamPoint& p, double& px, double& py, double& depth, double& scale) {
+    depth = -p.z;
+    if (!std::isfinite(depth)) return false;
+    if (v.ortho) {
+        scale = 1.0;
+    } else {
+        if (depth < v.near_clip) return false;
+        scale = 1.0 / depth;
+    }
+    if (depth > v.far_clip) return false;
+    px = v.cx + v.sx * p.x * scale;
+    py = v.cy - v.sy * p.y * scale;
+    return std::isfinite(px) && std::isfinite(py);
+}
+
+double chord_distance(double ax, double ay, double bx, double by, double px, double py) {
+    const double dx = bx - ax, dy = by - ay, l2 = dx * dx + dy * dy;
+    if (!(l2 > 1e-12)) return std::hypot(px - ax, py - ay);
+    return std::fabs((px - ax) * dy - (py - ay) * dx) / std::sqrt(l2);
+}
+
+}  // namespace
+
+void Ribbons::append(const Ribbons& o) {
+    const int64_t base = int64_t(x.size());
+    x.insert(x.end(), o.x.begin(), o.x.end());
+    y.insert(y.end(), o.y.begin(), o.y.end());
+    z.insert(z.end(), o.z.begin(), o.z.end());
+    r.insert(r.end(), o.r.begin(), o.r.end());
+    rgb.insert(rgb.end(), o.rgb.begin(), o.rgb.end());
+    alpha.insert(alpha.end(), o.alpha.begin(), o.alpha.end());
+    transmittance.insert(transmittance.end(), o.transmittance.begin(), o.transmittance.end());
+    id.insert(id.end(), o.id.begin(), o.id.end());
+    if (strip_start.empty()) strip_start.push_back(0);
+    for (size_t k = 1; k < o.strip_start.size(); ++k) strip_start.push_back(base + o.strip_start[k]);
+    segments += o.segments;
+}
+
+void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std::vector<LightParams>& lights,
+                          Ribbons& out, TessellateStats& stats) {
+    const Topology topo = in.topo;
+    PrimvarView pts{in.points, 0, 3, Interp::Vertex};
+    for (size_t c = 0; c < in.curves; ++c) pts.value_count += size_t(std::max(0, in.counts[c]));
+    const PrimvarSampler P(topo, in.counts, in.curves, pts);
+    const PrimvarSampler W(topo, in.counts, in.curves, in.widths);
+    const PrimvarSampler Col(topo, in.counts, in.curves, in.color);
+    const PrimvarSampler Op(topo, in.counts, in.curves, in.opacity);
+    const PrimvarSampler Nrm(topo, in.counts, in.curves, in.normals);
+    PrimvarView ssn{in.ss_normal, pts.value_count, 3, Interp::Vertex};
+    PrimvarView ssd{in.ss_depth, pts.value_count, 1, Interp::Vertex};
+    const PrimvarSampler SSN(topo, in.counts, in.curves, ssn), SSD(topo, in.counts, in.curves, ssd);
+    const bool baked = in.ss_normal && in.ss_depth;
+    const double* M = in.to_camera;
+    int key_light = -1;
+    for (size_t l = 0; l < lights.size(); ++l)
+        if (lights[l].kind != LightKind::Dome) { key_light = int(l); break; }
+
+    const unsigned workers = worker_count();
+    std::vector<Ribbons> part(workers);
+    std::vector<TessellateStats> pstats(workers);
+    parallel_for(in.curves, [&](size_t b, size_t e, unsigned w) {
+        Ribbons& R = part[w];
+        TessellateStats& S = pstats[w];
+        R.strip_start.assign(1, 0);
+        std::vector<float> us;
+        float pos[3], der[3], tmp[3];
+        for (size_t ci = b; ci < e; ++ci) {
+            const int32_t c = int32_t(ci);
+            const int nseg = segment_count(topo, in.counts[c]);
+            if (nseg <= 0) continue;
+            // per-curve shading (hairtype) or the prim's
+            KajiyaKay kk = in.shading.kk;
+            Vec3 spec_col = in.shading.specular_color;
+            float density = in.shading.shadow_density, wscale = in.width_scale;
+            if (in.curve_shading) {
+                const float* cs = in.curve_shading + size_t(c) * 8;
+                kk = {cs[0], cs[1], cs[2]};
+                spec_col = {cs[3], cs[4], cs[5]};
+                density = cs[6];
+                wscale *= cs[7];
+            }
+            // 1. parameter samples, adaptive to projected curvature
+            us.clear();
+            for (int s = 0; s < nseg; ++s) {
+                int nsub = in.adaptive ? 1 : std::max(1, in.fixed_subdivisions);
+                if (in.adaptive && topo.type == CurveType::Cubic) {
+                    double sx[4], sy[4];
+                    bool ok = true;
+                    for (int k = 0; k < 4 && ok; ++k) {
+                        P.eval(c, float(s) + float(k) / 3.f, pos);
+                        double d, sc;
+                        ok = project(view, to_cam(M, pos), sx[k], sy[k], d, sc);
+                    }
+                    if (ok) {
+                        const double dev = std::max(chord_distance(sx[0], sy[0], sx[3], sy[3], sx[1], sy[1]),
+                                                    chord_distance(sx[0], sy[0], sx[3], sy[3], sx[2], sy[2]));
+                        // deviation from the chord falls as 1/n^2 with n pieces
+                        nsub = int(std::ceil(std::sqrt(std::max(0.0, dev) / std::max(1e-3f, in.tolerance_px))));
+                    } else {
+                        nsub = 4;  // partly behind the camera: a modest fixed split
+                    }
+                    nsub = std::clamp(nsub, 1, std::max(1, in.max_subdivisions));
+                }
+                for (int k = 0; k < nsub; ++k) us.push_back(float(s) + float(k) / float(nsub));
+            }
+            us.push_back(float(nseg));
+            // 2. evaluate, project and shade each sample; invalid samples split the strip
+            bool drew = false;
+            Vec3 prev_t{0, 1, 0};
+            const size_t strip_begin = R.x.size();
+            auto close_strip = [&]() {
+                const int64_t start = R.strip_start.back();
+                const int64_t n = int64_t(R.x.size()) - start;
+                if (n >= 2) {
+                    R.strip_start.push_back(int64_t(R.x.size()));
+                    R.segments += size_t(n - 1);
+                    S.segments += n - 1;
+                    drew = true;
+                } else if (n == 1) {  // a lone vertex draws nothing
+                    R.x.pop_back(); R.y.pop_back(); R.z.pop_back(); R.r.pop_back();
+                    R.rgb.resize(R.rgb.size() - 3); R.alpha.pop_back(); R.transmittance.pop_back(); R.id.pop_back();
+                }
+            };
+            (void)strip_begin;
+            for (float u : us) {
+                P.eval(c, u, pos, der);
+                ++S.samples;
+                const CamPoint pc = to_cam(M, pos);
+                double px, py, depth, scale;
+                float width = in.fallback_width;
+                if (W.valid()) W.eval(c, u, &width);
+                width *= wscale;
+                if (!project(view, pc, px, py, depth, scale) || !std::isfinite(width) || width < 0.f) {
+                    ++S.clipped_samples;
+                    close_strip();
+                    continue;
+                }
+                float radius = float(0.5 * width * view.sx * scale);
+                float alpha = 1.f;
+                if (Op.valid()) Op.eval(c, u, &alpha);
+                alpha = std::clamp(std::isfinite(alpha) ? alpha : 1.f, 0.f, 1.f);
+                if (in.min_width_px > 0.f && 2.f * radius < in.min_width_px) {
+                    alpha *= 2.f * radius / in.min_width_px;  // keep the visible thickness
+                    radius = 0.5f * in.min_width_px;
+                }
+                Vec3 color{0.5f, 0.5f, 0.5f};
+                if (Col.valid()) {
+                    Col.eval(c, u, tmp);
+                    color = {tmp[0], tmp[1], tmp[2]};
+                }
+                Vec3 T = normalize_or(to_cam_dir(M, der), prev_t);
+                prev_t = T;
+                const Vec3 pf{float(pc.x), float(pc.y), float(pc.z)};
+                const Vec3 E = view.ortho ? Vec3{0, 0, 1} : normalize_or(pf * -1.f, Vec3{0, 0, 1});
+                if (Nrm.valid()) {  // authored normals orient the ribbon: width axis = T x N
+                    Nrm.eval(c, u, tmp);
+                    const Vec3 axis = normalize_or(cross(T, normalize_or(to_cam_dir(M, tmp), E)), Vec3{0, 0, 0});
+                    const float ae = dot(axis, E);
+                    if (length(axis) > 0.f) radius *= std::sqrt(std::max(0.f, 1.f - ae * ae));
+                }
+                Vec3 ssn_c{0, 0, 1};
+                float ssd_v = 0.f;
+                if (baked) {
+                    SSN.eval(c, u, tmp);
+                    ssn_c = normalize_or(to_cam_dir(M, tmp), E);
+                    SSD.eval(c, u, &ssd_v);
+                }
+                const float optical = in.shading.self_shadow_scale * density;
+                Vec3 rad{0, 0, 0};
+                float key_trans = 1.f;
+                for (size_t l = 0; l < lights.size(); ++l) {
+                    const LightParams& Lp = lights[l];
+                    if (Lp.kind == LightKind::Dome) {
+                        const float occ = baked ? std::exp(-optical * std::clamp(ssd_v, 0.f, 1.f)) : 1.f;
+                        rad = rad + Vec3{Lp.radiance.x * color.x, Lp.radiance.y * color.y, Lp.radiance.z * color.z} *
+                                        (kk.diffuse * occ);
+                        continue;
+                    }
+                    Vec3 L;
+                    float falloff = 1.f;
+                    if (Lp.kind == LightKind::Distant) {
+                        L = Lp.direction;
+                    } else {
+                        const Vec3 toL = Lp.position - pf;
+                        const float d2 = std::max(dot(toL, toL), 1e-12f);
+                        L = normalize_or(toL, Vec3{0, 0, 1});
+                        falloff = Lp.area / d2;
+                        if (Lp.kind == LightKind::Rect || Lp.kind == LightKind::Disk)
+                            falloff *= std::max(0.f, -dot(L, Lp.direction));
+                    }
+                    float att = 1.f;
+                    if (baked) att = std::exp(-optical * sphere_penetration(ssn_c, L, ssd_v));
+                    if (int(l) == key_light) key_trans = att;
+                    float diff, spec;
+                    kajiya_kay(T, L, E, kk.exponent, diff, spec);
+                    const float kd = kk.diffuse * diff * falloff * att, ks = kk.specular * spec * falloff * att;
+                    rad = rad + Vec3{Lp.radiance.x * (kd * color.x + ks * spec_col.x),
+                                     Lp.radiance.y * (kd * color.y + ks * spec_col.y),
+                                     Lp.radiance.z * (kd * color.z + ks * spec_col.z)};
+                }
+                R.x.push_back(float(px));
+                R.y.push_back(float(py));
+                R.z.push_back(float(depth));
+                R.r.push_back(radius);
+                R.rgb.push_back(rad.x);
+                R.rgb.push_back(rad.y);
+                R.rgb.push_back(rad.z);
+                R.alpha.push_back(alpha);
+                R.transmittance.push_back(key_trans);
+                R.id.push_back(in.id_base + c);
+            }
+            close_strip();
+            if (drew) ++S.curves_drawn;
+        }
+    }, 64);
+    for (unsigned w = 0; w < workers; ++w) {
+        if (part[w].strip_start.empty()) continue;
+        out.append(part[w]);
+        stats.curves_drawn += pstats[w].curves_drawn;
+        stats.samples += pstats[w].samples;
+        stats.segments += pstats[w].segments;
+        stats.clipped_samples += pstats[w].clipped_samples;
+    }
+}
+
+}  // namespace hairusd

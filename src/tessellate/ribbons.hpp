@@ -1,0 +1,84 @@
+// Tessellation of curves into camera-facing ribbons, shaded at their vertices.
+//
+// Each curve becomes strips of screen-space vertices (x, y in pixels, depth,
+// half-width in pixels); consecutive vertices of a strip bound one trapezoid.
+// Subdivision is adaptive (Neulander & van de Panne): a cubic segment is split
+// until its projected deviation from the chord is below a tolerance in pixels,
+// so straight or small hairs get few pieces. Shading (Kajiya-Kay with the
+// sphere self-shadow model) is evaluated per vertex, as the seed does.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "curves/curves.hpp"
+#include "shading/kajiya_kay.hpp"
+
+namespace hairusd {
+
+struct ViewParams {
+    int width = 640, height = 480;
+    // pixel = (cx + sx * X / D, cy - sy * Y / D) with D = -Z (perspective) or 1 (ortho)
+    double sx = 1, sy = 1, cx = 0, cy = 0;
+    bool ortho = false;
+    double near_clip = 0.1, far_clip = 1e6;
+};
+
+enum class LightKind : int { Distant = 0, Sphere = 1, Rect = 2, Disk = 3, Dome = 4 };
+
+struct LightParams {
+    LightKind kind = LightKind::Distant;
+    Vec3 direction;  // distant: unit vector towards the light; rect/disk: emission axis
+    Vec3 position;   // camera space
+    Vec3 radiance;   // colour * intensity * 2^exposure
+    float area = 1.f;  // sphere/rect/disk emitting area (for the solid angle)
+};
+
+struct HairShading {
+    KajiyaKay kk;
+    Vec3 specular_color{1, 1, 1};
+    float shadow_density = 1.f;
+    float self_shadow_scale = 1.f;
+};
+
+struct HairInput {
+    Topology topo;
+    const float* points = nullptr;  // object space (N, 3)
+    const int32_t* counts = nullptr;
+    size_t curves = 0;
+    double to_camera[16];  // row-vector convention: p_cam = [p, 1] * M
+    PrimvarView widths, color, opacity, normals;  // values == nullptr when absent
+    const float* ss_normal = nullptr;  // (N, 3) object space, or null
+    const float* ss_depth = nullptr;   // (N,)
+    const float* curve_shading = nullptr;  // optional (C, 8): kd ks exp spec_rgb density width_scale
+    HairShading shading;
+    float width_scale = 1.f;
+    float fallback_width = 0.f;  // world width when none is authored (0: min_width_px applies)
+    float tolerance_px = 0.5f;
+    float min_width_px = 0.f;  // thinner hair is widened to this and its opacity lowered in proportion
+    int max_subdivisions = 64;
+    bool adaptive = true;
+    int fixed_subdivisions = 8;  // when !adaptive
+    int32_t id_base = 0;
+};
+
+// Screen-space ribbon vertices of many strips (structure of arrays).
+struct Ribbons {
+    std::vector<float> x, y, z, r;  // pixels, depth, half-width in pixels
+    std::vector<float> rgb, alpha;   // shaded colour (not premultiplied), opacity
+    std::vector<float> transmittance;  // self-shadow transmittance towards the key light
+    std::vector<int32_t> id;
+    std::vector<int64_t> strip_start;  // strip k spans [strip_start[k], strip_start[k+1])
+    size_t segments = 0;
+
+    void append(const Ribbons& o);
+    size_t vertex_count() const { return x.size(); }
+};
+
+struct TessellateStats {
+    int64_t curves_drawn = 0, samples = 0, segments = 0, clipped_samples = 0;
+};
+
+void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std::vector<LightParams>& lights,
+                          Ribbons& out, TessellateStats& stats);
+
+}  // namespace hairusd
