@@ -244,7 +244,11 @@ class StageSceneIndex:
         indices = _np(instancer.GetProtoIndicesAttr().Get(t), np.int64)
         if indices is None or not protos:
             return []
-        xforms = instancer.ComputeInstanceTransformsAtTime(t, t)
+        # proto_local below adds the prototype root's own transform, and the mask is applied per
+        # instance below: ask for neither here (the defaults include both, which applied the prototype
+        # transform twice and shifted every instance after a masked one onto the next one's transform)
+        xforms = instancer.ComputeInstanceTransformsAtTime(
+            t, t, UsdGeom.PointInstancer.ExcludeProtoXform, UsdGeom.PointInstancer.IgnoreMask)
         mask = instancer.ComputeMaskAtTime(t)
         world = _matrix(self._xform_cache.GetLocalToWorldTransform(instancer_prim))
         inst_m = np.array([_matrix(m) for m in xforms]) if len(xforms) else np.zeros((0, 4, 4))
@@ -256,7 +260,12 @@ class StageSceneIndex:
                 continue
             proto_local = _matrix(UsdGeom.Xformable(proto).GetLocalTransformation(t)) \
                 if UsdGeom.Xformable(proto) else np.eye(4)
-            for prim in Usd.PrimRange(proto, Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)):
+            it = iter(Usd.PrimRange(proto, Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)))
+            for prim in it:
+                if UsdGeom.Imageable(prim) and \
+                        UsdGeom.Imageable(prim).GetVisibilityAttr().Get(t) == UsdGeom.Tokens.invisible:
+                    it.PruneChildren()  # visibility inside a prototype holds for every instance
+                    continue
                 if not prim.IsA(UsdGeom.BasisCurves) or not self._rendered_purpose(prim):
                     continue
                 rel, _ = self._xform_cache.ComputeRelativeTransform(prim, proto)

@@ -1,0 +1,99 @@
+"""`hairusd render`: a stage's hair to OpenEXR (+ PNG), one file per frame."""
+from __future__ import annotations
+
+import json
+import os
+import resource
+import sys
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+from hairusd import __version__
+from hairusd.errors import Diagnostics, InputError
+from hairusd.io.images import write_exr, write_png
+from hairusd.render.delegate import RenderOptions
+from hairusd.render.frame import hair_bounds, render_scene
+from hairusd.render.view import resolve_view
+from hairusd.scene.pipeline import build_scene
+from hairusd.stage.reader import open_stage
+from hairusd.sample import default_stage_path
+
+
+def _frame_path(base: str, frame: float | None, many: bool) -> str:
+    if not many:
+        return base
+    stem, ext = os.path.splitext(base)
+    number = f"{int(frame):04d}" if float(frame).is_integer() else f"{frame:09.3f}"
+    return f"{stem}.{number}{ext}"
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def run(args) -> int:
+    stage_path = args.stage or str(default_stage_path())
+    stage = open_stage(stage_path)
+    diag = Diagnostics(strict=args.strict)
+    if args.frames:
+        a, b = args.frames
+        if b < a:
+            raise InputError(f"--frames {a:g}:{b:g}: the end is before the start")
+        frames = [float(f) for f in range(int(a), int(b) + 1)]
+    else:
+        frames = [args.frame]
+    options = RenderOptions()
+    if args.spp and args.spp != 1:
+        print("hairusd: note: coverage is analytic; --spp above 1 is not used by this renderer yet",
+              file=sys.stderr)
+    all_stats = []
+    for frame in frames:
+        t0 = time.perf_counter()
+        scene = build_scene(stage, time=frame, diagnostics=diag)
+        hair = scene.hair_prims()
+        t_read = time.perf_counter() - t0
+        view = resolve_view(scene.cameras(), scene.render_settings(), diag, args.camera, args.settings,
+                            tuple(args.resolution) if args.resolution else None,
+                            frame_bounds=hair_bounds(scene) if not scene.cameras() else None)
+        if not hair:
+            diag.warn(f"{stage_path}: no renderable hair; the image shows meshes only")
+        out = args.output or (view.product_name and os.path.basename(view.product_name)) or \
+            f"{Path(stage_path).stem}.exr"
+        if not out.lower().endswith(".exr"):
+            out = os.path.splitext(out)[0] + ".exr"
+        out = _frame_path(out, frame if frame is not None else 0, len(frames) > 1)
+        with tqdm(total=len(hair), desc="tessellate", unit="prim", disable=None, leave=False) as bar:
+            result = render_scene(scene, view, options, progress=bar)
+        t1 = time.perf_counter()
+        times = dict(result.stats.pop("times"), read=t_read)
+        header = {
+            "hairusd:version": __version__, "hairusd:stage": stage_path, "hairusd:camera": view.camera_path,
+            "hairusd:settings": view.settings_path or "", "hairusd:frame": "default" if frame is None else frame,
+            "hairusd:time_s": json.dumps({k: round(v, 4) for k, v in times.items()}),
+            "hairusd:tolerance_px": options.tolerance_px,
+        }
+        origin = (view.data_window[0], view.data_window[1]) if view.data_window else (0, 0)
+        write_exr(out, result.rgba, result.depth, result.hair_id, result.transmittance, half=not args.float,
+                  attributes=header, display=(view.width, view.height), origin=origin)
+        write_png(os.path.splitext(out)[0] + ".png", result.rgba)
+        times["write"] = time.perf_counter() - t1
+        times["total"] = time.perf_counter() - t0
+        stats = {
+            "stage": stage_path, "output": out, "frame": frame, "camera": view.camera_path,
+            "resolution": [view.width, view.height],
+            "hairs_total": result.stats["hairs_total"], "hairs_clipped": 0, "hairs_culled": 0,
+            "hairs_lod_dropped": 0, "hairs_rendered": result.stats["hairs_rendered"],
+            "segments": result.stats["segments"], "fragments": result.stats["fragments"],
+            "fragments_composited": result.stats["composited"],
+            "max_depth_complexity": result.stats["max_depth_complexity"],
+            "time_s": {k: round(v, 4) for k, v in times.items()}, "peak_rss_mb": round(_peak_rss_mb(), 1),
+            "warnings": list(diag.lines),
+        }
+        all_stats.append(stats)
+        print(f"hairusd: wrote {out} ({view.width}x{view.height}, {stats['hairs_rendered']} hairs, "
+              f"{times['total']:.2f} s)", file=sys.stderr)
+    if args.json_stats:
+        Path(args.json_stats).write_text(json.dumps(all_stats[0] if len(all_stats) == 1 else all_stats, indent=2))
+    return 0

@@ -1,0 +1,1 @@
+"""Image outputs: OpenEXR with AOVs and an sRGB PNG beside it."""

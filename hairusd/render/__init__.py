@@ -1,0 +1,1 @@
+"""The render delegate: syncs scene prims into core buffers and runs the passes."""

@@ -1,0 +1,226 @@
+"""The hair render delegate (Hydra's render-delegate seam, DESIGN §2).
+
+``sync`` turns scene prims into what the core draws: hair prims into shaded
+screen-space ribbons (one C++ call per prim, all curves at once), meshes into
+projected, Lambert-shaded triangles, lights into camera-space parameters.
+``execute`` runs the raster/composite pass and returns the image buffers.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hairusd import _core
+from hairusd.render.view import View
+from hairusd.scene.prims import HairPrim, LightPrim, MeshPrim
+
+LIGHT_CODES = {"distant": 0, "sphere": 1, "rect": 2, "disk": 3, "dome": 4, "cylinder": 1}
+DEFAULT_HAIR_COLOR = (0.45, 0.32, 0.22)
+
+
+@dataclass
+class RenderOptions:
+    tolerance_px: float = 0.5
+    adaptive: bool = True
+    fixed_subdivisions: int = 8
+    min_width_px: float = 0.0
+    fallback_width_px: float = 1.0  # hair without widths draws this wide
+    early_termination: bool = True
+    binning: bool = True
+    tile: int = 32
+
+
+@dataclass
+class FrameResult:
+    rgba: np.ndarray  # (H, W, 4) premultiplied linear
+    depth: np.ndarray
+    hair_id: np.ndarray
+    transmittance: np.ndarray
+    stats: dict = field(default_factory=dict)
+
+
+def camera_space_lights(lights: list[LightPrim], view: View) -> list[dict]:
+    w2c = view.world_to_camera
+    out = []
+    for light in lights:
+        if light.kind not in LIGHT_CODES:
+            continue
+        l2c = light.to_world @ w2c
+        axis = l2c[2, :3]  # the light's +Z: towards a distant light, against a rect/disk's emission
+        axis = axis / (np.linalg.norm(axis) or 1.0)
+        area = 1.0
+        if not light.normalize:
+            if light.kind in ("sphere", "cylinder"):
+                area = np.pi * light.radius ** 2
+            elif light.kind == "rect":
+                area = light.width * light.height
+            elif light.kind == "disk":
+                area = np.pi * light.radius ** 2
+        direction = axis if light.kind == "distant" else -axis  # rect/disk emit along -Z
+        out.append(dict(kind=LIGHT_CODES[light.kind], direction=[float(v) for v in direction],
+                        position=[float(v) for v in l2c[3, :3]],
+                        radiance=[float(v) for v in light.radiance], area=float(area), path=light.path))
+    return out
+
+
+def _strand_parameter(counts: np.ndarray) -> np.ndarray:
+    """Per point: 0 at the root, 1 at the tip (vectorised)."""
+    counts = counts.astype(np.int64)
+    starts = np.repeat(np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    k = np.arange(int(counts.sum())) - starts
+    denom = np.repeat(np.maximum(counts - 1, 1), counts)
+    return (k / denom).astype(np.float32)
+
+
+def hairtype_primvars(hair: HairPrim):
+    """Colour and opacity per point, and the per-curve shading table, from the prim's hairtypes."""
+    types = list(hair.hair_types)
+    if hair.hairtype is None or not types or not any(types):
+        return None
+    S = max(len(ht.color) if ht else 1 for ht in types)
+    So = max(len(ht.opacity) if ht else 1 for ht in types)
+    n = len(types) + 1  # last row: curves without a (valid) hairtype
+    colors = np.zeros((n, S, 3), np.float32)
+    opac = np.ones((n, So, 1), np.float32)
+    shading = np.zeros((n, 8), np.float32)
+    base = hair.display_color.values.reshape(-1, 3)[0] if hair.display_color is not None else DEFAULT_HAIR_COLOR
+    colors[-1] = base
+    shading[-1] = (0.8, 0.3, 60.0, 1, 1, 1, 1, 1)
+    for i, ht in enumerate(types):
+        if ht is None:
+            colors[i], shading[i] = colors[-1], shading[-1]
+            continue
+        xs = np.linspace(0, 1, len(ht.color))
+        for k in range(3):
+            colors[i, :, k] = np.interp(np.linspace(0, 1, S), xs, ht.color[:, k])
+        opac[i, :, 0] = np.interp(np.linspace(0, 1, So), np.linspace(0, 1, len(ht.opacity)), ht.opacity)
+        shading[i] = (ht.diffuse, ht.specular, ht.specular_exponent, *ht.specular_color, ht.shadow_density,
+                      ht.width_scale)
+    row_of_curve = np.where(hair.hairtype >= 0, hair.hairtype, n - 1)
+    point_rows = np.repeat(row_of_curve, hair.counts.astype(np.int64))
+    s = _strand_parameter(hair.counts)
+    color = np.ascontiguousarray(_per_point(colors, point_rows, s))
+    opacity = np.ascontiguousarray(_per_point(opac, point_rows, s)[:, 0])
+    return color, opacity, np.ascontiguousarray(shading[row_of_curve])
+
+
+def _per_point(table: np.ndarray, rows: np.ndarray, s: np.ndarray) -> np.ndarray:
+    S = table.shape[1]
+    if S == 1:
+        return table[rows, 0]
+    x = np.clip(s, 0.0, 1.0) * (S - 1)
+    i = np.minimum(np.floor(x).astype(np.int64), S - 2)
+    f = (x - i)[:, None].astype(np.float32)
+    return table[rows, i] * (1 - f) + table[rows, i + 1] * f
+
+
+class HairRenderDelegate:
+    """Syncs prims into core buffers, then executes the composite pass."""
+
+    def __init__(self, view: View, options: RenderOptions | None = None):
+        self.view = view
+        self.options = options or RenderOptions()
+        self.ribbons = _core.Ribbons()
+        self.mesh_triangles: np.ndarray | None = None
+        self.mesh_colors: np.ndarray | None = None
+        self.lights: list[dict] = []
+        self.stats = {"hairs_total": 0, "hairs_rendered": 0, "segments": 0, "samples": 0}
+        self.times = {"tessellate": 0.0, "meshes": 0.0, "raster": 0.0}
+
+    def sync_lights(self, lights: list[LightPrim], diagnostics=None) -> None:
+        self.lights = camera_space_lights(lights, self.view)
+        if not self.lights:
+            # a stage without lights would render black: a key over the camera's shoulder and a fill
+            key = np.array([0.35, 0.6, 1.0]) / np.linalg.norm([0.35, 0.6, 1.0])
+            self.lights = [dict(kind=0, direction=key.tolist(), position=[0.0, 0.0, 0.0], radiance=[1.0] * 3,
+                                area=1.0, path="(default key)"),
+                           dict(kind=4, direction=[0.0, 0.0, 1.0], position=[0.0, 0.0, 0.0], radiance=[0.15] * 3,
+                                area=1.0, path="(default fill)")]
+            if diagnostics is not None:
+                diagnostics.warn("the stage has no lights: using a default key light and fill")
+
+    def sync_hair(self, hair: HairPrim, id_base: int) -> None:
+        t0 = time.perf_counter()
+        opt = self.options
+        to_camera = np.ascontiguousarray(hair.to_world @ self.view.world_to_camera)
+        ty, bs, wr = hair.codes
+        kwargs = {}
+        ht = hairtype_primvars(hair)
+        if ht is not None:
+            kwargs.update(color=ht[0], color_interp=3, opacity=ht[1], opacity_interp=3, curve_shading=ht[2])
+        else:
+            if hair.display_color is not None:
+                kwargs.update(color=hair.display_color.values, color_interp=hair.display_color.interp_code)
+            else:
+                kwargs.update(color=np.array(DEFAULT_HAIR_COLOR, np.float32), color_interp=0)
+            if hair.display_opacity is not None:
+                kwargs.update(opacity=hair.display_opacity.values, opacity_interp=hair.display_opacity.interp_code)
+        if hair.widths is not None:
+            kwargs.update(widths=hair.widths.values, widths_interp=hair.widths.interp_code)
+        if hair.normals is not None:
+            kwargs.update(normals=hair.normals.values, normals_interp=hair.normals.interp_code)
+        if hair.baked:
+            kwargs.update(ss_normal=hair.self_shadow_normal, ss_depth=hair.self_shadow_depth,
+                          ss_scale=float(hair.self_shadow_scale or 1.0))
+        min_w = opt.min_width_px if hair.widths is not None else max(opt.min_width_px, opt.fallback_width_px)
+        st = _core.tessellate(
+            self.ribbons, hair.points, hair.counts, ty, bs, wr, to_camera, self.view.core_params(),
+            [{k: v for k, v in li.items() if k != "path"} for li in self.lights],
+            tolerance_px=opt.tolerance_px, adaptive=opt.adaptive, fixed_subdivisions=opt.fixed_subdivisions,
+            min_width_px=min_w, id_base=id_base, **kwargs)
+        self.stats["hairs_total"] += hair.curve_count
+        self.stats["hairs_rendered"] += st["curves_drawn"]
+        self.stats["segments"] += st["segments"]
+        self.stats["samples"] += st["samples"]
+        self.times["tessellate"] += time.perf_counter() - t0
+
+    def sync_meshes(self, meshes: list[MeshPrim]) -> None:
+        """Project and Lambert-shade all mesh triangles (vectorised over triangles)."""
+        t0 = time.perf_counter()
+        tris, cols = [], []
+        for mesh in meshes:
+            world = mesh.points.astype(np.float64) @ mesh.to_world[:3, :3] + mesh.to_world[3, :3]
+            proj = self.view.project(world)
+            cam = world @ self.view.world_to_camera[:3, :3] + self.view.world_to_camera[3, :3]
+            tri = mesh.triangles
+            t_proj = proj[tri].reshape(-1, 9)
+            a, b, c = cam[tri[:, 0]], cam[tri[:, 1]], cam[tri[:, 2]]
+            n = np.cross(b - a, c - a)
+            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+            centre = (a + b + c) / 3.0
+            base = np.asarray(mesh.display_color, np.float64)
+            shade = np.zeros((len(tri), 3))
+            for li in self.lights:  # a handful of lights: vectorised over triangles
+                rad = np.asarray(li["radiance"])
+                if li["kind"] == 4:
+                    shade += rad * base
+                    continue
+                if li["kind"] == 0:
+                    L = np.broadcast_to(np.asarray(li["direction"]), centre.shape)
+                    fall = np.ones(len(tri))
+                else:
+                    toL = np.asarray(li["position"]) - centre
+                    d2 = np.maximum((toL ** 2).sum(axis=1), 1e-12)
+                    L = toL / np.sqrt(d2)[:, None]
+                    fall = li["area"] / d2
+                ndl = np.abs((n * L).sum(axis=1))  # two-sided
+                shade += rad * base * (0.8 * ndl * fall)[:, None]  # diffuse albedo weight as hair's
+            tris.append(t_proj.astype(np.float32))
+            cols.append(shade.astype(np.float32))
+        if tris:
+            self.mesh_triangles = np.ascontiguousarray(np.concatenate(tris))
+            self.mesh_colors = np.ascontiguousarray(np.concatenate(cols))
+        self.times["meshes"] += time.perf_counter() - t0
+
+    def execute(self) -> FrameResult:
+        t0 = time.perf_counter()
+        opt = self.options
+        fb = _core.rasterize(self.ribbons, self.view.width, self.view.height, self.mesh_triangles,
+                             self.mesh_colors, tile=opt.tile, early_termination=opt.early_termination,
+                             binning=opt.binning)
+        self.times["raster"] += time.perf_counter() - t0
+        stats = dict(self.stats, fragments=fb["fragments"], composited=fb["composited"],
+                     max_depth_complexity=fb["max_depth_complexity"])
+        return FrameResult(fb["rgba"], fb["depth"], fb["hair_id"], fb["transmittance"], stats)
