@@ -35,3 +35,7 @@ install(TARGETS _core LIBRARY DESTINATION hairusd)
 # The codeless schema plugin ships inside the package.
 install(FILES schemas/schema.usda schemas/generatedSchema.usda schemas/plugInfo.json
         DESTINATION hairusd/schemas)
+
+# The sample stages ship too: `hairusd render` with no stage draws the bundled default.
+install(DIRECTORY sample_stages/ DESTINATION hairusd/sample_stages
+        PATTERN "bench_*" EXCLUDE PATTERN "*.exr" EXCLUDE PATTERN "*.png" EXCLUDE PATTERN "README*" EXCLUDE)
