@@ -1,0 +1,117 @@
+"""Renderer invariants against closed forms: Kajiya-Kay, coverage, occlusion, projected width."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hairusd import _core
+
+W = H = 96
+
+
+def ortho_view(scale=1.0):
+    # one scene unit = `scale` pixels; the camera at the origin looks down -Z
+    return dict(width=W, height=H, sx=scale, sy=scale, cx=W / 2, cy=H / 2, ortho=True, near=0.0, far=1e6)
+
+
+def distant(direction, radiance=(1.0, 1.0, 1.0)):
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    return dict(kind=0, direction=d.tolist(), position=[0, 0, 0], radiance=list(radiance), area=1.0)
+
+
+def render(points, counts, widths, lights, view=None, shading=(0.8, 0.3, 20.0, 1, 1, 1, 1), mesh=None, **kw):
+    rb = _core.Ribbons()
+    _core.tessellate(rb, np.asarray(points, np.float32).reshape(-1, 3), np.asarray(counts, np.int32), 0, 0, 0,
+                     np.eye(4), view or ortho_view(), lights, widths=np.asarray(widths, np.float32),
+                     widths_interp=0 if np.size(widths) == 1 else 3,
+                     color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0, shading=list(shading), **kw)
+    tris, cols = (None, None) if mesh is None else mesh
+    return _core.rasterize(rb, W, H, tris, cols)
+
+
+def kk_closed_form(T, L, E, kd, ks, p):
+    T, L, E = (np.asarray(v, float) / np.linalg.norm(v) for v in (T, L, E))
+    tl, te = T @ L, T @ E
+    sl, se = math.sqrt(max(0.0, 1 - tl * tl)), math.sqrt(max(0.0, 1 - te * te))
+    return kd * sl + ks * max(0.0, sl * se - tl * te) ** p
+
+
+@pytest.mark.parametrize("light", [(0, 0, 1), (1, 0, 1), (0, 1, 1), (0.3, -0.5, 0.8), (-1, 0.2, -0.3), (1, 0, 0)])
+def test_single_straight_hair_matches_kajiya_kay(light):
+    # a wide straight hair along x: centre pixels are fully covered and shaded exactly
+    fb = render([[-30, 0, -10], [30, 0, -10]], [2], [12.0], [distant(light)])
+    value = fb["rgba"][H // 2, W // 2, 0]
+    expected = kk_closed_form((1, 0, 0), light, (0, 0, 1), 0.8, 0.3, 20.0)
+    assert fb["rgba"][H // 2, W // 2, 3] == pytest.approx(1.0)
+    assert value == pytest.approx(expected, rel=0.01, abs=1e-6)
+
+
+def test_back_lighting_lights_the_hair():
+    # light behind the hair (towards -Z from the viewer): Kajiya-Kay keeps it lit
+    fb = render([[-30, 0, -10], [30, 0, -10]], [2], [12.0], [distant((0, 0.2, -1))])
+    assert fb["rgba"][H // 2, W // 2, 0] > 0.5
+
+
+@pytest.mark.parametrize("angle", [0.0, 17.0, 45.0, 90.0, 133.0])
+def test_total_alpha_of_thin_hairs_matches_analytic_coverage(angle):
+    # 9 parallel thin hairs (0.3 px wide), 60 px long, rotated: alpha sums to length x width
+    a = math.radians(angle)
+    d, n = np.array([math.cos(a), math.sin(a), 0.0]), np.array([-math.sin(a), math.cos(a), 0.0])
+    pts = []
+    for k in range(-4, 5):
+        c = n * (k * 4.0) + np.array([0.0, 0.0, -10.0])
+        pts += [c - d * 30, c - d * 10, c + d * 10, c + d * 30]  # 3 segments each
+    fb = render(pts, [4] * 9, [0.3], [distant((0, 0, 1))])
+    total = fb["rgba"][..., 3].sum()
+    assert total == pytest.approx(9 * 60 * 0.3, rel=0.02)
+
+
+def test_hair_behind_an_opaque_mesh_contributes_nothing():
+    # a triangle at depth 5 covering the centre, hair at depth 10 behind it
+    tri = np.array([[[0, 0, 5], [W, 0, 5], [W / 2, H, 5]]], np.float32).reshape(1, 9)
+    col = np.array([[0.2, 0.3, 0.4]], np.float32)
+    fb = render([[-20, -5, -10], [20, -5, -10]], [2], [6.0], [distant((0, 0, 1))], mesh=(tri, col))
+    centre = fb["rgba"][H // 2 - 5 + 0, W // 2]
+    assert np.allclose(centre[:3], col[0], atol=1e-6) and centre[3] == 1.0
+    assert (fb["hair_id"] == -1).all()
+    # and the same hair in front of it does show
+    fb = render([[-20, -5, -2], [20, -5, -2]], [2], [6.0], [distant((0, 0, 1))], mesh=(tri, col))
+    assert (fb["hair_id"] == 0).any()
+
+
+@pytest.mark.parametrize("angle", [0.0, 30.0, 60.0, 89.0, 90.0])
+def test_projected_width_equals_authored_width(angle):
+    # a hair in the plane x-z, tilted `angle` degrees towards the camera: on screen its width stays 8 px
+    a = math.radians(angle)
+    d = np.array([math.cos(a), 0.0, math.sin(a)])
+    c = np.array([0.0, 0.0, -100.0])
+    fb = render([c - d * 30, c + d * 30], [2], [8.0], [distant((0, 0, 1))])
+    alpha = fb["rgba"][..., 3]
+    assert np.isfinite(fb["rgba"]).all()
+    if angle < 89.5:
+        column = alpha[:, W // 2]  # across the hair at its centre
+        assert column.sum() == pytest.approx(8.0, abs=0.5)
+    else:  # tangent parallel to the view ray: a dot of the hair's diameter, no hole, no NaN
+        assert alpha.sum() == pytest.approx(math.pi * 16.0, rel=0.25)
+        assert alpha[H // 2, W // 2] == pytest.approx(1.0)
+
+
+def test_early_termination_does_not_change_the_image_beyond_its_threshold():
+    rng = np.random.default_rng(1)
+    pts = []
+    for _ in range(300):
+        y, z = rng.uniform(-20, 20), rng.uniform(-50, -5)
+        pts += [[-40, y, z], [40, y + rng.uniform(-5, 5), z]]
+    args = (pts, [2] * 300, [2.0], [distant((0.2, 0.4, 1))])
+    exact = render(*args)
+    rb = _core.Ribbons()
+    _core.tessellate(rb, np.asarray(pts, np.float32), np.full(300, 2, np.int32), 0, 0, 0, np.eye(4), ortho_view(),
+                     [distant((0.2, 0.4, 1))], widths=np.array([2.0], np.float32), widths_interp=0,
+                     color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0,
+                     shading=[0.8, 0.3, 20.0, 1, 1, 1, 1])
+    plain = _core.rasterize(rb, W, H, None, None, early_termination=False, binning=False)
+    assert np.abs(exact["rgba"] - plain["rgba"]).max() < 2e-3
+    assert exact["composited"] <= plain["composited"]
