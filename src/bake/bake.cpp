@@ -29,6 +29,8 @@
 #include "bake/bake.hpp"
 
 #include <algorithm>
+#include <atomic>
+#include <memory>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -46,7 +48,8 @@ namespace {
 constexpr int32_t kNoKey = std::numeric_limits<int32_t>::max();
 constexpr double kPi = 3.14159265358979323846;
 constexpr float kMaxTau = 1e37f;     // keeps the exponent of packed keys below inf/NaN
-constexpr double kMaxSigma = 1e30;   // keeps sums of sigma * L finite
+constexpr double kMaxSigma = 1e30;
+constexpr double kSkinCornerWeight = 0.5;   // keeps sums of sigma * L finite
 constexpr double kMemoryLimit = 6.0 * (1ull << 30);  // bytes the grid may use
 
 struct Grid {
@@ -117,15 +120,42 @@ struct SweepDir {
     int32_t id;     // direction index
 };
 
-// One direction over the whole grid (permuted layout). work: 4 padded planes.
+// Active voxels of a permuted layout, row by row (row = (plane k, tc)).
+struct ActiveRows {
+    std::vector<int64_t> start;  // rows + 1
+    std::vector<int32_t> tb;     // position in the row
+    std::vector<int32_t> ai;     // active index
+};
+
+// tau as a bfloat16-style code (upper 16 bits of the float, rounded); order is
+// kept for tau >= 0. 0xFFFF: no escape.
+constexpr uint16_t kNoEscape = 0xFFFF;
+inline uint16_t tau_code(float tau) {
+    uint32_t u;
+    std::memcpy(&u, &tau, sizeof u);
+    return uint16_t((u + 0x7FFFu + ((u >> 16) & 1u)) >> 16);
+}
+inline float code_tau(uint16_t c) {
+    uint32_t u = uint32_t(c) << 16;
+    float f;
+    std::memcpy(&f, &u, sizeof f);
+    return f;
+}
+
+// One direction over the whole grid (permuted layout). Writes the direction's
+// code row for the active voxels and keeps their least tau ignoring skin.
+// work: 4 padded planes and 2 rows.
 void sweep(const float* __restrict sig, const float* __restrict blk, const Layout& L, const SweepDir& sd,
-           uint32_t dir_mask, int32_t* __restrict kv, int32_t* __restrict ka, float* work) {
+           const ActiveRows& rows, uint32_t dir_mask, uint16_t* __restrict codes,
+           int32_t* __restrict ka, float* work) {
     const int64_t S = L.n0 + 2, plane = S * (L.n1 + 2);
     std::fill(work, work + 4 * plane, 0.f);
     float* pT = work;
     float* pB = work + plane;
     float* cT = work + 2 * plane;
     float* cB = work + 3 * plane;
+    float* __restrict rt = work + 4 * plane;       // reported tau of the row
+    float* __restrict rb = work + 4 * plane + S;   // upstream blocked fraction of the row
 
     int fb = int(std::floor(sd.ob)), fc = int(std::floor(sd.oc));
     double fx = sd.ob - fb, fy = sd.oc - fc;
@@ -145,30 +175,122 @@ void sweep(const float* __restrict sig, const float* __restrict blk, const Layou
             const float* __restrict b1 = b0 + S;
             float* __restrict ot = cT + (tc + 1) * S + 1;
             float* __restrict obk = cB + (tc + 1) * S + 1;
-            const int64_t base = (k * L.n1 + tc) * L.n0;
-            const float* __restrict sg = sig + base;
-            const float* __restrict bl = blk + base;
-            int32_t* __restrict KV = kv + base;
-            int32_t* __restrict KA = ka + base;
+            const int64_t row = k * L.n1 + tc;
+            const float* __restrict sg = sig + row * L.n0;
+            const float* __restrict bl = blk + row * L.n0;
             for (int64_t t = 0; t < L.n0; ++t) {
                 const float upT = w00 * t0[t] + w10 * t0[t + 1] + w01 * t1[t] + w11 * t1[t + 1];
                 const float upB = w00 * b0[t] + w10 * b0[t + 1] + w01 * b1[t] + w11 * b1[t + 1];
                 const float sv = sg[t];
                 ot[t] = sv * Lf + upT;
                 obk[t] = std::max(bl[t], upB);
-                const float tau = std::min(halfL * sv + upT, kMaxTau);
+                rt[t] = std::min(halfL * sv + upT, kMaxTau);
+                rb[t] = upB;
+            }
+            for (int64_t e = rows.start[size_t(row)], e1 = rows.start[size_t(row) + 1]; e < e1; ++e) {
+                const int32_t t = rows.tb[size_t(e)], ai = rows.ai[size_t(e)];
+                const float tau = rt[t];
+                codes[ai] = rb[t] < 0.5f ? tau_code(tau) : kNoEscape;
                 uint32_t u;
                 std::memcpy(&u, &tau, sizeof u);
-                const int32_t key = int32_t((u & keep) | id);
-                KA[t] = std::min(KA[t], key);
-                const int32_t kvc = upB < 0.5f ? key : kNoKey;
-                KV[t] = std::min(KV[t], kvc);
+                ka[ai] = std::min(ka[ai], int32_t((u & keep) | id));
             }
         }
         std::swap(pT, cT);
         std::swap(pB, cB);
     }
 }
+
+// The soft-minimum escape normal of one voxel from its K codes (see bake.hpp).
+// Returns false when no direction escapes.
+struct Estimator {
+    int K;
+    const float *dx, *dy, *dz;
+    float cos_cone;
+    double soft_abs, soft_rel;
+    float cos_near;
+    int depth_mode;
+    std::vector<float> tau, w;
+    std::vector<uint8_t> ok;
+
+    int nearest(float cx, float cy, float cz, bool escapes_only) const {
+        int best = -1;
+        float bd = -2.f;
+        for (int j = 0; j < K; ++j) {
+            if (escapes_only && !ok[j]) continue;
+            float d = dx[j] * cx + dy[j] * cy + dz[j] * cz;
+            if (d > bd) bd = d, best = j;
+        }
+        return best;
+    }
+
+    // mean of w d over the cone around c (all directions when cos_min < -1)
+    bool cone_mean(float c[3], float cos_min, double* depth) const {
+        float sx = 0, sy = 0, sz = 0, st = 0, sw = 0;
+        for (int j = 0; j < K; ++j) {
+            const float d = dx[j] * c[0] + dy[j] * c[1] + dz[j] * c[2];
+            const float wj = d >= cos_min ? w[j] : 0.f;
+            sx += wj * dx[j];
+            sy += wj * dy[j];
+            sz += wj * dz[j];
+            st += wj * tau[j];
+            sw += wj;
+        }
+        const float len = std::sqrt(sx * sx + sy * sy + sz * sz);
+        if (!(sw > 0.f) || !(len > 1e-6f * sw)) return false;
+        c[0] = sx / len, c[1] = sy / len, c[2] = sz / len;
+        if (depth) *depth = st / sw;
+        return true;
+    }
+
+    bool run(const uint16_t* codes, float normal[3], float* depth_out) {
+        float tmin = std::numeric_limits<float>::infinity();
+        int j0 = -1;
+        for (int j = 0; j < K; ++j) {
+            ok[j] = codes[j] != kNoEscape;
+            tau[j] = ok[j] ? code_tau(codes[j]) : 0.f;
+            if (ok[j] && tau[j] < tmin) tmin = tau[j], j0 = j;
+        }
+        if (j0 < 0) return false;
+        const float inv_t = float(1.0 / (soft_abs + soft_rel * double(tmin)));
+        for (int j = 0; j < K; ++j) {
+            const float x = (tau[j] - tmin) * inv_t;
+            w[j] = ok[j] && x < 30.f ? std::exp(-x) : 0.f;
+        }
+        float c[3];
+        double depth = tmin;
+        bool centred = cone_mean(c, -2.f, nullptr);
+        if (centred) {
+            const int jn = nearest(c[0], c[1], c[2], false);
+            centred = jn >= 0 && ok[jn];
+        }
+        if (!centred) c[0] = dx[j0], c[1] = dy[j0], c[2] = dz[j0];
+        for (int it = 0; it < 3; ++it)
+            if (!cone_mean(c, cos_cone, &depth)) break;
+        const int jn = nearest(c[0], c[1], c[2], false);
+        if (jn < 0 || !ok[jn]) {
+            const int jv = nearest(c[0], c[1], c[2], true);
+            c[0] = dx[jv], c[1] = dy[jv], c[2] = dz[jv];
+            depth = tau[jv];
+        }
+        normal[0] = c[0], normal[1] = c[1], normal[2] = c[2];
+        // depth: tau along the normal, interpolated from the escape directions
+        // within ~1.5 sample spacings of it (at least the least tau)
+        {
+            float st = 0, sw = 0;
+            for (int j = 0; j < K; ++j) {
+                const float d = dx[j] * c[0] + dy[j] * c[1] + dz[j] * c[2] - cos_near;
+                const float wj = ok[j] && d > 0.f ? d : 0.f;
+                st += wj * tau[j];
+                sw += wj;
+            }
+            depth = sw > 0.f ? st / sw : tmin;
+        }
+        if (depth_mode == 1) depth = tmin;
+        *depth_out = float(std::max(double(tmin), depth));
+        return true;
+    }
+};
 
 struct PointCounts {
     int64_t enclosed = 0, fallback = 0, skin = 0, invalid = 0;
@@ -284,9 +406,9 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
     }
     const int64_t V = g.voxels();
     {
-        // canonical sigma, blocked, 2 keys, flags; one permuted copy; 2 key arrays
-        // per direction worker; deposit partials (8 bytes) before the sweep.
-        double bytes = double(V) * (4 + 4 + 8 + 1 + 8 + 8.0 * std::min<unsigned>(workers, 4));
+        // canonical sigma, blocked, flags, active map; one permuted copy; deposit
+        // partials (8 bytes each) before the sweep.
+        double bytes = double(V) * (4 + 4 + 1 + 4 + 8 + 8.0 * std::min<unsigned>(workers, 4));
         if (bytes > kMemoryLimit || V > (int64_t(1) << 31))
             throw std::invalid_argument(
                 "bake: a " + std::to_string(g.n[0]) + "x" + std::to_string(g.n[1]) + "x" +
@@ -475,12 +597,47 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
     }
 
     lap("classify");
-    // ---- 6. directions and sweeps --------------------------------------------------------
+    // ---- 6. active voxels: the 8 voxel centres around each point --------------------------
+    std::vector<int32_t> amap(size_t(V), -1);
+    int64_t A = 0;
+    {
+        std::unique_ptr<std::atomic<uint8_t>[]> mark(new std::atomic<uint8_t>[size_t(V)]());
+        parallel_for(n, [&](size_t b, size_t e, unsigned) {
+            for (size_t i = b; i < e; ++i) {
+                const float* p = points + 3 * i;
+                if (!finite3(p)) continue;
+                int64_t i0[3];
+                for (int a = 0; a < 3; ++a)
+                    i0[a] = int64_t(std::floor((double(p[a]) - g.origin[a]) * g.inv_h - 0.5));
+                for (int c = 0; c < 8; ++c) {
+                    const int64_t x = i0[0] + (c & 1), y = i0[1] + ((c >> 1) & 1), z = i0[2] + ((c >> 2) & 1);
+                    if (x < 0 || y < 0 || z < 0 || x >= g.n[0] || y >= g.n[1] || z >= g.n[2]) continue;
+                    mark[size_t(g.index(x, y, z))].store(1, std::memory_order_relaxed);
+                }
+                mark[size_t(voxel_of(g, p))].store(1, std::memory_order_relaxed);
+            }
+        });
+        for (int64_t v = 0; v < V; ++v)
+            if (mark[size_t(v)].load(std::memory_order_relaxed)) amap[size_t(v)] = int32_t(A++);
+    }
+    res.active_voxels = A;
+    {
+        const double bytes = double(A) * (2.0 * K + 4.0 * (1 + std::min<unsigned>(workers, 4)) + 24.0);
+        if (bytes > kMemoryLimit)
+            throw std::invalid_argument("bake: " + std::to_string(A) + " voxels next to hair x " +
+                                        std::to_string(K) + " directions need about " +
+                                        std::to_string(int(bytes / double(1 << 20))) +
+                                        " MiB; lower the resolution or the directions");
+    }
+    lap("active");
+
+    // ---- 7. directions and sweeps --------------------------------------------------------
     const std::vector<double> dirs = bake_directions(K);
     uint32_t dir_mask = 0;
     while (dir_mask < uint32_t(K - 1)) dir_mask = (dir_mask << 1) | 1u;
 
-    std::vector<int32_t> keyV(size_t(V), kNoKey), keyA(size_t(V), kNoKey);
+    std::vector<uint16_t> codes(size_t(A) * size_t(K), kNoEscape);  // [direction][active voxel]
+    std::vector<int32_t> keyA(size_t(A), kNoKey);
     for (int a = 0; a < 3; ++a) {
         std::vector<SweepDir> group;
         for (int i = 0; i < K; ++i) {
@@ -506,54 +663,121 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
             sg = psig.data();
             bl = pblk.data();
         }
-        const size_t cap = std::max<size_t>(1, size_t(double(1ull << 30) / (8.0 * double(V))));
-        const size_t W = std::max<size_t>(1, std::min<size_t>({size_t(workers), group.size(), cap}));
-        std::vector<std::vector<int32_t>> kv(W), ka(W);
-        const size_t plane = size_t((L.n0 + 2) * (L.n1 + 2));
-        parallel_for(W, [&](size_t b, size_t e, unsigned) {
-            std::vector<float> work(4 * plane);
-            for (size_t w = b; w < e; ++w) {
-                kv[w].assign(size_t(V), kNoKey);
-                ka[w].assign(size_t(V), kNoKey);
-                for (size_t j = w; j < group.size(); j += W)
-                    sweep(sg, bl, L, group[j], dir_mask, kv[w].data(), ka[w].data(), work.data());
-            }
-        }, 1);
+        // active voxels row by row in this layout
+        ActiveRows rows;
+        const int64_t R = L.n1 * L.n2;
+        rows.start.assign(size_t(R) + 1, 0);
         parallel_for(size_t(L.n2), [&](size_t b, size_t e, unsigned) {
             for (int64_t k = int64_t(b); k < int64_t(e); ++k)
-                for (int64_t tc = 0; tc < L.n1; ++tc)
-                    for (int64_t tbi = 0; tbi < L.n0; ++tbi) {
-                        const size_t p = size_t((k * L.n1 + tc) * L.n0 + tbi);
-                        const size_t c = size_t(canonical(g, a, tbi, tc, k));
-                        int32_t mv = keyV[c], ma = keyA[c];
-                        for (size_t w = 0; w < W; ++w) {
-                            mv = std::min(mv, kv[w][p]);
-                            ma = std::min(ma, ka[w][p]);
-                        }
-                        keyV[c] = mv;
-                        keyA[c] = ma;
-                    }
+                for (int64_t tc = 0; tc < L.n1; ++tc) {
+                    int64_t cnt = 0;
+                    for (int64_t tbi = 0; tbi < L.n0; ++tbi)
+                        cnt += amap[size_t(canonical(g, a, tbi, tc, k))] >= 0;
+                    rows.start[size_t(k * L.n1 + tc) + 1] = cnt;
+                }
         }, 1);
+        for (int64_t r = 0; r < R; ++r) rows.start[size_t(r) + 1] += rows.start[size_t(r)];
+        rows.tb.resize(size_t(A));
+        rows.ai.resize(size_t(A));
+        parallel_for(size_t(L.n2), [&](size_t b, size_t e, unsigned) {
+            for (int64_t k = int64_t(b); k < int64_t(e); ++k)
+                for (int64_t tc = 0; tc < L.n1; ++tc) {
+                    int64_t o = rows.start[size_t(k * L.n1 + tc)];
+                    for (int64_t tbi = 0; tbi < L.n0; ++tbi) {
+                        const int32_t ai = amap[size_t(canonical(g, a, tbi, tc, k))];
+                        if (ai < 0) continue;
+                        rows.tb[size_t(o)] = int32_t(tbi);
+                        rows.ai[size_t(o)] = ai;
+                        ++o;
+                    }
+                }
+        }, 1);
+        // workers take directions; each keeps its own least-tau-ignoring-skin keys
+        const size_t W = std::max<size_t>(1, std::min<size_t>(size_t(workers), group.size()));
+        std::vector<std::vector<int32_t>> ka(W);
+        const size_t work_floats = size_t(4 * (L.n0 + 2) * (L.n1 + 2) + 2 * (L.n0 + 2));
+        parallel_for(W, [&](size_t b, size_t e, unsigned) {
+            std::vector<float> work(work_floats);
+            for (size_t w = b; w < e; ++w) {
+                ka[w].assign(size_t(A), kNoKey);
+                for (size_t j = w; j < group.size(); j += W)
+                    sweep(sg, bl, L, group[j], rows, dir_mask, codes.data() + size_t(group[j].id) * size_t(A),
+                          ka[w].data(), work.data());
+            }
+        }, 1);
+        parallel_for(size_t(A), [&](size_t b, size_t e, unsigned) {
+            for (size_t i = b; i < e; ++i) {
+                int32_t m = keyA[i];
+                for (size_t w = 0; w < W; ++w) m = std::min(m, ka[w][i]);
+                keyA[i] = m;
+            }
+        });
     }
     sigma = std::vector<float>();
     blocked = std::vector<float>();
-
     lap("sweeps");
-    // The enclosed depth: the largest escapable tau of the grid.
+
+    // ---- 8. escape normal and depth per active voxel -----------------------------------
+    std::vector<float> vnorm(size_t(A) * 3), vdepth(static_cast<size_t>(A));
     {
-        std::vector<float> wm(workers, 0.f);
-        parallel_for(size_t(V), [&](size_t b, size_t e, unsigned w) {
-            float m = 0.f;
-            for (size_t v = b; v < e; ++v)
-                if (keyV[v] != kNoKey) m = std::max(m, key_tau(keyV[v], dir_mask));
-            wm[w] = m;
-        });
-        for (float m : wm) res.max_depth = std::max(res.max_depth, double(m));
+        std::vector<float> fdx(static_cast<size_t>(K)), fdy(static_cast<size_t>(K)), fdz(static_cast<size_t>(K));
+        for (int j = 0; j < K; ++j) {
+            fdx[size_t(j)] = float(dirs[3 * size_t(j)]);
+            fdy[size_t(j)] = float(dirs[3 * size_t(j) + 1]);
+            fdz[size_t(j)] = float(dirs[3 * size_t(j) + 2]);
+        }
+        double sa = kBakeSoftAbs, sr = kBakeSoftRel, cd = kBakeConeDeg;
+        if (const char* env = std::getenv("HAIRUSD_BAKE_SOFT")) std::sscanf(env, "%lf,%lf,%lf", &sa, &sr, &cd);
+        const float cos_cone = float(std::cos(cd * kPi / 180.0));
+        const float cos_near = float(std::cos(std::min(kPi, 1.5 * std::sqrt(4.0 * kPi / K))));
+        const int depth_mode = std::getenv("HAIRUSD_BAKE_DEPTHMIN") ? 1 : 0;
+        constexpr size_t kBlock = 64;
+        const size_t blocks = (size_t(A) + kBlock - 1) / kBlock;
+        parallel_for(blocks, [&](size_t b, size_t e, unsigned) {
+            Estimator est{K, fdx.data(), fdy.data(), fdz.data(), cos_cone, sa, sr, cos_near, depth_mode,
+                          std::vector<float>(size_t(K)), std::vector<float>(size_t(K)),
+                          std::vector<uint8_t>(size_t(K))};
+            std::vector<uint16_t> local(kBlock * size_t(K));
+            for (size_t blk_i = b; blk_i < e; ++blk_i) {
+                const size_t a0 = blk_i * kBlock, a1 = std::min(size_t(A), a0 + kBlock);
+                for (size_t j = 0; j < size_t(K); ++j) {
+                    const uint16_t* src = codes.data() + j * size_t(A);
+                    for (size_t i = a0; i < a1; ++i) local[(i - a0) * size_t(K) + j] = src[i];
+                }
+                for (size_t i = a0; i < a1; ++i) {
+                    float* nv = &vnorm[3 * i];
+                    if (!est.run(&local[(i - a0) * size_t(K)], nv, &vdepth[i])) {
+                        nv[0] = 0.f, nv[1] = 0.f, nv[2] = 1.f;
+                        vdepth[i] = -1.f;
+                    }
+                }
+            }
+        }, 4);
+    }
+    if (params.debug) {
+        res.debug_voxels.resize(size_t(A));
+        for (int64_t v = 0; v < V; ++v)
+            if (amap[size_t(v)] >= 0) res.debug_voxels[size_t(amap[size_t(v)])] = v;
+        res.debug_tau.resize(size_t(A) * size_t(K));
+        for (size_t i = 0; i < size_t(A); ++i)
+            for (size_t j = 0; j < size_t(K); ++j) {
+                const uint16_t c = codes[j * size_t(A) + i];
+                res.debug_tau[i * size_t(K) + j] =
+                    c == kNoEscape ? std::numeric_limits<float>::infinity() : code_tau(c);
+            }
+        res.debug_normal = vnorm;
+        res.debug_depth = vdepth;
+    }
+    codes = std::vector<uint16_t>();
+    {
+        float m = 0.f;
+        for (float d : vdepth) m = std::max(m, d);
+        res.max_depth = m;
     }
     const float max_depth = float(res.max_depth);
+    lap("estimate");
 
-    lap("maxdepth");
-    // ---- 7. interpolation to the points -------------------------------------------------
+    // ---- 9. interpolation to the points -------------------------------------------------
     std::vector<PointCounts> counts(workers);
     parallel_for(n, [&](size_t b, size_t e, unsigned w) {
         PointCounts pc;
@@ -574,37 +798,38 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
                 i0[a] = int64_t(fl);
                 f[a] = gc - fl;
             }
-            int64_t cidx[8];
+            int32_t cai[8];
             double cw[8];
             uint8_t cb[8];
             for (int c = 0; c < 8; ++c) {
                 const int dx = c & 1, dy = (c >> 1) & 1, dz = (c >> 2) & 1;
                 const int64_t x = i0[0] + dx, y = i0[1] + dy, z = i0[2] + dz;
                 cw[c] = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
-                if (x < 0 || y < 0 || z < 0 || x >= g.n[0] || y >= g.n[1] || z >= g.n[2]) {
-                    cidx[c] = -1;
-                    continue;
-                }
-                cidx[c] = g.index(x, y, z);
-                cb[c] = blk[size_t(cidx[c])];
+                cai[c] = -1;
+                cb[c] = 0;
+                if (x < 0 || y < 0 || z < 0 || x >= g.n[0] || y >= g.n[1] || z >= g.n[2]) continue;
+                const size_t vi = size_t(g.index(x, y, z));
+                cai[c] = amap[vi];
+                cb[c] = blk[vi];
             }
-            // pass 1: free voxels with an escape; pass 2 (the point sits in skin):
-            // skin voxels with an escape from their centre.
-            bool use[8];
+            // Free voxels with an escape. A point sitting in skin (a root) also
+            // uses the skin voxels around it, at half weight: their escape from
+            // the centre ignores their own skin, and without them a root only sees
+            // voxels further out and gets too little depth.
+            bool use[8] = {false, false, false, false, false, false, false, false};
             int used = 0;
-            const int64_t own = voxel_of(g, p);
-            for (int pass = 0; pass < 2 && used == 0; ++pass) {
-                if (pass == 1 && blk[size_t(own)] != 1) break;
-                for (int c = 0; c < 8; ++c) {
-                    use[c] = cidx[c] >= 0 && (pass == 0 ? cb[c] == 0 : cb[c] != 0) &&
-                             keyV[size_t(cidx[c])] != kNoKey;
-                    used += use[c];
-                }
-                if (used && pass == 1) ++pc.skin;
+            const size_t own = size_t(voxel_of(g, p));
+            const bool in_skin = blk[own] == 1;
+            pc.skin += in_skin;
+            for (int c = 0; c < 8; ++c) {
+                use[c] = cai[c] >= 0 && (cb[c] == 0 || (in_skin && cb[c] == 1)) &&
+                         vdepth[size_t(cai[c])] >= 0.f;
+                if (cb[c] == 1) cw[c] *= kSkinCornerWeight;
+                used += use[c];
             }
             if (used == 0) {
                 // enclosed: least tau ignoring skin from the own voxel, the grid's deepest tau
-                const int32_t key = keyA[size_t(own)];
+                const int32_t key = keyA[size_t(amap[own])];
                 if (key != kNoKey) {
                     const double* d = &dirs[3 * size_t(key & int32_t(dir_mask))];
                     out[0] = float(d[0]), out[1] = float(d[1]), out[2] = float(d[2]);
@@ -624,12 +849,11 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
             for (int c = 0; c < 8; ++c) {
                 if (!use[c]) continue;
                 const double wc = cw[c] + floor_w;
-                const int32_t key = keyV[size_t(cidx[c])];
-                const double* d = &dirs[3 * size_t(key & int32_t(dir_mask))];
+                const float* d = &vnorm[3 * size_t(cai[c])];
                 nv[0] += wc * d[0];
                 nv[1] += wc * d[1];
                 nv[2] += wc * d[2];
-                tau += wc * key_tau(key, dir_mask);
+                tau += wc * vdepth[size_t(cai[c])];
                 tw += wc;
                 if (wc > best_w) best_w = wc, best = c;
             }
@@ -637,9 +861,9 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
             tau /= tw;
             double len = std::sqrt(nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]);
             if (!(len >= 1e-3)) {
-                const double* d = &dirs[3 * size_t(keyV[size_t(cidx[best])] & int32_t(dir_mask))];
+                const float* d = &vnorm[3 * size_t(cai[best])];
                 nv[0] = d[0], nv[1] = d[1], nv[2] = d[2];
-                len = 1.0;
+                len = std::sqrt(nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]);
                 ++pc.fallback;
             }
             out[0] = float(nv[0] / len), out[1] = float(nv[1] / len), out[2] = float(nv[2] / len);

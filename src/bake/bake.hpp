@@ -19,7 +19,22 @@ struct BakeParams {
     int resolution = 64;  // voxels along the longest axis of the points' bounding box
     int directions = 64;  // Fibonacci-sphere directions, 1..kMaxBakeDirections
     int padding = 2;      // empty voxels added around the points' bounding box
+    bool debug = false;   // also return the per-voxel, per-direction optical depths
 };
+
+// The escape normal of a voxel is not the bare least-tau direction (on thin or
+// sparse hair many directions tie near zero and the argmin jumps between them):
+// it is a soft minimum. Directions weigh exp(-(tau - tau_min) / T) with
+// T = kBakeSoftAbs + kBakeSoftRel * tau_min; starting from the weighted mean of
+// all escape directions (or, when that mean is no escape, from the argmin), the
+// direction is re-centred a few times on the weighted mean of the escape
+// directions within kBakeConeDeg of it (a mean shift: it stays inside the
+// escape set even where that set is not convex, e.g. under an overhang), and
+// finally snapped to the nearest escape direction if its own nearest sampled
+// direction is blocked. Depth is the weighted mean tau of that last cone.
+constexpr double kBakeSoftAbs = 0.05;
+constexpr double kBakeSoftRel = 0.1;
+constexpr double kBakeConeDeg = 40.0;
 
 constexpr int kMaxBakeDirections = 8192;
 constexpr int kMaxBakeResolution = 4096;
@@ -32,10 +47,16 @@ struct BakeResult {
     int64_t inside_voxels = 0;    // non-skin voxels the boundary flood fill does not reach
     int64_t enclosed_points = 0;  // no escape around the point: fallback normal, depth = max tau
     int64_t fallback_points = 0;  // interpolated normal cancelled: nearest voxel's normal
-    int64_t skin_points = 0;      // only skin voxels around: their escape (own skin ignored)
+    int64_t skin_points = 0;      // points in a skin voxel (roots): skin voxels join their interpolation
     int64_t invalid_points = 0;   // NaN/inf coordinates: normal (0,0,1), depth 0
     double max_depth = 0;         // largest escapable tau in the grid (the enclosed depth)
     int directions = 0;
+    int64_t active_voxels = 0;    // voxels next to a point (the ones that keep results)
+    // debug only: canonical index (x + nx*(y + ny*z)) of each active voxel, its
+    // tau per direction (inf: no escape) and its escape normal and depth (depth
+    // -1: no escape).
+    std::vector<int64_t> debug_voxels;
+    std::vector<float> debug_tau, debug_normal, debug_depth;
 };
 
 // The K deterministic unit directions (Fibonacci sphere), xyz interleaved.

@@ -9,7 +9,7 @@ using namespace hairusd::bind;
 namespace {
 
 nb::dict bake_self_shadow_py(In<float> points, In<float> weights, In<float> skin_triangles, int resolution,
-                             int directions, int padding) {
+                             int directions, int padding, bool debug) {
     require(points.size() == 0 || (points.ndim() == 2 && points.shape(1) == 3),
             "bake_self_shadow: points must be float32[N, 3]");
     const size_t N = points.size() == 0 ? 0 : points.shape(0);
@@ -22,6 +22,7 @@ nb::dict bake_self_shadow_py(In<float> points, In<float> weights, In<float> skin
     params.resolution = resolution;
     params.directions = directions;
     params.padding = padding;
+    params.debug = debug;
     std::vector<float> normals(N * 3), depth(N);
     BakeResult r;
     {
@@ -43,6 +44,14 @@ nb::dict bake_self_shadow_py(In<float> points, In<float> weights, In<float> skin
     d["invalid_points"] = r.invalid_points;
     d["max_depth"] = r.max_depth;
     d["directions"] = r.directions;
+    d["active_voxels"] = r.active_voxels;
+    if (debug) {
+        const size_t A = r.debug_voxels.size(), K = size_t(r.directions);
+        d["voxel_index"] = to_numpy(std::move(r.debug_voxels), {A});
+        d["voxel_tau"] = to_numpy(std::move(r.debug_tau), {A, K});
+        d["voxel_normal"] = to_numpy(std::move(r.debug_normal), {A, size_t(3)});
+        d["voxel_depth"] = to_numpy(std::move(r.debug_depth), {A});
+    }
     return d;
 }
 
@@ -58,10 +67,13 @@ Out<float> bake_directions_py(int k) {
 void bind_bake(nb::module_& m) {
     m.def("bake_self_shadow", &bake_self_shadow_py, nb::arg("points"), nb::arg("weights"),
           nb::arg("skin_triangles"), nb::arg("resolution"), nb::arg("directions"), nb::arg("padding") = 2,
+          nb::arg("debug") = false,
           "Self-shadow bake: per point a unit escape normal and the optical depth (absolute, not\n"
           "normalised) along it. weights: hair area per point (segment length x width).\n"
           "Returns a dict: normals, depth, grid, origin, voxel_size, skin_voxels, inside_voxels,\n"
-          "enclosed_points, fallback_points, skin_points, invalid_points, max_depth, directions.");
+          "enclosed_points, fallback_points, skin_points, invalid_points, max_depth, directions,\n"
+          "active_voxels; with debug=True also voxel_index (canonical x + nx*(y + ny*z)),\n"
+          "voxel_tau [A, K] (inf: no escape), voxel_normal, voxel_depth (-1: no escape).");
     m.def("bake_directions", &bake_directions_py, nb::arg("k"),
           "The k deterministic unit directions (Fibonacci sphere) the bake sweeps, float32[k, 3].");
 }

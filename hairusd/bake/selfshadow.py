@@ -1,0 +1,143 @@
+"""Computing the bake: every hair prim's control points, in world space, into one grid.
+
+Hair shadows hair across prims; the stage's meshes are skin (their surface and
+the inside of closed ones block escape). The C++ kernel sweeps the grid once
+per escape direction; here we gather its inputs (points, the hair area each
+point stands for, skin triangles) and map its output back to each prim's
+object space, with the depth normalised to [0, 1] and its scale.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hairusd import _core
+from hairusd.errors import Diagnostics, InputError
+from hairusd.scene.prims import HairPrim, MeshPrim
+
+
+@dataclass
+class PrimBake:
+    hair: HairPrim
+    normal: np.ndarray  # (N, 3) object space, unit
+    depth: np.ndarray  # (N,) in [0, 1]
+
+
+@dataclass
+class BakeResult:
+    prims: list[PrimBake]
+    scale: float
+    stats: dict = field(default_factory=dict)
+
+
+def default_resolution(points: int) -> int:
+    """Voxels on the longest axis from the point count: about cbrt(N)/2, within 32..256."""
+    return int(np.clip(round(np.cbrt(max(points, 1)) / 2.0), 32, 256))
+
+
+def _per_point_widths(hair: HairPrim) -> np.ndarray | None:
+    if hair.widths is None:
+        return None
+    pv, n = hair.widths, hair.point_count
+    vals = pv.values.reshape(-1).astype(np.float32)
+    if pv.interpolation == "constant":
+        return np.full(n, vals[0], np.float32)
+    if pv.interpolation == "uniform":
+        return np.repeat(vals, hair.counts.astype(np.int64))
+    if pv.interpolation == "vertex":
+        return vals
+    # varying: evaluate at each control point's share of the curve parameter
+    t, b, w = hair.codes
+    counts = hair.counts.astype(np.int64)
+    segs = _core.segment_counts(hair.counts, t, b, w).astype(np.float32)
+    curve = np.repeat(np.arange(len(counts), dtype=np.int32), counts)
+    starts = np.repeat(np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    k = (np.arange(n) - starts).astype(np.float32)
+    u = k / np.maximum(np.repeat(counts - 1, counts), 1).astype(np.float32) * np.repeat(segs, counts)
+    out, _ = _core.evaluate(vals, 2, hair.counts, t, b, w, curve, np.ascontiguousarray(u, np.float32))
+    return out.astype(np.float32)
+
+
+def point_weights(hair: HairPrim, world: np.ndarray, fallback_width: float) -> np.ndarray:
+    """Hair area per control point: its share of the adjacent segment lengths x its width."""
+    counts = hair.counts.astype(np.int64)
+    seg = np.linalg.norm(np.diff(world, axis=0), axis=1)
+    ends = np.cumsum(counts) - 1
+    valid = np.ones(len(seg), bool)
+    valid[ends[:-1][ends[:-1] < len(seg)]] = False  # no segment between two curves
+    seg = np.where(valid & np.isfinite(seg), seg, 0.0)
+    length = np.zeros(len(world))
+    length[:-1] += 0.5 * seg
+    length[1:] += 0.5 * seg
+    widths = _per_point_widths(hair)
+    scale = abs(np.linalg.det(hair.to_world[:3, :3])) ** (1.0 / 3.0)
+    w = np.full(len(world), fallback_width) if widths is None else np.maximum(widths, 0.0) * scale
+    return (length * w).astype(np.float32)
+
+
+def _skin_triangles(meshes: list[MeshPrim]) -> np.ndarray:
+    tris = []
+    for mesh in meshes:
+        world = mesh.points.astype(np.float64) @ mesh.to_world[:3, :3] + mesh.to_world[3, :3]
+        tris.append(world[mesh.triangles].astype(np.float32))
+    return np.ascontiguousarray(np.concatenate(tris)) if tris else np.zeros((0, 3, 3), np.float32)
+
+
+def bake_scene(scene, resolution: int | None = None, directions: int = 64,
+               diagnostics: Diagnostics | None = None) -> BakeResult:
+    diagnostics = diagnostics or scene.diagnostics
+    t0 = time.perf_counter()
+    hair = [h for h in scene.hair_prims() if h.instance is None and h.prototype_key == h.path]
+    skipped = [h.path for h in scene.hair_prims() if h not in hair]
+    if skipped:
+        diagnostics.warn(f"{scene.stage_path}: {len(skipped)} instanced hair prim(s) are not baked "
+                         f"(instance proxies cannot hold per-instance primvars), e.g. {skipped[0]}")
+    if not hair:
+        raise InputError(f"{scene.stage_path}: no hair to bake (no renderable BasisCurves prims)")
+    if directions < 1:
+        raise InputError(f"--directions {directions}: must be at least 1")
+    worlds = [h.points.astype(np.float64) @ h.to_world[:3, :3] + h.to_world[3, :3] for h in hair]
+    all_world = np.concatenate(worlds)
+    finite = np.isfinite(all_world).all(axis=1)
+    seg_lengths = np.concatenate([np.linalg.norm(np.diff(w, axis=0), axis=1) for w in worlds])
+    seg_lengths = seg_lengths[np.isfinite(seg_lengths) & (seg_lengths > 0)]
+    fallback_width = 0.1 * float(np.median(seg_lengths)) if len(seg_lengths) else 1e-3
+    if any(h.widths is None for h in hair):
+        diagnostics.warn(f"{scene.stage_path}: hair without widths is baked as {fallback_width:.3g} wide "
+                         "(a tenth of the median segment length)")
+    weights = np.concatenate([point_weights(h, w, fallback_width) for h, w in zip(hair, worlds)])
+    n_points = int(len(all_world))
+    res = int(resolution or default_resolution(int(finite.sum())))
+    if res < 1 or res > 2048:
+        raise InputError(f"--resolution {res}: must be between 1 and 2048")
+    skin = _skin_triangles(scene.meshes())
+    t_gather = time.perf_counter() - t0
+    out = _core.bake_self_shadow(np.ascontiguousarray(all_world, np.float32), np.ascontiguousarray(weights),
+                                 skin, res, int(directions))
+    t_kernel = time.perf_counter() - t0 - t_gather
+    tau = np.asarray(out["depth"], np.float64)
+    finite_tau = tau[np.isfinite(tau)]
+    scale = float(max(finite_tau.max(), 1e-6)) if len(finite_tau) else 1.0
+    depth = np.clip(np.nan_to_num(tau / scale, nan=0.0, posinf=1.0), 0.0, 1.0).astype(np.float32)
+    normals = np.asarray(out["normals"], np.float32)
+    prims, start = [], 0
+    for h in hair:
+        n = h.point_count
+        a = h.to_world[:3, :3]
+        try:
+            inv = np.linalg.inv(a)
+        except np.linalg.LinAlgError:
+            inv = np.eye(3)
+        obj = normals[start:start + n].astype(np.float64) @ inv
+        obj /= np.maximum(np.linalg.norm(obj, axis=1, keepdims=True), 1e-30)
+        prims.append(PrimBake(h, obj.astype(np.float32), depth[start:start + n]))
+        start += n
+    grid = [int(v) for v in out["grid"]]
+    stats = {"hairs": int(sum(h.curve_count for h in hair)), "points": n_points, "grid": grid,
+             "resolution": res, "voxel_size": float(out["voxel_size"]), "directions": int(out["directions"]),
+             "skin_voxels": int(out["skin_voxels"]), "enclosed_points": int(out.get("enclosed_points", 0)),
+             "fallback_points": int(out.get("fallback_points", 0)), "scale": scale,
+             "time_s": {"gather": round(t_gather, 4), "kernel": round(t_kernel, 4)}}
+    return BakeResult(prims, scale, stats)

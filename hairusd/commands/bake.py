@@ -1,0 +1,49 @@
+"""`hairusd bake`: voxel self-shadow normals and depths, written back into the stage."""
+from __future__ import annotations
+
+import json
+import resource
+import sys
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+from hairusd.bake.selfshadow import bake_scene
+from hairusd.errors import Diagnostics, InputError
+from hairusd.scene.pipeline import build_scene
+from hairusd.stage.reader import open_stage
+from hairusd.stage.writer import BakeWriter
+
+
+def run(args) -> int:
+    t0 = time.perf_counter()
+    stage = open_stage(args.stage)
+    diag = Diagnostics(strict=args.strict)
+    mode = "in_place" if args.in_place else "output" if args.output else "sibling"
+    writer = BakeWriter(stage.GetRootLayer(), mode, args.output)
+    if args.frames:
+        a, b = args.frames
+        if b < a:
+            raise InputError(f"--frames {a:g}:{b:g}: the end is before the start")
+        frames = [float(f) for f in range(int(a), int(b) + 1)]
+    else:
+        frames = [None]
+    stats = {}
+    for frame in tqdm(frames, desc="bake", unit="frame", disable=None if len(frames) > 1 else True):
+        scene = build_scene(stage, time=frame, diagnostics=diag)
+        result = bake_scene(scene, args.resolution, args.directions, diag)
+        writer.add(result.prims, result.scale, result.stats, frame)
+        stats = result.stats
+    t1 = time.perf_counter()
+    target = writer.commit()
+    stats["time_s"]["write"] = round(time.perf_counter() - t1, 4)
+    stats["time_s"]["total"] = round(time.perf_counter() - t0, 4)
+    stats.update(output_layer=target, frames=[f for f in frames if f is not None],
+                 peak_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
+                 warnings=list(diag.lines))
+    print(f"hairusd: baked {stats['hairs']} hairs ({stats['points']} points, grid {'x'.join(map(str, stats['grid']))}, "
+          f"{stats['directions']} directions) into {target} in {stats['time_s']['total']:.2f} s", file=sys.stderr)
+    if args.json_stats:
+        Path(args.json_stats).write_text(json.dumps(stats, indent=2))
+    return 0

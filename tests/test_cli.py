@@ -1,0 +1,246 @@
+"""The console script as users run it: `hairusd ...` in a subprocess, cwd=tmp_path so that the
+installed package (not the source tree) is imported.
+
+`hairusd info` runs on every stage of the shared test data (OpenUSD and arnold-usd test files; see
+testdata/README.md) and its counts are checked against usd-core's own reading of the same prims.
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import hairusd  # noqa: F401
+from hairusd import cli
+from pxr import Sdf, Usd, UsdGeom, Vt
+
+from helpers import TESTDATA_STAGES
+
+
+def _script() -> list[str]:
+    beside = Path(sys.executable).parent / "hairusd"  # the script pip installed next to this python
+    if beside.is_file():
+        return [str(beside)]
+    found = shutil.which("hairusd")
+    if found is None:
+        pytest.skip("the hairusd console script is not installed")
+    return [found]
+
+
+def run(args, cwd, timeout=120) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    return subprocess.run(_script() + [str(a) for a in args], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+def one_line(text: str) -> str:
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    assert len(lines) == 1, text
+    return lines[0]
+
+
+# -- help and usage -------------------------------------------------------------------------------
+def test_help_lists_the_commands(tmp_path):
+    r = run(["--help"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    for command in ("bake", "render", "preview", "info"):
+        assert re.search(rf"^\s+{command}\b", r.stdout, re.M), command
+
+
+def test_usage_error_exits_2(tmp_path):
+    r = run(["info"], tmp_path)  # missing STAGE
+    assert r.returncode == 2 and "usage" in r.stderr
+    r = run(["frobnicate"], tmp_path)
+    assert r.returncode == 2
+
+
+# -- info on the shared test data -----------------------------------------------------------------
+@pytest.fixture(scope="module")
+def info_runs(tmp_path_factory):
+    """`hairusd info --json` through the console script for every test data stage, two at a time."""
+    if not TESTDATA_STAGES:
+        pytest.skip("shared test data not found (set HAIRUSD_SHARED)")
+    cwd = tmp_path_factory.mktemp("info")
+    with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
+        results = list(pool.map(lambda p: run(["info", p, "--json"], cwd), TESTDATA_STAGES))
+    return dict(zip(TESTDATA_STAGES, results))
+
+
+def _expected_hair(stage: Usd.Stage, time: Usd.TimeCode):
+    """usd-core's view: BasisCurves prims that are visible, of a rendered purpose, not prototypes of a
+    PointInstancer, with counts authored -> (curve count, point count)."""
+    out = {}
+    it = iter(Usd.PrimRange.Stage(stage, Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)))
+    for prim in it:
+        if prim.IsA(UsdGeom.PointInstancer):
+            it.PruneChildren()
+            continue
+        if not prim.IsA(UsdGeom.BasisCurves):
+            continue
+        curves = UsdGeom.BasisCurves(prim)
+        if curves.ComputeVisibility(time) == UsdGeom.Tokens.invisible:
+            continue
+        if curves.ComputePurpose() not in ("default", "render"):
+            continue
+        counts = curves.GetCurveVertexCountsAttr().Get(time)
+        if not counts:
+            continue
+        points = curves.GetPointsAttr().Get(time)
+        out[str(prim.GetPath())] = (curves.GetCurveCount(time), len(points) if points else 0)
+    return out
+
+
+@pytest.mark.parametrize("stage_path", TESTDATA_STAGES, ids=[f"{p.parent.name}/{p.name}" for p in TESTDATA_STAGES])
+def test_info_on_shared_test_data(info_runs, stage_path, capsys):
+    js = info_runs[stage_path]
+    assert js.returncode == 0, js.stderr
+    info = json.loads(js.stdout)
+    assert js.stderr == ""  # --json: warnings go into the document, not onto stderr
+    # the text form (run in this process: the console script is main()) exits 0 and prints the
+    # same warnings on stderr, one line each
+    assert cli.main(["info", str(stage_path)]) == 0
+    text = capsys.readouterr()
+    assert text.out.startswith("stage ") and f"{info['totals']['curves']} curves" in text.out
+    assert text.err.splitlines() == [f"hairusd: {w}" for w in info["warnings"]]
+
+    stage = Usd.Stage.Open(str(stage_path))
+    time = Usd.TimeCode.Default() if info["time"] is None else Usd.TimeCode(info["time"])
+    expected = _expected_hair(stage, time)
+    kept = {}
+    for h in info["hair"]:
+        if h["instance"] is not None:  # a PointInstancer instance: /instancer[i]/prototype/path
+            continue
+        kept[h["path"]] = (h["curves"], h["points"])
+    # every prim we keep is one usd-core sees, with usd-core's own counts
+    for path, (curves, points) in kept.items():
+        assert path in expected, path
+        assert (curves, points) == expected[path], path
+    # every prim we drop is named in a warning saying so
+    for path in set(expected) - set(kept):
+        assert any(f": {path}: " in w and "skipped" in w for w in info["warnings"]), (path, info["warnings"])
+    totals = info["totals"]
+    assert totals["prims"] == len(info["hair"])
+    assert totals["curves"] == sum(h["curves"] for h in info["hair"])
+    assert totals["points"] == sum(h["points"] for h in info["hair"])
+    assert totals["curves"] == sum(expected[p][0] for p in kept) + sum(
+        h["curves"] for h in info["hair"] if h["instance"] is not None)
+    assert info["meters_per_unit"] == pytest.approx(UsdGeom.GetStageMetersPerUnit(stage))
+    assert info["up_axis"] == UsdGeom.GetStageUpAxis(stage)
+
+
+def test_info_counts_on_known_files(info_runs, testdata):
+    """A few figures checked by hand against the files."""
+    def info(rel):
+        return json.loads(info_runs[testdata / rel].stdout)
+
+    more = info("openusd/moreCurves.usda")
+    assert more["up_axis"] == "Z"
+    # moreCurves holds native instances: every instance proxy is read
+    assert any("Instanced" in h["path"] for h in more["hair"])
+    pinned = info("openusd/pinnedCurves.usda")
+    assert [(h["curves"], h["points"], h["wrap"]) for h in pinned["hair"]] == [(4, 11, "pinned")]
+    assert any("too short" in w for w in pinned["warnings"])  # the one-point curve
+    basic = info("openusd/basicCurves.usda")
+    assert basic["totals"] == {"prims": 7, "curves": 7, "points": 30}
+    assert all(h["widths"]["inferred"] and h["widths"]["interpolation"] == "constant" for h in basic["hair"])
+
+
+# -- errors ---------------------------------------------------------------------------------------
+def test_missing_file_exits_2_with_one_line(tmp_path):
+    missing = tmp_path / "no_such_stage.usda"
+    r = run(["info", missing], tmp_path)
+    assert r.returncode == 2
+    line = one_line(r.stderr)
+    assert line.startswith("hairusd: error: ") and str(missing) in line
+    assert r.stdout == ""
+
+
+@pytest.mark.parametrize("content", [b"\x00\x01\x02garbage\xff\xfe" * 100, b"#usda 1.0\ndef Xform \"a\" {{{ nope\n",
+                                     b"PXR-USDC" + b"\x00" * 64])
+def test_unreadable_file_exits_2_with_one_line(tmp_path, content):
+    bad = tmp_path / "garbage.usda"
+    bad.write_bytes(content)
+    r = run(["info", bad], tmp_path)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    line = one_line(r.stderr)
+    assert line.startswith("hairusd: error: ") and "garbage.usda" in line
+    assert "Traceback" not in r.stderr
+
+
+def _stage_with_a_bad_prim(tmp_path):
+    path = tmp_path / "bad_prim.usda"
+    stage = Usd.Stage.CreateNew(str(path))
+    for name, counts in (("good", [4, 4]), ("broken", [4, 5])):
+        c = UsdGeom.BasisCurves.Define(stage, f"/hair/{name}")
+        c.CreateCurveVertexCountsAttr(Vt.IntArray(counts))
+        c.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.zeros((8, 3), np.float32)))
+        c.CreateBasisAttr("catmullRom")
+    stage.GetRootLayer().Save()
+    return path
+
+
+def test_bad_prim_warns_and_the_rest_is_read(tmp_path):
+    path = _stage_with_a_bad_prim(tmp_path)
+    r = run(["info", path], tmp_path)
+    assert r.returncode == 0, r.stderr
+    line = one_line(r.stderr)
+    assert "/hair/broken" in line and str(path) in line and "skipped" in line
+    assert "/hair/good" in r.stdout and "/hair/broken" not in r.stdout
+    r = run(["info", path, "--json"], tmp_path)
+    info = json.loads(r.stdout)
+    assert [h["path"] for h in info["hair"]] == ["/hair/good"]
+    assert len(info["warnings"]) == 1 and "/hair/broken" in info["warnings"][0]
+
+
+def test_bad_prim_under_strict_exits_2_with_one_line(tmp_path):
+    path = _stage_with_a_bad_prim(tmp_path)
+    for extra in ([], ["--json"]):
+        r = run(["info", path, "--strict", *extra], tmp_path)
+        assert r.returncode == 2, (r.stdout, r.stderr)
+        line = one_line(r.stderr)
+        assert line.startswith("hairusd: error: ")
+        assert "/hair/broken" in line and str(path) in line
+        assert r.stdout == ""
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    path = _stage_with_a_bad_prim(tmp_path)
+    r = run(["--debug", "info", path, "--strict"], tmp_path)
+    assert r.returncode == 2 and "Traceback" in r.stderr
+
+
+def test_info_at_a_frame(tmp_path):
+    path = tmp_path / "anim.usda"
+    stage = Usd.Stage.CreateNew(str(path))
+    stage.SetStartTimeCode(1)
+    stage.SetEndTimeCode(2)
+    c = UsdGeom.BasisCurves.Define(stage, "/hair")
+    c.CreateTypeAttr("linear")
+    counts = c.CreateCurveVertexCountsAttr()
+    points = c.CreatePointsAttr()
+    counts.Set(Vt.IntArray([2]), 1)
+    points.Set(Vt.Vec3fArray([(0, 0, 0), (0, 1, 0)]), 1)
+    counts.Set(Vt.IntArray([2, 3]), 2)
+    points.Set(Vt.Vec3fArray([(0, 0, 0)] * 5), 2)
+    stage.GetRootLayer().Save()
+    default = json.loads(run(["info", path, "--json"], tmp_path).stdout)
+    assert default["time"] == 1.0 and default["totals"]["curves"] == 1
+    f2 = json.loads(run(["info", path, "--json", "--frame", "2"], tmp_path).stdout)
+    assert f2["time"] == 2.0 and f2["totals"] == {"prims": 1, "curves": 2, "points": 5}
+
+
+def test_not_yet_built_commands_fail_cleanly(tmp_path):
+    # whatever exists of bake/render/preview, a missing stage is bad input: exit 2, one line
+    for command in ("bake", "preview"):
+        r = run([command, tmp_path / "missing.usda"], tmp_path)
+        assert r.returncode == 2, (command, r.stderr)
+        assert "Traceback" not in r.stderr
+        one_line(r.stderr)
