@@ -41,6 +41,17 @@ def run(args, cwd, timeout=120) -> subprocess.CompletedProcess:
                           timeout=timeout, env=env)
 
 
+def run_here(args, capsys) -> tuple[int, str, str]:
+    """The same entry point in this process (cheaper than a subprocess where the script adds nothing)."""
+    capsys.readouterr()
+    try:
+        rc = cli.main([str(a) for a in args])
+    except SystemExit as exc:  # argparse usage errors
+        rc = exc.code
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
 def one_line(text: str) -> str:
     lines = [ln for ln in text.splitlines() if ln.strip()]
     assert len(lines) == 1, text
@@ -55,11 +66,11 @@ def test_help_lists_the_commands(tmp_path):
         assert re.search(rf"^\s+{command}\b", r.stdout, re.M), command
 
 
-def test_usage_error_exits_2(tmp_path):
-    r = run(["info"], tmp_path)  # missing STAGE
-    assert r.returncode == 2 and "usage" in r.stderr
-    r = run(["frobnicate"], tmp_path)
-    assert r.returncode == 2
+def test_usage_error_exits_2(capsys):
+    rc, _, err = run_here(["info"], capsys)  # missing STAGE
+    assert rc == 2 and "usage" in err
+    rc, _, _ = run_here(["frobnicate"], capsys)
+    assert rc == 2
 
 
 # -- info on the shared test data -----------------------------------------------------------------
@@ -163,16 +174,23 @@ def test_missing_file_exits_2_with_one_line(tmp_path):
     assert r.stdout == ""
 
 
-@pytest.mark.parametrize("content", [b"\x00\x01\x02garbage\xff\xfe" * 100, b"#usda 1.0\ndef Xform \"a\" {{{ nope\n",
-                                     b"PXR-USDC" + b"\x00" * 64])
-def test_unreadable_file_exits_2_with_one_line(tmp_path, content):
+GARBAGE = [b"\x00\x01\x02garbage\xff\xfe" * 100, b"#usda 1.0\ndef Xform \"a\" {{{ nope\n",
+           b"PXR-USDC" + b"\x00" * 64]
+
+
+def test_unreadable_file_exits_2_with_one_line(tmp_path, capsys):
     bad = tmp_path / "garbage.usda"
-    bad.write_bytes(content)
+    bad.write_bytes(GARBAGE[0])
     r = run(["info", bad], tmp_path)
     assert r.returncode == 2, (r.stdout, r.stderr)
     line = one_line(r.stderr)
     assert line.startswith("hairusd: error: ") and "garbage.usda" in line
     assert "Traceback" not in r.stderr
+    for content in GARBAGE[1:]:  # a broken text layer, a truncated binary one
+        bad.write_bytes(content)
+        rc, out, err = run_here(["info", bad], capsys)
+        assert rc == 2 and out == ""
+        assert one_line(err).startswith("hairusd: error: ") and "garbage.usda" in err
 
 
 def _stage_with_a_bad_prim(tmp_path):
@@ -187,37 +205,39 @@ def _stage_with_a_bad_prim(tmp_path):
     return path
 
 
-def test_bad_prim_warns_and_the_rest_is_read(tmp_path):
+def test_bad_prim_warns_and_the_rest_is_read(tmp_path, capsys):
     path = _stage_with_a_bad_prim(tmp_path)
     r = run(["info", path], tmp_path)
     assert r.returncode == 0, r.stderr
     line = one_line(r.stderr)
     assert "/hair/broken" in line and str(path) in line and "skipped" in line
     assert "/hair/good" in r.stdout and "/hair/broken" not in r.stdout
-    r = run(["info", path, "--json"], tmp_path)
-    info = json.loads(r.stdout)
+    rc, out, err = run_here(["info", path, "--json"], capsys)
+    assert rc == 0 and err == ""
+    info = json.loads(out)
     assert [h["path"] for h in info["hair"]] == ["/hair/good"]
     assert len(info["warnings"]) == 1 and "/hair/broken" in info["warnings"][0]
 
 
-def test_bad_prim_under_strict_exits_2_with_one_line(tmp_path):
+def test_bad_prim_under_strict_exits_2_with_one_line(tmp_path, capsys):
     path = _stage_with_a_bad_prim(tmp_path)
-    for extra in ([], ["--json"]):
-        r = run(["info", path, "--strict", *extra], tmp_path)
-        assert r.returncode == 2, (r.stdout, r.stderr)
-        line = one_line(r.stderr)
+    r = run(["info", path, "--strict"], tmp_path)
+    results = [(r.returncode, r.stdout, r.stderr), run_here(["info", path, "--strict", "--json"], capsys)]
+    for rc, out, err in results:
+        assert rc == 2, (out, err)
+        line = one_line(err)
         assert line.startswith("hairusd: error: ")
         assert "/hair/broken" in line and str(path) in line
-        assert r.stdout == ""
+        assert out == ""
 
 
-def test_debug_shows_the_traceback(tmp_path):
+def test_debug_shows_the_traceback(tmp_path, capsys):
     path = _stage_with_a_bad_prim(tmp_path)
-    r = run(["--debug", "info", path, "--strict"], tmp_path)
-    assert r.returncode == 2 and "Traceback" in r.stderr
+    rc, _, err = run_here(["--debug", "info", path, "--strict"], capsys)
+    assert rc == 2 and "Traceback" in err
 
 
-def test_info_at_a_frame(tmp_path):
+def test_info_at_a_frame(tmp_path, capsys):
     path = tmp_path / "anim.usda"
     stage = Usd.Stage.CreateNew(str(path))
     stage.SetStartTimeCode(1)
@@ -231,16 +251,16 @@ def test_info_at_a_frame(tmp_path):
     counts.Set(Vt.IntArray([2, 3]), 2)
     points.Set(Vt.Vec3fArray([(0, 0, 0)] * 5), 2)
     stage.GetRootLayer().Save()
-    default = json.loads(run(["info", path, "--json"], tmp_path).stdout)
+    default = json.loads(run_here(["info", path, "--json"], capsys)[1])
     assert default["time"] == 1.0 and default["totals"]["curves"] == 1
-    f2 = json.loads(run(["info", path, "--json", "--frame", "2"], tmp_path).stdout)
+    f2 = json.loads(run_here(["info", path, "--json", "--frame", "2"], capsys)[1])
     assert f2["time"] == 2.0 and f2["totals"] == {"prims": 1, "curves": 2, "points": 5}
 
 
-def test_not_yet_built_commands_fail_cleanly(tmp_path):
-    # whatever exists of bake/render/preview, a missing stage is bad input: exit 2, one line
+def test_other_commands_fail_cleanly_on_a_missing_stage(tmp_path, capsys):
+    # whatever exists of bake/preview yet, a missing stage is bad input: exit 2, one line
     for command in ("bake", "preview"):
-        r = run([command, tmp_path / "missing.usda"], tmp_path)
-        assert r.returncode == 2, (command, r.stderr)
-        assert "Traceback" not in r.stderr
-        one_line(r.stderr)
+        rc, _, err = run_here([command, tmp_path / "missing.usda"], capsys)
+        assert rc == 2, (command, err)
+        assert "Traceback" not in err
+        one_line(err)

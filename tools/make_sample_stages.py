@@ -319,7 +319,7 @@ def _grow(roots: np.ndarray, dirs: np.ndarray, lengths: np.ndarray) -> np.ndarra
     return pts
 
 
-def _taper(n: int, n_points: int, root_w: float, tip_w: float, scale: np.ndarray, power=1.2) -> np.ndarray:
+def _taper(n_points: int, root_w: float, tip_w: float, scale: np.ndarray, power=1.2) -> np.ndarray:
     s = np.linspace(0.0, 1.0, n_points, dtype=_F32)
     profile = (root_w + (tip_w - root_w) * s ** _F32(power)).astype(_F32)
     return scale.astype(_F32)[:, None] * profile[None, :]
@@ -440,7 +440,7 @@ def hairball_hair(rng, n: int, n_points: int):
     dirs = dn * radial + f(bend)[:, None, None] * s[None, :, None] * e1 + f(amp)[:, None, None] * (e1 * ca + e2 * sa)
     dirs = _normalize(dirs)
     pts = _grow(HAIRBALL_RADIUS * d, dirs, length)
-    widths = _taper(n, n_points, 0.03, 0.004, wscale)
+    widths = _taper(n_points, 0.03, 0.004, wscale)
     return pts, widths, _dir_uv(d)
 
 
@@ -516,7 +516,7 @@ def _fur_strands(rng, d: np.ndarray, n_points: int, kind: str):
     dirs = normal.astype(_F32)[:, None, :] * (1.0 - b) + comb.astype(_F32)[:, None, :] * (1.2 * b) \
         + wobble[:, None, :] * s[None, :, None]
     pts = _grow(roots, _normalize(dirs), length)
-    widths = _taper(n, n_points, root_w, tip_w, rng.uniform(0.8, 1.2, n))
+    widths = _taper(n_points, root_w, tip_w, rng.uniform(0.8, 1.2, n))
     return pts, widths
 
 
@@ -655,7 +655,7 @@ def longhair_hair(rng, n: int, n_points: int, n_clumps: int):
     pts = guides.astype(_F32)[clump] + offset[:, None, :] * keep[..., None] + noise
     pts[:, 0] = roots  # the root stays on the scalp
     pts[:, 1:] = _push_out(pts[:, 1:], (HEAD_RADII * 1.01).astype(_F32))
-    widths = _taper(n, n_points, 0.045, 0.015, rng.uniform(0.85, 1.15, n), power=1.0)
+    widths = _taper(n_points, 0.045, 0.015, rng.uniform(0.85, 1.15, n), power=1.0)
     return pts, widths, _dir_uv(d), guides
 
 
