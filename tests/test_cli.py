@@ -20,7 +20,7 @@ import pytest
 
 import hairusd  # noqa: F401
 from hairusd import cli
-from pxr import Sdf, Usd, UsdGeom, Vt
+from pxr import Usd, UsdGeom, Vt
 
 from helpers import TESTDATA_STAGES
 

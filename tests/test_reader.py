@@ -141,8 +141,8 @@ def test_point_instancer_of_a_curves_prototype(tmp_path):
     by_index = {h.instance: h for h in hair.values()}
     assert sorted(by_index) == list(range(6))
     for i, h in by_index.items():
-        assert h.curve_count == (1 if i in (1, 4) else 1)
-        assert h.point_count == (5 if i in (1, 4) else 4)
+        assert h.curve_count == 1
+        assert h.point_count == (5 if i in (1, 4) else 4)  # instances 1 and 4 use the second prototype
         # prototype root translate, then the instance's scale and position, then the instancer's parents
         want = np.array([0.0, 100.0 if i not in (1, 4) else 0.0, 0.0]) * 2.0 + [i, 0, 1000]
         np.testing.assert_allclose(translation(h.to_world), want, atol=1e-9)
@@ -621,11 +621,14 @@ def _bad_stage(tmp_path, problem):
         c.CreateNormalsAttr(Vt.Vec3fArray([(0, 0, 1)] * 3))
     elif problem == "uv_size":
         UsdGeom.PrimvarsAPI(c).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, "uniform").Set([(0, 0)] * 3)
+    elif problem == "uv_empty":  # an empty array once crashed the reader
+        UsdGeom.PrimvarsAPI(c).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                                             "uniform").Set(Vt.Vec2fArray())
     stage.GetRootLayer().Save()
     return path
 
 
-BAD = ["counts_sum", "widths_size", "negative_counts", "normals_size", "uv_size"]
+BAD = ["counts_sum", "widths_size", "negative_counts", "normals_size", "uv_size", "uv_empty"]
 
 
 @pytest.mark.parametrize("problem", BAD)
@@ -702,3 +705,29 @@ def test_missing_and_unreadable_files_are_input_errors(tmp_path):
         build_scene(str(garbage))
     with pytest.raises(InputError, match="directory"):
         build_scene(str(tmp_path))
+
+
+def test_time_sampled_only_curves_on_a_stage_without_a_time_range_are_not_dropped_silently(tmp_path):
+    stage, path = new_stage(tmp_path)
+    c = UsdGeom.BasisCurves.Define(stage, "/hair")
+    c.CreateTypeAttr("linear")
+    c.CreateCurveVertexCountsAttr().Set(Vt.IntArray([2]), 5)
+    c.CreatePointsAttr().Set(Vt.Vec3fArray([(0, 0, 0), (0, 1, 0)]), 5)
+    stage.GetRootLayer().Save()
+    scene, hair, diag = read(path)
+    assert scene.time.IsDefault() and not hair  # USD value resolution: Default reads no time samples
+    assert len(diag.lines) == 1 and "/hair" in diag.lines[0] and "time samples" in diag.lines[0]
+    _, hair, diag = read(path, time=5)
+    assert list(hair) == ["/hair"] and not diag.lines
+
+
+def test_mesh_with_negative_face_counts_is_skipped_not_a_crash(tmp_path):
+    stage, path = new_stage(tmp_path)
+    m = UsdGeom.Mesh.Define(stage, "/skin")
+    m.CreatePointsAttr([(0, 0, 0), (1, 0, 0), (1, 1, 0)])
+    m.CreateFaceVertexCountsAttr([5, -2])  # sums to the 3 indices: only the sign tells
+    m.CreateFaceVertexIndicesAttr([0, 1, 2])
+    stage.GetRootLayer().Save()
+    scene, _, diag = read(path)
+    assert scene.meshes() == []
+    assert len(diag.lines) == 1 and "/skin" in diag.lines[0]

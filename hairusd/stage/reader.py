@@ -188,6 +188,11 @@ class StageSceneIndex:
         if counts is None or counts.size == 0:
             if points is not None and len(points):
                 self.diagnostics.bad_prim(source, path, "points but no curveVertexCounts")
+            elif t.IsDefault() and (curves.GetCurveVertexCountsAttr().GetNumTimeSamples()
+                                    or curves.GetPointsAttr().GetNumTimeSamples()):
+                # only time samples, and a stage without a time range: say so rather than drop it silently
+                self.diagnostics.bad_prim(source, path, "curveVertexCounts/points have only time samples and "
+                                          "the stage has no start time code; read it at a frame (--frame)")
             return None
         if points is None or points.size == 0:
             self.diagnostics.bad_prim(source, path, f"{counts.size} curves but no points")
@@ -215,7 +220,8 @@ class StageSceneIndex:
             uv = self._primvar(pv_api, name, np.float32)
             if uv is not None:
                 hair.root_uv_name = name
-                vals = uv.values.reshape(len(uv.values), -1)
+                width = int(np.prod(uv.values.shape[1:])) if uv.values.ndim > 1 else 1
+                vals = uv.values.reshape(len(uv.values), width)  # (not -1: an empty array has no inferable width)
                 uv.values = np.ascontiguousarray(vals[:, :2]) if vals.shape[1] >= 2 else None
                 if uv.values is not None:
                     hair.root_uv = uv  # resolved to one uv per curve by scene.validate
@@ -434,7 +440,8 @@ def read_mesh(prim: Usd.Prim, time, to_world, diagnostics: Diagnostics) -> MeshP
     if points is None or counts is None or indices is None or len(points) == 0:
         return None
     points = points.reshape(-1, 3)
-    if counts.sum() != len(indices) or (len(indices) and (indices.min() < 0 or indices.max() >= len(points))):
+    if (len(counts) and counts.min() < 0) or counts.sum() != len(indices) or \
+            (len(indices) and (indices.min() < 0 or indices.max() >= len(points))):
         diagnostics.bad_prim(source, path, "faceVertexCounts/faceVertexIndices do not match the points")
         return None
     if not np.all(np.isfinite(points)):

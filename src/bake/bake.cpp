@@ -39,6 +39,7 @@
 
 #include "common/parallel.hpp"
 #include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <cstdlib>
 
@@ -49,7 +50,12 @@ constexpr int32_t kNoKey = std::numeric_limits<int32_t>::max();
 constexpr double kPi = 3.14159265358979323846;
 constexpr float kMaxTau = 1e37f;     // keeps the exponent of packed keys below inf/NaN
 constexpr double kMaxSigma = 1e30;
-constexpr double kSkinCornerWeight = 0.5;   // keeps sums of sigma * L finite
+constexpr double kSkinCornerWeight = 0.5;
+// Interpolated normals shorter than this (corner normals spread by more than
+// ~90 degrees: opposite choices in a symmetric escape set, e.g. a ring under
+// an overhang, whose mean would point through the overhang) take the nearest
+// corner's normal instead.
+constexpr double kMinInterpolatedLength = 0.7;   // keeps sums of sigma * L finite
 constexpr double kMemoryLimit = 6.0 * (1ull << 30);  // bytes the grid may use
 
 struct Grid {
@@ -142,6 +148,23 @@ inline float code_tau(uint16_t c) {
     return f;
 }
 
+// One row of a plane: propagate T and B from the upstream plane and keep the
+// reported tau and upstream blocked fraction of the row.
+void sweep_row(const float* t0, const float* t1, const float* b0, const float* b1, float* ot, float* obk,
+               float* rt, float* rb, const float* sg, const float* bl, int64_t n, float w00, float w10,
+               float w01, float w11, float Lf, float halfL) {
+#pragma GCC ivdep
+    for (int64_t t = 0; t < n; ++t) {
+        const float upT = w00 * t0[t] + w10 * t0[t + 1] + w01 * t1[t] + w11 * t1[t + 1];
+        const float upB = w00 * b0[t] + w10 * b0[t + 1] + w01 * b1[t] + w11 * b1[t + 1];
+        const float sv = sg[t];
+        ot[t] = sv * Lf + upT;
+        obk[t] = std::max(bl[t], upB);
+        rt[t] = std::min(halfL * sv + upT, kMaxTau);
+        rb[t] = upB;
+    }
+}
+
 // One direction over the whole grid (permuted layout). Writes the direction's
 // code row for the active voxels and keeps their least tau ignoring skin.
 // work: 4 padded planes and 2 rows.
@@ -178,15 +201,7 @@ void sweep(const float* __restrict sig, const float* __restrict blk, const Layou
             const int64_t row = k * L.n1 + tc;
             const float* __restrict sg = sig + row * L.n0;
             const float* __restrict bl = blk + row * L.n0;
-            for (int64_t t = 0; t < L.n0; ++t) {
-                const float upT = w00 * t0[t] + w10 * t0[t + 1] + w01 * t1[t] + w11 * t1[t + 1];
-                const float upB = w00 * b0[t] + w10 * b0[t + 1] + w01 * b1[t] + w11 * b1[t + 1];
-                const float sv = sg[t];
-                ot[t] = sv * Lf + upT;
-                obk[t] = std::max(bl[t], upB);
-                rt[t] = std::min(halfL * sv + upT, kMaxTau);
-                rb[t] = upB;
-            }
+            sweep_row(t0, t1, b0, b1, ot, obk, rt, rb, sg, bl, L.n0, w00, w10, w01, w11, Lf, halfL);
             for (int64_t e = rows.start[size_t(row)], e1 = rows.start[size_t(row) + 1]; e < e1; ++e) {
                 const int32_t t = rows.tb[size_t(e)], ai = rows.ai[size_t(e)];
                 const float tau = rt[t];
@@ -201,96 +216,189 @@ void sweep(const float* __restrict sig, const float* __restrict blk, const Layou
     }
 }
 
+// exp(-x) for x >= 0, ~1e-5 relative error, branch-free so loops vectorise.
+inline float exp_neg(float x) {
+    const float t = -std::min(x, 80.f) * 1.44269504f;  // log2(e)
+    int i = int(t);                                      // truncates toward 0 (t <= 0)
+    i -= float(i) > t ? 1 : 0;
+    const float f = t - float(i);                        // [0, 1)
+    const float p = 1.f + f * (0.69314718f + f * (0.24022651f + f * (0.05550411f + f * (0.00961813f + f * 0.00133336f))));
+    uint32_t bits = uint32_t(i + 127) << 23;
+    float s;
+    std::memcpy(&s, &bits, sizeof s);
+    return p * s;
+}
+
+constexpr int kLanes = 8;  // direction loops are written 8 wide for the vectoriser
+
+// The sampled directions (padded to a multiple of kLanes with zero vectors)
+// with, for each, its neighbours within ~2 sample spacings and a linear falloff
+// weight (for the anchor's smoothed score).
+struct DirTable {
+    int K = 0, Kp = 0;
+    std::vector<float> x, y, z;
+    std::vector<int32_t> nb_start, nb_idx;
+    std::vector<float> nb_w;
+    float cos_cone = 0, cos_near = 0;
+    double soft_abs = kBakeSoftAbs, soft_rel = kBakeSoftRel;
+
+    explicit DirTable(const std::vector<double>& dirs) : K(int(dirs.size() / 3)) {
+        Kp = (K + kLanes - 1) / kLanes * kLanes;
+        x.assign(size_t(Kp), 0.f);
+        y.assign(size_t(Kp), 0.f);
+        z.assign(size_t(Kp), 0.f);
+        for (int j = 0; j < K; ++j) {
+            x[size_t(j)] = float(dirs[3 * size_t(j)]);
+            y[size_t(j)] = float(dirs[3 * size_t(j) + 1]);
+            z[size_t(j)] = float(dirs[3 * size_t(j) + 2]);
+        }
+        const double spacing = std::sqrt(4.0 * kPi / K);
+        const double cn = std::cos(std::min(kPi / 3, 2.0 * spacing));
+        nb_start.push_back(0);
+        for (int j = 0; j < K; ++j) {
+            for (int i = 0; i < K; ++i) {
+                if (i == j) continue;
+                const double d = double(x[i]) * x[j] + double(y[i]) * y[j] + double(z[i]) * z[j];
+                if (d <= cn) continue;
+                nb_idx.push_back(i);
+                nb_w.push_back(float((d - cn) / (1.0 - cn)));
+            }
+            nb_start.push_back(int32_t(nb_idx.size()));
+        }
+        cos_cone = float(std::cos(kBakeConeDeg * kPi / 180.0));
+        cos_near = float(std::cos(std::min(kPi, 1.5 * spacing)));
+    }
+};
+
 // The soft-minimum escape normal of one voxel from its K codes (see bake.hpp).
 // Returns false when no direction escapes.
 struct Estimator {
-    int K;
-    const float *dx, *dy, *dz;
-    float cos_cone;
-    double soft_abs, soft_rel;
-    float cos_near;
-    int depth_mode;
-    std::vector<float> tau, w;
-    std::vector<uint8_t> ok;
+    const DirTable& D;
+    std::vector<float> tau, w, ok, dot;
 
-    int nearest(float cx, float cy, float cz, bool escapes_only) const {
-        int best = -1;
-        float bd = -2.f;
-        for (int j = 0; j < K; ++j) {
-            if (escapes_only && !ok[j]) continue;
-            float d = dx[j] * cx + dy[j] * cy + dz[j] * cz;
-            if (d > bd) bd = d, best = j;
-        }
-        return best;
+    explicit Estimator(const DirTable& table)
+        : D(table), tau(size_t(table.Kp), 0.f), w(size_t(table.Kp), 0.f), ok(size_t(table.Kp), 0.f),
+          dot(size_t(table.Kp), 0.f) {}
+
+    void dots(const float c[3]) {
+        const float *X = D.x.data(), *Y = D.y.data(), *Z = D.z.data();
+        float* __restrict o = dot.data();
+        for (int j = 0; j < D.Kp; ++j) o[j] = X[j] * c[0] + Y[j] * c[1] + Z[j] * c[2];
     }
 
-    // mean of w d over the cone around c (all directions when cos_min < -1)
-    bool cone_mean(float c[3], float cos_min, double* depth) const {
-        float sx = 0, sy = 0, sz = 0, st = 0, sw = 0;
-        for (int j = 0; j < K; ++j) {
-            const float d = dx[j] * c[0] + dy[j] * c[1] + dz[j] * c[2];
-            const float wj = d >= cos_min ? w[j] : 0.f;
-            sx += wj * dx[j];
-            sy += wj * dy[j];
-            sz += wj * dz[j];
-            st += wj * tau[j];
-            sw += wj;
+    // The sampled directions nearest to c all escape (c lies inside the
+    // escape set, not across its edge).
+    bool escapes_near(const float c[3]) {
+        dots(c);
+        float best[3] = {-3.f, -3.f, -3.f};
+        int bi[3] = {-1, -1, -1};
+        for (int j = 0; j < D.K; ++j) {
+            const float d = dot[j];
+            if (d <= best[2]) continue;
+            int at = 2;
+            while (at > 0 && d > best[at - 1]) {
+                best[at] = best[at - 1];
+                bi[at] = bi[at - 1];
+                --at;
+            }
+            best[at] = d;
+            bi[at] = j;
         }
+        for (int q = 0; q < 3; ++q)
+            if (bi[q] >= 0 && ok[bi[q]] == 0.f) return false;
+        return bi[0] >= 0;
+    }
+
+    // c := normalised mean of w d over the directions within the cone around
+    // c; with_tau: also the weighted tau (returned through *tau_mean).
+    bool cone_mean(float c[3], float cos_min) {
+        dots(c);
+        float ax[kLanes] = {}, ay[kLanes] = {}, az[kLanes] = {}, aw[kLanes] = {};
+        const float *X = D.x.data(), *Y = D.y.data(), *Z = D.z.data(), *W = w.data(), *Dt = dot.data();
+        for (int j0 = 0; j0 < D.Kp; j0 += kLanes)
+            for (int l = 0; l < kLanes; ++l) {
+                const int j = j0 + l;
+                const float wj = Dt[j] >= cos_min ? W[j] : 0.f;
+                ax[l] += wj * X[j];
+                ay[l] += wj * Y[j];
+                az[l] += wj * Z[j];
+                aw[l] += wj;
+            }
+        float sx = 0, sy = 0, sz = 0, sw = 0;
+        for (int l = 0; l < kLanes; ++l) sx += ax[l], sy += ay[l], sz += az[l], sw += aw[l];
         const float len = std::sqrt(sx * sx + sy * sy + sz * sz);
         if (!(sw > 0.f) || !(len > 1e-6f * sw)) return false;
         c[0] = sx / len, c[1] = sy / len, c[2] = sz / len;
-        if (depth) *depth = st / sw;
         return true;
     }
 
     bool run(const uint16_t* codes, float normal[3], float* depth_out) {
+        const int K = D.K, Kp = D.Kp;
         float tmin = std::numeric_limits<float>::infinity();
         int j0 = -1;
         for (int j = 0; j < K; ++j) {
-            ok[j] = codes[j] != kNoEscape;
-            tau[j] = ok[j] ? code_tau(codes[j]) : 0.f;
-            if (ok[j] && tau[j] < tmin) tmin = tau[j], j0 = j;
+            const bool o = codes[j] != kNoEscape;
+            ok[j] = o ? 1.f : 0.f;
+            tau[j] = o ? code_tau(codes[j]) : 0.f;
+            if (o && tau[j] < tmin) tmin = tau[j], j0 = j;
         }
         if (j0 < 0) return false;
-        const float inv_t = float(1.0 / (soft_abs + soft_rel * double(tmin)));
+        const float inv_t = float(1.0 / (D.soft_abs + D.soft_rel * double(tmin)));
+        {
+            float* __restrict W = w.data();
+            const float *T = tau.data(), *O = ok.data();
+            for (int j = 0; j < Kp; ++j) W[j] = O[j] * exp_neg((T[j] - tmin) * inv_t);
+        }
+        // anchor: the escape direction whose neighbourhood escapes best (blocked
+        // neighbours count zero, so the anchor keeps away from the escape set's edge)
+        int ja = j0;
+        float sbest = -1.f;
         for (int j = 0; j < K; ++j) {
-            const float x = (tau[j] - tmin) * inv_t;
-            w[j] = ok[j] && x < 30.f ? std::exp(-x) : 0.f;
+            if (ok[j] == 0.f) continue;
+            float sc = w[j];
+            for (int32_t e = D.nb_start[j]; e < D.nb_start[j + 1]; ++e) sc += D.nb_w[e] * w[D.nb_idx[e]];
+            if (sc > sbest) sbest = sc, ja = j;
         }
-        float c[3];
-        double depth = tmin;
-        bool centred = cone_mean(c, -2.f, nullptr);
-        if (centred) {
-            const int jn = nearest(c[0], c[1], c[2], false);
-            centred = jn >= 0 && ok[jn];
-        }
-        if (!centred) c[0] = dx[j0], c[1] = dy[j0], c[2] = dz[j0];
-        for (int it = 0; it < 3; ++it)
-            if (!cone_mean(c, cos_cone, &depth)) break;
-        const int jn = nearest(c[0], c[1], c[2], false);
-        if (jn < 0 || !ok[jn]) {
-            const int jv = nearest(c[0], c[1], c[2], true);
-            c[0] = dx[jv], c[1] = dy[jv], c[2] = dz[jv];
-            depth = tau[jv];
+        // mean shift from the anchor, each step kept only while it stays inside
+        // the escape set
+        float c[3] = {D.x[ja], D.y[ja], D.z[ja]};
+        for (int it = 0; it < 4; ++it) {
+            float t[3] = {c[0], c[1], c[2]};
+            if (!cone_mean(t, D.cos_cone) || !escapes_near(t)) break;
+            const float moved = std::fabs(t[0] - c[0]) + std::fabs(t[1] - c[1]) + std::fabs(t[2] - c[2]);
+            c[0] = t[0], c[1] = t[1], c[2] = t[2];
+            if (moved < 1e-4f) break;
         }
         normal[0] = c[0], normal[1] = c[1], normal[2] = c[2];
         // depth: tau along the normal, interpolated from the escape directions
         // within ~1.5 sample spacings of it (at least the least tau)
-        {
-            float st = 0, sw = 0;
-            for (int j = 0; j < K; ++j) {
-                const float d = dx[j] * c[0] + dy[j] * c[1] + dz[j] * c[2] - cos_near;
-                const float wj = ok[j] && d > 0.f ? d : 0.f;
-                st += wj * tau[j];
-                sw += wj;
+        dots(c);
+        float at[kLanes] = {}, aw[kLanes] = {};
+        for (int jb = 0; jb < Kp; jb += kLanes)
+            for (int l = 0; l < kLanes; ++l) {
+                const int j = jb + l;
+                const float d = dot[j] - D.cos_near;
+                const float wj = d > 0.f ? d * ok[j] : 0.f;
+                at[l] += wj * tau[j];
+                aw[l] += wj;
             }
-            depth = sw > 0.f ? st / sw : tmin;
-        }
-        if (depth_mode == 1) depth = tmin;
-        *depth_out = float(std::max(double(tmin), depth));
+        float st = 0, sw = 0;
+        for (int l = 0; l < kLanes; ++l) st += at[l], sw += aw[l];
+        const float depth = sw > 0.f ? st / sw : tmin;
+        *depth_out = std::max(tmin, depth);
         return true;
     }
 };
+
+// What the points read of a voxel: normal and depth, the class encoded in d.
+//   d >= 0: free voxel with an escape; d <= -4: skin voxel with an escape
+//   (depth -d - 4); d = -1 / -2 / -3: free / skin / inside voxel without an
+//   escape, n = least tau direction ignoring skin (the enclosed fallback).
+struct VoxelRec {
+    float n[3];
+    float d;
+};
+constexpr float kRecFreeBlocked = -1.f, kRecSkinBlocked = -2.f, kRecInside = -3.f, kRecSkinBase = -4.f;
 
 struct PointCounts {
     int64_t enclosed = 0, fallback = 0, skin = 0, invalid = 0;
@@ -324,11 +432,15 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
 
     static const bool timing = std::getenv("HAIRUSD_BAKE_TIMING") != nullptr;
     auto t_last = std::chrono::steady_clock::now();
+    std::clock_t c_last = std::clock();
     auto lap = [&](const char* what) {
         if (!timing) return;
         auto now = std::chrono::steady_clock::now();
-        std::fprintf(stderr, "bake %-12s %8.3f s\n", what, std::chrono::duration<double>(now - t_last).count());
+        std::clock_t c = std::clock();
+        std::fprintf(stderr, "bake %-10s wall %7.3f s  cpu %7.3f s\n", what,
+                     std::chrono::duration<double>(now - t_last).count(), double(c - c_last) / CLOCKS_PER_SEC);
         t_last = now;
+        c_last = c;
     };
     BakeResult res;
     const int K = params.directions;
@@ -620,6 +732,9 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
         for (int64_t v = 0; v < V; ++v)
             if (mark[size_t(v)].load(std::memory_order_relaxed)) amap[size_t(v)] = int32_t(A++);
     }
+    std::vector<uint32_t> avox(static_cast<size_t>(A));  // active index -> canonical voxel
+    for (int64_t v = 0; v < V; ++v)
+        if (amap[size_t(v)] >= 0) avox[size_t(amap[size_t(v)])] = uint32_t(v);
     res.active_voxels = A;
     {
         const double bytes = double(A) * (2.0 * K + 4.0 * (1 + std::min<unsigned>(workers, 4)) + 24.0);
@@ -718,63 +833,67 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
     lap("sweeps");
 
     // ---- 8. escape normal and depth per active voxel -----------------------------------
-    std::vector<float> vnorm(size_t(A) * 3), vdepth(static_cast<size_t>(A));
+    std::vector<VoxelRec> rec(size_t(V), VoxelRec{{0.f, 0.f, 1.f}, kRecInside});
     {
-        std::vector<float> fdx(static_cast<size_t>(K)), fdy(static_cast<size_t>(K)), fdz(static_cast<size_t>(K));
-        for (int j = 0; j < K; ++j) {
-            fdx[size_t(j)] = float(dirs[3 * size_t(j)]);
-            fdy[size_t(j)] = float(dirs[3 * size_t(j) + 1]);
-            fdz[size_t(j)] = float(dirs[3 * size_t(j) + 2]);
-        }
-        double sa = kBakeSoftAbs, sr = kBakeSoftRel, cd = kBakeConeDeg;
-        if (const char* env = std::getenv("HAIRUSD_BAKE_SOFT")) std::sscanf(env, "%lf,%lf,%lf", &sa, &sr, &cd);
-        const float cos_cone = float(std::cos(cd * kPi / 180.0));
-        const float cos_near = float(std::cos(std::min(kPi, 1.5 * std::sqrt(4.0 * kPi / K))));
-        const int depth_mode = std::getenv("HAIRUSD_BAKE_DEPTHMIN") ? 1 : 0;
+        DirTable table(dirs);
         constexpr size_t kBlock = 64;
         const size_t blocks = (size_t(A) + kBlock - 1) / kBlock;
         parallel_for(blocks, [&](size_t b, size_t e, unsigned) {
-            Estimator est{K, fdx.data(), fdy.data(), fdz.data(), cos_cone, sa, sr, cos_near, depth_mode,
-                          std::vector<float>(size_t(K)), std::vector<float>(size_t(K)),
-                          std::vector<uint8_t>(size_t(K))};
+            Estimator est(table);
             std::vector<uint16_t> local(kBlock * size_t(K));
-            for (size_t blk_i = b; blk_i < e; ++blk_i) {
-                const size_t a0 = blk_i * kBlock, a1 = std::min(size_t(A), a0 + kBlock);
+            for (size_t bi = b; bi < e; ++bi) {
+                const size_t a0 = bi * kBlock, a1 = std::min(size_t(A), a0 + kBlock);
                 for (size_t j = 0; j < size_t(K); ++j) {
                     const uint16_t* src = codes.data() + j * size_t(A);
                     for (size_t i = a0; i < a1; ++i) local[(i - a0) * size_t(K) + j] = src[i];
                 }
                 for (size_t i = a0; i < a1; ++i) {
-                    float* nv = &vnorm[3 * i];
-                    if (!est.run(&local[(i - a0) * size_t(K)], nv, &vdepth[i])) {
-                        nv[0] = 0.f, nv[1] = 0.f, nv[2] = 1.f;
-                        vdepth[i] = -1.f;
+                    const size_t v = avox[i];
+                    VoxelRec& r = rec[v];
+                    float dep = 0.f;
+                    if (est.run(&local[(i - a0) * size_t(K)], r.n, &dep)) {
+                        r.d = blk[v] == 0 ? dep : kRecSkinBase - dep;
+                    } else {
+                        r.d = blk[v] == 0 ? kRecFreeBlocked : (blk[v] == 1 ? kRecSkinBlocked : kRecInside);
+                        const int32_t key = keyA[i];
+                        if (key != kNoKey) {
+                            const double* d = &dirs[3 * size_t(key & int32_t(dir_mask))];
+                            r.n[0] = float(d[0]), r.n[1] = float(d[1]), r.n[2] = float(d[2]);
+                        } else {
+                            r.n[0] = 0.f, r.n[1] = 0.f, r.n[2] = 1.f;
+                        }
                     }
                 }
             }
         }, 4);
     }
+    auto rec_depth = [](const VoxelRec& r) { return r.d >= 0.f ? r.d : (r.d <= kRecSkinBase ? kRecSkinBase - r.d : -1.f); };
     if (params.debug) {
-        res.debug_voxels.resize(size_t(A));
-        for (int64_t v = 0; v < V; ++v)
-            if (amap[size_t(v)] >= 0) res.debug_voxels[size_t(amap[size_t(v)])] = v;
+        res.debug_voxels.assign(avox.begin(), avox.end());
         res.debug_tau.resize(size_t(A) * size_t(K));
-        for (size_t i = 0; i < size_t(A); ++i)
+        res.debug_normal.resize(size_t(A) * 3);
+        res.debug_depth.resize(size_t(A));
+        for (size_t i = 0; i < size_t(A); ++i) {
             for (size_t j = 0; j < size_t(K); ++j) {
                 const uint16_t c = codes[j * size_t(A) + i];
                 res.debug_tau[i * size_t(K) + j] =
                     c == kNoEscape ? std::numeric_limits<float>::infinity() : code_tau(c);
             }
-        res.debug_normal = vnorm;
-        res.debug_depth = vdepth;
+            const VoxelRec& r = rec[avox[i]];
+            for (int a = 0; a < 3; ++a) res.debug_normal[3 * i + size_t(a)] = r.n[a];
+            res.debug_depth[i] = rec_depth(r);
+        }
     }
     codes = std::vector<uint16_t>();
     {
         float m = 0.f;
-        for (float d : vdepth) m = std::max(m, d);
+        for (uint32_t v : avox) m = std::max(m, rec_depth(rec[v]));
         res.max_depth = m;
     }
     const float max_depth = float(res.max_depth);
+    amap = std::vector<int32_t>();
+    avox = std::vector<uint32_t>();
+    keyA = std::vector<int32_t>();
     lap("estimate");
 
     // ---- 9. interpolation to the points -------------------------------------------------
@@ -792,77 +911,67 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
             }
             int64_t i0[3];
             double f[3];
+            int own = 0;  // the corner nearest the point: its own voxel
             for (int a = 0; a < 3; ++a) {
-                double gc = (double(p[a]) - g.origin[a]) * g.inv_h - 0.5;
-                double fl = std::floor(gc);
+                const double gc = (double(p[a]) - g.origin[a]) * g.inv_h - 0.5;
+                const double fl = std::floor(gc);
                 i0[a] = int64_t(fl);
                 f[a] = gc - fl;
+                if (f[a] >= 0.5) own |= 1 << a;
             }
-            int32_t cai[8];
+            VoxelRec cr[8];
             double cw[8];
-            uint8_t cb[8];
             for (int c = 0; c < 8; ++c) {
                 const int dx = c & 1, dy = (c >> 1) & 1, dz = (c >> 2) & 1;
                 const int64_t x = i0[0] + dx, y = i0[1] + dy, z = i0[2] + dz;
                 cw[c] = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
-                cai[c] = -1;
-                cb[c] = 0;
-                if (x < 0 || y < 0 || z < 0 || x >= g.n[0] || y >= g.n[1] || z >= g.n[2]) continue;
-                const size_t vi = size_t(g.index(x, y, z));
-                cai[c] = amap[vi];
-                cb[c] = blk[vi];
+                if (x < 0 || y < 0 || z < 0 || x >= g.n[0] || y >= g.n[1] || z >= g.n[2])
+                    cr[c] = VoxelRec{{0.f, 0.f, 1.f}, kRecInside};
+                else
+                    cr[c] = rec[size_t(g.index(x, y, z))];
             }
             // Free voxels with an escape. A point sitting in skin (a root) also
-            // uses the skin voxels around it, at half weight: their escape from
+            // uses the skin voxels around it, at reduced weight: their escape from
             // the centre ignores their own skin, and without them a root only sees
             // voxels further out and gets too little depth.
-            bool use[8] = {false, false, false, false, false, false, false, false};
-            int used = 0;
-            const size_t own = size_t(voxel_of(g, p));
-            const bool in_skin = blk[own] == 1;
+            const bool in_skin = cr[own].d <= kRecSkinBase || cr[own].d == kRecSkinBlocked;
             pc.skin += in_skin;
-            for (int c = 0; c < 8; ++c) {
-                use[c] = cai[c] >= 0 && (cb[c] == 0 || (in_skin && cb[c] == 1)) &&
-                         vdepth[size_t(cai[c])] >= 0.f;
-                if (cb[c] == 1) cw[c] *= kSkinCornerWeight;
-                used += use[c];
-            }
-            if (used == 0) {
-                // enclosed: least tau ignoring skin from the own voxel, the grid's deepest tau
-                const int32_t key = keyA[size_t(amap[own])];
-                if (key != kNoKey) {
-                    const double* d = &dirs[3 * size_t(key & int32_t(dir_mask))];
-                    out[0] = float(d[0]), out[1] = float(d[1]), out[2] = float(d[2]);
-                } else {
-                    out[0] = 0.f, out[1] = 0.f, out[2] = 1.f;
+            double nv[3] = {0, 0, 0}, tau = 0, tw = 0, raw = 0, best_w = -1;
+            int best = -1;
+            for (int pass = 0; pass < 2; ++pass) {
+                // pass 1 only when the raw weights of the usable corners vanish
+                // (the point sits on a blocked voxel's centre): equal small weights
+                const double floor_w = pass == 0 ? 0.0 : 1e-4;
+                for (int c = 0; c < 8; ++c) {
+                    const float d = cr[c].d;
+                    const bool skin = d <= kRecSkinBase;
+                    if (!(d >= 0.f || (in_skin && skin))) continue;
+                    const double wc = (cw[c] + floor_w) * (skin ? kSkinCornerWeight : 1.0);
+                    raw += cw[c];
+                    nv[0] += wc * cr[c].n[0];
+                    nv[1] += wc * cr[c].n[1];
+                    nv[2] += wc * cr[c].n[2];
+                    tau += wc * (skin ? kRecSkinBase - d : d);
+                    tw += wc;
+                    if (wc > best_w) best_w = wc, best = c;
                 }
+                if (best < 0 || raw > 1e-6) break;
+                nv[0] = nv[1] = nv[2] = tau = tw = raw = 0;
+                best_w = -1;
+                best = -1;
+            }
+            if (best < 0) {
+                // enclosed: least tau ignoring skin from the own voxel, the grid's deepest tau
+                out[0] = cr[own].n[0], out[1] = cr[own].n[1], out[2] = cr[own].n[2];
                 depth[i] = max_depth;
                 ++pc.enclosed;
                 continue;
             }
-            double wsum = 0;
-            for (int c = 0; c < 8; ++c)
-                if (use[c]) wsum += cw[c];
-            const double floor_w = wsum > 1e-6 ? 0.0 : 1e-4;  // point on a blocked voxel's centre
-            double nv[3] = {0, 0, 0}, tau = 0, tw = 0, best_w = -1;
-            int best = -1;
-            for (int c = 0; c < 8; ++c) {
-                if (!use[c]) continue;
-                const double wc = cw[c] + floor_w;
-                const float* d = &vnorm[3 * size_t(cai[c])];
-                nv[0] += wc * d[0];
-                nv[1] += wc * d[1];
-                nv[2] += wc * d[2];
-                tau += wc * vdepth[size_t(cai[c])];
-                tw += wc;
-                if (wc > best_w) best_w = wc, best = c;
-            }
             for (double& x : nv) x /= tw;
             tau /= tw;
             double len = std::sqrt(nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]);
-            if (!(len >= 1e-3)) {
-                const float* d = &vnorm[3 * size_t(cai[best])];
-                nv[0] = d[0], nv[1] = d[1], nv[2] = d[2];
+            if (!(len >= kMinInterpolatedLength)) {
+                nv[0] = cr[best].n[0], nv[1] = cr[best].n[1], nv[2] = cr[best].n[2];
                 len = std::sqrt(nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]);
                 ++pc.fallback;
             }

@@ -32,9 +32,9 @@ struct BakeParams {
 // escape set even where that set is not convex, e.g. under an overhang), and
 // finally snapped to the nearest escape direction if its own nearest sampled
 // direction is blocked. Depth is the weighted mean tau of that last cone.
-constexpr double kBakeSoftAbs = 0.05;
-constexpr double kBakeSoftRel = 0.1;
-constexpr double kBakeConeDeg = 40.0;
+constexpr double kBakeSoftAbs = 0.2;
+constexpr double kBakeSoftRel = 0.5;
+constexpr double kBakeConeDeg = 90.0;
 
 constexpr int kMaxBakeDirections = 8192;
 constexpr int kMaxBakeResolution = 4096;
