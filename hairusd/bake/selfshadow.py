@@ -60,20 +60,32 @@ def _per_point_widths(hair: HairPrim) -> np.ndarray | None:
     return out.astype(np.float32)
 
 
-def point_weights(hair: HairPrim, world: np.ndarray, fallback_width: float) -> np.ndarray:
+def _to_world(hair: HairPrim) -> np.ndarray:
+    """World-space points (float32); no copy when the prim's transform is the identity."""
+    if np.array_equal(hair.to_world, np.eye(4)):
+        return hair.points
+    return (hair.points.astype(np.float64) @ hair.to_world[:3, :3] + hair.to_world[3, :3]).astype(np.float32)
+
+
+def _segment_lengths(world: np.ndarray) -> np.ndarray:
+    d = np.diff(world, axis=0)
+    return np.sqrt(np.einsum("ij,ij->i", d, d))
+
+
+def point_weights(hair: HairPrim, seg: np.ndarray, fallback_width: float) -> np.ndarray:
     """Hair area per control point: its share of the adjacent segment lengths x its width."""
     counts = hair.counts.astype(np.int64)
-    seg = np.linalg.norm(np.diff(world, axis=0), axis=1)
     ends = np.cumsum(counts) - 1
     valid = np.ones(len(seg), bool)
     valid[ends[:-1][ends[:-1] < len(seg)]] = False  # no segment between two curves
     seg = np.where(valid & np.isfinite(seg), seg, 0.0)
-    length = np.zeros(len(world))
+    length = np.zeros(hair.point_count, np.float32)
     length[:-1] += 0.5 * seg
     length[1:] += 0.5 * seg
     widths = _per_point_widths(hair)
     scale = abs(np.linalg.det(hair.to_world[:3, :3])) ** (1.0 / 3.0)
-    w = np.full(len(world), fallback_width) if widths is None else np.maximum(widths, 0.0) * scale
+    w = np.full(hair.point_count, fallback_width, np.float32) if widths is None else \
+        np.maximum(widths, 0.0) * np.float32(scale)
     return (length * w).astype(np.float32)
 
 
@@ -98,18 +110,21 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
         raise InputError(f"{scene.stage_path}: no hair to bake (no renderable BasisCurves prims)")
     if directions < 1:
         raise InputError(f"--directions {directions}: must be at least 1")
-    worlds = [h.points.astype(np.float64) @ h.to_world[:3, :3] + h.to_world[3, :3] for h in hair]
-    all_world = np.concatenate(worlds)
-    finite = np.isfinite(all_world).all(axis=1)
-    seg_lengths = np.concatenate([np.linalg.norm(np.diff(w, axis=0), axis=1) for w in worlds])
+    worlds = [_to_world(h) for h in hair]
+    all_world = worlds[0] if len(worlds) == 1 else np.concatenate(worlds)
+    n_finite = n_points_total = int(len(all_world))
+    if sum(h.nonfinite_points for h in hair):
+        n_finite -= sum(h.nonfinite_points for h in hair)
+    segs = [_segment_lengths(w) for w in worlds]
+    seg_lengths = np.concatenate(segs) if len(segs) > 1 else segs[0]
     seg_lengths = seg_lengths[np.isfinite(seg_lengths) & (seg_lengths > 0)]
     fallback_width = 0.1 * float(np.median(seg_lengths)) if len(seg_lengths) else 1e-3
     if any(h.widths is None for h in hair):
         diagnostics.warn(f"{scene.stage_path}: hair without widths is baked as {fallback_width:.3g} wide "
                          "(a tenth of the median segment length)")
-    weights = np.concatenate([point_weights(h, w, fallback_width) for h, w in zip(hair, worlds)])
-    n_points = int(len(all_world))
-    res = int(resolution or default_resolution(int(finite.sum())))
+    weights = np.concatenate([point_weights(h, sg, fallback_width) for h, sg in zip(hair, segs)])
+    n_points = n_points_total
+    res = int(resolution or default_resolution(n_finite))
     if res < 1 or res > 2048:
         raise InputError(f"--resolution {res}: must be between 1 and 2048")
     skin = _skin_triangles(scene.meshes())
@@ -125,14 +140,17 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
     prims, start = [], 0
     for h in hair:
         n = h.point_count
-        a = h.to_world[:3, :3]
-        try:
-            inv = np.linalg.inv(a)
-        except np.linalg.LinAlgError:
-            inv = np.eye(3)
-        obj = normals[start:start + n].astype(np.float64) @ inv
-        obj /= np.maximum(np.linalg.norm(obj, axis=1, keepdims=True), 1e-30)
-        prims.append(PrimBake(h, obj.astype(np.float32), depth[start:start + n]))
+        world_n = normals[start:start + n]
+        if np.array_equal(h.to_world, np.eye(4)):
+            obj = world_n
+        else:  # escape directions transform like directions: d_obj = d_world A^-1
+            try:
+                inv = np.linalg.inv(h.to_world[:3, :3])
+            except np.linalg.LinAlgError:
+                inv = np.eye(3)
+            obj = world_n.astype(np.float64) @ inv
+            obj = (obj / np.maximum(np.linalg.norm(obj, axis=1, keepdims=True), 1e-30)).astype(np.float32)
+        prims.append(PrimBake(h, np.ascontiguousarray(obj, np.float32), depth[start:start + n]))
         start += n
     grid = [int(v) for v in out["grid"]]
     stats = {"hairs": int(sum(h.curve_count for h in hair)), "points": n_points, "grid": grid,

@@ -216,20 +216,36 @@ void sweep(const float* __restrict sig, const float* __restrict blk, const Layou
     }
 }
 
-// exp(-x) for x >= 0, ~1e-5 relative error, branch-free so loops vectorise.
+// exp(-x) for x >= 0 (negative x counts as 0, x is clamped at 80), ~1e-4
+// relative error. Written without FP selects so that loops over it vectorise
+// under the default -ftrapping-math.
 inline float exp_neg(float x) {
-    const float t = -std::min(x, 80.f) * 1.44269504f;  // log2(e)
-    int i = int(t);                                      // truncates toward 0 (t <= 0)
-    i -= float(i) > t ? 1 : 0;
-    const float f = t - float(i);                        // [0, 1)
+    uint32_t xb;
+    std::memcpy(&xb, &x, sizeof xb);
+    xb = int32_t(xb) < 0 ? 0u : xb;             // negative -> 0
+    xb = xb < 0x42A00000u ? xb : 0x42A00000u;   // at most 80 (bit order = value order)
+    std::memcpy(&x, &xb, sizeof x);
+    const float t = -x * 1.44269504f;            // log2(e); t in [-115.5, 0]
+    const int32_t ti = int32_t(t + 128.f) - 128;  // floor(t): truncation of a positive value
+    const float f = t - float(ti);               // [0, 1)
     const float p = 1.f + f * (0.69314718f + f * (0.24022651f + f * (0.05550411f + f * (0.00961813f + f * 0.00133336f))));
-    uint32_t bits = uint32_t(i + 127) << 23;
+    const uint32_t bits = uint32_t(ti + 127) << 23;  // 2^ti (ti >= -116: a normal float)
     float s;
     std::memcpy(&s, &bits, sizeof s);
     return p * s;
 }
 
-constexpr int kLanes = 8;  // direction loops are written 8 wide for the vectoriser
+constexpr int kLanes = 8;  // direction arrays are padded to a multiple of this
+
+// 4-wide float vectors (GCC/Clang vector extensions): the estimator's
+// reductions, which -O3 without -ffast-math leaves scalar.
+typedef float v4f __attribute__((vector_size(16)));
+inline v4f load4(const float* p) {
+    v4f v;
+    std::memcpy(&v, p, sizeof v);
+    return v;
+}
+inline float hsum(v4f v) { return (v[0] + v[1]) + (v[2] + v[3]); }
 
 // The sampled directions (padded to a multiple of kLanes with zero vectors)
 // with, for each, its neighbours within ~2 sample spacings and a linear falloff
@@ -309,23 +325,19 @@ struct Estimator {
         return bi[0] >= 0;
     }
 
-    // c := normalised mean of w d over the directions within the cone around
-    // c; with_tau: also the weighted tau (returned through *tau_mean).
+    // c := normalised mean of w d over the directions within the cone around c.
     bool cone_mean(float c[3], float cos_min) {
         dots(c);
-        float ax[kLanes] = {}, ay[kLanes] = {}, az[kLanes] = {}, aw[kLanes] = {};
-        const float *X = D.x.data(), *Y = D.y.data(), *Z = D.z.data(), *W = w.data(), *Dt = dot.data();
-        for (int j0 = 0; j0 < D.Kp; j0 += kLanes)
-            for (int l = 0; l < kLanes; ++l) {
-                const int j = j0 + l;
-                const float wj = Dt[j] >= cos_min ? W[j] : 0.f;
-                ax[l] += wj * X[j];
-                ay[l] += wj * Y[j];
-                az[l] += wj * Z[j];
-                aw[l] += wj;
-            }
-        float sx = 0, sy = 0, sz = 0, sw = 0;
-        for (int l = 0; l < kLanes; ++l) sx += ax[l], sy += ay[l], sz += az[l], sw += aw[l];
+        v4f ax = {0, 0, 0, 0}, ay = ax, az = ax, aw = ax;
+        const v4f cm = {cos_min, cos_min, cos_min, cos_min}, zero = {0, 0, 0, 0};
+        for (int j = 0; j < D.Kp; j += 4) {
+            const v4f wj = load4(&dot[size_t(j)]) >= cm ? load4(&w[size_t(j)]) : zero;
+            ax += wj * load4(&D.x[size_t(j)]);
+            ay += wj * load4(&D.y[size_t(j)]);
+            az += wj * load4(&D.z[size_t(j)]);
+            aw += wj;
+        }
+        const float sx = hsum(ax), sy = hsum(ay), sz = hsum(az), sw = hsum(aw);
         const float len = std::sqrt(sx * sx + sy * sy + sz * sz);
         if (!(sw > 0.f) || !(len > 1e-6f * sw)) return false;
         c[0] = sx / len, c[1] = sy / len, c[2] = sz / len;
@@ -378,7 +390,7 @@ struct Estimator {
             for (int l = 0; l < kLanes; ++l) {
                 const int j = jb + l;
                 const float d = dot[j] - D.cos_near;
-                const float wj = d > 0.f ? d * ok[j] : 0.f;
+                const float wj = (d > 0.f ? d : 0.f) * ok[j];
                 at[l] += wj * tau[j];
                 aw[l] += wj;
             }
