@@ -65,17 +65,12 @@ def camera_space_lights(lights: list[LightPrim], view: View) -> list[dict]:
     return out
 
 
-def _strand_parameter(counts: np.ndarray) -> np.ndarray:
-    """Per point: 0 at the root, 1 at the tip (vectorised)."""
-    counts = counts.astype(np.int64)
-    starts = np.repeat(np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
-    k = np.arange(int(counts.sum())) - starts
-    denom = np.repeat(np.maximum(counts - 1, 1), counts)
-    return (k / denom).astype(np.float32)
+def hairtype_tables(hair: HairPrim):
+    """Per-curve colour (C, S, 3) and opacity (C, So) samples root -> tip, and shading (C, 8).
 
-
-def hairtype_primvars(hair: HairPrim):
-    """Colour and opacity per point, and the per-curve shading table, from the prim's hairtypes."""
+    Built from the prim's hairtypes by indexing one small table per hairtype (no per-point
+    work: the core interpolates along each strand). None when the prim has no hairtypes.
+    """
     types = list(hair.hair_types)
     if hair.hairtype is None or not types or not any(types):
         return None
@@ -83,37 +78,23 @@ def hairtype_primvars(hair: HairPrim):
     So = max(len(ht.opacity) if ht else 1 for ht in types)
     n = len(types) + 1  # last row: curves without a (valid) hairtype
     colors = np.zeros((n, S, 3), np.float32)
-    opac = np.ones((n, So, 1), np.float32)
+    opac = np.ones((n, So), np.float32)
     shading = np.zeros((n, 8), np.float32)
     base = hair.display_color.values.reshape(-1, 3)[0] if hair.display_color is not None else DEFAULT_HAIR_COLOR
     colors[-1] = base
     shading[-1] = (0.8, 0.3, 60.0, 1, 1, 1, 1, 1)
-    for i, ht in enumerate(types):
+    for i, ht in enumerate(types):  # a handful of hairtypes
         if ht is None:
             colors[i], shading[i] = colors[-1], shading[-1]
             continue
-        xs = np.linspace(0, 1, len(ht.color))
         for k in range(3):
-            colors[i, :, k] = np.interp(np.linspace(0, 1, S), xs, ht.color[:, k])
-        opac[i, :, 0] = np.interp(np.linspace(0, 1, So), np.linspace(0, 1, len(ht.opacity)), ht.opacity)
+            colors[i, :, k] = np.interp(np.linspace(0, 1, S), np.linspace(0, 1, len(ht.color)), ht.color[:, k])
+        opac[i] = np.interp(np.linspace(0, 1, So), np.linspace(0, 1, len(ht.opacity)), ht.opacity)
         shading[i] = (ht.diffuse, ht.specular, ht.specular_exponent, *ht.specular_color, ht.shadow_density,
                       ht.width_scale)
-    row_of_curve = np.where(hair.hairtype >= 0, hair.hairtype, n - 1)
-    point_rows = np.repeat(row_of_curve, hair.counts.astype(np.int64))
-    s = _strand_parameter(hair.counts)
-    color = np.ascontiguousarray(_per_point(colors, point_rows, s))
-    opacity = np.ascontiguousarray(_per_point(opac, point_rows, s)[:, 0])
-    return color, opacity, np.ascontiguousarray(shading[row_of_curve])
-
-
-def _per_point(table: np.ndarray, rows: np.ndarray, s: np.ndarray) -> np.ndarray:
-    S = table.shape[1]
-    if S == 1:
-        return table[rows, 0]
-    x = np.clip(s, 0.0, 1.0) * (S - 1)
-    i = np.minimum(np.floor(x).astype(np.int64), S - 2)
-    f = (x - i)[:, None].astype(np.float32)
-    return table[rows, i] * (1 - f) + table[rows, i + 1] * f
+    row = np.where(hair.hairtype >= 0, hair.hairtype, n - 1)
+    return (np.ascontiguousarray(colors[row]), np.ascontiguousarray(opac[row]),
+            np.ascontiguousarray(shading[row]))
 
 
 class HairRenderDelegate:
@@ -147,9 +128,9 @@ class HairRenderDelegate:
         to_camera = np.ascontiguousarray(hair.to_world @ self.view.world_to_camera)
         ty, bs, wr = hair.codes
         kwargs = {}
-        ht = hairtype_primvars(hair)
+        ht = hairtype_tables(hair)
         if ht is not None:
-            kwargs.update(color=ht[0], color_interp=3, opacity=ht[1], opacity_interp=3, curve_shading=ht[2])
+            kwargs.update(strand_color=ht[0], strand_opacity=ht[1], curve_shading=ht[2])
         else:
             if hair.display_color is not None:
                 kwargs.update(color=hair.display_color.values, color_interp=hair.display_color.interp_code)

@@ -1,5 +1,6 @@
 // Self-shadow bake: voxel extinction grid, skin blocking, one semi-Lagrangian
-// sweep per direction, interpolation to the points. See bake.hpp for the model.
+// sweep per direction, a soft-minimum escape normal per voxel, interpolation to
+// the points. See bake.hpp for the model and the public contract.
 //
 // The sweep. For a direction d with dominant axis a (|d_a| largest), a ray from
 // a voxel centre reaches the next plane perpendicular to a after a path of
@@ -9,53 +10,61 @@
 // gives every voxel the optical depth to the grid exit at once (O(voxels) per
 // direction; the bilinear weights are the same for the whole sweep). The value
 // reported for v counts its own voxel as half a step: tau = sigma(v) L/2 + T_up.
+// Planes perpendicular to a are made contiguous by a permuted copy of the grid.
+//
 // Skin is a second channel: B(v) = max(blocked(v), bilinear(B, upstream)) is the
-// fraction of the (numerically diffused) beam that hits skin; a direction is an
-// escape when B_up < 0.5. Tracking blocking as a fraction rather than as an
-// infinite tau keeps the shadow edge of the skin where the ray is (the scheme's
-// diffusion blurs it symmetrically) instead of growing by a voxel per plane.
-// The own voxel's skin is left out of the reported test (B_up, not B(v)), so a
-// skin voxel's value is "escape from its centre, own skin ignored": that is what
-// hair roots sitting in skin voxels use when no free voxel is around them.
+// fraction of the (numerically diffused) beam that hits skin or the inside of
+// closed skin; a direction escapes when B_up < 0.5. Tracking blocking as a
+// fraction rather than as an infinite tau keeps the skin's shadow edge where
+// the ray is (the scheme's diffusion blurs it symmetrically) instead of letting
+// it grow by a voxel per plane. Through a closed surface B stays exactly 1: the
+// stencil's paths are 26-connected and a conservative (triangle-box overlap)
+// voxelisation is 26-separating. The own voxel's skin is left out of the test
+// (B_up, not B(v)), so a skin voxel's value is "escape from its centre, own
+// skin ignored": that is what hair roots sitting in skin voxels use.
 //
-// Per voxel the sweeps keep the least tau and its direction packed in one int:
-// the float bits of tau (non-negative, so ordered as integers) with the low
-// bits replaced by the direction index. Two such keys: the least escaping tau
-// (B_up < 0.5) and the least tau ignoring skin (the enclosed fallback).
+// Storage: only voxels that are interpolation corners of some point ("active")
+// keep results, 16 bits per direction (bfloat16 tau + blocked flag); the
+// estimator then turns each active voxel's K values into a normal and depth.
 //
-// Threads: directions are independent, so workers take directions and keep their
-// own key arrays (merged by min afterwards); a plane of a 128^3 grid is ~16 us of
-// work, too little to split across threads per plane.
+// Threads: directions are independent, so workers take whole directions (each
+// writes its own rows of codes); a plane of a 128^3 grid is ~16 us of work, too
+// little to hand to threads plane by plane. Deposit uses per-worker partial
+// grids, skin voxelisation per-worker z-slabs, the rest splits voxels or points.
+// HAIRUSD_BAKE_TIMING=1 prints per-phase wall and CPU times on stderr.
 #include "bake/bake.hpp"
 
 #include <algorithm>
-#include <atomic>
-#include <memory>
+#include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <ctime>
 #include <limits>
 #include <stdexcept>
 #include <string>
 
 #include "common/parallel.hpp"
-#include <chrono>
-#include <ctime>
-#include <cstdio>
-#include <cstdlib>
 
 namespace hairusd {
 namespace {
 
-constexpr int32_t kNoKey = std::numeric_limits<int32_t>::max();
 constexpr double kPi = 3.14159265358979323846;
-constexpr float kMaxTau = 1e37f;     // keeps the exponent of packed keys below inf/NaN
-constexpr double kMaxSigma = 1e30;
+constexpr float kMaxTau = 1e37f;     // tau codes stay finite bfloat16 values
+constexpr double kMaxSigma = 1e30;   // keeps sums of sigma * L finite
+// Skin corners (used only by points sitting in skin, i.e. roots) weigh this
+// much of their trilinear weight.
 constexpr double kSkinCornerWeight = 0.5;
 // Interpolated normals shorter than this (corner normals spread by more than
 // ~90 degrees: opposite choices in a symmetric escape set, e.g. a ring under
 // an overhang, whose mean would point through the overhang) take the nearest
-// corner's normal instead.
-constexpr double kMinInterpolatedLength = 0.7;   // keeps sums of sigma * L finite
+// corner's normal instead, and count as fallback points.
+constexpr double kMinInterpolatedLength = 0.7;
+// Mean-shift steps of the estimator (more change the test scenes' normals by
+// well under a degree) and the move below which it stops early.
+constexpr int kMeanShiftSteps = 2;
+constexpr float kMoveEps = 1e-3f;
 constexpr double kMemoryLimit = 6.0 * (1ull << 30);  // bytes the grid may use
 
 struct Grid {
@@ -70,24 +79,13 @@ inline bool finite3(const float* p) {
     return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]);
 }
 
+// floor() without a libm call (baseline x86-64 has no roundsd); |x| < 2^62.
+inline double fast_floor(double x) {
+    const double t = double(int64_t(x));
+    return t > x ? t - 1.0 : t;
+}
+
 inline float clean_weight(float w) { return (std::isfinite(w) && w > 0.f) ? w : 0.f; }
-
-// Voxel containing p (clamped into the grid).
-inline int64_t voxel_of(const Grid& g, const float* p) {
-    int64_t ijk[3];
-    for (int a = 0; a < 3; ++a) {
-        double c = std::floor((double(p[a]) - g.origin[a]) * g.inv_h);
-        ijk[a] = int64_t(std::clamp(c, 0.0, double(g.n[a] - 1)));
-    }
-    return g.index(ijk[0], ijk[1], ijk[2]);
-}
-
-inline float key_tau(int32_t key, uint32_t dir_mask) {
-    uint32_t u = uint32_t(key) & ~dir_mask;
-    float f;
-    std::memcpy(&f, &u, sizeof f);
-    return f;
-}
 
 // Permuted layout for sweeps along axis a: planes perpendicular to a are
 // contiguous. (tb, tc) are the other two axes in increasing order.
@@ -133,9 +131,11 @@ struct ActiveRows {
     std::vector<int32_t> ai;     // active index
 };
 
-// tau as a bfloat16-style code (upper 16 bits of the float, rounded); order is
-// kept for tau >= 0. 0xFFFF: no escape.
-constexpr uint16_t kNoEscape = 0xFFFF;
+// A voxel's result for one direction in 16 bits: tau as a bfloat16 (upper 16
+// bits of the float, rounded; tau >= 0 so its sign bit is free) and, in the
+// sign bit, "blocked": the ray does not escape (its tau still counts for the
+// enclosed fallback, the least tau ignoring skin).
+constexpr uint16_t kBlockedBit = 0x8000;
 inline uint16_t tau_code(float tau) {
     uint32_t u;
     std::memcpy(&u, &tau, sizeof u);
@@ -166,11 +166,9 @@ void sweep_row(const float* t0, const float* t1, const float* b0, const float* b
 }
 
 // One direction over the whole grid (permuted layout). Writes the direction's
-// code row for the active voxels and keeps their least tau ignoring skin.
-// work: 4 padded planes and 2 rows.
+// code row for the active voxels. work: 4 padded planes and 2 rows.
 void sweep(const float* __restrict sig, const float* __restrict blk, const Layout& L, const SweepDir& sd,
-           const ActiveRows& rows, uint32_t dir_mask, uint16_t* __restrict codes,
-           int32_t* __restrict ka, float* work) {
+           const ActiveRows& rows, uint16_t* __restrict codes, float* work) {
     const int64_t S = L.n0 + 2, plane = S * (L.n1 + 2);
     std::fill(work, work + 4 * plane, 0.f);
     float* pT = work;
@@ -187,7 +185,6 @@ void sweep(const float* __restrict sig, const float* __restrict blk, const Layou
     const float w00 = float((1 - fx) * (1 - fy)), w10 = float(fx * (1 - fy));
     const float w01 = float((1 - fx) * fy), w11 = float(fx * fy);
     const float Lf = float(sd.step), halfL = 0.5f * Lf;
-    const uint32_t keep = ~dir_mask, id = uint32_t(sd.id);
 
     for (int64_t s = 0; s < L.n2; ++s) {
         const int64_t k = sd.sign > 0 ? L.n2 - 1 - s : s;
@@ -204,11 +201,7 @@ void sweep(const float* __restrict sig, const float* __restrict blk, const Layou
             sweep_row(t0, t1, b0, b1, ot, obk, rt, rb, sg, bl, L.n0, w00, w10, w01, w11, Lf, halfL);
             for (int64_t e = rows.start[size_t(row)], e1 = rows.start[size_t(row) + 1]; e < e1; ++e) {
                 const int32_t t = rows.tb[size_t(e)], ai = rows.ai[size_t(e)];
-                const float tau = rt[t];
-                codes[ai] = rb[t] < 0.5f ? tau_code(tau) : kNoEscape;
-                uint32_t u;
-                std::memcpy(&u, &tau, sizeof u);
-                ka[ai] = std::min(ka[ai], int32_t((u & keep) | id));
+                codes[ai] = uint16_t(tau_code(rt[t]) | (rb[t] < 0.5f ? 0u : kBlockedBit));
             }
         }
         std::swap(pT, cT);
@@ -344,17 +337,22 @@ struct Estimator {
         return true;
     }
 
+    // Without an escape: normal = the least tau direction ignoring skin, false.
     bool run(const uint16_t* codes, float normal[3], float* depth_out) {
         const int K = D.K, Kp = D.Kp;
-        float tmin = std::numeric_limits<float>::infinity();
-        int j0 = -1;
+        float tmin = std::numeric_limits<float>::infinity(), tall = tmin;
+        int j0 = -1, jall = 0;
         for (int j = 0; j < K; ++j) {
-            const bool o = codes[j] != kNoEscape;
+            const bool o = codes[j] < kBlockedBit;
             ok[j] = o ? 1.f : 0.f;
-            tau[j] = o ? code_tau(codes[j]) : 0.f;
+            tau[j] = code_tau(uint16_t(codes[j] & ~kBlockedBit));
             if (o && tau[j] < tmin) tmin = tau[j], j0 = j;
+            if (tau[j] < tall) tall = tau[j], jall = j;
         }
-        if (j0 < 0) return false;
+        if (j0 < 0) {
+            normal[0] = D.x[jall], normal[1] = D.y[jall], normal[2] = D.z[jall];
+            return false;
+        }
         const float inv_t = float(1.0 / (D.soft_abs + D.soft_rel * double(tmin)));
         {
             float* __restrict W = w.data();
@@ -374,12 +372,12 @@ struct Estimator {
         // mean shift from the anchor, each step kept only while it stays inside
         // the escape set
         float c[3] = {D.x[ja], D.y[ja], D.z[ja]};
-        for (int it = 0; it < 4; ++it) {
+        for (int it = 0; it < kMeanShiftSteps; ++it) {
             float t[3] = {c[0], c[1], c[2]};
             if (!cone_mean(t, D.cos_cone) || !escapes_near(t)) break;
             const float moved = std::fabs(t[0] - c[0]) + std::fabs(t[1] - c[1]) + std::fabs(t[2] - c[2]);
             c[0] = t[0], c[1] = t[1], c[2] = t[2];
-            if (moved < 1e-4f) break;
+            if (moved < kMoveEps) break;
         }
         normal[0] = c[0], normal[1] = c[1], normal[2] = c[2];
         // depth: tau along the normal, interpolated from the escape directions
@@ -515,11 +513,14 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
     // ---- 2. the grid ---------------------------------------------------------------------
     Grid g;
     double ext = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
-    // A zero-size box (all points in one voxel) still needs a voxel size: a
-    // thousandth of the coordinates' magnitude, or the hair's own scale.
-    double min_ext = std::max(1e-3 * maxabs, std::sqrt(maxw));
-    if (!(min_ext > 0) || !std::isfinite(min_ext)) min_ext = 1e-3;
-    ext = std::max(ext, min_ext);
+    // A box of (nearly) zero size, all points in one spot or within a few float
+    // ulps, still needs a voxel size: a thousandth of the coordinates'
+    // magnitude or the hair's own scale (sqrt of the largest area), else 1e-3.
+    if (!(ext > 1e-6 * maxabs) || !(ext > 0)) {
+        double min_ext = std::max(1e-3 * maxabs, std::sqrt(maxw));
+        if (!(min_ext > 0) || !std::isfinite(min_ext)) min_ext = 1e-3;
+        ext = std::max(ext, min_ext);
+    }
     g.h = ext / params.resolution;
     g.inv_h = 1.0 / g.h;
     for (int a = 0; a < 3; ++a) {
@@ -530,14 +531,14 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
     }
     const int64_t V = g.voxels();
     {
-        // canonical sigma, blocked, flags, active map; one permuted copy; deposit
-        // partials (8 bytes each) before the sweep.
-        double bytes = double(V) * (4 + 4 + 1 + 4 + 8 + 8.0 * std::min<unsigned>(workers, 4));
+        // sigma, blocked, flags, occupancy, active map, flood queue, one permuted
+        // copy, records; deposit partials (9 bytes a worker) before the sweep.
+        double bytes = double(V) * (4 + 4 + 1 + 1 + 4 + 4 + 8 + 16 + 9.0 * std::min<unsigned>(workers, 4));
         if (bytes > kMemoryLimit || V > (int64_t(1) << 31))
             throw std::invalid_argument(
                 "bake: a " + std::to_string(g.n[0]) + "x" + std::to_string(g.n[1]) + "x" +
                 std::to_string(g.n[2]) + " voxel grid needs about " +
-                std::to_string(int(bytes / double(1 << 20))) + " MiB; lower the resolution");
+                std::to_string((long long)(bytes / double(1 << 20))) + " MiB; lower the resolution");
     }
     for (int a = 0; a < 3; ++a) {
         res.grid[a] = g.n[a];
@@ -547,19 +548,35 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
 
     // ---- 3. extinction: sigma = pi/4 * sum(weights) / voxel volume -----------------------
     std::vector<float> sigma(size_t(V), 0.f);
+    // occ: which octants of each voxel hold a point (bit x + 2y + 4z, 1 = upper
+    // half); a point's 8 interpolation corners follow from its voxel and octant.
+    std::vector<uint8_t> occ(size_t(V), 0);
     {
-        const size_t cap = std::max<size_t>(1, size_t((256u << 20) / (8 * double(V))));
+        const size_t cap = std::max<size_t>(1, size_t((256u << 20) / (9 * double(V))));
         const size_t P = std::max<size_t>(1, std::min<size_t>({size_t(workers), cap, n / 65536 + 1}));
         std::vector<std::vector<double>> part(P);
+        std::vector<std::vector<uint8_t>> pocc(P);
         parallel_for(P, [&](size_t b, size_t e, unsigned) {
             for (size_t p = b; p < e; ++p) {
                 part[p].assign(size_t(V), 0.0);
+                pocc[p].assign(size_t(V), 0);
                 double* acc = part[p].data();
+                uint8_t* oc = pocc[p].data();
                 const size_t i0 = n * p / P, i1 = n * (p + 1) / P;
                 for (size_t i = i0; i < i1; ++i) {
                     const float* q = points + 3 * i;
                     if (!finite3(q)) continue;
-                    acc[voxel_of(g, q)] += clean_weight(weights[i]);
+                    int64_t ijk[3];
+                    int octant = 0;
+                    for (int a = 0; a < 3; ++a) {
+                        const double gc = (double(q[a]) - g.origin[a]) * g.inv_h;
+                        const double c = std::clamp(fast_floor(gc), 0.0, double(g.n[a] - 1));
+                        ijk[a] = int64_t(c);
+                        octant |= (gc - c >= 0.5) << a;
+                    }
+                    const int64_t v = g.index(ijk[0], ijk[1], ijk[2]);
+                    acc[v] += clean_weight(weights[i]);
+                    oc[v] |= uint8_t(1u << octant);
                 }
             }
         }, 1);
@@ -567,8 +584,10 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
         parallel_for(size_t(V), [&](size_t b, size_t e, unsigned) {
             for (size_t v = b; v < e; ++v) {
                 double s = 0;
-                for (size_t p = 0; p < P; ++p) s += part[p][v];
+                uint8_t o = 0;
+                for (size_t p = 0; p < P; ++p) s += part[p][v], o |= pocc[p][v];
                 sigma[v] = float(std::min(kMaxSigma, s * scale));
+                occ[v] = o;
             }
         });
     }
@@ -578,7 +597,7 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
     // blk: 0 free, 1 skin, 2 inside (set by the flood fill)
     std::vector<uint8_t> blk(size_t(V), 0);
     if (t > 0) {
-        std::vector<float> tv(t * 9);
+        std::vector<double> tv(t * 9);
         std::vector<int32_t> tb(t * 6);
         parallel_for(t, [&](size_t b, size_t e, unsigned) {
             for (size_t i = b; i < e; ++i) {
@@ -589,7 +608,7 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
                     for (int a = 0; a < 3; ++a) {
                         double c = (double(src[3 * v + a]) - g.origin[a]) * g.inv_h;
                         if (!std::isfinite(c)) ok = false;
-                        tv[9 * i + 3 * v + a] = float(c);
+                        tv[9 * i + 3 * v + a] = c;
                         lo3[a] = std::min(lo3[a], c);
                         hi3[a] = std::max(hi3[a], c);
                     }
@@ -725,46 +744,58 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
     std::vector<int32_t> amap(size_t(V), -1);
     int64_t A = 0;
     {
-        std::unique_ptr<std::atomic<uint8_t>[]> mark(new std::atomic<uint8_t>[size_t(V)]());
-        parallel_for(n, [&](size_t b, size_t e, unsigned) {
-            for (size_t i = b; i < e; ++i) {
-                const float* p = points + 3 * i;
-                if (!finite3(p)) continue;
-                int64_t i0[3];
-                for (int a = 0; a < 3; ++a)
-                    i0[a] = int64_t(std::floor((double(p[a]) - g.origin[a]) * g.inv_h - 0.5));
-                for (int c = 0; c < 8; ++c) {
-                    const int64_t x = i0[0] + (c & 1), y = i0[1] + ((c >> 1) & 1), z = i0[2] + ((c >> 2) & 1);
-                    if (x < 0 || y < 0 || z < 0 || x >= g.n[0] || y >= g.n[1] || z >= g.n[2]) continue;
-                    mark[size_t(g.index(x, y, z))].store(1, std::memory_order_relaxed);
+        // voxel u is a corner of a point in neighbour v = u - d (d in {-1,0,1}^3)
+        // when, on every axis, d = +1 needs the upper half, d = -1 the lower.
+        uint8_t mask[27];
+        for (int m = 0; m < 27; ++m) {
+            const int d[3] = {m % 3 - 1, (m / 3) % 3 - 1, m / 9 - 1};
+            uint8_t bits = 0;
+            for (int o = 0; o < 8; ++o) {
+                bool fits = true;
+                for (int a = 0; a < 3; ++a) {
+                    const int upper = (o >> a) & 1;
+                    if ((d[a] == 1 && !upper) || (d[a] == -1 && upper)) fits = false;
                 }
-                mark[size_t(voxel_of(g, p))].store(1, std::memory_order_relaxed);
+                if (fits) bits |= uint8_t(1u << o);
             }
-        });
+            mask[m] = bits;
+        }
+        std::vector<uint8_t> act(size_t(V), 0);
+        parallel_for(size_t(g.n[2]), [&](size_t zb, size_t ze, unsigned) {
+            for (int64_t z = int64_t(zb); z < int64_t(ze); ++z)
+                for (int64_t y = 0; y < g.n[1]; ++y)
+                    for (int64_t x = 0; x < g.n[0]; ++x) {
+                        uint8_t hit = 0;
+                        for (int m = 0; m < 27 && !hit; ++m) {
+                            const int64_t vx = x - (m % 3 - 1), vy = y - ((m / 3) % 3 - 1), vz = z - (m / 9 - 1);
+                            if (vx < 0 || vy < 0 || vz < 0 || vx >= g.n[0] || vy >= g.n[1] || vz >= g.n[2]) continue;
+                            hit = occ[size_t(g.index(vx, vy, vz))] & mask[m];
+                        }
+                        act[size_t(g.index(x, y, z))] = hit ? 1 : 0;
+                    }
+        }, 1);
         for (int64_t v = 0; v < V; ++v)
-            if (mark[size_t(v)].load(std::memory_order_relaxed)) amap[size_t(v)] = int32_t(A++);
+            if (act[size_t(v)]) amap[size_t(v)] = int32_t(A++);
     }
+    occ = std::vector<uint8_t>();
     std::vector<uint32_t> avox(static_cast<size_t>(A));  // active index -> canonical voxel
     for (int64_t v = 0; v < V; ++v)
         if (amap[size_t(v)] >= 0) avox[size_t(amap[size_t(v)])] = uint32_t(v);
     res.active_voxels = A;
     {
-        const double bytes = double(A) * (2.0 * K + 4.0 * (1 + std::min<unsigned>(workers, 4)) + 24.0);
+        // codes (2 bytes a direction), active rows and index; debug copies as floats
+        const double bytes = double(A) * (2.0 * K + 12.0 + (params.debug ? 4.0 * K + 24.0 : 0.0));
         if (bytes > kMemoryLimit)
             throw std::invalid_argument("bake: " + std::to_string(A) + " voxels next to hair x " +
                                         std::to_string(K) + " directions need about " +
-                                        std::to_string(int(bytes / double(1 << 20))) +
+                                        std::to_string((long long)(bytes / double(1 << 20))) +
                                         " MiB; lower the resolution or the directions");
     }
     lap("active");
 
     // ---- 7. directions and sweeps --------------------------------------------------------
     const std::vector<double> dirs = bake_directions(K);
-    uint32_t dir_mask = 0;
-    while (dir_mask < uint32_t(K - 1)) dir_mask = (dir_mask << 1) | 1u;
-
-    std::vector<uint16_t> codes(size_t(A) * size_t(K), kNoEscape);  // [direction][active voxel]
-    std::vector<int32_t> keyA(size_t(A), kNoKey);
+    std::vector<uint16_t> codes(size_t(A) * size_t(K), kBlockedBit);  // [direction][active voxel]
     for (int a = 0; a < 3; ++a) {
         std::vector<SweepDir> group;
         for (int i = 0; i < K; ++i) {
@@ -819,26 +850,15 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
                     }
                 }
         }, 1);
-        // workers take directions; each keeps its own least-tau-ignoring-skin keys
+        // workers take directions (each writes its own rows of codes)
         const size_t W = std::max<size_t>(1, std::min<size_t>(size_t(workers), group.size()));
-        std::vector<std::vector<int32_t>> ka(W);
         const size_t work_floats = size_t(4 * (L.n0 + 2) * (L.n1 + 2) + 2 * (L.n0 + 2));
         parallel_for(W, [&](size_t b, size_t e, unsigned) {
             std::vector<float> work(work_floats);
-            for (size_t w = b; w < e; ++w) {
-                ka[w].assign(size_t(A), kNoKey);
+            for (size_t w = b; w < e; ++w)
                 for (size_t j = w; j < group.size(); j += W)
-                    sweep(sg, bl, L, group[j], rows, dir_mask, codes.data() + size_t(group[j].id) * size_t(A),
-                          ka[w].data(), work.data());
-            }
+                    sweep(sg, bl, L, group[j], rows, codes.data() + size_t(group[j].id) * size_t(A), work.data());
         }, 1);
-        parallel_for(size_t(A), [&](size_t b, size_t e, unsigned) {
-            for (size_t i = b; i < e; ++i) {
-                int32_t m = keyA[i];
-                for (size_t w = 0; w < W; ++w) m = std::min(m, ka[w][i]);
-                keyA[i] = m;
-            }
-        });
     }
     sigma = std::vector<float>();
     blocked = std::vector<float>();
@@ -863,18 +883,10 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
                     const size_t v = avox[i];
                     VoxelRec& r = rec[v];
                     float dep = 0.f;
-                    if (est.run(&local[(i - a0) * size_t(K)], r.n, &dep)) {
+                    if (est.run(&local[(i - a0) * size_t(K)], r.n, &dep))
                         r.d = blk[v] == 0 ? dep : kRecSkinBase - dep;
-                    } else {
+                    else
                         r.d = blk[v] == 0 ? kRecFreeBlocked : (blk[v] == 1 ? kRecSkinBlocked : kRecInside);
-                        const int32_t key = keyA[i];
-                        if (key != kNoKey) {
-                            const double* d = &dirs[3 * size_t(key & int32_t(dir_mask))];
-                            r.n[0] = float(d[0]), r.n[1] = float(d[1]), r.n[2] = float(d[2]);
-                        } else {
-                            r.n[0] = 0.f, r.n[1] = 0.f, r.n[2] = 1.f;
-                        }
-                    }
                 }
             }
         }, 4);
@@ -889,7 +901,7 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
             for (size_t j = 0; j < size_t(K); ++j) {
                 const uint16_t c = codes[j * size_t(A) + i];
                 res.debug_tau[i * size_t(K) + j] =
-                    c == kNoEscape ? std::numeric_limits<float>::infinity() : code_tau(c);
+                    c >= kBlockedBit ? std::numeric_limits<float>::infinity() : code_tau(c);
             }
             const VoxelRec& r = rec[avox[i]];
             for (int a = 0; a < 3; ++a) res.debug_normal[3 * i + size_t(a)] = r.n[a];
@@ -905,14 +917,30 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
     const float max_depth = float(res.max_depth);
     amap = std::vector<int32_t>();
     avox = std::vector<uint32_t>();
-    keyA = std::vector<int32_t>();
     lap("estimate");
 
     // ---- 9. interpolation to the points -------------------------------------------------
     std::vector<PointCounts> counts(workers);
+    // Hairs come in any order, so the corner records of successive points are
+    // far apart: fetch a few points ahead.
+    auto prefetch = [&](const float* p) {
+        if (!finite3(p)) return;
+        int64_t c[3];
+        for (int a = 0; a < 3; ++a)
+            c[a] = int64_t(std::clamp(fast_floor((double(p[a]) - g.origin[a]) * g.inv_h - 0.5), 0.0,
+                                      double(std::max<int64_t>(0, g.n[a] - 2))));
+        const VoxelRec* r = rec.data() + g.index(c[0], c[1], c[2]);
+        const int64_t sy = g.n[0], sz = g.n[0] * g.n[1];
+        for (const VoxelRec* q : {r, r + sy, r + sz, r + sy + sz}) {
+            __builtin_prefetch(q);
+            __builtin_prefetch(q + 1);
+        }
+    };
+    constexpr size_t kAhead = 8;
     parallel_for(n, [&](size_t b, size_t e, unsigned w) {
         PointCounts pc;
         for (size_t i = b; i < e; ++i) {
+            if (i + kAhead < e) prefetch(points + 3 * (i + kAhead));
             const float* p = points + 3 * i;
             float* out = normals + 3 * i;
             if (!finite3(p)) {
@@ -926,7 +954,7 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
             int own = 0;  // the corner nearest the point: its own voxel
             for (int a = 0; a < 3; ++a) {
                 const double gc = (double(p[a]) - g.origin[a]) * g.inv_h - 0.5;
-                const double fl = std::floor(gc);
+                const double fl = fast_floor(gc);
                 i0[a] = int64_t(fl);
                 f[a] = gc - fl;
                 if (f[a] >= 0.5) own |= 1 << a;

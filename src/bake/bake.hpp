@@ -22,16 +22,22 @@ struct BakeParams {
     bool debug = false;   // also return the per-voxel, per-direction optical depths
 };
 
-// The escape normal of a voxel is not the bare least-tau direction (on thin or
-// sparse hair many directions tie near zero and the argmin jumps between them):
-// it is a soft minimum. Directions weigh exp(-(tau - tau_min) / T) with
-// T = kBakeSoftAbs + kBakeSoftRel * tau_min; starting from the weighted mean of
-// all escape directions (or, when that mean is no escape, from the argmin), the
-// direction is re-centred a few times on the weighted mean of the escape
-// directions within kBakeConeDeg of it (a mean shift: it stays inside the
-// escape set even where that set is not convex, e.g. under an overhang), and
-// finally snapped to the nearest escape direction if its own nearest sampled
-// direction is blocked. Depth is the weighted mean tau of that last cone.
+// The escape normal of a voxel is not the bare least-tau direction: on sparse
+// or thin hair many directions tie near the minimum and the argmin jumps
+// between them by a sample spacing (~25 degrees at K = 64). It is a soft
+// minimum over the escape directions (those that do not pass through skin):
+//  - weights w = exp(-(tau - tau_min) / T), T = kBakeSoftAbs + kBakeSoftRel * tau_min
+//    (tau is absolute optical depth, so T = 0.2 means "transmittance within ~20%");
+//  - anchor: the escape direction with the largest w summed over its sampled
+//    neighbours (blocked neighbours count zero, so it keeps off the escape
+//    set's edge);
+//  - mean shift: the direction moves to the w-weighted mean of the directions
+//    within kBakeConeDeg of it, up to 2 times, each step kept only if the 3
+//    sampled directions nearest the new direction all escape (so it stays in
+//    the escape set where that set is not convex, e.g. a ring under an
+//    overhang, whose plain mean would point through the overhang);
+//  - depth: tau interpolated at the normal from the escape directions within
+//    1.5 sample spacings, and never below tau_min.
 constexpr double kBakeSoftAbs = 0.2;
 constexpr double kBakeSoftRel = 0.5;
 constexpr double kBakeConeDeg = 90.0;
@@ -46,7 +52,7 @@ struct BakeResult {
     int64_t skin_voxels = 0;      // voxels the triangles touch
     int64_t inside_voxels = 0;    // non-skin voxels the boundary flood fill does not reach
     int64_t enclosed_points = 0;  // no escape around the point: fallback normal, depth = max tau
-    int64_t fallback_points = 0;  // interpolated normal cancelled: nearest voxel's normal
+    int64_t fallback_points = 0;  // interpolated normal cancelled (corners disagree): nearest corner
     int64_t skin_points = 0;      // points in a skin voxel (roots): skin voxels join their interpolation
     int64_t invalid_points = 0;   // NaN/inf coordinates: normal (0,0,1), depth 0
     double max_depth = 0;         // largest escapable tau in the grid (the enclosed depth)
@@ -63,8 +69,14 @@ struct BakeResult {
 std::vector<double> bake_directions(int k);
 
 // points: n x 3; weights: n; tris: t x 3 x 3 (world space). Writes normals
-// (n x 3, unit) and depth (n). Throws std::invalid_argument on bad parameters
-// or a grid that would not fit in memory.
+// (n x 3, unit) and depth (n, >= 0), always finite. Per point: the trilinear
+// mix of the 8 surrounding voxel centres that are free (not skin, not inside
+// closed skin) and escape; a point sitting in a skin voxel (a root) also mixes
+// skin voxels that escape from their centre (their own skin ignored). No such
+// corner: enclosed (normal = least tau direction ignoring skin, depth =
+// max_depth). NaN/inf points: normal (0,0,1), depth 0, ignored in the grid.
+// Non-finite or negative weights count as 0. Throws std::invalid_argument on
+// bad parameters or a grid that would not fit in memory.
 BakeResult bake_self_shadow(const float* points, const float* weights, size_t n, const float* tris,
                             size_t t, const BakeParams& params, float* normals, float* depth);
 

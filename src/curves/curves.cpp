@@ -130,16 +130,62 @@ void PrimvarSampler::eval(int32_t c, float u, float* o, float* d) const {
         return;
     }
     // vertex: the curve's own basis
-    const float* P = v + off_[c] * K;
+    eval_vertex_curve(topo_, v + off_[c] * K, n, K, u, o, d);
+}
+
+void segment_points(const Topology& topo, const float* P, int n, int K, int seg, float* q) {
+    const int base = seg * topo.vstep();
+    for (int j = 0; j < 4; ++j) {
+        int idx = base + j;
+        float* out = q + size_t(j) * K;
+        if (topo.pinned()) {
+            idx -= 1;  // phantom end points by reflection (the schema's definition): 2 P0 - P1
+            if (idx < 0) {
+                for (int k = 0; k < K; ++k) out[k] = 2.f * P[k] - P[K + k];
+                continue;
+            }
+            if (idx >= n) {
+                for (int k = 0; k < K; ++k) out[k] = 2.f * P[size_t(n - 1) * K + k] - P[size_t(n - 2) * K + k];
+                continue;
+            }
+        } else if (topo.periodic()) {
+            idx %= n;
+        }
+        for (int k = 0; k < K; ++k) out[k] = P[size_t(idx) * K + k];
+    }
+}
+
+void to_bezier(Basis basis, const float* q, int K, float* b) {
+    for (int k = 0; k < K; ++k) {
+        const float p0 = q[k], p1 = q[K + k], p2 = q[2 * K + k], p3 = q[3 * K + k];
+        if (basis == Basis::BSpline) {
+            b[k] = (p0 + 4 * p1 + p2) / 6;
+            b[K + k] = (2 * p1 + p2) / 3;
+            b[2 * K + k] = (p1 + 2 * p2) / 3;
+            b[3 * K + k] = (p1 + 4 * p2 + p3) / 6;
+        } else if (basis == Basis::CatmullRom) {
+            b[k] = p1;
+            b[K + k] = p1 + (p2 - p0) / 6;
+            b[2 * K + k] = p2 - (p3 - p1) / 6;
+            b[3 * K + k] = p2;
+        } else {
+            b[k] = p0; b[K + k] = p1; b[2 * K + k] = p2; b[3 * K + k] = p3;
+        }
+    }
+}
+
+void eval_vertex_curve(const Topology& topo, const float* P, int n, int K, float u, float* o, float* d) {
+    const int nseg = segment_count(topo, n);
     if (nseg == 0) {
         if (n >= 1) std::copy(P, P + K, o);
         else std::fill(o, o + K, std::nanf(""));
+        if (d) std::fill(d, d + K, 0.f);
         return;
     }
     int seg;
     float t;
     locate(u, nseg, seg, t);
-    if (topo_.type == CurveType::Linear) {
+    if (topo.type == CurveType::Linear) {
         const float* a = P + size_t(seg) * K;
         const float* z = P + size_t((seg + 1) % n) * K;
         for (int k = 0; k < K; ++k) {
@@ -149,23 +195,19 @@ void PrimvarSampler::eval(int32_t c, float u, float* o, float* d) const {
         return;
     }
     float w[4], dw[4];
-    cubic_weights(basis_matrix(topo_.basis), t, w, dw);
-    const int base = seg * topo_.vstep();
+    cubic_weights(basis_matrix(topo.basis), t, w, dw);
+    float stack[64];
+    std::vector<float> heap;
+    float* q = stack;
+    if (4 * K > 64) {
+        heap.resize(size_t(4) * K);
+        q = heap.data();
+    }
+    segment_points(topo, P, n, K, seg, q);
     for (int k = 0; k < K; ++k) {
-        float q[4];
-        for (int j = 0; j < 4; ++j) {
-            int idx = base + j;
-            if (topo_.pinned()) {
-                idx -= 1;  // phantom end points by reflection (the schema's definition): 2 P0 - P1
-                if (idx < 0) { q[j] = 2.f * P[k] - P[K + k]; continue; }
-                if (idx >= n) { q[j] = 2.f * P[size_t(n - 1) * K + k] - P[size_t(n - 2) * K + k]; continue; }
-            } else if (topo_.periodic()) {
-                idx %= n;
-            }
-            q[j] = P[size_t(idx) * K + k];
-        }
-        o[k] = w[0] * q[0] + w[1] * q[1] + w[2] * q[2] + w[3] * q[3];
-        if (d) d[k] = dw[0] * q[0] + dw[1] * q[1] + dw[2] * q[2] + dw[3] * q[3];
+        const float q0 = q[k], q1 = q[K + k], q2 = q[2 * K + k], q3 = q[3 * K + k];
+        o[k] = w[0] * q0 + w[1] * q1 + w[2] * q2 + w[3] * q3;
+        if (d) d[k] = dw[0] * q0 + dw[1] * q1 + dw[2] * q2 + dw[3] * q3;
     }
 }
 

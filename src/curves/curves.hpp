@@ -51,6 +51,16 @@ struct PrimvarView {
     Interp interp = Interp::Vertex;
 };
 
+// One curve's vertex data P (n tuples of K floats): value (and d/du) at u.
+void eval_vertex_curve(const Topology& topo, const float* P, int n, int K, float u, float* out, float* deriv);
+
+// The 4 control tuples (4 x K floats into q) that segment `seg` of a cubic curve blends,
+// pinned phantoms included.
+void segment_points(const Topology& topo, const float* P, int n, int K, int seg, float* q);
+
+// Converts a segment's control tuples to Bezier control points of the same cubic.
+void to_bezier(Basis basis, const float* q, int K, float* bezier);
+
 // Evaluates one primvar on single curves: offsets precomputed once, so callers
 // that walk curve by curve (tessellation) pay O(1) per evaluation.
 class PrimvarSampler {

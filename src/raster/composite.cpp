@@ -6,6 +6,8 @@
 #include <cmath>
 #include <limits>
 #include <numeric>
+#include <chrono>
+#include <cstdio>
 
 #include "common/parallel.hpp"
 
@@ -102,6 +104,14 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
             }
         }
     }, 256);
+    // strip ends (bit 1: first vertex, bit 2: last): their trapezoids are cut square
+    std::vector<uint8_t> ends(nv, 0);
+    for (size_t s = 0; s < strips; ++s) {
+        if (R.strip_start[s + 1] > R.strip_start[s]) {
+            ends[size_t(R.strip_start[s])] |= 1;
+            ends[size_t(R.strip_start[s + 1] - 1)] |= 2;
+        }
+    }
     // segment list: segment k starts at vertex seg[k]
     std::vector<uint32_t> seg;
     seg.reserve(R.segments);
@@ -109,7 +119,7 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
         for (int64_t i = R.strip_start[s]; i + 1 < R.strip_start[s + 1]; ++i) seg.push_back(uint32_t(i));
     const int tx = (W + TS - 1) / TS, ty = (H + TS - 1) / TS, ntiles = tx * ty;
     auto bounds = [&](uint32_t i, int& x0, int& x1, int& y0, int& y1) {
-        const float ra = R.r[i] + 1.f, rb = R.r[i + 1] + 1.f;
+        const float ra = R.r[i] + 1.f, rb = R.r[i + 1] + 1.f;  // joint wedges reach past r + 1/2
         const float lx = std::min(R.x[i] - ra, R.x[i + 1] - rb), hx = std::max(R.x[i] + ra, R.x[i + 1] + rb);
         const float ly = std::min(R.y[i] - ra, R.y[i + 1] - rb), hy = std::max(R.y[i] + ra, R.y[i + 1] + rb);
         if (!(hx >= 0.f && lx < float(W) && hy >= 0.f && ly < float(H))) return false;
@@ -141,18 +151,21 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
         stats.bin_entries += int64_t(bins.size());
     }
 
+    auto T0 = std::chrono::steady_clock::now();
     std::atomic<int> next_tile{0};
+    std::atomic<int64_t> gen_ns{0}, comp_ns{0};
     std::atomic<int64_t> total_frags{0}, total_comp{0}, max_dc{0};
     const unsigned workers = worker_count();
     auto work = [&](size_t, size_t, unsigned) {
         std::vector<Fragment> frags;
-        std::vector<uint32_t> order;
+        std::vector<Fragment> sorted;
         std::vector<int32_t> per_pixel(size_t(TS) * TS + 1);
-        int64_t my_frags = 0, my_comp = 0, my_max = 0;
+        int64_t my_frags = 0, my_comp = 0, my_max = 0, my_gen = 0, my_compt = 0;
         for (int tile; (tile = next_tile.fetch_add(1)) < ntiles;) {
             const int tx0 = (tile % tx) * TS, ty0 = (tile / tx) * TS;
             const int tx1 = std::min(W, tx0 + TS), ty1 = std::min(H, ty0 + TS);
             frags.clear();
+            auto ts = std::chrono::steady_clock::now();
             const int64_t nb = opt.binning ? bin_start[tile + 1] - bin_start[tile] : int64_t(seg.size());
             for (int64_t q = 0; q < nb; ++q) {
                 const uint32_t i = seg[opt.binning ? bins[size_t(bin_start[tile] + q)] : uint32_t(q)];
@@ -166,14 +179,25 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                 const float l2 = dx * dx + dy * dy, len = std::sqrt(l2);
                 const bool dot_like = len < 1e-4f;
                 // the strip's ends are cut square; interior joints on the bisector
-                const bool first = (i == 0) || std::binary_search(R.strip_start.begin(), R.strip_start.end(), int64_t(i));
-                const bool last = std::binary_search(R.strip_start.begin(), R.strip_start.end(), int64_t(j) + 1);
+                const bool first = (ends[i] & 1) != 0, last = (ends[j] & 2) != 0;
                 const float m0x = first || dot_like ? dx / std::max(len, 1e-20f) : mx[i];
                 const float m0y = first || dot_like ? dy / std::max(len, 1e-20f) : my[i];
                 const float m1x = last || dot_like ? dx / std::max(len, 1e-20f) : mx[j];
                 const float m1y = last || dot_like ? dy / std::max(len, 1e-20f) : my[j];
+                // per row, only the pixels whose centres lie within reach of the ribbon's
+                // centre line (half-width + half a pixel diagonal)
+                // (cross_coverage is zero once the centre line is r + 1/2 away)
+                const float reach = std::max(R.r[i], R.r[j]) + 0.501f;
                 for (int py = y0; py <= y1; ++py) {
-                    for (int px = x0; px <= x1; ++px) {
+                    int sx0 = x0, sx1 = x1;
+                    if (!dot_like && std::fabs(dy) > 1e-6f) {
+                        const float yc = py + 0.5f - ay;
+                        const float a0 = (yc * dx - reach * len) / dy, a1 = (yc * dx + reach * len) / dy;
+                        const float lo = ax + std::min(a0, a1) - 0.5f, hi = ax + std::max(a0, a1) - 0.5f;
+                        sx0 = std::max(x0, int(std::floor(lo)));
+                        sx1 = std::min(x1, int(std::ceil(hi)));
+                    }
+                    for (int px = sx0; px <= sx1; ++px) {
                         const float qx = px + 0.5f - ax, qy = py + 0.5f - ay;
                         float t, dist;
                         if (dot_like) {
@@ -206,36 +230,48 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                     }
                 }
             }
+            auto tg = std::chrono::steady_clock::now();
             my_frags += int64_t(frags.size());
-            // counting sort by pixel, then depth order within each pixel
+            // counting sort by pixel (moving the fragments, so each pixel's list is contiguous)
             std::fill(per_pixel.begin(), per_pixel.end(), 0);
             for (const Fragment& f : frags) ++per_pixel[f.pixel + 1];
             std::partial_sum(per_pixel.begin(), per_pixel.end(), per_pixel.begin());
-            order.resize(frags.size());
+            sorted.resize(frags.size());
             {
                 std::vector<int32_t> pos(per_pixel.begin(), per_pixel.end() - 1);
-                for (uint32_t k = 0; k < frags.size(); ++k) order[size_t(pos[frags[k].pixel]++)] = k;
+                for (const Fragment& f : frags) sorted[size_t(pos[f.pixel]++)] = f;
             }
+            const auto nearer = [](const Fragment& u, const Fragment& v) { return u.z < v.z; };
             for (int py = ty0; py < ty1; ++py) {
                 for (int px = tx0; px < tx1; ++px) {
                     const int lp = (py - ty0) * TS + (px - tx0);
                     const int32_t b = per_pixel[lp], e = per_pixel[lp + 1];
                     my_max = std::max<int64_t>(my_max, e - b);
-                    std::sort(order.begin() + b, order.begin() + e,
-                              [&](uint32_t u, uint32_t v) { return frags[u].z < frags[v].z; });
                     float T = 1.f, cr = 0, cg = 0, cb = 0, trans = 0, best = 0;
                     int32_t id = -1;
                     float zfirst = kInf;
-                    for (int32_t k = b; k < e; ++k) {
-                        const Fragment& f = frags[order[size_t(k)]];
-                        if (k == b) zfirst = f.z;
-                        cr += T * f.r; cg += T * f.g; cb += T * f.b;
-                        const float w = T * f.a;
-                        trans += w * f.trans;
-                        if (w > best) { best = w; id = f.id; }
-                        T *= (1.f - f.a);
-                        ++my_comp;
-                        if (opt.early_termination && T < opt.opaque_threshold) break;
+                    // depth order in chunks: a pixel that turns opaque after a few layers
+                    // never pays for sorting the hundreds behind them
+                    Fragment* first = sorted.data() + b;
+                    Fragment* last = sorted.data() + e;
+                    bool done = false;
+                    for (Fragment* chunk = first; chunk < last && !done;) {
+                        const ptrdiff_t left = last - chunk;
+                        // the first 16 by partial sort; if the pixel is still not opaque, the rest in full
+                        Fragment* chunk_end = chunk + std::min<ptrdiff_t>(left, opt.early_termination && chunk == first ? 16 : left);
+                        if (chunk_end < last) std::partial_sort(chunk, chunk_end, last, nearer);
+                        else std::sort(chunk, last, nearer);
+                        for (Fragment* f = chunk; f < chunk_end; ++f) {
+                            if (f == first) zfirst = f->z;
+                            cr += T * f->r; cg += T * f->g; cb += T * f->b;
+                            const float w = T * f->a;
+                            trans += w * f->trans;
+                            if (w > best) { best = w; id = f->id; }
+                            T *= (1.f - f->a);
+                            ++my_comp;
+                            if (opt.early_termination && T < opt.opaque_threshold) { done = true; break; }
+                        }
+                        chunk = chunk_end;
                     }
                     const size_t pix = size_t(py) * W + px;
                     float alpha = 1.f - T;
@@ -252,13 +288,23 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                     fb.hair_id[pix] = id;
                 }
             }
+            auto te = std::chrono::steady_clock::now();
+            my_gen += std::chrono::duration_cast<std::chrono::nanoseconds>(tg - ts).count();
+            my_compt += std::chrono::duration_cast<std::chrono::nanoseconds>(te - tg).count();
         }
         total_frags += my_frags;
+        gen_ns += my_gen; comp_ns += my_compt;
         total_comp += my_comp;
         int64_t cur = max_dc.load();
         while (my_max > cur && !max_dc.compare_exchange_weak(cur, my_max)) {}
     };
+    auto T1 = std::chrono::steady_clock::now();
     parallel_for(workers, work, 1);
+    auto T2 = std::chrono::steady_clock::now();
+    if (std::getenv("HAIRUSD_RASTER_TIMES"))
+        std::fprintf(stderr, "raster: prep+bin %.3f s, tiles %.3f s (generate %.3f, sort+composite %.3f thread-s)\n",
+                     std::chrono::duration<double>(T1 - T0).count(), std::chrono::duration<double>(T2 - T1).count(),
+                     gen_ns.load() * 1e-9, comp_ns.load() * 1e-9);
     stats.fragments += total_frags.load();
     stats.composited += total_comp.load();
     stats.tiles += ntiles;

@@ -44,7 +44,31 @@ double chord_distance(double ax, double ay, double bx, double by, double px, dou
     return std::fabs((px - ax) * dy - (py - ay) * dx) / std::sqrt(l2);
 }
 
+// Catmull-Rom through S equidistant samples (K components) from root (0) to tip (1),
+// end samples repeated: the seed's "spline-interpolated" hairtype attributes.
+inline void strand_sample(const float* v, int S, int K, float s, float* out) {
+    if (S <= 1) {
+        std::copy(v, v + K, out);
+        return;
+    }
+    const float x = std::clamp(std::isfinite(s) ? s : 0.f, 0.f, 1.f) * float(S - 1);
+    const int i = std::min(int(x), S - 2);
+    const float t = x - float(i), t2 = t * t, t3 = t2 * t;
+    const int i0 = std::max(0, i - 1), i3 = std::min(S - 1, i + 2);
+    for (int k = 0; k < K; ++k) {
+        const float p0 = v[i0 * K + k], p1 = v[i * K + k], p2 = v[(i + 1) * K + k], p3 = v[i3 * K + k];
+        out[k] = 0.5f * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t2 + (3 * p1 - p0 - 3 * p2 + p3) * t3);
+    }
+}
+
 }  // namespace
+
+void Ribbons::reserve(size_t vertices, size_t strips) {
+    for (auto* v : {&x, &y, &z, &r, &alpha, &transmittance}) v->reserve(vertices);
+    rgb.reserve(vertices * 3);
+    id.reserve(vertices);
+    strip_start.reserve(strips);
+}
 
 void Ribbons::append(const Ribbons& o) {
     const int64_t base = int64_t(x.size());
@@ -66,7 +90,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
     const Topology topo = in.topo;
     PrimvarView pts{in.points, 0, 3, Interp::Vertex};
     for (size_t c = 0; c < in.curves; ++c) pts.value_count += size_t(std::max(0, in.counts[c]));
-    const PrimvarSampler P(topo, in.counts, in.curves, pts);
+    const std::vector<int64_t> vertex_offset = prefix_offsets(in.counts, in.curves);
     const PrimvarSampler W(topo, in.counts, in.curves, in.widths);
     const PrimvarSampler Col(topo, in.counts, in.curves, in.color);
     const PrimvarSampler Op(topo, in.counts, in.curves, in.opacity);
@@ -87,7 +111,9 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
         Ribbons& R = part[w];
         TessellateStats& S = pstats[w];
         R.strip_start.assign(1, 0);
-        std::vector<float> us;
+        // reserve once: growing ten arrays by doubling costs more in page faults than the shading
+        R.reserve(size_t(1.25 * double(vertex_offset[e] - vertex_offset[b])) + 16, e - b + 1);
+        std::vector<float> us, cam;
         float pos[3], der[3], tmp[3];
         for (size_t ci = b; ci < e; ++ci) {
             const int32_t c = int32_t(ci);
@@ -104,22 +130,36 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 density = cs[6];
                 wscale *= cs[7];
             }
-            // 1. parameter samples, adaptive to projected curvature
+            // 0. the curve's control points in camera space, once (double-precision transform)
+            const int n = in.counts[c];
+            cam.resize(size_t(n) * 3);
+            const float* P0 = in.points + vertex_offset[c] * 3;
+            for (int i = 0; i < n; ++i) {
+                const CamPoint q = to_cam(M, P0 + size_t(i) * 3);
+                cam[size_t(i) * 3] = float(q.x);
+                cam[size_t(i) * 3 + 1] = float(q.y);
+                cam[size_t(i) * 3 + 2] = float(q.z);
+            }
+            // 1. parameter samples, adaptive to projected curvature: split a segment until its
+            // Bezier control polygon is within the tolerance of its chord on screen
             us.clear();
             for (int s = 0; s < nseg; ++s) {
                 int nsub = in.adaptive ? 1 : std::max(1, in.fixed_subdivisions);
                 if (in.adaptive && topo.type == CurveType::Cubic) {
+                    float q[12], bz[12];
+                    segment_points(topo, cam.data(), n, 3, s, q);
+                    to_bezier(topo.basis, q, 3, bz);
                     double sx[4], sy[4];
                     bool ok = true;
                     for (int k = 0; k < 4 && ok; ++k) {
-                        P.eval(c, float(s) + float(k) / 3.f, pos);
                         double d, sc;
-                        ok = project(view, to_cam(M, pos), sx[k], sy[k], d, sc);
+                        ok = project(view, CamPoint{bz[k * 3], bz[k * 3 + 1], bz[k * 3 + 2]}, sx[k], sy[k], d, sc);
                     }
                     if (ok) {
-                        const double dev = std::max(chord_distance(sx[0], sy[0], sx[3], sy[3], sx[1], sy[1]),
-                                                    chord_distance(sx[0], sy[0], sx[3], sy[3], sx[2], sy[2]));
-                        // deviation from the chord falls as 1/n^2 with n pieces
+                        // a cubic stays within 3/4 of its control polygon's distance from the chord,
+                        // and that deviation falls as 1/n^2 with n pieces
+                        const double dev = 0.75 * std::max(chord_distance(sx[0], sy[0], sx[3], sy[3], sx[1], sy[1]),
+                                                           chord_distance(sx[0], sy[0], sx[3], sy[3], sx[2], sy[2]));
                         nsub = int(std::ceil(std::sqrt(std::max(0.0, dev) / std::max(1e-3f, in.tolerance_px))));
                     } else {
                         nsub = 4;  // partly behind the camera: a modest fixed split
@@ -148,9 +188,9 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             };
             (void)strip_begin;
             for (float u : us) {
-                P.eval(c, u, pos, der);
+                eval_vertex_curve(topo, cam.data(), n, 3, u, pos, der);
                 ++S.samples;
-                const CamPoint pc = to_cam(M, pos);
+                const CamPoint pc{pos[0], pos[1], pos[2]};
                 double px, py, depth, scale;
                 float width = in.fallback_width;
                 if (W.valid()) W.eval(c, u, &width);
@@ -161,19 +201,24 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     continue;
                 }
                 float radius = float(0.5 * width * view.sx * scale);
+                const float along = float(u) / float(nseg);  // 0 at the root, 1 at the tip
                 float alpha = 1.f;
-                if (Op.valid()) Op.eval(c, u, &alpha);
+                if (in.strand_opacity) strand_sample(in.strand_opacity + size_t(c) * in.opacity_samples, in.opacity_samples, 1, along, &alpha);
+                else if (Op.valid()) Op.eval(c, u, &alpha);
                 alpha = std::clamp(std::isfinite(alpha) ? alpha : 1.f, 0.f, 1.f);
                 if (in.min_width_px > 0.f && 2.f * radius < in.min_width_px) {
                     alpha *= 2.f * radius / in.min_width_px;  // keep the visible thickness
                     radius = 0.5f * in.min_width_px;
                 }
                 Vec3 color{0.5f, 0.5f, 0.5f};
-                if (Col.valid()) {
+                if (in.strand_color) {
+                    strand_sample(in.strand_color + size_t(c) * in.color_samples * 3, in.color_samples, 3, along, tmp);
+                    color = {tmp[0], tmp[1], tmp[2]};
+                } else if (Col.valid()) {
                     Col.eval(c, u, tmp);
                     color = {tmp[0], tmp[1], tmp[2]};
                 }
-                Vec3 T = normalize_or(to_cam_dir(M, der), prev_t);
+                Vec3 T = normalize_or(Vec3{der[0], der[1], der[2]}, prev_t);
                 prev_t = T;
                 const Vec3 pf{float(pc.x), float(pc.y), float(pc.z)};
                 const Vec3 E = view.ortho ? Vec3{0, 0, 1} : normalize_or(pf * -1.f, Vec3{0, 0, 1});
@@ -238,6 +283,12 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             if (drew) ++S.curves_drawn;
         }
     }, 64);
+    size_t total_v = out.vertex_count(), total_s = out.strip_start.size();
+    for (const Ribbons& p : part) {
+        total_v += p.vertex_count();
+        total_s += p.strip_start.size();
+    }
+    out.reserve(total_v, total_s);
     for (unsigned w = 0; w < workers; ++w) {
         if (part[w].strip_start.empty()) continue;
         out.append(part[w]);

@@ -50,6 +50,12 @@ struct HairInput {
     const float* ss_normal = nullptr;  // (N, 3) object space, or null
     const float* ss_depth = nullptr;   // (N,)
     const float* curve_shading = nullptr;  // optional (C, 8): kd ks exp spec_rgb density width_scale
+    // optional hairtype attributes along the strand, per curve: S colour and So opacity samples
+    // root -> tip (Catmull-Rom between them); they override color/opacity when given
+    const float* strand_color = nullptr;    // (C, S, 3)
+    int color_samples = 0;
+    const float* strand_opacity = nullptr;  // (C, So)
+    int opacity_samples = 0;
     HairShading shading;
     float width_scale = 1.f;
     float fallback_width = 0.f;  // world width when none is authored (0: min_width_px applies)
@@ -71,6 +77,7 @@ struct Ribbons {
     size_t segments = 0;
 
     void append(const Ribbons& o);
+    void reserve(size_t vertices, size_t strips);
     size_t vertex_count() const { return x.size(); }
 };
 
