@@ -129,7 +129,7 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
     return d;
 }
 
-nb::dict rasterize_py(const Ribbons& ribbons, int width, int height, std::optional<In<float>> mesh_tris,
+nb::dict rasterize_py(Ribbons& ribbons, int width, int height, std::optional<In<float>> mesh_tris,
                       std::optional<In<float>> mesh_colors, int tile, bool early_termination, bool binning) {
     require(width >= 1 && height >= 1, "resolution must be at least 1x1");
     require(double(width) * double(height) <= 1.0e9, "resolution too large to fit in memory");
@@ -172,14 +172,22 @@ void bind_render(nb::module_& m) {
         .def_prop_ro("segments", [](const Ribbons& r) { return r.segments; })
         .def_prop_ro("strips", [](const Ribbons& r) { return r.strip_start.empty() ? 0 : r.strip_start.size() - 1; })
         .def("arrays", [](const Ribbons& r) {
+            const size_t n = r.v.size();
+            std::vector<float> x(n), y(n), z(n), rad(n), rgb(n * 3), alpha(n);
+            std::vector<int32_t> id(n);
+            for (size_t i = 0; i < n; ++i) {
+                const RibbonVertex& v = r.v[i];
+                x[i] = v.x; y[i] = v.y; z[i] = v.z; rad[i] = v.r; alpha[i] = v.alpha; id[i] = v.id;
+                for (int k = 0; k < 3; ++k) rgb[i * 3 + k] = v.rgb[k];
+            }
             nb::dict d;
-            d["x"] = to_numpy(std::vector<float>(r.x), {r.x.size()});
-            d["y"] = to_numpy(std::vector<float>(r.y), {r.y.size()});
-            d["z"] = to_numpy(std::vector<float>(r.z), {r.z.size()});
-            d["r"] = to_numpy(std::vector<float>(r.r), {r.r.size()});
-            d["rgb"] = to_numpy(std::vector<float>(r.rgb), {r.x.size(), size_t(3)});
-            d["alpha"] = to_numpy(std::vector<float>(r.alpha), {r.alpha.size()});
-            d["id"] = to_numpy(std::vector<int32_t>(r.id), {r.id.size()});
+            d["x"] = to_numpy(std::move(x), {n});
+            d["y"] = to_numpy(std::move(y), {n});
+            d["z"] = to_numpy(std::move(z), {n});
+            d["r"] = to_numpy(std::move(rad), {n});
+            d["rgb"] = to_numpy(std::move(rgb), {n, size_t(3)});
+            d["alpha"] = to_numpy(std::move(alpha), {n});
+            d["id"] = to_numpy(std::move(id), {n});
             d["strip_start"] = to_numpy(std::vector<int64_t>(r.strip_start), {r.strip_start.size()});
             return d;
         }, "Copies of the vertex arrays (for tests and debugging).");

@@ -6,8 +6,6 @@
 #include <cmath>
 #include <limits>
 #include <numeric>
-#include <chrono>
-#include <cstdio>
 
 #include "common/parallel.hpp"
 
@@ -80,13 +78,12 @@ void raster_meshes(const float* tris, const float* colors, size_t count, int wid
     }
 }
 
-void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Framebuffer& fb,
+void raster_hair(Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Framebuffer& fb,
                  RasterStats& stats) {
     const int W = fb.width, H = fb.height, TS = std::max(4, opt.tile);
-    const size_t nv = R.vertex_count();
+    RibbonVertex* V = R.v.data();
     // joint directions: the shared edge of two trapezoids is perpendicular to the
     // mean of their screen directions
-    std::vector<float> mx(nv, 1.f), my(nv, 0.f);
     const size_t strips = R.strip_start.empty() ? 0 : R.strip_start.size() - 1;
     parallel_for(strips, [&](size_t b, size_t e, unsigned) {
         for (size_t s = b; s < e; ++s) {
@@ -95,23 +92,16 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                 float dx = 0, dy = 0;
                 for (int64_t j : {i - 1, i}) {  // segments (i-1, i) and (i, i+1)
                     if (j < a || j + 1 >= z) continue;
-                    float ex = R.x[j + 1] - R.x[j], ey = R.y[j + 1] - R.y[j];
+                    float ex = V[j + 1].x - V[j].x, ey = V[j + 1].y - V[j].y;
                     const float l = std::hypot(ex, ey);
                     if (l > 1e-6f) { dx += ex / l; dy += ey / l; }
                 }
                 const float l = std::hypot(dx, dy);
-                if (l > 1e-6f) { mx[i] = dx / l; my[i] = dy / l; }
+                V[i].mx = l > 1e-6f ? dx / l : 1.f;
+                V[i].my = l > 1e-6f ? dy / l : 0.f;
             }
         }
     }, 256);
-    // strip ends (bit 1: first vertex, bit 2: last): their trapezoids are cut square
-    std::vector<uint8_t> ends(nv, 0);
-    for (size_t s = 0; s < strips; ++s) {
-        if (R.strip_start[s + 1] > R.strip_start[s]) {
-            ends[size_t(R.strip_start[s])] |= 1;
-            ends[size_t(R.strip_start[s + 1] - 1)] |= 2;
-        }
-    }
     // segment list: segment k starts at vertex seg[k]
     std::vector<uint32_t> seg;
     seg.reserve(R.segments);
@@ -119,9 +109,10 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
         for (int64_t i = R.strip_start[s]; i + 1 < R.strip_start[s + 1]; ++i) seg.push_back(uint32_t(i));
     const int tx = (W + TS - 1) / TS, ty = (H + TS - 1) / TS, ntiles = tx * ty;
     auto bounds = [&](uint32_t i, int& x0, int& x1, int& y0, int& y1) {
-        const float ra = R.r[i] + 1.f, rb = R.r[i + 1] + 1.f;  // joint wedges reach past r + 1/2
-        const float lx = std::min(R.x[i] - ra, R.x[i + 1] - rb), hx = std::max(R.x[i] + ra, R.x[i + 1] + rb);
-        const float ly = std::min(R.y[i] - ra, R.y[i + 1] - rb), hy = std::max(R.y[i] + ra, R.y[i + 1] + rb);
+        const RibbonVertex &p = V[i], &q = V[i + 1];
+        const float ra = p.r + 1.f, rb = q.r + 1.f;  // joint wedges reach past r + 1/2
+        const float lx = std::min(p.x - ra, q.x - rb), hx = std::max(p.x + ra, q.x + rb);
+        const float ly = std::min(p.y - ra, q.y - rb), hy = std::max(p.y + ra, q.y + rb);
         if (!(hx >= 0.f && lx < float(W) && hy >= 0.f && ly < float(H))) return false;
         x0 = std::max(0, int(std::floor(lx)));
         x1 = std::min(W - 1, int(std::floor(hx)));
@@ -151,21 +142,18 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
         stats.bin_entries += int64_t(bins.size());
     }
 
-    auto T0 = std::chrono::steady_clock::now();
     std::atomic<int> next_tile{0};
-    std::atomic<int64_t> gen_ns{0}, comp_ns{0};
     std::atomic<int64_t> total_frags{0}, total_comp{0}, max_dc{0};
     const unsigned workers = worker_count();
     auto work = [&](size_t, size_t, unsigned) {
         std::vector<Fragment> frags;
         std::vector<Fragment> sorted;
         std::vector<int32_t> per_pixel(size_t(TS) * TS + 1);
-        int64_t my_frags = 0, my_comp = 0, my_max = 0, my_gen = 0, my_compt = 0;
+        int64_t my_frags = 0, my_comp = 0, my_max = 0;
         for (int tile; (tile = next_tile.fetch_add(1)) < ntiles;) {
             const int tx0 = (tile % tx) * TS, ty0 = (tile / tx) * TS;
             const int tx1 = std::min(W, tx0 + TS), ty1 = std::min(H, ty0 + TS);
             frags.clear();
-            auto ts = std::chrono::steady_clock::now();
             const int64_t nb = opt.binning ? bin_start[tile + 1] - bin_start[tile] : int64_t(seg.size());
             for (int64_t q = 0; q < nb; ++q) {
                 const uint32_t i = seg[opt.binning ? bins[size_t(bin_start[tile] + q)] : uint32_t(q)];
@@ -175,62 +163,79 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                 y0 = std::max(y0, ty0); y1 = std::min(y1, ty1 - 1);
                 if (x0 > x1 || y0 > y1) continue;
                 const uint32_t j = i + 1;
-                const float ax = R.x[i], ay = R.y[i], dx = R.x[j] - ax, dy = R.y[j] - ay;
+                const RibbonVertex &va = V[i], &vb = V[j];
+                const float ax = va.x, ay = va.y, dx = vb.x - ax, dy = vb.y - ay;
                 const float l2 = dx * dx + dy * dy, len = std::sqrt(l2);
                 const bool dot_like = len < 1e-4f;
                 // the strip's ends are cut square; interior joints on the bisector
-                const bool first = (ends[i] & 1) != 0, last = (ends[j] & 2) != 0;
-                const float m0x = first || dot_like ? dx / std::max(len, 1e-20f) : mx[i];
-                const float m0y = first || dot_like ? dy / std::max(len, 1e-20f) : my[i];
-                const float m1x = last || dot_like ? dx / std::max(len, 1e-20f) : mx[j];
-                const float m1y = last || dot_like ? dy / std::max(len, 1e-20f) : my[j];
-                // per row, only the pixels whose centres lie within reach of the ribbon's
-                // centre line (half-width + half a pixel diagonal)
-                // (cross_coverage is zero once the centre line is r + 1/2 away)
-                const float reach = std::max(R.r[i], R.r[j]) + 0.501f;
-                for (int py = y0; py <= y1; ++py) {
-                    int sx0 = x0, sx1 = x1;
-                    if (!dot_like && std::fabs(dy) > 1e-6f) {
-                        const float yc = py + 0.5f - ay;
-                        const float a0 = (yc * dx - reach * len) / dy, a1 = (yc * dx + reach * len) / dy;
-                        const float lo = ax + std::min(a0, a1) - 0.5f, hi = ax + std::max(a0, a1) - 0.5f;
-                        sx0 = std::max(x0, int(std::floor(lo)));
-                        sx1 = std::min(x1, int(std::ceil(hi)));
+                const bool first = (va.flags & 1u) != 0, last = (vb.flags & 2u) != 0;
+                const float m0x = first || dot_like ? dx / std::max(len, 1e-20f) : va.mx;
+                const float m0y = first || dot_like ? dy / std::max(len, 1e-20f) : va.my;
+                const float m1x = last || dot_like ? dx / std::max(len, 1e-20f) : vb.mx;
+                const float m1y = last || dot_like ? dy / std::max(len, 1e-20f) : vb.my;
+                // attributes at the segment's ends, and their change along it
+                const float r0 = va.r, dr = vb.r - r0, z0 = va.z, dz = vb.z - z0;
+                const float al0 = va.alpha, dal = vb.alpha - al0;
+                const float c0r = va.rgb[0], c0g = va.rgb[1], c0b = va.rgb[2];
+                const float dcr = vb.rgb[0] - c0r, dcg = vb.rgb[1] - c0g, dcb = vb.rgb[2] - c0b;
+                const float tr0 = va.transmittance, dtr = vb.transmittance - tr0;
+                const int32_t hid = va.id;
+                const float inv_len = dot_like ? 0.f : 1.f / len;
+                const float ux = dx * inv_len, uy = dy * inv_len;
+                // cross_coverage is zero once the centre line is r + 1/2 away
+                const float reach = std::max(r0, vb.r) + 0.501f;
+                auto visit = [&](int px, int py) {
+                    const float qx = px + 0.5f - ax, qy = py + 0.5f - ay;
+                    float t, dist;
+                    if (dot_like) {
+                        t = 0.f;
+                        dist = std::sqrt(qx * qx + qy * qy);
+                    } else {
+                        dist = std::fabs(qx * uy - qy * ux);
+                        if (dist >= reach) return;
+                        if (qx * m0x + qy * m0y < 0.f) return;
+                        if ((qx - dx) * m1x + (qy - dy) * m1y >= 0.f) return;
+                        t = std::clamp((qx * ux + qy * uy) * inv_len, 0.f, 1.f);
                     }
-                    for (int px = sx0; px <= sx1; ++px) {
-                        const float qx = px + 0.5f - ax, qy = py + 0.5f - ay;
-                        float t, dist;
-                        if (dot_like) {
-                            t = 0.f;
-                            dist = std::hypot(qx, qy);
-                        } else {
-                            if (qx * m0x + qy * m0y < 0.f) continue;
-                            if ((qx - dx) * m1x + (qy - dy) * m1y >= 0.f) continue;
-                            t = std::clamp((qx * dx + qy * dy) / l2, 0.f, 1.f);
-                            dist = std::fabs(qx * dy - qy * dx) / len;
+                    const float cov = cross_coverage(dist, r0 + t * dr);
+                    if (cov <= 0.f) return;
+                    const float z = z0 + t * dz;
+                    if (mesh && !(z < mesh->depth[size_t(py) * W + px])) return;
+                    const float a = cov * (al0 + t * dal);
+                    if (!(a > 0.f)) return;
+                    Fragment& f = frags.emplace_back();
+                    f.z = z;
+                    f.r = a * (c0r + t * dcr);
+                    f.g = a * (c0g + t * dcg);
+                    f.b = a * (c0b + t * dcb);
+                    f.a = std::min(a, 1.f);
+                    f.trans = tr0 + t * dtr;
+                    f.id = hid;
+                    f.pixel = uint16_t((py - ty0) * TS + (px - tx0));
+                };
+                // walk the minor axis inside the span that the centre line's reach allows on
+                // each line of the major axis: a thin diagonal ribbon tests few empty pixels
+                if (dot_like || std::fabs(dy) >= std::fabs(dx)) {
+                    for (int py = y0; py <= y1; ++py) {
+                        int sx0 = x0, sx1 = x1;
+                        if (!dot_like) {
+                            const float yc = py + 0.5f - ay;
+                            const float a0 = (yc * dx - reach * len) / dy, a1 = (yc * dx + reach * len) / dy;
+                            sx0 = std::max(x0, int(std::floor(ax + std::min(a0, a1) - 0.5f)));
+                            sx1 = std::min(x1, int(std::ceil(ax + std::max(a0, a1) - 0.5f)));
                         }
-                        const float rad = R.r[i] + t * (R.r[j] - R.r[i]);
-                        const float cov = cross_coverage(dist, rad);
-                        if (cov <= 0.f) continue;
-                        const float z = R.z[i] + t * (R.z[j] - R.z[i]);
-                        const size_t pix = size_t(py) * W + px;
-                        if (mesh && !(z < mesh->depth[pix])) continue;
-                        const float a = cov * (R.alpha[i] + t * (R.alpha[j] - R.alpha[i]));
-                        if (!(a > 0.f)) continue;
-                        Fragment f;
-                        f.z = z;
-                        f.r = a * (R.rgb[i * 3 + 0] + t * (R.rgb[j * 3 + 0] - R.rgb[i * 3 + 0]));
-                        f.g = a * (R.rgb[i * 3 + 1] + t * (R.rgb[j * 3 + 1] - R.rgb[i * 3 + 1]));
-                        f.b = a * (R.rgb[i * 3 + 2] + t * (R.rgb[j * 3 + 2] - R.rgb[i * 3 + 2]));
-                        f.a = std::min(a, 1.f);
-                        f.trans = R.transmittance[i] + t * (R.transmittance[j] - R.transmittance[i]);
-                        f.id = R.id[i];
-                        f.pixel = uint16_t((py - ty0) * TS + (px - tx0));
-                        frags.push_back(f);
+                        for (int px = sx0; px <= sx1; ++px) visit(px, py);
+                    }
+                } else {
+                    for (int px = x0; px <= x1; ++px) {
+                        const float xc = px + 0.5f - ax;
+                        const float b0 = (xc * dy - reach * len) / dx, b1 = (xc * dy + reach * len) / dx;
+                        const int sy0 = std::max(y0, int(std::floor(ay + std::min(b0, b1) - 0.5f)));
+                        const int sy1 = std::min(y1, int(std::ceil(ay + std::max(b0, b1) - 0.5f)));
+                        for (int py = sy0; py <= sy1; ++py) visit(px, py);
                     }
                 }
             }
-            auto tg = std::chrono::steady_clock::now();
             my_frags += int64_t(frags.size());
             // counting sort by pixel (moving the fragments, so each pixel's list is contiguous)
             std::fill(per_pixel.begin(), per_pixel.end(), 0);
@@ -288,23 +293,13 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                     fb.hair_id[pix] = id;
                 }
             }
-            auto te = std::chrono::steady_clock::now();
-            my_gen += std::chrono::duration_cast<std::chrono::nanoseconds>(tg - ts).count();
-            my_compt += std::chrono::duration_cast<std::chrono::nanoseconds>(te - tg).count();
         }
         total_frags += my_frags;
-        gen_ns += my_gen; comp_ns += my_compt;
         total_comp += my_comp;
         int64_t cur = max_dc.load();
         while (my_max > cur && !max_dc.compare_exchange_weak(cur, my_max)) {}
     };
-    auto T1 = std::chrono::steady_clock::now();
     parallel_for(workers, work, 1);
-    auto T2 = std::chrono::steady_clock::now();
-    if (std::getenv("HAIRUSD_RASTER_TIMES"))
-        std::fprintf(stderr, "raster: prep+bin %.3f s, tiles %.3f s (generate %.3f, sort+composite %.3f thread-s)\n",
-                     std::chrono::duration<double>(T1 - T0).count(), std::chrono::duration<double>(T2 - T1).count(),
-                     gen_ns.load() * 1e-9, comp_ns.load() * 1e-9);
     stats.fragments += total_frags.load();
     stats.composited += total_comp.load();
     stats.tiles += ntiles;

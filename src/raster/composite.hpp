@@ -45,7 +45,8 @@ struct RasterStats {
 // per-triangle colour into a mesh layer: z-buffer, one sample at each pixel centre.
 void raster_meshes(const float* tris, const float* colors, size_t count, int width, int height, MeshLayer& out);
 
-void raster_hair(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt, Framebuffer& fb,
+// Fills the ribbons' joint directions (mx, my) as it goes.
+void raster_hair(Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt, Framebuffer& fb,
                  RasterStats& stats);
 
 }  // namespace hairusd

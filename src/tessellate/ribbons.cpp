@@ -64,22 +64,13 @@ inline void strand_sample(const float* v, int S, int K, float s, float* out) {
 }  // namespace
 
 void Ribbons::reserve(size_t vertices, size_t strips) {
-    for (auto* v : {&x, &y, &z, &r, &alpha, &transmittance}) v->reserve(vertices);
-    rgb.reserve(vertices * 3);
-    id.reserve(vertices);
+    v.reserve(vertices);
     strip_start.reserve(strips);
 }
 
 void Ribbons::append(const Ribbons& o) {
-    const int64_t base = int64_t(x.size());
-    x.insert(x.end(), o.x.begin(), o.x.end());
-    y.insert(y.end(), o.y.begin(), o.y.end());
-    z.insert(z.end(), o.z.begin(), o.z.end());
-    r.insert(r.end(), o.r.begin(), o.r.end());
-    rgb.insert(rgb.end(), o.rgb.begin(), o.rgb.end());
-    alpha.insert(alpha.end(), o.alpha.begin(), o.alpha.end());
-    transmittance.insert(transmittance.end(), o.transmittance.begin(), o.transmittance.end());
-    id.insert(id.end(), o.id.begin(), o.id.end());
+    const int64_t base = int64_t(v.size());
+    v.insert(v.end(), o.v.begin(), o.v.end());
     if (strip_start.empty()) strip_start.push_back(0);
     for (size_t k = 1; k < o.strip_start.size(); ++k) strip_start.push_back(base + o.strip_start[k]);
     segments += o.segments;
@@ -172,21 +163,20 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             // 2. evaluate, project and shade each sample; invalid samples split the strip
             bool drew = false;
             Vec3 prev_t{0, 1, 0};
-            const size_t strip_begin = R.x.size();
             auto close_strip = [&]() {
                 const int64_t start = R.strip_start.back();
-                const int64_t n = int64_t(R.x.size()) - start;
+                const int64_t n = int64_t(R.v.size()) - start;
                 if (n >= 2) {
-                    R.strip_start.push_back(int64_t(R.x.size()));
+                    R.v[size_t(start)].flags |= 1u;
+                    R.v.back().flags |= 2u;
+                    R.strip_start.push_back(int64_t(R.v.size()));
                     R.segments += size_t(n - 1);
                     S.segments += n - 1;
                     drew = true;
                 } else if (n == 1) {  // a lone vertex draws nothing
-                    R.x.pop_back(); R.y.pop_back(); R.z.pop_back(); R.r.pop_back();
-                    R.rgb.resize(R.rgb.size() - 3); R.alpha.pop_back(); R.transmittance.pop_back(); R.id.pop_back();
+                    R.v.pop_back();
                 }
             };
-            (void)strip_begin;
             for (float u : us) {
                 eval_vertex_curve(topo, cam.data(), n, 3, u, pos, der);
                 ++S.samples;
@@ -268,16 +258,8 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                                      Lp.radiance.y * (kd * color.y + ks * spec_col.y),
                                      Lp.radiance.z * (kd * color.z + ks * spec_col.z)};
                 }
-                R.x.push_back(float(px));
-                R.y.push_back(float(py));
-                R.z.push_back(float(depth));
-                R.r.push_back(radius);
-                R.rgb.push_back(rad.x);
-                R.rgb.push_back(rad.y);
-                R.rgb.push_back(rad.z);
-                R.alpha.push_back(alpha);
-                R.transmittance.push_back(key_trans);
-                R.id.push_back(in.id_base + c);
+                R.v.push_back(RibbonVertex{float(px), float(py), float(depth), radius, {rad.x, rad.y, rad.z},
+                                           alpha, key_trans, 1.f, 0.f, in.id_base + c, 0u});
             }
             close_strip();
             if (drew) ++S.curves_drawn;

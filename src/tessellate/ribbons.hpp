@@ -67,18 +67,26 @@ struct HairInput {
     int32_t id_base = 0;
 };
 
-// Screen-space ribbon vertices of many strips (structure of arrays).
+// One shaded screen-space ribbon vertex. An array of these (not one array per field): the
+// rasteriser reads two neighbouring vertices per segment, so one record is one cache miss.
+struct RibbonVertex {
+    float x, y, z, r;        // pixels, depth, half-width in pixels
+    float rgb[3], alpha;     // shaded colour (not premultiplied), opacity
+    float transmittance;     // self-shadow transmittance towards the key light
+    float mx, my;            // joint direction (filled by the rasteriser)
+    int32_t id;              // hair id
+    uint32_t flags;          // 1: first vertex of its strip, 2: last
+};
+
+// Screen-space ribbon vertices of many strips.
 struct Ribbons {
-    std::vector<float> x, y, z, r;  // pixels, depth, half-width in pixels
-    std::vector<float> rgb, alpha;   // shaded colour (not premultiplied), opacity
-    std::vector<float> transmittance;  // self-shadow transmittance towards the key light
-    std::vector<int32_t> id;
+    std::vector<RibbonVertex> v;
     std::vector<int64_t> strip_start;  // strip k spans [strip_start[k], strip_start[k+1])
     size_t segments = 0;
 
     void append(const Ribbons& o);
     void reserve(size_t vertices, size_t strips);
-    size_t vertex_count() const { return x.size(); }
+    size_t vertex_count() const { return v.size(); }
 };
 
 struct TessellateStats {
