@@ -140,6 +140,10 @@ class HairRenderDelegate:
                 kwargs.update(opacity=hair.display_opacity.values, opacity_interp=hair.display_opacity.interp_code)
         if hair.widths is not None:
             kwargs.update(widths=hair.widths.values, widths_interp=hair.widths.interp_code)
+        if hair.curve_weight is not None:
+            kwargs.update(curve_weight=hair.curve_weight)
+        if hair.curve_width_scale is not None:
+            kwargs.update(curve_width_scale=hair.curve_width_scale)
         if hair.normals is not None:
             kwargs.update(normals=hair.normals.values, normals_interp=hair.normals.interp_code)
         if hair.baked:

@@ -79,6 +79,9 @@ class HairPrim:
     instance: int | None = None  # PointInstancer instance index, when instanced
     prototype_key: str = ""  # shared by every instance of the same geometry
     nonfinite_points: int = 0
+    # set by the render-time scene filters (clip, cull, LOD); None = every hair at full weight
+    curve_weight: np.ndarray | None = None  # (C,) float32 opacity weight in [0, 1], 0 = dropped
+    curve_width_scale: np.ndarray | None = None  # (C,) float32 width multiplier
 
     @property
     def codes(self) -> tuple[int, int, int]:

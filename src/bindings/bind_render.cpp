@@ -68,6 +68,7 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
                        std::optional<In<float>> normals, int normals_interp, std::optional<In<float>> ss_normal,
                        std::optional<In<float>> ss_depth, float ss_scale, std::optional<In<float>> curve_shading,
                        std::optional<In<float>> strand_color, std::optional<In<float>> strand_opacity,
+                       std::optional<In<float>> curve_weight, std::optional<In<float>> curve_width_scale,
                        std::vector<float> shading, float width_scale, float fallback_width, float tolerance_px,
                        float min_width_px, bool adaptive, int fixed_subdivisions, int id_base) {
     require(to_camera.size() == 16, "to_camera must be a 4x4 matrix");
@@ -91,6 +92,14 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
         in.ss_depth = ss_depth->data();
     }
     if (curve_shading && curve_shading->size() == in.curves * 8) in.curve_shading = curve_shading->data();
+    if (curve_weight && curve_weight->size() > 0) {
+        require(curve_weight->size() == in.curves, "curve_weight needs one value per curve");
+        in.curve_weight = curve_weight->data();
+    }
+    if (curve_width_scale && curve_width_scale->size() > 0) {
+        require(curve_width_scale->size() == in.curves, "curve_width_scale needs one value per curve");
+        in.curve_width_scale = curve_width_scale->data();
+    }
     if (strand_color && strand_color->size() > 0) {
         require(strand_color->ndim() == 3 && strand_color->shape(0) == in.curves && strand_color->shape(2) == 3,
                 "strand_color must be (curves, samples, 3)");
@@ -200,6 +209,7 @@ void bind_render(nb::module_& m) {
           nb::arg("ss_normal").none() = nb::none(), nb::arg("ss_depth").none() = nb::none(),
           nb::arg("ss_scale") = 1.f, nb::arg("curve_shading").none() = nb::none(),
           nb::arg("strand_color").none() = nb::none(), nb::arg("strand_opacity").none() = nb::none(),
+          nb::arg("curve_weight").none() = nb::none(), nb::arg("curve_width_scale").none() = nb::none(),
           nb::arg("shading") = std::vector<float>{0.8f, 0.3f, 60.f, 1.f, 1.f, 1.f, 1.f},
           nb::arg("width_scale") = 1.f, nb::arg("fallback_width") = 0.f, nb::arg("tolerance_px") = 0.5f,
           nb::arg("min_width_px") = 0.f, nb::arg("adaptive") = true, nb::arg("fixed_subdivisions") = 8,

@@ -110,6 +110,9 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             const int32_t c = int32_t(ci);
             const int nseg = segment_count(topo, in.counts[c]);
             if (nseg <= 0) continue;
+            // scene filters (clip, cull, LOD) weight whole hairs: 0 drops the hair before any work
+            const float curve_weight = in.curve_weight ? in.curve_weight[c] : 1.f;
+            if (!(curve_weight > 0.f)) continue;
             // per-curve shading (hairtype) or the prim's
             KajiyaKay kk = in.shading.kk;
             Vec3 spec_col = in.shading.specular_color;
@@ -184,7 +187,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 double px, py, depth, scale;
                 float width = in.fallback_width;
                 if (W.valid()) W.eval(c, u, &width);
-                width *= wscale;
+                width *= wscale * (in.curve_width_scale ? in.curve_width_scale[c] : 1.f);
                 if (!project(view, pc, px, py, depth, scale) || !std::isfinite(width) || width < 0.f) {
                     ++S.clipped_samples;
                     close_strip();
@@ -195,7 +198,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 float alpha = 1.f;
                 if (in.strand_opacity) strand_sample(in.strand_opacity + size_t(c) * in.opacity_samples, in.opacity_samples, 1, along, &alpha);
                 else if (Op.valid()) Op.eval(c, u, &alpha);
-                alpha = std::clamp(std::isfinite(alpha) ? alpha : 1.f, 0.f, 1.f);
+                alpha = std::clamp(std::isfinite(alpha) ? alpha : 1.f, 0.f, 1.f) * std::min(curve_weight, 1.f);
                 if (in.min_width_px > 0.f && 2.f * radius < in.min_width_px) {
                     alpha *= 2.f * radius / in.min_width_px;  // keep the visible thickness
                     radius = 0.5f * in.min_width_px;

@@ -53,6 +53,10 @@ struct HairInput {
     // optional hairtype attributes along the strand, per curve: S colour and So opacity samples
     // root -> tip (Catmull-Rom between them); they override color/opacity when given
     const float* strand_color = nullptr;    // (C, S, 3)
+    // optional per-curve results of the scene filters: opacity weight in [0, 1] (0: not drawn)
+    // and a width multiplier (LOD thickness boost)
+    const float* curve_weight = nullptr;       // (C,)
+    const float* curve_width_scale = nullptr;  // (C,)
     int color_samples = 0;
     const float* strand_opacity = nullptr;  // (C, So)
     int opacity_samples = 0;
