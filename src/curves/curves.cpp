@@ -39,7 +39,7 @@ inline void cubic_weights(const float (*m)[4], float t, float w[4], float dw[4])
 inline void locate(float u, int nseg, int& seg, float& t) {
     if (!(u > 0.f)) u = 0.f;  // also maps NaN to 0
     if (u > float(nseg)) u = float(nseg);
-    seg = std::min(int(std::floor(u)), nseg - 1);
+    seg = std::min(int(u), nseg - 1);  // u >= 0 here: truncation is floor
     t = u - float(seg);
 }
 
@@ -122,7 +122,7 @@ void PrimvarSampler::eval(int32_t c, float u, float* o, float* d) const {
         if (u > float(nseg)) u = float(nseg);
         const int spans = topo_.periodic() ? m : m - 1;
         const float p = u * float(spans) / float(nseg);
-        const int i = std::min(int(std::floor(p)), spans - 1);
+        const int i = std::min(int(p), spans - 1);  // p >= 0
         const float t = p - float(i);
         const float* a = base + size_t(i) * K;
         const float* z = base + size_t((i + 1) % m) * K;
@@ -132,6 +132,8 @@ void PrimvarSampler::eval(int32_t c, float u, float* o, float* d) const {
     // vertex: the curve's own basis
     eval_vertex_curve(topo_, v + off_[c] * K, n, K, u, o, d);
 }
+
+void basis_weights(Basis basis, float t, float w[4], float dw[4]) { cubic_weights(basis_matrix(basis), t, w, dw); }
 
 void segment_points(const Topology& topo, const float* P, int n, int K, int seg, float* q) {
     const int base = seg * topo.vstep();

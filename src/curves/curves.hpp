@@ -58,6 +58,9 @@ void eval_vertex_curve(const Topology& topo, const float* P, int n, int K, float
 // pinned phantoms included.
 void segment_points(const Topology& topo, const float* P, int n, int K, int seg, float* q);
 
+// Blending weights of a cubic basis at t (and their derivatives): P(t) = sum w[j] q[j].
+void basis_weights(Basis basis, float t, float w[4], float dw[4]);
+
 // Converts a segment's control tuples to Bezier control points of the same cubic.
 void to_bezier(Basis basis, const float* q, int K, float* bezier);
 

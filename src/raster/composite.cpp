@@ -7,6 +7,7 @@
 #include <limits>
 #include <numeric>
 
+#include "common/fastmath.hpp"
 #include "common/parallel.hpp"
 
 namespace hairusd {
@@ -53,10 +54,10 @@ void raster_meshes(const float* tris, const float* colors, size_t count, int wid
         const float x0 = v[0], y0 = v[1], x1 = v[3], y1 = v[4], x2 = v[6], y2 = v[7];
         const float area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0);
         if (!(std::fabs(area) > 1e-12f)) continue;
-        const int xa = std::max(0, int(std::floor(std::min({x0, x1, x2}) - 0.5f)));
-        const int xb = std::min(width - 1, int(std::ceil(std::max({x0, x1, x2}) + 0.5f)));
-        const int ya = std::max(0, int(std::floor(std::min({y0, y1, y2}) - 0.5f)));
-        const int yb = std::min(height - 1, int(std::ceil(std::max({y0, y1, y2}) + 0.5f)));
+        const int xa = std::max(0, floor_int(std::min({x0, x1, x2}) - 0.5f));
+        const int xb = std::min(width - 1, ceil_int(std::max({x0, x1, x2}) + 0.5f));
+        const int ya = std::max(0, floor_int(std::min({y0, y1, y2}) - 0.5f));
+        const int yb = std::min(height - 1, ceil_int(std::max({y0, y1, y2}) + 0.5f));
         const float iz0 = 1.f / v[2], iz1 = 1.f / v[5], iz2 = 1.f / v[8];
         for (int py = ya; py <= yb; ++py) {
             for (int px = xa; px <= xb; ++px) {
@@ -114,10 +115,10 @@ void raster_hair(Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Fr
         const float lx = std::min(p.x - ra, q.x - rb), hx = std::max(p.x + ra, q.x + rb);
         const float ly = std::min(p.y - ra, q.y - rb), hy = std::max(p.y + ra, q.y + rb);
         if (!(hx >= 0.f && lx < float(W) && hy >= 0.f && ly < float(H))) return false;
-        x0 = std::max(0, int(std::floor(lx)));
-        x1 = std::min(W - 1, int(std::floor(hx)));
-        y0 = std::max(0, int(std::floor(ly)));
-        y1 = std::min(H - 1, int(std::floor(hy)));
+        x0 = std::max(0, floor_int(lx));
+        x1 = std::min(W - 1, floor_int(hx));
+        y0 = std::max(0, floor_int(ly));
+        y1 = std::min(H - 1, floor_int(hy));
         return true;
     };
     // binning: count, prefix, fill
@@ -148,6 +149,37 @@ void raster_hair(Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Fr
     auto work = [&](size_t, size_t, unsigned) {
         std::vector<Fragment> frags;
         std::vector<Fragment> sorted;
+        std::vector<std::pair<float, uint32_t>> tile_segs;
+        std::vector<float> zcut(size_t(TS) * TS, kInf);
+        float zfar_tile = kInf;  // nearest depth behind which every pixel of the tile is hidden
+        // Sorts the fragments so far per pixel, cuts each opaque pixel behind the fragment that
+        // made it opaque, and drops what lies behind the cut.
+        auto prune = [&]() {
+            std::vector<int32_t> count(size_t(TS) * TS + 1, 0);
+            for (const Fragment& f : frags) ++count[f.pixel + 1];
+            std::partial_sum(count.begin(), count.end(), count.begin());
+            sorted.resize(frags.size());
+            {
+                std::vector<int32_t> pos(count.begin(), count.end() - 1);
+                for (const Fragment& f : frags) sorted[size_t(pos[f.pixel]++)] = f;
+            }
+            frags.clear();
+            float far_cut = 0.f;
+            for (int p = 0; p < TS * TS; ++p) {
+                Fragment* b = sorted.data() + count[p];
+                Fragment* e = sorted.data() + count[p + 1];
+                std::sort(b, e, [](const Fragment& u, const Fragment& v) { return u.z < v.z; });
+                float T = 1.f;
+                Fragment* keep = e;
+                for (Fragment* f = b; f < e; ++f) {
+                    T *= (1.f - f->a);
+                    if (T < opt.opaque_threshold) { keep = f + 1; zcut[p] = f->z; break; }
+                }
+                frags.insert(frags.end(), b, keep);
+                far_cut = std::max(far_cut, zcut[p]);
+            }
+            zfar_tile = far_cut;
+        };
         std::vector<int32_t> per_pixel(size_t(TS) * TS + 1);
         int64_t my_frags = 0, my_comp = 0, my_max = 0;
         for (int tile; (tile = next_tile.fetch_add(1)) < ntiles;) {
@@ -155,8 +187,24 @@ void raster_hair(Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Fr
             const int tx1 = std::min(W, tx0 + TS), ty1 = std::min(H, ty0 + TS);
             frags.clear();
             const int64_t nb = opt.binning ? bin_start[tile + 1] - bin_start[tile] : int64_t(seg.size());
+            // the tile's segments front to back by their nearer end, drawn in batches: after each
+            // batch, pixels that are already opaque get a depth cut, and fragments behind it are
+            // never generated (the same image as compositing everything with early termination)
+            tile_segs.clear();
             for (int64_t q = 0; q < nb; ++q) {
                 const uint32_t i = seg[opt.binning ? bins[size_t(bin_start[tile] + q)] : uint32_t(q)];
+                tile_segs.emplace_back(std::min(V[i].z, V[i + 1].z), i);
+            }
+            if (opt.early_termination) std::sort(tile_segs.begin(), tile_segs.end());
+            std::fill(zcut.begin(), zcut.end(), kInf);
+            zfar_tile = kInf;
+            const size_t nseg_tile = tile_segs.size();
+            const size_t batch = opt.early_termination ? std::max<size_t>(256, (nseg_tile + 7) / 8) : nseg_tile;
+            for (size_t b0 = 0; b0 < nseg_tile; b0 += batch) {
+            if (b0 > 0) prune();
+            for (size_t q = b0; q < std::min(nseg_tile, b0 + batch); ++q) {
+                const uint32_t i = tile_segs[q].second;
+                if (!(tile_segs[q].first < zfar_tile)) break;  // the whole tile is opaque in front
                 int x0, x1, y0, y1;
                 if (!bounds(i, x0, x1, y0, y1)) continue;
                 x0 = std::max(x0, tx0); x1 = std::min(x1, tx1 - 1);
@@ -200,6 +248,8 @@ void raster_hair(Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Fr
                     const float cov = cross_coverage(dist, r0 + t * dr);
                     if (cov <= 0.f) return;
                     const float z = z0 + t * dz;
+                    const int lp = (py - ty0) * TS + (px - tx0);
+                    if (!(z < zcut[lp])) return;
                     if (mesh && !(z < mesh->depth[size_t(py) * W + px])) return;
                     const float a = cov * (al0 + t * dal);
                     if (!(a > 0.f)) return;
@@ -211,7 +261,7 @@ void raster_hair(Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Fr
                     f.a = std::min(a, 1.f);
                     f.trans = tr0 + t * dtr;
                     f.id = hid;
-                    f.pixel = uint16_t((py - ty0) * TS + (px - tx0));
+                    f.pixel = uint16_t(lp);
                 };
                 // walk the minor axis inside the span that the centre line's reach allows on
                 // each line of the major axis: a thin diagonal ribbon tests few empty pixels
@@ -221,8 +271,9 @@ void raster_hair(Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Fr
                         if (!dot_like) {
                             const float yc = py + 0.5f - ay;
                             const float a0 = (yc * dx - reach * len) / dy, a1 = (yc * dx + reach * len) / dy;
-                            sx0 = std::max(x0, int(std::floor(ax + std::min(a0, a1) - 0.5f)));
-                            sx1 = std::min(x1, int(std::ceil(ax + std::max(a0, a1) - 0.5f)));
+                            // pixel centres px + 1/2 inside the reach: px in [lo - 1/2, hi - 1/2]
+                            sx0 = std::max(x0, ceil_int(ax + std::min(a0, a1) - 0.5f));
+                            sx1 = std::min(x1, floor_int(ax + std::max(a0, a1) - 0.5f));
                         }
                         for (int px = sx0; px <= sx1; ++px) visit(px, py);
                     }
@@ -230,12 +281,13 @@ void raster_hair(Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Fr
                     for (int px = x0; px <= x1; ++px) {
                         const float xc = px + 0.5f - ax;
                         const float b0 = (xc * dy - reach * len) / dx, b1 = (xc * dy + reach * len) / dx;
-                        const int sy0 = std::max(y0, int(std::floor(ay + std::min(b0, b1) - 0.5f)));
-                        const int sy1 = std::min(y1, int(std::ceil(ay + std::max(b0, b1) - 0.5f)));
+                        const int sy0 = std::max(y0, ceil_int(ay + std::min(b0, b1) - 0.5f));
+                        const int sy1 = std::min(y1, floor_int(ay + std::max(b0, b1) - 0.5f));
                         for (int py = sy0; py <= sy1; ++py) visit(px, py);
                     }
                 }
             }
+            }  // batches
             my_frags += int64_t(frags.size());
             // counting sort by pixel (moving the fragments, so each pixel's list is contiguous)
             std::fill(per_pixel.begin(), per_pixel.end(), 0);

@@ -104,7 +104,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
         R.strip_start.assign(1, 0);
         // reserve once: growing ten arrays by doubling costs more in page faults than the shading
         R.reserve(size_t(1.25 * double(vertex_offset[e] - vertex_offset[b])) + 16, e - b + 1);
-        std::vector<float> us, cam;
+        std::vector<float> us, cam, spos;
         float pos[3], der[3], tmp[3];
         for (size_t ci = b; ci < e; ++ci) {
             const int32_t c = int32_t(ci);
@@ -135,13 +135,35 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 cam[size_t(i) * 3 + 2] = float(q.z);
             }
             // 1. parameter samples, adaptive to projected curvature: split a segment until its
-            // Bezier control polygon is within the tolerance of its chord on screen
+            // Bezier control polygon is within the tolerance of its chord on screen. Positions and
+            // tangents come from the same segment control points (fetched once per segment).
             us.clear();
+            spos.clear();
+            const bool cubic = topo.type == CurveType::Cubic;
+            float q[12], bz[12], w4[4], dw4[4];
+            auto emit = [&](int s, float t) {
+                us.push_back(float(s) + t);
+                float p3[3], d3[3];
+                if (cubic) {
+                    basis_weights(topo.basis, t, w4, dw4);
+                    for (int k = 0; k < 3; ++k) {
+                        p3[k] = w4[0] * q[k] + w4[1] * q[3 + k] + w4[2] * q[6 + k] + w4[3] * q[9 + k];
+                        d3[k] = dw4[0] * q[k] + dw4[1] * q[3 + k] + dw4[2] * q[6 + k] + dw4[3] * q[9 + k];
+                    }
+                } else {
+                    const float* a = cam.data() + size_t(s) * 3;
+                    const float* z = cam.data() + size_t((s + 1) % n) * 3;
+                    for (int k = 0; k < 3; ++k) {
+                        p3[k] = a[k] + t * (z[k] - a[k]);
+                        d3[k] = z[k] - a[k];
+                    }
+                }
+                spos.insert(spos.end(), {p3[0], p3[1], p3[2], d3[0], d3[1], d3[2]});
+            };
             for (int s = 0; s < nseg; ++s) {
                 int nsub = in.adaptive ? 1 : std::max(1, in.fixed_subdivisions);
-                if (in.adaptive && topo.type == CurveType::Cubic) {
-                    float q[12], bz[12];
-                    segment_points(topo, cam.data(), n, 3, s, q);
+                if (cubic) segment_points(topo, cam.data(), n, 3, s, q);
+                if (in.adaptive && cubic) {
                     to_bezier(topo.basis, q, 3, bz);
                     double sx[4], sy[4];
                     bool ok = true;
@@ -160,9 +182,9 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     }
                     nsub = std::clamp(nsub, 1, std::max(1, in.max_subdivisions));
                 }
-                for (int k = 0; k < nsub; ++k) us.push_back(float(s) + float(k) / float(nsub));
+                for (int k = 0; k < nsub; ++k) emit(s, float(k) / float(nsub));
+                if (s == nseg - 1) emit(s, 1.f);  // the curve's end
             }
-            us.push_back(float(nseg));
             // 2. evaluate, project and shade each sample; invalid samples split the strip
             bool drew = false;
             Vec3 prev_t{0, 1, 0};
@@ -180,8 +202,10 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     R.v.pop_back();
                 }
             };
-            for (float u : us) {
-                eval_vertex_curve(topo, cam.data(), n, 3, u, pos, der);
+            for (size_t si = 0; si < us.size(); ++si) {
+                const float u = us[si];
+                std::copy(spos.data() + si * 6, spos.data() + si * 6 + 3, pos);
+                std::copy(spos.data() + si * 6 + 3, spos.data() + si * 6 + 6, der);
                 ++S.samples;
                 const CamPoint pc{pos[0], pos[1], pos[2]};
                 double px, py, depth, scale;
