@@ -115,3 +115,17 @@ def test_early_termination_does_not_change_the_image_beyond_its_threshold():
     plain = _core.rasterize(rb, W, H, None, None, early_termination=False, binning=False)
     assert np.abs(exact["rgba"] - plain["rgba"]).max() < 2e-3
     assert exact["composited"] <= plain["composited"]
+
+
+def test_hair_crossing_the_near_plane_is_cut_on_it():
+    # perspective camera, near = 1: a hair from 5 units in front to 5 behind the camera
+    view = dict(width=W, height=H, sx=50.0, sy=50.0, cx=W / 2, cy=H / 2, ortho=False, near=1.0, far=1e6)
+    rb = _core.Ribbons()
+    st = _core.tessellate(rb, np.array([[0.3, 0.2, -5.0], [0.3, 0.2, 5.0]], np.float32), np.array([2], np.int32),
+                          0, 0, 0, np.eye(4), view, [distant((0, 0, 1))], widths=np.array([0.02], np.float32),
+                          widths_interp=0)
+    depth = rb.arrays()["z"]
+    assert st["segments"] == 1 and len(depth) == 2
+    assert depth.min() == pytest.approx(1.0, rel=1e-3) and depth.max() == pytest.approx(5.0)
+    fb = _core.rasterize(rb, W, H)
+    assert np.isfinite(fb["rgba"]).all() and fb["rgba"][..., 3].sum() > 0

@@ -105,7 +105,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
         // reserve once: growing ten arrays by doubling costs more in page faults than the shading
         R.reserve(size_t(1.25 * double(vertex_offset[e] - vertex_offset[b])) + 16, e - b + 1);
         std::vector<float> us, cam, spos;
-        float pos[3], der[3], tmp[3];
+        float tmp[3];
         for (size_t ci = b; ci < e; ++ci) {
             const int32_t c = int32_t(ci);
             const int nseg = segment_count(topo, in.counts[c]);
@@ -202,11 +202,8 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     R.v.pop_back();
                 }
             };
-            for (size_t si = 0; si < us.size(); ++si) {
-                const float u = us[si];
-                std::copy(spos.data() + si * 6, spos.data() + si * 6 + 3, pos);
-                std::copy(spos.data() + si * 6 + 3, spos.data() + si * 6 + 6, der);
-                ++S.samples;
+            // shades one sample at (u, camera-space pos, d/du); an invalid one ends the strip
+            auto shade_sample = [&](float u, const float* pos, const float* der) {
                 const CamPoint pc{pos[0], pos[1], pos[2]};
                 double px, py, depth, scale;
                 float width = in.fallback_width;
@@ -215,7 +212,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 if (!project(view, pc, px, py, depth, scale) || !std::isfinite(width) || width < 0.f) {
                     ++S.clipped_samples;
                     close_strip();
-                    continue;
+                    return;
                 }
                 float radius = float(0.5 * width * view.sx * scale);
                 const float along = float(u) / float(nseg);  // 0 at the root, 1 at the tip
@@ -287,6 +284,31 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 }
                 R.v.push_back(RibbonVertex{float(px), float(py), float(depth), radius, {rad.x, rad.y, rad.z},
                                            alpha, key_trans, 1.f, 0.f, in.id_base + c, 0u});
+            };
+            bool have_prev = false;
+            float prev_u = 0.f, prev_pos[3] = {0, 0, 0}, prev_der[3] = {0, 0, 0};
+            for (size_t si = 0; si < us.size(); ++si) {
+                const float u = us[si];
+                const float* pos = spos.data() + si * 6;
+                const float* der = pos + 3;
+                ++S.samples;
+                // a segment crossing the near plane is cut on it, not dropped
+                if (have_prev && !view.ortho && std::isfinite(pos[2]) && std::isfinite(prev_pos[2])) {
+                    const float zn = -float(view.near_clip) * (1.f + 1e-5f);
+                    const bool behind = pos[2] > zn, prev_behind = prev_pos[2] > zn;
+                    if (behind != prev_behind) {
+                        const float t = (zn - prev_pos[2]) / (pos[2] - prev_pos[2]);
+                        float mid[3];
+                        for (int k = 0; k < 3; ++k) mid[k] = prev_pos[k] + t * (pos[k] - prev_pos[k]);
+                        mid[2] = zn;
+                        shade_sample(prev_u + t * (u - prev_u), mid, behind ? prev_der : der);
+                    }
+                }
+                shade_sample(u, pos, der);
+                have_prev = true;
+                prev_u = u;
+                std::copy(pos, pos + 3, prev_pos);
+                std::copy(der, der + 3, prev_der);
             }
             close_strip();
             if (drew) ++S.curves_drawn;
