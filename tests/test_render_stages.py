@@ -108,3 +108,13 @@ def test_render_without_a_stage_draws_the_bundled_sample(tmp_path):
     pixels, spec = _read(tmp_path / "default.exr")
     assert "furball.usda" in spec.getattribute("hairusd:stage")
     assert pixels[..., 3].max() > 0.5
+
+
+def test_analytic_coverage_agrees_with_supersampling():
+    # 16 samples per pixel of the same ribbons: the analytic box-filter coverage is its limit
+    diag = Diagnostics(echo=False)
+    one, _, _ = render(str(SAMPLES / "hairball.usda"), resolution=(160, 120), diagnostics=diag)
+    many, _, _ = render(str(SAMPLES / "hairball.usda"), resolution=(160, 120), diagnostics=diag, spp=16)
+    assert many.stats["spp"] == 16 and many.rgba.shape == one.rgba.shape
+    assert many.rgba[..., 3].sum() == pytest.approx(one.rgba[..., 3].sum(), rel=0.01)
+    assert np.abs(many.rgba - one.rgba).mean() < 0.01

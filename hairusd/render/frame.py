@@ -4,11 +4,13 @@ The public Python entry point that the CLI also uses (``hairusd.render``).
 """
 from __future__ import annotations
 
+import dataclasses
+import math
 import time
 
 import numpy as np
 
-from hairusd.errors import Diagnostics
+from hairusd.errors import Diagnostics, InputError
 from hairusd.render.delegate import FrameResult, HairRenderDelegate, RenderOptions
 from hairusd.render.view import View, resolve_view
 from hairusd.scene.pipeline import build_scene
@@ -28,7 +30,43 @@ def hair_bounds(scene) -> np.ndarray | None:
     return np.stack([lo, hi]) if np.isfinite(lo).all() else None
 
 
-def render_scene(scene, view: View, options: RenderOptions | None = None, progress=None) -> FrameResult:
+def supersampled(view: View, factor: int) -> View:
+    """The same view with `factor` x `factor` pixels per pixel."""
+    return dataclasses.replace(view, width=view.width * factor, height=view.height * factor,
+                               sx=view.sx * factor, sy=view.sy * factor, cx=view.cx * factor,
+                               cy=view.cy * factor, data_window=None)
+
+
+def downsample(result: FrameResult, factor: int) -> FrameResult:
+    """Box-filter a supersampled frame: mean colour/alpha, nearest depth, the id that covers most."""
+    H, W = result.rgba.shape[0] // factor, result.rgba.shape[1] // factor
+    blocks = lambda a: a.reshape(H, factor, W, factor, *a.shape[2:]).swapaxes(1, 2).reshape(H, W, factor * factor,
+                                                                                              *a.shape[2:])
+    rgba = blocks(result.rgba)
+    alpha = rgba[..., 3]
+    weight = alpha / np.maximum(alpha.sum(axis=2, keepdims=True), 1e-30)
+    best = np.argmax(alpha, axis=2)[..., None]
+    out = FrameResult(
+        rgba=np.ascontiguousarray(rgba.mean(axis=2, dtype=np.float64).astype(np.float32)),
+        depth=np.ascontiguousarray(blocks(result.depth).min(axis=2)),
+        hair_id=np.ascontiguousarray(np.take_along_axis(blocks(result.hair_id), best, axis=2)[..., 0]),
+        transmittance=np.ascontiguousarray(
+            np.where(alpha.sum(axis=2) > 0, (blocks(result.transmittance) * weight).sum(axis=2), 1.0)
+            .astype(np.float32)),
+        stats=result.stats)
+    return out
+
+
+def render_scene(scene, view: View, options: RenderOptions | None = None, progress=None,
+                 spp: int = 1) -> FrameResult:
+    """Render one frame. Coverage is analytic; spp > 1 supersamples ceil(sqrt(spp))^2 per pixel
+    (for meshes' edges and as a reference), then box-filters."""
+    factor = max(1, math.ceil(math.sqrt(max(1, spp))))
+    final_view = view
+    if factor > 1:
+        if view.width * view.height * factor * factor > 400_000_000:
+            raise InputError(f"--spp {spp} at {view.width}x{view.height} would not fit in memory")
+        view = supersampled(view, factor)
     delegate = HairRenderDelegate(view, options)
     delegate.sync_lights(scene.lights(), scene.diagnostics)
     delegate.sync_meshes(scene.meshes())
@@ -41,6 +79,12 @@ def render_scene(scene, view: View, options: RenderOptions | None = None, progre
             progress.update(1)
     result = delegate.execute()
     result.stats["times"] = dict(delegate.times)
+    if factor > 1:
+        t0 = time.perf_counter()
+        result = downsample(result, factor)
+        result.stats["times"]["downsample"] = time.perf_counter() - t0
+        result.stats["spp"] = factor * factor
+    view = final_view
     if view.data_window:
         x0, y0, x1, y1 = view.data_window
         result.rgba = result.rgba[y0:y1, x0:x1]
@@ -51,7 +95,7 @@ def render_scene(scene, view: View, options: RenderOptions | None = None, progre
 
 
 def render(stage, time_code=None, camera=None, settings=None, resolution=None, options=None,
-           diagnostics: Diagnostics | None = None, strict: bool = False):
+           diagnostics: Diagnostics | None = None, strict: bool = False, spp: int = 1):
     """Render a stage (path or Usd.Stage) to arrays: returns (FrameResult, View, scene)."""
     t0 = time.perf_counter()
     diagnostics = diagnostics or Diagnostics(strict=strict)
@@ -61,6 +105,6 @@ def render(stage, time_code=None, camera=None, settings=None, resolution=None, o
     bounds = hair_bounds(scene) if not scene.cameras() else None
     view = resolve_view(scene.cameras(), scene.render_settings(), diagnostics, camera, settings, resolution,
                         frame_bounds=bounds)
-    result = render_scene(scene, view, options)
+    result = render_scene(scene, view, options, spp=spp)
     result.stats["times"]["read"] = t_read
     return result, view, scene
