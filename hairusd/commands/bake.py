@@ -30,13 +30,22 @@ def run(args) -> int:
     else:
         frames = [None]
     stats = {}
-    for frame in tqdm(frames, desc="bake", unit="frame", disable=None if len(frames) > 1 else True):
-        scene = build_scene(stage, time=frame, diagnostics=diag)
-        result = bake_scene(scene, args.resolution, args.directions, diag)
-        writer.add(result.prims, result.scale, result.stats, frame)
-        stats = result.stats
-    t1 = time.perf_counter()
-    target = writer.commit()
+    # a step per frame for reading + voxel bake and for authoring, and one for writing the files;
+    # tqdm draws nothing when stderr is not a terminal
+    with tqdm(total=2 * len(frames) + 1, desc="bake", unit="step", disable=None, leave=False) as bar:
+        for frame in frames:
+            bar.set_postfix_str("voxels" if frame is None else f"frame {frame:g}: voxels")
+            scene = build_scene(stage, time=frame, diagnostics=diag)
+            result = bake_scene(scene, args.resolution, args.directions, diag)
+            bar.update(1)
+            bar.set_postfix_str("authoring")
+            writer.add(result.prims, result.scale, result.stats, frame)
+            bar.update(1)
+            stats = result.stats
+        bar.set_postfix_str("writing")
+        t1 = time.perf_counter()
+        target = writer.commit()
+        bar.update(1)
     stats["time_s"]["write"] = round(time.perf_counter() - t1, 4)
     stats["time_s"]["total"] = round(time.perf_counter() - t0, 4)
     stats.update(output_layer=target, frames=[f for f in frames if f is not None],
