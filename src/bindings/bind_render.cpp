@@ -172,9 +172,38 @@ nb::dict rasterize_py(Ribbons& ribbons, int width, int height, std::optional<In<
     return d;
 }
 
+nb::tuple kajiya_kay_py(In<float> T, In<float> L, In<float> E, float exponent) {
+    require(T.size() == L.size() && T.size() == E.size() && T.size() % 3 == 0, "T, L, E must be (N, 3) alike");
+    const size_t n = T.size() / 3;
+    std::vector<float> diff(n), spec(n);
+    for (size_t i = 0; i < n; ++i) {
+        const float* t = T.data() + i * 3;
+        const float* l = L.data() + i * 3;
+        const float* e = E.data() + i * 3;
+        kajiya_kay({t[0], t[1], t[2]}, {l[0], l[1], l[2]}, {e[0], e[1], e[2]}, exponent, diff[i], spec[i]);
+    }
+    return nb::make_tuple(to_numpy(std::move(diff), {n}), to_numpy(std::move(spec), {n}));
+}
+
+Out<float> sphere_penetration_py(In<float> N, In<float> L, In<float> d) {
+    require(N.size() == L.size() && N.size() == d.size() * 3, "N, L must be (M, 3) and d (M,)");
+    const size_t n = d.size();
+    std::vector<float> out(n);
+    for (size_t i = 0; i < n; ++i) {
+        const float* a = N.data() + i * 3;
+        const float* b = L.data() + i * 3;
+        out[i] = sphere_penetration({a[0], a[1], a[2]}, {b[0], b[1], b[2]}, d.data()[i]);
+    }
+    return to_numpy(std::move(out), {n});
+}
+
 }  // namespace
 
 void bind_render(nb::module_& m) {
+    m.def("kajiya_kay", &kajiya_kay_py, nb::arg("T"), nb::arg("L"), nb::arg("E"), nb::arg("exponent"),
+          "The shading kernel's Kajiya-Kay terms (diffuse, specular) for unit T, L, E (N, 3): for tests.");
+    m.def("sphere_penetration", &sphere_penetration_py, nb::arg("n"), nb::arg("L"), nb::arg("d"),
+          "The sphere self-shadow model's penetration t(L) for escape normals n, light directions L, depths d.");
     nb::class_<Ribbons>(m, "Ribbons", "Screen-space ribbon vertices of many strips, shaded.")
         .def(nb::init<>())
         .def_prop_ro("vertex_count", &Ribbons::vertex_count)
