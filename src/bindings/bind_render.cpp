@@ -69,6 +69,7 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
                        std::optional<In<float>> ss_depth, float ss_scale, std::optional<In<float>> curve_shading,
                        std::optional<In<float>> strand_color, std::optional<In<float>> strand_opacity,
                        std::optional<In<float>> curve_weight, std::optional<In<float>> curve_width_scale,
+                       const ShadowVolume* shadow_volume,
                        std::vector<float> shading, float width_scale, float fallback_width, float tolerance_px,
                        float min_width_px, bool adaptive, int fixed_subdivisions, int id_base) {
     require(to_camera.size() == 16, "to_camera must be a 4x4 matrix");
@@ -92,6 +93,7 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
         in.ss_depth = ss_depth->data();
     }
     if (curve_shading && curve_shading->size() == in.curves * 8) in.curve_shading = curve_shading->data();
+    if (shadow_volume && !shadow_volume->empty()) in.shadow_volume = shadow_volume;
     if (curve_weight && curve_weight->size() > 0) {
         require(curve_weight->size() == in.curves, "curve_weight needs one value per curve");
         in.curve_weight = curve_weight->data();
@@ -200,6 +202,36 @@ Out<float> sphere_penetration_py(In<float> N, In<float> L, In<float> d) {
 }  // namespace
 
 void bind_render(nb::module_& m) {
+    nb::class_<ShadowVolume>(m, "ShadowVolume",
+                             "Reference self-shadowing: strands splatted into a fine extinction grid (camera space).")
+        .def(nb::init<>())
+        .def("build", [](ShadowVolume& v, In<float> points, In<int32_t> counts, In<float> widths, int resolution) {
+            require(points.size() % 3 == 0 && widths.size() == points.size() / 3, "points (N, 3), widths (N,)");
+            nb::gil_scoped_release release;
+            v.build(points.data(), counts.data(), counts.size(), widths.data(), resolution);
+        }, nb::arg("points"), nb::arg("counts"), nb::arg("widths"), nb::arg("resolution"),
+           "Set the grid from these polylines' bounds and splat them.")
+        .def("add", [](ShadowVolume& v, In<float> points, In<int32_t> counts, In<float> widths) {
+            require(points.size() % 3 == 0 && widths.size() == points.size() / 3, "points (N, 3), widths (N,)");
+            nb::gil_scoped_release release;
+            v.add_polylines(points.data(), counts.data(), counts.size(), widths.data());
+        }, nb::arg("points"), nb::arg("counts"), nb::arg("widths"), "Splat more polylines into the same grid.")
+        .def("set_bounds", [](ShadowVolume& v, std::vector<float> lo, std::vector<float> hi, int resolution) {
+            require(lo.size() == 3 && hi.size() == 3, "bounds are 3 floats each");
+            v.set_bounds({lo[0], lo[1], lo[2]}, {hi[0], hi[1], hi[2]}, resolution);
+        }, nb::arg("lo"), nb::arg("hi"), nb::arg("resolution"))
+        .def("optical_depth", [](const ShadowVolume& v, In<float> p, In<float> d, float skip) {
+            require(p.size() == d.size() && p.size() % 3 == 0, "p and d are (N, 3)");
+            const size_t n = p.size() / 3;
+            std::vector<float> out(n);
+            for (size_t i = 0; i < n; ++i) {
+                const float* a = p.data() + i * 3;
+                const float* b = d.data() + i * 3;
+                out[i] = v.optical_depth({a[0], a[1], a[2]}, {b[0], b[1], b[2]}, skip);
+            }
+            return to_numpy(std::move(out), {n});
+        }, nb::arg("p"), nb::arg("d"), nb::arg("skip") = 0.f)
+        .def_prop_ro("voxel_size", &ShadowVolume::voxel_size);
     m.def("kajiya_kay", &kajiya_kay_py, nb::arg("T"), nb::arg("L"), nb::arg("E"), nb::arg("exponent"),
           "The shading kernel's Kajiya-Kay terms (diffuse, specular) for unit T, L, E (N, 3): for tests.");
     m.def("sphere_penetration", &sphere_penetration_py, nb::arg("n"), nb::arg("L"), nb::arg("d"),
@@ -239,6 +271,7 @@ void bind_render(nb::module_& m) {
           nb::arg("ss_scale") = 1.f, nb::arg("curve_shading").none() = nb::none(),
           nb::arg("strand_color").none() = nb::none(), nb::arg("strand_opacity").none() = nb::none(),
           nb::arg("curve_weight").none() = nb::none(), nb::arg("curve_width_scale").none() = nb::none(),
+          nb::arg("shadow_volume").none() = nb::none(),
           nb::arg("shading") = std::vector<float>{0.8f, 0.3f, 60.f, 1.f, 1.f, 1.f, 1.f},
           nb::arg("width_scale") = 1.f, nb::arg("fallback_width") = 0.f, nb::arg("tolerance_px") = 0.5f,
           nb::arg("min_width_px") = 0.f, nb::arg("adaptive") = true, nb::arg("fixed_subdivisions") = 8,

@@ -91,6 +91,18 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
     const PrimvarSampler SSN(topo, in.counts, in.curves, ssn), SSD(topo, in.counts, in.curves, ssd);
     const bool baked = in.ss_normal && in.ss_depth;
     const double* M = in.to_camera;
+    // reference mode: skip the shading point's own strand (one voxel of the splat), and the
+    // directions the dome's occlusion is averaged over
+    const float skip = in.shadow_volume ? 1.5f * in.shadow_volume->voxel_size() : 0.f;
+    std::vector<Vec3> dome_dirs;
+    if (in.shadow_volume) {
+        const int K = 32;
+        for (int k = 0; k < K; ++k) {  // Fibonacci sphere
+            const float z = 1.f - 2.f * (k + 0.5f) / K, r = std::sqrt(std::max(0.f, 1.f - z * z));
+            const float phi = 2.39996323f * k;
+            dome_dirs.push_back({r * std::cos(phi), r * std::sin(phi), z});
+        }
+    }
     int key_light = -1;
     for (size_t l = 0; l < lights.size(); ++l)
         if (lights[l].kind != LightKind::Dome) { key_light = int(l); break; }
@@ -255,7 +267,13 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 for (size_t l = 0; l < lights.size(); ++l) {
                     const LightParams& Lp = lights[l];
                     if (Lp.kind == LightKind::Dome) {
-                        const float occ = baked ? std::exp(-optical * std::clamp(ssd_v, 0.f, 1.f)) : 1.f;
+                        float occ = baked ? std::exp(-optical * std::clamp(ssd_v, 0.f, 1.f)) : 1.f;
+                        if (in.shadow_volume) {  // reference: the mean transmittance over the sphere
+                            occ = 0.f;
+                            for (const Vec3& dir : dome_dirs)
+                                occ += std::exp(-density * in.shadow_volume->optical_depth(pf, dir, skip));
+                            occ /= float(dome_dirs.size());
+                        }
                         rad = rad + Vec3{Lp.radiance.x * color.x, Lp.radiance.y * color.y, Lp.radiance.z * color.z} *
                                         (kk.diffuse * occ);
                         continue;
@@ -273,7 +291,8 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                             falloff *= std::max(0.f, -dot(L, Lp.direction));
                     }
                     float att = 1.f;
-                    if (baked) att = std::exp(-optical * sphere_penetration(ssn_c, L, ssd_v));
+                    if (in.shadow_volume) att = std::exp(-density * in.shadow_volume->optical_depth(pf, L, skip));
+                    else if (baked) att = std::exp(-optical * sphere_penetration(ssn_c, L, ssd_v));
                     if (int(l) == key_light) key_trans = att;
                     float diff, spec;
                     kajiya_kay(T, L, E, kk.exponent, diff, spec);

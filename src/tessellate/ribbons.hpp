@@ -12,6 +12,7 @@
 
 #include "curves/curves.hpp"
 #include "shading/kajiya_kay.hpp"
+#include "shading/shadow_volume.hpp"
 
 namespace hairusd {
 
@@ -56,6 +57,9 @@ struct HairInput {
     // optional per-curve results of the scene filters: opacity weight in [0, 1] (0: not drawn)
     // and a width multiplier (LOD thickness boost)
     const float* curve_weight = nullptr;       // (C,)
+    // reference self-shadowing: when set, attenuation is counted through this volume of the
+    // actual strands (camera space) instead of the baked sphere model
+    const ShadowVolume* shadow_volume = nullptr;
     const float* curve_width_scale = nullptr;  // (C,)
     int color_samples = 0;
     const float* strand_opacity = nullptr;  // (C, So)
