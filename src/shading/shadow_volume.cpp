@@ -86,18 +86,27 @@ float ShadowVolume::sample(float x, float y, float z) const {
 }
 
 float ShadowVolume::optical_depth(Vec3 p, Vec3 d, float skip) const {
-    if (sigma_.empty() || !std::isfinite(p.x + p.y + p.z)) return 0.f;
+    if (sigma_.empty() || !std::isfinite(p.x + p.y + p.z) || !std::isfinite(d.x + d.y + d.z)) return 0.f;
+    // clip the ray to the grid's box, then march it in half-voxel steps
+    const float o[3] = {p.x, p.y, p.z}, v[3] = {d.x, d.y, d.z};
+    const float lo[3] = {origin_.x, origin_.y, origin_.z};
+    float t0 = std::max(skip, 0.f), t1 = 1e30f;
+    for (int a = 0; a < 3; ++a) {
+        const float hi = lo[a] + h_ * float(n_[a]);
+        if (std::fabs(v[a]) < 1e-12f) {
+            if (o[a] < lo[a] || o[a] > hi) return 0.f;
+            continue;
+        }
+        float ta = (lo[a] - o[a]) / v[a], tb = (hi - o[a]) / v[a];
+        if (ta > tb) std::swap(ta, tb);
+        t0 = std::max(t0, ta);
+        t1 = std::min(t1, tb);
+    }
     const float step = 0.5f * h_;
     float tau = 0.f;
-    float s = std::max(skip, 0.f);
-    // march until the point leaves the grid (the grid has a margin of empty voxels)
-    for (int it = 0; it < 1 << 20; ++it) {
-        const float x = (p.x + d.x * s - origin_.x) / h_ - 0.5f;
-        const float y = (p.y + d.y * s - origin_.y) / h_ - 0.5f;
-        const float z = (p.z + d.z * s - origin_.z) / h_ - 0.5f;
-        if (x < -1 || y < -1 || z < -1 || x > n_[0] || y > n_[1] || z > n_[2]) break;
-        tau += sample(x, y, z) * step;
-        s += step;
+    for (float s = t0 + 0.5f * step; s < t1; s += step) {
+        tau += step * sample((p.x + d.x * s - origin_.x) / h_ - 0.5f, (p.y + d.y * s - origin_.y) / h_ - 0.5f,
+                             (p.z + d.z * s - origin_.z) / h_ - 0.5f);
     }
     return tau;
 }
