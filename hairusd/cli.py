@@ -56,12 +56,45 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--float", action="store_true", help="32-bit float EXR instead of half")
     p.add_argument("--json-stats", metavar="FILE")
     p.add_argument("--strict", action="store_true")
+    g = p.add_argument_group("scene filters (on by default)")
+    g.add_argument("--no-clip", action="store_true", help="tessellate hairs outside the view too")
+    g.add_argument("--no-cull", action="store_true", help="no hair culling by the baked self-shadow normal")
+    g.add_argument("--no-lod", action="store_true", help="every hair at full count, whatever its screen size")
+    g.add_argument("--cull-angles", type=float, nargs=2, metavar=("LO", "HI"),
+                   help="culling fades from LO to HI degrees between normal and view (default: per hairtype)")
+    g.add_argument("--lod-density", type=float, metavar="D",
+                   help="LOD keeps about D hairs through each pixel where they are denser (default 16)")
+    g.add_argument("--min-width", type=float, default=0.0, metavar="PX",
+                   help="widen thinner hair to PX pixels, fainter in proportion (default 0: coverage is analytic)")
 
     p = sub.add_parser("preview", help="interactive self-shadow and depth-range viewer")
     p.add_argument("stage")
     p.add_argument("--screenshot", metavar="OUT.png")
     p.add_argument("--depth-range", type=float, nargs=2, metavar=("LO", "HI"))
     p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"))
+
+    p = sub.add_parser("convert", help="TressFX .tfx / cyHair .hair (or a DCC's USD) to clean BasisCurves")
+    p.add_argument("input", metavar="IN", help=".tfx (TressFX 3.0/4.0), .hair (cyHair) or a USD stage")
+    p.add_argument("output", metavar="OUT", help="the stage to write: .usda, .usdc or .usd")
+    p.add_argument("--meters-per-unit", type=float, metavar="M",
+                   help="the input's unit in metres (default: 0.01, centimetres, for .tfx and .hair)")
+    p.add_argument("--up-axis", choices=("Y", "Z"), type=str.upper,
+                   help="the input's up axis (default: Y for .tfx, Z for .hair)")
+    p.add_argument("--width", type=float, metavar="W",
+                   help="root width (diameter) in scene units: .tfx default 0.0042 (2 x TressFX's fiber radius); "
+                        ".hair default: the file's thickness")
+    p.add_argument("--tip-ratio", type=float, metavar="R",
+                   help="tip width / root width, linear along the strand (.tfx default 0.463, TressFX's "
+                        "thin tip; .hair default: none)")
+    p.add_argument("--name", help="name of the default prim (default: from the input file name)")
+    p.add_argument("--json-stats", metavar="FILE")
+
+    p = sub.add_parser("validate", help="check every BasisCurves prim (and run usd-core's validators)")
+    p.add_argument("stage")
+    p.add_argument("--json", action="store_true", help="machine-readable report")
+    p.add_argument("--frame", type=float, help="time code to check (default: start frame)")
+    p.add_argument("--no-usd-validators", action="store_true",
+                   help="only hairusd's BasisCurves checks, not usd-core's built-in validators")
     return parser
 
 

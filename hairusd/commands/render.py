@@ -1,4 +1,9 @@
-"""`hairusd render`: a stage's hair to OpenEXR (+ PNG), one file per frame."""
+"""`hairusd render`: a stage's hair to OpenEXR (+ PNG), one file per frame.
+
+The scene filters (clip, cull, LOD: hairusd.scene.filters) wrap the scene index once the view is known;
+``--no-clip``, ``--no-cull`` and ``--no-lod`` switch them off, and ``--json-stats`` reports what each
+one dropped.
+"""
 from __future__ import annotations
 
 import json
@@ -16,6 +21,7 @@ from hairusd.io.images import write_exr, write_png
 from hairusd.render.delegate import RenderOptions
 from hairusd.render.frame import hair_bounds, render_scene
 from hairusd.render.view import resolve_view
+from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
 from hairusd.scene.pipeline import build_scene
 from hairusd.stage.reader import open_stage
 from hairusd.sample import default_stage_path
@@ -33,6 +39,24 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def filter_settings(args) -> FilterSettings:
+    """The scene filters the command line asks for."""
+    angles = getattr(args, "cull_angles", None)
+    if angles is not None:
+        lo, hi = (float(a) for a in angles)
+        if not (0.0 <= lo <= hi <= 180.0):
+            raise InputError(f"--cull-angles {lo:g} {hi:g}: need 0 <= LO <= HI <= 180 (degrees)")
+        angles = (lo, hi)
+    density = getattr(args, "lod_density", None)
+    if density is not None and not density > 0:
+        raise InputError(f"--lod-density {density:g}: must be positive")
+    settings = FilterSettings(clip=not getattr(args, "no_clip", False), cull=not getattr(args, "no_cull", False),
+                              lod=not getattr(args, "no_lod", False), cull_angles=angles)
+    if density is not None:
+        settings.lod_hairs_per_pixel = float(density)
+    return settings
+
+
 def run(args) -> int:
     stage_path = args.stage or str(default_stage_path())
     stage = open_stage(stage_path)
@@ -44,10 +68,10 @@ def run(args) -> int:
         frames = [float(f) for f in range(int(a), int(b) + 1)]
     else:
         frames = [args.frame]
-    options = RenderOptions()
-    if args.spp and args.spp != 1:
-        print("hairusd: note: coverage is analytic; --spp above 1 is not used by this renderer yet",
-              file=sys.stderr)
+    options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)))
+    settings = filter_settings(args)
+    spp = max(1, int(args.spp or 1))
+    notes: list[str] = []
     all_stats = []
     for frame in frames:
         t0 = time.perf_counter()
@@ -64,10 +88,21 @@ def run(args) -> int:
         if not out.lower().endswith(".exr"):
             out = os.path.splitext(out)[0] + ".exr"
         out = _frame_path(out, frame if frame is not None else 0, len(frames) > 1)
+        scene = apply_filters(scene, diag, view, settings, options)
+        scene.hair_prims()
+        fstats = filter_stats(scene)
+        if fstats["cull_unbaked_prims"] and not notes:
+            unbaked = fstats["cull_unbaked_prims"]
+            more = f" and {len(unbaked) - 1} more prim(s)" if len(unbaked) > 1 else ""
+            notes.append(f"{unbaked[0]}{more} without a self-shadow bake: rendered unculled "
+                         f"(run 'hairusd bake' to cull)")
+            print(f"hairusd: note: {notes[-1]}", file=sys.stderr)
         with tqdm(total=len(hair), desc="tessellate", unit="prim", disable=None, leave=False) as bar:
-            result = render_scene(scene, view, options, progress=bar)
+            result = render_scene(scene, view, options, progress=bar, spp=spp)
         t1 = time.perf_counter()
         times = dict(result.stats.pop("times"), read=t_read)
+        for name, secs in fstats["time_s"].items():
+            times[f"filter_{name}"] = secs
         header = {
             "hairusd:version": __version__, "hairusd:stage": stage_path, "hairusd:camera": view.camera_path,
             "hairusd:settings": view.settings_path or "", "hairusd:frame": "default" if frame is None else frame,
@@ -83,13 +118,19 @@ def run(args) -> int:
         stats = {
             "stage": stage_path, "output": out, "frame": frame, "camera": view.camera_path,
             "resolution": [view.width, view.height],
-            "hairs_total": result.stats["hairs_total"], "hairs_clipped": 0, "hairs_culled": 0,
-            "hairs_lod_dropped": 0, "hairs_rendered": result.stats["hairs_rendered"],
+            "hairs_total": result.stats["hairs_total"], "hairs_clipped": fstats["hairs_clipped"],
+            "hairs_culled": fstats["hairs_culled"], "hairs_lod_dropped": fstats["hairs_lod_dropped"],
+            "hairs_rendered": result.stats["hairs_rendered"],
+            "hairs_cull_faded": fstats["hairs_cull_faded"], "hairs_lod_faded": fstats["hairs_lod_faded"],
+            "lod_mean_fraction": fstats["lod_mean_fraction"],
+            "filters": {"clip": settings.clip, "cull": settings.cull and fstats["cull_baked_prims"] > 0,
+                        "lod": settings.lod, "cull_angles": list(settings.cull_angles) if settings.cull_angles
+                        else "per hairtype", "min_width_px": options.min_width_px},
             "segments": result.stats["segments"], "fragments": result.stats["fragments"],
             "fragments_composited": result.stats["composited"],
             "max_depth_complexity": result.stats["max_depth_complexity"],
             "time_s": {k: round(v, 4) for k, v in times.items()}, "peak_rss_mb": round(_peak_rss_mb(), 1),
-            "warnings": list(diag.lines),
+            "warnings": list(diag.lines), "notes": list(notes),
         }
         all_stats.append(stats)
         print(f"hairusd: wrote {out} ({view.width}x{view.height}, {stats['hairs_rendered']} hairs, "

@@ -65,11 +65,29 @@ def camera_space_lights(lights: list[LightPrim], view: View) -> list[dict]:
     return out
 
 
-def hairtype_tables(hair: HairPrim):
+def _resample(samples: int, to: int) -> np.ndarray:
+    """(to, samples) matrix: linear resampling of equidistant root->tip samples (identity when equal)."""
+    if samples == to:
+        return np.eye(to, dtype=np.float32)
+    xs, xt = np.linspace(0.0, 1.0, samples), np.linspace(0.0, 1.0, to)
+    eye = np.eye(samples)
+    return np.stack([np.interp(xt, xs, eye[j]) for j in range(samples)], axis=1).astype(np.float32)
+
+
+def _root_values(pv, hair: HairPrim, components: int) -> np.ndarray:
+    """One value per curve of a resolved display primvar (the root value of vertex/varying data)."""
+    from hairusd.scene.validate import _per_curve
+
+    return np.asarray(_per_curve(pv, hair), np.float32).reshape(hair.curve_count, components)
+
+
+def hairtype_tables(hair: HairPrim, diagnostics=None):
     """Per-curve colour (C, S, 3) and opacity (C, So) samples root -> tip, and shading (C, 8).
 
-    Built from the prim's hairtypes by indexing one small table per hairtype (no per-point
-    work: the core interpolates along each strand). None when the prim has no hairtypes.
+    Built from the prim's hairtypes by indexing one small table per hairtype (no per-point work: the
+    core interpolates along each strand). A sample with a texture map takes the map's value at each
+    hair's root uv (render.maps: all hairs of the hairtype in one core call per map). Curves without a
+    (valid) hairtype keep their displayColor / displayOpacity. None when the prim has no hairtypes.
     """
     types = list(hair.hair_types)
     if hair.hairtype is None or not types or not any(types):
@@ -82,19 +100,85 @@ def hairtype_tables(hair: HairPrim):
     shading = np.zeros((n, 8), np.float32)
     base = hair.display_color.values.reshape(-1, 3)[0] if hair.display_color is not None else DEFAULT_HAIR_COLOR
     colors[-1] = base
+    if hair.display_opacity is not None:
+        opac[-1] = float(hair.display_opacity.values.reshape(-1)[0])
     shading[-1] = (0.8, 0.3, 60.0, 1, 1, 1, 1, 1)
     for i, ht in enumerate(types):  # a handful of hairtypes
         if ht is None:
-            colors[i], shading[i] = colors[-1], shading[-1]
+            colors[i], opac[i], shading[i] = colors[-1], opac[-1], shading[-1]
             continue
-        for k in range(3):
-            colors[i, :, k] = np.interp(np.linspace(0, 1, S), np.linspace(0, 1, len(ht.color)), ht.color[:, k])
-        opac[i] = np.interp(np.linspace(0, 1, So), np.linspace(0, 1, len(ht.opacity)), ht.opacity)
+        colors[i] = _resample(len(ht.color), S) @ ht.color.astype(np.float32)
+        opac[i] = _resample(len(ht.opacity), So) @ ht.opacity.astype(np.float32)
         shading[i] = (ht.diffuse, ht.specular, ht.specular_exponent, *ht.specular_color, ht.shadow_density,
                       ht.width_scale)
     row = np.where(hair.hairtype >= 0, hair.hairtype, n - 1)
-    return (np.ascontiguousarray(colors[row]), np.ascontiguousarray(opac[row]),
-            np.ascontiguousarray(shading[row]))
+    if any(ht is None for ht in types):
+        row = np.where(np.isin(row, [i for i, ht in enumerate(types) if ht is None]), n - 1, row)
+    col_c, op_c, sh_c = colors[row], opac[row], shading[row]
+    plain = row == n - 1
+    if plain.any():  # their own display colour and opacity, not the prim's first value
+        if hair.display_color is not None and hair.display_color.interpolation != "constant":
+            col_c[plain] = _root_values(hair.display_color, hair, 3)[plain][:, None, :]
+        if hair.display_opacity is not None and hair.display_opacity.interpolation != "constant":
+            op_c[plain] = _root_values(hair.display_opacity, hair, 1)[plain]
+    _apply_maps(hair, types, row, col_c, op_c, diagnostics)
+    return np.ascontiguousarray(col_c), np.ascontiguousarray(op_c), np.ascontiguousarray(sh_c)
+
+
+def _apply_maps(hair: HairPrim, types, row, col_c, op_c, diagnostics=None) -> None:
+    """Overwrites the mapped samples of col_c (C, S, 3) / op_c (C, So) with lookups at the root uv.
+
+    Only the hairs the scene filters kept are looked up; the MIP level comes from all the hairs of the
+    hairtype, so that it does not change as filters drop hairs.
+    """
+    from hairusd.render import maps
+
+    mapped = [(i, ht) for i, ht in enumerate(types) if ht is not None and any(ht.color_maps + ht.opacity_maps)]
+    if not mapped:
+        return
+    uv_all = hair.root_uv if isinstance(hair.root_uv, np.ndarray) else None
+    if uv_all is None or uv_all.shape != (hair.curve_count, 2):
+        maps._report(f"{hair.source}: {hair.path}: hairtype texture maps need a root uv (primvars:st); "
+                     "the constant samples are used", diagnostics)
+        return
+    alive = hair.curve_weight > 0 if hair.curve_weight is not None else None
+    S, So = col_c.shape[1], op_c.shape[1]
+    for i, ht in mapped:
+        members = np.flatnonzero(row == i)
+        sel = members[alive[members]] if alive is not None else members
+        if not len(sel):
+            continue
+        uv = uv_all[sel]
+        for values, paths, out, width, is_color in ((ht.color, ht.color_maps, col_c, S, True),
+                                                      (ht.opacity, ht.opacity_maps, op_c, So, False)):
+            todo = [(k, p) for k, p in enumerate(paths[:len(values)]) if p]
+            if not todo:
+                continue
+            k_n = len(values)
+            direct = k_n == width  # the table holds the hairtype's own samples: write the lookups in place
+            samples = None if direct else np.empty((len(sel),) + values.shape, np.float32)
+            if samples is not None:
+                samples[:] = values.astype(np.float32)
+            for k, path in todo:
+                tex = maps.load_texture(path, diagnostics)
+                if tex is None:
+                    continue
+                level = maps.mip_level(tex, uv_all[members])
+                if is_color:
+                    got = maps.color_lookup(tex, uv, level, values[k])
+                else:
+                    got = maps.opacity_lookup(tex, uv, level, float(values[k]))
+                if direct:
+                    out[sel, k] = got
+                else:
+                    samples[:, k] = got
+            if not direct:  # resample to the table's sample count, as the constants were
+                R = _resample(k_n, width)
+                res = np.zeros((len(sel), width) + values.shape[1:], np.float32)
+                for t in range(width):
+                    for j in np.flatnonzero(R[t]):
+                        res[:, t] += R[t, j] * samples[:, j]
+                out[sel] = res
 
 
 class HairRenderDelegate:
@@ -125,10 +209,14 @@ class HairRenderDelegate:
     def sync_hair(self, hair: HairPrim, id_base: int) -> None:
         t0 = time.perf_counter()
         opt = self.options
+        self.stats["hairs_total"] += hair.curve_count
+        if hair.curve_weight is not None and not hair.curve_weight.any():
+            self.times["tessellate"] += time.perf_counter() - t0  # the scene filters dropped every hair
+            return
         to_camera = np.ascontiguousarray(hair.to_world @ self.view.world_to_camera)
         ty, bs, wr = hair.codes
         kwargs = {}
-        ht = hairtype_tables(hair)
+        ht = hairtype_tables(hair, getattr(self, "diagnostics", None))
         if ht is not None:
             kwargs.update(strand_color=ht[0], strand_opacity=ht[1], curve_shading=ht[2])
         else:
@@ -141,9 +229,9 @@ class HairRenderDelegate:
         if hair.widths is not None:
             kwargs.update(widths=hair.widths.values, widths_interp=hair.widths.interp_code)
         if hair.curve_weight is not None:
-            kwargs.update(curve_weight=hair.curve_weight)
+            kwargs.update(curve_weight=np.ascontiguousarray(hair.curve_weight, np.float32))
         if hair.curve_width_scale is not None:
-            kwargs.update(curve_width_scale=hair.curve_width_scale)
+            kwargs.update(curve_width_scale=np.ascontiguousarray(hair.curve_width_scale, np.float32))
         if hair.normals is not None:
             kwargs.update(normals=hair.normals.values, normals_interp=hair.normals.interp_code)
         if hair.baked:
@@ -155,7 +243,6 @@ class HairRenderDelegate:
             [{k: v for k, v in li.items() if k != "path"} for li in self.lights],
             tolerance_px=opt.tolerance_px, adaptive=opt.adaptive, fixed_subdivisions=opt.fixed_subdivisions,
             min_width_px=min_w, id_base=id_base, **kwargs)
-        self.stats["hairs_total"] += hair.curve_count
         self.stats["hairs_rendered"] += st["curves_drawn"]
         self.stats["segments"] += st["segments"]
         self.stats["samples"] += st["samples"]

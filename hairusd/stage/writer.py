@@ -104,9 +104,10 @@ class BakeWriter:
             self.layer = Sdf.Layer.CreateAnonymous(os.path.splitext(self.target)[1] or ".usda")
             rel = os.path.relpath(root_path, os.path.dirname(self.target))
             self.layer.subLayerPaths.append(rel)
-            for key in ("upAxis", "metersPerUnit", "defaultPrim", "startTimeCode", "endTimeCode",
-                        "timeCodesPerSecond", "framesPerSecond"):
-                if root.pseudoRoot.HasInfo(key):
+            # a sublayer's layer metadata does not compose: the new root carries all of the old one's
+            # (units, up axis, default prim, time range, renderSettingsPrimPath, doc, customLayerData...)
+            for key in root.pseudoRoot.ListInfoKeys():
+                if key not in ("subLayers", "subLayerOffsets"):
                     self.layer.pseudoRoot.SetInfo(key, root.pseudoRoot.GetInfo(key))
         else:
             stem = os.path.splitext(root_path)[0]

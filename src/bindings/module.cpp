@@ -6,10 +6,12 @@ namespace nb = nanobind;
 void bind_curves(nb::module_& m);
 void bind_render(nb::module_& m);
 void bind_bake(nb::module_& m);
+void bind_filters(nb::module_& m);
 
 NB_MODULE(_core, m) {
-    m.doc() = "hairusd C++ core: curve evaluation, tessellation, shading, raster, bake";
+    m.doc() = "hairusd C++ core: curve evaluation, tessellation, shading, raster, bake, scene filters";
     bind_curves(m);
     bind_render(m);
     bind_bake(m);
+    bind_filters(m);
 }

@@ -15,7 +15,8 @@
 //          pixels; it keeps the fraction f = clamp(max(D_target / D, w_px / max_width_px), f_min, 1)
 //          of such hairs, chosen by a stable rank (a hash of the curve index): hairs whose rank lies in
 //          a band [s(1 - band), s] fade linearly, those above s are dropped, and the widths of all that
-//          remain are scaled by 1/f, so that the expected covered area (sum of weight x width) is kept.
+//          remain are scaled by 1/E (E the expected weight, f for small f), so that the expected covered
+//          area (sum of weight x width) is kept.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -52,7 +53,7 @@ struct CullParams {
 struct LodParams {
     float hairs_per_pixel = 16.f;  // D_target: hairs kept through a pixel where they are this dense
     float max_width_px = 1.f;      // never boost a hair past this screen width (keep f >= w_px / this)
-    float band = 0.5f;             // relative width of the fade band in rank (0 < band <= 1)
+    float band = 0.5f;             // relative width of the fade band in rank (0 < band <= 0.95)
     float min_fraction = 0.02f;    // never keep fewer than this fraction (caps the width boost)
     int cell_px = 4;               // density grid cell, pixels
     uint64_t seed = 0;             // rank hash seed
@@ -76,7 +77,8 @@ void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams&
 
 // The pieces of LOD, exposed for tests.
 float lod_rank(uint64_t curve, uint64_t seed);          // stable, uniform in [0, 1)
-float lod_threshold(float fraction, float band);         // s such that E[weight] over ranks = fraction
+float lod_threshold(float fraction, float band);         // rank threshold s for a keep fraction f
+float lod_expected(float threshold, float band);         // E[weight] over uniform ranks (= f for small f)
 float lod_weight(float rank, float threshold, float band);  // clamp((s - r) / (band s), 0, 1)
 float cull_factor(float angle_deg, float fade_deg, float cull_deg);
 
