@@ -49,7 +49,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", metavar="PRIM")
     p.add_argument("--settings", metavar="PRIM")
     p.add_argument("--resolution", type=int, nargs=2, metavar=("W", "H"))
-    p.add_argument("--spp", type=int, help="samples per pixel (default 4)")
+    p.add_argument("--spp", type=int, help="samples per pixel (default 1: coverage is analytic; N > 1 "
+                   "supersamples ceil(sqrt(N))^2 and box-filters)")
+    p.add_argument("--reference", action="store_true",
+                   help="the slow ground truth: every hair, fine uniform tessellation, exact compositing, "
+                        "16 spp, self-shadowing counted through the actual strands")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--frame", type=float)
     g.add_argument("--frames", type=_frames, metavar="A:B")

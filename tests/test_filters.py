@@ -524,7 +524,8 @@ def test_cli_switches_and_the_stats_they_change(tmp_path, baked_furball):
     off, _ = _cli_stats(tmp_path, baked_furball, "--no-clip", "--no-cull", "--no-lod")
     assert off["hairs_rendered"] == off["hairs_total"] == 30000
     assert off["hairs_culled"] == off["hairs_lod_dropped"] == off["hairs_clipped"] == 0
-    assert on["hairs_culled"] > 10_000 and on["hairs_lod_dropped"] > 1000
+    # with the furball's cull angles (90 -> 125) about a fifth of its 30k hairs face away far enough
+    assert on["hairs_culled"] > 3000 and on["hairs_lod_dropped"] > 1000
     assert on["hairs_rendered"] == on["hairs_total"] - on["hairs_culled"] - on["hairs_lod_dropped"] - \
         on["hairs_clipped"]
     assert on["segments"] < 0.5 * off["segments"]

@@ -327,7 +327,7 @@ def _taper(n_points: int, root_w: float, tip_w: float, scale: np.ndarray, power=
 
 def _hair_type(stage, path, *, colors, color_maps=None, opacity, diffuse, specular, exponent,
                specular_color=(1.0, 1.0, 1.0), shadow_density=1.0, width_scale=1.0,
-               cull_fade=60.0, cull=90.0, doc=None) -> Usd.Prim:
+               cull_fade=90.0, cull=125.0, doc=None) -> Usd.Prim:
     prim = stage.DefinePrim(path, tokens.HAIR_TYPE)
     T = Sdf.ValueTypeNames
     prim.CreateAttribute(tokens.HT_COLOR, T.Color3fArray).Set(Vt.Vec3fArray([Gf.Vec3f(*c) for c in colors]))
@@ -449,7 +449,7 @@ def _hairball_types(stage, root):
     path = f"{root}/HairTypes/Hair"
     _hair_type(stage, path, colors=[(0.09, 0.06, 0.04), (0.42, 0.27, 0.15), (0.78, 0.62, 0.42)],
                opacity=[1.0, 1.0, 0.7], diffuse=0.75, specular=0.35, exponent=60.0,
-               specular_color=(1.0, 0.95, 0.88), cull_fade=75.0, cull=90.0,
+               specular_color=(1.0, 0.95, 0.88), cull_fade=100.0, cull=140.0,
                doc="Brown hair, darker at the root.")
     return [path]
 
@@ -553,11 +553,11 @@ def _furball_types(stage, root, tex_asset=STRIPES_ASSET):
     body, tuft = f"{root}/HairTypes/Body", f"{root}/HairTypes/Tuft"
     _hair_type(stage, body, colors=[(0.06, 0.04, 0.03), (0.5, 0.33, 0.17), (0.85, 0.7, 0.5)],
                color_maps=["", tex_asset, ""], opacity=[1.0, 0.95, 0.5], diffuse=0.7, specular=0.25,
-               exponent=40.0, specular_color=(1.0, 0.95, 0.9), cull_fade=60.0, cull=90.0,
+               exponent=40.0, specular_color=(1.0, 0.95, 0.9), cull_fade=90.0, cull=125.0,
                doc="Short tabby body fur: dark root, striped middle (map at the root uv), pale tip.")
     _hair_type(stage, tuft, colors=[(0.25, 0.18, 0.12), (0.95, 0.9, 0.82)], opacity=[1.0, 0.6],
                diffuse=0.8, specular=0.35, exponent=80.0, shadow_density=0.8, width_scale=1.1,
-               cull_fade=80.0, cull=90.0, doc="Long pale tufts at the ears and the tail.")
+               cull_fade=100.0, cull=135.0, doc="Long pale tufts at the ears and the tail.")
     return [body, tuft]
 
 

@@ -20,6 +20,7 @@ from hairusd.errors import Diagnostics, InputError
 from hairusd.io.images import write_exr, write_png
 from hairusd.render.delegate import RenderOptions
 from hairusd.render.frame import hair_bounds, render_scene
+from hairusd.render.reference import REFERENCE_SPP, reference_options, shadow_volume
 from hairusd.render.view import resolve_view
 from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
 from hairusd.scene.pipeline import build_scene
@@ -71,6 +72,11 @@ def run(args) -> int:
     options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)))
     settings = filter_settings(args)
     spp = max(1, int(args.spp or 1))
+    reference = bool(getattr(args, "reference", False))
+    if reference:  # the ground truth: every hair, uniform fine tessellation, exact, 16 spp, true shadows
+        options = reference_options(options)
+        settings = FilterSettings.off()
+        spp = max(spp, REFERENCE_SPP)
     notes: list[str] = []
     all_stats = []
     for frame in frames:
@@ -97,8 +103,13 @@ def run(args) -> int:
             notes.append(f"{unbaked[0]}{more} without a self-shadow bake: rendered unculled "
                          f"(run 'hairusd bake' to cull)")
             print(f"hairusd: note: {notes[-1]}", file=sys.stderr)
+        volume = None
+        if reference:
+            t_sv = time.perf_counter()
+            volume = shadow_volume(scene.hair_prims(), view)
+            fstats["time_s"]["reference_shadows"] = time.perf_counter() - t_sv
         with tqdm(total=len(hair), desc="tessellate", unit="prim", disable=None, leave=False) as bar:
-            result = render_scene(scene, view, options, progress=bar, spp=spp)
+            result = render_scene(scene, view, options, progress=bar, spp=spp, shadow_volume=volume)
         t1 = time.perf_counter()
         times = dict(result.stats.pop("times"), read=t_read)
         for name, secs in fstats["time_s"].items():

@@ -23,6 +23,7 @@ DEFAULT_HAIR_COLOR = (0.45, 0.32, 0.22)
 @dataclass
 class RenderOptions:
     tolerance_px: float = 0.5
+    max_piece_px: float = 16.0  # no tessellated piece longer on screen: shading is per vertex
     adaptive: bool = True
     fixed_subdivisions: int = 8
     min_width_px: float = 0.0
@@ -184,9 +185,10 @@ def _apply_maps(hair: HairPrim, types, row, col_c, op_c, diagnostics=None) -> No
 class HairRenderDelegate:
     """Syncs prims into core buffers, then executes the composite pass."""
 
-    def __init__(self, view: View, options: RenderOptions | None = None):
+    def __init__(self, view: View, options: RenderOptions | None = None, shadow_volume=None):
         self.view = view
         self.options = options or RenderOptions()
+        self.shadow_volume = shadow_volume  # reference self-shadowing (render/reference.py), else None
         self.ribbons = _core.Ribbons()
         self.mesh_triangles: np.ndarray | None = None
         self.mesh_colors: np.ndarray | None = None
@@ -237,11 +239,13 @@ class HairRenderDelegate:
         if hair.baked:
             kwargs.update(ss_normal=hair.self_shadow_normal, ss_depth=hair.self_shadow_depth,
                           ss_scale=float(hair.self_shadow_scale or 1.0))
+        if self.shadow_volume is not None:
+            kwargs.update(shadow_volume=self.shadow_volume)
         min_w = opt.min_width_px if hair.widths is not None else max(opt.min_width_px, opt.fallback_width_px)
         st = _core.tessellate(
             self.ribbons, hair.points, hair.counts, ty, bs, wr, to_camera, self.view.core_params(),
             [{k: v for k, v in li.items() if k != "path"} for li in self.lights],
-            tolerance_px=opt.tolerance_px, adaptive=opt.adaptive, fixed_subdivisions=opt.fixed_subdivisions,
+            tolerance_px=opt.tolerance_px, max_piece_px=opt.max_piece_px, adaptive=opt.adaptive, fixed_subdivisions=opt.fixed_subdivisions,
             min_width_px=min_w, id_base=id_base, **kwargs)
         self.stats["hairs_rendered"] += st["curves_drawn"]
         self.stats["segments"] += st["segments"]

@@ -12,7 +12,9 @@ import numpy as np
 
 from hairusd.errors import Diagnostics, InputError
 from hairusd.render.delegate import FrameResult, HairRenderDelegate, RenderOptions
+from hairusd.render.reference import REFERENCE_SPP, reference_options, shadow_volume
 from hairusd.render.view import View, resolve_view
+from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
 from hairusd.scene.pipeline import build_scene
 
 
@@ -58,7 +60,7 @@ def downsample(result: FrameResult, factor: int) -> FrameResult:
 
 
 def render_scene(scene, view: View, options: RenderOptions | None = None, progress=None,
-                 spp: int = 1) -> FrameResult:
+                 spp: int = 1, shadow_volume=None) -> FrameResult:
     """Render one frame. Coverage is analytic; spp > 1 supersamples ceil(sqrt(spp))^2 per pixel
     (for meshes' edges and as a reference), then box-filters."""
     factor = max(1, math.ceil(math.sqrt(max(1, spp))))
@@ -67,7 +69,7 @@ def render_scene(scene, view: View, options: RenderOptions | None = None, progre
         if view.width * view.height * factor * factor > 400_000_000:
             raise InputError(f"--spp {spp} at {view.width}x{view.height} would not fit in memory")
         view = supersampled(view, factor)
-    delegate = HairRenderDelegate(view, options)
+    delegate = HairRenderDelegate(view, options, shadow_volume)
     delegate.sync_lights(scene.lights(), scene.diagnostics)
     delegate.sync_meshes(scene.meshes())
     hair = scene.hair_prims()
@@ -95,8 +97,13 @@ def render_scene(scene, view: View, options: RenderOptions | None = None, progre
 
 
 def render(stage, time_code=None, camera=None, settings=None, resolution=None, options=None,
-           diagnostics: Diagnostics | None = None, strict: bool = False, spp: int = 1):
-    """Render a stage (path or Usd.Stage) to arrays: returns (FrameResult, View, scene)."""
+           diagnostics: Diagnostics | None = None, strict: bool = False, spp: int = 1,
+           filters: FilterSettings | None = None, reference: bool = False):
+    """Render a stage (path or Usd.Stage) to arrays, as `hairusd render` does: returns (FrameResult, View, scene).
+
+    ``filters`` chooses the render-time scene filters (default: clip, cull and LOD on);
+    ``reference`` renders the ground truth instead (render/reference.py).
+    """
     t0 = time.perf_counter()
     diagnostics = diagnostics or Diagnostics(strict=strict)
     scene = build_scene(stage, time=time_code, diagnostics=diagnostics)
@@ -105,6 +112,14 @@ def render(stage, time_code=None, camera=None, settings=None, resolution=None, o
     bounds = hair_bounds(scene) if not scene.cameras() else None
     view = resolve_view(scene.cameras(), scene.render_settings(), diagnostics, camera, settings, resolution,
                         frame_bounds=bounds)
-    result = render_scene(scene, view, options, spp=spp)
+    volume = None
+    if reference:
+        options = reference_options(options)
+        spp = max(spp, REFERENCE_SPP)
+        volume = shadow_volume(scene.hair_prims(), view)
+    else:
+        scene = apply_filters(scene, diagnostics, view, filters, options)
+    result = render_scene(scene, view, options, spp=spp, shadow_volume=volume)
     result.stats["times"]["read"] = t_read
+    result.stats.update({k: v for k, v in filter_stats(scene).items() if k != "time_s"})
     return result, view, scene

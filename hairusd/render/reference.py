@@ -16,8 +16,8 @@ from hairusd.render.delegate import RenderOptions
 from hairusd.render.view import View
 
 REFERENCE_SPP = 16
-REFERENCE_SUBDIVISIONS = 16  # pieces per segment, uniform
-SHADOW_RESOLUTION = 256  # voxels on the longest axis of the strands' box
+REFERENCE_SUBDIVISIONS = 8  # pieces per segment, uniform
+SHADOW_RESOLUTION = 128  # voxels on the longest axis of the strands. box
 SHADOW_SAMPLES_PER_SEGMENT = 4
 
 

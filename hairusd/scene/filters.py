@@ -34,7 +34,7 @@ from hairusd import _core
 from hairusd.errors import Diagnostics
 from hairusd.scene.prims import HairPrim
 
-FALLBACK_CULL_ANGLES = (60.0, 90.0)  # HairType's schema fallbacks, for curves without a hairtype
+FALLBACK_CULL_ANGLES = (90.0, 125.0)  # HairType's schema fallbacks, for curves without a hairtype
 
 
 @dataclass

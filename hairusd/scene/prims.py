@@ -46,8 +46,8 @@ class HairType:
     specular_color: tuple[float, float, float] = (1.0, 1.0, 1.0)
     shadow_density: float = 1.0
     width_scale: float = 1.0
-    cull_fade_angle: float = 60.0
-    cull_angle: float = 90.0
+    cull_fade_angle: float = 90.0
+    cull_angle: float = 125.0
 
 
 @dataclass

@@ -402,8 +402,8 @@ def read_hair_type(prim: Usd.Prim, time, diagnostics: Diagnostics) -> HairType:
         specular_color=tuple(float(c) for c in get(tokens.HT_SPECULAR_COLOR, (1.0, 1.0, 1.0))),
         shadow_density=float(get(tokens.HT_SHADOW_DENSITY, 1.0)),
         width_scale=float(get(tokens.HT_WIDTH_SCALE, 1.0)),
-        cull_fade_angle=float(get(tokens.HT_CULL_FADE_ANGLE, 60.0)),
-        cull_angle=float(get(tokens.HT_CULL_ANGLE, 90.0)),
+        cull_fade_angle=float(get(tokens.HT_CULL_FADE_ANGLE, 90.0)),
+        cull_angle=float(get(tokens.HT_CULL_ANGLE, 125.0)),
     )
 
 

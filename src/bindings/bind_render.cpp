@@ -70,7 +70,7 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
                        std::optional<In<float>> strand_color, std::optional<In<float>> strand_opacity,
                        std::optional<In<float>> curve_weight, std::optional<In<float>> curve_width_scale,
                        const ShadowVolume* shadow_volume,
-                       std::vector<float> shading, float width_scale, float fallback_width, float tolerance_px,
+                       std::vector<float> shading, float width_scale, float fallback_width, float tolerance_px, float max_piece_px,
                        float min_width_px, bool adaptive, int fixed_subdivisions, int id_base) {
     require(to_camera.size() == 16, "to_camera must be a 4x4 matrix");
     require(points.size() % 3 == 0, "points must be (N, 3)");
@@ -121,6 +121,7 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
     in.width_scale = width_scale;
     in.fallback_width = fallback_width;
     in.tolerance_px = tolerance_px;
+    in.max_piece_px = max_piece_px;
     in.min_width_px = min_width_px;
     in.adaptive = adaptive;
     in.fixed_subdivisions = fixed_subdivisions;
@@ -273,7 +274,7 @@ void bind_render(nb::module_& m) {
           nb::arg("curve_weight").none() = nb::none(), nb::arg("curve_width_scale").none() = nb::none(),
           nb::arg("shadow_volume").none() = nb::none(),
           nb::arg("shading") = std::vector<float>{0.8f, 0.3f, 60.f, 1.f, 1.f, 1.f, 1.f},
-          nb::arg("width_scale") = 1.f, nb::arg("fallback_width") = 0.f, nb::arg("tolerance_px") = 0.5f,
+          nb::arg("width_scale") = 1.f, nb::arg("fallback_width") = 0.f, nb::arg("tolerance_px") = 0.5f, nb::arg("max_piece_px") = 16.f,
           nb::arg("min_width_px") = 0.f, nb::arg("adaptive") = true, nb::arg("fixed_subdivisions") = 8,
           nb::arg("id_base") = 0,
           "Tessellate one prim's curves into camera-facing ribbons, shaded per vertex, appended to `out`.");

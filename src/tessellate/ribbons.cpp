@@ -96,7 +96,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
     const float skip = in.shadow_volume ? 1.5f * in.shadow_volume->voxel_size() : 0.f;
     std::vector<Vec3> dome_dirs;
     if (in.shadow_volume) {
-        const int K = 32;
+        const int K = 8;  // the dome's occlusion is smooth: a few directions do
         for (int k = 0; k < K; ++k) {  // Fibonacci sphere
             const float z = 1.f - 2.f * (k + 0.5f) / K, r = std::sqrt(std::max(0.f, 1.f - z * z));
             const float phi = 2.39996323f * k;
@@ -175,6 +175,16 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             for (int s = 0; s < nseg; ++s) {
                 int nsub = in.adaptive ? 1 : std::max(1, in.fixed_subdivisions);
                 if (cubic) segment_points(topo, cam.data(), n, 3, s, q);
+                if (in.adaptive && !cubic && in.max_piece_px > 0.f) {
+                    // shading is per vertex: long straight pieces would miss a highlight between them
+                    const float* a = cam.data() + size_t(s) * 3;
+                    const float* z = cam.data() + size_t((s + 1) % n) * 3;
+                    double ax, ay, zx, zy, d, sc;
+                    if (project(view, CamPoint{a[0], a[1], a[2]}, ax, ay, d, sc) &&
+                        project(view, CamPoint{z[0], z[1], z[2]}, zx, zy, d, sc))
+                        nsub = std::clamp(int(std::ceil(std::hypot(zx - ax, zy - ay) / in.max_piece_px)), 1,
+                                          std::max(1, in.max_subdivisions));
+                }
                 if (in.adaptive && cubic) {
                     to_bezier(topo.basis, q, 3, bz);
                     double sx[4], sy[4];
@@ -189,6 +199,9 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                         const double dev = 0.75 * std::max(chord_distance(sx[0], sy[0], sx[3], sy[3], sx[1], sy[1]),
                                                            chord_distance(sx[0], sy[0], sx[3], sy[3], sx[2], sy[2]));
                         nsub = int(std::ceil(std::sqrt(std::max(0.0, dev) / std::max(1e-3f, in.tolerance_px))));
+                        if (in.max_piece_px > 0.f)  // and no piece longer than max_piece_px (shading)
+                            nsub = std::max(nsub, int(std::ceil(std::hypot(sx[3] - sx[0], sy[3] - sy[0]) /
+                                                                in.max_piece_px)));
                     } else {
                         nsub = 4;  // partly behind the camera: a modest fixed split
                     }

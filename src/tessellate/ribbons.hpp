@@ -68,6 +68,7 @@ struct HairInput {
     float width_scale = 1.f;
     float fallback_width = 0.f;  // world width when none is authored (0: min_width_px applies)
     float tolerance_px = 0.5f;
+    float max_piece_px = 16.f;  // adaptive: pieces no longer than this on screen (per-vertex shading)
     float min_width_px = 0.f;  // thinner hair is widened to this and its opacity lowered in proportion
     int max_subdivisions = 64;
     bool adaptive = true;
