@@ -10,7 +10,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from hairusd.bake.selfshadow import bake_scene
-from hairusd.errors import Diagnostics, InputError
+from hairusd.commands import frame_list
+from hairusd.errors import Diagnostics
 from hairusd.scene.pipeline import build_scene
 from hairusd.stage.reader import open_stage
 from hairusd.stage.writer import BakeWriter
@@ -22,13 +23,7 @@ def run(args) -> int:
     diag = Diagnostics(strict=args.strict)
     mode = "in_place" if args.in_place else "output" if args.output else "sibling"
     writer = BakeWriter(stage.GetRootLayer(), mode, args.output)
-    if args.frames:
-        a, b = args.frames
-        if b < a:
-            raise InputError(f"--frames {a:g}:{b:g}: the end is before the start")
-        frames = [float(f) for f in range(int(a), int(b) + 1)]
-    else:
-        frames = [None]
+    frames = frame_list(args.frames)
     stats = {}
     # a step per frame for reading + voxel bake and for authoring, and one for writing the files;
     # tqdm draws nothing when stderr is not a terminal

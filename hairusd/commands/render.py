@@ -16,6 +16,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from hairusd import __version__
+from hairusd.commands import frame_list
 from hairusd.errors import Diagnostics, InputError
 from hairusd.io.images import write_exr, write_png
 from hairusd.render.delegate import RenderOptions
@@ -62,13 +63,7 @@ def run(args) -> int:
     stage_path = args.stage or str(default_stage_path())
     stage = open_stage(stage_path)
     diag = Diagnostics(strict=args.strict)
-    if args.frames:
-        a, b = args.frames
-        if b < a:
-            raise InputError(f"--frames {a:g}:{b:g}: the end is before the start")
-        frames = [float(f) for f in range(int(a), int(b) + 1)]
-    else:
-        frames = [args.frame]
+    frames = frame_list(args.frames, args.frame)
     options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)))
     settings = filter_settings(args)
     spp = max(1, int(args.spp or 1))
