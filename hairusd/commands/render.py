@@ -101,7 +101,7 @@ def run(args) -> int:
         volume = None
         if reference:
             t_sv = time.perf_counter()
-            volume = shadow_volume(scene.hair_prims(), view)
+            volume = shadow_volume(scene.hair_prims(), view, meshes=scene.meshes())
             fstats["time_s"]["reference_shadows"] = time.perf_counter() - t_sv
         with tqdm(total=len(hair), desc="tessellate", unit="prim", disable=None, leave=False) as bar:
             result = render_scene(scene, view, options, progress=bar, spp=spp, shadow_volume=volume)

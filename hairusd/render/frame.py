@@ -116,7 +116,7 @@ def render(stage, time_code=None, camera=None, settings=None, resolution=None, o
     if reference:
         options = reference_options(options)
         spp = max(spp, REFERENCE_SPP)
-        volume = shadow_volume(scene.hair_prims(), view)
+        volume = shadow_volume(scene.hair_prims(), view, meshes=scene.meshes())
     else:
         scene = apply_filters(scene, diagnostics, view, filters, options)
     result = render_scene(scene, view, options, spp=spp, shadow_volume=volume)

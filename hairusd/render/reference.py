@@ -43,8 +43,27 @@ def _polylines(hair, view: View) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.ascontiguousarray(cam), counts, np.ascontiguousarray(widths.reshape(-1) * scale, np.float32)
 
 
-def shadow_volume(hair_prims, view: View, resolution: int = SHADOW_RESOLUTION) -> _core.ShadowVolume:
-    """All hair of the scene splatted into one extinction grid in camera space."""
+def surface_samples(meshes, view: View, spacing: float) -> np.ndarray:
+    """Camera-space points over the meshes' triangles, closer than `spacing` (vectorised per triangle size)."""
+    out = []
+    for mesh in meshes:
+        m = mesh.to_world @ view.world_to_camera
+        cam = mesh.points.astype(np.float64) @ m[:3, :3] + m[3, :3]
+        tri = cam[mesh.triangles]  # (T, 3, 3)
+        edge = max(float(np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1).max(initial=0.0)),
+                   float(np.linalg.norm(tri[:, 2] - tri[:, 0], axis=1).max(initial=0.0)),
+                   float(np.linalg.norm(tri[:, 2] - tri[:, 1], axis=1).max(initial=0.0)))
+        k = int(np.clip(np.ceil(edge / spacing), 1, 64))  # k x k barycentric lattice on every triangle
+        i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
+        keep = (i + j) <= k
+        a, b = (i[keep] / k)[:, None], (j[keep] / k)[:, None]
+        pts = tri[:, None, 0] + a[None] * (tri[:, None, 1] - tri[:, None, 0]) + b[None] * (tri[:, None, 2] - tri[:, None, 0])
+        out.append(pts.reshape(-1, 3).astype(np.float32))
+    return np.ascontiguousarray(np.concatenate(out)) if out else np.zeros((0, 3), np.float32)
+
+
+def shadow_volume(hair_prims, view: View, resolution: int = SHADOW_RESOLUTION, meshes=()) -> _core.ShadowVolume:
+    """All hair of the scene splatted into one extinction grid in camera space; skin blocks."""
     lines = [_polylines(h, view) for h in hair_prims]
     volume = _core.ShadowVolume()
     finite = [p[np.isfinite(p).all(axis=1)] for p, _, _ in lines]
@@ -56,4 +75,6 @@ def shadow_volume(hair_prims, view: View, resolution: int = SHADOW_RESOLUTION) -
     volume.set_bounds(lo.tolist(), hi.tolist(), int(resolution))
     for points, counts, widths in lines:
         volume.add(points, counts, widths)
+    if meshes:  # skin is opaque: light does not pass through the head
+        volume.add_opaque(surface_samples(meshes, view, 0.4 * volume.voxel_size))
     return volume

@@ -217,6 +217,12 @@ void bind_render(nb::module_& m) {
             nb::gil_scoped_release release;
             v.add_polylines(points.data(), counts.data(), counts.size(), widths.data());
         }, nb::arg("points"), nb::arg("counts"), nb::arg("widths"), "Splat more polylines into the same grid.")
+        .def("add_opaque", [](ShadowVolume& v, In<float> points, float optical_depth) {
+            require(points.size() % 3 == 0, "points (N, 3)");
+            nb::gil_scoped_release release;
+            v.add_opaque(points.data(), points.size() / 3, optical_depth);
+        }, nb::arg("points"), nb::arg("optical_depth") = 20.f,
+           "Mark the voxels of opaque surface samples (skin) as blocking.")
         .def("set_bounds", [](ShadowVolume& v, std::vector<float> lo, std::vector<float> hi, int resolution) {
             require(lo.size() == 3 && hi.size() == 3, "bounds are 3 floats each");
             v.set_bounds({lo[0], lo[1], lo[2]}, {hi[0], hi[1], hi[2]}, resolution);

@@ -72,6 +72,22 @@ void ShadowVolume::add_polylines(const float* points, const int32_t* counts, siz
     }
 }
 
+void ShadowVolume::add_opaque(const float* points, size_t count, float optical_depth) {
+    if (sigma_.empty()) return;
+    std::vector<uint8_t> hit(sigma_.size(), 0);
+    for (size_t i = 0; i < count; ++i) {
+        const float* p = points + i * 3;
+        if (!(std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]))) continue;
+        const int x = floor_int((p[0] - origin_.x) / h_), y = floor_int((p[1] - origin_.y) / h_),
+                  z = floor_int((p[2] - origin_.z) / h_);
+        if (x < 0 || y < 0 || z < 0 || x >= n_[0] || y >= n_[1] || z >= n_[2]) continue;
+        hit[(size_t(z) * n_[1] + y) * n_[0] + x] = 1;
+    }
+    const float sigma = optical_depth / h_;
+    for (size_t v = 0; v < sigma_.size(); ++v)
+        if (hit[v]) sigma_[v] += sigma;
+}
+
 float ShadowVolume::sample(float x, float y, float z) const {
     const int i = floor_int(x), j = floor_int(y), k = floor_int(z);
     const float fx = x - i, fy = y - j, fz = z - k;

@@ -19,6 +19,9 @@ public:
     // `resolution` voxels on its longest axis.
     void build(const float* points, const int32_t* counts, size_t curves, const float* widths, int resolution);
     void add_polylines(const float* points, const int32_t* counts, size_t curves, const float* widths);
+    // Opaque surface samples (skin): each makes its voxel neighbourhood block light, about
+    // `optical_depth` per voxel crossed. Samples should be spaced below half a voxel.
+    void add_opaque(const float* points, size_t count, float optical_depth);
     // Optical depth from p along unit direction d to the grid's edge; the first `skip`
     // world units are not counted (the shading point's own strand).
     float optical_depth(Vec3 p, Vec3 d, float skip) const;
