@@ -131,7 +131,7 @@ def ensure_stage(work: Path, hairs: int, points: int) -> tuple[Path, float | Non
     if path.is_file():
         return path, None
     print(f"generating {path} ({hairs} hairs x {points} points) ...", file=sys.stderr, flush=True)
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env = _clean_env()
     proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "_make_stage", str(path), str(hairs),
                            str(points)], cwd=work if work.is_dir() else None, env=env, capture_output=True,
                           text=True)
@@ -218,7 +218,7 @@ def run_child(body: str, path: Path, cwd: Path, timeout: float = 600, args: tupl
     """Runs ``body`` (which sets _wall, _import_rss, _extra) in a new interpreter, returns its record.
     The child's argv is ``[-c, path, *args]``."""
     code = CHILD_PRELUDE + textwrap.dedent(body) + CHILD_FOOTER
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env = _clean_env()
     proc, meta = _measured([sys.executable, "-c", code, str(path), *map(str, args)], cwd, timeout, env)
     if proc.returncode != 0:
         raise RuntimeError(f"benchmark child failed ({proc.returncode}):\n{proc.stderr.strip()}")
@@ -258,7 +258,8 @@ def machine(cwd: Path) -> dict:
     except OSError:
         pass
     return {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count(),
-            "load_average": list(os.getloadavg()), **versions, **git}
+            "load_average": list(os.getloadavg()), **versions, **git,
+            **({"snapshot_of": SNAPSHOT["origin"]} if SNAPSHOT["origin"] else {})}
 
 
 # -- read -----------------------------------------------------------------------------------------
@@ -365,8 +366,48 @@ def _say(*parts):
     print(*parts, file=sys.stderr, flush=True)
 
 
+SNAPSHOT = {"path": None, "origin": None}  # see snapshot_hairusd
+
+
 def _clean_env() -> dict:
-    return {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    """The children's environment: no PYTHONPATH (never the source tree), or the snapshot's."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    if SNAPSHOT["path"]:
+        env["PYTHONPATH"] = SNAPSHOT["path"]
+    return env
+
+
+def snapshot_hairusd(work: Path) -> None:
+    """Copy the installed hairusd package under ``work`` and import it from there in every child.
+
+    Other sessions reinstall hairusd into the shared site-packages while a long benchmark runs: a child
+    started mid-install fails to import, and a run could mix two builds. The snapshot pins one build for
+    the whole run (removed at exit)."""
+    import atexit
+    if SNAPSHOT["path"]:
+        return
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    probe = ("import os, hairusd, hairusd.cli, hairusd._core, hairusd.render.frame, hairusd.bake.selfshadow, "
+             "hairusd.scene.pipeline; print(os.path.dirname(hairusd.__file__))")
+    work.mkdir(parents=True, exist_ok=True)
+    dst_root = work / "_hairusd_snapshot" / str(os.getpid())
+    for _ in range(12):
+        proc = subprocess.run([sys.executable, "-c", probe], cwd=work, env=env, capture_output=True, text=True)
+        if proc.returncode == 0:
+            src = Path(proc.stdout.strip().splitlines()[-1])
+            if dst_root.exists():
+                shutil.rmtree(dst_root)
+            shutil.copytree(src, dst_root / "hairusd", ignore=shutil.ignore_patterns("__pycache__"))
+            check = subprocess.run([sys.executable, "-c", probe], cwd=work, env={**env, "PYTHONPATH": str(dst_root)},
+                                   capture_output=True, text=True)
+            if check.returncode == 0 and \
+                    Path(check.stdout.strip().splitlines()[-1]).resolve() == (dst_root / "hairusd").resolve():
+                SNAPSHOT.update(path=str(dst_root), origin=str(src))
+                atexit.register(shutil.rmtree, dst_root, True)
+                _say(f"benchmarking a snapshot of {src} ({dst_root})")
+                return
+        time.sleep(10)  # someone is reinstalling it
+    raise SystemExit("could not import or snapshot the installed hairusd (is it being reinstalled?)")
 
 
 def _file_digest(path: Path) -> str:
@@ -518,6 +559,7 @@ def _render_case(work: Path, stage: Path, hairs: int, res: tuple[int, int], repe
         runs.append({"process_wall_s": wall, "time_s": st["time_s"], "segments": st["segments"],
                      "fragments": st["fragments"], "fragments_composited": st.get("fragments_composited"),
                      "max_depth_complexity": st.get("max_depth_complexity"), "hairs_rendered": st["hairs_rendered"],
+                     **{k: st.get(k) for k in ("hairs_total", "hairs_clipped", "hairs_culled", "hairs_lod_dropped")},
                      "peak_rss_mb": st["peak_rss_mb"], "others_cpu": st["others_cpu"]})
         _say(f"  render {_hairs_label(hairs)} hairs {res[0]}x{res[1]}: run {i + 1}/{repeat}: "
              f"{st['time_s']['total']:.2f} s in the CLI ({wall:.2f} s process), {st['fragments']} fragments")
@@ -624,24 +666,32 @@ def render_markdown(record: dict, plots: dict | None = None) -> str:
     a = _case(record, 1_000_000, (1920, 1080))
     if a:
         m = a["median"]
+        seen = {p for r in a["runs"] for p in r["time_s"]}
+        phases = [p for p in RENDER_PHASES[:1] if p in seen] + sorted(p for p in seen if p.startswith("filter")) + \
+            [p for p in RENDER_PHASES[1:] if p in seen] + sorted(seen - set(RENDER_PHASES) -
+                                                              {p for p in seen if p.startswith("filter")})
+        pm = _medians(a["runs"], [f"time_s.{p}" for p in phases])
         lines += [f"### (a) 1M hairs x 16 points at 1920x1080, end to end (`hairusd render`, median of {rep} "
                   "fresh processes)", "",
                   "| phase | median (s) |", "|---|---:|"]
-        for p in RENDER_PHASES:
-            lines.append(f"| {p} | {_fmt(m.get('time_s.' + p), '.3f')} |")
+        for p in phases:
+            lines.append(f"| {p} | {_fmt(pm.get('time_s.' + p), '.3f')} |")
         lines += [f"| process wall (interpreter start + imports + the above) | {_fmt(m['process_wall_s'], '.3f')} |",
                   "", f"segments {_si(a['segments'])}, fragments {_si(a['fragments'])} "
                   f"(composited {_si(a['fragments_composited'] or 0)}, max depth complexity "
                   f"{a['max_depth_complexity']}), **{_si(a['fragments_per_s_raster'])} fragments/s** in the raster "
                   f"phase ({_si(a['fragments_per_s_total'])}/s end to end), peak RSS "
-                  f"{_fmt(m['peak_rss_mb'], '.0f')} MB.", ""]
+                  f"{_fmt(m['peak_rss_mb'], '.0f')} MB; hairs rendered {_si(a['hairs_rendered'])} of "
+                  f"{_si(a['hairs'])} (the CLI's scene filters: clip, cull, LOD).", ""]
     lines += [f"### (b) scaling (furball benchmark stages, `hairusd render`, median of {rep})", "",
-              "| hairs | resolution | total (s) | read | tessellate | raster | write | process wall (s) | segments "
-              "| fragments | composited | max depth | fragments/s (raster) | peak RSS (MB) | others (CPUs) |",
-              "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "| hairs | rendered | resolution | total (s) | read | tessellate | raster | write | process wall (s) "
+              "| segments | fragments | composited | max depth | fragments/s (raster) | peak RSS (MB) "
+              "| others (CPUs) |",
+              "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for c in sorted(record["cases"], key=lambda c: (c["hairs"], c["resolution"][0])):
         m = c["median"]
-        lines.append(f"| {_hairs_label(c['hairs'])} | {c['resolution'][0]}x{c['resolution'][1]} "
+        lines.append(f"| {_hairs_label(c['hairs'])} | {_si(c['hairs_rendered'])} "
+                     f"| {c['resolution'][0]}x{c['resolution'][1]} "
                      f"| {_fmt(m['time_s.total'], '.3f')} | {_fmt(m['time_s.read'], '.3f')} "
                      f"| {_fmt(m['time_s.tessellate'], '.3f')} | {_fmt(m['time_s.raster'], '.3f')} "
                      f"| {_fmt(m['time_s.write'], '.3f')} | {_fmt(m['process_wall_s'], '.2f')} | {_si(c['segments'])} "
@@ -672,7 +722,8 @@ def render_markdown(record: dict, plots: dict | None = None) -> str:
                          f"| {_fmt(m.get('others_cpu'), '.2f')} |")
         first = next(iter(o["variants"].values()))
         lines += ["", f"Mean RGBA of the default image: {first['mean_rgba']:.4f} (premultiplied linear); the default "
-                  "row's MAE compares its later repetitions with its first (determinism).", ""]
+                  "row's MAE compares its later repetitions with its first (determinism). `render_scene` draws "
+                  "every hair: the CLI's scene filters (clip, cull, LOD) are not applied on this path.", ""]
     return "\n".join(lines)
 
 
@@ -1546,9 +1597,14 @@ def read_markdown(record: dict) -> str:
 
 @benchmark("report", help="run read, render and bake and write docs/bench/README.md with plots")
 def bench_report(args) -> dict:
-    t0 = time.perf_counter()
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
+    if args.from_json:  # re-render the markdown and plots of an earlier run
+        rec = json.loads(Path(args.from_json).read_text())
+        records = {k: rec[k] for k in ("read", "render", "bake") if k in rec}
+        return write_report(records, out, rec["elapsed_s"], rec.get("command", "python tools/bench.py report"),
+                            rec.get("wait_quiet_s", QUIET["wait_s"]))
+    t0 = time.perf_counter()
     common = dict(work=args.work, repeat=args.repeat, json=None, quick=args.quick, wait_quiet=args.wait_quiet)
     records = {}
     _say("== read")
@@ -1559,18 +1615,24 @@ def bench_report(args) -> dict:
     records["bake"] = bench_bake(argparse.Namespace(**common, accuracy_hairs=1_000_000, accuracy_width_scale=0.05,
                                                     samples=None))
     elapsed = time.perf_counter() - t0
+    cmd = "python tools/bench.py report" + (" --quick" if args.quick else "") + \
+        (f" --repeat {args.repeat}" if args.repeat != 3 else "")
+    return write_report(records, out, elapsed, cmd, QUIET["wait_s"])
+
+
+def write_report(records: dict, out: Path, elapsed: float, cmd: str, wait_s: float) -> dict:
+    """docs/bench/README.md, results.json and the plots from the three benchmarks' records."""
     plots = {"render_scaling": _plot_render(records["render"], out),
              "bake_tradeoff": _plot_bake(records["bake"], out),
              "bake_transmittance": _plot_transmittance(records["bake"], out)}
     m = records["render"]["machine"]
-    cmd = "python tools/bench.py report" + (" --quick" if args.quick else "") + \
-        (f" --repeat {args.repeat}" if args.repeat != 3 else "")
     doc = [
         "# hairusd benchmarks", "",
         f"Generated by `{cmd}` (from the repository root, after `pip install --no-build-isolation "
         f"-Cbuild-dir=build/bench .`) in {elapsed / 60:.1f} min. Do not edit by hand; rerun the command.", "",
         f"**Machine:** {_machine_line(m)}.", "",
-        f"**Library:** hairusd installed at `{m.get('hairusd_installed')}`, `_core` built {m.get('core_built')}, from "
+        f"**Library:** hairusd installed at `{m.get('snapshot_of') or m.get('hairusd_installed')}` (run from a "
+        f"snapshot copy), `_core` built {m.get('core_built')}, from "
         f"commit `{m.get('commit')}`" + (f" plus uncommitted changes in {len(m['uncommitted_library_paths'])} "
                                          "library paths (others were working in the tree)"
                                          if m.get("uncommitted_library_paths") else "") + ".", "",
@@ -1591,7 +1653,7 @@ def bench_report(args) -> dict:
             "Other processes' CPU use while each measured process ran, in CPUs (busy time of the whole machine "
             "from /proc/stat minus the measured process's own CPU time, over its wall time; this machine has "
             f"{os.cpu_count()}). Above ~0.2 something else shared the CPUs and that run's times are inflated. Each "
-            f"run first waited up to {QUIET['wait_s']:.0f} s for an idle machine.", "",
+            f"run first waited up to {wait_s:.0f} s for an idle machine (20x that in all).", "",
             "| benchmark | runs | median | max | runs above 0.2 |", "|---|---:|---:|---:|---:|"]
     for name, ls in loads.items():
         if ls:
@@ -1599,7 +1661,8 @@ def bench_report(args) -> dict:
                        f"| {sum(v > 0.2 for v in ls)} |")
     doc.append("")
     (out / "README.md").write_text("\n".join(doc))
-    rec = {"benchmark": "report", "elapsed_s": elapsed, "machine": m, "plots": plots, **records}
+    rec = {"benchmark": "report", "command": cmd, "elapsed_s": elapsed, "wait_quiet_s": wait_s, "machine": m,
+           "plots": plots, **records}
     (out / "results.json").write_text(json.dumps(_strip_runs(rec), indent=1) + "\n")
     _say(f"wrote {out / 'README.md'} ({elapsed / 60:.1f} min)")
     return rec
@@ -1616,9 +1679,9 @@ def _loads(obj) -> list[float]:
 
 
 def _strip_runs(obj):
-    """The record without bulky per-sample arrays (kept: per-run timings)."""
+    """The record for results.json (kept: per-run timings; model_T, ~10k numbers, for the scatter plot)."""
     if isinstance(obj, dict):
-        return {k: _strip_runs(v) for k, v in obj.items() if k not in ("model_T",)}
+        return {k: _strip_runs(v) for k, v in obj.items()}
     if isinstance(obj, list):
         return [_strip_runs(v) for v in obj]
     return obj
@@ -1627,6 +1690,8 @@ def _strip_runs(obj):
 def bench_report_args(p):
     p.add_argument("--quick", action="store_true", help="fewer repetitions and cases (see render/bake --quick)")
     p.add_argument("--out", default=str(DOCS), help=f"report folder (default {DOCS.relative_to(REPO)})")
+    p.add_argument("--from", dest="from_json", metavar="RESULTS.json",
+                   help="re-render the report from an earlier run's results.json (no measuring)")
 
 
 bench_report.add_arguments = bench_report_args
@@ -1912,6 +1977,8 @@ def main(argv=None) -> int:
         args.repeat = 1 if getattr(args, "quick", False) else 5 if args.command == "read" else 3
     QUIET["wait_s"] = max(0.0, args.wait_quiet)
     QUIET["budget_s"] = 20.0 * QUIET["wait_s"]
+    if args.command in ("read", "render", "bake", "report") and not getattr(args, "from_json", None):
+        snapshot_hairusd(Path(args.work).resolve())
     if args.repeat < 1:
         raise SystemExit("--repeat must be at least 1")
     record = BENCHMARKS[args.command]["fn"](args)
