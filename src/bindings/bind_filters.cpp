@@ -8,6 +8,7 @@
 #include <string>
 
 #include "bindings/ndarray_util.hpp"
+#include "bindings/view_params.hpp"
 #include "filters/filters.hpp"
 #include "filters/texture.hpp"
 
@@ -16,21 +17,6 @@ using namespace hairusd;
 using namespace hairusd::bind;
 
 namespace {
-
-ViewParams view_of(const nb::dict& d) {
-    ViewParams v;
-    v.width = nb::cast<int>(d["width"]);
-    v.height = nb::cast<int>(d["height"]);
-    v.sx = nb::cast<double>(d["sx"]);
-    v.sy = nb::cast<double>(d["sy"]);
-    v.cx = nb::cast<double>(d["cx"]);
-    v.cy = nb::cast<double>(d["cy"]);
-    v.ortho = nb::cast<bool>(d["ortho"]);
-    v.near_clip = nb::cast<double>(d["near"]);
-    v.far_clip = nb::cast<double>(d["far"]);
-    require(v.width >= 1 && v.height >= 1, "view resolution must be at least 1x1");
-    return v;
-}
 
 FilterCurves curves_of(const In<float>& points, const In<int32_t>& counts, int type, int basis, int wrap,
                        const In<double>& to_camera, const std::optional<In<float>>& widths, int widths_interp,
@@ -86,7 +72,7 @@ nb::tuple clip_py(In<float> points, In<int32_t> counts, int type, int basis, int
                   const nb::dict& view, std::optional<In<float>> widths, int widths_interp,
                   std::optional<In<float>> width_scale, std::optional<In<float>> weight, double margin_px) {
     FilterCurves in = curves_of(points, counts, type, basis, wrap, to_camera, widths, widths_interp, width_scale, 1.f);
-    ViewParams vp = view_of(view);
+    ViewParams vp = view_from_dict(view);
     std::vector<float> w = weights_of(weight, in.curves);
     ClipParams p;
     p.margin_px = margin_px;
@@ -105,7 +91,7 @@ nb::tuple cull_py(In<float> points, In<int32_t> counts, int type, int basis, int
                   std::optional<In<float>> weight) {
     FilterCurves in = curves_of(points, counts, type, basis, wrap, to_camera, std::nullopt, 0, std::nullopt, 1.f);
     require(ss_normal.size() == in.point_count * 3, "ss_normal must be (N, 3), one per control point");
-    ViewParams vp = view_of(view);
+    ViewParams vp = view_from_dict(view);
     std::vector<float> w = weights_of(weight, in.curves);
     CullParams p;
     if (fade_deg && fade_deg->size() > 0) {
@@ -135,7 +121,7 @@ nb::tuple lod_py(In<float> points, In<int32_t> counts, int type, int basis, int 
                  float fallback_width_px) {
     FilterCurves in = curves_of(points, counts, type, basis, wrap, to_camera, widths, widths_interp, width_scale,
                                 fallback_width_px);
-    ViewParams vp = view_of(view);
+    ViewParams vp = view_from_dict(view);
     std::vector<float> w = weights_of(weight, in.curves);
     LodParams p;
     p.hairs_per_pixel = hairs_per_pixel;

@@ -6,6 +6,7 @@
 #include <optional>
 
 #include "bindings/ndarray_util.hpp"
+#include "bindings/view_params.hpp"
 #include "raster/composite.hpp"
 #include "tessellate/ribbons.hpp"
 
@@ -24,20 +25,6 @@ PrimvarView view_of(const std::optional<In<float>>& a, int interp, int component
     v.value_count = a->size() / size_t(components);
     v.components = components;
     v.interp = Interp(interp);
-    return v;
-}
-
-ViewParams view_from(const nb::dict& d) {
-    ViewParams v;
-    v.width = nb::cast<int>(d["width"]);
-    v.height = nb::cast<int>(d["height"]);
-    v.sx = nb::cast<double>(d["sx"]);
-    v.sy = nb::cast<double>(d["sy"]);
-    v.cx = nb::cast<double>(d["cx"]);
-    v.cy = nb::cast<double>(d["cy"]);
-    v.ortho = nb::cast<bool>(d["ortho"]);
-    v.near_clip = nb::cast<double>(d["near"]);
-    v.far_clip = nb::cast<double>(d["far"]);
     return v;
 }
 
@@ -126,7 +113,7 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
     in.adaptive = adaptive;
     in.fixed_subdivisions = fixed_subdivisions;
     in.id_base = id_base;
-    ViewParams vp = view_from(view);
+    ViewParams vp = view_from_dict(view);
     std::vector<LightParams> lp = lights_from(lights);
     TessellateStats st;
     {
