@@ -67,26 +67,13 @@ def _to_world(hair: HairPrim) -> np.ndarray:
     return (hair.points.astype(np.float64) @ hair.to_world[:3, :3] + hair.to_world[3, :3]).astype(np.float32)
 
 
-def _segment_lengths(world: np.ndarray) -> np.ndarray:
-    d = np.diff(world, axis=0)
-    return np.sqrt(np.einsum("ij,ij->i", d, d))
-
-
-def point_weights(hair: HairPrim, seg: np.ndarray, fallback_width: float) -> np.ndarray:
+def point_weights(hair: HairPrim, lengths: np.ndarray, fallback_width: float) -> np.ndarray:
     """Hair area per control point: its share of the adjacent segment lengths x its width."""
-    counts = hair.counts.astype(np.int64)
-    ends = np.cumsum(counts) - 1
-    valid = np.ones(len(seg), bool)
-    valid[ends[:-1][ends[:-1] < len(seg)]] = False  # no segment between two curves
-    seg = np.where(valid & np.isfinite(seg), seg, 0.0)
-    length = np.zeros(hair.point_count, np.float32)
-    length[:-1] += 0.5 * seg
-    length[1:] += 0.5 * seg
     widths = _per_point_widths(hair)
-    scale = abs(np.linalg.det(hair.to_world[:3, :3])) ** (1.0 / 3.0)
-    w = np.full(hair.point_count, fallback_width, np.float32) if widths is None else \
-        np.maximum(widths, 0.0) * np.float32(scale)
-    return (length * w).astype(np.float32)
+    if widths is None:
+        return (lengths * np.float32(fallback_width)).astype(np.float32)
+    scale = np.float32(abs(np.linalg.det(hair.to_world[:3, :3])) ** (1.0 / 3.0))
+    return (lengths * np.maximum(widths, 0.0) * scale).astype(np.float32)
 
 
 def _skin_triangles(meshes: list[MeshPrim]) -> np.ndarray:
@@ -115,14 +102,14 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
     n_finite = n_points_total = int(len(all_world))
     if sum(h.nonfinite_points for h in hair):
         n_finite -= sum(h.nonfinite_points for h in hair)
-    segs = [_segment_lengths(w) for w in worlds]
-    seg_lengths = np.concatenate(segs) if len(segs) > 1 else segs[0]
-    seg_lengths = seg_lengths[np.isfinite(seg_lengths) & (seg_lengths > 0)]
+    shares = [_core.point_length_shares(np.ascontiguousarray(w, np.float32), h.counts) for h, w in zip(hair, worlds)]
+    seg_lengths = np.concatenate(shares) if len(shares) > 1 else shares[0]
+    seg_lengths = seg_lengths[seg_lengths > 0]  # interior points: about one segment length each
     fallback_width = 0.1 * float(np.median(seg_lengths)) if len(seg_lengths) else 1e-3
     if any(h.widths is None for h in hair):
         diagnostics.warn(f"{scene.stage_path}: hair without widths is baked as {fallback_width:.3g} wide "
                          "(a tenth of the median segment length)")
-    weights = np.concatenate([point_weights(h, sg, fallback_width) for h, sg in zip(hair, segs)])
+    weights = np.concatenate([point_weights(h, sh, fallback_width) for h, sh in zip(hair, shares)])
     n_points = n_points_total
     res = int(resolution or default_resolution(n_finite))
     if res < 1 or res > 2048:

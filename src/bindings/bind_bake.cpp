@@ -1,6 +1,7 @@
 // Bindings for the self-shadow bake (src/bake).
 #include "bake/bake.hpp"
 #include "bindings/ndarray_util.hpp"
+#include "bake/point_lengths.hpp"
 
 namespace nb = nanobind;
 using namespace hairusd;
@@ -76,4 +77,17 @@ void bind_bake(nb::module_& m) {
           "voxel_tau [A, K] (inf: no escape), voxel_normal, voxel_depth (-1: no escape).");
     m.def("bake_directions", &bake_directions_py, nb::arg("k"),
           "The k deterministic unit directions (Fibonacci sphere) the bake sweeps, float32[k, 3].");
+    m.def("point_length_shares", [](In<float> points, In<int32_t> counts) {
+        require(points.size() % 3 == 0, "points must be (N, 3)");
+        int64_t total = 0;
+        for (size_t c = 0; c < counts.size(); ++c) total += std::max(0, counts.data()[c]);
+        require(total == int64_t(points.size() / 3), "curve vertex counts do not sum to the number of points");
+        std::vector<float> out(static_cast<size_t>(total));
+        {
+            nb::gil_scoped_release release;
+            point_length_shares(points.data(), counts.data(), counts.size(), out.data());
+        }
+        return to_numpy(std::move(out), {size_t(total)});
+    }, nb::arg("points"), nb::arg("counts"),
+       "Per control point: half the length of the polyline segments touching it (never across curves).");
 }
