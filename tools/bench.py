@@ -42,6 +42,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import shutil
 import statistics
 import subprocess
@@ -415,23 +416,32 @@ def _file_digest(path: Path) -> str:
     return hashlib.sha1(path.read_bytes()).hexdigest()[:16]
 
 
+def _stamp(digest: str, path: Path) -> str:
+    """What a cached file was made from, and the file as written (size, mtime): a file changed since (a bake
+    in place, say) no longer matches."""
+    st = path.stat()
+    return f"{digest} {st.st_size} {st.st_mtime_ns}"
+
+
 def ensure_sample_bench(work: Path, name: str, hairs: int) -> Path:
     """``bench_<name>_<hairs>.usdc`` from tools/make_sample_stages.py (N hairs x 16 points, skin, camera,
-    lights, hairtypes), cached under ``work``; regenerated when make_sample_stages.py changed.
+    lights, hairtypes), cached under ``work/stages`` (a folder of its own: other benchmarks bake their
+    ``work/bench_furball_N.usdc`` in place); regenerated when make_sample_stages.py or the file changed.
     Generated in a child process (see ensure_stage for why the parent stays small)."""
-    work.mkdir(parents=True, exist_ok=True)
-    path = work / f"bench_{name}_{hairs}.usdc"
+    out = work / "stages"
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"bench_{name}_{hairs}.usdc"
     stamp = path.with_name(path.name + ".src")
     digest = _file_digest(TOOLS / "make_sample_stages.py")
-    if path.is_file() and stamp.is_file() and stamp.read_text().strip() == digest:
+    if path.is_file() and stamp.is_file() and stamp.read_text().strip() == _stamp(digest, path):
         return path
     _say(f"generating {path.name} ({hairs} hairs x 16 points) ...")
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, str(TOOLS / "make_sample_stages.py"), "--out", str(work), "--only", name,
-                           "--hairs", str(hairs), "-q"], cwd=work, env=_clean_env(), capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, str(TOOLS / "make_sample_stages.py"), "--out", str(out), "--only", name,
+                           "--hairs", str(hairs), "-q"], cwd=out, env=_clean_env(), capture_output=True, text=True)
     if proc.returncode != 0 or not path.is_file():
         raise SystemExit(f"stage generation failed:\n{proc.stderr.strip()}")
-    stamp.write_text(digest + "\n")
+    stamp.write_text(_stamp(digest, path) + "\n")
     _say(f"  written in {time.perf_counter() - t0:.1f} s ({path.stat().st_size / 2**20:.0f} MiB)")
     return path
 
@@ -455,10 +465,10 @@ def ensure_thin_furball(work: Path, hairs: int, width_scale: float) -> Path:
     """The furball benchmark stage with every width scaled: many thin hairs carry the material of fewer
     thick ones, so that the hair material is a fine-grained medium at the reference's resolution."""
     src = ensure_sample_bench(work, "furball", hairs)
-    path = work / f"bench_furball_{hairs}_w{width_scale:g}.usdc"
+    path = src.with_name(f"bench_furball_{hairs}_w{width_scale:g}.usdc")
     stamp = path.with_name(path.name + ".src")
     digest = _file_digest(src.with_name(src.name + ".src"))
-    if path.is_file() and stamp.is_file() and stamp.read_text().strip() == digest:
+    if path.is_file() and stamp.is_file() and stamp.read_text().strip() == _stamp(digest, path):
         return path
     _say(f"writing {path.name} (widths x {width_scale:g}) ...")
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.usdc")
@@ -467,7 +477,7 @@ def ensure_thin_furball(work: Path, hairs: int, width_scale: float) -> Path:
     if proc.returncode != 0:
         raise SystemExit(f"thin stage failed:\n{proc.stderr.strip()}")
     os.replace(tmp, path)
-    stamp.write_text(digest + "\n")
+    stamp.write_text(_stamp(digest, path) + "\n")
     return path
 
 
@@ -684,15 +694,17 @@ def render_markdown(record: dict, plots: dict | None = None) -> str:
                   f"{_fmt(m['peak_rss_mb'], '.0f')} MB; hairs rendered {_si(a['hairs_rendered'])} of "
                   f"{_si(a['hairs'])} (the CLI's scene filters: clip, cull, LOD).", ""]
     lines += [f"### (b) scaling (furball benchmark stages, `hairusd render`, median of {rep})", "",
-              "| hairs | rendered | resolution | total (s) | read | tessellate | raster | write | process wall (s) "
+              "| hairs | rendered | resolution | total (s) | min (s) | read | tessellate | raster | write "
+              "| process wall (s) "
               "| segments | fragments | composited | max depth | fragments/s (raster) | peak RSS (MB) "
               "| others (CPUs) |",
-              "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for c in sorted(record["cases"], key=lambda c: (c["hairs"], c["resolution"][0])):
         m = c["median"]
         lines.append(f"| {_hairs_label(c['hairs'])} | {_si(c['hairs_rendered'])} "
                      f"| {c['resolution'][0]}x{c['resolution'][1]} "
-                     f"| {_fmt(m['time_s.total'], '.3f')} | {_fmt(m['time_s.read'], '.3f')} "
+                     f"| {_fmt(m['time_s.total'], '.3f')} "
+                     f"| {_fmt(min(r['time_s']['total'] for r in c['runs']), '.3f')} | {_fmt(m['time_s.read'], '.3f')} "
                      f"| {_fmt(m['time_s.tessellate'], '.3f')} | {_fmt(m['time_s.raster'], '.3f')} "
                      f"| {_fmt(m['time_s.write'], '.3f')} | {_fmt(m['process_wall_s'], '.2f')} | {_si(c['segments'])} "
                      f"| {_si(c['fragments'])} | {_si(c['fragments_composited'] or 0)} | {c['max_depth_complexity']} "
@@ -1343,20 +1355,23 @@ def bake_markdown(record: dict, plots: dict | None = None) -> str:
     rep = record["repeat"]
     lines = [f"### (a) end to end (`hairusd bake STAGE --resolution 128 --directions 64` on a copy of the furball "
              f"benchmark stage, median of {rep} fresh processes)", "",
-             "| hairs | points | grid | read+gather (s) | kernel (s) | write (s) | total in CLI (s) | process wall (s) "
-             "| s per M points | peak RSS (MB) | others (CPUs) |",
-             "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "| hairs | points | grid | read+gather (s) | kernel (s) | write (s) | total in CLI (s) | min (s) "
+             "| process wall (s) | s per M points | peak RSS (MB) | others (CPUs) |",
+             "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for c in record["cli"]:
         m = c["median"]
         lines.append(f"| {_hairs_label(c['hairs'])} | {_si(c['points'])} | {'x'.join(map(str, c['grid']))} "
                      f"| {_fmt(m.get('time_s.gather'), '.3f')} | {_fmt(m.get('time_s.kernel'), '.3f')} "
                      f"| {_fmt(m.get('time_s.write'), '.3f')} | {_fmt(m.get('time_s.total'), '.3f')} "
+                     f"| {_fmt(min(r['time_s']['total'] for r in c['runs']), '.3f')} "
                      f"| {_fmt(m['process_wall_s'], '.2f')} | {_fmt(m['time_s.total'] / c['points'] * 1e6, '.3f')} "
                      f"| {_fmt(m['peak_rss_mb'], '.0f')} | {_fmt(m.get('others_cpu'), '.2f')} |")
     ri = record["reference"]
     lines += ["", "`total in CLI` is the command's own `time_s.total` (stage open to layer written); `process wall` "
               "adds the interpreter start and imports. `read+gather` is `bake_scene`'s gather phase (scene read, "
-              "world points, weights); the stage open and scene index before it are in the total only.", "",
+              "world points, weights). The phases do not add up to the total: the stage open and scene index, "
+              "`bake_scene`'s work after the kernel (depth normalisation) and the layer authoring before the "
+              "commit (`write`) are in no phase.", "",
               f"### (b) speed vs error ({_hairs_label(record['accuracy_hairs'])} hairs x 16 points furball with "
               f"widths x {record['accuracy_width_scale']:g}, {ri['samples']} sampled control points; Python API "
               f"`bake_scene`, median of {rep} fresh processes)", "",
@@ -1375,14 +1390,15 @@ def bake_markdown(record: dict, plots: dict | None = None) -> str:
               "reference normal = its argmin direction, and (better conditioned) the escape-cone centroid: the "
               f"mean of the directions within {100 * CONE_REL:.0f}% of the least. Built in {ri['total_s']:.0f} s "
               "(cached under the work folder).", "",
-              "| resolution | K | grid | time (s) | kernel (s) | normal vs argmin: median (deg) | p90 "
+              "| resolution | K | grid | time (s) | min (s) | kernel (s) | normal vs argmin: median (deg) | p90 "
               "| normal vs cone centroid: median (deg) | p90 | regret median | depth rel err median | p90 "
               "| depth bias median | depth vs ref along baked normal | normal into skin | scale | others (CPUs) |",
-              "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for row in record["table"]:
         a, m = row["accuracy"], row["median"]
         lines.append(f"| {row['resolution']} | {row['directions']} | {'x'.join(map(str, row['grid']))} "
-                     f"| {_fmt(m['wall_s'], '.3f')} | {_fmt(m['stats.time_s.kernel'], '.3f')} "
+                     f"| {_fmt(m['wall_s'], '.3f')} | {_fmt(min(r['wall_s'] for r in row['runs']), '.3f')} "
+                     f"| {_fmt(m['stats.time_s.kernel'], '.3f')} "
                      f"| {a['normal_deg_median']:.1f} | {a['normal_deg_p90']:.1f} "
                      f"| {a['normal_cone_deg_median']:.1f} | {a['normal_cone_deg_p90']:.1f} "
                      f"| {_fmt(a['regret_median'], '.3f')} | {a['depth_rel_median']:.3f} | {a['depth_rel_p90']:.3f} "
@@ -1390,7 +1406,7 @@ def bake_markdown(record: dict, plots: dict | None = None) -> str:
                      f"| {100 * a['normal_into_skin']:.2f}% | {a['scale']:.2f} | {_fmt(m.get('others_cpu'), '.2f')} |")
     fl = record.get("reference_floor")
     if fl:
-        lines.append(f"| *reference {record['reference_floor_resolution']} vs {ri['resolution']}* | | | | "
+        lines.append(f"| *reference {record['reference_floor_resolution']} vs {ri['resolution']}* | | | | | "
                      f"| *{fl['normal_deg_median']:.1f}* | *{fl['normal_deg_p90']:.1f}* "
                      f"| *{fl['normal_cone_deg_median']:.1f}* | *{fl['normal_cone_deg_p90']:.1f}* "
                      f"| *{fl['regret_median']:.3f}* | *{fl['depth_rel_median']:.3f}* | *{fl['depth_rel_p90']:.3f}* "
@@ -1448,10 +1464,15 @@ DOCS = REPO / "docs" / "bench"
 def _plain_log_ticks(ax, xs):
     """Log x axis with a few plain labels (matplotlib's minor labels overlap on short ranges)."""
     from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter, NullLocator
+    import math
     xs = sorted(x for x in xs if x and x > 0)
     if not xs:
         return
-    ticks = sorted({float(f"{x:.2g}") for x in xs})
+    lo, hi = xs[0] / 1.15, xs[-1] * 1.15
+    ticks = [m * 10.0 ** e for e in range(math.floor(math.log10(lo)), math.ceil(math.log10(hi)) + 1)
+             for m in (1, 2, 5) if lo <= m * 10.0 ** e <= hi]
+    if len(ticks) < 2:
+        ticks = sorted({float(f"{x:.2g}") for x in xs})
     ax.xaxis.set_major_locator(FixedLocator(ticks))
     ax.xaxis.set_minor_locator(NullLocator())
     ax.xaxis.set_minor_formatter(NullFormatter())
@@ -1511,14 +1532,14 @@ def _plot_bake(record: dict, out: Path) -> str | None:
     for ax, (key, label) in zip(axes, metrics):
         for i, k in enumerate(sorted({r["directions"] for r in table})):
             rows = sorted((r for r in table if r["directions"] == k), key=lambda r: r["resolution"])
-            xs = [r["median"]["wall_s"] for r in rows]
+            xs = [min(run["wall_s"] for run in r["runs"]) for r in rows]
             ys = [r["accuracy"][key] for r in rows]
             ax.plot(xs, ys, "-o", color=f"C{i}", label=f"K = {k}")
             for r, x, y in zip(rows, xs, ys):
                 ax.annotate(str(r["resolution"]), (x, y), textcoords="offset points", xytext=(3, 4), fontsize=8)
         ax.set_xscale("log")
-        _plain_log_ticks(ax, [r["median"]["wall_s"] for r in table])
-        ax.set_xlabel("bake_scene seconds (labels: resolution)")
+        _plain_log_ticks(ax, [min(run["wall_s"] for run in r["runs"]) for r in table])
+        ax.set_xlabel("bake_scene seconds, fastest run (labels: resolution)")
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
@@ -1639,7 +1660,7 @@ def write_report(records: dict, out: Path, elapsed: float, cmd: str, wait_s: flo
         "Every repetition runs in a fresh interpreter (cwd = the work folder, so the installed hairusd is "
         "imported); tables show medians. Stages are the furball benchmark stages of "
         "`tools/make_sample_stages.py --only furball --hairs N` (N hairs x 16 points, bspline pinned, ellipsoid "
-        "skin, two hairtypes, camera, key/fill/rim lights), cached under `bench_out/`. Raw numbers: "
+        "skin, two hairtypes, camera, key/fill/rim lights), cached under `bench_out/stages/`. Raw numbers: "
         "[`results.json`](results.json).", "",
         "Subcommands: `python tools/bench.py read|render|bake [--repeat R] [--quick] [--json FILE]`.", "",
         "## Render (issue 4)", "", render_markdown(records["render"], plots), "",
@@ -1653,7 +1674,10 @@ def write_report(records: dict, out: Path, elapsed: float, cmd: str, wait_s: flo
             "Other processes' CPU use while each measured process ran, in CPUs (busy time of the whole machine "
             "from /proc/stat minus the measured process's own CPU time, over its wall time; this machine has "
             f"{os.cpu_count()}). Above ~0.2 something else shared the CPUs and that run's times are inflated. Each "
-            f"run first waited up to {wait_s:.0f} s for an idle machine (20x that in all).", "",
+            f"run first waited up to {wait_s:.0f} s for an idle machine (20x that in all). Even with nothing else "
+            "measured on the guest, whole runs of this report on this VM have differed by up to ~40% in places "
+            "(the host's contention is invisible from inside): compare numbers within one run, and read the `min` "
+            "columns as the less disturbed estimate.", "",
             "| benchmark | runs | median | max | runs above 0.2 |", "|---|---:|---:|---:|---:|"]
     for name, ls in loads.items():
         if ls:
@@ -1663,7 +1687,9 @@ def write_report(records: dict, out: Path, elapsed: float, cmd: str, wait_s: flo
     (out / "README.md").write_text("\n".join(doc))
     rec = {"benchmark": "report", "command": cmd, "elapsed_s": elapsed, "wait_quiet_s": wait_s, "machine": m,
            "plots": plots, **records}
-    (out / "results.json").write_text(json.dumps(_strip_runs(rec), indent=1) + "\n")
+    text = json.dumps(_strip_runs(rec), indent=1)
+    text = re.sub(r"\[\s+([-+0-9.eE,\s]+?)\s+\]", lambda mt: "[" + " ".join(mt.group(1).split()) + "]", text)
+    (out / "results.json").write_text(text + "\n")  # numeric lists on one line each
     _say(f"wrote {out / 'README.md'} ({elapsed / 60:.1f} min)")
     return rec
 
