@@ -103,9 +103,11 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
     if sum(h.nonfinite_points for h in hair):
         n_finite -= sum(h.nonfinite_points for h in hair)
     shares = [_core.point_length_shares(np.ascontiguousarray(w, np.float32), h.counts) for h, w in zip(hair, worlds)]
-    seg_lengths = np.concatenate(shares) if len(shares) > 1 else shares[0]
-    seg_lengths = seg_lengths[seg_lengths > 0]  # interior points: about one segment length each
-    fallback_width = 0.1 * float(np.median(seg_lengths)) if len(seg_lengths) else 1e-3
+    fallback_width = 1e-3
+    if any(h.widths is None for h in hair):  # only then is the median worth its 0.3 s at 16M points
+        seg_lengths = np.concatenate(shares) if len(shares) > 1 else shares[0]
+        seg_lengths = seg_lengths[seg_lengths > 0]  # interior points: about one segment length each
+        fallback_width = 0.1 * float(np.median(seg_lengths)) if len(seg_lengths) else 1e-3
     if any(h.widths is None for h in hair):
         diagnostics.warn(f"{scene.stage_path}: hair without widths is baked as {fallback_width:.3g} wide "
                          "(a tenth of the median segment length)")
@@ -119,10 +121,12 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
     out = _core.bake_self_shadow(np.ascontiguousarray(all_world, np.float32), np.ascontiguousarray(weights),
                                  skin, res, int(directions))
     t_kernel = time.perf_counter() - t0 - t_gather
-    tau = np.asarray(out["depth"], np.float64)
-    finite_tau = tau[np.isfinite(tau)]
-    scale = float(max(finite_tau.max(), 1e-6)) if len(finite_tau) else 1.0
-    depth = np.clip(np.nan_to_num(tau / scale, nan=0.0, posinf=1.0), 0.0, 1.0).astype(np.float32)
+    tau = np.asarray(out["depth"], np.float32)
+    top = float(np.nanmax(np.where(np.isfinite(tau), tau, np.float32(0)))) if len(tau) else 0.0
+    scale = max(top, 1e-6) if top > 0 else 1.0
+    # float32 in place (the kernel's depths are finite; any NaN or inf would map to 0 or 1)
+    depth = np.nan_to_num(tau * np.float32(1.0 / scale), nan=0.0, posinf=1.0, neginf=0.0)
+    np.clip(depth, 0.0, 1.0, out=depth)
     normals = np.asarray(out["normals"], np.float32)
     prims, start = [], 0
     for h in hair:
