@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import os
+import shutil
+import sys
 from pathlib import Path
 
 import pytest
@@ -19,3 +21,27 @@ def testdata():
     if not TESTDATA.is_dir():
         pytest.skip(f"shared test data not found at {TESTDATA} (set HAIRUSD_SHARED)")
     return TESTDATA
+
+
+def run_here(args, capsys):
+    """Run the CLI in this process: (exit code, stdout, stderr)."""
+    from hairusd import cli
+
+    capsys.readouterr()
+    try:
+        rc = cli.main([str(a) for a in args])
+    except SystemExit as exc:
+        rc = exc.code
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def hairusd_script() -> list[str]:
+    """The installed `hairusd` console script (the one beside this interpreter first)."""
+    beside = Path(sys.executable).parent / "hairusd"
+    if beside.is_file():
+        return [str(beside)]
+    found = shutil.which("hairusd")
+    if found is None:
+        pytest.skip("the hairusd console script is not installed")
+    return [found]

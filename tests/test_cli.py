@@ -9,11 +9,8 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
 import subprocess
-import sys
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,17 +19,11 @@ import hairusd  # noqa: F401
 from hairusd import cli
 from pxr import Usd, UsdGeom, Vt
 
-from helpers import TESTDATA_STAGES
+from helpers import TESTDATA_STAGES, hairusd_script
 
 
 def _script() -> list[str]:
-    beside = Path(sys.executable).parent / "hairusd"  # the script pip installed next to this python
-    if beside.is_file():
-        return [str(beside)]
-    found = shutil.which("hairusd")
-    if found is None:
-        pytest.skip("the hairusd console script is not installed")
-    return [found]
+    return hairusd_script()
 
 
 def run(args, cwd, timeout=120) -> subprocess.CompletedProcess:

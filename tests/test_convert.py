@@ -17,24 +17,16 @@ import pytest
 from pxr import Sdf, Usd, UsdGeom, Vt
 
 import hairusd  # noqa: F401
-from hairusd import cli, tokens
+from hairusd import tokens
 from hairusd.convert import cyhair, tressfx
 from hairusd.errors import Diagnostics
 from hairusd.scene.pipeline import build_scene
 from hairusd.validation import validate_stage
 
+from helpers import run_here
+
 
 TFX_FILES = {"ponytail_back_v3.tfx": 517, "ponytail_tail_v3.tfx": 474}
-
-
-def run_here(args, capsys):
-    capsys.readouterr()
-    try:
-        rc = cli.main([str(a) for a in args])
-    except SystemExit as exc:
-        rc = exc.code
-    out = capsys.readouterr()
-    return rc, out.out, out.err
 
 
 def error_line(err: str) -> str:
@@ -486,7 +478,7 @@ def test_usd_input_cleans_dcc_quirks(tmp_path, capsys):
 
 def test_usd_input_leaves_out_prims_validate_calls_errors(tmp_path, capsys):
     """The hard cases: prims with NaN/inf points or bad widths are left out, by name; the rest is clean."""
-    from helpers import REPO
+    from helpers import REPO, run_here
     out = tmp_path / "hard.usda"
     rc, _, err = run_here(["convert", REPO / "sample_stages" / "hardcases.usda", out], capsys)
     assert rc == 0, err

@@ -17,7 +17,6 @@ import math
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +26,8 @@ import pytest
 import hairusd  # noqa: F401  registers the schema before any stage is created
 from hairusd import preview
 from hairusd.errors import Diagnostics, InputError
+
+from helpers import hairusd_script
 from hairusd.preview.colors import clip_segments, segment_starts, sphere_penetration
 from hairusd.preview.data import gather_hair
 from hairusd.preview.viewer import angles_from_light, light_from_angles
@@ -169,13 +170,7 @@ def expected_depth_rgb(d: float) -> np.ndarray:
 
 # -- the command line, as on CI (no display) ------------------------------------------------------
 def _script() -> list[str]:
-    beside = Path(sys.executable).parent / "hairusd"
-    if beside.is_file():
-        return [str(beside)]
-    found = shutil.which("hairusd")
-    if found is None:
-        pytest.skip("the hairusd console script is not installed")
-    return [found]
+    return hairusd_script()
 
 
 def hairusd_cli(*args, cwd) -> subprocess.CompletedProcess:

@@ -1,10 +1,8 @@
 """Numerical stability: property tests of the shading model, ribbons and precision far from the origin."""
 from __future__ import annotations
 
-import math
 
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays

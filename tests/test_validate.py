@@ -12,20 +12,10 @@ import pytest
 from pxr import Sdf, Usd, UsdGeom, Vt
 
 import hairusd  # noqa: F401
-from hairusd import cli, tokens
+from hairusd import tokens
 from hairusd.validation import VALIDATOR_NAME, validate_stage
 
-from helpers import REPO
-
-
-def run_here(args, capsys):
-    capsys.readouterr()
-    try:
-        rc = cli.main([str(a) for a in args])
-    except SystemExit as exc:
-        rc = exc.code
-    out = capsys.readouterr()
-    return rc, out.out, out.err
+from helpers import REPO, run_here
 
 
 def _pts(n, x=0.0):
