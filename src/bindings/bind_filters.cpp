@@ -44,10 +44,7 @@ FilterCurves curves_of(const In<float>& points, const In<int32_t>& counts, int t
         in.widths.components = 1;
         in.widths.interp = Interp(widths_interp);
     }
-    if (width_scale && width_scale->size() > 0) {
-        require(width_scale->size() == in.curves, "width_scale needs one value per curve");
-        in.width_scale = width_scale->data();
-    }
+    in.width_scale = optional_per_curve(width_scale, in.curves, "width_scale");
     in.fallback_width_px = fallback_width_px;
     return in;
 }
@@ -94,14 +91,8 @@ nb::tuple cull_py(In<float> points, In<int32_t> counts, int type, int basis, int
     ViewParams vp = view_from_dict(view);
     std::vector<float> w = weights_of(weight, in.curves);
     CullParams p;
-    if (fade_deg && fade_deg->size() > 0) {
-        require(fade_deg->size() == in.curves, "fade_deg needs one value per curve");
-        p.fade_deg = fade_deg->data();
-    }
-    if (cull_deg && cull_deg->size() > 0) {
-        require(cull_deg->size() == in.curves, "cull_deg needs one value per curve");
-        p.cull_deg = cull_deg->data();
-    }
+    p.fade_deg = optional_per_curve(fade_deg, in.curves, "fade_deg");
+    p.cull_deg = optional_per_curve(cull_deg, in.curves, "cull_deg");
     p.fade_const = fade;
     p.cull_const = cull;
     p.mean_normal = mean_normal;

@@ -81,14 +81,8 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
     }
     if (curve_shading && curve_shading->size() == in.curves * 8) in.curve_shading = curve_shading->data();
     if (shadow_volume && !shadow_volume->empty()) in.shadow_volume = shadow_volume;
-    if (curve_weight && curve_weight->size() > 0) {
-        require(curve_weight->size() == in.curves, "curve_weight needs one value per curve");
-        in.curve_weight = curve_weight->data();
-    }
-    if (curve_width_scale && curve_width_scale->size() > 0) {
-        require(curve_width_scale->size() == in.curves, "curve_width_scale needs one value per curve");
-        in.curve_width_scale = curve_width_scale->data();
-    }
+    in.curve_weight = optional_per_curve(curve_weight, in.curves, "curve_weight");
+    in.curve_width_scale = optional_per_curve(curve_width_scale, in.curves, "curve_width_scale");
     if (strand_color && strand_color->size() > 0) {
         require(strand_color->ndim() == 3 && strand_color->shape(0) == in.curves && strand_color->shape(2) == 3,
                 "strand_color must be (curves, samples, 3)");

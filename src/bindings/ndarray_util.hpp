@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <initializer_list>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -43,6 +44,14 @@ size_t row_width(const A& a) {
 
 inline void require(bool ok, const std::string& what) {
     if (!ok) throw std::invalid_argument(what);
+}
+
+// An optional per-curve array: its data, or nullptr when absent or empty; any other size is an error.
+template <class T>
+const T* optional_per_curve(const std::optional<In<T>>& a, size_t curves, const char* name) {
+    if (!a || a->size() == 0) return nullptr;
+    require(a->size() == curves, std::string(name) + " needs one value per curve");
+    return a->data();
 }
 
 }  // namespace hairusd::bind
