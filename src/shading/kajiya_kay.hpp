@@ -43,7 +43,8 @@ inline void kajiya_kay(Vec3 T, Vec3 L, Vec3 E, float exponent, float& diff, floa
 inline float sphere_penetration(Vec3 n, Vec3 L, float d) {
     d = std::clamp(std::isfinite(d) ? d : 0.f, 0.f, 1.f);
     const float r = 1.f - d, c = std::clamp(dot(n, L), -1.f, 1.f);
-    return -r * c + std::sqrt(std::max(0.f, 1.f - r * r * (1.f - c * c)));
+    // a distance: never negative (float rounding at n = L gives -1e-5, i.e. attenuation > 1)
+    return std::max(0.f, -r * c + std::sqrt(std::max(0.f, 1.f - r * r * (1.f - c * c))));
 }
 
 }  // namespace hairusd
