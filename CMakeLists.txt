@@ -28,7 +28,14 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
 endif()
 
 file(GLOB BINDING_SOURCES CONFIGURE_DEPENDS src/bindings/*.cpp)
-nanobind_add_module(_core NB_STATIC ${BINDING_SOURCES})
+# -DHAIRUSD_PROFILE=ON keeps the symbols (nanobind strips release modules) for perf/callgrind
+option(HAIRUSD_PROFILE "keep symbols and frame pointers for profiling" OFF)
+if(HAIRUSD_PROFILE)
+  nanobind_add_module(_core NB_STATIC NOSTRIP ${BINDING_SOURCES})
+  target_compile_options(hairusd_core_lib PRIVATE -g -fno-omit-frame-pointer)
+else()
+  nanobind_add_module(_core NB_STATIC ${BINDING_SOURCES})
+endif()
 target_link_libraries(_core PRIVATE hairusd_core_lib)
 install(TARGETS _core LIBRARY DESTINATION hairusd)
 
