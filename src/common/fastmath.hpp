@@ -8,7 +8,10 @@ namespace hairusd {
 
 inline float clamp_for_int(float x) {
     constexpr float kLimit = 1073741824.f;
-    return std::fmin(std::fmax(x, -kLimit), kLimit);  // minss/maxss; fmax(NaN, a) = a
+    // comparisons, not std::fmin/fmax (without -ffast-math those are calls through the PLT);
+    // NaN fails the first test and maps to the lower bound
+    x = x > -kLimit ? x : -kLimit;
+    return x < kLimit ? x : kLimit;
 }
 
 inline int floor_int(float x) {

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numeric>
 
@@ -79,36 +80,64 @@ void raster_meshes(const float* tris, const float* colors, size_t count, int wid
     }
 }
 
-void raster_hair(Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Framebuffer& fb,
-                 RasterStats& stats) {
-    const int W = fb.width, H = fb.height, TS = std::max(4, opt.tile);
-    RibbonVertex* V = R.v.data();
-    // joint directions: the shared edge of two trapezoids is perpendicular to the
-    // mean of their screen directions
-    const size_t strips = R.strip_start.empty() ? 0 : R.strip_start.size() - 1;
-    parallel_for(strips, [&](size_t b, size_t e, unsigned) {
-        for (size_t s = b; s < e; ++s) {
-            const int64_t a = R.strip_start[s], z = R.strip_start[s + 1];
-            for (int64_t i = a; i < z; ++i) {
-                float dx = 0, dy = 0;
-                for (int64_t j : {i - 1, i}) {  // segments (i-1, i) and (i, i+1)
-                    if (j < a || j + 1 >= z) continue;
-                    float ex = V[j + 1].x - V[j].x, ey = V[j + 1].y - V[j].y;
-                    const float l = std::hypot(ex, ey);
-                    if (l > 1e-6f) { dx += ex / l; dy += ey / l; }
-                }
-                const float l = std::hypot(dx, dy);
-                V[i].mx = l > 1e-6f ? dx / l : 1.f;
-                V[i].my = l > 1e-6f ? dy / l : 0.f;
-            }
+namespace {
+
+// A segment in a tile's bin: its nearer end's depth (the sort key) and its first vertex.
+struct BinEntry {
+    float z;
+    uint32_t v;
+};
+
+// Float depth as an unsigned key with the same order (negative depths of orthographic views too).
+inline uint32_t depth_key(float z) {
+    uint32_t u;
+    std::memcpy(&u, &z, 4);
+    return (u & 0x80000000u) ? ~u : (u | 0x80000000u);
+}
+
+// Sorts entries by depth, stably: LSD radix (11 + 11 + 10 bits; a pass whose digit is the same
+// for every entry is skipped, which is common since a tile's depths share their high bits).
+void sort_by_depth(BinEntry* a, size_t n, std::vector<BinEntry>& scratch) {
+    if (n < 64) {
+        std::stable_sort(a, a + n, [](const BinEntry& p, const BinEntry& q) { return p.z < q.z; });
+        return;
+    }
+    constexpr int kBits[3] = {11, 11, 10}, kShift[3] = {0, 11, 22};
+    uint32_t hist[3][2048] = {};
+    for (size_t i = 0; i < n; ++i) {
+        const uint32_t k = depth_key(a[i].z);
+        ++hist[0][k & 2047u];
+        ++hist[1][(k >> 11) & 2047u];
+        ++hist[2][k >> 22];
+    }
+    scratch.resize(n);
+    BinEntry *src = a, *dst = scratch.data();
+    for (int pass = 0; pass < 3; ++pass) {
+        uint32_t* h = hist[pass];
+        const uint32_t buckets = 1u << kBits[pass];
+        const uint32_t first = depth_key(src[0].z) >> kShift[pass] & (buckets - 1u);
+        if (h[first] == n) continue;  // one digit for all: nothing to do
+        uint32_t sum = 0;
+        for (uint32_t b = 0; b < buckets; ++b) {
+            const uint32_t c = h[b];
+            h[b] = sum;
+            sum += c;
         }
-    }, 256);
-    // segment list: segment k starts at vertex seg[k]
-    std::vector<uint32_t> seg;
-    seg.reserve(R.segments);
-    for (size_t s = 0; s < strips; ++s)
-        for (int64_t i = R.strip_start[s]; i + 1 < R.strip_start[s + 1]; ++i) seg.push_back(uint32_t(i));
+        for (size_t i = 0; i < n; ++i) dst[h[depth_key(src[i].z) >> kShift[pass] & (buckets - 1u)]++] = src[i];
+        std::swap(src, dst);
+    }
+    if (src != a) std::copy(src, src + n, a);
+}
+
+}  // namespace
+
+void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Framebuffer& fb,
+                 RasterStats& stats) {
+    const int W = fb.width, H = fb.height, TS = std::max(4, std::min(opt.tile, 256));
+    const RibbonVertex* V = R.v.data();
+    const size_t strips = R.strip_start.empty() ? 0 : R.strip_start.size() - 1;
     const int tx = (W + TS - 1) / TS, ty = (H + TS - 1) / TS, ntiles = tx * ty;
+    // pixel bounds of segment (i, i + 1), false when it misses the image
     auto bounds = [&](uint32_t i, int& x0, int& x1, int& y0, int& y1) {
         const RibbonVertex &p = V[i], &q = V[i + 1];
         const float ra = p.r + 1.f, rb = q.r + 1.f;  // joint wedges reach past r + 1/2
@@ -121,106 +150,110 @@ void raster_hair(Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Fr
         y1 = std::min(H - 1, floor_int(hy));
         return true;
     };
-    // binning: count, prefix, fill
+    auto nearer_end = [&](uint32_t i) { return std::min(V[i].z, V[i + 1].z); };
+
+    // binning, in parallel over strips: each worker counts its segments per tile, then fills
+    // its own stretch of every bin (bins keep strip order, so the result does not depend on
+    // the number of workers). Without binning, one list of every segment serves every tile.
+    const unsigned workers = worker_count();
     std::vector<int64_t> bin_start(size_t(ntiles) + 1, 0);
-    std::vector<uint32_t> bins;
+    std::vector<BinEntry> bins;
     if (opt.binning) {
-        for (uint32_t k = 0; k < seg.size(); ++k) {
-            int x0, x1, y0, y1;
-            if (!bounds(seg[k], x0, x1, y0, y1)) continue;
-            for (int j = y0 / TS; j <= y1 / TS; ++j)
-                for (int i = x0 / TS; i <= x1 / TS; ++i) ++bin_start[size_t(j) * tx + i + 1];
+        std::vector<std::vector<int64_t>> count(workers, std::vector<int64_t>(size_t(ntiles), 0));
+        auto for_segments = [&](size_t b, size_t e, auto&& fn) {
+            for (size_t s = b; s < e; ++s)
+                for (int64_t i = R.strip_start[s]; i + 1 < R.strip_start[s + 1]; ++i) {
+                    int x0, x1, y0, y1;
+                    if (!bounds(uint32_t(i), x0, x1, y0, y1)) continue;
+                    for (int j = y0 / TS; j <= y1 / TS; ++j)
+                        for (int k = x0 / TS; k <= x1 / TS; ++k) fn(size_t(j) * tx + k, uint32_t(i));
+                }
+        };
+        parallel_for(strips, [&](size_t b, size_t e, unsigned w) {
+            int64_t* c = count[w].data();
+            for_segments(b, e, [c](size_t t, uint32_t) { ++c[t]; });
+        }, 1024);
+        for (int t = 0; t < ntiles; ++t) {
+            int64_t at = bin_start[size_t(t)];
+            for (unsigned w = 0; w < workers; ++w) {
+                const int64_t c = count[w][size_t(t)];
+                count[w][size_t(t)] = at;  // this worker's first slot in the bin
+                at += c;
+            }
+            bin_start[size_t(t) + 1] = at;
         }
-        std::partial_sum(bin_start.begin(), bin_start.end(), bin_start.begin());
         bins.resize(size_t(bin_start.back()));
-        std::vector<int64_t> fill(bin_start.begin(), bin_start.end() - 1);
-        for (uint32_t k = 0; k < seg.size(); ++k) {
-            int x0, x1, y0, y1;
-            if (!bounds(seg[k], x0, x1, y0, y1)) continue;
-            for (int j = y0 / TS; j <= y1 / TS; ++j)
-                for (int i = x0 / TS; i <= x1 / TS; ++i) bins[size_t(fill[size_t(j) * tx + i]++)] = k;
-        }
+        parallel_for(strips, [&](size_t b, size_t e, unsigned w) {
+            int64_t* at = count[w].data();
+            for_segments(b, e, [&](size_t t, uint32_t i) { bins[size_t(at[t]++)] = BinEntry{nearer_end(i), i}; });
+        }, 1024);
         stats.bin_entries += int64_t(bins.size());
+    } else {
+        for (size_t s = 0; s < strips; ++s)
+            for (int64_t i = R.strip_start[s]; i + 1 < R.strip_start[s + 1]; ++i)
+                bins.push_back(BinEntry{nearer_end(uint32_t(i)), uint32_t(i)});
+        std::vector<BinEntry> scratch;
+        if (opt.early_termination) sort_by_depth(bins.data(), bins.size(), scratch);
     }
 
     std::atomic<int> next_tile{0};
     std::atomic<int64_t> total_frags{0}, total_comp{0}, max_dc{0};
-    const unsigned workers = worker_count();
     auto work = [&](size_t, size_t, unsigned) {
-        std::vector<Fragment> frags;
-        std::vector<Fragment> sorted;
-        std::vector<std::pair<float, uint32_t>> tile_segs;
-        std::vector<float> zcut(size_t(TS) * TS, kInf);
-        float zfar_tile = kInf;  // nearest depth behind which every pixel of the tile is hidden
-        // Sorts the fragments so far per pixel, cuts each opaque pixel behind the fragment that
-        // made it opaque, and drops what lies behind the cut.
-        auto prune = [&]() {
-            std::vector<int32_t> count(size_t(TS) * TS + 1, 0);
-            for (const Fragment& f : frags) ++count[f.pixel + 1];
-            std::partial_sum(count.begin(), count.end(), count.begin());
-            sorted.resize(frags.size());
-            {
-                std::vector<int32_t> pos(count.begin(), count.end() - 1);
-                for (const Fragment& f : frags) sorted[size_t(pos[f.pixel]++)] = f;
-            }
-            frags.clear();
-            float far_cut = 0.f;
-            for (int p = 0; p < TS * TS; ++p) {
-                Fragment* b = sorted.data() + count[p];
-                Fragment* e = sorted.data() + count[p + 1];
-                std::sort(b, e, [](const Fragment& u, const Fragment& v) { return u.z < v.z; });
-                float T = 1.f;
-                Fragment* keep = e;
-                for (Fragment* f = b; f < e; ++f) {
-                    T *= (1.f - f->a);
-                    if (T < opt.opaque_threshold) { keep = f + 1; zcut[p] = f->z; break; }
-                }
-                frags.insert(frags.end(), b, keep);
-                far_cut = std::max(far_cut, zcut[p]);
-            }
-            zfar_tile = far_cut;
-        };
-        std::vector<int32_t> per_pixel(size_t(TS) * TS + 1);
+        std::vector<Fragment> frags, sorted;
+        std::vector<BinEntry> scratch;
+        const size_t tile_pixels = size_t(TS) * TS;
+        // per pixel: the depth behind which nothing can show (the mesh's, or where the hair
+        // drawn so far became opaque), the transmittance of the hair drawn so far, its farthest depth
+        std::vector<float> zcut(tile_pixels), trans_acc(tile_pixels), zmax(tile_pixels);
+        std::vector<int32_t> per_pixel(tile_pixels + 1), pos(tile_pixels);
         int64_t my_frags = 0, my_comp = 0, my_max = 0;
         for (int tile; (tile = next_tile.fetch_add(1)) < ntiles;) {
             const int tx0 = (tile % tx) * TS, ty0 = (tile / tx) * TS;
             const int tx1 = std::min(W, tx0 + TS), ty1 = std::min(H, ty0 + TS);
+            // pixels with a finite cut; once every pixel has one, no later segment can show
+            int closed = 0;
+            const int area = (tx1 - tx0) * (ty1 - ty0);
+            float tile_far = kInf;
+            std::fill(trans_acc.begin(), trans_acc.end(), 1.f);
+            std::fill(zmax.begin(), zmax.end(), -kInf);
+            for (int py = ty0; py < ty1; ++py)
+                for (int px = tx0; px < tx1; ++px) {
+                    const float zm = mesh ? mesh->depth[size_t(py) * W + px] : kInf;
+                    zcut[size_t((py - ty0) * TS + (px - tx0))] = zm;
+                    closed += zm < kInf;
+                }
+            auto close_tile = [&]() {
+                tile_far = 0.f;
+                for (int py = ty0; py < ty1; ++py)
+                    for (int px = tx0; px < tx1; ++px) tile_far = std::max(tile_far, zcut[size_t((py - ty0) * TS + (px - tx0))]);
+            };
+            if (closed == area) close_tile();
             frags.clear();
-            const int64_t nb = opt.binning ? bin_start[tile + 1] - bin_start[tile] : int64_t(seg.size());
-            // the tile's segments front to back by their nearer end, drawn in batches: after each
-            // batch, pixels that are already opaque get a depth cut, and fragments behind it are
-            // never generated (the same image as compositing everything with early termination)
-            tile_segs.clear();
-            for (int64_t q = 0; q < nb; ++q) {
-                const uint32_t i = seg[opt.binning ? bins[size_t(bin_start[tile] + q)] : uint32_t(q)];
-                tile_segs.emplace_back(std::min(V[i].z, V[i + 1].z), i);
-            }
-            if (opt.early_termination) std::sort(tile_segs.begin(), tile_segs.end());
-            std::fill(zcut.begin(), zcut.end(), kInf);
-            zfar_tile = kInf;
-            const size_t nseg_tile = tile_segs.size();
-            const size_t batch = opt.early_termination ? std::max<size_t>(256, (nseg_tile + 7) / 8) : nseg_tile;
-            for (size_t b0 = 0; b0 < nseg_tile; b0 += batch) {
-            if (b0 > 0) prune();
-            for (size_t q = b0; q < std::min(nseg_tile, b0 + batch); ++q) {
-                const uint32_t i = tile_segs[q].second;
-                if (!(tile_segs[q].first < zfar_tile)) break;  // the whole tile is opaque in front
+            BinEntry* entries = opt.binning ? bins.data() + bin_start[size_t(tile)] : bins.data();
+            const size_t nb = opt.binning ? size_t(bin_start[size_t(tile) + 1] - bin_start[size_t(tile)]) : bins.size();
+            // front to back by each segment's nearer end: a pixel turns opaque (its transmittance
+            // below the threshold) at the farthest depth drawn into it so far, and whatever comes
+            // later behind that depth cannot show (sorted compositing would stop before it), so it
+            // is never generated. The image is that of compositing everything with early termination.
+            if (opt.binning && opt.early_termination) sort_by_depth(entries, nb, scratch);
+            for (size_t q = 0; q < nb; ++q) {
+                if (!(entries[q].z < tile_far)) break;  // every pixel of the tile is covered in front
+                const uint32_t i = entries[q].v;
                 int x0, x1, y0, y1;
                 if (!bounds(i, x0, x1, y0, y1)) continue;
                 x0 = std::max(x0, tx0); x1 = std::min(x1, tx1 - 1);
                 y0 = std::max(y0, ty0); y1 = std::min(y1, ty1 - 1);
                 if (x0 > x1 || y0 > y1) continue;
-                const uint32_t j = i + 1;
-                const RibbonVertex &va = V[i], &vb = V[j];
+                const RibbonVertex &va = V[i], &vb = V[i + 1];
                 const float ax = va.x, ay = va.y, dx = vb.x - ax, dy = vb.y - ay;
                 const float l2 = dx * dx + dy * dy, len = std::sqrt(l2);
                 const bool dot_like = len < 1e-4f;
                 // the strip's ends are cut square; interior joints on the bisector
                 const bool first = (va.flags & 1u) != 0, last = (vb.flags & 2u) != 0;
-                const float m0x = first || dot_like ? dx / std::max(len, 1e-20f) : va.mx;
-                const float m0y = first || dot_like ? dy / std::max(len, 1e-20f) : va.my;
-                const float m1x = last || dot_like ? dx / std::max(len, 1e-20f) : vb.mx;
-                const float m1y = last || dot_like ? dy / std::max(len, 1e-20f) : vb.my;
+                const float inv_len = dot_like ? 0.f : 1.f / len;
+                const float ux = dx * inv_len, uy = dy * inv_len;
+                const float m0x = first || dot_like ? ux : va.mx, m0y = first || dot_like ? uy : va.my;
+                const float m1x = last || dot_like ? ux : vb.mx, m1y = last || dot_like ? uy : vb.my;
                 // attributes at the segment's ends, and their change along it
                 const float r0 = va.r, dr = vb.r - r0, z0 = va.z, dz = vb.z - z0;
                 const float al0 = va.alpha, dal = vb.alpha - al0;
@@ -228,8 +261,6 @@ void raster_hair(Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Fr
                 const float dcr = vb.rgb[0] - c0r, dcg = vb.rgb[1] - c0g, dcb = vb.rgb[2] - c0b;
                 const float tr0 = va.transmittance, dtr = vb.transmittance - tr0;
                 const int32_t hid = va.id;
-                const float inv_len = dot_like ? 0.f : 1.f / len;
-                const float ux = dx * inv_len, uy = dy * inv_len;
                 // cross_coverage is zero once the centre line is r + 1/2 away
                 const float reach = std::max(r0, vb.r) + 0.501f;
                 auto visit = [&](int px, int py) {
@@ -249,28 +280,40 @@ void raster_hair(Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Fr
                     if (cov <= 0.f) return;
                     const float z = z0 + t * dz;
                     const int lp = (py - ty0) * TS + (px - tx0);
-                    if (!(z < zcut[lp])) return;
-                    if (mesh && !(z < mesh->depth[size_t(py) * W + px])) return;
-                    const float a = cov * (al0 + t * dal);
+                    if (!(z < zcut[size_t(lp)])) return;
+                    const float a = std::min(cov * (al0 + t * dal), 1.f);
                     if (!(a > 0.f)) return;
                     Fragment& f = frags.emplace_back();
                     f.z = z;
                     f.r = a * (c0r + t * dcr);
                     f.g = a * (c0g + t * dcg);
                     f.b = a * (c0b + t * dcb);
-                    f.a = std::min(a, 1.f);
+                    f.a = a;
                     f.trans = tr0 + t * dtr;
                     f.id = hid;
                     f.pixel = uint16_t(lp);
+                    if (!opt.early_termination) return;
+                    float& T = trans_acc[size_t(lp)];
+                    const bool was_open = T >= opt.opaque_threshold;
+                    T *= 1.f - a;
+                    float& zm = zmax[size_t(lp)];
+                    zm = std::max(zm, z);
+                    if (was_open && T < opt.opaque_threshold) {
+                        float& zc = zcut[size_t(lp)];
+                        closed += !(zc < kInf);
+                        zc = std::min(zc, zm);
+                        if (closed == area) close_tile();
+                    }
                 };
                 // walk the minor axis inside the span that the centre line's reach allows on
                 // each line of the major axis: a thin diagonal ribbon tests few empty pixels
                 if (dot_like || std::fabs(dy) >= std::fabs(dx)) {
+                    const float inv_dy = dot_like ? 0.f : 1.f / dy;
                     for (int py = y0; py <= y1; ++py) {
                         int sx0 = x0, sx1 = x1;
                         if (!dot_like) {
                             const float yc = py + 0.5f - ay;
-                            const float a0 = (yc * dx - reach * len) / dy, a1 = (yc * dx + reach * len) / dy;
+                            const float a0 = (yc * dx - reach * len) * inv_dy, a1 = (yc * dx + reach * len) * inv_dy;
                             // pixel centres px + 1/2 inside the reach: px in [lo - 1/2, hi - 1/2]
                             sx0 = std::max(x0, ceil_int(ax + std::min(a0, a1) - 0.5f));
                             sx1 = std::min(x1, floor_int(ax + std::max(a0, a1) - 0.5f));
@@ -278,31 +321,29 @@ void raster_hair(Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Fr
                         for (int px = sx0; px <= sx1; ++px) visit(px, py);
                     }
                 } else {
+                    const float inv_dx = 1.f / dx;
                     for (int px = x0; px <= x1; ++px) {
                         const float xc = px + 0.5f - ax;
-                        const float b0 = (xc * dy - reach * len) / dx, b1 = (xc * dy + reach * len) / dx;
+                        const float b0 = (xc * dy - reach * len) * inv_dx, b1 = (xc * dy + reach * len) * inv_dx;
                         const int sy0 = std::max(y0, ceil_int(ay + std::min(b0, b1) - 0.5f));
                         const int sy1 = std::min(y1, floor_int(ay + std::max(b0, b1) - 0.5f));
                         for (int py = sy0; py <= sy1; ++py) visit(px, py);
                     }
                 }
             }
-            }  // batches
             my_frags += int64_t(frags.size());
             // counting sort by pixel (moving the fragments, so each pixel's list is contiguous)
             std::fill(per_pixel.begin(), per_pixel.end(), 0);
-            for (const Fragment& f : frags) ++per_pixel[f.pixel + 1];
+            for (const Fragment& f : frags) ++per_pixel[size_t(f.pixel) + 1];
             std::partial_sum(per_pixel.begin(), per_pixel.end(), per_pixel.begin());
             sorted.resize(frags.size());
-            {
-                std::vector<int32_t> pos(per_pixel.begin(), per_pixel.end() - 1);
-                for (const Fragment& f : frags) sorted[size_t(pos[f.pixel]++)] = f;
-            }
+            std::copy(per_pixel.begin(), per_pixel.end() - 1, pos.begin());
+            for (const Fragment& f : frags) sorted[size_t(pos[f.pixel]++)] = f;
             const auto nearer = [](const Fragment& u, const Fragment& v) { return u.z < v.z; };
             for (int py = ty0; py < ty1; ++py) {
                 for (int px = tx0; px < tx1; ++px) {
                     const int lp = (py - ty0) * TS + (px - tx0);
-                    const int32_t b = per_pixel[lp], e = per_pixel[lp + 1];
+                    const int32_t b = per_pixel[size_t(lp)], e = per_pixel[size_t(lp) + 1];
                     my_max = std::max<int64_t>(my_max, e - b);
                     float T = 1.f, cr = 0, cg = 0, cb = 0, trans = 0, best = 0;
                     int32_t id = -1;

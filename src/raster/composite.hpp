@@ -1,8 +1,9 @@
 // Rasterisation and exact front-to-back compositing of hair ribbons over opaque meshes.
 //
-// Ribbons are binned into 32x32 tiles; each tile (in parallel) gathers its
-// fragments, sorts them by depth per pixel and composites front to back,
-// stopping once a pixel is opaque. Coverage across a ribbon is analytic (the
+// Ribbons are binned into 32x32 tiles; each tile (in parallel) draws its segments
+// front to back by depth (a radix sort per tile), never generating a fragment
+// behind a pixel that is already opaque, then sorts the fragments by depth per
+// pixel and composites front to back, stopping once a pixel is opaque. Coverage across a ribbon is analytic (the
 // overlap of the ribbon's cross-section with the pixel), so thin and sub-pixel
 // hair is antialiased without supersampling; along the ribbon, consecutive
 // trapezoids share their joint edge (the bisector), so there are no cracks and
@@ -45,8 +46,8 @@ struct RasterStats {
 // per-triangle colour into a mesh layer: z-buffer, one sample at each pixel centre.
 void raster_meshes(const float* tris, const float* colors, size_t count, int width, int height, MeshLayer& out);
 
-// Fills the ribbons' joint directions (mx, my) as it goes.
-void raster_hair(Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt, Framebuffer& fb,
+// The ribbons' joint directions (mx, my) come from tessellation (set_joint_directions).
+void raster_hair(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt, Framebuffer& fb,
                  RasterStats& stats);
 
 }  // namespace hairusd

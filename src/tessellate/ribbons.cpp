@@ -63,6 +63,22 @@ inline void strand_sample(const float* v, int S, int K, float s, float* out) {
 
 }  // namespace
 
+void set_joint_directions(RibbonVertex* V, size_t n) {
+    float px = 0.f, py = 0.f;  // the unit direction of the segment before vertex i (0 at the start)
+    for (size_t i = 0; i < n; ++i) {
+        float nx = 0.f, ny = 0.f;  // the segment after it
+        if (i + 1 < n) {
+            const float ex = V[i + 1].x - V[i].x, ey = V[i + 1].y - V[i].y, l = std::sqrt(ex * ex + ey * ey);
+            if (l > 1e-6f) { nx = ex / l; ny = ey / l; }
+        }
+        const float dx = px + nx, dy = py + ny, l = std::sqrt(dx * dx + dy * dy);
+        V[i].mx = l > 1e-6f ? dx / l : 1.f;
+        V[i].my = l > 1e-6f ? dy / l : 0.f;
+        px = nx;
+        py = ny;
+    }
+}
+
 void Ribbons::reserve(size_t vertices, size_t strips) {
     v.reserve(vertices);
     strip_start.reserve(strips);
@@ -217,6 +233,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 const int64_t start = R.strip_start.back();
                 const int64_t n = int64_t(R.v.size()) - start;
                 if (n >= 2) {
+                    set_joint_directions(R.v.data() + start, size_t(n));
                     R.v[size_t(start)].flags |= 1u;
                     R.v.back().flags |= 2u;
                     R.strip_start.push_back(int64_t(R.v.size()));

@@ -82,7 +82,7 @@ struct RibbonVertex {
     float x, y, z, r;        // pixels, depth, half-width in pixels
     float rgb[3], alpha;     // shaded colour (not premultiplied), opacity
     float transmittance;     // self-shadow transmittance towards the key light
-    float mx, my;            // joint direction (filled by the rasteriser)
+    float mx, my;            // joint direction: the mean of the neighbouring segments' screen directions
     int32_t id;              // hair id
     uint32_t flags;          // 1: first vertex of its strip, 2: last
 };
@@ -97,6 +97,10 @@ struct Ribbons {
     void reserve(size_t vertices, size_t strips);
     size_t vertex_count() const { return v.size(); }
 };
+
+// Sets the joint directions of the vertices [begin, end) of one strip: the shared edge of two
+// trapezoids is perpendicular to the mean of their screen directions.
+void set_joint_directions(RibbonVertex* v, size_t count);
 
 struct TessellateStats {
     int64_t curves_drawn = 0, samples = 0, segments = 0, clipped_samples = 0;
