@@ -82,6 +82,39 @@ def test_hair_behind_an_opaque_mesh_contributes_nothing():
     assert (fb["hair_id"] == 0).any()
 
 
+def test_occlusion_culling_drops_only_hair_wholly_behind_the_mesh():
+    # a square of mesh at depth 20 over the image's centre; random hairs in front, behind, across
+    # its edge and straddling its depth: the occluder drops some, and the image is bit-identical
+    quad = np.array([[24, 24, 20, 72, 24, 20, 72, 72, 20], [24, 24, 20, 72, 72, 20, 24, 72, 20]], np.float32)
+    cols = np.array([[0.2, 0.3, 0.4], [0.2, 0.3, 0.4]], np.float32)
+    layer = _core.MeshLayer(quad, cols, W, H)
+    rng = np.random.default_rng(7)
+    n = 400
+    a = np.c_[rng.uniform(-40, 40, (n, 2)), -rng.uniform(5, 40, n)]
+    b = a + np.c_[rng.uniform(-8, 8, (n, 2)), rng.uniform(-6, 6, n)]
+    pts = np.stack([a, (a + b) / 2 + rng.normal(0, 1, (n, 3)), b], axis=1).reshape(-1, 3).astype(np.float32)
+    lights = [distant((0.2, 0.4, 1))]
+    images = {}
+    for occ in (None, layer):
+        rb = _core.Ribbons()
+        st = _core.tessellate(rb, pts, np.full(n, 3, np.int32), 0, 0, 0, np.eye(4), ortho_view(), lights,
+                              widths=np.array([1.5], np.float32), widths_interp=0, occluder=occ,
+                              color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0)
+        images[occ is not None] = (_core.rasterize(rb, W, H, mesh_layer=layer), st)
+    (plain, st0), (culled, st1) = images[False], images[True]
+    assert st0["curves_occluded"] == 0 and 20 < st1["curves_occluded"] < n - 20
+    assert st1["segments"] < st0["segments"]
+    for key in ("rgba", "depth", "hair_id", "transmittance"):
+        assert np.array_equal(plain[key], culled[key]), key
+    # a hair wholly behind the mesh is dropped, one reaching past its edge is not
+    for x0, x1, dropped in ((30, 60, 1), (30, 80, 0)):
+        rb = _core.Ribbons()
+        st = _core.tessellate(rb, np.array([[x0 - 48, 0, -30], [x1 - 48, 0, -30]], np.float32), np.array([2], np.int32),
+                              0, 0, 0, np.eye(4), ortho_view(), lights, widths=np.array([2.0], np.float32),
+                              widths_interp=0, occluder=layer)
+        assert st["curves_occluded"] == dropped
+
+
 @pytest.mark.parametrize("angle", [0.0, 30.0, 60.0, 89.0, 90.0])
 def test_projected_width_equals_authored_width(angle):
     # a hair in the plane x-z, tilted `angle` degrees towards the camera: on screen its width stays 8 px

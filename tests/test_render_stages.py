@@ -82,7 +82,9 @@ def test_cli_writes_exr_with_aovs_png_and_stats(tmp_path):
                 "segments", "fragments", "time_s", "peak_rss_mb"):
         assert key in stats
     assert stats["hairs_total"] == 30000  # the scene filters' drops (LOD at 96x72) are what is not rendered
-    assert stats["hairs_rendered"] == 30000 - stats["hairs_clipped"] - stats["hairs_culled"] - stats["hairs_lod_dropped"]
+    assert stats["hairs_occluded"] > 0  # the fur behind the skin is never shaded
+    assert stats["hairs_rendered"] == 30000 - stats["hairs_clipped"] - stats["hairs_culled"] - stats["hairs_lod_dropped"] \
+        - stats["hairs_occluded"]
     png = oiio.ImageBuf(str(tmp_path / "furball.png"))
     assert png.spec().nchannels == 4 and png.spec().format == oiio.TypeDesc("uint8")
     r = subprocess.run(["hairusd", "render", str(SAMPLES / "hairball.usda"), "-o", "f.exr", "--float",

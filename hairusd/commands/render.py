@@ -127,6 +127,7 @@ def run(args) -> int:
             "hairs_total": result.stats["hairs_total"], "hairs_clipped": fstats["hairs_clipped"],
             "hairs_culled": fstats["hairs_culled"], "hairs_lod_dropped": fstats["hairs_lod_dropped"],
             "hairs_rendered": result.stats["hairs_rendered"],
+            "hairs_occluded": result.stats.get("hairs_occluded", 0),
             "hairs_cull_faded": fstats["hairs_cull_faded"], "hairs_lod_faded": fstats["hairs_lod_faded"],
             "lod_mean_fraction": fstats["lod_mean_fraction"],
             "filters": {"clip": settings.clip, "cull": settings.cull and fstats["cull_baked_prims"] > 0,

@@ -30,6 +30,7 @@ class RenderOptions:
     fallback_width_px: float = 1.0  # hair without widths draws this wide
     early_termination: bool = True
     binning: bool = True
+    occlusion_culling: bool = True  # hair wholly behind opaque meshes is never shaded (exact)
     tile: int = 32
 
 
@@ -190,10 +191,9 @@ class HairRenderDelegate:
         self.options = options or RenderOptions()
         self.shadow_volume = shadow_volume  # reference self-shadowing (render/reference.py), else None
         self.ribbons = _core.Ribbons()
-        self.mesh_triangles: np.ndarray | None = None
-        self.mesh_colors: np.ndarray | None = None
+        self.mesh_layer = None  # _core.MeshLayer once sync_meshes has drawn any triangle
         self.lights: list[dict] = []
-        self.stats = {"hairs_total": 0, "hairs_rendered": 0, "segments": 0, "samples": 0}
+        self.stats = {"hairs_total": 0, "hairs_rendered": 0, "hairs_occluded": 0, "segments": 0, "samples": 0}
         self.times = {"tessellate": 0.0, "meshes": 0.0, "raster": 0.0}
 
     def sync_lights(self, lights: list[LightPrim], diagnostics=None) -> None:
@@ -241,6 +241,8 @@ class HairRenderDelegate:
                           ss_scale=float(hair.self_shadow_scale or 1.0))
         if self.shadow_volume is not None:
             kwargs.update(shadow_volume=self.shadow_volume)
+        if opt.occlusion_culling and self.mesh_layer is not None:
+            kwargs.update(occluder=self.mesh_layer)  # meshes are synced first (render_scene)
         min_w = opt.min_width_px if hair.widths is not None else max(opt.min_width_px, opt.fallback_width_px)
         st = _core.tessellate(
             self.ribbons, hair.points, hair.counts, ty, bs, wr, to_camera, self.view.core_params(),
@@ -248,6 +250,7 @@ class HairRenderDelegate:
             tolerance_px=opt.tolerance_px, max_piece_px=opt.max_piece_px, adaptive=opt.adaptive, fixed_subdivisions=opt.fixed_subdivisions,
             min_width_px=min_w, id_base=id_base, **kwargs)
         self.stats["hairs_rendered"] += st["curves_drawn"]
+        self.stats["hairs_occluded"] += st["curves_occluded"]
         self.stats["segments"] += st["segments"]
         self.stats["samples"] += st["samples"]
         self.times["tessellate"] += time.perf_counter() - t0
@@ -286,15 +289,16 @@ class HairRenderDelegate:
             tris.append(t_proj.astype(np.float32))
             cols.append(shade.astype(np.float32))
         if tris:
-            self.mesh_triangles = np.ascontiguousarray(np.concatenate(tris))
-            self.mesh_colors = np.ascontiguousarray(np.concatenate(cols))
+            self.mesh_layer = _core.MeshLayer(np.ascontiguousarray(np.concatenate(tris)),
+                                              np.ascontiguousarray(np.concatenate(cols)),
+                                              self.view.width, self.view.height)
         self.times["meshes"] += time.perf_counter() - t0
 
     def execute(self) -> FrameResult:
         t0 = time.perf_counter()
         opt = self.options
-        fb = _core.rasterize(self.ribbons, self.view.width, self.view.height, self.mesh_triangles,
-                             self.mesh_colors, tile=opt.tile, early_termination=opt.early_termination,
+        fb = _core.rasterize(self.ribbons, self.view.width, self.view.height, mesh_layer=self.mesh_layer,
+                             tile=opt.tile, early_termination=opt.early_termination,
                              binning=opt.binning)
         self.times["raster"] += time.perf_counter() - t0
         stats = dict(self.stats, fragments=fb["fragments"], composited=fb["composited"],

@@ -24,7 +24,8 @@ SHADOW_SAMPLES_PER_SEGMENT = 4
 def reference_options(base: RenderOptions | None = None) -> RenderOptions:
     base = base or RenderOptions()
     return dataclasses.replace(base, adaptive=False, fixed_subdivisions=REFERENCE_SUBDIVISIONS,
-                               early_termination=False, min_width_px=0.0)
+                               early_termination=False, min_width_px=0.0,
+                               occlusion_culling=False)
 
 
 def _polylines(hair, view: View) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -56,7 +56,7 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
                        std::optional<In<float>> ss_depth, float ss_scale, std::optional<In<float>> curve_shading,
                        std::optional<In<float>> strand_color, std::optional<In<float>> strand_opacity,
                        std::optional<In<float>> curve_weight, std::optional<In<float>> curve_width_scale,
-                       const ShadowVolume* shadow_volume,
+                       const ShadowVolume* shadow_volume, const MeshLayer* occluder,
                        std::vector<float> shading, float width_scale, float fallback_width, float tolerance_px, float max_piece_px,
                        float min_width_px, bool adaptive, int fixed_subdivisions, int id_base) {
     require(to_camera.size() == 16, "to_camera must be a 4x4 matrix");
@@ -81,6 +81,7 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
     }
     if (curve_shading && curve_shading->size() == in.curves * 8) in.curve_shading = curve_shading->data();
     if (shadow_volume && !shadow_volume->empty()) in.shadow_volume = shadow_volume;
+    in.occluder = occluder;
     in.curve_weight = optional_per_curve(curve_weight, in.curves, "curve_weight");
     in.curve_width_scale = optional_per_curve(curve_width_scale, in.curves, "curve_width_scale");
     if (strand_color && strand_color->size() > 0) {
@@ -108,6 +109,7 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
     in.fixed_subdivisions = fixed_subdivisions;
     in.id_base = id_base;
     ViewParams vp = view_from_dict(view);
+    if (occluder) require(occluder->width == vp.width && occluder->height == vp.height, "occluder size differs from the view");
     std::vector<LightParams> lp = lights_from(lights);
     TessellateStats st;
     {
@@ -119,16 +121,20 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
     d["samples"] = st.samples;
     d["segments"] = st.segments;
     d["clipped_samples"] = st.clipped_samples;
+    d["curves_occluded"] = st.curves_occluded;
     return d;
 }
 
 nb::dict rasterize_py(Ribbons& ribbons, int width, int height, std::optional<In<float>> mesh_tris,
-                      std::optional<In<float>> mesh_colors, int tile, bool early_termination, bool binning) {
+                      std::optional<In<float>> mesh_colors, const MeshLayer* mesh_layer, int tile,
+                      bool early_termination, bool binning) {
     require(width >= 1 && height >= 1, "resolution must be at least 1x1");
     require(double(width) * double(height) <= 1.0e9, "resolution too large to fit in memory");
     Framebuffer fb;
-    MeshLayer mesh;
-    bool has_mesh = mesh_tris && mesh_tris->size() > 0;
+    MeshLayer own;
+    const bool has_tris = mesh_tris && mesh_tris->size() > 0;
+    require(!(has_tris && mesh_layer), "give mesh triangles or a mesh layer, not both");
+    if (mesh_layer) require(mesh_layer->width == width && mesh_layer->height == height, "mesh layer size differs");
     RasterStats st;
     RasterOptions opt;
     opt.tile = tile;
@@ -137,11 +143,12 @@ nb::dict rasterize_py(Ribbons& ribbons, int width, int height, std::optional<In<
     {
         nb::gil_scoped_release release;
         fb.resize(width, height);
-        if (has_mesh) {
+        if (has_tris) {
             require(mesh_colors && mesh_colors->size() * 3 == mesh_tris->size(), "one colour per triangle");
-            raster_meshes(mesh_tris->data(), mesh_colors->data(), mesh_tris->size() / 9, width, height, mesh);
+            raster_meshes(mesh_tris->data(), mesh_colors->data(), mesh_tris->size() / 9, width, height, own);
+            mesh_layer = &own;
         }
-        raster_hair(ribbons, has_mesh ? &mesh : nullptr, opt, fb, st);
+        raster_hair(ribbons, mesh_layer, opt, fb, st);
     }
     const size_t W = size_t(width), H = size_t(height);
     nb::dict d;
@@ -224,6 +231,16 @@ void bind_render(nb::module_& m) {
           "The shading kernel's Kajiya-Kay terms (diffuse, specular) for unit T, L, E (N, 3): for tests.");
     m.def("sphere_penetration", &sphere_penetration_py, nb::arg("n"), nb::arg("L"), nb::arg("d"),
           "The sphere self-shadow model's penetration t(L) for escape normals n, light directions L, depths d.");
+    nb::class_<MeshLayer>(m, "MeshLayer", "Opaque meshes z-buffered at the image's resolution (drawn before hair).")
+        .def("__init__", [](MeshLayer* self, In<float> tris, In<float> colors, int width, int height) {
+            require(width >= 1 && height >= 1 && double(width) * double(height) <= 1.0e9, "bad resolution");
+            require(tris.size() % 9 == 0 && colors.size() * 3 == tris.size(), "triangles (T, 9), one colour each");
+            new (self) MeshLayer();
+            nb::gil_scoped_release release;
+            raster_meshes(tris.data(), colors.data(), tris.size() / 9, width, height, *self);
+        }, nb::arg("triangles"), nb::arg("colors"), nb::arg("width"), nb::arg("height"))
+        .def_prop_ro("width", [](const MeshLayer& l) { return l.width; })
+        .def_prop_ro("height", [](const MeshLayer& l) { return l.height; });
     nb::class_<Ribbons>(m, "Ribbons", "Screen-space ribbon vertices of many strips, shaded.")
         .def(nb::init<>())
         .def_prop_ro("vertex_count", &Ribbons::vertex_count)
@@ -259,7 +276,7 @@ void bind_render(nb::module_& m) {
           nb::arg("ss_scale") = 1.f, nb::arg("curve_shading").none() = nb::none(),
           nb::arg("strand_color").none() = nb::none(), nb::arg("strand_opacity").none() = nb::none(),
           nb::arg("curve_weight").none() = nb::none(), nb::arg("curve_width_scale").none() = nb::none(),
-          nb::arg("shadow_volume").none() = nb::none(),
+          nb::arg("shadow_volume").none() = nb::none(), nb::arg("occluder").none() = nb::none(),
           nb::arg("shading") = std::vector<float>{0.8f, 0.3f, 60.f, 1.f, 1.f, 1.f, 1.f},
           nb::arg("width_scale") = 1.f, nb::arg("fallback_width") = 0.f, nb::arg("tolerance_px") = 0.5f, nb::arg("max_piece_px") = 16.f,
           nb::arg("min_width_px") = 0.f, nb::arg("adaptive") = true, nb::arg("fixed_subdivisions") = 8,
@@ -267,6 +284,6 @@ void bind_render(nb::module_& m) {
           "Tessellate one prim's curves into camera-facing ribbons, shaded per vertex, appended to `out`.");
     m.def("rasterize", &rasterize_py, nb::arg("ribbons"), nb::arg("width"), nb::arg("height"),
           nb::arg("mesh_triangles").none() = nb::none(), nb::arg("mesh_colors").none() = nb::none(),
-          nb::arg("tile") = 32, nb::arg("early_termination") = true, nb::arg("binning") = true,
+          nb::arg("mesh_layer").none() = nb::none(), nb::arg("tile") = 32, nb::arg("early_termination") = true, nb::arg("binning") = true,
           "Composite ribbons (front to back, exact order) over opaque mesh triangles.");
 }

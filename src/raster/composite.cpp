@@ -43,43 +43,6 @@ void Framebuffer::resize(int w, int h) {
     transmittance.assign(n, 1.f);
 }
 
-void raster_meshes(const float* tris, const float* colors, size_t count, int width, int height, MeshLayer& out) {
-    const size_t n = size_t(width) * size_t(height);
-    out.depth.assign(n, kInf);
-    out.rgb.assign(n * 3, 0.f);
-    for (size_t t = 0; t < count; ++t) {
-        const float* v = tris + t * 9;
-        bool ok = true;
-        for (int k = 0; k < 9; ++k) ok = ok && std::isfinite(v[k]);
-        if (!ok || v[2] <= 0.f || v[5] <= 0.f || v[8] <= 0.f) continue;
-        const float x0 = v[0], y0 = v[1], x1 = v[3], y1 = v[4], x2 = v[6], y2 = v[7];
-        const float area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0);
-        if (!(std::fabs(area) > 1e-12f)) continue;
-        const int xa = std::max(0, floor_int(std::min({x0, x1, x2}) - 0.5f));
-        const int xb = std::min(width - 1, ceil_int(std::max({x0, x1, x2}) + 0.5f));
-        const int ya = std::max(0, floor_int(std::min({y0, y1, y2}) - 0.5f));
-        const int yb = std::min(height - 1, ceil_int(std::max({y0, y1, y2}) + 0.5f));
-        const float iz0 = 1.f / v[2], iz1 = 1.f / v[5], iz2 = 1.f / v[8];
-        for (int py = ya; py <= yb; ++py) {
-            for (int px = xa; px <= xb; ++px) {
-                const float qx = px + 0.5f, qy = py + 0.5f;
-                float w0 = ((x1 - qx) * (y2 - qy) - (x2 - qx) * (y1 - qy)) / area;
-                float w1 = ((x2 - qx) * (y0 - qy) - (x0 - qx) * (y2 - qy)) / area;
-                float w2 = 1.f - w0 - w1;
-                if (w0 < 0.f || w1 < 0.f || w2 < 0.f) continue;
-                const float z = 1.f / (w0 * iz0 + w1 * iz1 + w2 * iz2);
-                const size_t p = size_t(py) * width + px;
-                if (z < out.depth[p]) {
-                    out.depth[p] = z;
-                    out.rgb[p * 3 + 0] = colors[t * 3 + 0];
-                    out.rgb[p * 3 + 1] = colors[t * 3 + 1];
-                    out.rgb[p * 3 + 2] = colors[t * 3 + 2];
-                }
-            }
-        }
-    }
-}
-
 namespace {
 
 // A segment in a tile's bin: its nearer end's depth (the sort key) and its first vertex.

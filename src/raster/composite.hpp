@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "raster/mesh_layer.hpp"
 #include "tessellate/ribbons.hpp"
 
 namespace hairusd {
@@ -25,11 +26,6 @@ struct Framebuffer {
     void resize(int w, int h);
 };
 
-struct MeshLayer {  // an opaque layer drawn first: depth and colour per pixel
-    std::vector<float> depth;  // inf where empty
-    std::vector<float> rgb;
-};
-
 struct RasterOptions {
     int tile = 32;
     bool early_termination = true;
@@ -41,10 +37,6 @@ struct RasterStats {
     int64_t fragments = 0, composited = 0, tiles = 0, bin_entries = 0;
     int64_t max_depth_complexity = 0;
 };
-
-// Rasterises triangles (camera-projected: x, y pixels, z depth, 9 floats each) with
-// per-triangle colour into a mesh layer: z-buffer, one sample at each pixel centre.
-void raster_meshes(const float* tris, const float* colors, size_t count, int width, int height, MeshLayer& out);
 
 // The ribbons' joint directions (mx, my) come from tessellation (set_joint_directions).
 void raster_hair(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt, Framebuffer& fb,

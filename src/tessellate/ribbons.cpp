@@ -188,9 +188,32 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 }
                 spos.insert(spos.end(), {p3[0], p3[1], p3[2], d3[0], d3[1], d3[2]});
             };
+            // the curve's screen bounds and nearest depth, from the hull of its (Bezier) control
+            // points, for occlusion culling; `hull_ok` is false once a point fails to project
+            bool hull_ok = in.occluder != nullptr;
+            double hull_x0 = 1e300, hull_y0 = 1e300, hull_x1 = -1e300, hull_y1 = -1e300, hull_z = 1e300;
+            auto hull_add = [&](const float* p) {
+                double x, y, d, sc;
+                if (!hull_ok || !project(view, CamPoint{p[0], p[1], p[2]}, x, y, d, sc)) {
+                    hull_ok = false;
+                    return;
+                }
+                hull_x0 = std::min(hull_x0, x); hull_x1 = std::max(hull_x1, x);
+                hull_y0 = std::min(hull_y0, y); hull_y1 = std::max(hull_y1, y);
+                hull_z = std::min(hull_z, d);
+            };
             for (int s = 0; s < nseg; ++s) {
                 int nsub = in.adaptive ? 1 : std::max(1, in.fixed_subdivisions);
                 if (cubic) segment_points(topo, cam.data(), n, 3, s, q);
+                if (cubic && (in.adaptive || hull_ok)) to_bezier(topo.basis, q, 3, bz);
+                if (hull_ok) {
+                    if (cubic) {
+                        for (int k = 0; k < 4; ++k) hull_add(bz + k * 3);
+                    } else {
+                        hull_add(cam.data() + size_t(s) * 3);
+                        hull_add(cam.data() + size_t((s + 1) % n) * 3);
+                    }
+                }
                 if (in.adaptive && !cubic && in.max_piece_px > 0.f) {
                     // shading is per vertex: long straight pieces would miss a highlight between them
                     const float* a = cam.data() + size_t(s) * 3;
@@ -202,7 +225,6 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                                           std::max(1, in.max_subdivisions));
                 }
                 if (in.adaptive && cubic) {
-                    to_bezier(topo.basis, q, 3, bz);
                     double sx[4], sy[4];
                     bool ok = true;
                     for (int k = 0; k < 4 && ok; ++k) {
@@ -225,6 +247,28 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 }
                 for (int k = 0; k < nsub; ++k) emit(s, float(k) / float(nsub));
                 if (s == nseg - 1) emit(s, 1.f);  // the curve's end
+            }
+            // 1b. occlusion culling: the ribbon lies within the hull's screen bounds widened by its
+            // largest half-width (at the hull's nearest depth) and the joints' reach; if the mesh is
+            // nearer everywhere there, no fragment of the hair could show
+            if (hull_ok && hull_z > 0.0) {
+                float wmax = in.fallback_width;
+                if (W.valid()) {
+                    wmax = 0.f;
+                    for (const float u : us) {
+                        float w = 0.f;
+                        W.eval(c, u, &w);
+                        wmax = std::max(wmax, std::isfinite(w) ? w : 0.f);
+                    }
+                }
+                wmax *= wscale * (in.curve_width_scale ? in.curve_width_scale[c] : 1.f);
+                const double scale = view.ortho ? 1.0 : 1.0 / hull_z;
+                const double pad = std::max(0.5 * wmax * view.sx * scale, 0.5 * double(in.min_width_px)) + 2.0;
+                if (in.occluder->hides(float(hull_x0 - pad), float(hull_y0 - pad), float(hull_x1 + pad),
+                                       float(hull_y1 + pad), float(hull_z))) {
+                    ++S.curves_occluded;
+                    continue;
+                }
             }
             // 2. evaluate, project and shade each sample; invalid samples split the strip
             bool drew = false;
@@ -376,6 +420,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
         stats.samples += pstats[w].samples;
         stats.segments += pstats[w].segments;
         stats.clipped_samples += pstats[w].clipped_samples;
+        stats.curves_occluded += pstats[w].curves_occluded;
     }
 }
 

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "curves/curves.hpp"
+#include "raster/mesh_layer.hpp"
 #include "shading/kajiya_kay.hpp"
 #include "shading/shadow_volume.hpp"
 
@@ -60,6 +61,8 @@ struct HairInput {
     // reference self-shadowing: when set, attenuation is counted through this volume of the
     // actual strands (camera space) instead of the baked sphere model
     const ShadowVolume* shadow_volume = nullptr;
+    // occlusion culling: a hair wholly behind this opaque layer is dropped before it is shaded
+    const MeshLayer* occluder = nullptr;
     const float* curve_width_scale = nullptr;  // (C,)
     int color_samples = 0;
     const float* strand_opacity = nullptr;  // (C, So)
@@ -104,6 +107,7 @@ void set_joint_directions(RibbonVertex* v, size_t count);
 
 struct TessellateStats {
     int64_t curves_drawn = 0, samples = 0, segments = 0, clipped_samples = 0;
+    int64_t curves_occluded = 0;  // wholly behind the occluder: never shaded
 };
 
 void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std::vector<LightParams>& lights,

@@ -1,0 +1,77 @@
+// Opaque mesh z-buffer and its coarse occlusion map (see mesh_layer.hpp).
+#include "raster/mesh_layer.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "common/fastmath.hpp"
+
+namespace hairusd {
+
+namespace {
+constexpr float kInf = std::numeric_limits<float>::infinity();
+}
+
+void MeshLayer::build_blocks() {
+    blocks_x = (width + kBlock - 1) / kBlock;
+    blocks_y = (height + kBlock - 1) / kBlock;
+    block_far.assign(size_t(blocks_x) * size_t(blocks_y), 0.f);
+    for (int y = 0; y < height; ++y)
+        for (int x = 0; x < width; ++x) {
+            float& f = block_far[size_t(y / kBlock) * blocks_x + x / kBlock];
+            f = std::max(f, depth[size_t(y) * width + x]);  // inf where empty
+        }
+}
+
+bool MeshLayer::hides(float x0, float y0, float x1, float y1, float zmin) const {
+    if (block_far.empty() || !(x1 >= 0.f && y1 >= 0.f && x0 < float(width) && y0 < float(height))) return false;
+    const int bx0 = std::max(0, floor_int(x0)) / kBlock, bx1 = std::min(width - 1, floor_int(x1)) / kBlock;
+    const int by0 = std::max(0, floor_int(y0)) / kBlock, by1 = std::min(height - 1, floor_int(y1)) / kBlock;
+    for (int by = by0; by <= by1; ++by)
+        for (int bx = bx0; bx <= bx1; ++bx)
+            if (!(block_far[size_t(by) * blocks_x + bx] < zmin)) return false;
+    return true;
+}
+
+void raster_meshes(const float* tris, const float* colors, size_t count, int width, int height, MeshLayer& out) {
+    const size_t n = size_t(width) * size_t(height);
+    out.width = width;
+    out.height = height;
+    out.depth.assign(n, kInf);
+    out.rgb.assign(n * 3, 0.f);
+    for (size_t t = 0; t < count; ++t) {
+        const float* v = tris + t * 9;
+        bool ok = true;
+        for (int k = 0; k < 9; ++k) ok = ok && std::isfinite(v[k]);
+        if (!ok || v[2] <= 0.f || v[5] <= 0.f || v[8] <= 0.f) continue;
+        const float x0 = v[0], y0 = v[1], x1 = v[3], y1 = v[4], x2 = v[6], y2 = v[7];
+        const float area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0);
+        if (!(std::fabs(area) > 1e-12f)) continue;
+        const int xa = std::max(0, floor_int(std::min({x0, x1, x2}) - 0.5f));
+        const int xb = std::min(width - 1, ceil_int(std::max({x0, x1, x2}) + 0.5f));
+        const int ya = std::max(0, floor_int(std::min({y0, y1, y2}) - 0.5f));
+        const int yb = std::min(height - 1, ceil_int(std::max({y0, y1, y2}) + 0.5f));
+        const float iz0 = 1.f / v[2], iz1 = 1.f / v[5], iz2 = 1.f / v[8];
+        for (int py = ya; py <= yb; ++py) {
+            for (int px = xa; px <= xb; ++px) {
+                const float qx = px + 0.5f, qy = py + 0.5f;
+                float w0 = ((x1 - qx) * (y2 - qy) - (x2 - qx) * (y1 - qy)) / area;
+                float w1 = ((x2 - qx) * (y0 - qy) - (x0 - qx) * (y2 - qy)) / area;
+                float w2 = 1.f - w0 - w1;
+                if (w0 < 0.f || w1 < 0.f || w2 < 0.f) continue;
+                const float z = 1.f / (w0 * iz0 + w1 * iz1 + w2 * iz2);
+                const size_t p = size_t(py) * width + px;
+                if (z < out.depth[p]) {
+                    out.depth[p] = z;
+                    out.rgb[p * 3 + 0] = colors[t * 3 + 0];
+                    out.rgb[p * 3 + 1] = colors[t * 3 + 1];
+                    out.rgb[p * 3 + 2] = colors[t * 3 + 2];
+                }
+            }
+        }
+    }
+    out.build_blocks();
+}
+
+}  // namespace hairusd

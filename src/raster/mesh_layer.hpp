@@ -1,0 +1,29 @@
+// The opaque mesh layer (skin, props): a z-buffer drawn before any hair. The rasteriser
+// composites hair over it; tessellation asks it whether a whole hair lies behind it
+// (occlusion culling), through a coarse map of the farthest mesh depth per block of pixels.
+#pragma once
+#include <cstddef>
+#include <vector>
+
+namespace hairusd {
+
+struct MeshLayer {
+    int width = 0, height = 0;
+    std::vector<float> depth;  // per pixel: nearest mesh depth (inf where empty)
+    std::vector<float> rgb;    // per pixel: the mesh's colour
+    static constexpr int kBlock = 8;
+    int blocks_x = 0, blocks_y = 0;
+    std::vector<float> block_far;  // per 8x8 block: its farthest mesh depth (inf if any pixel is empty)
+
+    // Fills block_far from depth.
+    void build_blocks();
+    // True when every pixel of [x0, x1] x [y0, y1] (pixel coordinates, clamped to the image) has
+    // mesh nearer than zmin: anything there at depth zmin or beyond is hidden. False off-image.
+    bool hides(float x0, float y0, float x1, float y1, float zmin) const;
+};
+
+// Rasterises triangles (camera-projected: x, y pixels, z depth, 9 floats each) with
+// per-triangle colour into a mesh layer: z-buffer, one sample at each pixel centre.
+void raster_meshes(const float* tris, const float* colors, size_t count, int width, int height, MeshLayer& out);
+
+}  // namespace hairusd
