@@ -7,6 +7,7 @@
 
 #include "bindings/ndarray_util.hpp"
 #include "bindings/view_params.hpp"
+#include "image/srgb.hpp"
 #include "raster/composite.hpp"
 #include "tessellate/ribbons.hpp"
 
@@ -231,6 +232,16 @@ void bind_render(nb::module_& m) {
           "The shading kernel's Kajiya-Kay terms (diffuse, specular) for unit T, L, E (N, 3): for tests.");
     m.def("sphere_penetration", &sphere_penetration_py, nb::arg("n"), nb::arg("L"), nb::arg("d"),
           "The sphere self-shadow model's penetration t(L) for escape normals n, light directions L, depths d.");
+    m.def("srgb8", [](In<float> rgba) {
+        require(rgba.ndim() == 3 && rgba.shape(2) == 4, "rgba must be (H, W, 4)");
+        const size_t h = rgba.shape(0), w = rgba.shape(1);
+        std::vector<uint8_t> out(h * w * 4);
+        {
+            nb::gil_scoped_release release;
+            srgb8_from_premultiplied(rgba.data(), h * w, out.data());
+        }
+        return to_numpy(std::move(out), {h, w, size_t(4)});
+    }, nb::arg("rgba"), "Premultiplied linear RGBA (H, W, 4) -> straight-alpha 8-bit sRGB (H, W, 4).");
     nb::class_<MeshLayer>(m, "MeshLayer", "Opaque meshes z-buffered at the image's resolution (drawn before hair).")
         .def("__init__", [](MeshLayer* self, In<float> tris, In<float> colors, int width, int height) {
             require(width >= 1 && height >= 1 && double(width) * double(height) <= 1.0e9, "bad resolution");

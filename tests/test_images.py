@@ -1,0 +1,54 @@
+"""Image output (hairusd.io.images): the EXR's channels and windows, the PNG's sRGB encoding."""
+from __future__ import annotations
+
+import numpy as np
+import OpenImageIO as oiio
+
+from hairusd.io.images import srgb_encode, write_exr, write_png
+
+
+def _premultiplied(h=30, w=40, seed=0):
+    rng = np.random.default_rng(seed)
+    rgba = rng.uniform(0, 1, (h, w, 4)).astype(np.float32)
+    rgba[..., 3] = np.where(rng.uniform(size=(h, w)) < 0.2, 0.0, rgba[..., 3])  # some empty pixels
+    rgba[..., :3] *= rgba[..., 3:4]
+    return rgba
+
+
+def test_png_is_straight_alpha_srgb_of_the_premultiplied_frame(tmp_path):
+    rgba = _premultiplied()
+    write_png(str(tmp_path / "f.png"), rgba)
+    spec = oiio.ImageSpec()
+    spec.attribute("oiio:UnassociatedAlpha", 1)  # read the bytes as stored
+    got = oiio.ImageInput.open(str(tmp_path / "f.png"), spec).read_image(oiio.UINT8).astype(int)
+    alpha = rgba[..., 3:4]
+    straight = np.where(alpha > 0, rgba[..., :3] / np.maximum(alpha, 1e-12), 0.0)
+    expected = np.round(np.concatenate([srgb_encode(straight), alpha], axis=2) * 255.0).astype(int)
+    assert np.abs(got - expected).max() <= 1  # float32 (core) against float64 (numpy) rounding
+    assert (got[alpha[..., 0] == 0] == 0).all()
+
+
+def test_exr_channels_types_and_windows(tmp_path):
+    rgba = _premultiplied(8, 10)
+    depth = np.full((8, 10), np.inf, np.float32)
+    depth[2, 3] = 4.5
+    ids = np.full((8, 10), -1, np.int32)
+    ids[2, 3] = 41
+    trans = np.linspace(0, 1, 80, dtype=np.float32).reshape(8, 10)
+    path = tmp_path / "f.exr"
+    write_exr(str(path), rgba, depth, ids, trans, attributes={"hairusd:camera": "/cam", "hairusd:spp": 4},
+              display=(20, 16), origin=(5, 6))
+    inp = oiio.ImageInput.open(str(path))
+    spec = inp.spec()
+    assert spec.channelnames == ("R", "G", "B", "A", "Z", "hairId", "selfShadow")
+    assert [str(f) for f in spec.channelformats] == ["half"] * 4 + ["float", "uint", "half"]
+    assert (spec.x, spec.y, spec.width, spec.height) == (5, 6, 10, 8)
+    assert (spec.full_width, spec.full_height) == (20, 16)
+    assert spec.getattribute("hairusd:camera") == "/cam" and spec.getattribute("hairusd:spp") == 4
+    px = inp.read_image(oiio.FLOAT)
+    assert np.allclose(px[..., :4], rgba, atol=1e-3)
+    assert px[2, 3, 4] == 4.5 and px[0, 0, 4] == np.finfo(np.float32).max
+    hair = inp.read_image(0, 0, 5, 6, oiio.UINT)[..., 0]  # the stored integers (as FLOAT: normalised)
+    assert hair[2, 3] == 42 and hair[0, 0] == 0 and hair.max() == 42  # id + 1, 0 where no hair
+    write_exr(str(path), rgba, depth, ids, trans, half=False)
+    assert str(oiio.ImageInput.open(str(path)).spec().channelformats[0]) == "float"
