@@ -51,6 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resolution", type=int, nargs=2, metavar=("W", "H"))
     p.add_argument("--spp", type=int, help="samples per pixel (default 1: coverage is analytic; N > 1 "
                    "supersamples ceil(sqrt(N))^2 and box-filters)")
+    p.add_argument("--tolerance", type=float, metavar="PX",
+                   help="tessellation tolerance: the ribbon stays within PX pixels of the curve (default 0.5)")
     p.add_argument("--reference", action="store_true",
                    help="the slow ground truth: every hair, fine uniform tessellation, exact compositing, "
                         "16 spp, self-shadowing counted through the actual strands")

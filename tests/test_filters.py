@@ -522,12 +522,14 @@ def _cli_stats(tmp_path, stage, *flags):
 def test_cli_switches_and_the_stats_they_change(tmp_path, baked_furball):
     on, _ = _cli_stats(tmp_path, baked_furball)
     off, _ = _cli_stats(tmp_path, baked_furball, "--no-clip", "--no-cull", "--no-lod")
-    assert off["hairs_rendered"] == off["hairs_total"] == 30000
+    # every hair reaches the renderer; those wholly behind the body are occluded, not drawn
+    assert off["hairs_total"] == 30000 and off["hairs_occluded"] > 0
+    assert off["hairs_rendered"] + off["hairs_occluded"] == off["hairs_total"]
     assert off["hairs_culled"] == off["hairs_lod_dropped"] == off["hairs_clipped"] == 0
     # with the furball's cull angles (90 -> 125) about a fifth of its 30k hairs face away far enough
     assert on["hairs_culled"] > 3000 and on["hairs_lod_dropped"] > 1000
     assert on["hairs_rendered"] == on["hairs_total"] - on["hairs_culled"] - on["hairs_lod_dropped"] - \
-        on["hairs_clipped"]
+        on["hairs_clipped"] - on["hairs_occluded"]
     assert on["segments"] < 0.5 * off["segments"]
     assert {"filter_clip", "filter_cull", "filter_lod"} <= set(on["time_s"])
     no_cull, _ = _cli_stats(tmp_path, baked_furball, "--no-cull")

@@ -132,6 +132,56 @@ def test_projected_width_equals_authored_width(angle):
         assert alpha[H // 2, W // 2] == pytest.approx(1.0)
 
 
+def tessellate_curve(points, **kw):
+    """One pinned catmull-rom curve through `points` (ortho view, 1 unit = 1 px): the ribbon's centre line."""
+    rb = _core.Ribbons()
+    pts = np.asarray(points, np.float32)
+    st = _core.tessellate(rb, pts, np.array([len(pts)], np.int32), 1, 2, 2, np.eye(4), ortho_view(),
+                          [distant((0, 0, 1))], widths=np.array([1.0], np.float32), widths_interp=0, **kw)
+    a = rb.arrays()
+    return st, np.stack([a["x"], a["y"]], axis=1).astype(float)
+
+
+def polyline_distance(points, line):
+    """Distance of each point to the polyline `line` (N x 2)."""
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    t = np.clip(((points[:, None] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0, 1)
+    return np.linalg.norm(points[:, None] - (a + t[..., None] * ab), axis=-1).min(axis=1)
+
+
+def test_adaptive_tessellation_merges_a_straight_run_of_control_points():
+    # 41 control points on a straight 100 px hair: one piece per max_piece_px, not one per segment
+    pts = [[-50 + 2.5 * k, 3.0, -10.0] for k in range(41)]
+    st, _ = tessellate_curve(pts, max_piece_px=16.0)
+    assert st["segments"] == math.ceil(100 / 16)
+    st, _ = tessellate_curve(pts, max_piece_px=0.0)
+    assert st["segments"] == 1
+
+
+@pytest.mark.parametrize("tolerance", [0.1, 0.5, 2.0])
+def test_adaptive_tessellation_stays_within_its_tolerance(tolerance):
+    # a half circle of radius 30 px through 25 control points, in the image plane
+    phi = np.linspace(0, math.pi, 25)
+    pts = np.stack([30 * np.cos(phi), 30 * np.sin(phi), np.full_like(phi, -10.0)], axis=1)
+    _, fine = tessellate_curve(pts, adaptive=False, fixed_subdivisions=64, max_piece_px=0.0)
+    st, coarse = tessellate_curve(pts, tolerance_px=tolerance, max_piece_px=0.0)
+    assert polyline_distance(fine, coarse).max() <= tolerance * 1.02
+    # and it does not oversample: the sagitta of a chord c on radius R is c^2 / 8R, so about
+    # arc / sqrt(8 R tol) pieces suffice, or 180 / 10 where the turn limit (10 degrees) binds
+    enough = max(math.ceil(math.pi * 30 / math.sqrt(8 * 30 * tolerance)), 18)
+    assert st["segments"] <= 2 * enough
+
+
+def test_adaptive_tessellation_follows_a_turn_towards_the_viewer():
+    # a quarter circle in the plane x-z (radius 20): a straight 20 px line on screen, but its tangent
+    # turns 90 degrees, and the shading with it; merged pieces turn no more than about 10 degrees
+    phi = np.linspace(0, math.pi / 2, 41)
+    pts = np.stack([20 * np.sin(phi), np.zeros_like(phi), -50 + 20 * np.cos(phi)], axis=1)
+    st, _ = tessellate_curve(pts, max_piece_px=16.0)
+    assert st["segments"] >= 7
+
+
 def test_early_termination_does_not_change_the_image_beyond_its_threshold():
     rng = np.random.default_rng(1)
     pts = []

@@ -65,6 +65,11 @@ def run(args) -> int:
     diag = Diagnostics(strict=args.strict)
     frames = frame_list(args.frames, args.frame)
     options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)))
+    tolerance = getattr(args, "tolerance", None)
+    if tolerance is not None:
+        if not tolerance > 0.0:
+            raise InputError(f"--tolerance {tolerance:g}: must be a positive number of pixels")
+        options.tolerance_px = float(tolerance)
     settings = filter_settings(args)
     spp = max(1, int(args.spp or 1))
     reference = bool(getattr(args, "reference", False))

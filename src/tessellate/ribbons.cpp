@@ -2,6 +2,7 @@
 #include "tessellate/ribbons.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 
 #include "common/parallel.hpp"
@@ -44,6 +45,59 @@ double chord_distance(double ax, double ay, double bx, double by, double px, dou
     return std::fabs((px - ax) * dy - (py - ay) * dx) / std::sqrt(l2);
 }
 
+// The segment index e > s up to which segments s .. e-1 (each fine as one piece, all projected)
+// can be drawn as a single piece: every Bezier control point of them lies within `tol` pixels
+// of the chord from the start of s to the end of e-1 (the curve lies in their hulls), and the
+// chord is at most max_len long (0: no limit). `screen` holds 8 doubles per segment (x0 y0 ..
+// x3 y3), `dir` the unit camera-space chord of each (3 floats), and no segment of the run turns
+// further than acos(min_cos) from the first. Incremental: the admissible chord directions form
+// a wedge that each point narrows.
+// Merged runs also stay within about 10 degrees of the first segment's direction in camera space:
+// Kajiya-Kay shading follows the tangent, and a run bending towards the viewer looks straight on
+// screen (furball 100k at 1920x1080, MAE against 32 uniform pieces per segment: 0.0026 without
+// this, 0.0020 with it, for 23% more segments).
+constexpr double kMergeMinCos = 0.985;
+
+int mergeable_run(const double* screen, const float* dir, const int* nsub, const char* ok, int s, int nseg, double tol,
+                  double max_len, double min_cos) {
+    const double ax = screen[size_t(s) * 8], ay = screen[size_t(s) * 8 + 1];
+    bool have_wedge = false;
+    double rx = 0, ry = 0, lx = 0, ly = 0;  // the wedge's right and left bounding directions
+    double reach = 0;  // the farthest control point from the start
+    int best = s + 1;
+    for (int e = s; e < nseg; ++e) {
+        if (e > s && (nsub[e] != 1 || !ok[e])) break;
+        if (e > s && dir[3 * e] * dir[3 * s] + dir[3 * e + 1] * dir[3 * s + 1] + dir[3 * e + 2] * dir[3 * s + 2] < min_cos) break;
+        const double* sp = screen + size_t(e) * 8;
+        for (int k = 1; k < 4; ++k) {
+            const double vx = sp[2 * k] - ax, vy = sp[2 * k + 1] - ay, d = std::sqrt(vx * vx + vy * vy);
+            reach = std::max(reach, d);
+            if (d <= tol) continue;  // any chord passes within tol
+            // directions within asin(tol / d) of v keep this point within tol of the chord's line
+            const double sn = tol / d, cs = std::sqrt(1.0 - sn * sn);
+            const double ux = vx / d, uy = vy / d;
+            const double nrx = ux * cs + uy * sn, nry = uy * cs - ux * sn;  // v turned clockwise
+            const double nlx = ux * cs - uy * sn, nly = uy * cs + ux * sn;  // and anticlockwise
+            if (!have_wedge) {
+                rx = nrx; ry = nry; lx = nlx; ly = nly;
+                have_wedge = true;
+                continue;
+            }
+            if ((rx + lx) * ux + (ry + ly) * uy <= 0.0) return best;  // the curve turns back
+            if (rx * nry - ry * nrx > 0.0) { rx = nrx; ry = nry; }  // the narrower of the two bounds
+            if (nlx * ly - nly * lx > 0.0) { lx = nlx; ly = nly; }
+            if (rx * ly - ry * lx < 0.0) return best;  // empty: no chord fits every point
+        }
+        // the chord to the end of segment e must lie in the wedge, reach past every point, and be short
+        const double cx = sp[6] - ax, cy = sp[7] - ay, chord = std::sqrt(cx * cx + cy * cy);
+        if (max_len > 0.0 && chord > max_len) break;
+        if (reach > chord + tol) continue;  // the curve overshoots this end: perhaps a later one
+        if (have_wedge && (rx * cy - ry * cx < 0.0 || cx * ly - cy * lx < 0.0)) continue;
+        best = e + 1;
+    }
+    return best;
+}
+
 // Catmull-Rom through S equidistant samples (K components) from root (0) to tip (1),
 // end samples repeated: the seed's "spline-interpolated" hairtype attributes.
 inline void strand_sample(const float* v, int S, int K, float s, float* out) {
@@ -59,6 +113,14 @@ inline void strand_sample(const float* v, int S, int K, float s, float* out) {
         const float p0 = v[i0 * K + k], p1 = v[i * K + k], p2 = v[(i + 1) * K + k], p3 = v[i3 * K + k];
         out[k] = 0.5f * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t2 + (3 * p1 - p0 - 3 * p2 + p3) * t3);
     }
+}
+
+// the unit vector from a to b (zero when they coincide)
+inline void unit_chord(const float* a, const float* b, float* out) {
+    const float d[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+    const float l = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    const float k = l > 0.f ? 1.f / l : 0.f;
+    out[0] = d[0] * k, out[1] = d[1] * k, out[2] = d[2] * k;
 }
 
 }  // namespace
@@ -123,16 +185,26 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
     for (size_t l = 0; l < lights.size(); ++l)
         if (lights[l].kind != LightKind::Dome) { key_light = int(l); break; }
 
+    // curves in chunks that the workers take in turn; each chunk writes its own part
     const unsigned workers = worker_count();
-    std::vector<Ribbons> part(workers);
-    std::vector<TessellateStats> pstats(workers);
-    parallel_for(in.curves, [&](size_t b, size_t e, unsigned w) {
-        Ribbons& R = part[w];
-        TessellateStats& S = pstats[w];
+    const size_t chunks = std::max<size_t>(1, std::min<size_t>(in.curves / 512, size_t(workers) * 16));
+    std::vector<Ribbons> part(chunks);
+    std::vector<TessellateStats> pstats(chunks);
+    std::atomic<size_t> next_chunk{0};
+    const double points_per_curve = in.curves ? double(vertex_offset[in.curves]) / double(in.curves) : 0.0;
+    parallel_for(workers, [&](size_t, size_t, unsigned) {
+      for (size_t chunk; (chunk = next_chunk.fetch_add(1)) < chunks;) {
+        const size_t b = chunk * in.curves / chunks, e = (chunk + 1) * in.curves / chunks;
+        Ribbons& R = part[chunk];
+        TessellateStats& S = pstats[chunk];
         R.strip_start.assign(1, 0);
         // reserve once: growing ten arrays by doubling costs more in page faults than the shading
-        R.reserve(size_t(1.25 * double(vertex_offset[e] - vertex_offset[b])) + 16, e - b + 1);
-        std::vector<float> us, cam, spos;
+        R.reserve(size_t(1.25 * points_per_curve * double(e - b)) + 16, e - b + 1);
+        std::vector<float> us, cam, spos, seg_q;
+        std::vector<double> seg_screen;
+        std::vector<int> seg_nsub;
+        std::vector<char> seg_ok;
+        std::vector<float> seg_dir;
         float tmp[3];
         for (size_t ci = b; ci < e; ++ci) {
             const int32_t c = int32_t(ci);
@@ -192,62 +264,89 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             // points, for occlusion culling; `hull_ok` is false once a point fails to project
             bool hull_ok = in.occluder != nullptr;
             double hull_x0 = 1e300, hull_y0 = 1e300, hull_x1 = -1e300, hull_y1 = -1e300, hull_z = 1e300;
-            auto hull_add = [&](const float* p) {
-                double x, y, d, sc;
-                if (!hull_ok || !project(view, CamPoint{p[0], p[1], p[2]}, x, y, d, sc)) {
-                    hull_ok = false;
-                    return;
-                }
+            auto hull_add = [&](double x, double y, double d) {
                 hull_x0 = std::min(hull_x0, x); hull_x1 = std::max(hull_x1, x);
                 hull_y0 = std::min(hull_y0, y); hull_y1 = std::max(hull_y1, y);
                 hull_z = std::min(hull_z, d);
             };
+            // per segment: its pieces (adaptive: from its own curvature and length) and its Bezier
+            // control points on screen (seg_ok: all four projected), kept for the merging below
+            seg_nsub.assign(size_t(nseg), 1);
+            seg_ok.assign(size_t(nseg), 0);
+            seg_screen.resize(size_t(nseg) * 8);
+            seg_q.resize(cubic ? size_t(nseg) * 12 : 0);
+            seg_dir.assign(size_t(nseg) * 3, 0.f);
             for (int s = 0; s < nseg; ++s) {
                 int nsub = in.adaptive ? 1 : std::max(1, in.fixed_subdivisions);
-                if (cubic) segment_points(topo, cam.data(), n, 3, s, q);
-                if (cubic && (in.adaptive || hull_ok)) to_bezier(topo.basis, q, 3, bz);
-                if (hull_ok) {
-                    if (cubic) {
-                        for (int k = 0; k < 4; ++k) hull_add(bz + k * 3);
-                    } else {
-                        hull_add(cam.data() + size_t(s) * 3);
-                        hull_add(cam.data() + size_t((s + 1) % n) * 3);
+                double* sp = seg_screen.data() + size_t(s) * 8;  // x0 y0 .. x3 y3
+                bool ok = in.adaptive || hull_ok;
+                if (cubic) {
+                    segment_points(topo, cam.data(), n, 3, s, q);
+                    std::copy(q, q + 12, seg_q.data() + size_t(s) * 12);
+                    if (ok) {
+                        to_bezier(topo.basis, q, 3, bz);
+                        unit_chord(bz, bz + 9, seg_dir.data() + size_t(s) * 3);
+                        for (int k = 0; k < 4 && ok; ++k) {
+                            double d, sc;
+                            ok = project(view, CamPoint{bz[k * 3], bz[k * 3 + 1], bz[k * 3 + 2]}, sp[2 * k], sp[2 * k + 1], d, sc);
+                            if (ok) hull_add(sp[2 * k], sp[2 * k + 1], d);
+                        }
+                    }
+                } else if (ok) {
+                    const float* pa = cam.data() + size_t(s) * 3;
+                    const float* pz = cam.data() + size_t((s + 1) % n) * 3;
+                    double da, dz, sc;
+                    unit_chord(pa, pz, seg_dir.data() + size_t(s) * 3);
+                    ok = project(view, CamPoint{pa[0], pa[1], pa[2]}, sp[0], sp[1], da, sc) &&
+                         project(view, CamPoint{pz[0], pz[1], pz[2]}, sp[6], sp[7], dz, sc);
+                    if (ok) {
+                        for (int k = 0; k < 2; ++k) {  // the straight piece's inner "control points"
+                            sp[2 + 2 * k] = sp[0] + (sp[6] - sp[0]) * (k + 1) / 3.0;
+                            sp[3 + 2 * k] = sp[1] + (sp[7] - sp[1]) * (k + 1) / 3.0;
+                        }
+                        hull_add(sp[0], sp[1], da);
+                        hull_add(sp[6], sp[7], dz);
                     }
                 }
-                if (in.adaptive && !cubic && in.max_piece_px > 0.f) {
-                    // shading is per vertex: long straight pieces would miss a highlight between them
-                    const float* a = cam.data() + size_t(s) * 3;
-                    const float* z = cam.data() + size_t((s + 1) % n) * 3;
-                    double ax, ay, zx, zy, d, sc;
-                    if (project(view, CamPoint{a[0], a[1], a[2]}, ax, ay, d, sc) &&
-                        project(view, CamPoint{z[0], z[1], z[2]}, zx, zy, d, sc))
-                        nsub = std::clamp(int(std::ceil(std::hypot(zx - ax, zy - ay) / in.max_piece_px)), 1,
-                                          std::max(1, in.max_subdivisions));
-                }
-                if (in.adaptive && cubic) {
-                    double sx[4], sy[4];
-                    bool ok = true;
-                    for (int k = 0; k < 4 && ok; ++k) {
-                        double d, sc;
-                        ok = project(view, CamPoint{bz[k * 3], bz[k * 3 + 1], bz[k * 3 + 2]}, sx[k], sy[k], d, sc);
-                    }
+                if (!ok) hull_ok = false;
+                if (in.adaptive) {
                     if (ok) {
                         // a cubic stays within 3/4 of its control polygon's distance from the chord,
                         // and that deviation falls as 1/n^2 with n pieces
-                        const double dev = 0.75 * std::max(chord_distance(sx[0], sy[0], sx[3], sy[3], sx[1], sy[1]),
-                                                           chord_distance(sx[0], sy[0], sx[3], sy[3], sx[2], sy[2]));
+                        const double dev = cubic ? 0.75 * std::max(chord_distance(sp[0], sp[1], sp[6], sp[7], sp[2], sp[3]),
+                                                                   chord_distance(sp[0], sp[1], sp[6], sp[7], sp[4], sp[5]))
+                                                 : 0.0;
                         nsub = int(std::ceil(std::sqrt(std::max(0.0, dev) / std::max(1e-3f, in.tolerance_px))));
                         if (in.max_piece_px > 0.f)  // and no piece longer than max_piece_px (shading)
-                            nsub = std::max(nsub, int(std::ceil(std::hypot(sx[3] - sx[0], sy[3] - sy[0]) /
-                                                                in.max_piece_px)));
+                            nsub = std::max(nsub, int(std::ceil(std::hypot(sp[6] - sp[0], sp[7] - sp[1]) / in.max_piece_px)));
                     } else {
-                        nsub = 4;  // partly behind the camera: a modest fixed split
+                        nsub = cubic ? 4 : 1;  // partly behind the camera: a modest fixed split
                     }
                     nsub = std::clamp(nsub, 1, std::max(1, in.max_subdivisions));
                 }
-                for (int k = 0; k < nsub; ++k) emit(s, float(k) / float(nsub));
-                if (s == nseg - 1) emit(s, 1.f);  // the curve's end
+                seg_nsub[size_t(s)] = nsub;
+                seg_ok[size_t(s)] = ok;
             }
+            // samples: a segment that needs pieces gets them; runs of segments that need none are
+            // merged into one piece while the merged stretch stays within the tolerance of its
+            // chord and no longer than max_piece_px (short hairs made of many control points would
+            // otherwise cost a vertex per control point, however small they are on screen)
+            for (int s = 0; s < nseg;) {
+                const int nsub = seg_nsub[size_t(s)];
+                if (!in.adaptive || nsub > 1 || !seg_ok[size_t(s)]) {
+                    if (cubic) std::copy(seg_q.data() + size_t(s) * 12, seg_q.data() + size_t(s) * 12 + 12, q);
+                    for (int k = 0; k < nsub; ++k) emit(s, float(k) / float(nsub));
+                    ++s;
+                    continue;
+                }
+                const int end = mergeable_run(seg_screen.data(), seg_dir.data(), seg_nsub.data(), seg_ok.data(), s, nseg,
+                                              in.tolerance_px, in.max_piece_px, kMergeMinCos);
+                if (cubic) std::copy(seg_q.data() + size_t(s) * 12, seg_q.data() + size_t(s) * 12 + 12, q);
+                emit(s, 0.f);
+                s = end;
+            }
+            if (cubic) std::copy(seg_q.data() + size_t(nseg - 1) * 12, seg_q.data() + size_t(nseg) * 12, q);
+            emit(nseg - 1, 1.f);  // the curve's end
             // 1b. occlusion culling: the ribbon lies within the hull's screen bounds widened by its
             // largest half-width (at the hull's nearest depth) and the joints' reach; if the mesh is
             // nearer everywhere there, no fragment of the hair could show
@@ -406,16 +505,18 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             close_strip();
             if (drew) ++S.curves_drawn;
         }
-    }, 64);
+      }
+    }, 1);
+    // join the parts in chunk (input) order: the result does not depend on the workers. (Strips in
+    // screen order, for the raster's cache, were tried: the gather cost what the raster gained.)
     size_t total_v = out.vertex_count(), total_s = out.strip_start.size();
     for (const Ribbons& p : part) {
         total_v += p.vertex_count();
         total_s += p.strip_start.size();
     }
     out.reserve(total_v, total_s);
-    for (unsigned w = 0; w < workers; ++w) {
-        if (part[w].strip_start.empty()) continue;
-        out.append(part[w]);
+    for (size_t w = 0; w < chunks; ++w) {
+        if (!part[w].strip_start.empty()) out.append(part[w]);
         stats.curves_drawn += pstats[w].curves_drawn;
         stats.samples += pstats[w].samples;
         stats.segments += pstats[w].segments;
