@@ -199,8 +199,16 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
             // later behind that depth cannot show (sorted compositing would stop before it), so it
             // is never generated. The image is that of compositing everything with early termination.
             if (opt.binning && opt.early_termination) sort_by_depth(entries, nb, scratch);
+            // in depth order the segments' vertices are scattered over the whole array: fetch ahead
+            constexpr size_t kAhead = 8;
+            for (size_t q = 0; q < std::min(nb, kAhead); ++q) __builtin_prefetch(V + entries[q].v);
             for (size_t q = 0; q < nb; ++q) {
                 if (!(entries[q].z < tile_far)) break;  // every pixel of the tile is covered in front
+                if (q + kAhead < nb) {
+                    const char* ahead = reinterpret_cast<const char*>(V + entries[q + kAhead].v);
+                    for (size_t b = 0; b < 2 * sizeof(RibbonVertex); b += 64) __builtin_prefetch(ahead + b);
+                    __builtin_prefetch(ahead + 2 * sizeof(RibbonVertex) - 1);
+                }
                 const uint32_t i = entries[q].v;
                 int x0, x1, y0, y1;
                 if (!bounds(i, x0, x1, y0, y1)) continue;
