@@ -7,6 +7,7 @@ void bind_curves(nb::module_& m);
 void bind_render(nb::module_& m);
 void bind_bake(nb::module_& m);
 void bind_filters(nb::module_& m);
+void bind_skin_shadow(nb::module_& m);
 
 NB_MODULE(_core, m) {
     m.doc() = "hairusd C++ core: curve evaluation, tessellation, shading, raster, bake, scene filters";
@@ -14,4 +15,5 @@ NB_MODULE(_core, m) {
     bind_render(m);
     bind_bake(m);
     bind_filters(m);
+    bind_skin_shadow(m);
 }

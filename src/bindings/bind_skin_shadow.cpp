@@ -1,0 +1,84 @@
+// Bindings for the "skin normal" self-shadow model (src/shading/skin_shadow).
+#include <nanobind/stl/optional.h>
+
+#include <algorithm>
+#include <optional>
+#include <string>
+
+#include "bindings/ndarray_util.hpp"
+#include "shading/skin_shadow.hpp"
+
+namespace nb = nanobind;
+using namespace hairusd;
+using namespace hairusd::bind;
+
+namespace {
+
+size_t point_total(const In<float>& points, const In<int32_t>& counts, const char* what) {
+    require(points.size() % 3 == 0, std::string(what) + ": points must be float32[N, 3]");
+    int64_t total = 0;
+    for (size_t c = 0; c < counts.size(); ++c) total += std::max(0, counts.data()[c]);
+    require(total == int64_t(points.size() / 3),
+            std::string(what) + ": curve vertex counts do not sum to the number of points");
+    return size_t(total);
+}
+
+nb::dict skin_shadow_py(In<float> points, In<int32_t> counts, std::optional<In<float>> widths,
+                        std::optional<In<float>> root_normals, size_t density_samples) {
+    const size_t N = point_total(points, counts, "skin_shadow"), C = counts.size();
+    const float* w = nullptr;
+    if (widths && widths->size() != 0) {
+        require(widths->size() == N, "skin_shadow: widths must be float32[N], one per point");
+        w = widths->data();
+    }
+    const float* rn = nullptr;
+    if (root_normals && root_normals->size() != 0) {
+        require(root_normals->size() == C * 3, "skin_shadow: root_normals must be float32[C, 3], one per curve");
+        rn = root_normals->data();
+    }
+    std::vector<float> normal(N * 3), depth(N);
+    SkinShadowStats st;
+    {
+        nb::gil_scoped_release release;
+        st = skin_shadow(points.data(), counts.data(), C, w, rn, normal.data(), depth.data(), density_samples);
+    }
+    nb::dict d;
+    d["normals"] = to_numpy(std::move(normal), {N, size_t(3)});
+    d["depth"] = to_numpy(std::move(depth), {N});
+    d["scale"] = st.scale;
+    d["root_density"] = st.root_density;
+    d["mean_hair_area"] = st.mean_hair_area;
+    d["mean_root_spacing"] = st.mean_root_spacing;
+    d["skin_normal_curves"] = st.skin_normal_curves;
+    d["segment_normal_curves"] = st.segment_normal_curves;
+    d["fallback_curves"] = st.fallback_curves;
+    return d;
+}
+
+Out<int64_t> nearest_points_py(In<float> points, In<float> queries, int max_rings) {
+    require(points.size() % 3 == 0 && queries.size() % 3 == 0,
+            "nearest_points: points and queries must be float32[*, 3]");
+    const size_t n = points.size() / 3, q = queries.size() / 3;
+    std::vector<int64_t> out(q, -1);
+    {
+        nb::gil_scoped_release release;
+        nearest_points(points.data(), n, queries.data(), q, out.data(), max_rings);
+    }
+    return to_numpy(std::move(out), {q});
+}
+
+}  // namespace
+
+void bind_skin_shadow(nb::module_& m) {
+    m.def("skin_shadow", &skin_shadow_py, nb::arg("points"), nb::arg("counts"), nb::arg("widths").none() = nb::none(),
+          nb::arg("root_normals").none() = nb::none(), nb::arg("density_samples") = 20000,
+          "The skin-normal self-shadow model per control point: normals float32[N, 3] (the skin normal at\n"
+          "each hair's root: root_normals[C, 3], else the direction of its first non-degenerate segment) and\n"
+          "depth float32[N] (normalised arc length from the tip: 1 at the root, 0 at the tip), with scale\n"
+          "(the optical depth at depth 1: (pi/4) x root density x mean hair area, the density from the\n"
+          "mean nearest-root distance of density_samples roots; 1 without widths) and counts of where each\n"
+          "curve's normal came from. Returns a dict.");
+    m.def("nearest_points", &nearest_points_py, nb::arg("points"), nb::arg("queries"), nb::arg("max_rings") = 8,
+          "For each query (float32[Q, 3]) the index of the nearest row of points (float32[N, 3]), int64[Q];\n"
+          "-1 where none lies within max_rings cells of the hash grid.");
+}

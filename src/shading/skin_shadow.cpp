@@ -1,0 +1,239 @@
+// The "skin normal" self-shadow model (see skin_shadow.hpp).
+#include "shading/skin_shadow.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <limits>
+#include <numeric>
+
+#include "common/parallel.hpp"
+#include "curves/curves.hpp"
+
+namespace hairusd {
+
+namespace {
+
+bool finite3(const float* p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]); }
+
+constexpr double kMaxCellsPerAxis = double(1 << 20);
+
+}  // namespace
+
+PointGrid::PointGrid(const float* points, size_t n, double cell) : pts_(points) {
+    double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+                    std::numeric_limits<double>::infinity()};
+    double hi[3] = {-lo[0], -lo[1], -lo[2]};
+    size_t finite = 0;
+    for (size_t i = 0; i < n; ++i) {
+        const float* p = points + i * 3;
+        if (!finite3(p)) continue;
+        ++finite;
+        for (int k = 0; k < 3; ++k) {
+            lo[k] = std::min(lo[k], double(p[k]));
+            hi[k] = std::max(hi[k], double(p[k]));
+        }
+    }
+    if (finite == 0) return;
+    const double ex = hi[0] - lo[0], ey = hi[1] - lo[1], ez = hi[2] - lo[2];
+    const double extent = std::max({ex, ey, ez, 1e-30});
+    if (!(cell > 0.0)) {
+        const double surface = 2.0 * (ex * ey + ey * ez + ez * ex);
+        cell = surface > 0.0 ? std::sqrt(surface / double(finite)) : extent / std::max(1.0, double(finite));
+    }
+    cell_ = std::max({cell, extent / kMaxCellsPerAxis, 1e-30});
+    for (int k = 0; k < 3; ++k) origin_[k] = lo[k];
+    keys_.reserve(finite);
+    order_.reserve(finite);
+    std::vector<std::pair<int64_t, uint32_t>> entries;
+    entries.reserve(finite);
+    for (size_t i = 0; i < n; ++i) {
+        const float* p = points + i * 3;
+        if (!finite3(p)) continue;
+        entries.emplace_back(key(int64_t((p[0] - origin_[0]) / cell_), int64_t((p[1] - origin_[1]) / cell_),
+                                 int64_t((p[2] - origin_[2]) / cell_)),
+                             uint32_t(i));
+    }
+    std::sort(entries.begin(), entries.end());
+    for (const auto& e : entries) {
+        keys_.push_back(e.first);
+        order_.push_back(e.second);
+    }
+}
+
+int64_t PointGrid::key(int64_t x, int64_t y, int64_t z) const {
+    // 21 bits per axis (cells per axis <= 2^20, offsets by a few rings stay inside)
+    constexpr int64_t B = int64_t(1) << 21, off = int64_t(1) << 20;
+    return ((x + off) & (B - 1)) | (((y + off) & (B - 1)) << 21) | (((z + off) & (B - 1)) << 42);
+}
+
+int64_t PointGrid::nearest(const float* q, int64_t exclude, double& dist2, int max_rings) const {
+    dist2 = std::numeric_limits<double>::infinity();
+    if (keys_.empty() || !finite3(q)) return -1;
+    const int64_t cx = int64_t(std::floor((q[0] - origin_[0]) / cell_));
+    const int64_t cy = int64_t(std::floor((q[1] - origin_[1]) / cell_));
+    const int64_t cz = int64_t(std::floor((q[2] - origin_[2]) / cell_));
+    int64_t best = -1;
+    auto visit = [&](int64_t x, int64_t y, int64_t z) {
+        const int64_t k = key(x, y, z);
+        auto range = std::equal_range(keys_.begin(), keys_.end(), k);
+        for (auto it = range.first; it != range.second; ++it) {
+            const uint32_t i = order_[size_t(it - keys_.begin())];
+            if (int64_t(i) == exclude) continue;
+            const float* p = pts_ + size_t(i) * 3;
+            const double dx = double(p[0]) - q[0], dy = double(p[1]) - q[1], dz = double(p[2]) - q[2];
+            const double d2 = dx * dx + dy * dy + dz * dz;
+            if (d2 < dist2) {
+                dist2 = d2;
+                best = int64_t(i);
+            }
+        }
+    };
+    for (int r = 0; r <= max_rings; ++r) {
+        // the shell of cells at Chebyshev distance r from q's cell
+        for (int64_t dz = -r; dz <= r; ++dz)
+            for (int64_t dy = -r; dy <= r; ++dy) {
+                const bool face = std::abs(dz) == r || std::abs(dy) == r;
+                for (int64_t dx = -r; dx <= r; dx += (face ? 1 : 2 * std::max(r, 1)))
+                    visit(cx + dx, cy + dy, cz + dz);
+            }
+        // every point not yet visited is farther than r cells from q
+        if (best >= 0 && std::sqrt(dist2) <= double(r) * cell_) return best;
+    }
+    return best;  // the nearest within max_rings cells (not provably global beyond them), or -1
+}
+
+SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t curves, const float* widths,
+                            const float* root_normals, float* normal, float* depth, size_t density_samples) {
+    SkinShadowStats st;
+    const std::vector<int64_t> off = prefix_offsets(counts, curves);
+    std::atomic<int64_t> from_skin{0}, from_segment{0}, fallback{0};
+    std::vector<double> hair_area(curves, 0.0);
+    std::vector<float> roots(curves * 3, std::numeric_limits<float>::quiet_NaN());
+    parallel_for(curves, [&](size_t b, size_t e, unsigned) {
+        int64_t n_skin = 0, n_seg = 0, n_fb = 0;
+        for (size_t c = b; c < e; ++c) {
+            const int64_t a = off[c], z = off[c + 1];
+            if (z <= a) continue;
+            const float* P = points + a * 3;
+            const int64_t n = z - a;
+            // the normal: the skin's at the root, else the first non-degenerate segment's direction
+            float dir[3] = {0.f, 0.f, 0.f};
+            bool have = false;
+            if (root_normals) {
+                const float* r = root_normals + c * 3;
+                const double l = std::sqrt(double(r[0]) * r[0] + double(r[1]) * r[1] + double(r[2]) * r[2]);
+                if (std::isfinite(l) && l > 1e-20) {
+                    dir[0] = float(r[0] / l), dir[1] = float(r[1] / l), dir[2] = float(r[2] / l);
+                    have = true;
+                    ++n_skin;
+                }
+            }
+            if (!have && finite3(P)) {
+                for (int64_t i = 1; i < n && !have; ++i) {
+                    const float* Q = P + i * 3;
+                    if (!finite3(Q)) break;
+                    const double dx = Q[0] - P[0], dy = Q[1] - P[1], dz = Q[2] - P[2];
+                    const double l = std::sqrt(dx * dx + dy * dy + dz * dz);
+                    if (l > 1e-12 * (1.0 + std::abs(P[0]) + std::abs(P[1]) + std::abs(P[2]))) {
+                        dir[0] = float(dx / l), dir[1] = float(dy / l), dir[2] = float(dz / l);
+                        have = true;
+                        ++n_seg;
+                    }
+                }
+            }
+            if (!have) {
+                dir[0] = 0.f, dir[1] = 0.f, dir[2] = 1.f;
+                ++n_fb;
+            }
+            // arc length from the root along the control polygon (a non-finite point adds nothing)
+            double total = 0.0, area = 0.0;
+            depth[a] = 0.f;  // running arc length first, normalised below
+            for (int64_t i = 1; i < n; ++i) {
+                const float* p = P + (i - 1) * 3;
+                const float* q = P + i * 3;
+                double l = 0.0;
+                if (finite3(p) && finite3(q)) {
+                    const double dx = q[0] - p[0], dy = q[1] - p[1], dz = q[2] - p[2];
+                    l = std::sqrt(dx * dx + dy * dy + dz * dz);
+                    if (widths) {
+                        const double w = 0.5 * (double(widths[a + i - 1]) + double(widths[a + i]));
+                        if (std::isfinite(w) && w > 0.0) area += l * w;
+                    }
+                }
+                total += l;
+                depth[a + i] = float(total);
+            }
+            for (int64_t i = 0; i < n; ++i) {
+                float* nm = normal + (a + i) * 3;
+                nm[0] = dir[0];
+                nm[1] = dir[1];
+                nm[2] = dir[2];
+                const bool ok = total > 0.0 && std::isfinite(total) && finite3(P + i * 3);
+                depth[a + i] = ok ? std::clamp(float(1.0 - double(depth[a + i]) / total), 0.f, 1.f) : 0.f;
+            }
+            hair_area[c] = area;
+            if (finite3(P)) std::copy(P, P + 3, roots.data() + c * 3);
+        }
+        from_skin += n_skin;
+        from_segment += n_seg;
+        fallback += n_fb;
+    }, 1024);
+    st.skin_normal_curves = from_skin;
+    st.segment_normal_curves = from_segment;
+    st.fallback_curves = fallback;
+
+    // the scale: (pi/4) x hair area per unit skin area, the root density from the mean nearest-root distance
+    double area_sum = 0.0;
+    size_t hairs = 0;
+    for (size_t c = 0; c < curves; ++c)
+        if (off[c + 1] > off[c]) {
+            area_sum += hair_area[c];
+            ++hairs;
+        }
+    st.mean_hair_area = hairs ? area_sum / double(hairs) : 0.0;
+    st.scale = 1.0;
+    if (!widths) return st;
+    std::vector<uint32_t> finite_roots;
+    for (size_t c = 0; c < curves; ++c)
+        if (finite3(roots.data() + c * 3)) finite_roots.push_back(uint32_t(c));
+    if (finite_roots.size() < 2) {
+        st.scale = 1e-6;  // no neighbours: no layer to shadow through
+        return st;
+    }
+    const PointGrid grid(roots.data(), curves);
+    const size_t m = density_samples == 0 ? finite_roots.size() : std::min(density_samples, finite_roots.size());
+    std::vector<double> spacing(m, std::numeric_limits<double>::quiet_NaN());
+    parallel_for(m, [&](size_t b, size_t e, unsigned) {
+        for (size_t s = b; s < e; ++s) {
+            const uint32_t c = finite_roots[size_t((double(s) + 0.5) * double(finite_roots.size()) / double(m))];
+            double d2;
+            if (grid.nearest(roots.data() + size_t(c) * 3, int64_t(c), d2, 16) >= 0) spacing[s] = std::sqrt(d2);
+        }
+    }, 256);
+    double sum = 0.0;
+    size_t used = 0;
+    for (double d : spacing)
+        if (std::isfinite(d)) {
+            sum += d;
+            ++used;
+        }
+    st.mean_root_spacing = used ? sum / double(used) : 0.0;
+    st.root_density = st.mean_root_spacing > 0.0 ? 1.0 / (4.0 * st.mean_root_spacing * st.mean_root_spacing) : 0.0;
+    const double kPi = 3.14159265358979323846;
+    st.scale = std::max(1e-6, 0.25 * kPi * st.root_density * st.mean_hair_area);
+    if (!std::isfinite(st.scale)) st.scale = 1.0;
+    return st;
+}
+
+void nearest_points(const float* points, size_t n, const float* queries, size_t q, int64_t* out, int max_rings) {
+    const PointGrid grid(points, n);
+    parallel_for(q, [&](size_t b, size_t e, unsigned) {
+        for (size_t i = b; i < e; ++i) {
+            double d2;
+            out[i] = grid.nearest(queries + i * 3, -1, d2, max_rings);
+        }
+    }, 1024);
+}
+
+}  // namespace hairusd

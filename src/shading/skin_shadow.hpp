@@ -1,0 +1,60 @@
+// The "skin normal" self-shadow model (the seed's cheap alternative to the voxel bake):
+// every control point of a hair takes the skin normal at the hair's root as its
+// sphere-model normal, and its depth is the normalised arc length from the tip
+// (1 at the root, 0 at the tip). The depth scale (the optical depth at depth 1,
+// what the bake's scale is) is the optical depth of the hair layer along the skin
+// normal: (pi/4) x hair area per unit skin area, the skin area per hair coming
+// from the roots' mean nearest-neighbour distance (2D Poisson: density = 1 / (4 d^2)).
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+namespace hairusd {
+
+// Exact nearest neighbours among a fixed point set, on a uniform hash grid.
+class PointGrid {
+public:
+    // points: n x 3; non-finite points are left out. cell <= 0: from the bounding box's
+    // surface area over n (about one point per cell on a surface-like set).
+    PointGrid(const float* points, size_t n, double cell = 0.0);
+    // The index of the point nearest q (not `exclude`), or -1 when none lies within
+    // max_rings cells; dist2 gets its squared distance.
+    int64_t nearest(const float* q, int64_t exclude, double& dist2, int max_rings = 8) const;
+    double cell() const { return cell_; }
+    size_t size() const { return order_.size(); }
+
+private:
+    int64_t key(int64_t x, int64_t y, int64_t z) const;
+    const float* pts_;
+    double cell_ = 1.0, origin_[3] = {0, 0, 0};
+    std::vector<int64_t> keys_;      // sorted cell keys, one per finite point
+    std::vector<uint32_t> order_;    // point index for each entry of keys_
+};
+
+struct SkinShadowStats {
+    double scale = 1.0;             // optical depth at depth 1 (the root), >= 1e-6
+    double root_density = 0.0;      // roots per unit area (object space)
+    double mean_hair_area = 0.0;    // mean over hairs of length x mean width (object space)
+    double mean_root_spacing = 0.0; // mean nearest-root distance of the sampled roots
+    int64_t skin_normal_curves = 0;    // normal from root_normals
+    int64_t segment_normal_curves = 0; // normal from the first non-degenerate segment
+    int64_t fallback_curves = 0;       // no usable direction: (0, 0, 1)
+};
+
+// points: N x 3 object space; counts: C curves; widths: N per point (or null: the
+// scale is then 1); root_normals: C x 3 (or null: the direction of each hair's first
+// non-degenerate control-polygon segment; a zero or non-finite row also falls back
+// to it). Writes normal (N x 3, unit) and depth (N, in [0, 1]). Arc length is that
+// of the control polygon. Curves of 1 point: depth 0; non-finite points: depth 0.
+// density_samples: roots queried for the spacing (evenly strided), 0 = all.
+SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t curves, const float* widths,
+                            const float* root_normals, float* normal, float* depth,
+                            size_t density_samples = 20000);
+
+// For each of q query points (q x 3) the row index of the nearest of the n
+// points (n x 3), -1 where none is within max_rings grid cells.
+void nearest_points(const float* points, size_t n, const float* queries, size_t q, int64_t* out,
+                    int max_rings = 8);
+
+}  // namespace hairusd
