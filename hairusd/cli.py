@@ -60,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--float", action="store_true", help="32-bit float EXR instead of half")
     p.add_argument("--json-stats", metavar="FILE")
     p.add_argument("--strict", action="store_true")
+    p.add_argument("--self-shadow", choices=("auto", "bake", "skin", "none"), default="auto",
+                   help="self-shadowing: the stage's voxel bake, the skin normal at each root with depth along "
+                        "the hair (no bake needed), or none (default auto: the bake where the stage has one)")
     g = p.add_argument_group("scene filters (on by default)")
     g.add_argument("--no-clip", action="store_true", help="tessellate hairs outside the view too")
     g.add_argument("--no-cull", action="store_true", help="no hair culling by the baked self-shadow normal")

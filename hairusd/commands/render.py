@@ -64,7 +64,8 @@ def run(args) -> int:
     stage = open_stage(stage_path)
     diag = Diagnostics(strict=args.strict)
     frames = frame_list(args.frames, args.frame)
-    options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)))
+    options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)),
+                            self_shadow=getattr(args, "self_shadow", None) or "auto")
     settings = filter_settings(args)
     spp = max(1, int(args.spp or 1))
     reference = bool(getattr(args, "reference", False))
@@ -73,6 +74,7 @@ def run(args) -> int:
         settings = FilterSettings.off()
         spp = max(spp, REFERENCE_SPP)
     notes: list[str] = []
+    warned_unbaked = False
     all_stats = []
     for frame in frames:
         t0 = time.perf_counter()
@@ -98,6 +100,13 @@ def run(args) -> int:
             notes.append(f"{unbaked[0]}{more} without a self-shadow bake: rendered unculled "
                          f"(run 'hairusd bake' to cull)")
             print(f"hairusd: note: {notes[-1]}", file=sys.stderr)
+        if options.self_shadow == "bake" and not reference and not warned_unbaked:
+            unbaked = [h.path for h in scene.hair_prims() if not h.baked]
+            warned_unbaked = bool(unbaked)
+            if unbaked:
+                more = f" and {len(unbaked) - 1} more prim(s)" if len(unbaked) > 1 else ""
+                diag.warn(f"--self-shadow bake: {unbaked[0]}{more} without a self-shadow bake: rendered without "
+                          "self-shadowing (run 'hairusd bake', or use --self-shadow skin)")
         volume = None
         if reference:
             t_sv = time.perf_counter()
@@ -129,6 +138,8 @@ def run(args) -> int:
             "hairs_rendered": result.stats["hairs_rendered"],
             "hairs_cull_faded": fstats["hairs_cull_faded"], "hairs_lod_faded": fstats["hairs_lod_faded"],
             "lod_mean_fraction": fstats["lod_mean_fraction"],
+            "self_shadow": {"requested": "reference (through the strands)" if reference else options.self_shadow,
+                            "prims": dict(result.stats["self_shadow"])},
             "filters": {"clip": settings.clip, "cull": settings.cull and fstats["cull_baked_prims"] > 0,
                         "lod": settings.lod, "cull_angles": list(settings.cull_angles) if settings.cull_angles
                         else "per hairtype", "min_width_px": options.min_width_px},

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hairusd import _core
+from hairusd.render.skin_shadow import skin_self_shadow
 from hairusd.render.view import View
 from hairusd.scene.prims import HairPrim, LightPrim, MeshPrim
 
@@ -31,6 +32,12 @@ class RenderOptions:
     early_termination: bool = True
     binning: bool = True
     tile: int = 32
+    # sphere-model self-shadowing: "bake" (the stage's voxel bake), "skin" (skin normal at the root,
+    # depth along the hair: render/skin_shadow.py), "none", or "auto" (the bake where a prim has one)
+    self_shadow: str = "auto"
+
+
+SELF_SHADOW_METHODS = ("auto", "bake", "skin", "none")
 
 
 @dataclass
@@ -182,6 +189,16 @@ def _apply_maps(hair: HairPrim, types, row, col_c, op_c, diagnostics=None) -> No
                 out[sel] = res
 
 
+def self_shadow_method(requested: str, hair: HairPrim) -> str:
+    """What a prim gets for RenderOptions.self_shadow: "bake", "skin" or "none" ("bake" and "auto"
+    fall back to "none" on a prim without a bake)."""
+    if requested not in SELF_SHADOW_METHODS:
+        raise ValueError(f"self_shadow must be one of {', '.join(SELF_SHADOW_METHODS)}, not {requested!r}")
+    if requested in ("auto", "bake"):
+        return "bake" if hair.baked else "none"
+    return requested
+
+
 class HairRenderDelegate:
     """Syncs prims into core buffers, then executes the composite pass."""
 
@@ -193,7 +210,9 @@ class HairRenderDelegate:
         self.mesh_triangles: np.ndarray | None = None
         self.mesh_colors: np.ndarray | None = None
         self.lights: list[dict] = []
-        self.stats = {"hairs_total": 0, "hairs_rendered": 0, "segments": 0, "samples": 0}
+        self.skin: list[MeshPrim] = []  # the meshes, for the skin-normal self-shadow method
+        self.stats = {"hairs_total": 0, "hairs_rendered": 0, "segments": 0, "samples": 0,
+                      "self_shadow": {"bake": 0, "skin": 0, "none": 0}}  # prims by the method they got
         self.times = {"tessellate": 0.0, "meshes": 0.0, "raster": 0.0}
 
     def sync_lights(self, lights: list[LightPrim], diagnostics=None) -> None:
@@ -236,9 +255,14 @@ class HairRenderDelegate:
             kwargs.update(curve_width_scale=np.ascontiguousarray(hair.curve_width_scale, np.float32))
         if hair.normals is not None:
             kwargs.update(normals=hair.normals.values, normals_interp=hair.normals.interp_code)
-        if hair.baked:
+        method = self_shadow_method(opt.self_shadow, hair)
+        self.stats["self_shadow"][method] += 1
+        if method == "bake":
             kwargs.update(ss_normal=hair.self_shadow_normal, ss_depth=hair.self_shadow_depth,
                           ss_scale=float(hair.self_shadow_scale or 1.0))
+        elif method == "skin":
+            skin = skin_self_shadow(hair, self.skin)
+            kwargs.update(ss_normal=skin.normal, ss_depth=skin.depth, ss_scale=skin.scale)
         if self.shadow_volume is not None:
             kwargs.update(shadow_volume=self.shadow_volume)
         min_w = opt.min_width_px if hair.widths is not None else max(opt.min_width_px, opt.fallback_width_px)
@@ -255,6 +279,7 @@ class HairRenderDelegate:
     def sync_meshes(self, meshes: list[MeshPrim]) -> None:
         """Project and Lambert-shade all mesh triangles (vectorised over triangles)."""
         t0 = time.perf_counter()
+        self.skin = list(meshes)
         tris, cols = [], []
         for mesh in meshes:
             world = mesh.points.astype(np.float64) @ mesh.to_world[:3, :3] + mesh.to_world[3, :3]
