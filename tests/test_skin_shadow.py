@@ -32,12 +32,14 @@ def test_straight_fur_on_a_sphere_closed_form():
     # the depth is linear in arc length: 1 at the root, 0 at the tip
     np.testing.assert_allclose(out["depth"].reshape(H, P), np.broadcast_to(1.0 - s, (H, P)), atol=1e-5)
     assert out["segment_normal_curves"] == H and out["fallback_curves"] == 0
-    # the scale: the layer's optical depth (pi/4) x (hairs per area) x (length x width); the root
-    # density comes from the mean nearest-root distance of a Poisson process: within a few percent
+    # the scale: the layer's optical depth along the normal, the integral of the extinction
+    # (pi/4) x w x H / (4 pi r^2) from r = 1 to 1 + L: (pi/4) x rho_root x w x L x R / (R + L). The
+    # densities come from the mean nearest-neighbour distance of a Poisson process: within a few percent
     density = H / (4.0 * np.pi)
     assert out["root_density"] == pytest.approx(density, rel=0.05)
+    assert out["tip_density"] == pytest.approx(density / (1.0 + L) ** 2, rel=0.05)
     assert out["mean_hair_area"] == pytest.approx(L * w, rel=1e-4)
-    assert out["scale"] == pytest.approx(np.pi / 4.0 * density * L * w, rel=0.05)
+    assert out["scale"] == pytest.approx(np.pi / 4.0 * density * w * L / (1.0 + L), rel=0.05)
 
 
 def test_depth_follows_arc_length_not_point_index():

@@ -1616,25 +1616,56 @@ def read_markdown(record: dict) -> str:
     return "\n".join(rows) + "\n"
 
 
-@benchmark("report", help="run read, render and bake and write docs/bench/README.md with plots")
+REPORT_SECTIONS = ("read", "render", "bake", "tolerance", "cull-lod", "selfshadow")
+
+
+def _run_section(name: str, common: dict, quick: bool) -> dict:
+    t0 = time.perf_counter()
+    if name == "read":
+        rec = bench_read(argparse.Namespace(**common, hairs=1_000_000, points=16))
+    elif name == "render":
+        rec = bench_render(argparse.Namespace(**common, opt_hairs=20_000, opt_resolution=[640, 480]))
+    elif name == "bake":
+        rec = bench_bake(argparse.Namespace(**common, accuracy_hairs=1_000_000, accuracy_width_scale=0.05,
+                                            samples=None))
+    else:
+        fn = {"tolerance": bench_tolerance, "cull-lod": bench_cull_lod, "selfshadow": bench_selfshadow}[name]
+        rec = fn(argparse.Namespace(**common, stages=list(ACCURACY_STAGES)))
+    rec["section_elapsed_s"] = time.perf_counter() - t0
+    rec["section_date"] = time.strftime("%Y-%m-%d %H:%M")
+    return rec
+
+
+@benchmark("report", help="run every benchmark section and write docs/bench/README.md with plots")
 def bench_report(args) -> dict:
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     if args.from_json:  # re-render the markdown and plots of an earlier run
         rec = json.loads(Path(args.from_json).read_text())
-        records = {k: rec[k] for k in ("read", "render", "bake") if k in rec}
+        records = {k: rec[k] for k in REPORT_SECTIONS if k in rec}
         return write_report(records, out, rec["elapsed_s"], rec.get("command", "python tools/bench.py report"),
                             rec.get("wait_quiet_s", QUIET["wait_s"]))
-    t0 = time.perf_counter()
     common = dict(work=args.work, repeat=args.repeat, json=None, quick=args.quick, wait_quiet=args.wait_quiet)
+    if args.sections:  # run only these, merged into the report's existing results.json
+        names = [n.strip() for n in args.sections.split(",") if n.strip()]
+        unknown = [n for n in names if n not in REPORT_SECTIONS]
+        if unknown:
+            raise SystemExit(f"--sections: unknown {', '.join(unknown)} (known: {', '.join(REPORT_SECTIONS)})")
+        prev_path = out / "results.json"
+        prev = json.loads(prev_path.read_text()) if prev_path.is_file() else {}
+        records = {k: prev[k] for k in REPORT_SECTIONS if k in prev}
+        for name in names:
+            _say(f"== {name}")
+            records[name] = _run_section(name, common, args.quick)
+            records[name]["section_command"] = "python tools/bench.py report --sections " + ",".join(names) + \
+                (" --quick" if args.quick else "") + (f" --repeat {args.repeat}" if args.repeat != 3 else "")
+        return write_report(records, out, prev.get("elapsed_s", 0.0), prev.get("command", "(sections only)"),
+                            prev.get("wait_quiet_s", QUIET["wait_s"]))
+    t0 = time.perf_counter()
     records = {}
-    _say("== read")
-    records["read"] = bench_read(argparse.Namespace(**common, hairs=1_000_000, points=16))
-    _say("== render")
-    records["render"] = bench_render(argparse.Namespace(**common, opt_hairs=20_000, opt_resolution=[640, 480]))
-    _say("== bake")
-    records["bake"] = bench_bake(argparse.Namespace(**common, accuracy_hairs=1_000_000, accuracy_width_scale=0.05,
-                                                    samples=None))
+    for name in REPORT_SECTIONS:
+        _say(f"== {name}")
+        records[name] = _run_section(name, common, args.quick)
     elapsed = time.perf_counter() - t0
     cmd = "python tools/bench.py report" + (" --quick" if args.quick else "") + \
         (f" --repeat {args.repeat}" if args.repeat != 3 else "")
@@ -1642,11 +1673,12 @@ def bench_report(args) -> dict:
 
 
 def write_report(records: dict, out: Path, elapsed: float, cmd: str, wait_s: float) -> dict:
-    """docs/bench/README.md, results.json and the plots from the three benchmarks' records."""
-    plots = {"render_scaling": _plot_render(records["render"], out),
-             "bake_tradeoff": _plot_bake(records["bake"], out),
-             "bake_transmittance": _plot_transmittance(records["bake"], out)}
-    m = records["render"]["machine"]
+    """docs/bench/README.md, results.json and the plots from the sections' records (each one optional)."""
+    plots = {"render_scaling": _plot_render(records["render"], out) if "render" in records else None,
+             "bake_tradeoff": _plot_bake(records["bake"], out) if "bake" in records else None,
+             "bake_transmittance": _plot_transmittance(records["bake"], out) if "bake" in records else None,
+             "accuracy_knobs": _plot_accuracy(records, out)}
+    m = next((records[k]["machine"] for k in REPORT_SECTIONS if k in records), {})
     doc = [
         "# hairusd benchmarks", "",
         f"Generated by `{cmd}` (from the repository root, after `pip install --no-build-isolation "
@@ -1662,13 +1694,24 @@ def write_report(records: dict, out: Path, elapsed: float, cmd: str, wait_s: flo
         "`tools/make_sample_stages.py --only furball --hairs N` (N hairs x 16 points, bspline pinned, ellipsoid "
         "skin, two hairtypes, camera, key/fill/rim lights), cached under `bench_out/stages/`. Raw numbers: "
         "[`results.json`](results.json).", "",
-        "Subcommands: `python tools/bench.py read|render|bake [--repeat R] [--quick] [--json FILE]`.", "",
-        "## Render (issue 4)", "", render_markdown(records["render"], plots), "",
-        "## Bake (issue 3)", "", bake_markdown(records["bake"], plots), "",
+        "Subcommands: `python tools/bench.py read|render|bake|tolerance|cull-lod|selfshadow [--repeat R] "
+        "[--quick] [--json FILE]`; `python tools/bench.py report --sections a,b` reruns only those sections and "
+        "merges them into `results.json` (the others keep their numbers; each section says when it ran).", "",
     ]
+    later = [f"`{k}`: {records[k]['section_date']}, {records[k]['section_elapsed_s'] / 60:.1f} min, by "
+             f"`{records[k]['section_command']}`" for k in REPORT_SECTIONS
+             if k in records and records[k].get("section_command")]
+    if later:
+        doc += ["Sections rerun since: " + "; ".join(later) + ".", ""]
+    if "render" in records:
+        doc += ["## Render (issue 4)", "", render_markdown(records["render"], plots), ""]
+    if "bake" in records:
+        doc += ["## Bake (issue 3)", "", bake_markdown(records["bake"], plots), ""]
     if plots.get("bake_transmittance"):
         doc += [f"![transmittance scatter]({plots['bake_transmittance']})", ""]
-    doc += ["## Read", "", read_markdown(records["read"]), ""]
+    doc += accuracy_markdown(records, plots)
+    if "read" in records:
+        doc += ["## Read", "", read_markdown(records["read"]), ""]
     loads = {name: _loads(rec) for name, rec in records.items()}
     doc += ["## Machine load", "",
             "Other processes' CPU use while each measured process ran, in CPUs (busy time of the whole machine "
@@ -1718,6 +1761,9 @@ def bench_report_args(p):
     p.add_argument("--out", default=str(DOCS), help=f"report folder (default {DOCS.relative_to(REPO)})")
     p.add_argument("--from", dest="from_json", metavar="RESULTS.json",
                    help="re-render the report from an earlier run's results.json (no measuring)")
+    p.add_argument("--sections", metavar="A,B",
+                   help="run only these sections (" + ",".join(REPORT_SECTIONS) + ") and merge them into the "
+                        "existing results.json under --out, then rewrite README.md from it")
 
 
 bench_report.add_arguments = bench_report_args
@@ -1970,6 +2016,402 @@ bench_filters.add_arguments = lambda p: (
 )
 
 
+# -- accuracy: time against error, the fast path against `hairusd render --reference` -----------------
+ACCURACY_STAGES = ("hairball", "furball", "longhair")
+ACCURACY_RESOLUTION = (160, 120)
+REFERENCE_VERSION = 1  # bump when the reference's look changes: cached reference images are rebuilt
+
+REFERENCE_CHILD = """
+import numpy as np
+import hairusd
+from hairusd.errors import Diagnostics
+from hairusd.render.frame import render
+cfg = json.loads(sys.argv[2])
+_import_rss = _rss_mb()
+t0 = time.perf_counter()
+result, view, scene = render(sys.argv[1], resolution=tuple(cfg["resolution"]), reference=True,
+                             diagnostics=Diagnostics(echo=False))
+_wall = time.perf_counter() - t0
+np.save(cfg["save"], np.asarray(result.rgba, np.float32))
+_extra = {"times": result.stats["times"], "hairs_rendered": result.stats["hairs_rendered"]}
+"""
+
+
+def ensure_reference_image(work: Path, stage: Path, res: tuple[int, int]) -> tuple[Path, dict]:
+    """``work/reference/<stage>_<W>x<H>.npy``: the stage's `--reference` render (premultiplied RGBA), built
+    once (tens of seconds at 160x120) and cached with what it was made from and how long it took."""
+    out = work / "reference"
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{stage.stem}_{res[0]}x{res[1]}.npy"
+    meta = path.with_suffix(".json")
+    src = stage.with_name(stage.name + ".src")
+    digest = f"v{REFERENCE_VERSION} " + _file_digest(stage) + (" " + src.read_text().strip() if src.is_file() else "")
+    if path.is_file() and meta.is_file():
+        info = json.loads(meta.read_text())
+        if info.get("digest") == digest:
+            return path, info
+    _say(f"rendering the reference of {stage.name} at {res[0]}x{res[1]} (once; cached) ...")
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.npy")
+    r = run_child(REFERENCE_CHILD, stage, work, timeout=1800, args=(json.dumps({"resolution": list(res),
+                                                                              "save": str(tmp)}),))
+    os.replace(tmp, path)
+    info = {"digest": digest, "wall_s": r["wall_s"], "times": r["times"], "peak_rss_mb": r["peak_rss_mb"],
+            "others_cpu": r["others_cpu"], "hairs_rendered": r["hairs_rendered"]}
+    meta.write_text(json.dumps(info, indent=1) + "\n")
+    _say(f"  reference in {r['wall_s']:.1f} s")
+    return path, info
+
+
+ACCURACY_CHILD = """
+import numpy as np
+import hairusd
+from hairusd.errors import Diagnostics
+from hairusd.render.delegate import RenderOptions
+from hairusd.render.frame import render_scene
+from hairusd.render.view import resolve_view
+from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
+from hairusd.scene.pipeline import build_scene
+cfg = json.loads(sys.argv[2])
+_import_rss = _rss_mb()
+diag = Diagnostics(echo=False)
+base = build_scene(sys.argv[1], diagnostics=diag)
+base.hair_prims()
+view = resolve_view(base.cameras(), base.render_settings(), diag, None, None, tuple(cfg["resolution"]))
+out = {}
+names = list(cfg["configs"])
+for i, name in enumerate([names[0]] + names):  # the first render warms up (texture loads, page cache)
+    c = cfg["configs"][name]
+    options = RenderOptions(**c.get("options", {}))
+    settings = FilterSettings(**{k: tuple(v) if isinstance(v, list) else v for k, v in c.get("filters", {}).items()})
+    c0 = time.process_time()
+    t0 = time.perf_counter()
+    scene = apply_filters(base, diag, view, settings, options)
+    scene.hair_prims()
+    t1 = time.perf_counter()
+    result = render_scene(scene, view, options)
+    t2 = time.perf_counter()
+    cpu = time.process_time() - c0
+    if i == 0:
+        continue
+    fs = filter_stats(scene)
+    np.save(cfg["images"] + "." + str(names.index(name)) + ".npy", np.asarray(result.rgba, np.float32))
+    times = result.stats["times"]
+    out[name] = {"filters_s": t1 - t0, "tessellate_s": times["tessellate"], "raster_s": times["raster"],
+                 "total_s": t2 - t0, "cpu_s": cpu, "hairs_tessellated": result.stats["hairs_rendered"],
+                 "segments": result.stats["segments"], "fragments": result.stats["fragments"],
+                 "hairs_culled": fs["hairs_culled"], "hairs_lod_dropped": fs["hairs_lod_dropped"],
+                 "hairs_clipped": fs["hairs_clipped"], "self_shadow": result.stats.get("self_shadow")}
+import dataclasses
+_extra = {"configs": out, "resolution": [view.width, view.height], "defaults": dataclasses.asdict(RenderOptions())}
+if cfg.get("time_bake"):  # what the bake costs (the voxel method's price, once per stage and frame)
+    from hairusd.bake.selfshadow import bake_scene
+    t0 = time.perf_counter()
+    bake_scene(base)
+    _extra["bake_s"] = time.perf_counter() - t0
+_wall = sum(v["total_s"] for v in out.values())
+"""
+
+
+def _srgb8(rgba):
+    """Premultiplied linear RGBA over black as the PNG shows it: sRGB in [0, 1] (FLIP's LDR input)."""
+    import numpy as np
+    c = np.clip(rgba[..., :3].astype(np.float64), 0.0, 1.0)
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055).astype(np.float32)
+
+
+def _flip(reference, test) -> float | None:
+    """Mean LDR FLIP (NVIDIA's flip-evaluator, default 67 pixels per degree) of the images over black; None
+    when the package is not installed."""
+    try:
+        import flip_evaluator
+    except ImportError:
+        return None
+    import numpy as np
+    ref, tst = _srgb8(reference), _srgb8(test)
+    # a cropped pair of identical black images has no error: FLIP needs some size; pad tiny images
+    _, mean, _ = flip_evaluator.evaluate(np.ascontiguousarray(ref), np.ascontiguousarray(tst), "LDR",
+                                         inputsRGB=True, applyMagma=False)
+    return float(mean)
+
+
+def _errors(img, ref) -> dict:
+    import numpy as np
+    diff = np.abs(img.astype(np.float64) - ref)
+    return {"mae": float(diff.mean()), "flip": _flip(ref, img),
+            "light_ratio": float(img[..., :3].sum() / max(float(ref[..., :3].sum()), 1e-30)),
+            "alpha_ratio": float(img[..., 3].sum() / max(float(ref[..., 3].sum()), 1e-30))}
+
+
+def accuracy_case(work: Path, label: str, stage: Path, configs: dict, baseline: str | None, repeat: int,
+                  res: tuple[int, int] = ACCURACY_RESOLUTION, time_bake: bool = False) -> dict:
+    """Every config of one stage rendered in fresh processes (interleaved, `repeat` rounds), timed, and
+    compared with the stage's reference render (and with the `baseline` config's image, if given)."""
+    import numpy as np
+    ref_path, ref_info = ensure_reference_image(work, stage, res)
+    ref = np.load(ref_path).astype(np.float64)
+    images = work / f".accuracy_{os.getpid()}"
+    cfg = {"configs": configs, "resolution": list(res), "images": str(images), "time_bake": time_bake}
+    runs = []
+    for i in range(repeat):
+        runs.append(run_child(ACCURACY_CHILD, stage, work, timeout=900, args=(json.dumps(cfg),)))
+        _say(f"  {label}: run {i + 1}/{repeat}: {runs[-1]['wall_s']:.2f} s")
+    imgs = {}
+    for k, name in enumerate(configs):
+        f = Path(f"{images}.{k}.npy")
+        imgs[name] = np.load(f)
+        f.unlink()
+    rows = {}
+    for name in configs:
+        per = [r["configs"][name] for r in runs]
+        med = {k: statistics.median(p[k] for p in per) for k in ("filters_s", "tessellate_s", "raster_s",
+                                                                   "total_s", "cpu_s")}
+        one = per[0]
+        rows[name] = {"config": configs[name],
+                      **{k: one[k] for k in ("hairs_tessellated", "segments", "fragments", "hairs_culled",
+                                             "hairs_lod_dropped", "hairs_clipped", "self_shadow")},
+                      **med, "vs_reference": _errors(imgs[name], ref),
+                      "vs_baseline": _errors(imgs[name], imgs[baseline].astype(np.float64))
+                      if baseline and name != baseline else None}
+    case = {"stage": label, "path": str(stage), "resolution": list(res), "baseline": baseline, "configs": rows,
+            "reference": ref_info, "others_cpu_median": _median([r.get("others_cpu") for r in runs]),
+            "render_defaults": runs[0]["defaults"]}
+    if time_bake:
+        case["bake_s_median"] = statistics.median(r["bake_s"] for r in runs)
+    return case
+
+
+def _accuracy_stages(work: Path, names) -> list[tuple[str, Path]]:
+    return [(name, ensure_baked(work, REPO / "sample_stages" / f"{name}.usda")) for name in names]
+
+
+TOLERANCES = (0.1, 0.25, 0.5, 1.0, 2.0, 4.0)
+MAX_PIECES = (4.0, 8.0, 16.0, 32.0, 0.0)  # 0: off
+
+
+def tolerance_configs() -> dict:
+    d = RENDER_OPTIONS_DEFAULTS
+    configs = {"converged (tolerance 0.02, piece 2)": {"options": {"tolerance_px": 0.02, "max_piece_px": 2.0}}}
+    for t in TOLERANCES:
+        name = f"tolerance {t:g}" + (" (default)" if t == d["tolerance_px"] else "")
+        configs[name] = {"options": {"tolerance_px": t}}
+    for p in MAX_PIECES:
+        if p == d["max_piece_px"]:
+            continue  # the default row of the tolerance sweep
+        configs[f"max piece {p:g}" if p else "max piece off"] = {"options": {"max_piece_px": p}}
+    return configs
+
+
+RENDER_OPTIONS_DEFAULTS = {"tolerance_px": 0.5, "max_piece_px": 16.0}  # checked against RenderOptions() (bench_tolerance)
+
+
+@benchmark("tolerance", help="tessellation tolerance and max piece length: time and error against the reference")
+def bench_tolerance(args) -> dict:
+    work = Path(args.work).resolve()
+    work.mkdir(parents=True, exist_ok=True)
+    record = {"benchmark": "tolerance", "repeat": args.repeat, "cases": [],
+              "note": "scene filters and self-shadowing at their defaults (the stages baked); only the knob varies"}
+    for name, path in _accuracy_stages(work, args.stages):
+        case = accuracy_case(work, name, path, tolerance_configs(), "converged (tolerance 0.02, piece 2)",
+                             args.repeat)
+        wrong = {k: (v, case["render_defaults"].get(k)) for k, v in RENDER_OPTIONS_DEFAULTS.items()
+                 if case["render_defaults"].get(k) != v}
+        if wrong:
+            raise SystemExit(f"RenderOptions defaults changed (bench.py's, the library's): {wrong}; "
+                             "update RENDER_OPTIONS_DEFAULTS")
+        record["cases"].append(case)
+        print("\n" + accuracy_table(case, "setting"))
+    record["machine"] = machine(work)
+    return record
+
+
+CULL_ANGLES = ((45.0, 90.0), (60.0, 100.0), (90.0, 125.0), (110.0, 150.0), (135.0, 180.0))
+LOD_DENSITIES = (2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
+
+
+def filter_curve_configs() -> dict:
+    configs = {"no filters": {"filters": {"clip": False, "cull": False, "lod": False}},
+               "clip only": {"filters": {"clip": True, "cull": False, "lod": False}},
+               "cull per hairtype (default)": {"filters": {"clip": True, "cull": True, "lod": False}}}
+    for lo, hi in CULL_ANGLES:
+        configs[f"cull {lo:g}-{hi:g}"] = {"filters": {"clip": True, "cull": True, "lod": False,
+                                                      "cull_angles": [lo, hi]}}
+    for dens in LOD_DENSITIES:
+        configs[f"LOD {dens:g}" + (" (default)" if dens == 16.0 else "")] = {
+            "filters": {"clip": True, "cull": False, "lod": True, "lod_hairs_per_pixel": dens}}
+    configs["all defaults"] = {"filters": {}}
+    return configs
+
+
+@benchmark("cull-lod", help="culling angles and LOD densities: time and error against the reference and the unfiltered render")
+def bench_cull_lod(args) -> dict:
+    work = Path(args.work).resolve()
+    work.mkdir(parents=True, exist_ok=True)
+    record = {"benchmark": "cull-lod", "repeat": args.repeat, "cases": []}
+    for name, path in _accuracy_stages(work, args.stages):
+        case = accuracy_case(work, name, path, filter_curve_configs(), "no filters", args.repeat)
+        record["cases"].append(case)
+        print("\n" + accuracy_table(case, "filters"))
+    record["machine"] = machine(work)
+    return record
+
+
+SELF_SHADOW_CONFIGS = {
+    "none": {"options": {"self_shadow": "none"}, "filters": {"clip": True, "cull": False, "lod": False}},
+    "skin normal": {"options": {"self_shadow": "skin"}, "filters": {"clip": True, "cull": False, "lod": False}},
+    "voxel bake": {"options": {"self_shadow": "bake"}, "filters": {"clip": True, "cull": False, "lod": False}},
+}
+
+
+@benchmark("selfshadow", help="self-shadow methods (none, skin normal, voxel bake): time and error against the reference")
+def bench_selfshadow(args) -> dict:
+    work = Path(args.work).resolve()
+    work.mkdir(parents=True, exist_ok=True)
+    record = {"benchmark": "selfshadow", "repeat": args.repeat, "cases": [],
+              "note": "clipping on, culling and LOD off in every row (culling needs the bake): only the "
+                      "self-shadow method differs"}
+    for name, path in _accuracy_stages(work, args.stages):
+        case = accuracy_case(work, name, path, SELF_SHADOW_CONFIGS, None, args.repeat, time_bake=True)
+        record["cases"].append(case)
+        print("\n" + accuracy_table(case, "self-shadow method"))
+    record["machine"] = machine(work)
+    return record
+
+
+def _accuracy_args(p):
+    p.add_argument("--stages", nargs="+", default=list(ACCURACY_STAGES), choices=list(ACCURACY_STAGES),
+                   help="sample stages (default: all three), baked once into --work")
+
+
+for _fn in (bench_tolerance, bench_cull_lod, bench_selfshadow):
+    _fn.add_arguments = _accuracy_args
+
+
+def _e(err: dict | None, key: str, spec: str) -> str:
+    return "–" if not err or err.get(key) is None else format(err[key], spec)
+
+
+def accuracy_table(case: dict, what: str) -> str:
+    w, h = case["resolution"]
+    base = case.get("baseline")
+    ref = case["reference"]
+    first = next(iter(case["configs"].values()))
+    lines = [f"**{case['stage']}**, {w}x{h}; reference render {ref['wall_s']:.1f} s; medians of the runs"
+             + (f"; `vs {base}`: error against that row's image" if base else ""), "",
+             f"| {what} | hairs | segments | fragments | render (s) | tessellate (s) | CPU (s) | speed-up (CPU) "
+             "| MAE | FLIP | light | alpha |" + (" MAE vs baseline | FLIP vs baseline |" if base else ""),
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|" + ("---:|---:|" if base else "")]
+    ref_cpu = case["configs"][base]["cpu_s"] if base else first["cpu_s"]
+    for name, r in case["configs"].items():
+        v = r["vs_reference"]
+        lines.append(f"| {name} | {_si(r['hairs_tessellated'])} | {_si(r['segments'])} | {_si(r['fragments'])} "
+                     f"| {r['total_s']:.3f} | {r['tessellate_s']:.3f} | {r['cpu_s']:.3f} "
+                     f"| {ref_cpu / max(r['cpu_s'], 1e-9):.2f}x | {_e(v, 'mae', '.4f')} | {_e(v, 'flip', '.4f')} "
+                     f"| {_e(v, 'light_ratio', '.3f')} | {_e(v, 'alpha_ratio', '.3f')} |"
+                     + (f" {_e(r['vs_baseline'], 'mae', '.4f')} | {_e(r['vs_baseline'], 'flip', '.4f')} |"
+                        if base else ""))
+    if "bake_s_median" in case:
+        lines += ["", f"The voxel bake itself (`bake_scene`, default resolution, K = 64): "
+                      f"{case['bake_s_median']:.2f} s, once per stage (and frame) and not in the render times."]
+    return "\n".join(lines)
+
+
+def _plot_accuracy(records: dict, out: Path) -> str | None:
+    """MAE against the reference over render CPU time: tolerance, max piece, cull angles, LOD density."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    panels = []
+    tol, cl = records.get("tolerance"), records.get("cull-lod")
+    if tol:
+        panels.append(("tessellation tolerance (px)", tol, lambda n: n.startswith("tolerance"),
+                       lambda n, c: f"{c['config']['options']['tolerance_px']:g}"))
+        panels.append(("max piece length (px)", tol, lambda n: n.startswith("max piece") or "(default)" in n,
+                       lambda n, c: "off" if c["config"]["options"].get("max_piece_px", 16.0) == 0 else
+                       f"{c['config']['options'].get('max_piece_px', 16.0):g}"))
+    if cl:
+        panels.append(("cull angles (fade-cull, deg)", cl, lambda n: n.startswith("cull") or n == "clip only",
+                       lambda n, c: "off" if n == "clip only" else "hairtype" if "hairtype" in n else n[5:]))
+        panels.append(("LOD density (hairs per pixel)", cl, lambda n: n.startswith("LOD") or n == "clip only",
+                       lambda n, c: "off" if n == "clip only" else f"{c['config']['filters']['lod_hairs_per_pixel']:g}"))
+    if not panels:
+        return None
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 4.0), squeeze=False)
+    for ax, (title, rec, pick, label) in zip(axes[0], panels):
+        for i, case in enumerate(rec["cases"]):
+            rows = [(n, c) for n, c in case["configs"].items() if pick(n)]
+            xs = [c["cpu_s"] for _, c in rows]
+            ys = [c["vs_reference"]["mae"] for _, c in rows]
+            ax.plot(xs, ys, "o", color=f"C{i}", label=case["stage"])
+            for (n, c), x, y in zip(rows, xs, ys):
+                ax.annotate(label(n, c), (x, y), textcoords="offset points", xytext=(3, 3), fontsize=7, color=f"C{i}")
+        ax.set_xscale("log")
+        ax.set_xlabel("render CPU seconds (median)")
+        ax.set_ylabel("MAE vs reference (premultiplied RGBA)")
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("hairusd render: time against error for each knob (sample stages, 160x120, baked)")
+    fig.tight_layout()
+    name = "accuracy_knobs.png"
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return name
+
+
+def accuracy_markdown(records: dict, plots: dict) -> list[str]:
+    """The report's accuracy sections (each only when its record is there)."""
+    doc = []
+    if not any(records.get(k) for k in ("tolerance", "cull-lod", "selfshadow")):
+        return doc
+    doc += ["## Speed against error (issue 7)", "",
+            "Each knob on its own, the rest at the defaults, on the sample stages baked (`hairusd bake`, cached "
+            "in the work folder) at 160x120. Error: mean absolute error (MAE) of premultiplied linear RGBA against "
+            "the stage's `hairusd render --reference` image at the same camera and resolution (every hair, "
+            "uniform fine tessellation, exact compositing, 16 spp, self-shadowing counted through the actual "
+            "strands; cached in `bench_out/reference/`), and mean FLIP (NVIDIA's `flip-evaluator`, LDR, 67 "
+            "pixels per degree) of the two images over black in sRGB, as the PNGs show them. `light` and "
+            "`alpha`: the image's sum of RGB and of alpha over the reference's. Times: the render (filters + "
+            "tessellation + raster) in a warm process, median of the fresh-process runs; at this size they are "
+            "tens of milliseconds and noisy, the segment and fragment counts are exact. Commands: `python "
+            "tools/bench.py tolerance|cull-lod|selfshadow`, or `python tools/bench.py report --sections "
+            "tolerance,cull-lod,selfshadow` to merge them into this report.", ""]
+    if plots.get("accuracy_knobs"):
+        doc += [f"![time against error per knob]({plots['accuracy_knobs']})", ""]
+    tol = records.get("tolerance")
+    if tol:
+        doc += ["### Tessellation: `tolerance_px` and `max_piece_px`", "",
+                "Adaptive tessellation splits each segment until its projected control polygon is within "
+                "`tolerance_px` of the chord, and no piece is longer than `max_piece_px` on screen (shading is "
+                "per vertex). `vs baseline`: against the same fast path with a converged tessellation "
+                "(tolerance 0.02 px, pieces <= 2 px), which isolates the knob from the other approximations "
+                "(self-shadow model, culling, LOD), whose error is the floor of the MAE column.", ""]
+        for case in tol["cases"]:
+            doc += [accuracy_table(case, "setting"), ""]
+    cl = records.get("cull-lod")
+    if cl:
+        doc += ["### Culling angles and LOD density", "",
+                "Hair culling by the baked self-shadow normal (fade from the first angle to the second, between "
+                "the normal and the view; `per hairtype` is each hairtype's `cullFadeAngle`/`cullAngle`) with LOD "
+                "off, and LOD at several densities (hairs kept per pixel where denser) with culling off; clipping "
+                "on in both. `vs baseline`: against the unfiltered render (`no filters`), i.e. what the filter "
+                "alone changes; MAE: against the reference, where the self-shadow model's error is the floor. "
+                "The same filters at 640x480 and other camera distances: `python tools/bench.py filters`.", ""]
+        for case in cl["cases"]:
+            doc += [accuracy_table(case, "filters"), ""]
+    ss = records.get("selfshadow")
+    if ss:
+        doc += ["### Self-shadow method: none, skin normal, voxel bake", "",
+                "`--self-shadow none|skin|bake`. Skin normal: the sphere model with the normal of the skin "
+                "vertex nearest each root (the stage's meshes; the first segment's direction where there is "
+                "none) and depth = arc length from the tip / hair length, scaled by the hair layer's optical "
+                "depth ((pi/4) x hair area per skin area, from the roots' spacing): no bake, computed at render "
+                "time (in the tessellate time). Voxel bake: the stage's `hairusd bake` data. Clipping on, culling "
+                "and LOD off in every row, so that only the self-shadowing differs.", ""]
+        for case in ss["cases"]:
+            doc += [accuracy_table(case, "self-shadow method"), ""]
+    return doc
+
+
 # -- command line ---------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
@@ -2003,7 +2445,8 @@ def main(argv=None) -> int:
         args.repeat = 1 if getattr(args, "quick", False) else 5 if args.command == "read" else 3
     QUIET["wait_s"] = max(0.0, args.wait_quiet)
     QUIET["budget_s"] = 20.0 * QUIET["wait_s"]
-    if args.command in ("read", "render", "bake", "report") and not getattr(args, "from_json", None):
+    if args.command in ("read", "render", "bake", "report", "tolerance", "cull-lod", "selfshadow") and \
+            not getattr(args, "from_json", None):
         snapshot_hairusd(Path(args.work).resolve())
     if args.repeat < 1:
         raise SystemExit("--repeat must be at least 1")

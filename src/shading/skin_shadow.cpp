@@ -20,6 +20,37 @@ constexpr double kMaxCellsPerAxis = double(1 << 20);
 
 }  // namespace
 
+namespace {
+
+// The mean nearest-neighbour distance of `samples` evenly strided finite rows of pts (n x 3; 0 = all),
+// 0 when fewer than two rows are finite.
+double mean_nn_spacing(const std::vector<float>& pts, size_t n, size_t samples) {
+    std::vector<uint32_t> finite;
+    for (size_t c = 0; c < n; ++c)
+        if (finite3(pts.data() + c * 3)) finite.push_back(uint32_t(c));
+    if (finite.size() < 2) return 0.0;
+    const PointGrid grid(pts.data(), n);
+    const size_t m = samples == 0 ? finite.size() : std::min(samples, finite.size());
+    std::vector<double> spacing(m, std::numeric_limits<double>::quiet_NaN());
+    parallel_for(m, [&](size_t b, size_t e, unsigned) {
+        for (size_t s = b; s < e; ++s) {
+            const uint32_t c = finite[size_t((double(s) + 0.5) * double(finite.size()) / double(m))];
+            double d2;
+            if (grid.nearest(pts.data() + size_t(c) * 3, int64_t(c), d2, 16) >= 0) spacing[s] = std::sqrt(d2);
+        }
+    }, 256);
+    double sum = 0.0;
+    size_t used = 0;
+    for (double d : spacing)
+        if (std::isfinite(d)) {
+            sum += d;
+            ++used;
+        }
+    return used ? sum / double(used) : 0.0;
+}
+
+}  // namespace
+
 PointGrid::PointGrid(const float* points, size_t n, double cell) : pts_(points) {
     double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
                     std::numeric_limits<double>::infinity()};
@@ -109,7 +140,7 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
     const std::vector<int64_t> off = prefix_offsets(counts, curves);
     std::atomic<int64_t> from_skin{0}, from_segment{0}, fallback{0};
     std::vector<double> hair_area(curves, 0.0);
-    std::vector<float> roots(curves * 3, std::numeric_limits<float>::quiet_NaN());
+    std::vector<float> roots(curves * 3, std::numeric_limits<float>::quiet_NaN()), tips(roots);
     parallel_for(curves, [&](size_t b, size_t e, unsigned) {
         int64_t n_skin = 0, n_seg = 0, n_fb = 0;
         for (size_t c = b; c < e; ++c) {
@@ -174,6 +205,11 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
             }
             hair_area[c] = area;
             if (finite3(P)) std::copy(P, P + 3, roots.data() + c * 3);
+            for (int64_t i = n - 1; i > 0; --i)  // the tip: the last finite point after the root
+                if (finite3(P + i * 3)) {
+                    std::copy(P + i * 3, P + i * 3 + 3, tips.data() + c * 3);
+                    break;
+                }
         }
         from_skin += n_skin;
         from_segment += n_seg;
@@ -194,34 +230,18 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
     st.mean_hair_area = hairs ? area_sum / double(hairs) : 0.0;
     st.scale = 1.0;
     if (!widths) return st;
-    std::vector<uint32_t> finite_roots;
-    for (size_t c = 0; c < curves; ++c)
-        if (finite3(roots.data() + c * 3)) finite_roots.push_back(uint32_t(c));
-    if (finite_roots.size() < 2) {
+    const double root_spacing = mean_nn_spacing(roots, curves, density_samples);
+    const double tip_spacing = mean_nn_spacing(tips, curves, density_samples);
+    st.mean_root_spacing = root_spacing;
+    st.mean_tip_spacing = tip_spacing;
+    if (!(root_spacing > 0.0) || !(tip_spacing > 0.0)) {
         st.scale = 1e-6;  // no neighbours: no layer to shadow through
         return st;
     }
-    const PointGrid grid(roots.data(), curves);
-    const size_t m = density_samples == 0 ? finite_roots.size() : std::min(density_samples, finite_roots.size());
-    std::vector<double> spacing(m, std::numeric_limits<double>::quiet_NaN());
-    parallel_for(m, [&](size_t b, size_t e, unsigned) {
-        for (size_t s = b; s < e; ++s) {
-            const uint32_t c = finite_roots[size_t((double(s) + 0.5) * double(finite_roots.size()) / double(m))];
-            double d2;
-            if (grid.nearest(roots.data() + size_t(c) * 3, int64_t(c), d2, 16) >= 0) spacing[s] = std::sqrt(d2);
-        }
-    }, 256);
-    double sum = 0.0;
-    size_t used = 0;
-    for (double d : spacing)
-        if (std::isfinite(d)) {
-            sum += d;
-            ++used;
-        }
-    st.mean_root_spacing = used ? sum / double(used) : 0.0;
-    st.root_density = st.mean_root_spacing > 0.0 ? 1.0 / (4.0 * st.mean_root_spacing * st.mean_root_spacing) : 0.0;
+    st.root_density = 1.0 / (4.0 * root_spacing * root_spacing);
+    st.tip_density = 1.0 / (4.0 * tip_spacing * tip_spacing);
     const double kPi = 3.14159265358979323846;
-    st.scale = std::max(1e-6, 0.25 * kPi * st.root_density * st.mean_hair_area);
+    st.scale = std::max(1e-6, 0.25 * kPi * std::sqrt(st.root_density * st.tip_density) * st.mean_hair_area);
     if (!std::isfinite(st.scale)) st.scale = 1.0;
     return st;
 }

@@ -3,8 +3,12 @@
 // sphere-model normal, and its depth is the normalised arc length from the tip
 // (1 at the root, 0 at the tip). The depth scale (the optical depth at depth 1,
 // what the bake's scale is) is the optical depth of the hair layer along the skin
-// normal: (pi/4) x hair area per unit skin area, the skin area per hair coming
-// from the roots' mean nearest-neighbour distance (2D Poisson: density = 1 / (4 d^2)).
+// normal, with the bake's extinction (pi/4 x hair area per volume):
+//   tau = (pi/4) x mean(hair length x width) x sqrt(root density x tip density),
+// the densities (hairs per area) from the mean nearest-neighbour distance d of the
+// roots and of the tips (2D Poisson: 1 / (4 d^2)). On a flat skin the two densities
+// agree; for straight radial hair of length L on a sphere of radius R the geometric
+// mean gives the exact integral of the thinning layer, rho_root R / (R + L).
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -36,7 +40,9 @@ struct SkinShadowStats {
     double scale = 1.0;             // optical depth at depth 1 (the root), >= 1e-6
     double root_density = 0.0;      // roots per unit area (object space)
     double mean_hair_area = 0.0;    // mean over hairs of length x mean width (object space)
+    double tip_density = 0.0;       // tips per unit area (object space)
     double mean_root_spacing = 0.0; // mean nearest-root distance of the sampled roots
+    double mean_tip_spacing = 0.0;  // the same for the tips
     int64_t skin_normal_curves = 0;    // normal from root_normals
     int64_t segment_normal_curves = 0; // normal from the first non-degenerate segment
     int64_t fallback_curves = 0;       // no usable direction: (0, 0, 1)
