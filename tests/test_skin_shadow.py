@@ -34,12 +34,30 @@ def test_straight_fur_on_a_sphere_closed_form():
     assert out["segment_normal_curves"] == H and out["fallback_curves"] == 0
     # the scale: the layer's optical depth along the normal, the integral of the extinction
     # (pi/4) x w x H / (4 pi r^2) from r = 1 to 1 + L: (pi/4) x rho_root x w x L x R / (R + L). The
-    # densities come from the mean nearest-neighbour distance of a Poisson process: within a few percent
+    # density comes from the mean nearest-neighbour distance of a Poisson process (within a few percent),
+    # R from the radial normals of neighbouring roots, the height is L
     density = H / (4.0 * np.pi)
     assert out["root_density"] == pytest.approx(density, rel=0.05)
-    assert out["tip_density"] == pytest.approx(density / (1.0 + L) ** 2, rel=0.05)
+    assert out["skin_radius"] == pytest.approx(1.0, rel=0.02)
+    assert out["mean_height"] == pytest.approx(L, rel=1e-4)
     assert out["mean_hair_area"] == pytest.approx(L * w, rel=1e-4)
     assert out["scale"] == pytest.approx(np.pi / 4.0 * density * w * L / (1.0 + L), rel=0.05)
+
+
+def test_flat_skin_scale_is_the_flat_layer():
+    # straight hairs standing up from the plane z = 0 (roots on a jittered grid): no curvature correction
+    rng = np.random.default_rng(1)
+    g = np.stack(np.meshgrid(np.arange(150), np.arange(150)), -1).reshape(-1, 2).astype(np.float64)
+    g += rng.uniform(-0.3, 0.3, g.shape)
+    roots = np.concatenate([g * 0.01, np.zeros((len(g), 1))], axis=1)
+    pts = (roots[:, None, :] + np.array([0, 0, 0.2])[None, None, :] * np.linspace(0, 1, 5)[None, :, None])
+    out = _core.skin_shadow(pts.reshape(-1, 3).astype(np.float32), np.full(len(g), 5, np.int32),
+                            np.full(len(g) * 5, 0.001, np.float32), density_samples=0)
+    assert np.isinf(out["skin_radius"])
+    d = np.sqrt(((roots[:, None, :2] - roots[None, ::97, :2]) ** 2).sum(-1))
+    d[d == 0] = np.inf
+    assert out["mean_root_spacing"] == pytest.approx(d.min(axis=0).mean(), rel=0.05)
+    assert out["scale"] == pytest.approx(np.pi / 4.0 * out["root_density"] * 0.2 * 0.001, rel=1e-6)
 
 
 def test_depth_follows_arc_length_not_point_index():

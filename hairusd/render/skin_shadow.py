@@ -6,8 +6,8 @@ the root, 0 at the tip). The skin normal is the vertex normal of the skin mesh v
 root (the stage's meshes, oriented to the side the hair grows to); a hair with no skin vertex near
 its root (or a stage without meshes) uses the direction of its first segment instead. The depth
 scale (the optical depth at the root) is the hair layer's: (pi/4) x hair area per unit skin area,
-from the spacing of the roots and of the tips (their geometric mean: a layer that thins outwards, as
-on a small head, is less deep than its roots alone say). The per-point work is ``_core.skin_shadow`` and ``_core.nearest_points``.
+from the roots' spacing, thinned by R / (R + height) where the skin curves (radius R, from the
+normals of neighbouring roots): hair standing out of a small head spreads as it rises. The per-point work is ``_core.skin_shadow`` and ``_core.nearest_points``.
 """
 from __future__ import annotations
 
@@ -99,6 +99,6 @@ def skin_self_shadow(hair: HairPrim, meshes: list[MeshPrim] | None = None) -> Sk
     root_normals, _ = root_skin_normals(hair, list(meshes or []))
     out = _core.skin_shadow(hair.points, hair.counts,
                             None if widths is None else np.ascontiguousarray(widths, np.float32), root_normals)
-    stats = {k: out[k] for k in ("root_density", "tip_density", "mean_hair_area", "mean_root_spacing", "skin_normal_curves",
+    stats = {k: out[k] for k in ("root_density", "mean_hair_area", "mean_root_spacing", "skin_radius", "mean_height", "skin_normal_curves",
                                  "segment_normal_curves", "fallback_curves")}
     return SkinShadow(out["normals"], out["depth"], float(out["scale"]), stats)

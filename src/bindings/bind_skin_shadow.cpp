@@ -49,8 +49,8 @@ nb::dict skin_shadow_py(In<float> points, In<int32_t> counts, std::optional<In<f
     d["root_density"] = st.root_density;
     d["mean_hair_area"] = st.mean_hair_area;
     d["mean_root_spacing"] = st.mean_root_spacing;
-    d["tip_density"] = st.tip_density;
-    d["mean_tip_spacing"] = st.mean_tip_spacing;
+    d["skin_radius"] = st.skin_radius;
+    d["mean_height"] = st.mean_height;
     d["skin_normal_curves"] = st.skin_normal_curves;
     d["segment_normal_curves"] = st.segment_normal_curves;
     d["fallback_curves"] = st.fallback_curves;
@@ -77,9 +77,9 @@ void bind_skin_shadow(nb::module_& m) {
           "The skin-normal self-shadow model per control point: normals float32[N, 3] (the skin normal at\n"
           "each hair's root: root_normals[C, 3], else the direction of its first non-degenerate segment) and\n"
           "depth float32[N] (normalised arc length from the tip: 1 at the root, 0 at the tip), with scale\n"
-          "(the optical depth at depth 1: (pi/4) x mean hair area x sqrt(root density x tip density), the\n"
-          "densities from the mean nearest-neighbour distance of density_samples roots and tips; 1 without\n"
-          "widths) and counts of where each\n"
+          "(the optical depth at depth 1: (pi/4) x root density x mean hair area x R / (R + height), the\n"
+          "density from the mean nearest-root distance and R, the skin's radius of curvature, from the\n"
+          "normals of neighbouring roots; density_samples roots are sampled; 1 without widths) and counts of where each\n"
           "curve's normal came from. Returns a dict.");
     m.def("nearest_points", &nearest_points_py, nb::arg("points"), nb::arg("queries"), nb::arg("max_rings") = 8,
           "For each query (float32[Q, 3]) the index of the nearest row of points (float32[N, 3]), int64[Q];\n"

@@ -22,31 +22,32 @@ constexpr double kMaxCellsPerAxis = double(1 << 20);
 
 namespace {
 
-// The mean nearest-neighbour distance of `samples` evenly strided finite rows of pts (n x 3; 0 = all),
-// 0 when fewer than two rows are finite.
-double mean_nn_spacing(const std::vector<float>& pts, size_t n, size_t samples) {
+struct Neighbour {
+    uint32_t of, nearest;
+    double dist;
+};
+
+// The nearest other row of `samples` evenly strided finite rows of pts (n x 3; 0 = all); empty when
+// fewer than two rows are finite.
+std::vector<Neighbour> nearest_pairs(const std::vector<float>& pts, size_t n, size_t samples) {
     std::vector<uint32_t> finite;
     for (size_t c = 0; c < n; ++c)
         if (finite3(pts.data() + c * 3)) finite.push_back(uint32_t(c));
-    if (finite.size() < 2) return 0.0;
+    if (finite.size() < 2) return {};
     const PointGrid grid(pts.data(), n);
     const size_t m = samples == 0 ? finite.size() : std::min(samples, finite.size());
-    std::vector<double> spacing(m, std::numeric_limits<double>::quiet_NaN());
+    std::vector<Neighbour> out(m, Neighbour{0, 0, -1.0});
     parallel_for(m, [&](size_t b, size_t e, unsigned) {
         for (size_t s = b; s < e; ++s) {
             const uint32_t c = finite[size_t((double(s) + 0.5) * double(finite.size()) / double(m))];
             double d2;
-            if (grid.nearest(pts.data() + size_t(c) * 3, int64_t(c), d2, 16) >= 0) spacing[s] = std::sqrt(d2);
+            const int64_t j = grid.nearest(pts.data() + size_t(c) * 3, int64_t(c), d2, 16);
+            if (j >= 0) out[s] = Neighbour{c, uint32_t(j), std::sqrt(d2)};
         }
     }, 256);
-    double sum = 0.0;
-    size_t used = 0;
-    for (double d : spacing)
-        if (std::isfinite(d)) {
-            sum += d;
-            ++used;
-        }
-    return used ? sum / double(used) : 0.0;
+    out.erase(std::remove_if(out.begin(), out.end(), [](const Neighbour& x) { return !(x.dist >= 0.0); }),
+              out.end());
+    return out;
 }
 
 }  // namespace
@@ -140,7 +141,8 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
     const std::vector<int64_t> off = prefix_offsets(counts, curves);
     std::atomic<int64_t> from_skin{0}, from_segment{0}, fallback{0};
     std::vector<double> hair_area(curves, 0.0);
-    std::vector<float> roots(curves * 3, std::numeric_limits<float>::quiet_NaN()), tips(roots);
+    std::vector<float> roots(curves * 3, std::numeric_limits<float>::quiet_NaN()), dirs(curves * 3, 0.f);
+    std::vector<double> height(curves, 0.0);
     parallel_for(curves, [&](size_t b, size_t e, unsigned) {
         int64_t n_skin = 0, n_seg = 0, n_fb = 0;
         for (size_t c = b; c < e; ++c) {
@@ -204,12 +206,16 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
                 depth[a + i] = ok ? std::clamp(float(1.0 - double(depth[a + i]) / total), 0.f, 1.f) : 0.f;
             }
             hair_area[c] = area;
-            if (finite3(P)) std::copy(P, P + 3, roots.data() + c * 3);
-            for (int64_t i = n - 1; i > 0; --i)  // the tip: the last finite point after the root
-                if (finite3(P + i * 3)) {
-                    std::copy(P + i * 3, P + i * 3 + 3, tips.data() + c * 3);
-                    break;
-                }
+            std::copy(dir, dir + 3, dirs.data() + c * 3);
+            if (finite3(P)) {
+                std::copy(P, P + 3, roots.data() + c * 3);
+                double h = 0.0;  // how far the hair reaches above the skin, along the normal
+                for (int64_t i = 1; i < n; ++i)
+                    if (finite3(P + i * 3))
+                        h = std::max(h, double(P[i * 3] - P[0]) * dir[0] + double(P[i * 3 + 1] - P[1]) * dir[1] +
+                                            double(P[i * 3 + 2] - P[2]) * dir[2]);
+                height[c] = h;
+            }
         }
         from_skin += n_skin;
         from_segment += n_seg;
@@ -219,7 +225,7 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
     st.segment_normal_curves = from_segment;
     st.fallback_curves = fallback;
 
-    // the scale: (pi/4) x hair area per unit skin area, the root density from the mean nearest-root distance
+    // the scale: (pi/4) x hair area per unit skin area
     double area_sum = 0.0;
     size_t hairs = 0;
     for (size_t c = 0; c < curves; ++c)
@@ -230,18 +236,39 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
     st.mean_hair_area = hairs ? area_sum / double(hairs) : 0.0;
     st.scale = 1.0;
     if (!widths) return st;
-    const double root_spacing = mean_nn_spacing(roots, curves, density_samples);
-    const double tip_spacing = mean_nn_spacing(tips, curves, density_samples);
-    st.mean_root_spacing = root_spacing;
-    st.mean_tip_spacing = tip_spacing;
-    if (!(root_spacing > 0.0) || !(tip_spacing > 0.0)) {
+    const std::vector<Neighbour> pairs = nearest_pairs(roots, curves, density_samples);
+    if (pairs.empty()) {
         st.scale = 1e-6;  // no neighbours: no layer to shadow through
         return st;
     }
-    st.root_density = 1.0 / (4.0 * root_spacing * root_spacing);
-    st.tip_density = 1.0 / (4.0 * tip_spacing * tip_spacing);
+    // density (2D Poisson: mean nearest distance 1 / (2 sqrt(rho))) and curvature (the normal turns by
+    // |dn| over |dp| between neighbouring roots: 1/R on a sphere of radius R)
+    double dsum = 0.0, ksum = 0.0;
+    size_t kn = 0;
+    for (const Neighbour& nb : pairs) {
+        dsum += nb.dist;
+        if (nb.dist > 0.0) {
+            const float* u = dirs.data() + size_t(nb.of) * 3;
+            const float* v = dirs.data() + size_t(nb.nearest) * 3;
+            const double dx = u[0] - v[0], dy = u[1] - v[1], dz = u[2] - v[2];
+            ksum += std::sqrt(dx * dx + dy * dy + dz * dz) / nb.dist;
+            ++kn;
+        }
+    }
+    st.mean_root_spacing = dsum / double(pairs.size());
+    st.root_density = st.mean_root_spacing > 0.0 ? 1.0 / (4.0 * st.mean_root_spacing * st.mean_root_spacing) : 0.0;
+    const double curvature = kn ? ksum / double(kn) : 0.0;
+    st.skin_radius = curvature > 0.0 ? 1.0 / curvature : std::numeric_limits<double>::infinity();
+    // the layer thins as it rises over a convex skin: hair area x R / (R + height) per hair
+    double thinned = 0.0, hsum = 0.0;
+    for (size_t c = 0; c < curves; ++c)
+        if (off[c + 1] > off[c]) {
+            hsum += height[c];
+            thinned += curvature > 0.0 ? hair_area[c] / (1.0 + height[c] * curvature) : hair_area[c];
+        }
+    st.mean_height = hairs ? hsum / double(hairs) : 0.0;
     const double kPi = 3.14159265358979323846;
-    st.scale = std::max(1e-6, 0.25 * kPi * std::sqrt(st.root_density * st.tip_density) * st.mean_hair_area);
+    st.scale = std::max(1e-6, 0.25 * kPi * st.root_density * (hairs ? thinned / double(hairs) : 0.0));
     if (!std::isfinite(st.scale)) st.scale = 1.0;
     return st;
 }

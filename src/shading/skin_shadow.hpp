@@ -4,11 +4,12 @@
 // (1 at the root, 0 at the tip). The depth scale (the optical depth at depth 1,
 // what the bake's scale is) is the optical depth of the hair layer along the skin
 // normal, with the bake's extinction (pi/4 x hair area per volume):
-//   tau = (pi/4) x mean(hair length x width) x sqrt(root density x tip density),
-// the densities (hairs per area) from the mean nearest-neighbour distance d of the
-// roots and of the tips (2D Poisson: 1 / (4 d^2)). On a flat skin the two densities
-// agree; for straight radial hair of length L on a sphere of radius R the geometric
-// mean gives the exact integral of the thinning layer, rho_root R / (R + L).
+//   tau = (pi/4) x root density x mean over hairs of (length x width x R / (R + h)),
+// the root density (hairs per area) from the roots' mean nearest-neighbour distance
+// d (2D Poisson: 1 / (4 d^2)), R the skin's radius of curvature (|n_i - n_j| / |p_i - p_j|
+// between neighbouring roots, averaged) and h how far the hair rises above its root
+// along the normal: straight radial hair of length L on a sphere of radius R gives the
+// exact integral of the thinning layer, rho L w R / (R + L); a flat skin gives rho L w.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -40,9 +41,9 @@ struct SkinShadowStats {
     double scale = 1.0;             // optical depth at depth 1 (the root), >= 1e-6
     double root_density = 0.0;      // roots per unit area (object space)
     double mean_hair_area = 0.0;    // mean over hairs of length x mean width (object space)
-    double tip_density = 0.0;       // tips per unit area (object space)
     double mean_root_spacing = 0.0; // mean nearest-root distance of the sampled roots
-    double mean_tip_spacing = 0.0;  // the same for the tips
+    double skin_radius = 0.0;       // the skin's mean radius of curvature (inf: flat)
+    double mean_height = 0.0;       // mean height of the hairs above their roots, along the normal
     int64_t skin_normal_curves = 0;    // normal from root_normals
     int64_t segment_normal_curves = 0; // normal from the first non-degenerate segment
     int64_t fallback_curves = 0;       // no usable direction: (0, 0, 1)
