@@ -16,7 +16,7 @@ namespace {
 
 bool finite3(const float* p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]); }
 
-constexpr double kMaxCellsPerAxis = double(1 << 20);
+constexpr double kMaxCells = double(1 << 22);  // 16 MB of cell starts at most
 
 }  // namespace
 
@@ -73,44 +73,49 @@ PointGrid::PointGrid(const float* points, size_t n, double cell) : pts_(points) 
         const double surface = 2.0 * (ex * ey + ey * ez + ez * ex);
         cell = surface > 0.0 ? std::sqrt(surface / double(finite)) : extent / std::max(1.0, double(finite));
     }
-    cell_ = std::max({cell, extent / kMaxCellsPerAxis, 1e-30});
+    // a dense grid of at most kMaxCells cells: coarser cells where the set would need more
+    cell = std::max(cell, 1e-30 + extent * 1e-7);
+    for (;;) {
+        for (int k = 0; k < 3; ++k) dims_[k] = int64_t(std::floor((hi[k] - lo[k]) / cell)) + 1;
+        if (double(dims_[0]) * double(dims_[1]) * double(dims_[2]) <= kMaxCells) break;
+        cell *= 1.25;
+    }
+    cell_ = cell;
     for (int k = 0; k < 3; ++k) origin_[k] = lo[k];
-    keys_.reserve(finite);
-    order_.reserve(finite);
-    std::vector<std::pair<int64_t, uint32_t>> entries;
-    entries.reserve(finite);
-    for (size_t i = 0; i < n; ++i) {
+    const size_t cells = size_t(dims_[0] * dims_[1] * dims_[2]);
+    start_.assign(cells + 1, 0);
+    std::vector<uint32_t> slot(n, 0);
+    for (size_t i = 0; i < n; ++i) {  // counting sort of the points by cell
         const float* p = points + i * 3;
         if (!finite3(p)) continue;
-        entries.emplace_back(key(int64_t((p[0] - origin_[0]) / cell_), int64_t((p[1] - origin_[1]) / cell_),
-                                 int64_t((p[2] - origin_[2]) / cell_)),
-                             uint32_t(i));
+        slot[i] = uint32_t(index(cell_of(p[0], 0), cell_of(p[1], 1), cell_of(p[2], 2)));
+        ++start_[slot[i] + 1];
     }
-    std::sort(entries.begin(), entries.end());
-    for (const auto& e : entries) {
-        keys_.push_back(e.first);
-        order_.push_back(e.second);
-    }
+    for (size_t c = 0; c < cells; ++c) start_[c + 1] += start_[c];
+    order_.resize(finite);
+    std::vector<uint32_t> fill(start_.begin(), start_.end() - 1);
+    for (size_t i = 0; i < n; ++i)
+        if (finite3(points + i * 3)) order_[fill[slot[i]]++] = uint32_t(i);
 }
 
-int64_t PointGrid::key(int64_t x, int64_t y, int64_t z) const {
-    // 21 bits per axis (cells per axis <= 2^20, offsets by a few rings stay inside)
-    constexpr int64_t B = int64_t(1) << 21, off = int64_t(1) << 20;
-    return ((x + off) & (B - 1)) | (((y + off) & (B - 1)) << 21) | (((z + off) & (B - 1)) << 42);
+int64_t PointGrid::cell_of(double v, int axis) const {
+    return std::clamp(int64_t(std::floor((v - origin_[axis]) / cell_)), int64_t(0), dims_[axis] - 1);
 }
+
+int64_t PointGrid::index(int64_t x, int64_t y, int64_t z) const { return x + dims_[0] * (y + dims_[1] * z); }
 
 int64_t PointGrid::nearest(const float* q, int64_t exclude, double& dist2, int max_rings) const {
     dist2 = std::numeric_limits<double>::infinity();
-    if (keys_.empty() || !finite3(q)) return -1;
+    if (order_.empty() || !finite3(q)) return -1;
     const int64_t cx = int64_t(std::floor((q[0] - origin_[0]) / cell_));
     const int64_t cy = int64_t(std::floor((q[1] - origin_[1]) / cell_));
     const int64_t cz = int64_t(std::floor((q[2] - origin_[2]) / cell_));
     int64_t best = -1;
     auto visit = [&](int64_t x, int64_t y, int64_t z) {
-        const int64_t k = key(x, y, z);
-        auto range = std::equal_range(keys_.begin(), keys_.end(), k);
-        for (auto it = range.first; it != range.second; ++it) {
-            const uint32_t i = order_[size_t(it - keys_.begin())];
+        if (x < 0 || y < 0 || z < 0 || x >= dims_[0] || y >= dims_[1] || z >= dims_[2]) return;
+        const int64_t k = index(x, y, z);
+        for (uint32_t e = start_[size_t(k)], end = start_[size_t(k) + 1]; e < end; ++e) {
+            const uint32_t i = order_[e];
             if (int64_t(i) == exclude) continue;
             const float* p = pts_ + size_t(i) * 3;
             const double dx = double(p[0]) - q[0], dy = double(p[1]) - q[1], dz = double(p[2]) - q[2];

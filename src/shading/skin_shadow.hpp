@@ -17,7 +17,7 @@
 
 namespace hairusd {
 
-// Exact nearest neighbours among a fixed point set, on a uniform hash grid.
+// Exact nearest neighbours among a fixed point set, on a dense uniform grid (at most 4M cells).
 class PointGrid {
 public:
     // points: n x 3; non-finite points are left out. cell <= 0: from the bounding box's
@@ -30,11 +30,13 @@ public:
     size_t size() const { return order_.size(); }
 
 private:
-    int64_t key(int64_t x, int64_t y, int64_t z) const;
+    int64_t cell_of(double v, int axis) const;
+    int64_t index(int64_t x, int64_t y, int64_t z) const;
     const float* pts_;
     double cell_ = 1.0, origin_[3] = {0, 0, 0};
-    std::vector<int64_t> keys_;      // sorted cell keys, one per finite point
-    std::vector<uint32_t> order_;    // point index for each entry of keys_
+    int64_t dims_[3] = {0, 0, 0};
+    std::vector<uint32_t> start_;  // cell c's points: order_[start_[c] .. start_[c + 1])
+    std::vector<uint32_t> order_;  // finite point indices, by cell
 };
 
 struct SkinShadowStats {
