@@ -2019,30 +2019,59 @@ bench_filters.add_arguments = lambda p: (
 # -- accuracy: time against error, the fast path against `hairusd render --reference` -----------------
 ACCURACY_STAGES = ("hairball", "furball", "longhair")
 ACCURACY_RESOLUTION = (160, 120)
+DOLLY = """
+def _dolly(base, view, distance):
+    # the view moved along its axis about the point it looks at (the hair's centre): distance x as far
+    if distance == 1.0:
+        return view
+    import dataclasses
+    lo = np.min([np.nanmin(h.points, axis=0) @ h.to_world[:3, :3] + h.to_world[3, :3] for h in base.hair_prims()],
+                axis=0)
+    hi = np.max([np.nanmax(h.points, axis=0) @ h.to_world[:3, :3] + h.to_world[3, :3] for h in base.hair_prims()],
+                axis=0)
+    c2w = np.linalg.inv(view.world_to_camera)
+    eye, fwd = c2w[3, :3], -c2w[2, :3] / np.linalg.norm(c2w[2, :3])
+    target = eye + fwd * float(np.dot(0.5 * (lo + hi) - eye, fwd))
+    c2w[3, :3] = target + distance * (eye - target)
+    return dataclasses.replace(view, world_to_camera=np.linalg.inv(c2w))
+"""
 REFERENCE_VERSION = 1  # bump when the reference's look changes: cached reference images are rebuilt
 
 REFERENCE_CHILD = """
 import numpy as np
+""" + DOLLY + """
 import hairusd
 from hairusd.errors import Diagnostics
 from hairusd.render.frame import render
+from hairusd.render.frame import render_scene
+from hairusd.render.reference import REFERENCE_SPP, reference_options, shadow_volume
+from hairusd.render.view import resolve_view
+from hairusd.scene.pipeline import build_scene
 cfg = json.loads(sys.argv[2])
 _import_rss = _rss_mb()
 t0 = time.perf_counter()
-result, view, scene = render(sys.argv[1], resolution=tuple(cfg["resolution"]), reference=True,
-                             diagnostics=Diagnostics(echo=False))
+if cfg.get("distance", 1.0) == 1.0:  # what `hairusd render --reference` does
+    result, view, scene = render(sys.argv[1], resolution=tuple(cfg["resolution"]), reference=True,
+                                 diagnostics=Diagnostics(echo=False))
+else:  # the same at a dollied camera
+    diag = Diagnostics(echo=False)
+    scene = build_scene(sys.argv[1], diagnostics=diag)
+    view = _dolly(scene, resolve_view(scene.cameras(), scene.render_settings(), diag, None, None,
+                                      tuple(cfg["resolution"])), cfg["distance"])
+    result = render_scene(scene, view, reference_options(), spp=REFERENCE_SPP,
+                          shadow_volume=shadow_volume(scene.hair_prims(), view, meshes=scene.meshes()))
 _wall = time.perf_counter() - t0
 np.save(cfg["save"], np.asarray(result.rgba, np.float32))
 _extra = {"times": result.stats["times"], "hairs_rendered": result.stats["hairs_rendered"]}
 """
 
 
-def ensure_reference_image(work: Path, stage: Path, res: tuple[int, int]) -> tuple[Path, dict]:
+def ensure_reference_image(work: Path, stage: Path, res: tuple[int, int], distance: float = 1.0) -> tuple[Path, dict]:
     """``work/reference/<stage>_<W>x<H>.npy``: the stage's `--reference` render (premultiplied RGBA), built
     once (tens of seconds at 160x120) and cached with what it was made from and how long it took."""
     out = work / "reference"
     out.mkdir(parents=True, exist_ok=True)
-    path = out / f"{stage.stem}_{res[0]}x{res[1]}.npy"
+    path = out / (f"{stage.stem}_{res[0]}x{res[1]}" + (f"_d{distance:g}" if distance != 1.0 else "") + ".npy")
     meta = path.with_suffix(".json")
     src = stage.with_name(stage.name + ".src")
     digest = f"v{REFERENCE_VERSION} " + _file_digest(stage) + (" " + src.read_text().strip() if src.is_file() else "")
@@ -2050,10 +2079,11 @@ def ensure_reference_image(work: Path, stage: Path, res: tuple[int, int]) -> tup
         info = json.loads(meta.read_text())
         if info.get("digest") == digest:
             return path, info
-    _say(f"rendering the reference of {stage.name} at {res[0]}x{res[1]} (once; cached) ...")
+    _say(f"rendering the reference of {stage.name} at {res[0]}x{res[1]}"
+         + (f", camera at {distance:g}x its distance" if distance != 1.0 else "") + " (once; cached) ...")
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.npy")
-    r = run_child(REFERENCE_CHILD, stage, work, timeout=1800, args=(json.dumps({"resolution": list(res),
-                                                                              "save": str(tmp)}),))
+    r = run_child(REFERENCE_CHILD, stage, work, timeout=1800,
+                  args=(json.dumps({"resolution": list(res), "save": str(tmp), "distance": distance}),))
     os.replace(tmp, path)
     info = {"digest": digest, "wall_s": r["wall_s"], "times": r["times"], "peak_rss_mb": r["peak_rss_mb"],
             "others_cpu": r["others_cpu"], "hairs_rendered": r["hairs_rendered"]}
@@ -2064,6 +2094,7 @@ def ensure_reference_image(work: Path, stage: Path, res: tuple[int, int]) -> tup
 
 ACCURACY_CHILD = """
 import numpy as np
+""" + DOLLY + """
 import hairusd
 from hairusd.errors import Diagnostics
 from hairusd.render.delegate import RenderOptions
@@ -2076,7 +2107,8 @@ _import_rss = _rss_mb()
 diag = Diagnostics(echo=False)
 base = build_scene(sys.argv[1], diagnostics=diag)
 base.hair_prims()
-view = resolve_view(base.cameras(), base.render_settings(), diag, None, None, tuple(cfg["resolution"]))
+view = _dolly(base, resolve_view(base.cameras(), base.render_settings(), diag, None, None, tuple(cfg["resolution"])),
+              cfg.get("distance", 1.0))
 out = {}
 names = list(cfg["configs"])
 for i, name in enumerate([names[0]] + names):  # the first render warms up (texture loads, page cache)
@@ -2143,14 +2175,15 @@ def _errors(img, ref) -> dict:
 
 
 def accuracy_case(work: Path, label: str, stage: Path, configs: dict, baseline: str | None, repeat: int,
-                  res: tuple[int, int] = ACCURACY_RESOLUTION, time_bake: bool = False) -> dict:
+                  res: tuple[int, int] = ACCURACY_RESOLUTION, time_bake: bool = False, distance: float = 1.0) -> dict:
     """Every config of one stage rendered in fresh processes (interleaved, `repeat` rounds), timed, and
     compared with the stage's reference render (and with the `baseline` config's image, if given)."""
     import numpy as np
-    ref_path, ref_info = ensure_reference_image(work, stage, res)
+    ref_path, ref_info = ensure_reference_image(work, stage, res, distance)
     ref = np.load(ref_path).astype(np.float64)
     images = work / f".accuracy_{os.getpid()}"
-    cfg = {"configs": configs, "resolution": list(res), "images": str(images), "time_bake": time_bake}
+    cfg = {"configs": configs, "resolution": list(res), "images": str(images), "time_bake": time_bake,
+           "distance": distance}
     runs = []
     for i in range(repeat):
         runs.append(run_child(ACCURACY_CHILD, stage, work, timeout=900, args=(json.dumps(cfg),)))
@@ -2172,7 +2205,8 @@ def accuracy_case(work: Path, label: str, stage: Path, configs: dict, baseline: 
                       **med, "vs_reference": _errors(imgs[name], ref),
                       "vs_baseline": _errors(imgs[name], imgs[baseline].astype(np.float64))
                       if baseline and name != baseline else None}
-    case = {"stage": label, "path": str(stage), "resolution": list(res), "baseline": baseline, "configs": rows,
+    case = {"stage": label, "path": str(stage), "resolution": list(res), "distance": distance, "baseline": baseline,
+            "configs": rows,
             "reference": ref_info, "others_cpu_median": _median([r.get("others_cpu") for r in runs]),
             "render_defaults": runs[0]["defaults"]}
     if time_bake:
@@ -2185,6 +2219,10 @@ def _accuracy_stages(work: Path, names) -> list[tuple[str, Path]]:
 
 
 TOLERANCES = (0.1, 0.25, 0.5, 1.0, 2.0, 4.0)
+# at 160x120 the sample stages' spans are a pixel or two long and every setting gives one piece per
+# span: a close-up at 320x240 (the camera at 0.4x its distance) is where the knobs act
+TOLERANCE_RESOLUTION = (320, 240)
+TOLERANCE_DISTANCE = 0.4
 MAX_PIECES = (4.0, 8.0, 16.0, 32.0, 0.0)  # 0: off
 
 
@@ -2212,7 +2250,7 @@ def bench_tolerance(args) -> dict:
               "note": "scene filters and self-shadowing at their defaults (the stages baked); only the knob varies"}
     for name, path in _accuracy_stages(work, args.stages):
         case = accuracy_case(work, name, path, tolerance_configs(), "converged (tolerance 0.02, piece 2)",
-                             args.repeat)
+                             args.repeat, res=TOLERANCE_RESOLUTION, distance=TOLERANCE_DISTANCE)
         wrong = {k: (v, case["render_defaults"].get(k)) for k, v in RENDER_OPTIONS_DEFAULTS.items()
                  if case["render_defaults"].get(k) != v}
         if wrong:
@@ -2295,7 +2333,9 @@ def accuracy_table(case: dict, what: str) -> str:
     base = case.get("baseline")
     ref = case["reference"]
     first = next(iter(case["configs"].values()))
-    lines = [f"**{case['stage']}**, {w}x{h}; reference render {ref['wall_s']:.1f} s; medians of the runs"
+    d = case.get("distance", 1.0)
+    lines = [f"**{case['stage']}**, {w}x{h}" + (f", close-up (camera at {d:g}x its distance)" if d != 1.0 else "")
+             + f"; reference render {ref['wall_s']:.1f} s; medians of the runs"
              + (f"; `vs {base}`: error against that row's image" if base else ""), "",
              f"| {what} | hairs | segments | fragments | render (s) | tessellate (s) | CPU (s) | speed-up (CPU) "
              "| MAE | FLIP | light | alpha |" + (" MAE vs baseline | FLIP vs baseline |" if base else ""),
@@ -2335,22 +2375,28 @@ def _plot_accuracy(records: dict, out: Path) -> str | None:
                        lambda n, c: "off" if n == "clip only" else f"{c['config']['filters']['lod_hairs_per_pixel']:g}"))
     if not panels:
         return None
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 4.0), squeeze=False)
-    for ax, (title, rec, pick, label) in zip(axes[0], panels):
-        for i, case in enumerate(rec["cases"]):
-            rows = [(n, c) for n, c in case["configs"].items() if pick(n)]
-            xs = [c["cpu_s"] for _, c in rows]
-            ys = [c["vs_reference"]["mae"] for _, c in rows]
-            ax.plot(xs, ys, "o", color=f"C{i}", label=case["stage"])
-            for (n, c), x, y in zip(rows, xs, ys):
-                ax.annotate(label(n, c), (x, y), textcoords="offset points", xytext=(3, 3), fontsize=7, color=f"C{i}")
-        ax.set_xscale("log")
-        ax.set_xlabel("render CPU seconds (median)")
-        ax.set_ylabel("MAE vs reference (premultiplied RGBA)")
-        ax.set_title(title, fontsize=10)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.suptitle("hairusd render: time against error for each knob (sample stages, 160x120, baked)")
+    fig, axes = plt.subplots(2, len(panels), figsize=(4.4 * len(panels), 7.6), squeeze=False)
+    for col, (title, rec, pick, label) in enumerate(panels):
+        for row, (key, ylabel) in enumerate((("vs_reference", "MAE vs the reference"),
+                                             ("vs_baseline", "MAE vs the baseline row"))):
+            ax = axes[row][col]
+            for i, case in enumerate(rec["cases"]):
+                rows = [(n, c) for n, c in case["configs"].items() if pick(n) and c.get(key)]
+                xs = [c["cpu_s"] for _, c in rows]
+                ys = [c[key]["mae"] for _, c in rows]
+                ax.plot(xs, ys, "o", color=f"C{i}", label=case["stage"])
+                for (n, c), x, y in zip(rows, xs, ys):
+                    ax.annotate(label(n, c), (x, y), textcoords="offset points", xytext=(3, 3), fontsize=7,
+                                color=f"C{i}")
+            ax.set_xscale("log")
+            ax.set_xlabel("render CPU seconds (median)")
+            ax.set_ylabel(ylabel + " (premult. RGBA)")
+            ax.set_title(title + ("" if row == 0 else ": baseline " + (
+                "converged tessellation" if rec is tol else "no filters")), fontsize=9)
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=7)
+    fig.suptitle("hairusd render: time against error for each knob (sample stages baked; tessellation: 320x240 "
+                 "close-up, filters: 160x120)")
     fig.tight_layout()
     name = "accuracy_knobs.png"
     fig.savefig(out / name, dpi=110)
@@ -2382,7 +2428,9 @@ def accuracy_markdown(records: dict, plots: dict) -> list[str]:
         doc += ["### Tessellation: `tolerance_px` and `max_piece_px`", "",
                 "Adaptive tessellation splits each segment until its projected control polygon is within "
                 "`tolerance_px` of the chord, and no piece is longer than `max_piece_px` on screen (shading is "
-                "per vertex). `vs baseline`: against the same fast path with a converged tessellation "
+                "per vertex). At 160x120 the sample stages' spans are a pixel or two long and every setting gives "
+                "the same pieces, so this sweep is a close-up: 320x240 with the camera at 0.4x its distance "
+                "(reference at the same view). `vs baseline`: against the same fast path with a converged tessellation "
                 "(tolerance 0.02 px, pieces <= 2 px), which isolates the knob from the other approximations "
                 "(self-shadow model, culling, LOD), whose error is the floor of the MAE column.", ""]
         for case in tol["cases"]:
