@@ -44,20 +44,42 @@ def test_straight_fur_on_a_sphere_closed_form():
     assert out["scale"] == pytest.approx(np.pi / 4.0 * density * w * L / (1.0 + L), rel=0.05)
 
 
+def _flat_fur(roots2d: np.ndarray, height=0.2, width=0.001, points=5, samples=20_000):
+    roots = np.concatenate([roots2d, np.zeros((len(roots2d), 1))], axis=1)
+    pts = roots[:, None, :] + np.array([0, 0, height])[None, None, :] * np.linspace(0, 1, points)[None, :, None]
+    return _core.skin_shadow(pts.reshape(-1, 3).astype(np.float32), np.full(len(roots), points, np.int32),
+                             np.full(len(roots) * points, width, np.float32), density_samples=samples)
+
+
 def test_flat_skin_scale_is_the_flat_layer():
-    # straight hairs standing up from the plane z = 0 (roots on a jittered grid): no curvature correction
+    # straight hairs standing up from the plane z = 0, roots on a jittered 0.01 grid (10^4 per unit area):
+    # no curvature correction, the layer's optical depth (pi/4) x rho x height x width. The density counts
+    # the roots near each root but not the root itself: 7% low on this near-regular layout (the nearest
+    # distance alone, as for random roots, would say 56% low)
     rng = np.random.default_rng(1)
-    g = np.stack(np.meshgrid(np.arange(150), np.arange(150)), -1).reshape(-1, 2).astype(np.float64)
+    g = np.stack(np.meshgrid(np.arange(300), np.arange(300)), -1).reshape(-1, 2).astype(np.float64)
     g += rng.uniform(-0.3, 0.3, g.shape)
-    roots = np.concatenate([g * 0.01, np.zeros((len(g), 1))], axis=1)
-    pts = (roots[:, None, :] + np.array([0, 0, 0.2])[None, None, :] * np.linspace(0, 1, 5)[None, :, None])
-    out = _core.skin_shadow(pts.reshape(-1, 3).astype(np.float32), np.full(len(g), 5, np.int32),
-                            np.full(len(g) * 5, 0.001, np.float32), density_samples=0)
+    out = _flat_fur(g * 0.01)
     assert np.isinf(out["skin_radius"])
-    d = np.sqrt(((roots[:, None, :2] - roots[None, ::97, :2]) ** 2).sum(-1))
-    d[d == 0] = np.inf
-    assert out["mean_root_spacing"] == pytest.approx(d.min(axis=0).mean(), rel=0.05)
+    assert out["root_density"] == pytest.approx(1e4, rel=0.08)
+    assert out["scale"] == pytest.approx(np.pi / 4.0 * 1e4 * 0.2 * 0.001, rel=0.08)
     assert out["scale"] == pytest.approx(np.pi / 4.0 * out["root_density"] * 0.2 * 0.001, rel=1e-6)
+
+
+@pytest.mark.parametrize("layout", ["square", "hexagonal", "random"])
+def test_root_density_does_not_depend_on_the_layout(layout):
+    # the nearest-root distance alone says 1 / (4 d^2) for random roots but 1 / d^2 for a square grid and
+    # 1.15 / d^2 for a hexagonal one: the density counts the roots near each root instead
+    rng = np.random.default_rng(2)
+    if layout == "random":
+        roots, area = rng.uniform(0.0, 3.0, (90_000, 2)), 3.0 * 3.0
+    else:
+        i, j = np.meshgrid(np.arange(300), np.arange(300), indexing="ij")
+        roots = np.stack([i + (0.5 * (j % 2) if layout == "hexagonal" else 0.0),
+                          j * (np.sqrt(0.75) if layout == "hexagonal" else 1.0)], -1).reshape(-1, 2) * 0.01
+        area = 3.0 * 3.0 * (np.sqrt(0.75) if layout == "hexagonal" else 1.0)
+    out = _flat_fur(roots)
+    assert out["root_density"] == pytest.approx(len(roots) / area, rel=0.03 if layout == "random" else 0.06)
 
 
 def test_depth_follows_arc_length_not_point_index():
@@ -175,3 +197,143 @@ def test_cli_self_shadow_methods(tmp_path, capsys):
     assert (rgb_skin <= rgb_none + 2e-3).all() and rgb_skin.sum() < 0.9 * rgb_none.sum()
     rc, _, err = run_here(["render", stage, "-o", tmp_path / "x.exr", "--self-shadow", "voxels"], capsys)
     assert rc == 2 and "--self-shadow" in err
+
+
+def _uv_sphere(radius=1.0, n_lat=48, n_lon=96, inward=False):
+    """A closed UV sphere (Y up): vertices (V, 3), face counts and indices (quads, triangle fans at the poles)."""
+    th, ph = np.meshgrid(np.linspace(0, np.pi, n_lat + 1)[1:-1], np.linspace(0, 2 * np.pi, n_lon, endpoint=False),
+                         indexing="ij")
+    verts = np.stack([np.sin(th) * np.cos(ph), np.cos(th), np.sin(th) * np.sin(ph)], -1).reshape(-1, 3)
+    verts = np.concatenate([verts, [[0, 1, 0], [0, -1, 0]]]) * radius
+    top, bot = len(verts) - 2, len(verts) - 1
+    faces, counts = [], []
+    for i in range(n_lat - 2):
+        for j in range(n_lon):
+            a, b = i * n_lon + j, i * n_lon + (j + 1) % n_lon
+            faces += [a, a + n_lon, b + n_lon, b]
+            counts.append(4)
+    for j in range(n_lon):
+        a, b = (n_lat - 2) * n_lon + j, (n_lat - 2) * n_lon + (j + 1) % n_lon
+        faces += [top, (j + 1) % n_lon, j, bot, a, b]
+        counts += [3, 3]
+    if not inward:  # the rings above run against the outward winding: reversed, the normals point out  # the same surface wound the other way: its normals point inwards
+        out, k = [], 0
+        for c in counts:
+            out += faces[k:k + c][::-1]
+            k += c
+        faces = out
+    return verts, counts, faces
+
+
+def test_vertex_curvature_of_a_sphere_is_one_over_r():
+    from hairusd.render.skin_shadow import vertex_curvature
+    from hairusd.scene.prims import MeshPrim  # noqa: F401  (the renderer's triangles: fan-triangulated)
+
+    for inward in (False, True):
+        verts, counts, faces = _uv_sphere(2.0, 24, 48, inward)
+        tris, k = [], 0
+        for c in counts:
+            tris += [[faces[k], faces[k + t], faces[k + t + 1]] for t in range(1, c - 1)]
+            k += c
+        tris = np.array(tris)
+        p = verts.astype(np.float64)
+        face = np.cross(p[tris[:, 1]] - p[tris[:, 0]], p[tris[:, 2]] - p[tris[:, 0]])
+        acc = np.zeros_like(p)
+        for j in range(3):
+            np.add.at(acc, tris[:, j], face)
+        n = acc / np.linalg.norm(acc, axis=1, keepdims=True)
+        sign = 1.0 if (n * p).sum(axis=1).mean() > 0 else -1.0  # outward normals: convex, positive
+        assert sign == (-1.0 if inward else 1.0)
+        # with the exact normals the estimate is exact at every vertex
+        np.testing.assert_allclose(vertex_curvature(p, sign * p / 2.0, tris), sign * 0.5, rtol=1e-9)
+        # with the mesh's own vertex normals (a few degrees off next to the poles' triangle fans): the median
+        kappa = vertex_curvature(p, n, tris)
+        assert np.median(kappa) == pytest.approx(sign * 0.5, rel=0.01)
+        assert np.mean(np.abs(kappa - sign * 0.5) < 0.05) > 0.75
+
+
+def _radial_fur_stage(path, hairs=20_000, points=5, length=0.5, width=0.004, seed=0, inward_skin=False):
+    """Straight radial fur on a unit UV sphere (the skin), a camera looking at it and one distant key light.
+    The layer's optical depth along the normal at the root: (pi/4) rho w L R / (R + L) = 1.67."""
+    import hairusd  # noqa: F401
+    from pxr import Gf, Usd, UsdGeom, UsdLux, Vt
+
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    verts, counts, faces = _uv_sphere(1.0, inward=inward_skin)
+    mesh = UsdGeom.Mesh.Define(stage, "/World/Skin")
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(verts.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray(counts))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray(faces))
+    rng = np.random.default_rng(seed)
+    z, phi = rng.uniform(-1, 1, hairs), rng.uniform(0, 2 * np.pi, hairs)
+    r = np.sqrt(1 - z * z)
+    n = np.stack([r * np.cos(phi), z, r * np.sin(phi)], 1)
+    pts = n[:, None, :] * (1 + length * np.linspace(0, 1, points))[None, :, None]
+    curves = UsdGeom.BasisCurves.Define(stage, "/World/Fur")
+    curves.CreateTypeAttr(UsdGeom.Tokens.linear)
+    curves.CreateCurveVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(hairs, points, np.int32)))
+    curves.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.reshape(-1, 3).astype(np.float32)))
+    curves.CreateWidthsAttr(Vt.FloatArray.FromNumpy(np.full(hairs * points, width, np.float32)))
+    curves.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+    cam = UsdGeom.Camera.Define(stage, "/World/Cam")
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 0, 6))
+    cam.CreateFocalLengthAttr(50.0)
+    cam.CreateHorizontalApertureAttr(24.0)
+    cam.CreateVerticalApertureAttr(24.0)
+    light = UsdLux.DistantLight.Define(stage, "/World/Key")
+    light.AddRotateXYZOp().Set(Gf.Vec3f(-30, 40, 0))  # from the upper right, in front
+    light.CreateIntensityAttr(2.0)
+    stage.GetRootLayer().Save()
+
+
+def test_skin_scale_on_the_stage_is_the_closed_form(tmp_path):
+    # through the stage: the skin's curvature comes from the mesh (either winding), the density from the roots
+    from hairusd.errors import Diagnostics
+    from hairusd.render.skin_shadow import skin_self_shadow
+    from hairusd.scene.pipeline import build_scene
+
+    for inward in (False, True):
+        path = tmp_path / f"fur_{inward}.usda"
+        _radial_fur_stage(path, inward_skin=inward)
+        scene = build_scene(str(path), diagnostics=Diagnostics(echo=False))
+        got = skin_self_shadow(scene.hair_prims()[0], scene.meshes())
+        assert got.stats["skin_normal_curves"] == 20_000
+        assert got.stats["skin_radius"] == pytest.approx(1.0, rel=0.02)
+        tau = np.pi / 4 * 20_000 / (4 * np.pi) * 0.004 * 0.5 / 1.5
+        assert got.scale == pytest.approx(tau, rel=0.05)
+
+
+def test_skin_method_against_the_reference_and_the_bake_on_radial_fur(tmp_path, capsys):
+    # the end-to-end check: radial fur on a sphere, where the skin-normal model is nearly exact, rendered
+    # with --self-shadow none, skin and bake against the brute-force reference (the light's transmittance
+    # counted through the actual strands). Measured: the key light's transmittance over the hair is 0.58 in
+    # the reference, 0.57 with the skin method (0.48 without the curvature correction, 1 with none) and 0.53
+    # with the bake; the image's MAE 0.14 for none, 0.027 for skin, 0.018 for the bake
+    from hairusd.errors import Diagnostics
+    from hairusd.render.delegate import RenderOptions
+    from hairusd.render.frame import render
+    from hairusd.scene.filters import FilterSettings
+
+    path = tmp_path / "fur.usda"
+    _radial_fur_stage(path)
+    rc, _, err = run_here(["bake", path], capsys)
+    assert rc == 0, err
+    res = (64, 64)
+    ref, _, _ = render(str(path), resolution=res, reference=True, diagnostics=Diagnostics(echo=False))
+    hair = ref.rgba[..., 3] > 0.5
+    assert hair.mean() > 0.3
+    got = {}
+    for method in ("none", "skin", "bake"):
+        img, _, _ = render(str(path), resolution=res, options=RenderOptions(self_shadow=method),
+                           filters=FilterSettings.off(), diagnostics=Diagnostics(echo=False))
+        got[method] = (float(np.abs(img.rgba.astype(np.float64) - ref.rgba).mean()),
+                       float(img.transmittance[hair].mean()),
+                       float(img.rgba[..., :3].sum() / ref.rgba[..., :3].sum()))
+    t_ref = float(ref.transmittance[hair].mean())
+    assert 0.45 < t_ref < 0.7
+    assert got["none"][1] == pytest.approx(1.0)
+    assert got["skin"][1] == pytest.approx(t_ref, abs=0.04)
+    assert got["skin"][2] == pytest.approx(1.0, abs=0.1)
+    assert got["skin"][0] < 0.3 * got["none"][0]
+    assert got["skin"][0] < 2.0 * got["bake"][0]  # as good as the bake, within a factor of two

@@ -6,8 +6,11 @@ the root, 0 at the tip). The skin normal is the vertex normal of the skin mesh v
 root (the stage's meshes, oriented to the side the hair grows to); a hair with no skin vertex near
 its root (or a stage without meshes) uses the direction of its first segment instead. The depth
 scale (the optical depth at the root) is the hair layer's: (pi/4) x hair area per unit skin area,
-from the roots' spacing, thinned by R / (R + height) where the skin curves (radius R, from the
-normals of neighbouring roots): hair standing out of a small head spreads as it rises. The per-point work is ``_core.skin_shadow`` and ``_core.nearest_points``.
+the root density from how many roots lie near each root, thinned by R / (R + height) where the skin
+curves: hair standing out of a small head spreads as it rises. 1/R is the skin mesh's normal
+curvature at the vertex nearest the root ((n_i - n_j).(p_i - p_j) / |p_i - p_j|^2 over the vertex's
+edges, exact on a sphere), or where there is no skin, from neighbouring roots' normals. The
+per-point work is ``_core.skin_shadow`` and ``_core.nearest_points``.
 """
 from __future__ import annotations
 
@@ -40,35 +43,60 @@ def vertex_normals(mesh: MeshPrim) -> np.ndarray:
     return np.where(length > 0, acc / np.maximum(length, 1e-300), 0.0)
 
 
-def _skin_in_hair_space(meshes: list[MeshPrim], hair: HairPrim) -> tuple[np.ndarray, np.ndarray]:
-    """Every mesh vertex and its normal in the hair prim's object space."""
-    pts, nrm = [], []
+def vertex_curvature(points: np.ndarray, normals: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """The mean normal curvature at each vertex over its edges, (n_i - n_j).(p_i - p_j) / |p_i - p_j|^2
+    (1/R on a sphere of radius R with outward normals, negative where the surface curves away from the
+    normals); NaN at a vertex with no usable edge."""
+    i = np.concatenate([triangles[:, 0], triangles[:, 1], triangles[:, 2]])
+    j = np.concatenate([triangles[:, 1], triangles[:, 2], triangles[:, 0]])
+    dp = points[i] - points[j]
+    d2 = (dp * dp).sum(axis=1)
+    ok = (d2 > 0) & np.isfinite(d2) & np.isfinite(normals[i]).all(axis=1) & np.isfinite(normals[j]).all(axis=1) \
+        & ((normals[i] != 0).any(axis=1)) & ((normals[j] != 0).any(axis=1))
+    k = ((normals[i] - normals[j]) * dp).sum(axis=1)[ok] / d2[ok]
+    n = len(points)
+    total = np.bincount(i[ok], k, n) + np.bincount(j[ok], k, n)
+    count = np.bincount(i[ok], None, n) + np.bincount(j[ok], None, n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def _skin_in_hair_space(meshes: list[MeshPrim], hair: HairPrim) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every mesh vertex, its normal and its curvature (vertex_curvature) in the hair prim's object space."""
+    pts, nrm, crv = [], [], []
+    empty = (np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32), np.zeros(0, np.float32))
     try:
         world_to_hair = np.linalg.inv(hair.to_world)
     except np.linalg.LinAlgError:
-        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32)
+        return empty
     for mesh in meshes:
         if not len(mesh.triangles):
             continue
         m = mesh.to_world @ world_to_hair
-        pts.append(mesh.points.astype(np.float64) @ m[:3, :3] + m[3, :3])
+        p = mesh.points.astype(np.float64) @ m[:3, :3] + m[3, :3]
         try:  # normals transform by the inverse transpose
             n = vertex_normals(mesh) @ np.linalg.inv(m[:3, :3]).T
         except np.linalg.LinAlgError:
             continue
-        nrm.append(n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300))
+        n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+        pts.append(p)
+        nrm.append(n)
+        crv.append(vertex_curvature(p, n, mesh.triangles))
     if not pts:
-        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32)
+        return empty
     return (np.ascontiguousarray(np.concatenate(pts), np.float32),
-            np.ascontiguousarray(np.concatenate(nrm), np.float32))
+            np.ascontiguousarray(np.concatenate(nrm), np.float32),
+            np.ascontiguousarray(np.concatenate(crv), np.float32))
 
 
-def root_skin_normals(hair: HairPrim, meshes: list[MeshPrim]) -> tuple[np.ndarray | None, int]:
+def root_skin_normals(hair: HairPrim, meshes: list[MeshPrim]) -> tuple[np.ndarray | None, np.ndarray | None, int]:
     """(C, 3) the skin normal under each root (NaN where no skin vertex lies within the hair's length
-    of the root), oriented along the hair's first segment; and how many roots found one."""
-    skin_p, skin_n = _skin_in_hair_space(meshes, hair)
+    of the root), oriented along the hair's first segment; (C,) the skin's curvature there (positive
+    where the skin is convex towards the hair, NaN where no skin was found); and how many roots found
+    skin."""
+    skin_p, skin_n, skin_k = _skin_in_hair_space(meshes, hair)
     if not len(skin_p) or hair.curve_count == 0:
-        return None, 0
+        return None, None, 0
     counts = hair.counts.astype(np.int64)
     start = np.concatenate([[0], np.cumsum(counts)[:-1]])
     has = counts > 0
@@ -78,6 +106,8 @@ def root_skin_normals(hair: HairPrim, meshes: list[MeshPrim]) -> tuple[np.ndarra
     found = idx >= 0
     out = np.full((hair.curve_count, 3), np.nan, np.float32)
     out[found] = skin_n[idx[found]]
+    curvature = np.full(hair.curve_count, np.nan, np.float32)
+    curvature[found] = skin_k[idx[found]]
     # a skin vertex farther from the root than the hair is long is not the skin under it
     nxt = np.where(counts > 1, start + 1, start)
     seg = np.zeros((hair.curve_count, 3), np.float32)
@@ -90,15 +120,18 @@ def root_skin_normals(hair: HairPrim, meshes: list[MeshPrim]) -> tuple[np.ndarra
     # hair grows out of the skin: orient each normal to the side of its first segment
     flip = (out * seg).sum(axis=1) < 0
     out[flip] *= -1.0
-    return np.ascontiguousarray(out), int(np.isfinite(out).all(axis=1).sum())
+    curvature[flip] *= -1.0  # convex towards the hair: the curvature with the normal as it grows
+    curvature[~np.isfinite(out).all(axis=1)] = np.nan
+    return np.ascontiguousarray(out), np.ascontiguousarray(curvature), int(np.isfinite(out).all(axis=1).sum())
 
 
 def skin_self_shadow(hair: HairPrim, meshes: list[MeshPrim] | None = None) -> SkinShadow:
     """The skin-normal method's per-point normal and depth for one hair prim, and its depth scale."""
     widths = _per_point_widths(hair)
-    root_normals, _ = root_skin_normals(hair, list(meshes or []))
+    root_normals, root_curvature, _ = root_skin_normals(hair, list(meshes or []))
     out = _core.skin_shadow(hair.points, hair.counts,
-                            None if widths is None else np.ascontiguousarray(widths, np.float32), root_normals)
-    stats = {k: out[k] for k in ("root_density", "mean_hair_area", "mean_root_spacing", "skin_radius", "mean_height", "skin_normal_curves",
-                                 "segment_normal_curves", "fallback_curves")}
+                            None if widths is None else np.ascontiguousarray(widths, np.float32), root_normals,
+                            root_curvature=root_curvature)
+    stats = {k: out[k] for k in ("root_density", "mean_hair_area", "mean_root_spacing", "skin_radius", "mean_height",
+                                 "skin_normal_curves", "segment_normal_curves", "fallback_curves")}
     return SkinShadow(out["normals"], out["depth"], float(out["scale"]), stats)

@@ -24,7 +24,8 @@ size_t point_total(const In<float>& points, const In<int32_t>& counts, const cha
 }
 
 nb::dict skin_shadow_py(In<float> points, In<int32_t> counts, std::optional<In<float>> widths,
-                        std::optional<In<float>> root_normals, size_t density_samples) {
+                        std::optional<In<float>> root_normals, size_t density_samples,
+                        std::optional<In<float>> root_curvature) {
     const size_t N = point_total(points, counts, "skin_shadow"), C = counts.size();
     const float* w = nullptr;
     if (widths && widths->size() != 0) {
@@ -36,11 +37,16 @@ nb::dict skin_shadow_py(In<float> points, In<int32_t> counts, std::optional<In<f
         require(root_normals->size() == C * 3, "skin_shadow: root_normals must be float32[C, 3], one per curve");
         rn = root_normals->data();
     }
+    const float* rk = nullptr;
+    if (root_curvature && root_curvature->size() != 0) {
+        require(root_curvature->size() == C, "skin_shadow: root_curvature must be float32[C], one per curve");
+        rk = root_curvature->data();
+    }
     std::vector<float> normal(N * 3), depth(N);
     SkinShadowStats st;
     {
         nb::gil_scoped_release release;
-        st = skin_shadow(points.data(), counts.data(), C, w, rn, normal.data(), depth.data(), density_samples);
+        st = skin_shadow(points.data(), counts.data(), C, w, rn, normal.data(), depth.data(), density_samples, rk);
     }
     nb::dict d;
     d["normals"] = to_numpy(std::move(normal), {N, size_t(3)});
@@ -74,12 +80,14 @@ Out<int64_t> nearest_points_py(In<float> points, In<float> queries, int max_ring
 void bind_skin_shadow(nb::module_& m) {
     m.def("skin_shadow", &skin_shadow_py, nb::arg("points"), nb::arg("counts"), nb::arg("widths").none() = nb::none(),
           nb::arg("root_normals").none() = nb::none(), nb::arg("density_samples") = 20000,
+          nb::arg("root_curvature").none() = nb::none(),
           "The skin-normal self-shadow model per control point: normals float32[N, 3] (the skin normal at\n"
           "each hair's root: root_normals[C, 3], else the direction of its first non-degenerate segment) and\n"
           "depth float32[N] (normalised arc length from the tip: 1 at the root, 0 at the tip), with scale\n"
           "(the optical depth at depth 1: (pi/4) x root density x mean hair area x R / (R + height), the\n"
-          "density from the mean nearest-root distance and R, the skin's radius of curvature, from the\n"
-          "normals of neighbouring roots; density_samples roots are sampled; 1 without widths) and counts of where each\n"
+          "density from the roots within 2.5-4x the mean nearest-root distance of each sampled root (density_samples\n"
+          "of them) and 1/R, the skin's curvature under each root, from root_curvature[C] where given and finite,\n"
+          "else from the normals of neighbouring roots; 1 without widths) and counts of where each\n"
           "curve's normal came from. Returns a dict.");
     m.def("nearest_points", &nearest_points_py, nb::arg("points"), nb::arg("queries"), nb::arg("max_rings") = 8,
           "For each query (float32[Q, 3]) the index of the nearest row of points (float32[N, 3]), int64[Q];\n"

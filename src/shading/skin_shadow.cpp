@@ -29,12 +29,12 @@ struct Neighbour {
 
 // The nearest other row of `samples` evenly strided finite rows of pts (n x 3; 0 = all); empty when
 // fewer than two rows are finite.
-std::vector<Neighbour> nearest_pairs(const std::vector<float>& pts, size_t n, size_t samples) {
+std::vector<Neighbour> nearest_pairs(const PointGrid& grid, const std::vector<float>& pts, size_t n,
+                                     size_t samples) {
     std::vector<uint32_t> finite;
     for (size_t c = 0; c < n; ++c)
         if (finite3(pts.data() + c * 3)) finite.push_back(uint32_t(c));
     if (finite.size() < 2) return {};
-    const PointGrid grid(pts.data(), n);
     const size_t m = samples == 0 ? finite.size() : std::min(samples, finite.size());
     std::vector<Neighbour> out(m, Neighbour{0, 0, -1.0});
     parallel_for(m, [&](size_t b, size_t e, unsigned) {
@@ -104,6 +104,17 @@ int64_t PointGrid::cell_of(double v, int axis) const {
 
 int64_t PointGrid::index(int64_t x, int64_t y, int64_t z) const { return x + dims_[0] * (y + dims_[1] * z); }
 
+template <class F>
+void PointGrid::scan_cell(int64_t k, const float* q, int64_t exclude, F&& f) const {
+    for (uint32_t e = start_[size_t(k)], end = start_[size_t(k) + 1]; e < end; ++e) {
+        const uint32_t i = order_[e];
+        if (int64_t(i) == exclude) continue;
+        const float* p = pts_ + size_t(i) * 3;
+        const double dx = double(p[0]) - q[0], dy = double(p[1]) - q[1], dz = double(p[2]) - q[2];
+        f(i, dx * dx + dy * dy + dz * dz);
+    }
+}
+
 int64_t PointGrid::nearest(const float* q, int64_t exclude, double& dist2, int max_rings) const {
     dist2 = std::numeric_limits<double>::infinity();
     if (order_.empty() || !finite3(q)) return -1;
@@ -113,18 +124,12 @@ int64_t PointGrid::nearest(const float* q, int64_t exclude, double& dist2, int m
     int64_t best = -1;
     auto visit = [&](int64_t x, int64_t y, int64_t z) {
         if (x < 0 || y < 0 || z < 0 || x >= dims_[0] || y >= dims_[1] || z >= dims_[2]) return;
-        const int64_t k = index(x, y, z);
-        for (uint32_t e = start_[size_t(k)], end = start_[size_t(k) + 1]; e < end; ++e) {
-            const uint32_t i = order_[e];
-            if (int64_t(i) == exclude) continue;
-            const float* p = pts_ + size_t(i) * 3;
-            const double dx = double(p[0]) - q[0], dy = double(p[1]) - q[1], dz = double(p[2]) - q[2];
-            const double d2 = dx * dx + dy * dy + dz * dz;
+        scan_cell(index(x, y, z), q, exclude, [&](uint32_t i, double d2) {
             if (d2 < dist2) {
                 dist2 = d2;
                 best = int64_t(i);
             }
-        }
+        });
     };
     for (int r = 0; r <= max_rings; ++r) {
         // the shell of cells at Chebyshev distance r from q's cell
@@ -140,8 +145,25 @@ int64_t PointGrid::nearest(const float* q, int64_t exclude, double& dist2, int m
     return best;  // the nearest within max_rings cells (not provably global beyond them), or -1
 }
 
+size_t PointGrid::count_within(const float* q, double r, int64_t exclude) const {
+    if (order_.empty() || !finite3(q) || !(r >= 0.0)) return 0;
+    const double r2 = r * r;
+    int64_t lo[3], hi[3];
+    for (int k = 0; k < 3; ++k) {
+        lo[k] = std::max(int64_t(0), int64_t(std::floor((q[k] - r - origin_[k]) / cell_)));
+        hi[k] = std::min(dims_[k] - 1, int64_t(std::floor((q[k] + r - origin_[k]) / cell_)));
+    }
+    size_t count = 0;
+    for (int64_t z = lo[2]; z <= hi[2]; ++z)
+        for (int64_t y = lo[1]; y <= hi[1]; ++y)
+            for (int64_t x = lo[0]; x <= hi[0]; ++x)
+                scan_cell(index(x, y, z), q, exclude, [&](uint32_t, double d2) { count += d2 <= r2; });
+    return count;
+}
+
 SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t curves, const float* widths,
-                            const float* root_normals, float* normal, float* depth, size_t density_samples) {
+                            const float* root_normals, float* normal, float* depth, size_t density_samples,
+                            const float* root_curvature) {
     SkinShadowStats st;
     const std::vector<int64_t> off = prefix_offsets(counts, curves);
     std::atomic<int64_t> from_skin{0}, from_segment{0}, fallback{0};
@@ -241,13 +263,16 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
     st.mean_hair_area = hairs ? area_sum / double(hairs) : 0.0;
     st.scale = 1.0;
     if (!widths) return st;
-    const std::vector<Neighbour> pairs = nearest_pairs(roots, curves, density_samples);
+    const PointGrid grid(roots.data(), curves);
+    const std::vector<Neighbour> pairs = nearest_pairs(grid, roots, curves, density_samples);
     if (pairs.empty()) {
         st.scale = 1e-6;  // no neighbours: no layer to shadow through
         return st;
     }
-    // density (2D Poisson: mean nearest distance 1 / (2 sqrt(rho))) and curvature (the normal turns by
-    // |dn| over |dp| between neighbouring roots: 1/R on a sphere of radius R)
+    // density: the roots near each sampled root, within a few mean nearest-root distances, over the area
+    // (the nearest distance alone would say 1 / (4 d^2) for random roots but up to 4.6x that for a regular
+    // layout). Curvature: the normal curvature between neighbouring roots,
+    // (n_i - n_j).(p_i - p_j) / |p_i - p_j|^2 (1/R on a sphere of radius R), averaged
     double dsum = 0.0, ksum = 0.0;
     size_t kn = 0;
     for (const Neighbour& nb : pairs) {
@@ -255,24 +280,48 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
         if (nb.dist > 0.0) {
             const float* u = dirs.data() + size_t(nb.of) * 3;
             const float* v = dirs.data() + size_t(nb.nearest) * 3;
-            const double dx = u[0] - v[0], dy = u[1] - v[1], dz = u[2] - v[2];
-            ksum += std::sqrt(dx * dx + dy * dy + dz * dz) / nb.dist;
+            const float* pu = roots.data() + size_t(nb.of) * 3;
+            const float* pv = roots.data() + size_t(nb.nearest) * 3;
+            double dot = 0.0;
+            for (int k = 0; k < 3; ++k) dot += (double(u[k]) - v[k]) * (double(pu[k]) - pv[k]);
+            ksum += dot / (nb.dist * nb.dist);
             ++kn;
         }
     }
     st.mean_root_spacing = dsum / double(pairs.size());
-    st.root_density = st.mean_root_spacing > 0.0 ? 1.0 / (4.0 * st.mean_root_spacing * st.mean_root_spacing) : 0.0;
-    const double curvature = kn ? ksum / double(kn) : 0.0;
-    st.skin_radius = curvature > 0.0 ? 1.0 / curvature : std::numeric_limits<double>::infinity();
+    const double kPi = 3.14159265358979323846;
+    // the step kernel's estimate count / (pi r^2) averaged over 7 radii from 2.5 to 4 mean spacings (about
+    // 5 to 12 roots each): exact in the mean for random roots, 3-7% low for jittered, square and hexagonal
+    // grids (where one radius alone could land on a ring of grid points, 15% off)
+    constexpr int kRadii = 7;
+    std::vector<double> per(pairs.size(), 0.0);
+    parallel_for(pairs.size(), [&](size_t b, size_t e, unsigned) {
+        for (size_t i = b; i < e; ++i) {
+            double sum = 0.0;
+            for (int k = 0; k < kRadii; ++k) {
+                const double r = st.mean_root_spacing * (2.5 + 1.5 * k / (kRadii - 1));
+                sum += double(grid.count_within(roots.data() + size_t(pairs[i].of) * 3, r, int64_t(pairs[i].of))) /
+                       (kPi * r * r);
+            }
+            per[i] = sum / kRadii;
+        }
+    }, 256);
+    st.root_density = st.mean_root_spacing > 0.0
+                          ? std::accumulate(per.begin(), per.end(), 0.0) / double(pairs.size()) : 0.0;
+    const double neighbour_curvature = std::max(0.0, kn ? ksum / double(kn) : 0.0);
     // the layer thins as it rises over a convex skin: hair area x R / (R + height) per hair
-    double thinned = 0.0, hsum = 0.0;
+    double thinned = 0.0, hsum = 0.0, csum = 0.0;
     for (size_t c = 0; c < curves; ++c)
         if (off[c + 1] > off[c]) {
+            double k = neighbour_curvature;
+            if (root_curvature && std::isfinite(root_curvature[c])) k = std::max(0.0, double(root_curvature[c]));
             hsum += height[c];
-            thinned += curvature > 0.0 ? hair_area[c] / (1.0 + height[c] * curvature) : hair_area[c];
+            csum += k;
+            thinned += hair_area[c] / (1.0 + height[c] * k);
         }
     st.mean_height = hairs ? hsum / double(hairs) : 0.0;
-    const double kPi = 3.14159265358979323846;
+    const double curvature = hairs ? csum / double(hairs) : 0.0;
+    st.skin_radius = curvature > 0.0 ? 1.0 / curvature : std::numeric_limits<double>::infinity();
     st.scale = std::max(1e-6, 0.25 * kPi * st.root_density * (hairs ? thinned / double(hairs) : 0.0));
     if (!std::isfinite(st.scale)) st.scale = 1.0;
     return st;

@@ -5,11 +5,16 @@
 // what the bake's scale is) is the optical depth of the hair layer along the skin
 // normal, with the bake's extinction (pi/4 x hair area per volume):
 //   tau = (pi/4) x root density x mean over hairs of (length x width x R / (R + h)),
-// the root density (hairs per area) from the roots' mean nearest-neighbour distance
-// d (2D Poisson: 1 / (4 d^2)), R the skin's radius of curvature (|n_i - n_j| / |p_i - p_j|
-// between neighbouring roots, averaged) and h how far the hair rises above its root
+// the root density (hairs per area) from how many roots lie within r of each sampled root,
+// count / (pi r^2) averaged over r = 2.5 to 4 d (d: the mean nearest-root distance): exact in
+// the mean for random (Poisson) roots, 3-7% low for jittered and regular grids (the root itself
+// is not counted), where d alone would say 1 / (4 d^2), 56-78% low there; R the skin's
+// radius of curvature at each root, 1/R the normal curvature (n_i - n_j).(p_i - p_j) / |p_i - p_j|^2
+// (exact on a sphere): given per hair (root_curvature, from the skin mesh's vertex normals) or
+// else averaged over neighbouring roots' normals; and h how far the hair rises above its root
 // along the normal: straight radial hair of length L on a sphere of radius R gives the
-// exact integral of the thinning layer, rho L w R / (R + L); a flat skin gives rho L w.
+// exact integral of the thinning layer, rho L w R / (R + L); a flat skin gives rho L w. A
+// concave skin (1/R < 0) is taken as flat.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -26,12 +31,17 @@ public:
     // The index of the point nearest q (not `exclude`), or -1 when none lies within
     // max_rings cells; dist2 gets its squared distance.
     int64_t nearest(const float* q, int64_t exclude, double& dist2, int max_rings = 8) const;
+    // How many points (not `exclude`) lie within distance r of q.
+    size_t count_within(const float* q, double r, int64_t exclude) const;
     double cell() const { return cell_; }
     size_t size() const { return order_.size(); }
 
 private:
     int64_t cell_of(double v, int axis) const;
     int64_t index(int64_t x, int64_t y, int64_t z) const;
+    // f(point index, squared distance to q) for each point of cell k but `exclude`
+    template <class F>
+    void scan_cell(int64_t k, const float* q, int64_t exclude, F&& f) const;
     const float* pts_;
     double cell_ = 1.0, origin_[3] = {0, 0, 0};
     int64_t dims_[3] = {0, 0, 0};
@@ -44,7 +54,7 @@ struct SkinShadowStats {
     double root_density = 0.0;      // roots per unit area (object space)
     double mean_hair_area = 0.0;    // mean over hairs of length x mean width (object space)
     double mean_root_spacing = 0.0; // mean nearest-root distance of the sampled roots
-    double skin_radius = 0.0;       // the skin's mean radius of curvature (inf: flat)
+    double skin_radius = 0.0;       // 1 / the mean curvature used (inf: flat)
     double mean_height = 0.0;       // mean height of the hairs above their roots, along the normal
     int64_t skin_normal_curves = 0;    // normal from root_normals
     int64_t segment_normal_curves = 0; // normal from the first non-degenerate segment
@@ -56,10 +66,12 @@ struct SkinShadowStats {
 // non-degenerate control-polygon segment; a zero or non-finite row also falls back
 // to it). Writes normal (N x 3, unit) and depth (N, in [0, 1]). Arc length is that
 // of the control polygon. Curves of 1 point: depth 0; non-finite points: depth 0.
-// density_samples: roots queried for the spacing (evenly strided), 0 = all.
+// density_samples: roots queried for the spacing (evenly strided), 0 = all. root_curvature:
+// C per hair, the skin's curvature 1/R under the root (or null, or NaN for a hair: from
+// neighbouring roots' normals).
 SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t curves, const float* widths,
                             const float* root_normals, float* normal, float* depth,
-                            size_t density_samples = 20000);
+                            size_t density_samples = 20000, const float* root_curvature = nullptr);
 
 // For each of q query points (q x 3) the row index of the nearest of the n
 // points (n x 3), -1 where none is within max_rings grid cells.
