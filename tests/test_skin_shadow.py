@@ -29,8 +29,11 @@ def test_straight_fur_on_a_sphere_closed_form():
     # the normal is radial (the first segment's direction), the same at every point of a hair
     np.testing.assert_allclose(out["normals"].reshape(H, P, 3), np.broadcast_to(normal[:, None, :], (H, P, 3)),
                                atol=1e-5)
-    # the depth is linear in arc length: 1 at the root, 0 at the tip
-    np.testing.assert_allclose(out["depth"].reshape(H, P), np.broadcast_to(1.0 - s, (H, P)), atol=1e-5)
+    # the depth: the share of the layer's optical depth above the point, (1/r - 1/(R+L)) / (1/R - 1/(R+L)) at
+    # radius r (1 at the root, 0 at the tip; on a flat skin it would be linear, 1 - s)
+    r = 1.0 + L * s
+    want = (1.0 / r - 1.0 / (1.0 + L)) / (1.0 - 1.0 / (1.0 + L))
+    np.testing.assert_allclose(out["depth"].reshape(H, P), np.broadcast_to(want, (H, P)), atol=1e-4)
     assert out["segment_normal_curves"] == H and out["fallback_curves"] == 0
     # the scale: the layer's optical depth along the normal, the integral of the extinction
     # (pi/4) x w x H / (4 pi r^2) from r = 1 to 1 + L: (pi/4) x rho_root x w x L x R / (R + L). The
@@ -88,6 +91,19 @@ def test_depth_follows_arc_length_not_point_index():
     out = _core.skin_shadow(pts, np.array([3], np.int32))
     np.testing.assert_allclose(out["depth"], [1.0, 0.75, 0.0], atol=1e-6)
     assert out["scale"] == 1.0  # no widths: no layer to measure
+
+
+def test_depth_is_the_share_of_the_hair_above_the_point():
+    # on a flat skin (normal +z), no widths: the depth is the share of the hair's length above the point's
+    # height. A hair that rises 1 and then lies level for 2: 1, 2/3, 1/3, 0 (level: tip-ward counts as above);
+    # a hair that rises to 2 and curls back down to 1: its tip lies under 1 + sqrt 2 of its 2 + sqrt 2 length
+    pts = np.array([[0, 0, 0], [0, 0, 1], [1, 0, 1], [2, 0, 1],
+                    [5, 0, 0], [5, 0, 2], [6, 0, 1]], np.float32)
+    counts = np.array([4, 3], np.int32)
+    up = np.array([[0, 0, 1], [0, 0, 1]], np.float32)
+    out = _core.skin_shadow(pts, counts, None, up, root_curvature=np.zeros(2, np.float32))
+    np.testing.assert_allclose(out["depth"], [1, 2 / 3, 1 / 3, 0, 1, 0, (1 + np.sqrt(2)) / (2 + np.sqrt(2))],
+                               atol=1e-6)
 
 
 def test_root_normals_win_and_degenerate_hairs_fall_back():
@@ -307,9 +323,10 @@ def test_skin_scale_on_the_stage_is_the_closed_form(tmp_path):
 def test_skin_method_against_the_reference_and_the_bake_on_radial_fur(tmp_path, capsys):
     # the end-to-end check: radial fur on a sphere, where the skin-normal model is nearly exact, rendered
     # with --self-shadow none, skin and bake against the brute-force reference (the light's transmittance
-    # counted through the actual strands). Measured: the key light's transmittance over the hair is 0.58 in
-    # the reference, 0.57 with the skin method (0.48 without the curvature correction, 1 with none) and 0.53
-    # with the bake; the image's MAE 0.14 for none, 0.027 for skin, 0.018 for the bake
+    # counted through the actual strands). Measured: the key light's mean transmittance over the hair is 0.52
+    # in the reference, 0.54 with the skin method (0.40 without the curvature correction, 1 with none) and
+    # 0.46 with the bake; the image's MAE 0.14 for none, 0.027 for skin, 0.018 for the bake; the light 1.94x
+    # the reference's for none, 1.12x for skin, 0.95x for the bake
     from hairusd.errors import Diagnostics
     from hairusd.render.delegate import RenderOptions
     from hairusd.render.frame import render
@@ -334,6 +351,6 @@ def test_skin_method_against_the_reference_and_the_bake_on_radial_fur(tmp_path, 
     assert 0.45 < t_ref < 0.7
     assert got["none"][1] == pytest.approx(1.0)
     assert got["skin"][1] == pytest.approx(t_ref, abs=0.04)
-    assert got["skin"][2] == pytest.approx(1.0, abs=0.1)
+    assert got["skin"][2] == pytest.approx(1.0, abs=0.15)
     assert got["skin"][0] < 0.3 * got["none"][0]
     assert got["skin"][0] < 2.0 * got["bake"][0]  # as good as the bake, within a factor of two

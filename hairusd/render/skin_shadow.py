@@ -1,16 +1,17 @@
 """The "skin normal" self-shadow method (`hairusd render --self-shadow skin`): no bake needed.
 
 The seed's cheap alternative to the voxel bake: each control point's sphere-model normal is the
-skin normal under the hair's root, and its depth is the normalised arc length from the tip (1 at
-the root, 0 at the tip). The skin normal is the vertex normal of the skin mesh vertex nearest the
-root (the stage's meshes, oriented to the side the hair grows to); a hair with no skin vertex near
-its root (or a stage without meshes) uses the direction of its first segment instead. The depth
-scale (the optical depth at the root) is the hair layer's: (pi/4) x hair area per unit skin area,
-the root density from how many roots lie near each root, thinned by R / (R + height) where the skin
-curves: hair standing out of a small head spreads as it rises. 1/R is the skin mesh's normal
-curvature at the vertex nearest the root ((n_i - n_j).(p_i - p_j) / |p_i - p_j|^2 over the vertex's
-edges, exact on a sphere), or where there is no skin, from neighbouring roots' normals. The
-per-point work is ``_core.skin_shadow`` and ``_core.nearest_points``.
+skin normal under the hair's root, and its depth is the share of its hair's material (width x
+length) above the point's height over the skin (1 at the root, 0 at the tip). The skin normal is the
+vertex normal of the skin mesh vertex nearest the root (the stage's meshes, oriented to the side the
+hair grows to); a hair with no skin vertex near its root (or a stage without meshes) uses the
+direction of its first segment instead. The depth scale (the optical depth at the root) is the hair
+layer's: (pi/4) x hair area per unit skin area, the root density from how many roots lie near each
+root, the hair's area thinned by (R / (R + height))^2 where the skin curves: hair standing out of a
+small head spreads as it rises. 1/R is the skin mesh's normal curvature at the vertex nearest the
+root ((n_i - n_j).(p_i - p_j) / |p_i - p_j|^2 over the vertex's edges, exact on a sphere), or where
+there is no skin, from neighbouring roots' normals. The per-point work is ``_core.skin_shadow`` and
+``_core.nearest_points``.
 """
 from __future__ import annotations
 

@@ -83,12 +83,13 @@ void bind_skin_shadow(nb::module_& m) {
           nb::arg("root_curvature").none() = nb::none(),
           "The skin-normal self-shadow model per control point: normals float32[N, 3] (the skin normal at\n"
           "each hair's root: root_normals[C, 3], else the direction of its first non-degenerate segment) and\n"
-          "depth float32[N] (normalised arc length from the tip: 1 at the root, 0 at the tip), with scale\n"
-          "(the optical depth at depth 1: (pi/4) x root density x mean hair area x R / (R + height), the\n"
-          "density from the roots within 2.5-4x the mean nearest-root distance of each sampled root (density_samples\n"
-          "of them) and 1/R, the skin's curvature under each root, from root_curvature[C] where given and finite,\n"
-          "else from the normals of neighbouring roots; 1 without widths) and counts of where each\n"
-          "curve's normal came from. Returns a dict.");
+          "depth float32[N] (the share of the hair's width x length above the point's height along the normal,\n"
+          "thinned by (R / (R + height))^2: 1 at the root, 0 at the tip), with scale (the optical depth at\n"
+          "depth 1: (pi/4) x root density x the mean thinned hair area; the density from the roots within\n"
+          "2.5-4x the mean nearest-root distance of each sampled root (density_samples of them); 1/R, the\n"
+          "skin's curvature under each root, from root_curvature[C] where given and finite, else from the\n"
+          "normals of neighbouring roots; 1 without widths) and counts of where each curve's normal came\n"
+          "from. Returns a dict.");
     m.def("nearest_points", &nearest_points_py, nb::arg("points"), nb::arg("queries"), nb::arg("max_rings") = 8,
           "For each query (float32[Q, 3]) the index of the nearest row of points (float32[N, 3]), int64[Q];\n"
           "-1 where none lies within max_rings cells of the hash grid.");

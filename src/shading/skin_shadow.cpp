@@ -161,118 +161,153 @@ size_t PointGrid::count_within(const float* q, double r, int64_t exclude) const 
     return count;
 }
 
+namespace {
+
+// The normal of one hair: the skin's at the root (root_normals row), else the direction of the first
+// non-degenerate control-polygon segment; 0, 1 or 2 says which (2: none, (0, 0, 1)).
+int hair_normal(const float* P, int64_t n, const float* root_normal, float dir[3]) {
+    if (root_normal) {
+        const float* r = root_normal;
+        const double l = std::sqrt(double(r[0]) * r[0] + double(r[1]) * r[1] + double(r[2]) * r[2]);
+        if (std::isfinite(l) && l > 1e-20) {
+            dir[0] = float(r[0] / l), dir[1] = float(r[1] / l), dir[2] = float(r[2] / l);
+            return 0;
+        }
+    }
+    if (finite3(P)) {
+        for (int64_t i = 1; i < n; ++i) {
+            const float* Q = P + i * 3;
+            if (!finite3(Q)) break;
+            const double dx = Q[0] - P[0], dy = Q[1] - P[1], dz = Q[2] - P[2];
+            const double l = std::sqrt(dx * dx + dy * dy + dz * dz);
+            if (l > 1e-12 * (1.0 + std::abs(P[0]) + std::abs(P[1]) + std::abs(P[2]))) {
+                dir[0] = float(dx / l), dir[1] = float(dy / l), dir[2] = float(dz / l);
+                return 1;
+            }
+        }
+    }
+    dir[0] = 0.f, dir[1] = 0.f, dir[2] = 1.f;
+    return 2;
+}
+
+// One hair's depth per point (its share of the hair's material above the point's height, 1 at the root)
+// and its thinned area sum of l x w x g. k: the skin's curvature (>= 0); w: per point or null (1).
+double hair_depth(const float* P, const float* w, int64_t n, const float dir[3], double k, float* depth,
+                  std::vector<double>& z, std::vector<double>& m) {
+    z.assign(size_t(n), std::numeric_limits<double>::quiet_NaN());
+    m.assign(size_t(n), 0.0);  // m[j]: segment j -> j + 1
+    if (finite3(P))
+        for (int64_t i = 0; i < n; ++i)
+            if (finite3(P + i * 3))
+                z[size_t(i)] = std::max(0.0, double(P[i * 3] - P[0]) * dir[0] + double(P[i * 3 + 1] - P[1]) * dir[1] +
+                                                 double(P[i * 3 + 2] - P[2]) * dir[2]);
+    // the mean of g(z) = 1 / (1 + k z)^2 over a segment whose height runs linearly from za to zb
+    auto g = [k](double za, double zb) { return 1.0 / ((1.0 + k * za) * (1.0 + k * zb)); };
+    double total = 0.0, length = 0.0;
+    bool monotonic = true;
+    for (int64_t j = 0; j + 1 < n; ++j) {
+        const double za = z[size_t(j)], zb = z[size_t(j) + 1];
+        if (!std::isfinite(za) || !std::isfinite(zb)) continue;
+        const float* p = P + j * 3;
+        const float* q = p + 3;
+        const double dx = q[0] - p[0], dy = q[1] - p[1], dz = q[2] - p[2];
+        double lw = std::sqrt(dx * dx + dy * dy + dz * dz);
+        length += lw;
+        if (w) {
+            const double wj = 0.5 * (double(w[j]) + double(w[j + 1]));
+            lw *= std::isfinite(wj) && wj > 0.0 ? wj : 0.0;
+        }
+        m[size_t(j)] = lw;
+        total += lw * g(za, zb);
+        monotonic = monotonic && zb >= za;
+    }
+    const double eps = 1e-6 * length;
+    double suffix = 0.0;
+    for (int64_t i = n - 1; i >= 0; --i) {
+        const double zi = z[size_t(i)];
+        double above = 0.0;
+        if (!(total > 0.0) || !std::isfinite(zi)) {
+            depth[i] = 0.f;
+        } else if (monotonic) {  // the segments tip-ward of the point are the ones above it
+            if (i + 1 < n) suffix += m[size_t(i)] * g(z[size_t(i)], z[size_t(i) + 1]);
+            above = suffix;
+        } else {  // each segment's part above the point's height
+            for (int64_t j = 0; j + 1 < n; ++j) {
+                if (m[size_t(j)] == 0.0) continue;
+                const double lo = std::min(z[size_t(j)], z[size_t(j) + 1]), hi = std::max(z[size_t(j)], z[size_t(j) + 1]);
+                if (hi - lo > eps) {
+                    if (hi > zi) {
+                        const double from = std::max(lo, zi);
+                        above += m[size_t(j)] * (hi - from) / (hi - lo) * g(from, hi);
+                    }
+                } else if (lo > zi + eps || (hi >= zi - eps && j >= i)) {  // level: tip-ward counts as above
+                    above += m[size_t(j)] * g(lo, hi);
+                }
+            }
+        }
+        if (total > 0.0 && std::isfinite(zi)) depth[i] = std::clamp(float(above / total), 0.f, 1.f);
+    }
+    return total;
+}
+
+}  // namespace
+
 SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t curves, const float* widths,
                             const float* root_normals, float* normal, float* depth, size_t density_samples,
                             const float* root_curvature) {
     SkinShadowStats st;
     const std::vector<int64_t> off = prefix_offsets(counts, curves);
     std::atomic<int64_t> from_skin{0}, from_segment{0}, fallback{0};
-    std::vector<double> hair_area(curves, 0.0);
+    std::vector<double> hair_area(curves, 0.0), thinned_area(curves, 0.0), height(curves, 0.0);
     std::vector<float> roots(curves * 3, std::numeric_limits<float>::quiet_NaN()), dirs(curves * 3, 0.f);
-    std::vector<double> height(curves, 0.0);
+    // 1. each hair's normal, root, area (length x width) and height above the root along the normal
     parallel_for(curves, [&](size_t b, size_t e, unsigned) {
-        int64_t n_skin = 0, n_seg = 0, n_fb = 0;
+        int64_t from[3] = {0, 0, 0};
         for (size_t c = b; c < e; ++c) {
-            const int64_t a = off[c], z = off[c + 1];
-            if (z <= a) continue;
+            const int64_t a = off[c], n = off[c + 1] - off[c];
+            if (n <= 0) continue;
             const float* P = points + a * 3;
-            const int64_t n = z - a;
-            // the normal: the skin's at the root, else the first non-degenerate segment's direction
-            float dir[3] = {0.f, 0.f, 0.f};
-            bool have = false;
-            if (root_normals) {
-                const float* r = root_normals + c * 3;
-                const double l = std::sqrt(double(r[0]) * r[0] + double(r[1]) * r[1] + double(r[2]) * r[2]);
-                if (std::isfinite(l) && l > 1e-20) {
-                    dir[0] = float(r[0] / l), dir[1] = float(r[1] / l), dir[2] = float(r[2] / l);
-                    have = true;
-                    ++n_skin;
-                }
-            }
-            if (!have && finite3(P)) {
-                for (int64_t i = 1; i < n && !have; ++i) {
-                    const float* Q = P + i * 3;
-                    if (!finite3(Q)) break;
-                    const double dx = Q[0] - P[0], dy = Q[1] - P[1], dz = Q[2] - P[2];
-                    const double l = std::sqrt(dx * dx + dy * dy + dz * dz);
-                    if (l > 1e-12 * (1.0 + std::abs(P[0]) + std::abs(P[1]) + std::abs(P[2]))) {
-                        dir[0] = float(dx / l), dir[1] = float(dy / l), dir[2] = float(dz / l);
-                        have = true;
-                        ++n_seg;
-                    }
-                }
-            }
-            if (!have) {
-                dir[0] = 0.f, dir[1] = 0.f, dir[2] = 1.f;
-                ++n_fb;
-            }
-            // arc length from the root along the control polygon (a non-finite point adds nothing)
-            double total = 0.0, area = 0.0;
-            depth[a] = 0.f;  // running arc length first, normalised below
+            float* dir = dirs.data() + c * 3;
+            ++from[hair_normal(P, n, root_normals ? root_normals + c * 3 : nullptr, dir)];
+            for (int64_t i = 0; i < n; ++i) std::copy(dir, dir + 3, normal + (a + i) * 3);
+            double area = 0.0, h = 0.0;
             for (int64_t i = 1; i < n; ++i) {
                 const float* p = P + (i - 1) * 3;
                 const float* q = P + i * 3;
-                double l = 0.0;
-                if (finite3(p) && finite3(q)) {
-                    const double dx = q[0] - p[0], dy = q[1] - p[1], dz = q[2] - p[2];
-                    l = std::sqrt(dx * dx + dy * dy + dz * dz);
-                    if (widths) {
-                        const double w = 0.5 * (double(widths[a + i - 1]) + double(widths[a + i]));
-                        if (std::isfinite(w) && w > 0.0) area += l * w;
-                    }
-                }
-                total += l;
-                depth[a + i] = float(total);
-            }
-            for (int64_t i = 0; i < n; ++i) {
-                float* nm = normal + (a + i) * 3;
-                nm[0] = dir[0];
-                nm[1] = dir[1];
-                nm[2] = dir[2];
-                const bool ok = total > 0.0 && std::isfinite(total) && finite3(P + i * 3);
-                depth[a + i] = ok ? std::clamp(float(1.0 - double(depth[a + i]) / total), 0.f, 1.f) : 0.f;
+                if (!finite3(p) || !finite3(q)) continue;
+                const double dx = q[0] - p[0], dy = q[1] - p[1], dz = q[2] - p[2];
+                const double w = widths ? 0.5 * (double(widths[a + i - 1]) + double(widths[a + i])) : 0.0;
+                if (std::isfinite(w) && w > 0.0) area += std::sqrt(dx * dx + dy * dy + dz * dz) * w;
+                if (finite3(P))
+                    h = std::max(h, double(q[0] - P[0]) * dir[0] + double(q[1] - P[1]) * dir[1] +
+                                        double(q[2] - P[2]) * dir[2]);
             }
             hair_area[c] = area;
-            std::copy(dir, dir + 3, dirs.data() + c * 3);
-            if (finite3(P)) {
-                std::copy(P, P + 3, roots.data() + c * 3);
-                double h = 0.0;  // how far the hair reaches above the skin, along the normal
-                for (int64_t i = 1; i < n; ++i)
-                    if (finite3(P + i * 3))
-                        h = std::max(h, double(P[i * 3] - P[0]) * dir[0] + double(P[i * 3 + 1] - P[1]) * dir[1] +
-                                            double(P[i * 3 + 2] - P[2]) * dir[2]);
-                height[c] = h;
-            }
+            height[c] = h;
+            if (finite3(P)) std::copy(P, P + 3, roots.data() + c * 3);
         }
-        from_skin += n_skin;
-        from_segment += n_seg;
-        fallback += n_fb;
+        from_skin += from[0];
+        from_segment += from[1];
+        fallback += from[2];
     }, 1024);
     st.skin_normal_curves = from_skin;
     st.segment_normal_curves = from_segment;
     st.fallback_curves = fallback;
-
-    // the scale: (pi/4) x hair area per unit skin area
-    double area_sum = 0.0;
     size_t hairs = 0;
+    double area_sum = 0.0, hsum = 0.0;
     for (size_t c = 0; c < curves; ++c)
         if (off[c + 1] > off[c]) {
             area_sum += hair_area[c];
+            hsum += height[c];
             ++hairs;
         }
     st.mean_hair_area = hairs ? area_sum / double(hairs) : 0.0;
-    st.scale = 1.0;
-    if (!widths) return st;
+    st.mean_height = hairs ? hsum / double(hairs) : 0.0;
+
+    // 2. neighbouring roots: the spacing and the curvature between their normals,
+    // (n_i - n_j).(p_i - p_j) / |p_i - p_j|^2 (1/R on a sphere of radius R), averaged
     const PointGrid grid(roots.data(), curves);
     const std::vector<Neighbour> pairs = nearest_pairs(grid, roots, curves, density_samples);
-    if (pairs.empty()) {
-        st.scale = 1e-6;  // no neighbours: no layer to shadow through
-        return st;
-    }
-    // density: the roots near each sampled root, within a few mean nearest-root distances, over the area
-    // (the nearest distance alone would say 1 / (4 d^2) for random roots but up to 4.6x that for a regular
-    // layout). Curvature: the normal curvature between neighbouring roots,
-    // (n_i - n_j).(p_i - p_j) / |p_i - p_j|^2 (1/R on a sphere of radius R), averaged
     double dsum = 0.0, ksum = 0.0;
     size_t kn = 0;
     for (const Neighbour& nb : pairs) {
@@ -288,11 +323,45 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
             ++kn;
         }
     }
-    st.mean_root_spacing = dsum / double(pairs.size());
+    const double neighbour_curvature = std::max(0.0, kn ? ksum / double(kn) : 0.0);
+    st.mean_root_spacing = pairs.empty() ? 0.0 : dsum / double(pairs.size());
+
+    // 3. each hair's depth: the share of its material above each point's height, thinned by
+    // (R / (R + z))^2 where the skin curves (a layer rising over a sphere spreads as 1/r^2)
+    std::vector<double> curvature(curves, 0.0);
+    parallel_for(curves, [&](size_t b, size_t e, unsigned) {
+        std::vector<double> z, m;
+        for (size_t c = b; c < e; ++c) {
+            const int64_t a = off[c], n = off[c + 1] - off[c];
+            if (n <= 0) continue;
+            double k = neighbour_curvature;
+            if (root_curvature && std::isfinite(root_curvature[c])) k = std::max(0.0, double(root_curvature[c]));
+            curvature[c] = k;
+            thinned_area[c] = hair_depth(points + a * 3, widths ? widths + a : nullptr, n, dirs.data() + c * 3, k,
+                                         depth + a, z, m);
+        }
+    }, 1024);
+    double csum = 0.0, thinned = 0.0;
+    for (size_t c = 0; c < curves; ++c)
+        if (off[c + 1] > off[c]) {
+            csum += curvature[c];
+            thinned += thinned_area[c];
+        }
+    const double mean_curvature = hairs ? csum / double(hairs) : 0.0;
+    st.skin_radius = mean_curvature > 0.0 ? 1.0 / mean_curvature : std::numeric_limits<double>::infinity();
+
+    // 4. the scale: (pi/4) x root density x the mean thinned hair area
+    st.scale = 1.0;
+    if (!widths) return st;
+    if (pairs.empty()) {
+        st.scale = 1e-6;  // no neighbours: no layer to shadow through
+        return st;
+    }
+    // density: the step kernel's estimate count / (pi r^2) around each sampled root, averaged over 7 radii
+    // from 2.5 to 4 mean spacings (about 5 to 12 roots each): exact in the mean for random roots, 3-7% low
+    // for jittered, square and hexagonal grids (where one radius alone could land on a ring of grid points,
+    // 15% off; the nearest distance alone, 1 / (4 d^2), would be 56-78% low there)
     const double kPi = 3.14159265358979323846;
-    // the step kernel's estimate count / (pi r^2) averaged over 7 radii from 2.5 to 4 mean spacings (about
-    // 5 to 12 roots each): exact in the mean for random roots, 3-7% low for jittered, square and hexagonal
-    // grids (where one radius alone could land on a ring of grid points, 15% off)
     constexpr int kRadii = 7;
     std::vector<double> per(pairs.size(), 0.0);
     parallel_for(pairs.size(), [&](size_t b, size_t e, unsigned) {
@@ -308,20 +377,6 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
     }, 256);
     st.root_density = st.mean_root_spacing > 0.0
                           ? std::accumulate(per.begin(), per.end(), 0.0) / double(pairs.size()) : 0.0;
-    const double neighbour_curvature = std::max(0.0, kn ? ksum / double(kn) : 0.0);
-    // the layer thins as it rises over a convex skin: hair area x R / (R + height) per hair
-    double thinned = 0.0, hsum = 0.0, csum = 0.0;
-    for (size_t c = 0; c < curves; ++c)
-        if (off[c + 1] > off[c]) {
-            double k = neighbour_curvature;
-            if (root_curvature && std::isfinite(root_curvature[c])) k = std::max(0.0, double(root_curvature[c]));
-            hsum += height[c];
-            csum += k;
-            thinned += hair_area[c] / (1.0 + height[c] * k);
-        }
-    st.mean_height = hairs ? hsum / double(hairs) : 0.0;
-    const double curvature = hairs ? csum / double(hairs) : 0.0;
-    st.skin_radius = curvature > 0.0 ? 1.0 / curvature : std::numeric_limits<double>::infinity();
     st.scale = std::max(1e-6, 0.25 * kPi * st.root_density * (hairs ? thinned / double(hairs) : 0.0));
     if (!std::isfinite(st.scale)) st.scale = 1.0;
     return st;

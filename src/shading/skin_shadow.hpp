@@ -1,20 +1,25 @@
 // The "skin normal" self-shadow model (the seed's cheap alternative to the voxel bake):
 // every control point of a hair takes the skin normal at the hair's root as its
-// sphere-model normal, and its depth is the normalised arc length from the tip
-// (1 at the root, 0 at the tip). The depth scale (the optical depth at depth 1,
-// what the bake's scale is) is the optical depth of the hair layer along the skin
-// normal, with the bake's extinction (pi/4 x hair area per volume):
-//   tau = (pi/4) x root density x mean over hairs of (length x width x R / (R + h)),
-// the root density (hairs per area) from how many roots lie within r of each sampled root,
+// sphere-model normal. The hair layer is modelled as uniform over the skin: at height z
+// above the skin (along the normal) its extinction is the bake's (pi/4 x hair area per
+// volume), thinned by (R / (R + z))^2 where the skin curves (radius R: a layer rising over a
+// sphere spreads as 1/r^2), so that the optical depth along the normal from height z out is
+//   tau(z) = (pi/4) x root density x mean over hairs of the integral of
+//            width x (R / (R + z'))^2 ds over the hair's parts above z,
+// each hair standing for its neighbours (mean field). A point's depth is its own hair's
+// share above its height, tau(z) / tau(0) (1 at the root, 0 at the tip; a level stretch
+// counts tip-ward as above), and the scale (the optical depth at depth 1, what the bake's
+// scale is) is tau(0). Straight radial hair of length L on a sphere of radius R: the exact
+// integral, tau(0) = (pi/4) rho w L R / (R + L) and depth (1/r - 1/(R+L)) / (1/R - 1/(R+L));
+// a flat skin: linear in height. The root density (hairs per area) comes from how many
+// roots lie within r of each sampled root,
 // count / (pi r^2) averaged over r = 2.5 to 4 d (d: the mean nearest-root distance): exact in
 // the mean for random (Poisson) roots, 3-7% low for jittered and regular grids (the root itself
-// is not counted), where d alone would say 1 / (4 d^2), 56-78% low there; R the skin's
-// radius of curvature at each root, 1/R the normal curvature (n_i - n_j).(p_i - p_j) / |p_i - p_j|^2
-// (exact on a sphere): given per hair (root_curvature, from the skin mesh's vertex normals) or
-// else averaged over neighbouring roots' normals; and h how far the hair rises above its root
-// along the normal: straight radial hair of length L on a sphere of radius R gives the
-// exact integral of the thinning layer, rho L w R / (R + L); a flat skin gives rho L w. A
-// concave skin (1/R < 0) is taken as flat.
+// is not counted), where d alone would say 1 / (4 d^2), 56-78% low there; 1/R is the normal
+// curvature (n_i - n_j).(p_i - p_j) / |p_i - p_j|^2 (exact on a sphere): given per hair
+// (root_curvature, from the skin mesh's vertex normals) or else averaged over neighbouring
+// roots' normals. A concave skin (1/R < 0) is taken as flat; a hair below its root's
+// tangent plane counts as at height 0 (long hanging hair is over-darkened: use the bake).
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -55,7 +60,7 @@ struct SkinShadowStats {
     double mean_hair_area = 0.0;    // mean over hairs of length x mean width (object space)
     double mean_root_spacing = 0.0; // mean nearest-root distance of the sampled roots
     double skin_radius = 0.0;       // 1 / the mean curvature used (inf: flat)
-    double mean_height = 0.0;       // mean height of the hairs above their roots, along the normal
+    double mean_height = 0.0;       // mean of the hairs' greatest height above their roots, along the normal
     int64_t skin_normal_curves = 0;    // normal from root_normals
     int64_t segment_normal_curves = 0; // normal from the first non-degenerate segment
     int64_t fallback_curves = 0;       // no usable direction: (0, 0, 1)
@@ -64,8 +69,8 @@ struct SkinShadowStats {
 // points: N x 3 object space; counts: C curves; widths: N per point (or null: the
 // scale is then 1); root_normals: C x 3 (or null: the direction of each hair's first
 // non-degenerate control-polygon segment; a zero or non-finite row also falls back
-// to it). Writes normal (N x 3, unit) and depth (N, in [0, 1]). Arc length is that
-// of the control polygon. Curves of 1 point: depth 0; non-finite points: depth 0.
+// to it). Writes normal (N x 3, unit) and depth (N, in [0, 1]), along the control
+// polygon. Curves of 1 point: depth 0; non-finite points: depth 0.
 // density_samples: roots queried for the spacing (evenly strided), 0 = all. root_curvature:
 // C per hair, the skin's curvature 1/R under the root (or null, or NaN for a hair: from
 // neighbouring roots' normals).
