@@ -145,20 +145,24 @@ int64_t PointGrid::nearest(const float* q, int64_t exclude, double& dist2, int m
     return best;  // the nearest within max_rings cells (not provably global beyond them), or -1
 }
 
-size_t PointGrid::count_within(const float* q, double r, int64_t exclude) const {
-    if (order_.empty() || !finite3(q) || !(r >= 0.0)) return 0;
-    const double r2 = r * r;
+void PointGrid::count_within(const float* q, const double* r, int k, int64_t exclude, size_t* counts) const {
+    std::fill(counts, counts + k, size_t(0));
+    if (k <= 0 || order_.empty() || !finite3(q) || !(r[k - 1] >= 0.0)) return;
+    const double rmax = r[k - 1];
     int64_t lo[3], hi[3];
-    for (int k = 0; k < 3; ++k) {
-        lo[k] = std::max(int64_t(0), int64_t(std::floor((q[k] - r - origin_[k]) / cell_)));
-        hi[k] = std::min(dims_[k] - 1, int64_t(std::floor((q[k] + r - origin_[k]) / cell_)));
+    for (int a = 0; a < 3; ++a) {
+        lo[a] = std::max(int64_t(0), int64_t(std::floor((q[a] - rmax - origin_[a]) / cell_)));
+        hi[a] = std::min(dims_[a] - 1, int64_t(std::floor((q[a] + rmax - origin_[a]) / cell_)));
     }
-    size_t count = 0;
+    double r2[16];
+    const int kk = std::min(k, 16);
+    for (int j = 0; j < kk; ++j) r2[j] = r[j] * r[j];
     for (int64_t z = lo[2]; z <= hi[2]; ++z)
         for (int64_t y = lo[1]; y <= hi[1]; ++y)
             for (int64_t x = lo[0]; x <= hi[0]; ++x)
-                scan_cell(index(x, y, z), q, exclude, [&](uint32_t, double d2) { count += d2 <= r2; });
-    return count;
+                scan_cell(index(x, y, z), q, exclude, [&](uint32_t, double d2) {
+                    for (int j = kk - 1; j >= 0 && d2 <= r2[j]; --j) ++counts[j];
+                });
 }
 
 namespace {
@@ -364,14 +368,14 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
     const double kPi = 3.14159265358979323846;
     constexpr int kRadii = 7;
     std::vector<double> per(pairs.size(), 0.0);
+    double radii[kRadii];
+    for (int k = 0; k < kRadii; ++k) radii[k] = st.mean_root_spacing * (2.5 + 1.5 * k / (kRadii - 1));
     parallel_for(pairs.size(), [&](size_t b, size_t e, unsigned) {
+        size_t within[kRadii];
         for (size_t i = b; i < e; ++i) {
+            grid.count_within(roots.data() + size_t(pairs[i].of) * 3, radii, kRadii, int64_t(pairs[i].of), within);
             double sum = 0.0;
-            for (int k = 0; k < kRadii; ++k) {
-                const double r = st.mean_root_spacing * (2.5 + 1.5 * k / (kRadii - 1));
-                sum += double(grid.count_within(roots.data() + size_t(pairs[i].of) * 3, r, int64_t(pairs[i].of))) /
-                       (kPi * r * r);
-            }
+            for (int k = 0; k < kRadii; ++k) sum += double(within[k]) / (kPi * radii[k] * radii[k]);
             per[i] = sum / kRadii;
         }
     }, 256);

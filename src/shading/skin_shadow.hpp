@@ -36,8 +36,9 @@ public:
     // The index of the point nearest q (not `exclude`), or -1 when none lies within
     // max_rings cells; dist2 gets its squared distance.
     int64_t nearest(const float* q, int64_t exclude, double& dist2, int max_rings = 8) const;
-    // How many points (not `exclude`) lie within distance r of q.
-    size_t count_within(const float* q, double r, int64_t exclude) const;
+    // How many points (not `exclude`) lie within each of k distances r[0] <= ... <= r[k-1] of q
+    // (one scan of the cells within r[k-1]); counts gets k values.
+    void count_within(const float* q, const double* r, int k, int64_t exclude, size_t* counts) const;
     double cell() const { return cell_; }
     size_t size() const { return order_.size(); }
 
