@@ -1685,7 +1685,10 @@ def write_report(records: dict, out: Path, elapsed: float, cmd: str, wait_s: flo
     plots = {"render_scaling": _plot_render(records["render"], out) if "render" in records else None,
              "bake_tradeoff": _plot_bake(records["bake"], out) if "bake" in records else None,
              "bake_transmittance": _plot_transmittance(records["bake"], out) if "bake" in records else None,
+             # (that plot needs the bake's reference rays in --work: without them, the committed plot stays)
              "accuracy_knobs": _plot_accuracy(records, out)}
+    if not plots["bake_transmittance"] and "bake" in records and (out / "bake_transmittance.png").is_file():
+        plots["bake_transmittance"] = "bake_transmittance.png"
     m = next((records[k]["machine"] for k in REPORT_SECTIONS if k in records), {})
     doc = [
         "# hairusd benchmarks", "",
@@ -1746,10 +1749,11 @@ def write_report(records: dict, out: Path, elapsed: float, cmd: str, wait_s: flo
 
 
 def _loads(obj) -> list[float]:
-    """Every run's others_cpu in a record."""
+    """Every measured run's others_cpu in a record (not the cached reference renders': rendered once, maybe
+    in another run, and not in the timing columns)."""
     if isinstance(obj, dict):
         own = [obj["others_cpu"]] if isinstance(obj.get("others_cpu"), (int, float)) else []
-        return own + [v for k, x in obj.items() if k != "others_cpu" for v in _loads(x)]
+        return own + [v for k, x in obj.items() if k not in ("others_cpu", "reference") for v in _loads(x)]
     if isinstance(obj, list):
         return [v for x in obj for v in _loads(x)]
     return []
@@ -2213,7 +2217,7 @@ def accuracy_case(work: Path, label: str, stage: Path, configs: dict, baseline: 
                       "vs_baseline": _errors(imgs[name], imgs[baseline].astype(np.float64))
                       if baseline and name != baseline else None}
     case = {"stage": label, "path": str(stage), "resolution": list(res), "distance": distance, "baseline": baseline,
-            "configs": rows,
+            "configs": rows, "runs": [{"wall_s": r["wall_s"], "others_cpu": r.get("others_cpu")} for r in runs],
             "reference": ref_info, "others_cpu_median": _median([r.get("others_cpu") for r in runs]),
             "render_defaults": runs[0]["defaults"]}
     if time_bake:
@@ -2405,6 +2409,8 @@ def _plot_accuracy(records: dict, out: Path) -> str | None:
                     ax.annotate(label(n, c), (x, y), textcoords="offset points", xytext=(3, 3), fontsize=7,
                                 color=f"C{i}")
             ax.set_xscale("log")
+            if all_xs:
+                ax.set_xlim(min(all_xs) / 1.15, max(all_xs) * 1.15)  # the ticks' range: the data's, padded
             _plain_log_ticks(ax, all_xs)
             ax.set_xlabel("render CPU seconds (median)")
             ax.set_ylabel(ylabel + (" (premult. RGBA)" if metric == "mae" else " (mean, LDR)"))
