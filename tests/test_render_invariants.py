@@ -200,6 +200,30 @@ def test_early_termination_does_not_change_the_image_beyond_its_threshold():
     assert exact["composited"] <= plain["composited"]
 
 
+def test_compositing_without_early_termination_agrees_over_an_opaque_backdrop():
+    # a backdrop covering every tile at depth 40, hair in front of it and behind it, given in no depth
+    # order: without early termination the segments are not depth-sorted, so a tile closed by the
+    # backdrop must skip the ones behind it, not stop at the first (the reference mode's path)
+    rng = np.random.default_rng(2)
+    pts = []
+    for _ in range(300):
+        y, z = rng.uniform(-40, 40), rng.choice([rng.uniform(-35, -5), rng.uniform(-80, -45)])
+        pts += [[-45, y, z], [45, y + rng.uniform(-5, 5), z]]
+    tri = np.array([[0, 0, 40, W, 0, 40, W, H, 40], [0, 0, 40, W, H, 40, 0, H, 40]], np.float32)
+    col = np.array([[0.2, 0.3, 0.4], [0.2, 0.3, 0.4]], np.float32)
+    rb = _core.Ribbons()
+    _core.tessellate(rb, np.asarray(pts, np.float32), np.full(300, 2, np.int32), 0, 0, 0, np.eye(4), ortho_view(),
+                     [distant((0.2, 0.4, 1))], widths=np.array([2.0], np.float32), widths_interp=0,
+                     color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0,
+                     shading=[0.8, 0.3, 20.0, 1, 1, 1, 1])
+    exact = _core.rasterize(rb, W, H, tri, col)
+    assert (exact["hair_id"] >= 0).mean() > 0.3
+    for binning in (True, False):
+        plain = _core.rasterize(rb, W, H, tri, col, early_termination=False, binning=binning)
+        assert np.abs(exact["rgba"] - plain["rgba"]).max() < 2e-3
+        assert (plain["hair_id"] == exact["hair_id"]).mean() > 0.99
+
+
 def test_hair_crossing_the_near_plane_is_cut_on_it():
     # perspective camera, near = 1: a hair from 5 units in front to 5 behind the camera
     view = dict(width=W, height=H, sx=50.0, sy=50.0, cx=W / 2, cy=H / 2, ortho=False, near=1.0, far=1e6)

@@ -199,11 +199,15 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
             // later behind that depth cannot show (sorted compositing would stop before it), so it
             // is never generated. The image is that of compositing everything with early termination.
             if (opt.binning && opt.early_termination) sort_by_depth(entries, nb, scratch);
+            const bool depth_sorted = opt.early_termination;  // here, or once for all tiles without binning
             // in depth order the segments' vertices are scattered over the whole array: fetch ahead
             constexpr size_t kAhead = 8;
             for (size_t q = 0; q < std::min(nb, kAhead); ++q) __builtin_prefetch(V + entries[q].v);
             for (size_t q = 0; q < nb; ++q) {
-                if (!(entries[q].z < tile_far)) break;  // every pixel of the tile is covered in front
+                if (!(entries[q].z < tile_far)) {  // every pixel of the tile is covered in front
+                    if (depth_sorted) break;  // and so is every later segment
+                    continue;
+                }
                 if (q + kAhead < nb) {
                     const char* ahead = reinterpret_cast<const char*>(V + entries[q + kAhead].v);
                     for (size_t b = 0; b < 2 * sizeof(RibbonVertex); b += 64) __builtin_prefetch(ahead + b);
