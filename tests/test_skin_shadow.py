@@ -207,9 +207,20 @@ def test_cli_self_shadow_methods(tmp_path, capsys):
         import OpenImageIO as oiio
         means[method] = oiio.ImageBuf(str(out)).get_pixels(oiio.FLOAT)
     assert np.array_equal(means["auto"], means["none"]) and np.array_equal(means["bake"], means["none"])
-    rgb_none, rgb_skin = means["none"][..., :3], means["skin"][..., :3]
-    # self-shadowing only darkens: same coverage, less light
-    np.testing.assert_allclose(means["skin"][..., 3], means["none"][..., 3], atol=2e-3)
+    assert means["skin"][..., :3].sum() < 0.9 * means["none"][..., :3].sum()
+    # self-shadowing only darkens: the same coverage, less light, pixel by pixel. (With the same ribbons:
+    # the adaptive tessellation keeps more pieces where the attenuation varies along a hair.)
+    from hairusd.errors import Diagnostics
+    from hairusd.render.delegate import RenderOptions
+    from hairusd.render.frame import render
+
+    fixed = {}
+    for method in ("none", "skin"):
+        img, _, _ = render(str(stage), resolution=(64, 48), diagnostics=Diagnostics(echo=False),
+                           options=RenderOptions(self_shadow=method, adaptive=False, fixed_subdivisions=4))
+        fixed[method] = img.rgba
+    rgb_none, rgb_skin = fixed["none"][..., :3], fixed["skin"][..., :3]
+    np.testing.assert_allclose(fixed["skin"][..., 3], fixed["none"][..., 3], atol=2e-3)
     assert (rgb_skin <= rgb_none + 2e-3).all() and rgb_skin.sum() < 0.9 * rgb_none.sum()
     rc, _, err = run_here(["render", stage, "-o", tmp_path / "x.exr", "--self-shadow", "voxels"], capsys)
     assert rc == 2 and "--self-shadow" in err

@@ -50,23 +50,37 @@ double chord_distance(double ax, double ay, double bx, double by, double px, dou
 // of the chord from the start of s to the end of e-1 (the curve lies in their hulls), and the
 // chord is at most max_len long (0: no limit). `screen` holds 8 doubles per segment (x0 y0 ..
 // x3 y3), `dir` the unit camera-space chord of each (3 floats), and no segment of the run turns
-// further than acos(min_cos) from the first. Incremental: the admissible chord directions form
+// further than acos(min_cos) from the first; with `tau` (null: none), the self-shadow optical depth
+// at each segment boundary, the attenuation exp(-tau) interpolated linearly over the run stays
+// within max_shadow_error of itself. Incremental: the admissible chord directions form
 // a wedge that each point narrows.
 // Merged runs also stay within about 10 degrees of the first segment's direction in camera space:
 // Kajiya-Kay shading follows the tangent, and a run bending towards the viewer looks straight on
 // screen (furball 100k at 1920x1080, MAE against 32 uniform pieces per segment: 0.0026 without
 // this, 0.0020 with it, for 23% more segments).
 constexpr double kMergeMinCos = 0.985;
+// ... and the self-shadow attenuation exp(-tau), shaded per vertex and interpolated linearly
+// between, stays within 0.02 of itself along them (radial fur on a sphere at 64x64, key-light
+// transmittance against the reference's 0.517: 0.648 without this limit, 0.540 with it, as
+// without merging)
+constexpr double kMergeMaxShadowError = 0.02;
 
-int mergeable_run(const double* screen, const float* dir, const int* nsub, const char* ok, int s, int nseg, double tol,
-                  double max_len, double min_cos) {
+int mergeable_run(const double* screen, const float* dir, const float* tau, const int* nsub, const char* ok, int s,
+                  int nseg, double tol, double max_len, double min_cos, double max_shadow_error) {
     const double ax = screen[size_t(s) * 8], ay = screen[size_t(s) * 8 + 1];
     bool have_wedge = false;
     double rx = 0, ry = 0, lx = 0, ly = 0;  // the wedge's right and left bounding directions
     double reach = 0;  // the farthest control point from the start
     int best = s + 1;
+    double tau_lo = tau ? double(tau[s]) : 0.0, tau_hi = tau_lo;
     for (int e = s; e < nseg; ++e) {
         if (e > s && (nsub[e] != 1 || !ok[e])) break;
+        if (tau) {  // linear interpolation of exp(-tau) over [lo, hi] errs by up to exp(-lo) (hi - lo)^2 / 8
+            tau_lo = std::min(tau_lo, double(tau[e + 1]));
+            tau_hi = std::max(tau_hi, double(tau[e + 1]));
+            const double step = tau_hi - tau_lo;
+            if (e > s && std::exp(-tau_lo) * step * step * 0.125 > max_shadow_error) break;
+        }
         if (e > s && dir[3 * e] * dir[3 * s] + dir[3 * e + 1] * dir[3 * s + 1] + dir[3 * e + 2] * dir[3 * s + 2] < min_cos) break;
         const double* sp = screen + size_t(e) * 8;
         for (int k = 1; k < 4; ++k) {
@@ -204,7 +218,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
         std::vector<double> seg_screen;
         std::vector<int> seg_nsub;
         std::vector<char> seg_ok;
-        std::vector<float> seg_dir;
+        std::vector<float> seg_dir, seg_tau;
         float tmp[3];
         for (size_t ci = b; ci < e; ++ci) {
             const int32_t c = int32_t(ci);
@@ -276,6 +290,18 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             seg_screen.resize(size_t(nseg) * 8);
             seg_q.resize(cubic ? size_t(nseg) * 12 : 0);
             seg_dir.assign(size_t(nseg) * 3, 0.f);
+            // the self-shadow optical depth at the segment boundaries (baked or skin depths), which
+            // limits how far merged pieces reach: the attenuation is shaded per vertex
+            const bool tau_limit = in.adaptive && baked;
+            if (tau_limit) {
+                seg_tau.resize(size_t(nseg) + 1);
+                const float optical = in.shading.self_shadow_scale * density;
+                for (int s = 0; s <= nseg; ++s) {
+                    float d = 0.f;
+                    SSD.eval(c, float(s), &d);
+                    seg_tau[size_t(s)] = optical * std::clamp(std::isfinite(d) ? d : 0.f, 0.f, 1.f);
+                }
+            }
             for (int s = 0; s < nseg; ++s) {
                 int nsub = in.adaptive ? 1 : std::max(1, in.fixed_subdivisions);
                 double* sp = seg_screen.data() + size_t(s) * 8;  // x0 y0 .. x3 y3
@@ -339,8 +365,9 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     ++s;
                     continue;
                 }
-                const int end = mergeable_run(seg_screen.data(), seg_dir.data(), seg_nsub.data(), seg_ok.data(), s, nseg,
-                                              in.tolerance_px, in.max_piece_px, kMergeMinCos);
+                const int end = mergeable_run(seg_screen.data(), seg_dir.data(), tau_limit ? seg_tau.data() : nullptr,
+                                              seg_nsub.data(), seg_ok.data(), s, nseg, in.tolerance_px, in.max_piece_px,
+                                              kMergeMinCos, kMergeMaxShadowError);
                 if (cubic) std::copy(seg_q.data() + size_t(s) * 12, seg_q.data() + size_t(s) * 12 + 12, q);
                 emit(s, 0.f);
                 s = end;
