@@ -67,6 +67,8 @@ def write_exr(path: str, rgba: np.ndarray, depth: np.ndarray, hair_id: np.ndarra
     channels["Z"] = np.where(np.isfinite(depth), depth, np.finfo(np.float32).max).astype(np.float32)
     channels["hairId"] = np.where(hair_id < 0, 0, hair_id.astype(np.int64) + 1).astype(np.uint32)
     channels["selfShadow"] = np.ascontiguousarray(transmittance, dtype=color)
+    if OpenEXR.global_thread_count() == 0:  # compress the scanline blocks on every core (default: none)
+        OpenEXR.set_global_thread_count(os.cpu_count() or 1)
     tmp, final = _atomic_target(path)
     try:
         try:
