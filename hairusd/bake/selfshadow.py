@@ -41,7 +41,7 @@ def _per_point_widths(hair: HairPrim) -> np.ndarray | None:
     if hair.widths is None:
         return None
     pv, n = hair.widths, hair.point_count
-    vals = pv.values.reshape(-1).astype(np.float32)
+    vals = np.asarray(pv.values.reshape(-1), np.float32)  # (no copy: it is only read)
     if pv.interpolation == "constant":
         return np.full(n, vals[0], np.float32)
     if pv.interpolation == "uniform":
@@ -67,13 +67,16 @@ def _to_world(hair: HairPrim) -> np.ndarray:
     return (hair.points.astype(np.float64) @ hair.to_world[:3, :3] + hair.to_world[3, :3]).astype(np.float32)
 
 
+def _width_scale(hair: HairPrim) -> np.float32:
+    return np.float32(abs(np.linalg.det(hair.to_world[:3, :3])) ** (1.0 / 3.0))
+
+
 def point_weights(hair: HairPrim, lengths: np.ndarray, fallback_width: float) -> np.ndarray:
     """Hair area per control point: its share of the adjacent segment lengths x its width."""
     widths = _per_point_widths(hair)
     if widths is None:
         return (lengths * np.float32(fallback_width)).astype(np.float32)
-    scale = np.float32(abs(np.linalg.det(hair.to_world[:3, :3])) ** (1.0 / 3.0))
-    return (lengths * np.maximum(widths, 0.0) * scale).astype(np.float32)
+    return (lengths * np.maximum(widths, 0.0) * _width_scale(hair)).astype(np.float32)
 
 
 def _skin_triangles(meshes: list[MeshPrim]) -> np.ndarray:
@@ -102,16 +105,21 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
     n_finite = n_points_total = int(len(all_world))
     if sum(h.nonfinite_points for h in hair):
         n_finite -= sum(h.nonfinite_points for h in hair)
-    shares = [_core.point_length_shares(np.ascontiguousarray(w, np.float32), h.counts) for h, w in zip(hair, worlds)]
-    fallback_width = 1e-3
-    if any(h.widths is None for h in hair):  # only then is the median worth its 0.3 s at 16M points
+    worlds = [np.ascontiguousarray(w, np.float32) for w in worlds]
+    if all(h.widths is not None for h in hair):
+        # lengths x widths x scale in one core pass (the same float32 values as point_weights)
+        weights = [_core.point_hair_areas(w, h.counts, np.ascontiguousarray(_per_point_widths(h), np.float32),
+                                          float(_width_scale(h))) for h, w in zip(hair, worlds)]
+    else:
+        shares = [_core.point_length_shares(w, h.counts) for h, w in zip(hair, worlds)]
+        # hair without widths: the median segment length sets their width (0.3 s at 16M points)
         seg_lengths = np.concatenate(shares) if len(shares) > 1 else shares[0]
         seg_lengths = seg_lengths[seg_lengths > 0]  # interior points: about one segment length each
         fallback_width = 0.1 * float(np.median(seg_lengths)) if len(seg_lengths) else 1e-3
-    if any(h.widths is None for h in hair):
         diagnostics.warn(f"{scene.stage_path}: hair without widths is baked as {fallback_width:.3g} wide "
                          "(a tenth of the median segment length)")
-    weights = np.concatenate([point_weights(h, sh, fallback_width) for h, sh in zip(hair, shares)])
+        weights = [point_weights(h, sh, fallback_width) for h, sh in zip(hair, shares)]
+    weights = weights[0] if len(weights) == 1 else np.concatenate(weights)
     n_points = n_points_total
     res = int(resolution or default_resolution(n_finite))
     if res < 1 or res > 2048:
@@ -122,10 +130,15 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
                                  skin, res, int(directions))
     t_kernel = time.perf_counter() - t0 - t_gather
     tau = np.asarray(out["depth"], np.float32)
-    top = float(np.nanmax(np.where(np.isfinite(tau), tau, np.float32(0)))) if len(tau) else 0.0
-    scale = max(top, 1e-6) if top > 0 else 1.0
-    # float32 in place (the kernel's depths are finite; any NaN or inf would map to 0 or 1)
-    depth = np.nan_to_num(tau * np.float32(1.0 / scale), nan=0.0, posinf=1.0, neginf=0.0)
+    top = float(tau.max()) if len(tau) else 0.0
+    if np.isfinite(top):  # as the kernel promises: normalise its array in place
+        scale = max(top, 1e-6) if top > 0 else 1.0
+        depth = tau
+        depth *= np.float32(1.0 / scale)
+    else:  # should a NaN or inf get through, it maps to 0 or 1
+        top = float(np.nanmax(np.where(np.isfinite(tau), tau, np.float32(0))))
+        scale = max(top, 1e-6) if top > 0 else 1.0
+        depth = np.nan_to_num(tau * np.float32(1.0 / scale), nan=0.0, posinf=1.0, neginf=0.0)
     np.clip(depth, 0.0, 1.0, out=depth)
     normals = np.asarray(out["normals"], np.float32)
     prims, start = [], 0

@@ -45,6 +45,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "common/huge_pages.hpp"
 #include "common/parallel.hpp"
 
 namespace hairusd {
@@ -865,7 +866,7 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
     lap("sweeps");
 
     // ---- 8. escape normal and depth per active voxel -----------------------------------
-    std::vector<VoxelRec> rec(size_t(V), VoxelRec{{0.f, 0.f, 1.f}, kRecInside});
+    HugeVector<VoxelRec> rec(size_t(V), VoxelRec{{0.f, 0.f, 1.f}, kRecInside});
     {
         DirTable table(dirs);
         constexpr size_t kBlock = 64;

@@ -9,4 +9,9 @@ namespace hairusd {
 // curves; a segment with a non-finite end counts 0). Threaded over curves.
 void point_length_shares(const float* points, const int32_t* counts, size_t curves, float* out);
 
+// The bake's point weights in one pass: out[i] = (share_i * max(widths[i], 0)) * scale, in float32
+// and in that order (the same values as numpy's lengths * np.maximum(widths, 0) * np.float32(scale)).
+void point_hair_areas(const float* points, const int32_t* counts, size_t curves, const float* widths,
+                      float scale, float* out);
+
 }  // namespace hairusd

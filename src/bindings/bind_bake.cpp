@@ -90,4 +90,19 @@ void bind_bake(nb::module_& m) {
         return to_numpy(std::move(out), {size_t(total)});
     }, nb::arg("points"), nb::arg("counts"),
        "Per control point: half the length of the polyline segments touching it (never across curves).");
+    m.def("point_hair_areas", [](In<float> points, In<int32_t> counts, In<float> widths, float scale) {
+        require(points.size() % 3 == 0, "points must be (N, 3)");
+        int64_t total = 0;
+        for (size_t c = 0; c < counts.size(); ++c) total += std::max(0, counts.data()[c]);
+        require(total == int64_t(points.size() / 3), "curve vertex counts do not sum to the number of points");
+        require(widths.size() == size_t(total), "widths must have one value per point");
+        std::vector<float> out(static_cast<size_t>(total));
+        {
+            nb::gil_scoped_release release;
+            point_hair_areas(points.data(), counts.data(), counts.size(), widths.data(), scale, out.data());
+        }
+        return to_numpy(std::move(out), {size_t(total)});
+    }, nb::arg("points"), nb::arg("counts"), nb::arg("widths"), nb::arg("scale"),
+       "The bake's hair area per control point in one pass: point_length_shares x max(widths, 0) x scale\n"
+       "(float32, the same values as doing it in numpy).");
 }
