@@ -923,53 +923,81 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
     // ---- 9. interpolation to the points -------------------------------------------------
     std::vector<PointCounts> counts(workers);
     // Hairs come in any order, so the corner records of successive points are
-    // far apart: fetch a few points ahead.
-    auto prefetch = [&](const float* p) {
-        if (!finite3(p)) return;
-        int64_t c[3];
-        for (int a = 0; a < 3; ++a)
-            c[a] = int64_t(std::clamp(fast_floor((double(p[a]) - g.origin[a]) * g.inv_h - 0.5), 0.0,
-                                      double(std::max<int64_t>(0, g.n[a] - 2))));
-        const VoxelRec* r = rec.data() + g.index(c[0], c[1], c[2]);
-        const int64_t sy = g.n[0], sz = g.n[0] * g.n[1];
-        for (const VoxelRec* q : {r, r + sy, r + sz, r + sy + sz}) {
-            __builtin_prefetch(q);
-            __builtin_prefetch(q + 1);
+    // far apart: each point's cell is found kAhead points early (kept in a
+    // small ring) and its corners are fetched then.
+    struct Cell {
+        int64_t i0[3];  // lower interpolation corner
+        double f[3];    // position within the cell, [0, 1)
+        int own;        // the corner nearest the point: its own voxel
+        bool finite;
+    };
+    auto locate = [&](const float* p, Cell& c) {
+        c.finite = finite3(p);
+        if (!c.finite) return;
+        c.own = 0;
+        for (int a = 0; a < 3; ++a) {
+            const double gc = (double(p[a]) - g.origin[a]) * g.inv_h - 0.5;
+            const double fl = fast_floor(gc);
+            c.i0[a] = int64_t(fl);
+            c.f[a] = gc - fl;
+            if (c.f[a] >= 0.5) c.own |= 1 << a;
         }
     };
-    constexpr size_t kAhead = 8;
+    auto interior = [&](const Cell& c) {
+        return c.i0[0] >= 0 && c.i0[1] >= 0 && c.i0[2] >= 0 && c.i0[0] + 1 < g.n[0] && c.i0[1] + 1 < g.n[1] &&
+               c.i0[2] + 1 < g.n[2];
+    };
+    const int64_t sy = g.n[0], sz = g.n[0] * g.n[1];
+    const int64_t corner_offset[8] = {0, 1, sy, sy + 1, sz, sz + 1, sy + sz, sy + sz + 1};
+    constexpr size_t kAhead = 8, kRing = 16;  // kRing > kAhead, a power of 2
+    typedef double v2d __attribute__((vector_size(16)));
     parallel_for(n, [&](size_t b, size_t e, unsigned w) {
         PointCounts pc;
+        Cell ring[kRing];
+        auto ahead = [&](size_t j) {
+            Cell& c = ring[j % kRing];
+            locate(points + 3 * j, c);
+            if (!c.finite || !interior(c)) return;
+            const VoxelRec* r = rec.data() + g.index(c.i0[0], c.i0[1], c.i0[2]);
+            for (const VoxelRec* q : {r, r + sy, r + sz, r + sy + sz}) {
+                __builtin_prefetch(q);
+                __builtin_prefetch(q + 1);
+            }
+        };
+        for (size_t j = b; j < std::min(e, b + kAhead); ++j) ahead(j);
         for (size_t i = b; i < e; ++i) {
-            if (i + kAhead < e) prefetch(points + 3 * (i + kAhead));
-            const float* p = points + 3 * i;
+            if (i + kAhead < e) ahead(i + kAhead);
+            const Cell& cell = ring[i % kRing];
             float* out = normals + 3 * i;
-            if (!finite3(p)) {
+            if (!cell.finite) {
                 out[0] = 0.f, out[1] = 0.f, out[2] = 1.f;
                 depth[i] = 0.f;
                 ++pc.invalid;
                 continue;
             }
-            int64_t i0[3];
-            double f[3];
-            int own = 0;  // the corner nearest the point: its own voxel
-            for (int a = 0; a < 3; ++a) {
-                const double gc = (double(p[a]) - g.origin[a]) * g.inv_h - 0.5;
-                const double fl = fast_floor(gc);
-                i0[a] = int64_t(fl);
-                f[a] = gc - fl;
-                if (f[a] >= 0.5) own |= 1 << a;
-            }
+            const int64_t* i0 = cell.i0;
+            const double* f = cell.f;
+            const int own = cell.own;
             VoxelRec cr[8];
             double cw[8];
-            for (int c = 0; c < 8; ++c) {
-                const int dx = c & 1, dy = (c >> 1) & 1, dz = (c >> 2) & 1;
-                const int64_t x = i0[0] + dx, y = i0[1] + dy, z = i0[2] + dz;
-                cw[c] = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
-                if (x < 0 || y < 0 || z < 0 || x >= g.n[0] || y >= g.n[1] || z >= g.n[2])
-                    cr[c] = VoxelRec{{0.f, 0.f, 1.f}, kRecInside};
-                else
-                    cr[c] = rec[size_t(g.index(x, y, z))];
+            const double g0[2] = {1 - f[0], f[0]}, g1[2] = {1 - f[1], f[1]}, g2[2] = {1 - f[2], f[2]};
+            for (int c = 0; c < 8; ++c) cw[c] = g0[c & 1] * g1[(c >> 1) & 1] * g2[c >> 2];
+            bool all_free = false;  // all 8 corners in the grid, free and escaping (most points)
+            if (interior(cell)) {
+                const VoxelRec* r0 = rec.data() + g.index(i0[0], i0[1], i0[2]);
+                all_free = true;
+                for (int c = 0; c < 8; ++c) {
+                    cr[c] = r0[corner_offset[c]];
+                    all_free &= cr[c].d >= 0.f;
+                }
+            } else {
+                for (int c = 0; c < 8; ++c) {
+                    const int64_t x = i0[0] + (c & 1), y = i0[1] + ((c >> 1) & 1), z = i0[2] + (c >> 2);
+                    if (x < 0 || y < 0 || z < 0 || x >= g.n[0] || y >= g.n[1] || z >= g.n[2])
+                        cr[c] = VoxelRec{{0.f, 0.f, 1.f}, kRecInside};
+                    else
+                        cr[c] = rec[size_t(g.index(x, y, z))];
+                }
             }
             // Free voxels with an escape. A point sitting in skin (a root) also
             // uses the skin voxels around it, at reduced weight: their escape from
@@ -979,7 +1007,31 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
             pc.skin += in_skin;
             double nv[3] = {0, 0, 0}, tau = 0, tw = 0, raw = 0, best_w = -1;
             int best = -1;
-            for (int pass = 0; pass < 2; ++pass) {
+            int pass = 0;
+            if (all_free) {
+                // the general loop below with every corner taken at weight cw: the same
+                // sums in the same order, two lanes at a time (n0 n1 | n2 d), without its tests
+                v2d s01 = {0, 0}, s2d = {0, 0};
+                for (int c = 0; c < 8; ++c) {
+                    const double wc = cw[c];
+                    const v2d wv = {wc, wc};
+                    const v2d r01 = {double(cr[c].n[0]), double(cr[c].n[1])};
+                    const v2d r2d = {double(cr[c].n[2]), double(cr[c].d)};
+                    s01 += wv * r01;
+                    s2d += wv * r2d;
+                    raw += wc;
+                    if (wc > best_w) best_w = wc, best = c;
+                }
+                nv[0] = s01[0], nv[1] = s01[1], nv[2] = s2d[0], tau = s2d[1], tw = raw;
+                if (raw > 1e-6) {
+                    pass = 2;  // done
+                } else {
+                    nv[0] = nv[1] = nv[2] = tau = tw = raw = 0;
+                    best_w = -1;
+                    best = -1;
+                }
+            }
+            for (; pass < 2; ++pass) {
                 // pass 1 only when the raw weights of the usable corners vanish
                 // (the point sits on a blocked voxel's centre): equal small weights
                 const double floor_w = pass == 0 ? 0.0 : 1e-4;
