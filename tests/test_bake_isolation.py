@@ -220,3 +220,35 @@ def test_bake_on_a_prim_without_hair_api_adds_only_hair_api_and_the_bake(tmp_pat
     stripped = _without_sublayer(stage_path, "dcc.selfshadow.usdc")
     assert _flat(stripped) == flat_before and _metadata(stripped) == meta_before
     assert_only_bake_differs(original, baked, {"/root/Fur"})
+
+
+def test_default_bake_on_a_crate_root_layer_adds_one_sublayer_and_keeps_the_rest(tmp_path):
+    """A binary root layer gains its sublayer entry by a copy saved over itself (its values stay
+    where they are): the same layer, opinion for opinion, plus the one entry; a re-bake adds none."""
+    text_root = _stage_copy(tmp_path)
+    stage_path = tmp_path / "hairball_root.usdc"
+    assert Sdf.Layer.FindOrOpen(str(text_root)).Export(str(stage_path))
+    text_root.unlink()
+    before = stage_path.read_bytes()
+    assert before.startswith(b"PXR-USDC")
+    layer_before = Sdf.Layer.OpenAsAnonymous(str(stage_path)).ExportToString()
+    original = _snapshot(stage_path)
+    flat_before, meta_before = _flat(Usd.Stage.Open(str(stage_path))), _metadata(Usd.Stage.Open(str(stage_path)))
+    geo_before = (tmp_path / "hairball_geo.usdc").read_bytes()
+    _bake(stage_path, cwd=tmp_path)
+    assert (tmp_path / "hairball_geo.usdc").read_bytes() == geo_before
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".hairusd-")]
+    after = Sdf.Layer.OpenAsAnonymous(str(stage_path))
+    assert list(after.subLayerPaths)[0] == "hairball_root.selfshadow.usdc"
+    edited = Sdf.Layer.CreateAnonymous(".usda")
+    edited.TransferContent(after)
+    edited.subLayerPaths.remove("hairball_root.selfshadow.usdc")
+    assert edited.ExportToString() == layer_before
+    stripped = _without_sublayer(stage_path, "hairball_root.selfshadow.usdc")
+    assert _flat(stripped) == flat_before and _metadata(stripped) == meta_before
+    assert_only_bake_differs(original, Usd.Stage.Open(str(stage_path)), {"/hairball/Hair"})
+    # re-bake (not through _bake: it would reload the layers the stripped stage holds, anchored to no file)
+    r = subprocess.run(["hairusd", "bake", str(stage_path), "--resolution", "16", "--directions", "8"],
+                       capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert list(Sdf.Layer.OpenAsAnonymous(str(stage_path)).subLayerPaths).count("hairball_root.selfshadow.usdc") == 1

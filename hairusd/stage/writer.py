@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import os
+import shutil
 import tempfile
 
 from pxr import Sdf, Vt
@@ -74,6 +75,34 @@ def author_bake(layer: Sdf.Layer, bakes, scale: float, stats: dict, time_code: f
                 attr.default = value
 
 
+def _is_crate_file(path: str) -> bool:
+    with open(path, "rb") as f:
+        return f.read(8) == b"PXR-USDC"
+
+
+def _export_with_sublayer(root: Sdf.Layer, entry: str, dest: str) -> bool:
+    """Write `root` to `dest` with `entry` as its first (strongest) sublayer.
+
+    A crate file is copied and the copy saved over itself: Sdf then rewrites only the file's
+    structural sections (a few KB), keeping every value where it is, where exporting the layer
+    re-encodes all of them (2.5 s for a 250 MB root layer). The copy is private, so the root stays
+    whole whatever happens; a text layer, or one with unsaved edits, is exported as before.
+    """
+    if not root.dirty and _is_crate_file(root.realPath):
+        shutil.copyfile(root.realPath, dest)
+        copy = Sdf.Layer.FindOrOpen(dest)
+        if copy is not None:
+            copy.subLayerPaths.insert(0, entry)
+            saved = copy.Save()
+            del copy
+            if saved:
+                return True
+    edited = Sdf.Layer.CreateAnonymous(os.path.splitext(root.realPath)[1])
+    edited.TransferContent(root)
+    edited.subLayerPaths.insert(0, entry)
+    return edited.Export(dest)
+
+
 def _same_sublayer(entry: str, root: Sdf.Layer, target: str) -> bool:
     resolved = entry if os.path.isabs(entry) else os.path.join(os.path.dirname(root.realPath), entry)
     return os.path.normpath(resolved) == os.path.normpath(target)
@@ -133,10 +162,7 @@ class BakeWriter:
                 if not any(_same_sublayer(e, self.root, self.target) for e in entries):
                     root_tmp = _tmp_beside(self.root.realPath, os.path.splitext(self.root.realPath)[1])
                     created.append(root_tmp)
-                    edited = Sdf.Layer.CreateAnonymous(os.path.splitext(self.root.realPath)[1])
-                    edited.TransferContent(self.root)
-                    edited.subLayerPaths.insert(0, rel)
-                    if not edited.Export(root_tmp):
+                    if not _export_with_sublayer(self.root, rel, root_tmp):
                         raise InputError(f"{self.root.realPath}: cannot write the root layer")
             os.replace(tmp, self.target)
             created.remove(tmp)
