@@ -149,3 +149,22 @@ def test_bake_then_render_the_sample_stage(tmp_path):
     r = _hairusd("render", "furball.usda", "-o", "out.exr", "--resolution", "160", "120", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "out.exr").is_file() and (tmp_path / "out.png").is_file()
+
+
+def test_the_command_writes_exactly_the_bake(tmp_path):
+    """The CLI hands the kernel USD's own arrays to write into: the layer holds bake_scene's values."""
+    from hairusd.bake.selfshadow import bake_scene
+    from hairusd.scene.pipeline import build_scene
+
+    for f in ("hairball.usda", "hairball_geo.usdc"):
+        shutil.copy(REPO / "sample_stages" / f, tmp_path / f)
+    r = _hairusd("bake", "hairball.usda", "--output", "baked.usdc", "--resolution", "24", "--directions", "16",
+                 cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    expected = bake_scene(build_scene(tmp_path / "hairball.usda"), 24, 16).prims
+    assert len(expected) == 1 and expected[0].usd_values is None
+    layer = Sdf.Layer.FindOrOpen(str(tmp_path / "baked.usdc"))
+    path = expected[0].hair.path
+    normal = np.asarray(layer.GetAttributeAtPath(f"{path}.primvars:selfShadow:normal").default)
+    depth = np.asarray(layer.GetAttributeAtPath(f"{path}.primvars:selfShadow:depth").default)
+    assert normal.tobytes() == expected[0].normal.tobytes() and depth.tobytes() == expected[0].depth.tobytes()

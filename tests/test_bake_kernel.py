@@ -367,6 +367,26 @@ def test_deterministic_across_calls():
     np.testing.assert_array_equal(a["depth"], b["depth"])
 
 
+def test_results_written_into_given_usd_arrays_are_the_same():
+    """out_normals/out_depth (USD's fresh arrays, read-only to numpy) receive exactly the bake's values."""
+    from pxr import Vt
+
+    pts = np.random.default_rng(5).normal(size=(20000, 3)).astype(np.float32)
+    w = np.full(20000, 1e-3, np.float32)
+    a = _core.bake_self_shadow(pts, w, icosphere(2, 0.5), 24, 48)
+    vn, vd = Vt.Vec3fArray(20000), Vt.FloatArray(20000)
+    b = _core.bake_self_shadow(pts, w, icosphere(2, 0.5), 24, 48, out_normals=np.asarray(vn), out_depth=np.asarray(vd))
+    assert "normals" not in b and "depth" not in b and b["grid"] == a["grid"]
+    assert np.asarray(vn).tobytes() == a["normals"].tobytes() and np.asarray(vd).tobytes() == a["depth"].tobytes()
+    d = a["depth"] * np.float32(0.25)
+    _core.scale_into_unit(np.asarray(vd), np.float32(0.25))
+    assert np.asarray(vd).tobytes() == np.clip(d, 0, 1).tobytes()
+    with pytest.raises(ValueError):
+        _core.bake_self_shadow(pts, w, NO_SKIN, 8, 8, out_normals=np.zeros(5, np.float32), out_depth=np.asarray(vd))
+    with pytest.raises(ValueError):
+        _core.bake_self_shadow(pts, w, NO_SKIN, 8, 8, out_normals=np.asarray(vn))
+
+
 @pytest.mark.parametrize("kwargs", [dict(resolution=0), dict(directions=0), dict(padding=-1),
                                     dict(resolution=4096)])
 def test_bad_parameters_and_oversized_grids_are_refused(kwargs):

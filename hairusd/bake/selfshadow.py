@@ -23,6 +23,9 @@ class PrimBake:
     hair: HairPrim
     normal: np.ndarray  # (N, 3) object space, unit
     depth: np.ndarray  # (N,) in [0, 1]
+    # with bake_scene(usd_arrays=True): the same values as USD arrays (Vt.Vec3fArray, Vt.FloatArray),
+    # which normal and depth are read-only views of
+    usd_values: tuple | None = None
 
 
 @dataclass
@@ -88,7 +91,10 @@ def _skin_triangles(meshes: list[MeshPrim]) -> np.ndarray:
 
 
 def bake_scene(scene, resolution: int | None = None, directions: int = 64,
-               diagnostics: Diagnostics | None = None) -> BakeResult:
+               diagnostics: Diagnostics | None = None, usd_arrays: bool = False) -> BakeResult:
+    """The bake of the scene's hair. usd_arrays: where the results need no per-prim copy (one hair
+    prim, no transform), the kernel writes them straight into USD arrays (PrimBake.usd_values) for
+    the bake layer, which then takes them without Vt's element-by-element copy (0.3 s at 16M points)."""
     diagnostics = diagnostics or scene.diagnostics
     t0 = time.perf_counter()
     hair = [h for h in scene.hair_prims() if h.instance is None and h.prototype_key == h.path]
@@ -125,22 +131,34 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
     if res < 1 or res > 2048:
         raise InputError(f"--resolution {res}: must be between 1 and 2048")
     skin = _skin_triangles(scene.meshes())
+    usd_values = None
+    outputs = {}
+    if usd_arrays and len(hair) == 1 and np.array_equal(hair[0].to_world, np.eye(4)):
+        from pxr import Vt
+
+        usd_values = (Vt.Vec3fArray(n_points), Vt.FloatArray(n_points))
+        outputs = {"out_normals": np.asarray(usd_values[0]), "out_depth": np.asarray(usd_values[1])}
     t_gather = time.perf_counter() - t0
     out = _core.bake_self_shadow(np.ascontiguousarray(all_world, np.float32), np.ascontiguousarray(weights),
-                                 skin, res, int(directions))
+                                 skin, res, int(directions), **outputs)
     t_kernel = time.perf_counter() - t0 - t_gather
-    tau = np.asarray(out["depth"], np.float32)
+    tau = outputs["out_depth"] if outputs else np.asarray(out["depth"], np.float32)
     top = float(tau.max()) if len(tau) else 0.0
     if np.isfinite(top):  # as the kernel promises: normalise its array in place
         scale = max(top, 1e-6) if top > 0 else 1.0
         depth = tau
-        depth *= np.float32(1.0 / scale)
+        if outputs:  # the USD array's buffer (read-only to numpy)
+            _core.scale_into_unit(depth, np.float32(1.0 / scale))
+        else:
+            depth *= np.float32(1.0 / scale)
+            np.clip(depth, 0.0, 1.0, out=depth)
     else:  # should a NaN or inf get through, it maps to 0 or 1
         top = float(np.nanmax(np.where(np.isfinite(tau), tau, np.float32(0))))
         scale = max(top, 1e-6) if top > 0 else 1.0
         depth = np.nan_to_num(tau * np.float32(1.0 / scale), nan=0.0, posinf=1.0, neginf=0.0)
-    np.clip(depth, 0.0, 1.0, out=depth)
-    normals = np.asarray(out["normals"], np.float32)
+        np.clip(depth, 0.0, 1.0, out=depth)
+        usd_values = None  # a new array: the writer copies it
+    normals = outputs["out_normals"] if outputs else np.asarray(out["normals"], np.float32)
     prims, start = [], 0
     for h in hair:
         n = h.point_count
@@ -154,7 +172,7 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
                 inv = np.eye(3)
             obj = world_n.astype(np.float64) @ inv
             obj = (obj / np.maximum(np.linalg.norm(obj, axis=1, keepdims=True), 1e-30)).astype(np.float32)
-        prims.append(PrimBake(h, np.ascontiguousarray(obj, np.float32), depth[start:start + n]))
+        prims.append(PrimBake(h, np.ascontiguousarray(obj, np.float32), depth[start:start + n], usd_values))
         start += n
     grid = [int(v) for v in out["grid"]]
     stats = {"hairs": int(sum(h.curve_count for h in hair)), "points": n_points, "grid": grid,

@@ -31,7 +31,7 @@ def run(args) -> int:
         for frame in frames:
             bar.set_postfix_str("voxels" if frame is None else f"frame {frame:g}: voxels")
             scene = build_scene(stage, time=frame, diagnostics=diag)
-            result = bake_scene(scene, args.resolution, args.directions, diag)
+            result = bake_scene(scene, args.resolution, args.directions, diag, usd_arrays=True)
             bar.update(1)
             bar.set_postfix_str("authoring")
             writer.add(result.prims, result.scale, result.stats, frame)

@@ -52,9 +52,11 @@ def author_bake(layer: Sdf.Layer, bakes, scale: float, stats: dict, time_code: f
             if tokens.HAIR_API not in api.prependedItems and tokens.HAIR_API not in api.explicitItems:
                 api.prependedItems = list(api.prependedItems) + [tokens.HAIR_API]
                 spec.SetInfo("apiSchemas", api)
+            normal, depth = getattr(bake, "usd_values", None) or (Vt.Vec3fArray.FromNumpy(bake.normal),
+                                                                   Vt.FloatArray.FromNumpy(bake.depth))
             for name, type_name, value in (
-                (tokens.SELF_SHADOW_NORMAL, Sdf.ValueTypeNames.Normal3fArray, Vt.Vec3fArray.FromNumpy(bake.normal)),
-                (tokens.SELF_SHADOW_DEPTH, Sdf.ValueTypeNames.FloatArray, Vt.FloatArray.FromNumpy(bake.depth)),
+                (tokens.SELF_SHADOW_NORMAL, Sdf.ValueTypeNames.Normal3fArray, normal),
+                (tokens.SELF_SHADOW_DEPTH, Sdf.ValueTypeNames.FloatArray, depth),
             ):
                 attr = layer.GetAttributeAtPath(path.AppendProperty(name)) or Sdf.AttributeSpec(spec, name, type_name)
                 attr.SetInfo("interpolation", "vertex")
