@@ -851,15 +851,13 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
                     }
                 }
         }, 1);
-        // workers take directions (each writes its own rows of codes)
-        const size_t W = std::max<size_t>(1, std::min<size_t>(size_t(workers), group.size()));
+        // workers take directions as they go (each writes its own rows of codes)
         const size_t work_floats = size_t(4 * (L.n0 + 2) * (L.n1 + 2) + 2 * (L.n0 + 2));
-        parallel_for(W, [&](size_t b, size_t e, unsigned) {
+        parallel_for_dynamic(group.size(), 1, [&](size_t b, size_t e, unsigned) {
             std::vector<float> work(work_floats);
-            for (size_t w = b; w < e; ++w)
-                for (size_t j = w; j < group.size(); j += W)
-                    sweep(sg, bl, L, group[j], rows, codes.data() + size_t(group[j].id) * size_t(A), work.data());
-        }, 1);
+            for (size_t j = b; j < e; ++j)
+                sweep(sg, bl, L, group[j], rows, codes.data() + size_t(group[j].id) * size_t(A), work.data());
+        });
     }
     sigma = std::vector<float>();
     blocked = std::vector<float>();
@@ -871,7 +869,7 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
         DirTable table(dirs);
         constexpr size_t kBlock = 64;
         const size_t blocks = (size_t(A) + kBlock - 1) / kBlock;
-        parallel_for(blocks, [&](size_t b, size_t e, unsigned) {
+        parallel_for_dynamic(blocks, 64, [&](size_t b, size_t e, unsigned) {
             Estimator est(table);
             std::vector<uint16_t> local(kBlock * size_t(K));
             for (size_t bi = b; bi < e; ++bi) {
@@ -890,7 +888,7 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
                         r.d = blk[v] == 0 ? kRecFreeBlocked : (blk[v] == 1 ? kRecSkinBlocked : kRecInside);
                 }
             }
-        }, 4);
+        });
     }
     auto rec_depth = [](const VoxelRec& r) { return r.d >= 0.f ? r.d : (r.d <= kRecSkinBase ? kRecSkinBase - r.d : -1.f); };
     if (params.debug) {
@@ -951,7 +949,7 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
     const int64_t corner_offset[8] = {0, 1, sy, sy + 1, sz, sz + 1, sy + sz, sy + sz + 1};
     constexpr size_t kAhead = 8, kRing = 16;  // kRing > kAhead, a power of 2
     typedef double v2d __attribute__((vector_size(16)));
-    parallel_for(n, [&](size_t b, size_t e, unsigned w) {
+    auto interpolate = [&](size_t b, size_t e, unsigned w) {
         PointCounts pc;
         Cell ring[kRing];
         auto ahead = [&](size_t j) {
@@ -1075,7 +1073,8 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
         counts[w].fallback += pc.fallback;
         counts[w].skin += pc.skin;
         counts[w].invalid += pc.invalid;
-    });
+    };
+    parallel_for_dynamic(n, size_t(1) << 16, interpolate);
     for (const PointCounts& pc : counts) {
         res.enclosed_points += pc.enclosed;
         res.fallback_points += pc.fallback;

@@ -3,6 +3,7 @@
 // in the bindings before calling in.
 #pragma once
 #include <algorithm>
+#include <atomic>
 #include <cstddef>
 #include <thread>
 #include <vector>
@@ -35,6 +36,21 @@ void parallel_for(size_t n, Fn&& fn, size_t min_per_worker = 4096) {
     }
     fn(size_t(0), std::min(n, chunk), 0u);
     for (auto& t : pool) t.join();
+}
+
+// Calls fn(begin, end, worker) over [0, n) in chunks of `chunk` items that the
+// workers take as they go, so that a worker which loses its core (a shared
+// machine) leaves its share to the others instead of holding everyone up. fn may
+// run several times on one worker, so it must not assume one call per worker.
+template <class Fn>
+void parallel_for_dynamic(size_t n, size_t chunk, Fn&& fn) {
+    if (n == 0) return;
+    chunk = std::max<size_t>(1, chunk);
+    const size_t chunks = (n + chunk - 1) / chunk;
+    std::atomic<size_t> next{0};
+    parallel_for(std::min<size_t>(worker_count(), chunks), [&](size_t, size_t, unsigned w) {
+        for (size_t b; (b = next.fetch_add(chunk)) < n;) fn(b, std::min(n, b + chunk), w);
+    }, 1);
 }
 
 }  // namespace hairusd
