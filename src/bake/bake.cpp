@@ -962,6 +962,37 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
                 __builtin_prefetch(q + 1);
             }
         };
+        // The sums' divisions and square roots, a long dependent chain per point, run
+        // kPending points at a time, so that the points' chains overlap (same arithmetic).
+        struct Pending {
+            v2d s01, s2t;  // weighted sums: n0 n1 | n2 tau
+            double tw;
+            float best_n[3];  // the heaviest corner's normal: the fallback
+            size_t i;
+        };
+        constexpr size_t kPending = 16;
+        Pending pending[kPending];
+        size_t np = 0;
+        auto finish = [&] {
+            for (size_t k = 0; k < np; ++k) {
+                const Pending& q = pending[k];
+                const v2d tw2 = {q.tw, q.tw};
+                v2d n01 = q.s01 / tw2, n2t = q.s2t / tw2;
+                double len = std::sqrt(n01[0] * n01[0] + n01[1] * n01[1] + n2t[0] * n2t[0]);
+                if (!(len >= kMinInterpolatedLength)) {
+                    n01 = v2d{double(q.best_n[0]), double(q.best_n[1])};
+                    n2t[0] = q.best_n[2];
+                    len = std::sqrt(n01[0] * n01[0] + n01[1] * n01[1] + n2t[0] * n2t[0]);
+                    ++pc.fallback;
+                }
+                const v2d len2 = {len, len};
+                const v2d o01 = n01 / len2;
+                float* out = normals + 3 * q.i;
+                out[0] = float(o01[0]), out[1] = float(o01[1]), out[2] = float(n2t[0] / len);
+                depth[q.i] = float(std::min(n2t[1], double(std::numeric_limits<float>::max())));
+            }
+            np = 0;
+        };
         for (size_t j = b; j < std::min(e, b + kAhead); ++j) ahead(j);
         for (size_t i = b; i < e; ++i) {
             if (i + kAhead < e) ahead(i + kAhead);
@@ -1058,17 +1089,13 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
                 ++pc.enclosed;
                 continue;
             }
-            for (double& x : nv) x /= tw;
-            tau /= tw;
-            double len = std::sqrt(nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]);
-            if (!(len >= kMinInterpolatedLength)) {
-                nv[0] = cr[best].n[0], nv[1] = cr[best].n[1], nv[2] = cr[best].n[2];
-                len = std::sqrt(nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]);
-                ++pc.fallback;
-            }
-            out[0] = float(nv[0] / len), out[1] = float(nv[1] / len), out[2] = float(nv[2] / len);
-            depth[i] = float(std::min(tau, double(std::numeric_limits<float>::max())));
+            Pending& q = pending[np++];
+            q.s01 = v2d{nv[0], nv[1]}, q.s2t = v2d{nv[2], tau}, q.tw = tw;
+            q.best_n[0] = cr[best].n[0], q.best_n[1] = cr[best].n[1], q.best_n[2] = cr[best].n[2];
+            q.i = i;
+            if (np == kPending) finish();
         }
+        finish();
         counts[w].enclosed += pc.enclosed;
         counts[w].fallback += pc.fallback;
         counts[w].skin += pc.skin;
