@@ -23,6 +23,9 @@ class PrimBake:
     hair: HairPrim
     normal: np.ndarray  # (N, 3) object space, unit
     depth: np.ndarray  # (N,) in [0, 1]
+    # with bake_scene(usd_arrays=True): the same values as USD arrays (Vt.Vec3fArray, Vt.FloatArray),
+    # which normal and depth are read-only views of
+    usd_values: tuple | None = None
 
 
 @dataclass
@@ -41,7 +44,7 @@ def _per_point_widths(hair: HairPrim) -> np.ndarray | None:
     if hair.widths is None:
         return None
     pv, n = hair.widths, hair.point_count
-    vals = pv.values.reshape(-1).astype(np.float32)
+    vals = np.asarray(pv.values.reshape(-1), np.float32)  # (no copy: it is only read)
     if pv.interpolation == "constant":
         return np.full(n, vals[0], np.float32)
     if pv.interpolation == "uniform":
@@ -67,13 +70,16 @@ def _to_world(hair: HairPrim) -> np.ndarray:
     return (hair.points.astype(np.float64) @ hair.to_world[:3, :3] + hair.to_world[3, :3]).astype(np.float32)
 
 
+def _width_scale(hair: HairPrim) -> np.float32:
+    return np.float32(abs(np.linalg.det(hair.to_world[:3, :3])) ** (1.0 / 3.0))
+
+
 def point_weights(hair: HairPrim, lengths: np.ndarray, fallback_width: float) -> np.ndarray:
     """Hair area per control point: its share of the adjacent segment lengths x its width."""
     widths = _per_point_widths(hair)
     if widths is None:
         return (lengths * np.float32(fallback_width)).astype(np.float32)
-    scale = np.float32(abs(np.linalg.det(hair.to_world[:3, :3])) ** (1.0 / 3.0))
-    return (lengths * np.maximum(widths, 0.0) * scale).astype(np.float32)
+    return (lengths * np.maximum(widths, 0.0) * _width_scale(hair)).astype(np.float32)
 
 
 def _skin_triangles(meshes: list[MeshPrim]) -> np.ndarray:
@@ -85,7 +91,10 @@ def _skin_triangles(meshes: list[MeshPrim]) -> np.ndarray:
 
 
 def bake_scene(scene, resolution: int | None = None, directions: int = 64,
-               diagnostics: Diagnostics | None = None) -> BakeResult:
+               diagnostics: Diagnostics | None = None, usd_arrays: bool = False) -> BakeResult:
+    """The bake of the scene's hair. usd_arrays: where the results need no per-prim copy (one hair
+    prim, no transform), the kernel writes them straight into USD arrays (PrimBake.usd_values) for
+    the bake layer, which then takes them without Vt's element-by-element copy (0.3 s at 16M points)."""
     diagnostics = diagnostics or scene.diagnostics
     t0 = time.perf_counter()
     hair = [h for h in scene.hair_prims() if h.instance is None and h.prototype_key == h.path]
@@ -102,32 +111,54 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
     n_finite = n_points_total = int(len(all_world))
     if sum(h.nonfinite_points for h in hair):
         n_finite -= sum(h.nonfinite_points for h in hair)
-    shares = [_core.point_length_shares(np.ascontiguousarray(w, np.float32), h.counts) for h, w in zip(hair, worlds)]
-    fallback_width = 1e-3
-    if any(h.widths is None for h in hair):  # only then is the median worth its 0.3 s at 16M points
+    worlds = [np.ascontiguousarray(w, np.float32) for w in worlds]
+    if all(h.widths is not None for h in hair):
+        # lengths x widths x scale in one core pass (the same float32 values as point_weights)
+        weights = [_core.point_hair_areas(w, h.counts, np.ascontiguousarray(_per_point_widths(h), np.float32),
+                                          float(_width_scale(h))) for h, w in zip(hair, worlds)]
+    else:
+        shares = [_core.point_length_shares(w, h.counts) for h, w in zip(hair, worlds)]
+        # hair without widths: the median segment length sets their width (0.3 s at 16M points)
         seg_lengths = np.concatenate(shares) if len(shares) > 1 else shares[0]
         seg_lengths = seg_lengths[seg_lengths > 0]  # interior points: about one segment length each
         fallback_width = 0.1 * float(np.median(seg_lengths)) if len(seg_lengths) else 1e-3
-    if any(h.widths is None for h in hair):
         diagnostics.warn(f"{scene.stage_path}: hair without widths is baked as {fallback_width:.3g} wide "
                          "(a tenth of the median segment length)")
-    weights = np.concatenate([point_weights(h, sh, fallback_width) for h, sh in zip(hair, shares)])
+        weights = [point_weights(h, sh, fallback_width) for h, sh in zip(hair, shares)]
+    weights = weights[0] if len(weights) == 1 else np.concatenate(weights)
     n_points = n_points_total
     res = int(resolution or default_resolution(n_finite))
     if res < 1 or res > 2048:
         raise InputError(f"--resolution {res}: must be between 1 and 2048")
     skin = _skin_triangles(scene.meshes())
+    usd_values = None
+    outputs = {}
+    if usd_arrays and len(hair) == 1 and np.array_equal(hair[0].to_world, np.eye(4)):
+        from pxr import Vt
+
+        usd_values = (Vt.Vec3fArray(n_points), Vt.FloatArray(n_points))
+        outputs = {"out_normals": np.asarray(usd_values[0]), "out_depth": np.asarray(usd_values[1])}
     t_gather = time.perf_counter() - t0
     out = _core.bake_self_shadow(np.ascontiguousarray(all_world, np.float32), np.ascontiguousarray(weights),
-                                 skin, res, int(directions))
+                                 skin, res, int(directions), **outputs)
     t_kernel = time.perf_counter() - t0 - t_gather
-    tau = np.asarray(out["depth"], np.float32)
-    top = float(np.nanmax(np.where(np.isfinite(tau), tau, np.float32(0)))) if len(tau) else 0.0
-    scale = max(top, 1e-6) if top > 0 else 1.0
-    # float32 in place (the kernel's depths are finite; any NaN or inf would map to 0 or 1)
-    depth = np.nan_to_num(tau * np.float32(1.0 / scale), nan=0.0, posinf=1.0, neginf=0.0)
-    np.clip(depth, 0.0, 1.0, out=depth)
-    normals = np.asarray(out["normals"], np.float32)
+    tau = outputs["out_depth"] if outputs else np.asarray(out["depth"], np.float32)
+    top = float(tau.max()) if len(tau) else 0.0
+    if np.isfinite(top):  # as the kernel promises: normalise its array in place
+        scale = max(top, 1e-6) if top > 0 else 1.0
+        depth = tau
+        if outputs:  # the USD array's buffer (read-only to numpy)
+            _core.scale_into_unit(depth, np.float32(1.0 / scale))
+        else:
+            depth *= np.float32(1.0 / scale)
+            np.clip(depth, 0.0, 1.0, out=depth)
+    else:  # should a NaN or inf get through, it maps to 0 or 1
+        top = float(np.nanmax(np.where(np.isfinite(tau), tau, np.float32(0))))
+        scale = max(top, 1e-6) if top > 0 else 1.0
+        depth = np.nan_to_num(tau * np.float32(1.0 / scale), nan=0.0, posinf=1.0, neginf=0.0)
+        np.clip(depth, 0.0, 1.0, out=depth)
+        usd_values = None  # a new array: the writer copies it
+    normals = outputs["out_normals"] if outputs else np.asarray(out["normals"], np.float32)
     prims, start = [], 0
     for h in hair:
         n = h.point_count
@@ -141,7 +172,7 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
                 inv = np.eye(3)
             obj = world_n.astype(np.float64) @ inv
             obj = (obj / np.maximum(np.linalg.norm(obj, axis=1, keepdims=True), 1e-30)).astype(np.float32)
-        prims.append(PrimBake(h, np.ascontiguousarray(obj, np.float32), depth[start:start + n]))
+        prims.append(PrimBake(h, np.ascontiguousarray(obj, np.float32), depth[start:start + n], usd_values))
         start += n
     grid = [int(v) for v in out["grid"]]
     stats = {"hairs": int(sum(h.curve_count for h in hair)), "points": n_points, "grid": grid,

@@ -31,12 +31,16 @@ def run(args) -> int:
         for frame in frames:
             bar.set_postfix_str("voxels" if frame is None else f"frame {frame:g}: voxels")
             scene = build_scene(stage, time=frame, diagnostics=diag)
-            result = bake_scene(scene, args.resolution, args.directions, diag)
+            result = bake_scene(scene, args.resolution, args.directions, diag, usd_arrays=True)
             bar.update(1)
             bar.set_postfix_str("authoring")
             writer.add(result.prims, result.scale, result.stats, frame)
             bar.update(1)
             stats = result.stats
+            # the scene's arrays are views into the stage's memory-mapped crate file: drop them
+            # before the stage closes, which would otherwise copy every one still referenced
+            # out of the mapping first (1-2 s at 16M points)
+            del scene, result
         bar.set_postfix_str("writing")
         t1 = time.perf_counter()
         target = writer.commit()
