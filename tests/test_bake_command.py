@@ -1,6 +1,7 @@
 """`hairusd bake` as a user runs it: where the bake goes, re-baking, nothing lost on failure."""
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import signal
@@ -40,7 +41,8 @@ def _fur_stage(path, hairs=400, points=6):
 
 
 def _snapshot(folder):
-    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+    # digests, not contents: a failing comparison of megabytes would take pytest minutes to print
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir()) if p.is_file()}
 
 
 def test_default_bake_adds_one_sublayer_line_and_rebake_replaces(tmp_path):
@@ -121,8 +123,11 @@ def test_errors_are_one_line(tmp_path):
 def test_interrupted_bake_leaves_the_stage_as_it_was(tmp_path, sig):
     stage_path = _fur_stage(tmp_path / "fur.usda", hairs=20000, points=16)
     before = _snapshot(tmp_path)
+    # the child gets SIGINT's default disposition whatever this process inherited (a shell's background
+    # job ignores SIGINT, and a Python started so never installs its KeyboardInterrupt handler)
     proc = subprocess.Popen(["hairusd", "bake", str(stage_path), "--resolution", "200", "--directions", "256"],
-                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(1.5)
     if proc.poll() is not None:
         pytest.skip("the bake finished before it could be interrupted")

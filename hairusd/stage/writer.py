@@ -13,7 +13,9 @@ from __future__ import annotations
 import datetime as _dt
 import os
 import shutil
+import signal
 import tempfile
+import threading
 
 from pxr import Sdf, Vt
 
@@ -151,6 +153,19 @@ class BakeWriter:
         author_bake(self.layer, bakes, scale, stats, time_code)
 
     def commit(self) -> str:
+        # Ctrl-C or a termination request waits until the files are all in place (or all removed):
+        # between the layer's rename and the root's a stop would leave a bake the root does not name
+        deferred = {signal.SIGINT, signal.SIGTERM}
+        masked = threading.current_thread() is threading.main_thread()
+        if masked:
+            signal.pthread_sigmask(signal.SIG_BLOCK, deferred)
+        try:
+            return self._commit()
+        finally:
+            if masked:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, deferred)
+
+    def _commit(self) -> str:
         created: list[str] = []
         try:
             tmp = _tmp_beside(self.target, os.path.splitext(self.target)[1])
