@@ -45,16 +45,7 @@ double chord_distance(double ax, double ay, double bx, double by, double px, dou
     return std::fabs((px - ax) * dy - (py - ay) * dx) / std::sqrt(l2);
 }
 
-// The segment index e > s up to which segments s .. e-1 (each fine as one piece, all projected)
-// can be drawn as a single piece: every Bezier control point of them lies within `tol` pixels
-// of the chord from the start of s to the end of e-1 (the curve lies in their hulls), and the
-// chord is at most max_len long (0: no limit). `screen` holds 8 doubles per segment (x0 y0 ..
-// x3 y3), `dir` the unit camera-space chord of each (3 floats), and no segment of the run turns
-// further than acos(min_cos) from the first; with `tau` (null: none), the self-shadow optical depth
-// at each segment boundary, the attenuation exp(-tau) interpolated linearly over the run stays
-// within max_shadow_error of itself. Incremental: the admissible chord directions form
-// a wedge that each point narrows.
-// Merged runs also stay within about 10 degrees of the first segment's direction in camera space:
+// Merged runs (mergeable_run below) stay within about 10 degrees of the first segment's direction in camera space:
 // Kajiya-Kay shading follows the tangent, and a run bending towards the viewer looks straight on
 // screen (furball 100k at 1920x1080, MAE against 32 uniform pieces per segment: 0.0026 without
 // this, 0.0020 with it, for 23% more segments).
@@ -65,6 +56,15 @@ constexpr double kMergeMinCos = 0.985;
 // without merging)
 constexpr double kMergeMaxShadowError = 0.02;
 
+// The segment index e > s up to which segments s .. e-1 (each fine as one piece, all projected)
+// can be drawn as a single piece: every Bezier control point of them lies within `tol` pixels
+// of the chord from the start of s to the end of e-1 (the curve lies in their hulls), and the
+// chord is at most max_len long (0: no limit). `screen` holds 8 doubles per segment (x0 y0 ..
+// x3 y3), `dir` the unit camera-space chord of each (3 floats), and no segment of the run turns
+// further than acos(min_cos) from the first; with `tau` (null: none), the self-shadow optical depth
+// at each segment boundary, the attenuation exp(-tau) interpolated linearly over the run stays
+// within max_shadow_error of itself. Incremental: the admissible chord directions form
+// a wedge that each point narrows.
 int mergeable_run(const double* screen, const float* dir, const float* tau, const int* nsub, const char* ok, int s,
                   int nseg, double tol, double max_len, double min_cos, double max_shadow_error) {
     const double ax = screen[size_t(s) * 8], ay = screen[size_t(s) * 8 + 1];
