@@ -6,6 +6,7 @@ float), hairId (uint), selfShadow (transmittance, half); the PNG beside it
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 
@@ -16,7 +17,9 @@ import OpenImageIO as oiio
 from hairusd.errors import InputError
 
 
-def _atomic_target(path: str) -> tuple[str, str]:
+@contextlib.contextmanager
+def _atomic_file(path: str):
+    """Yields a temporary path beside `path`; renamed onto it when the block succeeds, removed otherwise."""
     directory = os.path.dirname(os.path.abspath(path)) or "."
     if not os.path.isdir(directory):
         raise InputError(f"{path}: output folder {directory} does not exist")
@@ -25,13 +28,17 @@ def _atomic_target(path: str) -> tuple[str, str]:
     stem, ext = os.path.splitext(os.path.basename(path))
     fd, tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=ext, dir=directory)
     os.close(fd)
-    return tmp, path
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def _write(buf_spec: oiio.ImageSpec, pixels: np.ndarray, path: str) -> None:
-    tmp, final = _atomic_target(path)
-    try:
-        out = oiio.ImageOutput.create(final)
+    with _atomic_file(path) as tmp:
+        out = oiio.ImageOutput.create(path)
         if out is None:
             raise InputError(f"{path}: no image writer for this file type")
         if not out.open(tmp, buf_spec):
@@ -41,10 +48,6 @@ def _write(buf_spec: oiio.ImageSpec, pixels: np.ndarray, path: str) -> None:
         out.close()
         if not ok:
             raise InputError(f"{path}: cannot write: {err}")
-        os.replace(tmp, final)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def write_exr(path: str, rgba: np.ndarray, depth: np.ndarray, hair_id: np.ndarray, transmittance: np.ndarray,
@@ -69,17 +72,12 @@ def write_exr(path: str, rgba: np.ndarray, depth: np.ndarray, hair_id: np.ndarra
     channels["selfShadow"] = np.ascontiguousarray(transmittance, dtype=color)
     if OpenEXR.global_thread_count() == 0:  # compress the scanline blocks on every core (default: none)
         OpenEXR.set_global_thread_count(os.cpu_count() or 1)
-    tmp, final = _atomic_target(path)
-    try:
+    with _atomic_file(path) as tmp:
         try:
             with OpenEXR.File(header, channels) as exr:
                 exr.write(tmp)
         except Exception as exc:  # the bindings raise plain exceptions with the library's message
             raise InputError(f"{path}: cannot write: {exc}") from None
-        os.replace(tmp, final)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def srgb_encode(linear: np.ndarray) -> np.ndarray:

@@ -2,7 +2,6 @@
 #include "tessellate/ribbons.hpp"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 
 #include "common/parallel.hpp"
@@ -200,15 +199,14 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
         if (lights[l].kind != LightKind::Dome) { key_light = int(l); break; }
 
     // curves in chunks that the workers take in turn; each chunk writes its own part
-    const unsigned workers = worker_count();
-    const size_t chunks = std::max<size_t>(1, std::min<size_t>(in.curves / 512, size_t(workers) * 16));
+    const size_t wanted = std::max<size_t>(1, std::min<size_t>(in.curves / 512, size_t(worker_count()) * 16));
+    const size_t per_chunk = std::max<size_t>(1, (in.curves + wanted - 1) / wanted);
+    const size_t chunks = std::max<size_t>(1, (in.curves + per_chunk - 1) / per_chunk);
     std::vector<Ribbons> part(chunks);
     std::vector<TessellateStats> pstats(chunks);
-    std::atomic<size_t> next_chunk{0};
     const double points_per_curve = in.curves ? double(vertex_offset[in.curves]) / double(in.curves) : 0.0;
-    parallel_for(workers, [&](size_t, size_t, unsigned) {
-      for (size_t chunk; (chunk = next_chunk.fetch_add(1)) < chunks;) {
-        const size_t b = chunk * in.curves / chunks, e = (chunk + 1) * in.curves / chunks;
+    parallel_for_dynamic(in.curves, per_chunk, [&](size_t b, size_t e, unsigned) {
+        const size_t chunk = b / per_chunk;
         Ribbons& R = part[chunk];
         TessellateStats& S = pstats[chunk];
         R.strip_start.assign(1, 0);
@@ -254,11 +252,12 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             us.clear();
             spos.clear();
             const bool cubic = topo.type == CurveType::Cubic;
-            float q[12], bz[12], w4[4], dw4[4];
+            float bz[12], w4[4], dw4[4];
             auto emit = [&](int s, float t) {
                 us.push_back(float(s) + t);
                 float p3[3], d3[3];
                 if (cubic) {
+                    const float* q = seg_q.data() + size_t(s) * 12;  // the segment's control points
                     basis_weights(topo.basis, t, w4, dw4);
                     for (int k = 0; k < 3; ++k) {
                         p3[k] = w4[0] * q[k] + w4[1] * q[3 + k] + w4[2] * q[6 + k] + w4[3] * q[9 + k];
@@ -307,8 +306,8 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 double* sp = seg_screen.data() + size_t(s) * 8;  // x0 y0 .. x3 y3
                 bool ok = in.adaptive || hull_ok;
                 if (cubic) {
+                    float* q = seg_q.data() + size_t(s) * 12;
                     segment_points(topo, cam.data(), n, 3, s, q);
-                    std::copy(q, q + 12, seg_q.data() + size_t(s) * 12);
                     if (ok) {
                         to_bezier(topo.basis, q, 3, bz);
                         unit_chord(bz, bz + 9, seg_dir.data() + size_t(s) * 3);
@@ -360,7 +359,6 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             for (int s = 0; s < nseg;) {
                 const int nsub = seg_nsub[size_t(s)];
                 if (!in.adaptive || nsub > 1 || !seg_ok[size_t(s)]) {
-                    if (cubic) std::copy(seg_q.data() + size_t(s) * 12, seg_q.data() + size_t(s) * 12 + 12, q);
                     for (int k = 0; k < nsub; ++k) emit(s, float(k) / float(nsub));
                     ++s;
                     continue;
@@ -368,11 +366,9 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 const int end = mergeable_run(seg_screen.data(), seg_dir.data(), tau_limit ? seg_tau.data() : nullptr,
                                               seg_nsub.data(), seg_ok.data(), s, nseg, in.tolerance_px, in.max_piece_px,
                                               kMergeMinCos, kMergeMaxShadowError);
-                if (cubic) std::copy(seg_q.data() + size_t(s) * 12, seg_q.data() + size_t(s) * 12 + 12, q);
                 emit(s, 0.f);
                 s = end;
             }
-            if (cubic) std::copy(seg_q.data() + size_t(nseg - 1) * 12, seg_q.data() + size_t(nseg) * 12, q);
             emit(nseg - 1, 1.f);  // the curve's end
             // 1b. occlusion culling: the ribbon lies within the hull's screen bounds widened by its
             // largest half-width (at the hull's nearest depth) and the joints' reach; if the mesh is
@@ -532,8 +528,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             close_strip();
             if (drew) ++S.curves_drawn;
         }
-      }
-    }, 1);
+    });
     // join the parts in chunk (input) order: the result does not depend on the workers. (Strips in
     // screen order, for the raster's cache, were tried: the gather cost what the raster gained.)
     size_t total_v = out.vertex_count(), total_s = out.strip_start.size();
