@@ -126,6 +126,17 @@ def test_root_normals_win_and_degenerate_hairs_fall_back():
         _core.skin_shadow(pts, counts, None, roots[:2])
 
 
+def test_a_non_finite_point_inside_a_hair_leaves_every_depth_finite():
+    # the segments next to the NaN point carry no material; the rest of the hair keeps its depths
+    pts = np.array([[0, 0, 0], [0, 0, 1], [np.nan, np.nan, np.nan], [0, 0, 3], [0, 0, 4]], np.float32)
+    out = _core.skin_shadow(pts, np.array([5], np.int32), None, np.array([[0, 0, 1]], np.float32),
+                            root_curvature=np.zeros(1, np.float32))
+    d = out["depth"]
+    assert np.isfinite(d).all()
+    # material: segments 0-1 (height 0..1) and 3-4 (3..4), equal lengths; the NaN point gets 0
+    np.testing.assert_allclose(d, [1, 0.5, 0, 0.5, 0], atol=1e-6)
+
+
 def test_nearest_points_matches_brute_force():
     rng = np.random.default_rng(3)
     pts = rng.normal(size=(3000, 3)).astype(np.float32)

@@ -233,7 +233,9 @@ double hair_depth(const float* P, const float* w, int64_t n, const float dir[3],
         if (!(total > 0.0) || !std::isfinite(zi)) {
             depth[i] = 0.f;
         } else if (monotonic) {  // the segments tip-ward of the point are the ones above it
-            if (i + 1 < n) suffix += m[size_t(i)] * g(z[size_t(i)], z[size_t(i) + 1]);
+            // (a segment next to a non-finite point carries nothing: m = 0, and g of its NaN height
+            // must not reach the sum)
+            if (i + 1 < n && m[size_t(i)] > 0.0) suffix += m[size_t(i)] * g(z[size_t(i)], z[size_t(i) + 1]);
             above = suffix;
         } else {  // each segment's part above the point's height
             for (int64_t j = 0; j + 1 < n; ++j) {
