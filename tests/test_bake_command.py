@@ -167,7 +167,12 @@ def test_the_command_writes_exactly_the_bake(tmp_path):
                  cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     expected = bake_scene(build_scene(tmp_path / "hairball.usda"), 24, 16).prims
-    assert len(expected) == 1 and expected[0].usd_values is None
+    assert len(expected) == 1
+    # the path the command takes (one prim, no transform): the kernel writes into USD arrays, same values
+    direct = bake_scene(build_scene(tmp_path / "hairball.usda"), 24, 16, usd_arrays=True).prims
+    assert direct[0].usd_values is not None
+    assert np.asarray(direct[0].usd_values[0]).tobytes() == expected[0].normal.tobytes()
+    assert np.asarray(direct[0].usd_values[1]).tobytes() == expected[0].depth.tobytes()
     layer = Sdf.Layer.FindOrOpen(str(tmp_path / "baked.usdc"))
     path = expected[0].hair.path
     normal = np.asarray(layer.GetAttributeAtPath(f"{path}.primvars:selfShadow:normal").default)

@@ -147,11 +147,7 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
     if np.isfinite(top):  # as the kernel promises: normalise its array in place
         scale = max(top, 1e-6) if top > 0 else 1.0
         depth = tau
-        if outputs:  # the USD array's buffer (read-only to numpy)
-            _core.scale_into_unit(depth, np.float32(1.0 / scale))
-        else:
-            depth *= np.float32(1.0 / scale)
-            np.clip(depth, 0.0, 1.0, out=depth)
+        _core.scale_into_unit(depth, np.float32(1.0 / scale))  # also the USD array's (read-only to numpy) buffer
     else:  # should a NaN or inf get through, it maps to 0 or 1
         top = float(np.nanmax(np.where(np.isfinite(tau), tau, np.float32(0))))
         scale = max(top, 1e-6) if top > 0 else 1.0

@@ -853,10 +853,13 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
         }, 1);
         // workers take directions as they go (each writes its own rows of codes)
         const size_t work_floats = size_t(4 * (L.n0 + 2) * (L.n1 + 2) + 2 * (L.n0 + 2));
-        parallel_for_dynamic(group.size(), 1, [&](size_t b, size_t e, unsigned) {
-            std::vector<float> work(work_floats);
+        // one scratch buffer per worker (sweep clears it), not one per direction
+        std::vector<std::vector<float>> work(worker_count());
+        parallel_for_dynamic(group.size(), 1, [&](size_t b, size_t e, unsigned w) {
+            std::vector<float>& scratch = work[w];
+            scratch.resize(work_floats);
             for (size_t j = b; j < e; ++j)
-                sweep(sg, bl, L, group[j], rows, codes.data() + size_t(group[j].id) * size_t(A), work.data());
+                sweep(sg, bl, L, group[j], rows, codes.data() + size_t(group[j].id) * size_t(A), scratch.data());
         });
     }
     sigma = std::vector<float>();
@@ -1052,13 +1055,7 @@ BakeResult bake_self_shadow(const float* points, const float* weights, size_t n,
                     if (wc > best_w) best_w = wc, best = c;
                 }
                 nv[0] = s01[0], nv[1] = s01[1], nv[2] = s2d[0], tau = s2d[1], tw = raw;
-                if (raw > 1e-6) {
-                    pass = 2;  // done
-                } else {
-                    nv[0] = nv[1] = nv[2] = tau = tw = raw = 0;
-                    best_w = -1;
-                    best = -1;
-                }
+                pass = 2;  // done: the eight trilinear weights sum to 1, so the fallback pass never applies
             }
             for (; pass < 2; ++pass) {
                 // pass 1 only when the raw weights of the usable corners vanish

@@ -30,8 +30,7 @@ struct HugePageAllocator {
         void* p = std::aligned_alloc(kHugePage, rounded);
         if (!p) throw std::bad_alloc();
 #if defined(__linux__) && defined(MADV_HUGEPAGE)
-        static const bool off = std::getenv("HAIRUSD_NO_HUGE") != nullptr;  // TEMP A/B
-        if (!off) madvise(p, rounded, MADV_HUGEPAGE);  // a hint: failure only costs speed
+        madvise(p, rounded, MADV_HUGEPAGE);  // a hint: failure only costs speed
 #endif
         return static_cast<T*>(p);
     }
