@@ -254,7 +254,7 @@ def _uv_sphere(radius=1.0, n_lat=48, n_lon=96, inward=False):
         a, b = (n_lat - 2) * n_lon + j, (n_lat - 2) * n_lon + (j + 1) % n_lon
         faces += [top, (j + 1) % n_lon, j, bot, a, b]
         counts += [3, 3]
-    if not inward:  # the rings above run against the outward winding: reversed, the normals point out  # the same surface wound the other way: its normals point inwards
+    if not inward:  # the rings above run against the outward winding: reversed, the normals point out
         out, k = [], 0
         for c in counts:
             out += faces[k:k + c][::-1]
@@ -264,22 +264,15 @@ def _uv_sphere(radius=1.0, n_lat=48, n_lon=96, inward=False):
 
 
 def test_vertex_curvature_of_a_sphere_is_one_over_r():
-    from hairusd.render.skin_shadow import vertex_curvature
-    from hairusd.scene.prims import MeshPrim  # noqa: F401  (the renderer's triangles: fan-triangulated)
+    from hairusd.render.skin_shadow import vertex_curvature, vertex_normals
+    from hairusd.scene.prims import MeshPrim
+    from hairusd.stage.reader import triangulate
 
     for inward in (False, True):
         verts, counts, faces = _uv_sphere(2.0, 24, 48, inward)
-        tris, k = [], 0
-        for c in counts:
-            tris += [[faces[k], faces[k + t], faces[k + t + 1]] for t in range(1, c - 1)]
-            k += c
-        tris = np.array(tris)
+        tris = triangulate(np.array(counts), np.array(faces))  # as the reader gives the renderer its meshes
         p = verts.astype(np.float64)
-        face = np.cross(p[tris[:, 1]] - p[tris[:, 0]], p[tris[:, 2]] - p[tris[:, 0]])
-        acc = np.zeros_like(p)
-        for j in range(3):
-            np.add.at(acc, tris[:, j], face)
-        n = acc / np.linalg.norm(acc, axis=1, keepdims=True)
+        n = vertex_normals(MeshPrim("/sphere", p, tris, np.eye(4)))
         sign = 1.0 if (n * p).sum(axis=1).mean() > 0 else -1.0  # outward normals: convex, positive
         assert sign == (-1.0 if inward else 1.0)
         # with the exact normals the estimate is exact at every vertex
@@ -345,10 +338,8 @@ def test_skin_scale_on_the_stage_is_the_closed_form(tmp_path):
 def test_skin_method_against_the_reference_and_the_bake_on_radial_fur(tmp_path, capsys):
     # the end-to-end check: radial fur on a sphere, where the skin-normal model is nearly exact, rendered
     # with --self-shadow none, skin and bake against the brute-force reference (the light's transmittance
-    # counted through the actual strands). Measured: the key light's mean transmittance over the hair is 0.52
-    # in the reference, 0.54 with the skin method (0.40 without the curvature correction, 1 with none) and
-    # 0.46 with the bake; the image's MAE 0.14 for none, 0.027 for skin, 0.018 for the bake; the light 1.94x
-    # the reference's for none, 1.12x for skin, 0.95x for the bake
+    # counted through the actual strands): the skin method's key-light transmittance over the hair within
+    # 0.04 of the reference's, its light within 15%, its MAE under 0.3x that of none and 2x that of the bake
     from hairusd.errors import Diagnostics
     from hairusd.render.delegate import RenderOptions
     from hairusd.render.frame import render

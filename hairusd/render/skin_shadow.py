@@ -122,7 +122,6 @@ def root_skin_normals(hair: HairPrim, meshes: list[MeshPrim]) -> tuple[np.ndarra
     flip = (out * seg).sum(axis=1) < 0
     out[flip] *= -1.0
     curvature[flip] *= -1.0  # convex towards the hair: the curvature with the normal as it grows
-    curvature[~np.isfinite(out).all(axis=1)] = np.nan
     return np.ascontiguousarray(out), np.ascontiguousarray(curvature), int(np.isfinite(out).all(axis=1).sum())
 
 

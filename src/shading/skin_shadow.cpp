@@ -194,10 +194,18 @@ int hair_normal(const float* P, int64_t n, const float* root_normal, float dir[3
     return 2;
 }
 
-// One hair's depth per point (its share of the hair's material above the point's height, 1 at the root)
-// and its thinned area sum of l x w x g. k: the skin's curvature (>= 0); w: per point or null (1).
-double hair_depth(const float* P, const float* w, int64_t n, const float dir[3], double k, float* depth,
-                  std::vector<double>& z, std::vector<double>& m) {
+struct HairLayer {
+    double thinned = 0.0;  // the sum of l x w x g over the hair's segments
+    double area = 0.0;     // the sum of l x w (the hair's area; 0 without widths)
+    double height = 0.0;   // the largest height above the root along the normal
+};
+
+// One hair's depth per point (its share of the hair's material above the point's height, 1 at the root),
+// and its area and height. k: the skin's curvature (>= 0); w: per point or null (1 for the depths, 0 for
+// the area).
+HairLayer hair_depth(const float* P, const float* w, int64_t n, const float dir[3], double k, float* depth,
+                     std::vector<double>& z, std::vector<double>& m) {
+    HairLayer layer;
     z.assign(size_t(n), std::numeric_limits<double>::quiet_NaN());
     m.assign(size_t(n), 0.0);  // m[j]: segment j -> j + 1
     if (finite3(P))
@@ -217,9 +225,11 @@ double hair_depth(const float* P, const float* w, int64_t n, const float dir[3],
         const double dx = q[0] - p[0], dy = q[1] - p[1], dz = q[2] - p[2];
         double lw = std::sqrt(dx * dx + dy * dy + dz * dz);
         length += lw;
+        layer.height = std::max(layer.height, std::max(za, zb));
         if (w) {
             const double wj = 0.5 * (double(w[j]) + double(w[j + 1]));
             lw *= std::isfinite(wj) && wj > 0.0 ? wj : 0.0;
+            layer.area += lw;
         }
         m[size_t(j)] = lw;
         total += lw * g(za, zb);
@@ -253,7 +263,8 @@ double hair_depth(const float* P, const float* w, int64_t n, const float dir[3],
         }
         if (total > 0.0 && std::isfinite(zi)) depth[i] = std::clamp(float(above / total), 0.f, 1.f);
     }
-    return total;
+    layer.thinned = total;
+    return layer;
 }
 
 }  // namespace
@@ -264,9 +275,10 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
     SkinShadowStats st;
     const std::vector<int64_t> off = prefix_offsets(counts, curves);
     std::atomic<int64_t> from_skin{0}, from_segment{0}, fallback{0};
-    std::vector<double> hair_area(curves, 0.0), thinned_area(curves, 0.0), height(curves, 0.0);
+    std::vector<HairLayer> layers(curves);
+    std::vector<char> skin_normal(curves, 0);  // the hair's normal is its root's skin normal
     std::vector<float> roots(curves * 3, std::numeric_limits<float>::quiet_NaN()), dirs(curves * 3, 0.f);
-    // 1. each hair's normal, root, area (length x width) and height above the root along the normal
+    // 1. each hair's normal and root
     parallel_for(curves, [&](size_t b, size_t e, unsigned) {
         int64_t from[3] = {0, 0, 0};
         for (size_t c = b; c < e; ++c) {
@@ -274,22 +286,10 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
             if (n <= 0) continue;
             const float* P = points + a * 3;
             float* dir = dirs.data() + c * 3;
-            ++from[hair_normal(P, n, root_normals ? root_normals + c * 3 : nullptr, dir)];
+            const int source = hair_normal(P, n, root_normals ? root_normals + c * 3 : nullptr, dir);
+            ++from[source];
+            skin_normal[c] = source == 0;
             for (int64_t i = 0; i < n; ++i) std::copy(dir, dir + 3, normal + (a + i) * 3);
-            double area = 0.0, h = 0.0;
-            for (int64_t i = 1; i < n; ++i) {
-                const float* p = P + (i - 1) * 3;
-                const float* q = P + i * 3;
-                if (!finite3(p) || !finite3(q)) continue;
-                const double dx = q[0] - p[0], dy = q[1] - p[1], dz = q[2] - p[2];
-                const double w = widths ? 0.5 * (double(widths[a + i - 1]) + double(widths[a + i])) : 0.0;
-                if (std::isfinite(w) && w > 0.0) area += std::sqrt(dx * dx + dy * dy + dz * dz) * w;
-                if (finite3(P))
-                    h = std::max(h, double(q[0] - P[0]) * dir[0] + double(q[1] - P[1]) * dir[1] +
-                                        double(q[2] - P[2]) * dir[2]);
-            }
-            hair_area[c] = area;
-            height[c] = h;
             if (finite3(P)) std::copy(P, P + 3, roots.data() + c * 3);
         }
         from_skin += from[0];
@@ -299,16 +299,6 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
     st.skin_normal_curves = from_skin;
     st.segment_normal_curves = from_segment;
     st.fallback_curves = fallback;
-    size_t hairs = 0;
-    double area_sum = 0.0, hsum = 0.0;
-    for (size_t c = 0; c < curves; ++c)
-        if (off[c + 1] > off[c]) {
-            area_sum += hair_area[c];
-            hsum += height[c];
-            ++hairs;
-        }
-    st.mean_hair_area = hairs ? area_sum / double(hairs) : 0.0;
-    st.mean_height = hairs ? hsum / double(hairs) : 0.0;
 
     // 2. neighbouring roots: the spacing and the curvature between their normals,
     // (n_i - n_j).(p_i - p_j) / |p_i - p_j|^2 (1/R on a sphere of radius R), averaged
@@ -340,19 +330,27 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
         for (size_t c = b; c < e; ++c) {
             const int64_t a = off[c], n = off[c + 1] - off[c];
             if (n <= 0) continue;
+            // the skin's own curvature where the hair's normal is the skin's, else its neighbours'
             double k = neighbour_curvature;
-            if (root_curvature && std::isfinite(root_curvature[c])) k = std::max(0.0, double(root_curvature[c]));
+            if (root_curvature && skin_normal[c] && std::isfinite(root_curvature[c]))
+                k = std::max(0.0, double(root_curvature[c]));
             curvature[c] = k;
-            thinned_area[c] = hair_depth(points + a * 3, widths ? widths + a : nullptr, n, dirs.data() + c * 3, k,
-                                         depth + a, z, m);
+            layers[c] = hair_depth(points + a * 3, widths ? widths + a : nullptr, n, dirs.data() + c * 3, k,
+                                   depth + a, z, m);
         }
     }, 1024);
-    double csum = 0.0, thinned = 0.0;
+    size_t hairs = 0;
+    double csum = 0.0, thinned = 0.0, area_sum = 0.0, hsum = 0.0;
     for (size_t c = 0; c < curves; ++c)
         if (off[c + 1] > off[c]) {
             csum += curvature[c];
-            thinned += thinned_area[c];
+            thinned += layers[c].thinned;
+            area_sum += layers[c].area;
+            hsum += layers[c].height;
+            ++hairs;
         }
+    st.mean_hair_area = hairs ? area_sum / double(hairs) : 0.0;
+    st.mean_height = hairs ? hsum / double(hairs) : 0.0;
     const double mean_curvature = hairs ? csum / double(hairs) : 0.0;
     st.skin_radius = mean_curvature > 0.0 ? 1.0 / mean_curvature : std::numeric_limits<double>::infinity();
 
@@ -364,9 +362,8 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
         return st;
     }
     // density: the step kernel's estimate count / (pi r^2) around each sampled root, averaged over 7 radii
-    // from 2.5 to 4 mean spacings (about 5 to 12 roots each): exact in the mean for random roots, 3-7% low
-    // for jittered, square and hexagonal grids (where one radius alone could land on a ring of grid points,
-    // 15% off; the nearest distance alone, 1 / (4 d^2), would be 56-78% low there)
+    // from 2.5 to 4 mean spacings (about 5 to 12 roots each): several radii, since one alone can land on a
+    // ring of grid points (bounds tested in tests/test_skin_shadow.py: random, square, hexagonal, jittered)
     const double kPi = 3.14159265358979323846;
     constexpr int kRadii = 7;
     std::vector<double> per(pairs.size(), 0.0);

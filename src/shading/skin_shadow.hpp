@@ -13,9 +13,9 @@
 // integral, tau(0) = (pi/4) rho w L R / (R + L) and depth (1/r - 1/(R+L)) / (1/R - 1/(R+L));
 // a flat skin: linear in height. The root density (hairs per area) comes from how many
 // roots lie within r of each sampled root,
-// count / (pi r^2) averaged over r = 2.5 to 4 d (d: the mean nearest-root distance): exact in
-// the mean for random (Poisson) roots, 3-7% low for jittered and regular grids (the root itself
-// is not counted), where d alone would say 1 / (4 d^2), 56-78% low there; 1/R is the normal
+// count / (pi r^2) averaged over r = 2.5 to 4 d (d: the mean nearest-root distance): within 3%
+// for random roots, 6% for square and hexagonal grids, 8% for a jittered layer (the root itself
+// is not counted; tests/test_skin_shadow.py); 1/R is the normal
 // curvature (n_i - n_j).(p_i - p_j) / |p_i - p_j|^2 (exact on a sphere): given per hair
 // (root_curvature, from the skin mesh's vertex normals) or else averaged over neighbouring
 // roots' normals. A concave skin (1/R < 0) is taken as flat; a hair below its root's
@@ -73,8 +73,8 @@ struct SkinShadowStats {
 // to it). Writes normal (N x 3, unit) and depth (N, in [0, 1]), along the control
 // polygon. Curves of 1 point: depth 0; non-finite points: depth 0.
 // density_samples: roots queried for the spacing (evenly strided), 0 = all. root_curvature:
-// C per hair, the skin's curvature 1/R under the root (or null, or NaN for a hair: from
-// neighbouring roots' normals).
+// C per hair, the skin's curvature 1/R under the root, used where the hair's normal is its
+// root_normals row (null, NaN, or a hair whose normal falls back: from neighbouring roots' normals).
 SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t curves, const float* widths,
                             const float* root_normals, float* normal, float* depth,
                             size_t density_samples = 20000, const float* root_curvature = nullptr);
