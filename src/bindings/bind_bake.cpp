@@ -114,10 +114,7 @@ void bind_bake(nb::module_& m) {
     m.def("bake_directions", &bake_directions_py, nb::arg("k"),
           "The k deterministic unit directions (Fibonacci sphere) the bake sweeps, float32[k, 3].");
     m.def("point_length_shares", [](In<float> points, In<int32_t> counts) {
-        require(points.size() % 3 == 0, "points must be (N, 3)");
-        int64_t total = 0;
-        for (size_t c = 0; c < counts.size(); ++c) total += std::max(0, counts.data()[c]);
-        require(total == int64_t(points.size() / 3), "curve vertex counts do not sum to the number of points");
+        const size_t total = checked_point_total(points, counts, "point_length_shares");
         std::vector<float> out(static_cast<size_t>(total));
         {
             nb::gil_scoped_release release;
@@ -127,11 +124,8 @@ void bind_bake(nb::module_& m) {
     }, nb::arg("points"), nb::arg("counts"),
        "Per control point: half the length of the polyline segments touching it (never across curves).");
     m.def("point_hair_areas", [](In<float> points, In<int32_t> counts, In<float> widths, float scale) {
-        require(points.size() % 3 == 0, "points must be (N, 3)");
-        int64_t total = 0;
-        for (size_t c = 0; c < counts.size(); ++c) total += std::max(0, counts.data()[c]);
-        require(total == int64_t(points.size() / 3), "curve vertex counts do not sum to the number of points");
-        require(widths.size() == size_t(total), "widths must have one value per point");
+        const size_t total = checked_point_total(points, counts, "point_hair_areas");
+        require(widths.size() == total, "widths must have one value per point");
         std::vector<float> out(static_cast<size_t>(total));
         {
             nb::gil_scoped_release release;

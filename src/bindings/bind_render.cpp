@@ -61,22 +61,19 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
                        std::vector<float> shading, float width_scale, float fallback_width, float tolerance_px, float max_piece_px,
                        float min_width_px, bool adaptive, int fixed_subdivisions, int id_base) {
     require(to_camera.size() == 16, "to_camera must be a 4x4 matrix");
-    require(points.size() % 3 == 0, "points must be (N, 3)");
     require(shading.size() == 7, "shading = (kd, ks, exponent, spec r, g, b, density)");
     HairInput in;
     in.topo = Topology{CurveType(type), Basis(basis), Wrap(wrap)};
     in.points = points.data();
     in.counts = counts.data();
     in.curves = counts.size();
-    int64_t total = 0;
-    for (size_t c = 0; c < in.curves; ++c) total += std::max(0, counts.data()[c]);
-    require(total == int64_t(points.size() / 3), "curve vertex counts do not sum to the number of points");
+    const size_t total = checked_point_total(points, counts, "tessellate");
     std::copy(to_camera.data(), to_camera.data() + 16, in.to_camera);
     in.widths = view_of(widths, widths_interp, 1);
     in.color = view_of(color, color_interp, 3);
     in.opacity = view_of(opacity, opacity_interp, 1);
     in.normals = view_of(normals, normals_interp, 3);
-    if (ss_normal && ss_depth && ss_normal->size() == size_t(total) * 3 && ss_depth->size() == size_t(total)) {
+    if (ss_normal && ss_depth && ss_normal->size() == total * 3 && ss_depth->size() == total) {
         in.ss_normal = ss_normal->data();
         in.ss_depth = ss_depth->data();
     }

@@ -14,19 +14,10 @@ using namespace hairusd::bind;
 
 namespace {
 
-size_t point_total(const In<float>& points, const In<int32_t>& counts, const char* what) {
-    require(points.size() % 3 == 0, std::string(what) + ": points must be float32[N, 3]");
-    int64_t total = 0;
-    for (size_t c = 0; c < counts.size(); ++c) total += std::max(0, counts.data()[c]);
-    require(total == int64_t(points.size() / 3),
-            std::string(what) + ": curve vertex counts do not sum to the number of points");
-    return size_t(total);
-}
-
 nb::dict skin_shadow_py(In<float> points, In<int32_t> counts, std::optional<In<float>> widths,
                         std::optional<In<float>> root_normals, size_t density_samples,
                         std::optional<In<float>> root_curvature) {
-    const size_t N = point_total(points, counts, "skin_shadow"), C = counts.size();
+    const size_t N = checked_point_total(points, counts, "skin_shadow"), C = counts.size();
     const float* w = nullptr;
     if (widths && widths->size() != 0) {
         require(widths->size() == N, "skin_shadow: widths must be float32[N], one per point");

@@ -3,7 +3,9 @@
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 
+#include <algorithm>
 #include <cstddef>
+#include <cstdint>
 #include <initializer_list>
 #include <optional>
 #include <stdexcept>
@@ -44,6 +46,16 @@ size_t row_width(const A& a) {
 
 inline void require(bool ok, const std::string& what) {
     if (!ok) throw std::invalid_argument(what);
+}
+
+// The number of points of (N, 3) `points` split into curves by `counts`, checked: they must agree.
+inline size_t checked_point_total(const In<float>& points, const In<int32_t>& counts, const char* what) {
+    require(points.size() % 3 == 0, std::string(what) + ": points must be float32[N, 3]");
+    int64_t total = 0;
+    for (size_t c = 0; c < counts.size(); ++c) total += std::max(0, counts.data()[c]);
+    require(total == int64_t(points.size() / 3),
+            std::string(what) + ": curve vertex counts do not sum to the number of points");
+    return size_t(total);
 }
 
 // An optional per-curve array: its data, or nullptr when absent or empty; any other size is an error.
