@@ -23,8 +23,10 @@ target_include_directories(hairusd_core_lib PUBLIC src)
 set_target_properties(hairusd_core_lib PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_link_libraries(hairusd_core_lib PUBLIC Threads::Threads)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  # -O3 without -ffast-math: the hard cases need NaN and inf to behave.
-  target_compile_options(hairusd_core_lib PRIVATE -O3 -Wall -Wextra)
+  # -O3 without -ffast-math: the hard cases need NaN and inf to behave. -fno-trapping-math and
+  # -fno-math-errno change no value (no reassociation, no contraction): they let the compiler turn
+  # branches into selects and inline sqrt, so that the shading's batch loops vectorise.
+  target_compile_options(hairusd_core_lib PRIVATE -O3 -fno-trapping-math -fno-math-errno -Wall -Wextra)
 endif()
 
 file(GLOB BINDING_SOURCES CONFIGURE_DEPENDS src/bindings/*.cpp)

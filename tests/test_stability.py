@@ -35,6 +35,26 @@ def test_kajiya_kay_is_finite_bounded_and_symmetric(t, l, e, p):
     assert np.allclose(d, d2, atol=1e-6) and np.allclose(s, s2, atol=1e-5)
 
 
+def test_fast_exp_and_pow_match_numpy_where_the_shading_uses_them():
+    # the vertex shading's polynomials: attenuation exp(-tau) for tau in [0, 80], the specular
+    # lobe c^p for c in (0, 1] and exponents up to 500
+    tau = np.linspace(-80.0, 0.0, 20001)
+    c = np.concatenate([np.geomspace(1e-6, 1.0, 20000), [1.0]])
+    for p in (1.0, 8.0, 60.0, 500.0):
+        e, w = _core.fast_exp_pow(np.ascontiguousarray(tau, np.float32), np.full(tau.size, p, np.float32))
+        exact = np.exp(tau.astype(np.float32).astype(np.float64))
+        assert np.all(np.abs(e / exact - 1) < 1e-5)  # 4e-6 at tau = 80: the rounding of tau log2(e)
+        e, w = _core.fast_exp_pow(np.ascontiguousarray(c, np.float32), np.full(c.size, p, np.float32))
+        exact = np.power(c.astype(np.float32).astype(np.float64), p)
+        visible = exact > 1e-30
+        assert np.all(np.abs(w[visible] / exact[visible] - 1) < 2e-5)  # 8e-6 at most, measured
+        assert np.all(w[~visible] < 1e-29)
+    # out of range and non-finite inputs stay finite and ordered: no NaN reaches the image
+    e, w = _core.fast_exp_pow(np.array([np.nan, -np.inf, np.inf, -1e6, 0.0], np.float32), np.full(5, 60.0, np.float32))
+    assert np.isfinite(e).all() and np.isfinite(w).all()
+    assert e[1] < 1e-37 and e[4] == 1.0 and w[4] < 1e-37
+
+
 def test_kajiya_kay_light_parallel_to_the_tangent():
     # sines of ~0 that rounding would make negative: zero, never NaN
     T = np.array([[1, 0, 0], [0, 1, 0], [0.6, 0.8, 0]], np.float32)

@@ -174,6 +174,18 @@ nb::tuple kajiya_kay_py(In<float> T, In<float> L, In<float> E, float exponent) {
     return nb::make_tuple(to_numpy(std::move(diff), {n}), to_numpy(std::move(spec), {n}));
 }
 
+// the shading's vectorisable exp and pow (common/fastmath.hpp), for their accuracy tests
+nb::tuple fast_exp_pow_py(In<float> x, In<float> p) {
+    require(x.size() == p.size(), "x and p must have the same size");
+    const size_t n = x.size();
+    std::vector<float> e(n), w(n);
+    for (size_t i = 0; i < n; ++i) {
+        e[i] = fast_exp(x.data()[i]);
+        w[i] = fast_pow(x.data()[i], p.data()[i]);
+    }
+    return nb::make_tuple(to_numpy(std::move(e), {n}), to_numpy(std::move(w), {n}));
+}
+
 Out<float> sphere_penetration_py(In<float> N, In<float> L, In<float> d) {
     require(N.size() == L.size() && N.size() == d.size() * 3, "N, L must be (M, 3) and d (M,)");
     const size_t n = d.size();
@@ -227,6 +239,8 @@ void bind_render(nb::module_& m) {
         .def_prop_ro("voxel_size", &ShadowVolume::voxel_size);
     m.def("kajiya_kay", &kajiya_kay_py, nb::arg("T"), nb::arg("L"), nb::arg("E"), nb::arg("exponent"),
           "The shading kernel's Kajiya-Kay terms (diffuse, specular) for unit T, L, E (N, 3): for tests.");
+    m.def("fast_exp_pow", &fast_exp_pow_py, nb::arg("x"), nb::arg("p"),
+          "(exp(x), x^p) as the vertex shading computes them (vectorisable polynomials).");
     m.def("sphere_penetration", &sphere_penetration_py, nb::arg("n"), nb::arg("L"), nb::arg("d"),
           "The sphere self-shadow model's penetration t(L) for escape normals n, light directions L, depths d.");
     m.def("srgb8", [](In<float> rgba) {

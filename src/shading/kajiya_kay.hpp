@@ -4,6 +4,9 @@
 #pragma once
 #include <algorithm>
 #include <cmath>
+#include <limits>
+
+#include "common/fastmath.hpp"
 
 namespace hairusd {
 
@@ -25,24 +28,32 @@ struct KajiyaKay {
     float diffuse = 0.8f, specular = 0.3f, exponent = 60.f;
 };
 
-// Returns (diffuse term, specular term) for tangent T, direction to light L,
-// direction to eye E, all unit. Diffuse: sin(T, L). Specular: the cosine between
-// E and the cone of mirror directions around T (R.T = -L.T):
-// max(0, sinTL sinTE - (T.L)(T.E))^p. Symmetric under T -> -T.
-inline void kajiya_kay(Vec3 T, Vec3 L, Vec3 E, float exponent, float& diff, float& spec) {
-    const float tl = std::clamp(dot(T, L), -1.f, 1.f), te = std::clamp(dot(T, E), -1.f, 1.f);
-    const float sl = std::sqrt(std::max(0.f, 1.f - tl * tl)), se = std::sqrt(std::max(0.f, 1.f - te * te));
+// Kajiya-Kay from the cosines of the tangent with the light (tl) and the eye (te) and the eye's
+// sine (se): diffuse sin(T, L); specular, the cosine between E and the cone of mirror directions
+// around T (R.T = -L.T), max(0, sinTL sinTE - (T.L)(T.E))^p. Branch-free: the vertex shading's
+// batch loops (vertex_shading.cpp) call it, and vectorise.
+inline void kajiya_kay_terms(float tl, float te, float se, float exponent, float& diff, float& spec) {
+    tl = std::min(std::max(tl, -1.f), 1.f);
+    const float sl = std::sqrt(std::max(0.f, 1.f - tl * tl));
     diff = sl;
     const float c = sl * se - tl * te;
-    spec = c > 0.f ? std::pow(std::min(c, 1.f), exponent) : 0.f;
+    const float lobe = fast_pow(std::min(c, 1.f), exponent);  // computed either way: no branch
+    spec = c > 0.f ? lobe : 0.f;
+}
+
+// Returns (diffuse term, specular term) for tangent T, direction to light L, direction to eye E,
+// all unit. Symmetric under T -> -T.
+inline void kajiya_kay(Vec3 T, Vec3 L, Vec3 E, float exponent, float& diff, float& spec) {
+    const float te = std::min(std::max(dot(T, E), -1.f), 1.f);
+    kajiya_kay_terms(dot(T, L), te, std::sqrt(std::max(0.f, 1.f - te * te)), exponent, diff, spec);
 }
 
 // Penetration distance in the unit sphere model: a point at normalised depth d
 // below the surface along escape normal n, light direction L (unit).
 // t(n) = d, t(-n) = 2 - d.
 inline float sphere_penetration(Vec3 n, Vec3 L, float d) {
-    d = std::clamp(std::isfinite(d) ? d : 0.f, 0.f, 1.f);
-    const float r = 1.f - d, c = std::clamp(dot(n, L), -1.f, 1.f);
+    d = std::fabs(d) <= std::numeric_limits<float>::max() ? std::min(std::max(d, 0.f), 1.f) : 0.f;  // non-finite: the surface
+    const float r = 1.f - d, c = std::min(std::max(dot(n, L), -1.f), 1.f);
     // a distance: never negative (float rounding at n = L gives -1e-5, i.e. attenuation > 1)
     return std::max(0.f, -r * c + std::sqrt(std::max(0.f, 1.f - r * r * (1.f - c * c))));
 }

@@ -136,6 +136,19 @@ inline void unit_chord(const float* a, const float* b, float* out) {
     out[0] = d[0] * k, out[1] = d[1] * k, out[2] = d[2] * k;
 }
 
+// One evaluated sample of a curve: parameter, camera-space position and d/du, world width, and the
+// self-shadow normal (camera space, not unit) and depth.
+struct Sample {
+    float u;
+    float p[3], d[3];
+    float width;
+    float shadow[4];
+};
+
+// vertices shaded together (vertex_shading.hpp): enough to fill the vector lanes many times, few
+// enough to stay in the cache
+constexpr size_t kShadeBatch = 2048;
+
 }  // namespace
 
 void set_joint_directions(RibbonVertex* V, size_t n) {
@@ -159,44 +172,71 @@ void Ribbons::reserve(size_t vertices, size_t strips) {
     strip_start.reserve(strips);
 }
 
-void Ribbons::append(const Ribbons& o) {
-    const int64_t base = int64_t(v.size());
-    v.insert(v.end(), o.v.begin(), o.v.end());
+void Ribbons::append_parts(const std::vector<Ribbons>& parts) {
+    // sizes first, then each part's vertices copied by the workers into their place (the array is
+    // not zeroed first: its allocator default-initialises)
+    std::vector<size_t> at(parts.size() + 1, v.size());
+    size_t strips = strip_start.size();
+    for (size_t k = 0; k < parts.size(); ++k) {
+        at[k + 1] = at[k] + parts[k].v.size();
+        strips += parts[k].strip_start.size();
+    }
+    v.resize(at.back());
+    parallel_for_dynamic(parts.size(), 1, [&](size_t b, size_t e, unsigned) {
+        for (size_t k = b; k < e; ++k) std::copy(parts[k].v.begin(), parts[k].v.end(), v.begin() + int64_t(at[k]));
+    });
+    strip_start.reserve(strips);
     if (strip_start.empty()) strip_start.push_back(0);
-    for (size_t k = 1; k < o.strip_start.size(); ++k) strip_start.push_back(base + o.strip_start[k]);
-    segments += o.segments;
+    for (size_t k = 0; k < parts.size(); ++k) {
+        const Ribbons& o = parts[k];
+        for (size_t j = 1; j < o.strip_start.size(); ++j) strip_start.push_back(int64_t(at[k]) + o.strip_start[j]);
+        segments += o.segments;
+    }
 }
 
 void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std::vector<LightParams>& lights,
                           Ribbons& out, TessellateStats& stats) {
     const Topology topo = in.topo;
-    PrimvarView pts{in.points, 0, 3, Interp::Vertex};
-    for (size_t c = 0; c < in.curves; ++c) pts.value_count += size_t(std::max(0, in.counts[c]));
     const std::vector<int64_t> vertex_offset = prefix_offsets(in.counts, in.curves);
+    const size_t total_points = size_t(vertex_offset[in.curves]);
     const PrimvarSampler W(topo, in.counts, in.curves, in.widths);
     const PrimvarSampler Col(topo, in.counts, in.curves, in.color);
     const PrimvarSampler Op(topo, in.counts, in.curves, in.opacity);
     const PrimvarSampler Nrm(topo, in.counts, in.curves, in.normals);
-    PrimvarView ssn{in.ss_normal, pts.value_count, 3, Interp::Vertex};
-    PrimvarView ssd{in.ss_depth, pts.value_count, 1, Interp::Vertex};
-    const PrimvarSampler SSN(topo, in.counts, in.curves, ssn), SSD(topo, in.counts, in.curves, ssd);
     const bool baked = in.ss_normal && in.ss_depth;
+    // Vertex data that the tessellator evaluates with the curve's basis, one row per control point:
+    // the camera-space position, the width where it is vertex data, and the self-shadow normal (camera
+    // space) and depth. One set of basis weights per sample serves them all.
+    const bool vertex_widths = W.valid() && in.widths.interp == Interp::Vertex && in.widths.value_count == total_points;
+    const int kWidth = vertex_widths ? 3 : -1;
+    const int kShadow = baked ? (vertex_widths ? 4 : 3) : -1;  // normal xyz, then depth
+    const int K = 3 + (vertex_widths ? 1 : 0) + (baked ? 4 : 0);
     const double* M = in.to_camera;
     // reference mode: skip the shading point's own strand (one voxel of the splat), and the
     // directions the dome's occlusion is averaged over
     const float skip = in.shadow_volume ? 1.5f * in.shadow_volume->voxel_size() : 0.f;
     std::vector<Vec3> dome_dirs;
     if (in.shadow_volume) {
-        const int K = 8;  // the dome's occlusion is smooth: a few directions do
-        for (int k = 0; k < K; ++k) {  // Fibonacci sphere
-            const float z = 1.f - 2.f * (k + 0.5f) / K, r = std::sqrt(std::max(0.f, 1.f - z * z));
+        const int ND = 8;  // the dome's occlusion is smooth: a few directions do
+        for (int k = 0; k < ND; ++k) {  // Fibonacci sphere
+            const float z = 1.f - 2.f * (k + 0.5f) / ND, r = std::sqrt(std::max(0.f, 1.f - z * z));
             const float phi = 2.39996323f * k;
             dome_dirs.push_back({r * std::cos(phi), r * std::sin(phi), z});
         }
     }
-    int key_light = -1;
-    for (size_t l = 0; l < lights.size(); ++l)
-        if (lights[l].kind != LightKind::Dome) { key_light = int(l); break; }
+    VertexBatch::Context shade_ctx;
+    shade_ctx.lights = &lights;
+    shade_ctx.ortho = view.ortho;
+    shade_ctx.baked = baked;
+    shade_ctx.volume = in.shadow_volume;
+    shade_ctx.volume_skip = skip;
+    shade_ctx.dome_dirs = &dome_dirs;
+    const bool cubic = topo.type == CurveType::Cubic;
+    float w_start[4] = {0, 0, 0, 0}, w_end[4] = {0, 0, 0, 0}, dw_unused[4];
+    if (cubic) {  // the weights at a segment's ends (the depths at segment boundaries)
+        basis_weights(topo.basis, 0.f, w_start, dw_unused);
+        basis_weights(topo.basis, 1.f, w_end, dw_unused);
+    }
 
     // curves in chunks that the workers take in turn; each chunk writes its own part
     const size_t wanted = std::max<size_t>(1, std::min<size_t>(in.curves / 512, size_t(worker_count()) * 16));
@@ -204,7 +244,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
     const size_t chunks = std::max<size_t>(1, (in.curves + per_chunk - 1) / per_chunk);
     std::vector<Ribbons> part(chunks);
     std::vector<TessellateStats> pstats(chunks);
-    const double points_per_curve = in.curves ? double(vertex_offset[in.curves]) / double(in.curves) : 0.0;
+    const double points_per_curve = in.curves ? double(total_points) / double(in.curves) : 0.0;
     parallel_for_dynamic(in.curves, per_chunk, [&](size_t b, size_t e, unsigned) {
         const size_t chunk = b / per_chunk;
         Ribbons& R = part[chunk];
@@ -212,7 +252,20 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
         R.strip_start.assign(1, 0);
         // reserve once: growing ten arrays by doubling costs more in page faults than the shading
         R.reserve(size_t(1.25 * points_per_curve * double(e - b)) + 16, e - b + 1);
-        std::vector<float> us, cam, spos, seg_q;
+        VertexBatch batch;  // the vertices at the end of R.v not shaded yet, in the same order
+        auto shade_batch = [&]() {
+            if (batch.size() == 0) return;
+            batch.shade(shade_ctx);
+            RibbonVertex* V = R.v.data() + (R.v.size() - batch.size());
+            const float *r = batch.r(), *g = batch.g(), *bl = batch.b(), *key = batch.key_transmittance();
+            for (size_t i = 0; i < batch.size(); ++i) {
+                V[i].rgb[0] = r[i], V[i].rgb[1] = g[i], V[i].rgb[2] = bl[i];
+                V[i].transmittance = key[i];
+            }
+            batch.clear();
+        };
+        std::vector<float> rows, seg_q;
+        std::vector<Sample> samples;
         std::vector<double> seg_screen;
         std::vector<int> seg_nsub;
         std::vector<char> seg_ok;
@@ -236,42 +289,70 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 density = cs[6];
                 wscale *= cs[7];
             }
-            // 0. the curve's control points in camera space, once (double-precision transform)
+            wscale *= in.curve_width_scale ? in.curve_width_scale[c] : 1.f;
+            const VertexMaterial material{kk.diffuse, kk.specular, kk.exponent, spec_col,
+                                          in.shading.self_shadow_scale * density, density};
+            // 0. the curve's rows (control points in camera space, double-precision transform)
             const int n = in.counts[c];
-            cam.resize(size_t(n) * 3);
-            const float* P0 = in.points + vertex_offset[c] * 3;
+            const size_t off = size_t(vertex_offset[c]);
+            rows.resize(size_t(n) * K);
             for (int i = 0; i < n; ++i) {
-                const CamPoint q = to_cam(M, P0 + size_t(i) * 3);
-                cam[size_t(i) * 3] = float(q.x);
-                cam[size_t(i) * 3 + 1] = float(q.y);
-                cam[size_t(i) * 3 + 2] = float(q.z);
-            }
-            // 1. parameter samples, adaptive to projected curvature: split a segment until its
-            // Bezier control polygon is within the tolerance of its chord on screen. Positions and
-            // tangents come from the same segment control points (fetched once per segment).
-            us.clear();
-            spos.clear();
-            const bool cubic = topo.type == CurveType::Cubic;
-            float bz[12], w4[4], dw4[4];
-            auto emit = [&](int s, float t) {
-                us.push_back(float(s) + t);
-                float p3[3], d3[3];
-                if (cubic) {
-                    const float* q = seg_q.data() + size_t(s) * 12;  // the segment's control points
-                    basis_weights(topo.basis, t, w4, dw4);
-                    for (int k = 0; k < 3; ++k) {
-                        p3[k] = w4[0] * q[k] + w4[1] * q[3 + k] + w4[2] * q[6 + k] + w4[3] * q[9 + k];
-                        d3[k] = dw4[0] * q[k] + dw4[1] * q[3 + k] + dw4[2] * q[6 + k] + dw4[3] * q[9 + k];
-                    }
-                } else {
-                    const float* a = cam.data() + size_t(s) * 3;
-                    const float* z = cam.data() + size_t((s + 1) % n) * 3;
-                    for (int k = 0; k < 3; ++k) {
-                        p3[k] = a[k] + t * (z[k] - a[k]);
-                        d3[k] = z[k] - a[k];
-                    }
+                float* row = rows.data() + size_t(i) * K;
+                const CamPoint q = to_cam(M, in.points + (off + i) * 3);
+                row[0] = float(q.x), row[1] = float(q.y), row[2] = float(q.z);
+                if (kWidth >= 0) row[kWidth] = in.widths.values[off + i];
+                if (kShadow >= 0) {
+                    const Vec3 nc = to_cam_dir(M, in.ss_normal + (off + i) * 3);
+                    row[kShadow] = nc.x, row[kShadow + 1] = nc.y, row[kShadow + 2] = nc.z;
+                    row[kShadow + 3] = in.ss_depth[off + i];
                 }
-                spos.insert(spos.end(), {p3[0], p3[1], p3[2], d3[0], d3[1], d3[2]});
+            }
+            if (cubic) {  // each segment's 4 control rows, fetched once (pinned phantoms included)
+                seg_q.resize(size_t(nseg) * 4 * K);
+                for (int s = 0; s < nseg; ++s) segment_points(topo, rows.data(), n, K, s, seg_q.data() + size_t(s) * 4 * K);
+            }
+            // a sample at (segment, t): every row value with one set of basis weights
+            auto eval_at = [&](int s, float t, Sample& out) {
+                out.u = float(s) + t;
+                if (cubic) {
+                    const float* q = seg_q.data() + size_t(s) * 4 * K;
+                    float w[4], dw[4];
+                    basis_weights(topo.basis, t, w, dw);
+                    for (int k = 0; k < 3; ++k) {
+                        out.p[k] = w[0] * q[k] + w[1] * q[K + k] + w[2] * q[2 * K + k] + w[3] * q[3 * K + k];
+                        out.d[k] = dw[0] * q[k] + dw[1] * q[K + k] + dw[2] * q[2 * K + k] + dw[3] * q[3 * K + k];
+                    }
+                    auto at = [&](int k) { return w[0] * q[k] + w[1] * q[K + k] + w[2] * q[2 * K + k] + w[3] * q[3 * K + k]; };
+                    if (kWidth >= 0) out.width = at(kWidth);
+                    if (kShadow >= 0) for (int k = 0; k < 4; ++k) out.shadow[k] = at(kShadow + k);
+                } else {
+                    const float* a = rows.data() + size_t(s) * K;
+                    const float* z = rows.data() + size_t((s + 1) % n) * K;
+                    for (int k = 0; k < 3; ++k) {
+                        out.p[k] = a[k] + t * (z[k] - a[k]);
+                        out.d[k] = z[k] - a[k];
+                    }
+                    if (kWidth >= 0) out.width = a[kWidth] + t * (z[kWidth] - a[kWidth]);
+                    if (kShadow >= 0) for (int k = 0; k < 4; ++k) out.shadow[k] = a[kShadow + k] + t * (z[kShadow + k] - a[kShadow + k]);
+                }
+                if (kWidth < 0) {
+                    out.width = in.fallback_width;
+                    if (W.valid()) W.eval(c, out.u, &out.width);
+                }
+                if (kShadow < 0) out.shadow[0] = out.shadow[1] = out.shadow[2] = out.shadow[3] = 0.f;
+            };
+            auto eval_at_u = [&](float u, Sample& out) {
+                u = u > 0.f ? std::min(u, float(nseg)) : 0.f;  // also maps NaN to 0
+                const int s = std::min(int(u), nseg - 1);
+                eval_at(s, u - float(s), out);
+                out.u = u;
+            };
+            // 1. parameter samples, adaptive to projected curvature: split a segment until its
+            // Bezier control polygon is within the tolerance of its chord on screen.
+            samples.clear();
+            auto emit = [&](int s, float t) {
+                samples.emplace_back();
+                eval_at(s, t, samples.back());
             };
             // the curve's screen bounds and nearest depth, from the hull of its (Bezier) control
             // points, for occlusion culling; `hull_ok` is false once a point fails to project
@@ -287,18 +368,23 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             seg_nsub.assign(size_t(nseg), 1);
             seg_ok.assign(size_t(nseg), 0);
             seg_screen.resize(size_t(nseg) * 8);
-            seg_q.resize(cubic ? size_t(nseg) * 12 : 0);
             seg_dir.assign(size_t(nseg) * 3, 0.f);
             // the self-shadow optical depth at the segment boundaries (baked or skin depths), which
             // limits how far merged pieces reach: the attenuation is shaded per vertex
             const bool tau_limit = in.adaptive && baked;
             if (tau_limit) {
                 seg_tau.resize(size_t(nseg) + 1);
-                const float optical = in.shading.self_shadow_scale * density;
                 for (int s = 0; s <= nseg; ++s) {
-                    float d = 0.f;
-                    SSD.eval(c, float(s), &d);
-                    seg_tau[size_t(s)] = optical * std::clamp(std::isfinite(d) ? d : 0.f, 0.f, 1.f);
+                    float d;
+                    if (cubic) {
+                        const int sq = std::min(s, nseg - 1);
+                        const float* w = s < nseg ? w_start : w_end;
+                        const float* q = seg_q.data() + size_t(sq) * 4 * K + kShadow + 3;
+                        d = w[0] * q[0] + w[1] * q[K] + w[2] * q[2 * K] + w[3] * q[3 * K];
+                    } else {
+                        d = rows[size_t(s % n) * K + kShadow + 3];
+                    }
+                    seg_tau[size_t(s)] = material.optical * std::clamp(std::isfinite(d) ? d : 0.f, 0.f, 1.f);
                 }
             }
             for (int s = 0; s < nseg; ++s) {
@@ -306,10 +392,12 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 double* sp = seg_screen.data() + size_t(s) * 8;  // x0 y0 .. x3 y3
                 bool ok = in.adaptive || hull_ok;
                 if (cubic) {
-                    float* q = seg_q.data() + size_t(s) * 12;
-                    segment_points(topo, cam.data(), n, 3, s, q);
                     if (ok) {
-                        to_bezier(topo.basis, q, 3, bz);
+                        const float* q = seg_q.data() + size_t(s) * 4 * K;
+                        float qp[12], bz[12];
+                        for (int j = 0; j < 4; ++j)
+                            for (int k = 0; k < 3; ++k) qp[3 * j + k] = q[size_t(j) * K + k];
+                        to_bezier(topo.basis, qp, 3, bz);
                         unit_chord(bz, bz + 9, seg_dir.data() + size_t(s) * 3);
                         for (int k = 0; k < 4 && ok; ++k) {
                             double d, sc;
@@ -318,8 +406,8 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                         }
                     }
                 } else if (ok) {
-                    const float* pa = cam.data() + size_t(s) * 3;
-                    const float* pz = cam.data() + size_t((s + 1) % n) * 3;
+                    const float* pa = rows.data() + size_t(s) * K;
+                    const float* pz = rows.data() + size_t((s + 1) % n) * K;
                     double da, dz, sc;
                     unit_chord(pa, pz, seg_dir.data() + size_t(s) * 3);
                     ok = project(view, CamPoint{pa[0], pa[1], pa[2]}, sp[0], sp[1], da, sc) &&
@@ -342,8 +430,10 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                                                                    chord_distance(sp[0], sp[1], sp[6], sp[7], sp[4], sp[5]))
                                                  : 0.0;
                         nsub = int(std::ceil(std::sqrt(std::max(0.0, dev) / std::max(1e-3f, in.tolerance_px))));
-                        if (in.max_piece_px > 0.f)  // and no piece longer than max_piece_px (shading)
-                            nsub = std::max(nsub, int(std::ceil(std::hypot(sp[6] - sp[0], sp[7] - sp[1]) / in.max_piece_px)));
+                        if (in.max_piece_px > 0.f) {  // and no piece longer than max_piece_px (shading)
+                            const double cx = sp[6] - sp[0], cy = sp[7] - sp[1];  // finite: projected
+                            nsub = std::max(nsub, int(std::ceil(std::sqrt(cx * cx + cy * cy) / in.max_piece_px)));
+                        }
                     } else {
                         nsub = cubic ? 4 : 1;  // partly behind the camera: a modest fixed split
                     }
@@ -377,13 +467,9 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 float wmax = in.fallback_width;
                 if (W.valid()) {
                     wmax = 0.f;
-                    for (const float u : us) {
-                        float w = 0.f;
-                        W.eval(c, u, &w);
-                        wmax = std::max(wmax, std::isfinite(w) ? w : 0.f);
-                    }
+                    for (const Sample& smp : samples) wmax = std::max(wmax, std::isfinite(smp.width) ? smp.width : 0.f);
                 }
-                wmax *= wscale * (in.curve_width_scale ? in.curve_width_scale[c] : 1.f);
+                wmax *= wscale;
                 const double scale = view.ortho ? 1.0 : 1.0 / hull_z;
                 const double pad = std::max(0.5 * wmax * view.sx * scale, 0.5 * double(in.min_width_px)) + 2.0;
                 if (in.occluder->hides(float(hull_x0 - pad), float(hull_y0 - pad), float(hull_x1 + pad),
@@ -392,38 +478,39 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     continue;
                 }
             }
-            // 2. evaluate, project and shade each sample; invalid samples split the strip
+            // 2. project each sample and gather what its shading needs; invalid samples split the strip
             bool drew = false;
             Vec3 prev_t{0, 1, 0};
             auto close_strip = [&]() {
                 const int64_t start = R.strip_start.back();
-                const int64_t n = int64_t(R.v.size()) - start;
-                if (n >= 2) {
-                    set_joint_directions(R.v.data() + start, size_t(n));
+                const int64_t cnt = int64_t(R.v.size()) - start;
+                if (cnt >= 2) {
+                    set_joint_directions(R.v.data() + start, size_t(cnt));
                     R.v[size_t(start)].flags |= 1u;
                     R.v.back().flags |= 2u;
                     R.strip_start.push_back(int64_t(R.v.size()));
-                    R.segments += size_t(n - 1);
-                    S.segments += n - 1;
+                    R.segments += size_t(cnt - 1);
+                    S.segments += cnt - 1;
                     drew = true;
-                } else if (n == 1) {  // a lone vertex draws nothing
+                } else if (cnt == 1) {  // a lone vertex draws nothing
                     R.v.pop_back();
+                    batch.pop();
                 }
             };
-            // shades one sample at (u, camera-space pos, d/du); an invalid one ends the strip
-            auto shade_sample = [&](float u, const float* pos, const float* der) {
-                const CamPoint pc{pos[0], pos[1], pos[2]};
+            // one sample at (u, camera-space position, d/du, width, self-shadow row values); an
+            // invalid one ends the strip
+            auto add_vertex = [&](const Sample& smp) {
+                const CamPoint pc{smp.p[0], smp.p[1], smp.p[2]};
                 double px, py, depth, scale;
-                float width = in.fallback_width;
-                if (W.valid()) W.eval(c, u, &width);
-                width *= wscale * (in.curve_width_scale ? in.curve_width_scale[c] : 1.f);
+                const float width = smp.width * wscale;
                 if (!project(view, pc, px, py, depth, scale) || !std::isfinite(width) || width < 0.f) {
                     ++S.clipped_samples;
                     close_strip();
                     return;
                 }
                 float radius = float(0.5 * width * view.sx * scale);
-                const float along = float(u) / float(nseg);  // 0 at the root, 1 at the tip
+                const float u = smp.u;
+                const float along = u / float(nseg);  // 0 at the root, 1 at the tip
                 float alpha = 1.f;
                 if (in.strand_opacity) strand_sample(in.strand_opacity + size_t(c) * in.opacity_samples, in.opacity_samples, 1, along, &alpha);
                 else if (Op.valid()) Op.eval(c, u, &alpha);
@@ -440,7 +527,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     Col.eval(c, u, tmp);
                     color = {tmp[0], tmp[1], tmp[2]};
                 }
-                Vec3 T = normalize_or(Vec3{der[0], der[1], der[2]}, prev_t);
+                const Vec3 T = normalize_or(Vec3{smp.d[0], smp.d[1], smp.d[2]}, prev_t);
                 prev_t = T;
                 const Vec3 pf{float(pc.x), float(pc.y), float(pc.z)};
                 const Vec3 E = view.ortho ? Vec3{0, 0, 1} : normalize_or(pf * -1.f, Vec3{0, 0, 1});
@@ -450,95 +537,43 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     const float ae = dot(axis, E);
                     if (length(axis) > 0.f) radius *= std::sqrt(std::max(0.f, 1.f - ae * ae));
                 }
-                Vec3 ssn_c{0, 0, 1};
-                float ssd_v = 0.f;
-                if (baked) {
-                    SSN.eval(c, u, tmp);
-                    ssn_c = normalize_or(to_cam_dir(M, tmp), E);
-                    SSD.eval(c, u, &ssd_v);
-                }
-                const float optical = in.shading.self_shadow_scale * density;
-                Vec3 rad{0, 0, 0};
-                float key_trans = 1.f;
-                for (size_t l = 0; l < lights.size(); ++l) {
-                    const LightParams& Lp = lights[l];
-                    if (Lp.kind == LightKind::Dome) {
-                        float occ = baked ? std::exp(-optical * std::clamp(ssd_v, 0.f, 1.f)) : 1.f;
-                        if (in.shadow_volume) {  // reference: the mean transmittance over the sphere
-                            occ = 0.f;
-                            for (const Vec3& dir : dome_dirs)
-                                occ += std::exp(-density * in.shadow_volume->optical_depth(pf, dir, skip));
-                            occ /= float(dome_dirs.size());
-                        }
-                        rad = rad + Vec3{Lp.radiance.x * color.x, Lp.radiance.y * color.y, Lp.radiance.z * color.z} *
-                                        (kk.diffuse * occ);
-                        continue;
-                    }
-                    Vec3 L;
-                    float falloff = 1.f;
-                    if (Lp.kind == LightKind::Distant) {
-                        L = Lp.direction;
-                    } else {
-                        const Vec3 toL = Lp.position - pf;
-                        const float d2 = std::max(dot(toL, toL), 1e-12f);
-                        L = normalize_or(toL, Vec3{0, 0, 1});
-                        falloff = Lp.area / d2;
-                        if (Lp.kind == LightKind::Rect || Lp.kind == LightKind::Disk)
-                            falloff *= std::max(0.f, -dot(L, Lp.direction));
-                    }
-                    float att = 1.f;
-                    if (in.shadow_volume) att = std::exp(-density * in.shadow_volume->optical_depth(pf, L, skip));
-                    else if (baked) att = std::exp(-optical * sphere_penetration(ssn_c, L, ssd_v));
-                    if (int(l) == key_light) key_trans = att;
-                    float diff, spec;
-                    kajiya_kay(T, L, E, kk.exponent, diff, spec);
-                    const float kd = kk.diffuse * diff * falloff * att, ks = kk.specular * spec * falloff * att;
-                    rad = rad + Vec3{Lp.radiance.x * (kd * color.x + ks * spec_col.x),
-                                     Lp.radiance.y * (kd * color.y + ks * spec_col.y),
-                                     Lp.radiance.z * (kd * color.z + ks * spec_col.z)};
-                }
-                R.v.push_back(RibbonVertex{float(px), float(py), float(depth), radius, {rad.x, rad.y, rad.z},
-                                           alpha, key_trans, 1.f, 0.f, in.id_base + c, 0u});
+                const Vec3 ssn = baked ? normalize_or(Vec3{smp.shadow[0], smp.shadow[1], smp.shadow[2]}, E) : Vec3{0, 0, 1};
+                R.v.push_back(RibbonVertex{float(px), float(py), float(depth), radius, {0.f, 0.f, 0.f}, alpha, 1.f, 1.f,
+                                           0.f, in.id_base + c, 0u});
+                batch.push(pf, T, ssn, smp.shadow[3], color, material);
             };
-            bool have_prev = false;
-            float prev_u = 0.f, prev_pos[3] = {0, 0, 0}, prev_der[3] = {0, 0, 0};
-            for (size_t si = 0; si < us.size(); ++si) {
-                const float u = us[si];
-                const float* pos = spos.data() + si * 6;
-                const float* der = pos + 3;
+            const Sample* prev = nullptr;
+            Sample mid;
+            for (const Sample& smp : samples) {
                 ++S.samples;
                 // a segment crossing the near plane is cut on it, not dropped
-                if (have_prev && !view.ortho && std::isfinite(pos[2]) && std::isfinite(prev_pos[2])) {
+                if (prev && !view.ortho && std::isfinite(smp.p[2]) && std::isfinite(prev->p[2])) {
                     const float zn = -float(view.near_clip) * (1.f + 1e-5f);
-                    const bool behind = pos[2] > zn, prev_behind = prev_pos[2] > zn;
+                    const bool behind = smp.p[2] > zn, prev_behind = prev->p[2] > zn;
                     if (behind != prev_behind) {
-                        const float t = (zn - prev_pos[2]) / (pos[2] - prev_pos[2]);
-                        float mid[3];
-                        for (int k = 0; k < 3; ++k) mid[k] = prev_pos[k] + t * (pos[k] - prev_pos[k]);
-                        mid[2] = zn;
-                        shade_sample(prev_u + t * (u - prev_u), mid, behind ? prev_der : der);
+                        const float t = (zn - prev->p[2]) / (smp.p[2] - prev->p[2]);
+                        eval_at_u(prev->u + t * (smp.u - prev->u), mid);  // the width and shadow values there
+                        for (int k = 0; k < 3; ++k) {
+                            mid.p[k] = prev->p[k] + t * (smp.p[k] - prev->p[k]);
+                            mid.d[k] = behind ? prev->d[k] : smp.d[k];
+                        }
+                        mid.p[2] = zn;
+                        add_vertex(mid);
                     }
                 }
-                shade_sample(u, pos, der);
-                have_prev = true;
-                prev_u = u;
-                std::copy(pos, pos + 3, prev_pos);
-                std::copy(der, der + 3, prev_der);
+                add_vertex(smp);
+                prev = &smp;
             }
             close_strip();
             if (drew) ++S.curves_drawn;
+            if (batch.size() >= kShadeBatch) shade_batch();
         }
+        shade_batch();
     });
     // join the parts in chunk (input) order: the result does not depend on the workers. (Strips in
     // screen order, for the raster's cache, were tried: the gather cost what the raster gained.)
-    size_t total_v = out.vertex_count(), total_s = out.strip_start.size();
-    for (const Ribbons& p : part) {
-        total_v += p.vertex_count();
-        total_s += p.strip_start.size();
-    }
-    out.reserve(total_v, total_s);
+    out.append_parts(part);
     for (size_t w = 0; w < chunks; ++w) {
-        if (!part[w].strip_start.empty()) out.append(part[w]);
         stats.curves_drawn += pstats[w].curves_drawn;
         stats.samples += pstats[w].samples;
         stats.segments += pstats[w].segments;

@@ -10,10 +10,12 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/default_init_allocator.hpp"
 #include "curves/curves.hpp"
 #include "raster/mesh_layer.hpp"
 #include "shading/kajiya_kay.hpp"
 #include "shading/shadow_volume.hpp"
+#include "shading/vertex_shading.hpp"
 
 namespace hairusd {
 
@@ -23,16 +25,6 @@ struct ViewParams {
     double sx = 1, sy = 1, cx = 0, cy = 0;
     bool ortho = false;
     double near_clip = 0.1, far_clip = 1e6;
-};
-
-enum class LightKind : int { Distant = 0, Sphere = 1, Rect = 2, Disk = 3, Dome = 4 };
-
-struct LightParams {
-    LightKind kind = LightKind::Distant;
-    Vec3 direction;  // distant: unit vector towards the light; rect/disk: emission axis
-    Vec3 position;   // camera space
-    Vec3 radiance;   // colour * intensity * 2^exposure
-    float area = 1.f;  // sphere/rect/disk emitting area (for the solid angle)
 };
 
 struct HairShading {
@@ -92,11 +84,13 @@ struct RibbonVertex {
 
 // Screen-space ribbon vertices of many strips.
 struct Ribbons {
-    std::vector<RibbonVertex> v;
+    // not zeroed when resized: every vertex is written
+    std::vector<RibbonVertex, DefaultInitAllocator<RibbonVertex>> v;
     std::vector<int64_t> strip_start;  // strip k spans [strip_start[k], strip_start[k+1])
     size_t segments = 0;
 
-    void append(const Ribbons& o);
+    // appends the parts' strips in order (vertices copied on all cores)
+    void append_parts(const std::vector<Ribbons>& parts);
     void reserve(size_t vertices, size_t strips);
     size_t vertex_count() const { return v.size(); }
 };

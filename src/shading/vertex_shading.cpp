@@ -1,0 +1,218 @@
+// Batch shading of ribbon vertices (see vertex_shading.hpp). Each loop below runs over the
+// batch's arrays without calls or branches that the compiler cannot turn into selects: the
+// core is built with -fno-trapping-math and -fno-math-errno so that it may (CMakeLists.txt).
+#include "shading/vertex_shading.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "common/fastmath.hpp"
+
+namespace hairusd {
+namespace {
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+// a / |a|, or the fallback where |a| is 0 or not finite (as normalize_or)
+inline void normalize3(float& x, float& y, float& z, float fx, float fy, float fz) {
+    const float l = std::sqrt(x * x + y * y + z * z);
+    const bool ok = l > 1e-20f && l < kInf;
+    const float k = ok ? 1.f / l : 0.f;
+    x = ok ? x * k : fx;
+    y = ok ? y * k : fy;
+    z = ok ? z * k : fz;
+}
+
+inline float clamp_unit(float c) { return std::min(std::max(c, -1.f), 1.f); }
+
+// the direction to the light at a vertex and the light's falloff there (distant: 1)
+template <bool Positional>
+inline void light_at(const LightParams& Lp, float px, float py, float pz, float& lx, float& ly, float& lz,
+                     float& falloff) {
+    if (!Positional) {
+        lx = Lp.direction.x, ly = Lp.direction.y, lz = Lp.direction.z;
+        falloff = 1.f;
+        return;
+    }
+    lx = Lp.position.x - px, ly = Lp.position.y - py, lz = Lp.position.z - pz;
+    const float d2 = std::max(lx * lx + ly * ly + lz * lz, 1e-12f);
+    normalize3(lx, ly, lz, 0.f, 0.f, 1.f);
+    falloff = Lp.area / d2;
+    const bool facing = Lp.kind == LightKind::Rect || Lp.kind == LightKind::Disk;  // one-sided emitters
+    const float cos_axis = std::max(0.f, -(lx * Lp.direction.x + ly * Lp.direction.y + lz * Lp.direction.z));
+    falloff *= facing ? cos_axis : 1.f;
+}
+
+enum class Attenuation { None, Sphere, Given };
+
+struct Inputs {
+    const float *px, *py, *pz, *tx, *ty, *tz, *nx, *ny, *nz, *depth, *cr, *cg, *cb;
+    const float *kd, *ks, *exponent, *sr, *sg, *sb, *optical, *te, *se;
+};
+
+// One light's Kajiya-Kay diffuse and specular, added to r, g, b. att: the attenuation towards the
+// light, computed here by the sphere model, 1 (None), or given (the reference's volume).
+template <bool Positional>
+void shade_light(const LightParams Lp, Attenuation mode, const Inputs& in, size_t n, float* __restrict att,
+                 float* __restrict r, float* __restrict g, float* __restrict b) {
+    const float* __restrict px = in.px;
+    const float* __restrict py = in.py;
+    const float* __restrict pz = in.pz;
+    const float* __restrict tx = in.tx;
+    const float* __restrict ty = in.ty;
+    const float* __restrict tz = in.tz;
+    if (mode == Attenuation::Sphere) {  // penetration from depth d along the self-shadow normal
+        const float* __restrict nx = in.nx;
+        const float* __restrict ny = in.ny;
+        const float* __restrict nz = in.nz;
+        const float* __restrict depth = in.depth;
+        const float* __restrict optical = in.optical;
+        for (size_t i = 0; i < n; ++i) {
+            float lx, ly, lz, fall;
+            light_at<Positional>(Lp, px[i], py[i], pz[i], lx, ly, lz, fall);
+            att[i] = fast_exp(-optical[i] * sphere_penetration({nx[i], ny[i], nz[i]}, {lx, ly, lz}, depth[i]));
+        }
+    } else if (mode == Attenuation::None) {
+        for (size_t i = 0; i < n; ++i) att[i] = 1.f;
+    }
+    const float* __restrict te = in.te;
+    const float* __restrict se = in.se;
+    const float* __restrict kd = in.kd;
+    const float* __restrict ks = in.ks;
+    const float* __restrict exponent = in.exponent;
+    const float* __restrict cr = in.cr;
+    const float* __restrict cg = in.cg;
+    const float* __restrict cb = in.cb;
+    const float* __restrict sr = in.sr;
+    const float* __restrict sg = in.sg;
+    const float* __restrict sb = in.sb;
+    const Vec3 rad = Lp.radiance;
+    for (size_t i = 0; i < n; ++i) {
+        float lx, ly, lz, fall;
+        light_at<Positional>(Lp, px[i], py[i], pz[i], lx, ly, lz, fall);
+        float diff, spec;
+        kajiya_kay_terms(tx[i] * lx + ty[i] * ly + tz[i] * lz, te[i], se[i], exponent[i], diff, spec);
+        const float w = fall * att[i], kdw = kd[i] * diff * w, ksw = ks[i] * spec * w;
+        r[i] += rad.x * (kdw * cr[i] + ksw * sr[i]);
+        g[i] += rad.y * (kdw * cg[i] + ksw * sg[i]);
+        b[i] += rad.z * (kdw * cb[i] + ksw * sb[i]);
+    }
+}
+
+// The cosine and sine of the angle between the tangent and the direction to the eye.
+void view_terms(const Inputs& in, size_t n, bool ortho, float* __restrict te, float* __restrict se) {
+    const float* __restrict px = in.px;
+    const float* __restrict py = in.py;
+    const float* __restrict pz = in.pz;
+    const float* __restrict tx = in.tx;
+    const float* __restrict ty = in.ty;
+    const float* __restrict tz = in.tz;
+    const float persp = ortho ? 0.f : 1.f;  // orthographic: the eye is along +Z everywhere
+    for (size_t i = 0; i < n; ++i) {
+        float x = -px[i], y = -py[i], z = -pz[i];
+        normalize3(x, y, z, 0.f, 0.f, 1.f);
+        x *= persp;
+        y *= persp;
+        z = z * persp + (1.f - persp);
+        const float c = clamp_unit(tx[i] * x + ty[i] * y + tz[i] * z);
+        te[i] = c;
+        se[i] = std::sqrt(std::max(0.f, 1.f - c * c));
+    }
+}
+
+// The dome: ambient diffuse, attenuated by exp(-optical * depth) (Sphere), 1, or att (Given).
+void shade_dome(Vec3 rad, Attenuation mode, const Inputs& in, size_t n, float* __restrict att, float* __restrict r,
+                float* __restrict g, float* __restrict b) {
+    const float* __restrict depth = in.depth;
+    const float* __restrict optical = in.optical;
+    const float* __restrict kd = in.kd;
+    const float* __restrict cr = in.cr;
+    const float* __restrict cg = in.cg;
+    const float* __restrict cb = in.cb;
+    if (mode == Attenuation::Sphere)
+        for (size_t i = 0; i < n; ++i) att[i] = fast_exp(-optical[i] * depth[i]);
+    else if (mode == Attenuation::None)
+        for (size_t i = 0; i < n; ++i) att[i] = 1.f;
+    for (size_t i = 0; i < n; ++i) {
+        const float w = kd[i] * att[i];
+        r[i] += rad.x * cr[i] * w;
+        g[i] += rad.y * cg[i] * w;
+        b[i] += rad.z * cb[i] * w;
+    }
+}
+
+}  // namespace
+
+void VertexBatch::push(Vec3 p, Vec3 T, Vec3 n, float depth, Vec3 c, const VertexMaterial& m) {
+    px_.push_back(p.x), py_.push_back(p.y), pz_.push_back(p.z);
+    tx_.push_back(T.x), ty_.push_back(T.y), tz_.push_back(T.z);
+    nx_.push_back(n.x), ny_.push_back(n.y), nz_.push_back(n.z);
+    // the sphere model's depth: non-finite reads as the surface (0)
+    depth_.push_back(std::isfinite(depth) ? std::clamp(depth, 0.f, 1.f) : 0.f);
+    cr_.push_back(c.x), cg_.push_back(c.y), cb_.push_back(c.z);
+    kd_.push_back(m.kd), ks_.push_back(m.ks), exponent_.push_back(m.exponent);
+    sr_.push_back(m.specular_color.x), sg_.push_back(m.specular_color.y), sb_.push_back(m.specular_color.z);
+    optical_.push_back(m.optical), density_.push_back(m.density);
+}
+
+void VertexBatch::pop() {
+    for (std::vector<float>* a : {&px_, &py_, &pz_, &tx_, &ty_, &tz_, &nx_, &ny_, &nz_, &depth_, &cr_, &cg_, &cb_, &kd_,
+                                  &ks_, &exponent_, &sr_, &sg_, &sb_, &optical_, &density_})
+        a->pop_back();
+}
+
+void VertexBatch::clear() {
+    for (std::vector<float>* a : {&px_, &py_, &pz_, &tx_, &ty_, &tz_, &nx_, &ny_, &nz_, &depth_, &cr_, &cg_, &cb_, &kd_,
+                                  &ks_, &exponent_, &sr_, &sg_, &sb_, &optical_, &density_})
+        a->clear();
+}
+
+void VertexBatch::shade(const Context& ctx) {
+    const FlushDenormals ftz;
+    const size_t n = size();
+    for (std::vector<float>* a : {&te_, &se_, &att_, &r_, &g_, &b_, &key_}) a->resize(n);
+    const Inputs in{px_.data(), py_.data(), pz_.data(), tx_.data(), ty_.data(), tz_.data(), nx_.data(), ny_.data(),
+                    nz_.data(), depth_.data(), cr_.data(), cg_.data(), cb_.data(), kd_.data(), ks_.data(),
+                    exponent_.data(), sr_.data(), sg_.data(), sb_.data(), optical_.data(), te_.data(), se_.data()};
+    float *att = att_.data(), *r = r_.data(), *g = g_.data(), *b = b_.data(), *key = key_.data();
+    view_terms(in, n, ctx.ortho, te_.data(), se_.data());
+    std::fill(r, r + n, 0.f);
+    std::fill(g, g + n, 0.f);
+    std::fill(b, b + n, 0.f);
+    std::fill(key, key + n, 1.f);
+    const ShadowVolume* vol = ctx.volume;
+    bool key_done = false;
+    for (const LightParams& Lp : *ctx.lights) {
+        if (Lp.kind == LightKind::Dome) {  // ambient, occluded by the depth below the hair's surface
+            if (vol) {  // reference: the mean transmittance over the sphere
+                const std::vector<Vec3>& dirs = *ctx.dome_dirs;
+                for (size_t i = 0; i < n; ++i) {
+                    float occ = 0.f;
+                    for (const Vec3& d : dirs)
+                        occ += std::exp(-density_[i] * vol->optical_depth({in.px[i], in.py[i], in.pz[i]}, d, ctx.volume_skip));
+                    att[i] = occ / float(dirs.size());
+                }
+            }
+            shade_dome(Lp.radiance, vol ? Attenuation::Given : ctx.baked ? Attenuation::Sphere : Attenuation::None,
+                       in, n, att, r, g, b);
+            continue;
+        }
+        const bool is_key = !key_done;
+        key_done = true;
+        if (vol) {  // reference: the optical depth through the strands towards the light
+            for (size_t i = 0; i < n; ++i) {
+                float lx, ly, lz, fall;
+                if (Lp.kind == LightKind::Distant) light_at<false>(Lp, in.px[i], in.py[i], in.pz[i], lx, ly, lz, fall);
+                else light_at<true>(Lp, in.px[i], in.py[i], in.pz[i], lx, ly, lz, fall);
+                att[i] = std::exp(-density_[i] * vol->optical_depth({in.px[i], in.py[i], in.pz[i]}, {lx, ly, lz}, ctx.volume_skip));
+            }
+        }
+        const Attenuation mode = vol ? Attenuation::Given : ctx.baked ? Attenuation::Sphere : Attenuation::None;
+        if (Lp.kind == LightKind::Distant) shade_light<false>(Lp, mode, in, n, att, r, g, b);
+        else shade_light<true>(Lp, mode, in, n, att, r, g, b);
+        if (is_key) std::copy(att, att + n, key);
+    }
+}
+
+}  // namespace hairusd

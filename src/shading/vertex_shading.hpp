@@ -1,0 +1,69 @@
+// Shading of ribbon vertices in batches: Kajiya-Kay diffuse and specular for every light,
+// attenuated by the sphere self-shadow model (or, for --reference, by a shadow volume of the
+// actual strands); the dome light is ambient, occluded by the baked depth.
+//
+// The tessellator (tessellate/ribbons.cpp) evaluates each vertex's position, tangent, colour and
+// self-shadow normal/depth and pushes them here; a batch is shaded light by light over arrays,
+// so that the compiler vectorises the loops (fast_exp / fast_pow from common/fastmath.hpp instead
+// of the one-value-at-a-time library calls). Same formulas as shading/kajiya_kay.hpp.
+#pragma once
+#include <cstddef>
+#include <vector>
+
+#include "shading/kajiya_kay.hpp"
+#include "shading/shadow_volume.hpp"
+
+namespace hairusd {
+
+enum class LightKind : int { Distant = 0, Sphere = 1, Rect = 2, Disk = 3, Dome = 4 };
+
+struct LightParams {
+    LightKind kind = LightKind::Distant;
+    Vec3 direction;  // distant: unit vector towards the light; rect/disk: emission axis
+    Vec3 position;   // camera space
+    Vec3 radiance;   // colour * intensity * 2^exposure
+    float area = 1.f;  // sphere/rect/disk emitting area (for the solid angle)
+};
+
+// One hair's material, as the vertices of its curve share it.
+struct VertexMaterial {
+    float kd, ks, exponent;
+    Vec3 specular_color;
+    float optical;  // the sphere model's optical-depth scale (self_shadow_scale * density)
+    float density;  // extinction scale of the reference's shadow volume
+};
+
+// Structure of arrays: one entry per vertex; outputs r, g, b (radiance) and key-light transmittance.
+class VertexBatch {
+public:
+    // pos: camera space; T: unit tangent; n: unit self-shadow normal (camera space), depth in [0, 1]
+    // (both ignored unless the batch is shaded with `baked`)
+    void push(Vec3 pos, Vec3 T, Vec3 n, float depth, Vec3 color, const VertexMaterial& m);
+    void pop();
+    void clear();
+    size_t size() const { return px_.size(); }
+    const float* r() const { return r_.data(); }
+    const float* g() const { return g_.data(); }
+    const float* b() const { return b_.data(); }
+    const float* key_transmittance() const { return key_.data(); }
+
+    struct Context {
+        const std::vector<LightParams>* lights = nullptr;
+        bool ortho = false;
+        bool baked = false;  // attenuate by the sphere model (normal, depth)
+        const ShadowVolume* volume = nullptr;  // reference: attenuate through this volume instead
+        float volume_skip = 0.f;  // world units of the shading point's own strand not counted
+        const std::vector<Vec3>* dome_dirs = nullptr;  // reference: the dome's occlusion directions
+    };
+    // Shades every entry into r, g, b and the transmittance towards the first non-dome light (1
+    // without one).
+    void shade(const Context& ctx);
+
+private:
+    std::vector<float> px_, py_, pz_, tx_, ty_, tz_, nx_, ny_, nz_, depth_, cr_, cg_, cb_;
+    std::vector<float> kd_, ks_, exponent_, sr_, sg_, sb_, optical_, density_;
+    // scratch and outputs, sized by shade()
+    std::vector<float> te_, se_, att_, r_, g_, b_, key_;
+};
+
+}  // namespace hairusd
