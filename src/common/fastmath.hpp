@@ -31,6 +31,14 @@ inline int ceil_int(float x) {
     return i + (float(i) < x);
 }
 
+inline int ceil_int(double x) {
+    constexpr double kLimit = 1073741824.0;
+    x = x > -kLimit ? x : -kLimit;  // NaN maps to the lower bound
+    x = x < kLimit ? x : kLimit;
+    const int i = int(x);
+    return i + (double(i) < x);
+}
+
 // exp2, natural log, exp and pow for the shading's batch loops (shading/vertex_shading.cpp):
 // branch-free, so that the compiler vectorises the loops that call them (std::exp and std::pow
 // are library calls, one value at a time). Cephes' polynomials: relative error below 3e-7 for

@@ -185,10 +185,19 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                     zcut[size_t((py - ty0) * TS + (px - tx0))] = zm;
                     closed += zm < kInf;
                 }
+            // once every pixel has a cut: the farthest of them, behind which nothing can show. Cuts
+            // only come nearer, so a stale tile_far is merely less tight: it is brought up to date
+            // when the tile closes and then after every 64 more pixels turn opaque (each pixel
+            // turning opaque was a scan of the whole tile: 28% of the fragment work on the furball)
+            int opaque_since = 0;
             auto close_tile = [&]() {
-                tile_far = 0.f;
-                for (int py = ty0; py < ty1; ++py)
-                    for (int px = tx0; px < tx1; ++px) tile_far = std::max(tile_far, zcut[size_t((py - ty0) * TS + (px - tx0))]);
+                float far = 0.f;
+                for (int py = ty0; py < ty1; ++py) {
+                    const float* row = zcut.data() + size_t(py - ty0) * TS;
+                    for (int px = 0; px < tx1 - tx0; ++px) far = std::max(far, row[px]);
+                }
+                tile_far = far;
+                opaque_since = 0;
             };
             if (closed == area) close_tile();
             frags.clear();
@@ -275,35 +284,63 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                     zm = std::max(zm, z);
                     if (was_open && T < opt.opaque_threshold) {
                         float& zc = zcut[size_t(lp)];
-                        closed += !(zc < kInf);
+                        const bool newly = !(zc < kInf);
+                        closed += newly;
                         zc = std::min(zc, zm);
-                        if (closed == area) close_tile();
+                        ++opaque_since;
+                        if (closed == area && (newly || opaque_since >= 64)) close_tile();
                     }
                 };
-                // walk the minor axis inside the span that the centre line's reach allows on
-                // each line of the major axis: a thin diagonal ribbon tests few empty pixels
-                if (dot_like || std::fabs(dy) >= std::fabs(dx)) {
-                    const float inv_dy = dot_like ? 0.f : 1.f / dy;
-                    for (int py = y0; py <= y1; ++py) {
-                        int sx0 = x0, sx1 = x1;
-                        if (!dot_like) {
-                            const float yc = py + 0.5f - ay;
-                            const float a0 = (yc * dx - reach * len) * inv_dy, a1 = (yc * dx + reach * len) * inv_dy;
-                            // pixel centres px + 1/2 inside the reach: px in [lo - 1/2, hi - 1/2]
-                            sx0 = std::max(x0, ceil_int(ax + std::min(a0, a1) - 0.5f));
-                            sx1 = std::min(x1, floor_int(ax + std::max(a0, a1) - 0.5f));
-                        }
-                        for (int px = sx0; px <= sx1; ++px) visit(px, py);
+                // walk the minor axis inside the span that the centre line's reach allows on each
+                // line of the major axis, cut by the two joint lines: a thin diagonal ribbon tests
+                // few empty pixels, and a short one few beyond its ends. Every bound is linear in the
+                // line's offset c from the segment's start (set up once per segment, no division per
+                // line), and a little wider than exact (kSlack): visit's own tests decide each pixel.
+                if (dot_like) {
+                    for (int py = y0; py <= y1; ++py)
+                        for (int px = x0; px <= x1; ++px) visit(px, py);
+                    continue;
+                }
+                const bool rows = std::fabs(dy) >= std::fabs(dx);  // the major axis is y
+                const float d_maj = rows ? dy : dx, d_min = rows ? dx : dy;
+                const float base_maj = rows ? ay : ax, base_min = rows ? ax : ay;
+                const int lo_maj = rows ? y0 : x0, hi_maj = rows ? y1 : x1;
+                const int lo_min = rows ? x0 : y0, hi_min = rows ? x1 : y1;
+                constexpr float kSlack = 1e-3f;
+                // the minor offset q of a pixel centre on line c: lower bounds lo_p + c lo_q, upper
+                // bounds hi_p + c hi_q (the band, then each joint line), pixel = q + base_min - 1/2
+                float lo_p[3], lo_q[3], hi_p[3], hi_q[3];
+                int nlo = 0, nhi = 0;
+                const float k = d_min / d_maj, hw = reach * len / std::fabs(d_maj) + kSlack;
+                lo_p[nlo] = base_min - 0.5f - hw, lo_q[nlo++] = k;
+                hi_p[nhi] = base_min - 0.5f + hw, hi_q[nhi++] = k;
+                // joint j keeps A q + B0 + c B1 >= 0: q . m0 >= 0 at the start, (q - d) . m1 < 0 at the end;
+                // a joint parallel to the minor axis bounds the lines instead (rowcut)
+                const float jA[2] = {rows ? m0x : m0y, rows ? -m1x : -m1y};
+                const float jB0[2] = {0.f, dx * m1x + dy * m1y};
+                const float jB1[2] = {rows ? m0y : m0x, rows ? -m1y : -m1x};
+                float cut_b0[2], cut_b1[2];
+                int ncut = 0;
+                for (int j = 0; j < 2; ++j) {
+                    if (std::fabs(jA[j]) > 1e-6f) {
+                        const float inv = 1.f / jA[j], p = base_min - 0.5f - jB0[j] * inv, q = -jB1[j] * inv;
+                        if (jA[j] > 0.f) lo_p[nlo] = p - kSlack, lo_q[nlo++] = q;
+                        else hi_p[nhi] = p + kSlack, hi_q[nhi++] = q;
+                    } else {
+                        cut_b0[ncut] = jB0[j], cut_b1[ncut++] = jB1[j];
                     }
-                } else {
-                    const float inv_dx = 1.f / dx;
-                    for (int px = x0; px <= x1; ++px) {
-                        const float xc = px + 0.5f - ax;
-                        const float b0 = (xc * dy - reach * len) * inv_dx, b1 = (xc * dy + reach * len) * inv_dx;
-                        const int sy0 = std::max(y0, ceil_int(ay + std::min(b0, b1) - 0.5f));
-                        const int sy1 = std::min(y1, floor_int(ay + std::max(b0, b1) - 0.5f));
-                        for (int py = sy0; py <= sy1; ++py) visit(px, py);
-                    }
+                }
+                for (int pm = lo_maj; pm <= hi_maj; ++pm) {
+                    const float c = pm + 0.5f - base_maj;
+                    bool out = false;
+                    for (int j = 0; j < ncut; ++j) out |= cut_b0[j] + c * cut_b1[j] < -1e-3f;
+                    if (out) continue;
+                    float lo = lo_p[0] + c * lo_q[0], hi = hi_p[0] + c * hi_q[0];
+                    for (int j = 1; j < nlo; ++j) lo = std::max(lo, lo_p[j] + c * lo_q[j]);
+                    for (int j = 1; j < nhi; ++j) hi = std::min(hi, hi_p[j] + c * hi_q[j]);
+                    const int s0 = std::max(lo_min, ceil_int(lo)), s1 = std::min(hi_min, floor_int(hi));
+                    if (rows) for (int p = s0; p <= s1; ++p) visit(p, pm);
+                    else for (int p = s0; p <= s1; ++p) visit(pm, p);
                 }
             }
             my_frags += int64_t(frags.size());

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "common/fastmath.hpp"
 #include "common/parallel.hpp"
 
 namespace hairusd {
@@ -78,7 +79,7 @@ int mergeable_run(const double* screen, const float* dir, const float* tau, cons
             tau_lo = std::min(tau_lo, double(tau[e + 1]));
             tau_hi = std::max(tau_hi, double(tau[e + 1]));
             const double step = tau_hi - tau_lo;
-            if (e > s && std::exp(-tau_lo) * step * step * 0.125 > max_shadow_error) break;
+            if (e > s && double(fast_exp(float(-tau_lo))) * step * step * 0.125 > max_shadow_error) break;
         }
         if (e > s && dir[3 * e] * dir[3 * s] + dir[3 * e + 1] * dir[3 * s + 1] + dir[3 * e + 2] * dir[3 * s + 2] < min_cos) break;
         const double* sp = screen + size_t(e) * 8;
@@ -264,7 +265,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             }
             batch.clear();
         };
-        std::vector<float> rows, seg_q;
+        std::vector<float> rows;
         std::vector<Sample> samples;
         std::vector<double> seg_screen;
         std::vector<int> seg_nsub;
@@ -292,12 +293,16 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             wscale *= in.curve_width_scale ? in.curve_width_scale[c] : 1.f;
             const VertexMaterial material{kk.diffuse, kk.specular, kk.exponent, spec_col,
                                           in.shading.self_shadow_scale * density, density};
-            // 0. the curve's rows (control points in camera space, double-precision transform)
+            // 0. the curve's rows (control points in camera space, double-precision transform). Pinned
+            // curves get their phantom end rows (the schema's reflection 2 P0 - P1) and periodic ones
+            // their first rows again after the last, so that each segment's control rows are
+            // consecutive: segment s blends the rows from s * vstep on.
             const int n = in.counts[c];
             const size_t off = size_t(vertex_offset[c]);
-            rows.resize(size_t(n) * K);
+            const int lead = topo.pinned() ? 1 : 0, tail = topo.pinned() ? 1 : topo.periodic() ? 3 : 0;
+            rows.resize(size_t(n + lead + tail) * K);
             for (int i = 0; i < n; ++i) {
-                float* row = rows.data() + size_t(i) * K;
+                float* row = rows.data() + size_t(lead + i) * K;
                 const CamPoint q = to_cam(M, in.points + (off + i) * 3);
                 row[0] = float(q.x), row[1] = float(q.y), row[2] = float(q.z);
                 if (kWidth >= 0) row[kWidth] = in.widths.values[off + i];
@@ -307,15 +312,24 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     row[kShadow + 3] = in.ss_depth[off + i];
                 }
             }
-            if (cubic) {  // each segment's 4 control rows, fetched once (pinned phantoms included)
-                seg_q.resize(size_t(nseg) * 4 * K);
-                for (int s = 0; s < nseg; ++s) segment_points(topo, rows.data(), n, K, s, seg_q.data() + size_t(s) * 4 * K);
+            if (lead) {  // pinned: n >= 2 (a segment)
+                float* r = rows.data();
+                float* last = rows.data() + size_t(n) * K;  // the row of point n - 1
+                for (int k = 0; k < K; ++k) {
+                    r[k] = 2.f * r[K + k] - r[2 * K + k];
+                    last[K + k] = 2.f * last[k] - last[k - K];
+                }
+            } else {
+                for (int j = 0; j < tail; ++j)
+                    std::copy_n(rows.data() + size_t(j % n) * K, K, rows.data() + size_t(n + j) * K);
             }
+            const int vstep = topo.vstep();
+            auto seg_rows = [&](int s) { return rows.data() + size_t(s) * vstep * K; };
             // a sample at (segment, t): every row value with one set of basis weights
             auto eval_at = [&](int s, float t, Sample& out) {
                 out.u = float(s) + t;
                 if (cubic) {
-                    const float* q = seg_q.data() + size_t(s) * 4 * K;
+                    const float* q = seg_rows(s);
                     float w[4], dw[4];
                     basis_weights(topo.basis, t, w, dw);
                     for (int k = 0; k < 3; ++k) {
@@ -327,7 +341,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     if (kShadow >= 0) for (int k = 0; k < 4; ++k) out.shadow[k] = at(kShadow + k);
                 } else {
                     const float* a = rows.data() + size_t(s) * K;
-                    const float* z = rows.data() + size_t((s + 1) % n) * K;
+                    const float* z = a + K;
                     for (int k = 0; k < 3; ++k) {
                         out.p[k] = a[k] + t * (z[k] - a[k]);
                         out.d[k] = z[k] - a[k];
@@ -379,10 +393,10 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     if (cubic) {
                         const int sq = std::min(s, nseg - 1);
                         const float* w = s < nseg ? w_start : w_end;
-                        const float* q = seg_q.data() + size_t(sq) * 4 * K + kShadow + 3;
+                        const float* q = seg_rows(sq) + kShadow + 3;
                         d = w[0] * q[0] + w[1] * q[K] + w[2] * q[2 * K] + w[3] * q[3 * K];
                     } else {
-                        d = rows[size_t(s % n) * K + kShadow + 3];
+                        d = rows[size_t(s) * K + kShadow + 3];
                     }
                     seg_tau[size_t(s)] = material.optical * std::clamp(std::isfinite(d) ? d : 0.f, 0.f, 1.f);
                 }
@@ -393,7 +407,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 bool ok = in.adaptive || hull_ok;
                 if (cubic) {
                     if (ok) {
-                        const float* q = seg_q.data() + size_t(s) * 4 * K;
+                        const float* q = seg_rows(s);
                         float qp[12], bz[12];
                         for (int j = 0; j < 4; ++j)
                             for (int k = 0; k < 3; ++k) qp[3 * j + k] = q[size_t(j) * K + k];
@@ -407,7 +421,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     }
                 } else if (ok) {
                     const float* pa = rows.data() + size_t(s) * K;
-                    const float* pz = rows.data() + size_t((s + 1) % n) * K;
+                    const float* pz = pa + K;
                     double da, dz, sc;
                     unit_chord(pa, pz, seg_dir.data() + size_t(s) * 3);
                     ok = project(view, CamPoint{pa[0], pa[1], pa[2]}, sp[0], sp[1], da, sc) &&
@@ -429,10 +443,10 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                         const double dev = cubic ? 0.75 * std::max(chord_distance(sp[0], sp[1], sp[6], sp[7], sp[2], sp[3]),
                                                                    chord_distance(sp[0], sp[1], sp[6], sp[7], sp[4], sp[5]))
                                                  : 0.0;
-                        nsub = int(std::ceil(std::sqrt(std::max(0.0, dev) / std::max(1e-3f, in.tolerance_px))));
+                        nsub = ceil_int(std::sqrt(std::max(0.0, dev) / std::max(1e-3f, in.tolerance_px)));
                         if (in.max_piece_px > 0.f) {  // and no piece longer than max_piece_px (shading)
                             const double cx = sp[6] - sp[0], cy = sp[7] - sp[1];  // finite: projected
-                            nsub = std::max(nsub, int(std::ceil(std::sqrt(cx * cx + cy * cy) / in.max_piece_px)));
+                            nsub = std::max(nsub, ceil_int(std::sqrt(cx * cx + cy * cy) / in.max_piece_px));
                         }
                     } else {
                         nsub = cubic ? 4 : 1;  // partly behind the camera: a modest fixed split
