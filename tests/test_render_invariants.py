@@ -200,6 +200,31 @@ def test_early_termination_does_not_change_the_image_beyond_its_threshold():
     assert exact["composited"] <= plain["composited"]
 
 
+def test_segments_hidden_behind_opaque_hair_are_skipped_without_changing_the_image():
+    # 40 layers of wide opaque hair, the nearest first in the input: once the front layers make the
+    # pixels opaque, the binned raster skips the segments behind them unfetched (by their pixel
+    # bounds against each 8x8 block's farthest cut); the image must be exactly the one the unbinned
+    # path (which has no bounds to skip by) composites with the same early termination
+    rng = np.random.default_rng(3)
+    pts = []
+    for k in range(40):
+        for y in np.linspace(-44, 44, 12):
+            z = -5.0 - k - rng.uniform(0, 0.5)
+            pts += [[-46, y + rng.uniform(-1, 1), z], [46, y + rng.uniform(-1, 1), z]]
+    n = len(pts) // 2
+    rb = _core.Ribbons()
+    _core.tessellate(rb, np.asarray(pts, np.float32), np.full(n, 2, np.int32), 0, 0, 0, np.eye(4), ortho_view(),
+                     [distant((0.2, 0.4, 1))], widths=np.array([9.0], np.float32), widths_interp=0,
+                     color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0,
+                     shading=[0.8, 0.3, 20.0, 1, 1, 1, 1])
+    binned = _core.rasterize(rb, W, H, None, None)
+    unbinned = _core.rasterize(rb, W, H, None, None, binning=False)
+    assert binned["segments_hidden"] > rb.segments // 2
+    assert unbinned["segments_hidden"] == 0
+    for key in ("rgba", "depth", "hair_id", "transmittance"):
+        assert np.array_equal(binned[key], unbinned[key]), key
+
+
 def test_compositing_without_early_termination_agrees_over_an_opaque_backdrop():
     # a backdrop covering every tile at depth 40, hair in front of it and behind it, given in no depth
     # order: without early termination the segments are not depth-sorted, so a tile closed by the

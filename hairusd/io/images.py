@@ -66,9 +66,12 @@ def write_exr(path: str, rgba: np.ndarray, depth: np.ndarray, hair_id: np.ndarra
               "dataWindow": ((x0, y0), (x0 + w - 1, y0 + h - 1)), "displayWindow": ((0, 0), (dw - 1, dh - 1))}
     for key, value in (attributes or {}).items():
         header[key] = value if isinstance(value, (int, float)) and not isinstance(value, bool) else str(value)
-    channels = {name: np.ascontiguousarray(rgba[..., k], dtype=color) for k, name in enumerate("RGBA")}
-    channels["Z"] = np.where(np.isfinite(depth), depth, np.finfo(np.float32).max).astype(np.float32)
-    channels["hairId"] = np.where(hair_id < 0, 0, hair_id.astype(np.int64) + 1).astype(np.uint32)
+    planes = np.asarray(rgba).transpose(2, 0, 1).astype(color, order="C")  # one pass: (4, H, W), each plane contiguous
+    channels = {name: planes[k] for k, name in enumerate("RGBA")}
+    big = float(np.finfo(np.float32).max)  # inf (no surface), or anything not finite, as the largest float
+    channels["Z"] = np.nan_to_num(np.asarray(depth, np.float32), nan=big, posinf=big, neginf=big)
+    # -1 (no hair) -> 0, id -> id + 1: unsigned arithmetic wraps exactly so (ids are int32)
+    channels["hairId"] = np.ascontiguousarray(hair_id, np.int32).view(np.uint32) + np.uint32(1)
     channels["selfShadow"] = np.ascontiguousarray(transmittance, dtype=color)
     if OpenEXR.global_thread_count() == 0:  # compress the scanline blocks on every core (default: none)
         OpenEXR.set_global_thread_count(os.cpu_count() or 1)

@@ -157,6 +157,7 @@ nb::dict rasterize_py(Ribbons& ribbons, int width, int height, std::optional<In<
     d["fragments"] = st.fragments;
     d["composited"] = st.composited;
     d["bin_entries"] = st.bin_entries;
+    d["segments_hidden"] = st.segments_hidden;
     d["max_depth_complexity"] = st.max_depth_complexity;
     return d;
 }

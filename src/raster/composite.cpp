@@ -45,11 +45,20 @@ void Framebuffer::resize(int w, int h) {
 
 namespace {
 
-// A segment in a tile's bin: its nearer end's depth (the sort key) and its first vertex.
+// A segment in a tile's bin: its nearer end's depth (the sort key), its first vertex, and its pixel
+// bounds inside the tile (x0, x1, y0, y1 from the tile's corner, a byte each; kWholeTile without
+// binning), so that a segment hidden everywhere it could reach is skipped before its vertices are
+// fetched (the raster waits on those fetches more than on anything else).
 struct BinEntry {
     float z;
     uint32_t v;
+    uint32_t box;
 };
+constexpr uint32_t kWholeTile = 0xffffffffu;
+
+inline uint32_t pack_box(int x0, int x1, int y0, int y1) {
+    return uint32_t(x0) | uint32_t(x1) << 8 | uint32_t(y0) << 16 | uint32_t(y1) << 24;
+}
 
 // Float depth as an unsigned key with the same order (negative depths of orthographic views too).
 inline uint32_t depth_key(float z) {
@@ -129,12 +138,17 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                     int x0, x1, y0, y1;
                     if (!bounds(uint32_t(i), x0, x1, y0, y1)) continue;
                     for (int j = y0 / TS; j <= y1 / TS; ++j)
-                        for (int k = x0 / TS; k <= x1 / TS; ++k) fn(size_t(j) * tx + k, uint32_t(i));
+                        for (int k = x0 / TS; k <= x1 / TS; ++k) {
+                            const int bx = k * TS, by = j * TS;  // the bounds inside this tile
+                            fn(size_t(j) * tx + k, uint32_t(i),
+                               pack_box(std::max(x0, bx) - bx, std::min(x1, bx + TS - 1) - bx, std::max(y0, by) - by,
+                                        std::min(y1, by + TS - 1) - by));
+                        }
                 }
         };
         parallel_for(strips, [&](size_t b, size_t e, unsigned w) {
             int64_t* c = count[w].data();
-            for_segments(b, e, [c](size_t t, uint32_t) { ++c[t]; });
+            for_segments(b, e, [c](size_t t, uint32_t, uint32_t) { ++c[t]; });
         }, 1024);
         for (int t = 0; t < ntiles; ++t) {
             int64_t at = bin_start[size_t(t)];
@@ -148,19 +162,19 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
         bins.resize(size_t(bin_start.back()));
         parallel_for(strips, [&](size_t b, size_t e, unsigned w) {
             int64_t* at = count[w].data();
-            for_segments(b, e, [&](size_t t, uint32_t i) { bins[size_t(at[t]++)] = BinEntry{nearer_end(i), i}; });
+            for_segments(b, e, [&](size_t t, uint32_t i, uint32_t box) { bins[size_t(at[t]++)] = BinEntry{nearer_end(i), i, box}; });
         }, 1024);
         stats.bin_entries += int64_t(bins.size());
     } else {
         for (size_t s = 0; s < strips; ++s)
             for (int64_t i = R.strip_start[s]; i + 1 < R.strip_start[s + 1]; ++i)
-                bins.push_back(BinEntry{nearer_end(uint32_t(i)), uint32_t(i)});
+                bins.push_back(BinEntry{nearer_end(uint32_t(i)), uint32_t(i), kWholeTile});
         std::vector<BinEntry> scratch;
         if (opt.early_termination) sort_by_depth(bins.data(), bins.size(), scratch);
     }
 
     std::atomic<int> next_tile{0};
-    std::atomic<int64_t> total_frags{0}, total_comp{0}, max_dc{0};
+    std::atomic<int64_t> total_frags{0}, total_comp{0}, max_dc{0}, total_hidden{0};
     auto work = [&](size_t, size_t, unsigned) {
         std::vector<Fragment> frags, sorted;
         std::vector<BinEntry> scratch;
@@ -169,7 +183,12 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
         // drawn so far became opaque), the transmittance of the hair drawn so far, its farthest depth
         std::vector<float> zcut(tile_pixels), trans_acc(tile_pixels), zmax(tile_pixels);
         std::vector<int32_t> per_pixel(tile_pixels + 1), pos(tile_pixels);
-        int64_t my_frags = 0, my_comp = 0, my_max = 0;
+        // per 8x8 block of the tile: the farthest cut in it (inf while a pixel has none), recomputed
+        // when a cut in it has changed since (dirty)
+        const int nbk = (TS + 7) / 8;
+        std::vector<float> block_far(size_t(nbk) * nbk);
+        std::vector<char> block_dirty(size_t(nbk) * nbk);
+        int64_t my_frags = 0, my_comp = 0, my_max = 0, my_hidden = 0;
         for (int tile; (tile = next_tile.fetch_add(1)) < ntiles;) {
             const int tx0 = (tile % tx) * TS, ty0 = (tile / tx) * TS;
             const int tx1 = std::min(W, tx0 + TS), ty1 = std::min(H, ty0 + TS);
@@ -200,6 +219,32 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                 opaque_since = 0;
             };
             if (closed == area) close_tile();
+            std::fill(block_dirty.begin(), block_dirty.end(), char(1));
+            auto far_of_block = [&](int bx, int by) {
+                const size_t b = size_t(by) * nbk + bx;
+                if (block_dirty[b]) {
+                    float far = 0.f;
+                    const int x1b = std::min(tx1 - tx0, bx * 8 + 8), y1b = std::min(ty1 - ty0, by * 8 + 8);
+                    for (int y = by * 8; y < y1b; ++y)
+                        for (int x = bx * 8; x < x1b; ++x) far = std::max(far, zcut[size_t(y) * TS + x]);
+                    block_far[b] = far;
+                    block_dirty[b] = 0;
+                }
+                return block_far[b];
+            };
+            // true when every pixel a segment could reach has a cut in front of its nearer end: none of
+            // its fragments could pass visit's depth test (with a margin of a few ulps for the rounding
+            // of the depth interpolated along it)
+            auto hidden = [&](const BinEntry& en) {
+                if (en.box == kWholeTile) return false;
+                const float z = en.z - 4.f * std::numeric_limits<float>::epsilon() * std::fabs(en.z);
+                const int bx0 = int(en.box & 0xffu) / 8, bx1 = int(en.box >> 8 & 0xffu) / 8;
+                const int by0 = int(en.box >> 16 & 0xffu) / 8, by1 = int(en.box >> 24) / 8;
+                for (int by = by0; by <= by1; ++by)
+                    for (int bx = bx0; bx <= bx1; ++bx)
+                        if (!(z >= far_of_block(bx, by))) return false;
+                return true;
+            };
             frags.clear();
             BinEntry* entries = opt.binning ? bins.data() + bin_start[size_t(tile)] : bins.data();
             const size_t nb = opt.binning ? size_t(bin_start[size_t(tile) + 1] - bin_start[size_t(tile)]) : bins.size();
@@ -217,10 +262,14 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                     if (depth_sorted) break;  // and so is every later segment
                     continue;
                 }
-                if (q + kAhead < nb) {
+                if (q + kAhead < nb && !hidden(entries[q + kAhead])) {  // (a cut never moves back)
                     const char* ahead = reinterpret_cast<const char*>(V + entries[q + kAhead].v);
                     for (size_t b = 0; b < 2 * sizeof(RibbonVertex); b += 64) __builtin_prefetch(ahead + b);
                     __builtin_prefetch(ahead + 2 * sizeof(RibbonVertex) - 1);
+                }
+                if (hidden(entries[q])) {
+                    ++my_hidden;
+                    continue;
                 }
                 const uint32_t i = entries[q].v;
                 int x0, x1, y0, y1;
@@ -287,6 +336,7 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                         const bool newly = !(zc < kInf);
                         closed += newly;
                         zc = std::min(zc, zm);
+                        block_dirty[size_t((py - ty0) / 8) * nbk + (px - tx0) / 8] = 1;
                         ++opaque_since;
                         if (closed == area && (newly || opaque_since >= 64)) close_tile();
                     }
@@ -400,6 +450,7 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
             }
         }
         total_frags += my_frags;
+        total_hidden += my_hidden;
         total_comp += my_comp;
         int64_t cur = max_dc.load();
         while (my_max > cur && !max_dc.compare_exchange_weak(cur, my_max)) {}
@@ -407,6 +458,7 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
     parallel_for(workers, work, 1);
     stats.fragments += total_frags.load();
     stats.composited += total_comp.load();
+    stats.segments_hidden += total_hidden.load();
     stats.tiles += ntiles;
     stats.max_depth_complexity = std::max(stats.max_depth_complexity, max_dc.load());
 }

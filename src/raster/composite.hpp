@@ -35,6 +35,7 @@ struct RasterOptions {
 
 struct RasterStats {
     int64_t fragments = 0, composited = 0, tiles = 0, bin_entries = 0;
+    int64_t segments_hidden = 0;  // skipped unfetched: behind cuts everywhere they could reach
     int64_t max_depth_complexity = 0;
 };
 

@@ -79,7 +79,8 @@ int mergeable_run(const double* screen, const float* dir, const float* tau, cons
             tau_lo = std::min(tau_lo, double(tau[e + 1]));
             tau_hi = std::max(tau_hi, double(tau[e + 1]));
             const double step = tau_hi - tau_lo;
-            if (e > s && double(fast_exp(float(-tau_lo))) * step * step * 0.125 > max_shadow_error) break;
+            const double bound = step * step * 0.125;  // exp(-lo) <= 1: the exp only where the bound alone fails
+            if (e > s && bound > max_shadow_error && double(fast_exp(float(-tau_lo))) * bound > max_shadow_error) break;
         }
         if (e > s && dir[3 * e] * dir[3 * s] + dir[3 * e + 1] * dir[3 * s + 1] + dir[3 * e + 2] * dir[3 * s + 2] < min_cos) break;
         const double* sp = screen + size_t(e) * 8;
@@ -88,8 +89,8 @@ int mergeable_run(const double* screen, const float* dir, const float* tau, cons
             reach = std::max(reach, d);
             if (d <= tol) continue;  // any chord passes within tol
             // directions within asin(tol / d) of v keep this point within tol of the chord's line
-            const double sn = tol / d, cs = std::sqrt(1.0 - sn * sn);
-            const double ux = vx / d, uy = vy / d;
+            const double inv_d = 1.0 / d, sn = tol * inv_d, cs = std::sqrt(1.0 - sn * sn);
+            const double ux = vx * inv_d, uy = vy * inv_d;
             const double nrx = ux * cs + uy * sn, nry = uy * cs - ux * sn;  // v turned clockwise
             const double nlx = ux * cs - uy * sn, nly = uy * cs + ux * sn;  // and anticlockwise
             if (!have_wedge) {
