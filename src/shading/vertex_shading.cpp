@@ -144,37 +144,38 @@ void shade_dome(Vec3 rad, Attenuation mode, const Inputs& in, size_t n, float* _
 
 }  // namespace
 
+void VertexBatch::grow() {
+    const size_t cap = std::max<size_t>(1024, 2 * cap_), stride = cap + 16;
+    std::vector<float> in(size_t(kFields) * stride);
+    for (int f = 0; f < kFields; ++f) std::copy_n(field(f), n_, in.data() + size_t(f) * stride);
+    in_.swap(in);
+    cap_ = cap;
+}
+
 void VertexBatch::push(Vec3 p, Vec3 T, Vec3 n, float depth, Vec3 c, const VertexMaterial& m) {
-    px_.push_back(p.x), py_.push_back(p.y), pz_.push_back(p.z);
-    tx_.push_back(T.x), ty_.push_back(T.y), tz_.push_back(T.z);
-    nx_.push_back(n.x), ny_.push_back(n.y), nz_.push_back(n.z);
+    if (n_ == cap_) grow();
+    float* a = in_.data() + n_;
+    const size_t C = stride();
+    a[PX * C] = p.x, a[PY * C] = p.y, a[PZ * C] = p.z;
+    a[TX * C] = T.x, a[TY * C] = T.y, a[TZ * C] = T.z;
+    a[NX * C] = n.x, a[NY * C] = n.y, a[NZ * C] = n.z;
     // the sphere model's depth: non-finite reads as the surface (0)
-    depth_.push_back(std::isfinite(depth) ? std::clamp(depth, 0.f, 1.f) : 0.f);
-    cr_.push_back(c.x), cg_.push_back(c.y), cb_.push_back(c.z);
-    kd_.push_back(m.kd), ks_.push_back(m.ks), exponent_.push_back(m.exponent);
-    sr_.push_back(m.specular_color.x), sg_.push_back(m.specular_color.y), sb_.push_back(m.specular_color.z);
-    optical_.push_back(m.optical), density_.push_back(m.density);
-}
-
-void VertexBatch::pop() {
-    for (std::vector<float>* a : {&px_, &py_, &pz_, &tx_, &ty_, &tz_, &nx_, &ny_, &nz_, &depth_, &cr_, &cg_, &cb_, &kd_,
-                                  &ks_, &exponent_, &sr_, &sg_, &sb_, &optical_, &density_})
-        a->pop_back();
-}
-
-void VertexBatch::clear() {
-    for (std::vector<float>* a : {&px_, &py_, &pz_, &tx_, &ty_, &tz_, &nx_, &ny_, &nz_, &depth_, &cr_, &cg_, &cb_, &kd_,
-                                  &ks_, &exponent_, &sr_, &sg_, &sb_, &optical_, &density_})
-        a->clear();
+    a[DEPTH * C] = std::isfinite(depth) ? std::clamp(depth, 0.f, 1.f) : 0.f;
+    a[CR * C] = c.x, a[CG * C] = c.y, a[CB * C] = c.z;
+    a[KD * C] = m.kd, a[KS * C] = m.ks, a[EXPONENT * C] = m.exponent;
+    a[SR * C] = m.specular_color.x, a[SG * C] = m.specular_color.y, a[SB * C] = m.specular_color.z;
+    a[OPTICAL * C] = m.optical, a[DENSITY * C] = m.density;
+    ++n_;
 }
 
 void VertexBatch::shade(const Context& ctx) {
     const FlushDenormals ftz;
     const size_t n = size();
     for (std::vector<float>* a : {&te_, &se_, &att_, &r_, &g_, &b_, &key_}) a->resize(n);
-    const Inputs in{px_.data(), py_.data(), pz_.data(), tx_.data(), ty_.data(), tz_.data(), nx_.data(), ny_.data(),
-                    nz_.data(), depth_.data(), cr_.data(), cg_.data(), cb_.data(), kd_.data(), ks_.data(),
-                    exponent_.data(), sr_.data(), sg_.data(), sb_.data(), optical_.data(), te_.data(), se_.data()};
+    const Inputs in{field(PX), field(PY), field(PZ), field(TX), field(TY), field(TZ), field(NX), field(NY),
+                    field(NZ), field(DEPTH), field(CR), field(CG), field(CB), field(KD), field(KS), field(EXPONENT),
+                    field(SR), field(SG), field(SB), field(OPTICAL), te_.data(), se_.data()};
+    const float* density = field(DENSITY);
     float *att = att_.data(), *r = r_.data(), *g = g_.data(), *b = b_.data(), *key = key_.data();
     view_terms(in, n, ctx.ortho, te_.data(), se_.data());
     std::fill(r, r + n, 0.f);
@@ -190,7 +191,7 @@ void VertexBatch::shade(const Context& ctx) {
                 for (size_t i = 0; i < n; ++i) {
                     float occ = 0.f;
                     for (const Vec3& d : dirs)
-                        occ += std::exp(-density_[i] * vol->optical_depth({in.px[i], in.py[i], in.pz[i]}, d, ctx.volume_skip));
+                        occ += std::exp(-density[i] * vol->optical_depth({in.px[i], in.py[i], in.pz[i]}, d, ctx.volume_skip));
                     att[i] = occ / float(dirs.size());
                 }
             }
@@ -205,7 +206,7 @@ void VertexBatch::shade(const Context& ctx) {
                 float lx, ly, lz, fall;
                 if (Lp.kind == LightKind::Distant) light_at<false>(Lp, in.px[i], in.py[i], in.pz[i], lx, ly, lz, fall);
                 else light_at<true>(Lp, in.px[i], in.py[i], in.pz[i], lx, ly, lz, fall);
-                att[i] = std::exp(-density_[i] * vol->optical_depth({in.px[i], in.py[i], in.pz[i]}, {lx, ly, lz}, ctx.volume_skip));
+                att[i] = std::exp(-density[i] * vol->optical_depth({in.px[i], in.py[i], in.pz[i]}, {lx, ly, lz}, ctx.volume_skip));
             }
         }
         const Attenuation mode = vol ? Attenuation::Given : ctx.baked ? Attenuation::Sphere : Attenuation::None;

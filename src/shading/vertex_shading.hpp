@@ -39,9 +39,9 @@ public:
     // pos: camera space; T: unit tangent; n: unit self-shadow normal (camera space), depth in [0, 1]
     // (both ignored unless the batch is shaded with `baked`)
     void push(Vec3 pos, Vec3 T, Vec3 n, float depth, Vec3 color, const VertexMaterial& m);
-    void pop();
-    void clear();
-    size_t size() const { return px_.size(); }
+    void pop() { --n_; }
+    void clear() { n_ = 0; }
+    size_t size() const { return n_; }
     const float* r() const { return r_.data(); }
     const float* g() const { return g_.data(); }
     const float* b() const { return b_.data(); }
@@ -60,8 +60,18 @@ public:
     void shade(const Context& ctx);
 
 private:
-    std::vector<float> px_, py_, pz_, tx_, ty_, tz_, nx_, ny_, nz_, depth_, cr_, cg_, cb_;
-    std::vector<float> kd_, ks_, exponent_, sr_, sg_, sb_, optical_, density_;
+    // the inputs, one array of capacity cap_ per field (in this order) in one buffer: a push checks
+    // the capacity once. Fields lie stride() floats apart, a cache line more than the capacity: at a
+    // power-of-two stride every field of one vertex would fall in the same cache set (and the
+    // shading ran 8% slower than with separate vectors)
+    enum Field { PX, PY, PZ, TX, TY, TZ, NX, NY, NZ, DEPTH, CR, CG, CB, KD, KS, EXPONENT, SR, SG, SB, OPTICAL,
+                 DENSITY, kFields };
+    size_t stride() const { return cap_ + 16; }
+    float* field(int f) { return in_.data() + size_t(f) * stride(); }
+    const float* field(int f) const { return in_.data() + size_t(f) * stride(); }
+    void grow();
+    std::vector<float> in_;
+    size_t n_ = 0, cap_ = 0;
     // scratch and outputs, sized by shade()
     std::vector<float> te_, se_, att_, r_, g_, b_, key_;
 };

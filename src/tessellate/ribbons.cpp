@@ -63,14 +63,18 @@ constexpr double kMergeMaxShadowError = 0.02;
 // x3 y3), `dir` the unit camera-space chord of each (3 floats), and no segment of the run turns
 // further than acos(min_cos) from the first; with `tau` (null: none), the self-shadow optical depth
 // at each segment boundary, the attenuation exp(-tau) interpolated linearly over the run stays
-// within max_shadow_error of itself. Incremental: the admissible chord directions form
-// a wedge that each point narrows.
+// within max_shadow_error of itself.
+//
+// A point v (from the start) farther than tol from it is within tol of the chord c's ray when
+// |c x v| <= tol |c| and v . c >= 0 (the angle between them is at most asin(tol / |v|)), and the
+// chord must reach past every point (|v| <= |c| + tol). Each candidate end tests every point
+// before it with products only (no square root or division per point: it was a quarter of the
+// tessellation as an incremental wedge of directions, which decides the same).
 int mergeable_run(const double* screen, const float* dir, const float* tau, const int* nsub, const char* ok, int s,
                   int nseg, double tol, double max_len, double min_cos, double max_shadow_error) {
     const double ax = screen[size_t(s) * 8], ay = screen[size_t(s) * 8 + 1];
-    bool have_wedge = false;
-    double rx = 0, ry = 0, lx = 0, ly = 0;  // the wedge's right and left bounding directions
-    double reach = 0;  // the farthest control point from the start
+    const double tol2 = tol * tol;
+    double reach2 = 0;  // the farthest control point from the start, squared
     int best = s + 1;
     double tau_lo = tau ? double(tau[s]) : 0.0, tau_hi = tau_lo;
     for (int e = s; e < nseg; ++e) {
@@ -85,30 +89,28 @@ int mergeable_run(const double* screen, const float* dir, const float* tau, cons
         if (e > s && dir[3 * e] * dir[3 * s] + dir[3 * e + 1] * dir[3 * s + 1] + dir[3 * e + 2] * dir[3 * s + 2] < min_cos) break;
         const double* sp = screen + size_t(e) * 8;
         for (int k = 1; k < 4; ++k) {
-            const double vx = sp[2 * k] - ax, vy = sp[2 * k + 1] - ay, d = std::sqrt(vx * vx + vy * vy);
-            reach = std::max(reach, d);
-            if (d <= tol) continue;  // any chord passes within tol
-            // directions within asin(tol / d) of v keep this point within tol of the chord's line
-            const double inv_d = 1.0 / d, sn = tol * inv_d, cs = std::sqrt(1.0 - sn * sn);
-            const double ux = vx * inv_d, uy = vy * inv_d;
-            const double nrx = ux * cs + uy * sn, nry = uy * cs - ux * sn;  // v turned clockwise
-            const double nlx = ux * cs - uy * sn, nly = uy * cs + ux * sn;  // and anticlockwise
-            if (!have_wedge) {
-                rx = nrx; ry = nry; lx = nlx; ly = nly;
-                have_wedge = true;
-                continue;
-            }
-            if ((rx + lx) * ux + (ry + ly) * uy <= 0.0) return best;  // the curve turns back
-            if (rx * nry - ry * nrx > 0.0) { rx = nrx; ry = nry; }  // the narrower of the two bounds
-            if (nlx * ly - nly * lx > 0.0) { lx = nlx; ly = nly; }
-            if (rx * ly - ry * lx < 0.0) return best;  // empty: no chord fits every point
+            const double vx = sp[2 * k] - ax, vy = sp[2 * k + 1] - ay;
+            reach2 = std::max(reach2, vx * vx + vy * vy);
         }
-        // the chord to the end of segment e must lie in the wedge, reach past every point, and be short
-        const double cx = sp[6] - ax, cy = sp[7] - ay, chord = std::sqrt(cx * cx + cy * cy);
+        // the chord to the end of segment e: short, reaching past every point, and near all of them
+        const double cx = sp[6] - ax, cy = sp[7] - ay, c2 = cx * cx + cy * cy, chord = std::sqrt(c2);
         if (max_len > 0.0 && chord > max_len) break;
-        if (reach > chord + tol) continue;  // the curve overshoots this end: perhaps a later one
-        if (have_wedge && (rx * cy - ry * cx < 0.0 || cx * ly - cy * lx < 0.0)) continue;
-        best = e + 1;
+        if (reach2 > (chord + tol) * (chord + tol)) continue;  // the curve overshoots this end: perhaps a later one
+        const double limit = tol2 * c2;
+        bool fits = true;
+        for (int f = s; f <= e && fits; ++f) {
+            const double* fp = screen + size_t(f) * 8;
+            for (int k = 1; k < 4; ++k) {
+                const double vx = fp[2 * k] - ax, vy = fp[2 * k + 1] - ay;
+                if (vx * vx + vy * vy <= tol2) continue;  // any chord passes within tol
+                const double cross = cx * vy - cy * vx;
+                if (cross * cross > limit || cx * vx + cy * vy < 0.0) {
+                    fits = false;
+                    break;
+                }
+            }
+        }
+        if (fits) best = e + 1;
     }
     return best;
 }
@@ -234,10 +236,12 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
     shade_ctx.volume_skip = skip;
     shade_ctx.dome_dirs = &dome_dirs;
     const bool cubic = topo.type == CurveType::Cubic;
-    float w_start[4] = {0, 0, 0, 0}, w_end[4] = {0, 0, 0, 0}, dw_unused[4];
-    if (cubic) {  // the weights at a segment's ends (the depths at segment boundaries)
-        basis_weights(topo.basis, 0.f, w_start, dw_unused);
-        basis_weights(topo.basis, 1.f, w_end, dw_unused);
+    // the basis weights (and their derivatives) at a segment's ends, where most samples fall (merged
+    // runs start at t = 0)
+    float w_start[4] = {0, 0, 0, 0}, w_end[4] = {0, 0, 0, 0}, dw_start[4] = {0, 0, 0, 0}, dw_end[4] = {0, 0, 0, 0};
+    if (cubic) {
+        basis_weights(topo.basis, 0.f, w_start, dw_start);
+        basis_weights(topo.basis, 1.f, w_end, dw_end);
     }
 
     // curves in chunks that the workers take in turn; each chunk writes its own part
@@ -331,8 +335,14 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 out.u = float(s) + t;
                 if (cubic) {
                     const float* q = seg_rows(s);
-                    float w[4], dw[4];
-                    basis_weights(topo.basis, t, w, dw);
+                    float wt[4], dwt[4];
+                    const float *w = w_start, *dw = dw_start;
+                    if (t == 1.f) {
+                        w = w_end, dw = dw_end;
+                    } else if (t != 0.f) {
+                        basis_weights(topo.basis, t, wt, dwt);
+                        w = wt, dw = dwt;
+                    }
                     for (int k = 0; k < 3; ++k) {
                         out.p[k] = w[0] * q[k] + w[1] * q[K + k] + w[2] * q[2 * K + k] + w[3] * q[3 * K + k];
                         out.d[k] = dw[0] * q[k] + dw[1] * q[K + k] + dw[2] * q[2 * K + k] + dw[3] * q[3 * K + k];
