@@ -61,8 +61,26 @@ void segment_points(const Topology& topo, const float* P, int n, int K, int seg,
 // Blending weights of a cubic basis at t (and their derivatives): P(t) = sum w[j] q[j].
 void basis_weights(Basis basis, float t, float w[4], float dw[4]);
 
-// Converts a segment's control tuples to Bezier control points of the same cubic.
-void to_bezier(Basis basis, const float* q, int K, float* bezier);
+// Converts a segment's control tuples to Bezier control points of the same cubic (inline: the
+// tessellator converts every segment of every curve).
+inline void to_bezier(Basis basis, const float* q, int K, float* b) {
+    for (int k = 0; k < K; ++k) {
+        const float p0 = q[k], p1 = q[K + k], p2 = q[2 * K + k], p3 = q[3 * K + k];
+        if (basis == Basis::BSpline) {
+            b[k] = (p0 + 4 * p1 + p2) / 6;
+            b[K + k] = (2 * p1 + p2) / 3;
+            b[2 * K + k] = (p1 + 2 * p2) / 3;
+            b[3 * K + k] = (p1 + 4 * p2 + p3) / 6;
+        } else if (basis == Basis::CatmullRom) {
+            b[k] = p1;
+            b[K + k] = p1 + (p2 - p0) / 6;
+            b[2 * K + k] = p2 - (p3 - p1) / 6;
+            b[3 * K + k] = p2;
+        } else {
+            b[k] = p0; b[K + k] = p1; b[2 * K + k] = p2; b[3 * K + k] = p3;
+        }
+    }
+}
 
 // Evaluates one primvar on single curves: offsets precomputed once, so callers
 // that walk curve by curve (tessellation) pay O(1) per evaluation.

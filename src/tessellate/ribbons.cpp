@@ -39,12 +39,6 @@ inline bool project(const ViewParams& v, const CamPoint& p, double& px, double& 
     return std::isfinite(px) && std::isfinite(py);
 }
 
-double chord_distance(double ax, double ay, double bx, double by, double px, double py) {
-    const double dx = bx - ax, dy = by - ay, l2 = dx * dx + dy * dy;
-    if (!(l2 > 1e-12)) return std::hypot(px - ax, py - ay);
-    return std::fabs((px - ax) * dy - (py - ay) * dx) / std::sqrt(l2);
-}
-
 // Merged runs (mergeable_run below) stay within about 10 degrees of the first segment's direction in camera space:
 // Kajiya-Kay shading follows the tangent, and a run bending towards the viewer looks straight on
 // screen (furball 100k at 1920x1080, MAE against 32 uniform pieces per segment: 0.0026 without
@@ -412,6 +406,9 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     seg_tau[size_t(s)] = material.optical * std::clamp(std::isfinite(d) ? d : 0.f, 0.f, 1.f);
                 }
             }
+            // a segment's first Bezier point is the one before's last (the same rows, the same
+            // arithmetic, for every basis): projected once
+            bool have_end = false;
             for (int s = 0; s < nseg; ++s) {
                 int nsub = in.adaptive ? 1 : std::max(1, in.fixed_subdivisions);
                 double* sp = seg_screen.data() + size_t(s) * 8;  // x0 y0 .. x3 y3
@@ -424,12 +421,18 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                             for (int k = 0; k < 3; ++k) qp[3 * j + k] = q[size_t(j) * K + k];
                         to_bezier(topo.basis, qp, 3, bz);
                         unit_chord(bz, bz + 9, seg_dir.data() + size_t(s) * 3);
-                        for (int k = 0; k < 4 && ok; ++k) {
+                        int k = 0;
+                        if (have_end) {
+                            sp[0] = sp[-2], sp[1] = sp[-1];
+                            k = 1;
+                        }
+                        for (; k < 4 && ok; ++k) {
                             double d, sc;
                             ok = project(view, CamPoint{bz[k * 3], bz[k * 3 + 1], bz[k * 3 + 2]}, sp[2 * k], sp[2 * k + 1], d, sc);
                             if (ok) hull_add(sp[2 * k], sp[2 * k + 1], d);
                         }
                     }
+                    have_end = ok;
                 } else if (ok) {
                     const float* pa = rows.data() + size_t(s) * K;
                     const float* pz = pa + K;
@@ -451,14 +454,22 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     if (ok) {
                         // a cubic stays within 3/4 of its control polygon's distance from the chord,
                         // and that deviation falls as 1/n^2 with n pieces
-                        const double dev = cubic ? 0.75 * std::max(chord_distance(sp[0], sp[1], sp[6], sp[7], sp[2], sp[3]),
-                                                                   chord_distance(sp[0], sp[1], sp[6], sp[7], sp[4], sp[5]))
-                                                 : 0.0;
-                        nsub = ceil_int(std::sqrt(std::max(0.0, dev) / std::max(1e-3f, in.tolerance_px)));
-                        if (in.max_piece_px > 0.f) {  // and no piece longer than max_piece_px (shading)
-                            const double cx = sp[6] - sp[0], cy = sp[7] - sp[1];  // finite: projected
-                            nsub = std::max(nsub, ceil_int(std::sqrt(cx * cx + cy * cy) / in.max_piece_px));
+                        const double cx = sp[6] - sp[0], cy = sp[7] - sp[1];  // finite: projected
+                        const double chord = std::sqrt(cx * cx + cy * cy);
+                        double dev = 0.0;
+                        if (cubic) {
+                            if (chord > 1e-6) {  // the inner points' distances from the chord's line
+                                const double d1 = std::fabs((sp[2] - sp[0]) * cy - (sp[3] - sp[1]) * cx);
+                                const double d2 = std::fabs((sp[4] - sp[0]) * cy - (sp[5] - sp[1]) * cx);
+                                dev = 0.75 * std::max(d1, d2) / chord;
+                            } else {  // from its (one) point
+                                dev = 0.75 * std::max(std::hypot(sp[2] - sp[0], sp[3] - sp[1]),
+                                                      std::hypot(sp[4] - sp[0], sp[5] - sp[1]));
+                            }
                         }
+                        nsub = ceil_int(std::sqrt(dev / std::max(1e-3f, in.tolerance_px)));
+                        if (in.max_piece_px > 0.f)  // and no piece longer than max_piece_px (shading)
+                            nsub = std::max(nsub, ceil_int(chord / in.max_piece_px));
                     } else {
                         nsub = cubic ? 4 : 1;  // partly behind the camera: a modest fixed split
                     }
@@ -555,14 +566,21 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 const Vec3 T = normalize_or(Vec3{smp.d[0], smp.d[1], smp.d[2]}, prev_t);
                 prev_t = T;
                 const Vec3 pf{float(pc.x), float(pc.y), float(pc.z)};
-                const Vec3 E = view.ortho ? Vec3{0, 0, 1} : normalize_or(pf * -1.f, Vec3{0, 0, 1});
+                // the direction to the eye: for authored normals, and where the self-shadow normal is degenerate
+                auto eye = [&]() { return view.ortho ? Vec3{0, 0, 1} : normalize_or(pf * -1.f, Vec3{0, 0, 1}); };
                 if (Nrm.valid()) {  // authored normals orient the ribbon: width axis = T x N
                     Nrm.eval(c, u, tmp);
+                    const Vec3 E = eye();
                     const Vec3 axis = normalize_or(cross(T, normalize_or(to_cam_dir(M, tmp), E)), Vec3{0, 0, 0});
                     const float ae = dot(axis, E);
                     if (length(axis) > 0.f) radius *= std::sqrt(std::max(0.f, 1.f - ae * ae));
                 }
-                const Vec3 ssn = baked ? normalize_or(Vec3{smp.shadow[0], smp.shadow[1], smp.shadow[2]}, E) : Vec3{0, 0, 1};
+                Vec3 ssn{0, 0, 1};
+                if (baked) {
+                    const Vec3 n{smp.shadow[0], smp.shadow[1], smp.shadow[2]};
+                    const float l = length(n);
+                    ssn = (l > 1e-20f && std::isfinite(l)) ? n * (1.f / l) : eye();  // normalize_or(n, E)
+                }
                 R.v.push_back(RibbonVertex{float(px), float(py), float(depth), radius, {0.f, 0.f, 0.f}, alpha, 1.f, 1.f,
                                            0.f, in.id_base + c, 0u});
                 batch.push(pf, T, ssn, smp.shadow[3], color, material);
