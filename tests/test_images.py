@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import OpenImageIO as oiio
 
+from hairusd import _core
 from hairusd.io.images import srgb_encode, write_exr, write_png
 
 
@@ -26,6 +27,22 @@ def test_png_is_straight_alpha_srgb_of_the_premultiplied_frame(tmp_path):
     expected = np.round(np.concatenate([srgb_encode(straight), alpha], axis=2) * 255.0).astype(int)
     assert np.abs(got - expected).max() <= 1  # float32 (core) against float64 (numpy) rounding
     assert (got[alpha[..., 0] == 0] == 0).all()
+
+
+def test_srgb8_codes_match_the_transfer_function_on_a_dense_ramp():
+    # the core counts precomputed code thresholds instead of calling pow: every linear value of a
+    # dense ramp over [0, 1] (and beyond it, and NaN) gets round(srgb_encode(x) * 255), the float64
+    # transfer function's code, within the one step that float32 rounding allows at a code boundary,
+    # and never out of order
+    x = np.concatenate([np.linspace(0.0, 1.0, 2_000_001), [-1.0, 1.5, np.inf, np.nan]]).astype(np.float32)
+    rgba = np.ones((x.size, 1, 4), np.float32)
+    rgba[:, 0, :3] = x[:, None]
+    got = _core.srgb8(rgba)[:, 0, 0].astype(int)
+    expected = np.round(srgb_encode(np.nan_to_num(x.astype(np.float64), nan=0.0)) * 255.0).astype(int)
+    assert np.abs(got - expected).max() <= 1
+    assert (np.abs(got - expected) == 1).mean() < 1e-4
+    assert (np.diff(got[:2_000_001]) >= 0).all() and got[0] == 0 and got[2_000_000] == 255
+    assert list(got[-4:]) == [0, 255, 255, 0]
 
 
 def test_exr_channels_types_and_windows(tmp_path):

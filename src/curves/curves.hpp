@@ -66,15 +66,16 @@ void basis_weights(Basis basis, float t, float w[4], float dw[4]);
 inline void to_bezier(Basis basis, const float* q, int K, float* b) {
     for (int k = 0; k < K; ++k) {
         const float p0 = q[k], p1 = q[K + k], p2 = q[2 * K + k], p3 = q[3 * K + k];
+        constexpr float third = 1.f / 3.f, sixth = 1.f / 6.f;  // products, not divisions (within an ulp)
         if (basis == Basis::BSpline) {
-            b[k] = (p0 + 4 * p1 + p2) / 6;
-            b[K + k] = (2 * p1 + p2) / 3;
-            b[2 * K + k] = (p1 + 2 * p2) / 3;
-            b[3 * K + k] = (p1 + 4 * p2 + p3) / 6;
+            b[k] = (p0 + 4 * p1 + p2) * sixth;
+            b[K + k] = (2 * p1 + p2) * third;
+            b[2 * K + k] = (p1 + 2 * p2) * third;
+            b[3 * K + k] = (p1 + 4 * p2 + p3) * sixth;
         } else if (basis == Basis::CatmullRom) {
             b[k] = p1;
-            b[K + k] = p1 + (p2 - p0) / 6;
-            b[2 * K + k] = p2 - (p3 - p1) / 6;
+            b[K + k] = p1 + (p2 - p0) * sixth;
+            b[2 * K + k] = p2 - (p3 - p1) * sixth;
             b[3 * K + k] = p2;
         } else {
             b[k] = p0; b[K + k] = p1; b[2 * K + k] = p2; b[3 * K + k] = p3;
