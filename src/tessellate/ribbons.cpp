@@ -467,8 +467,10 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                                                       std::hypot(sp[4] - sp[0], sp[5] - sp[1]));
                             }
                         }
-                        nsub = ceil_int(std::sqrt(dev / std::max(1e-3f, in.tolerance_px)));
-                        if (in.max_piece_px > 0.f)  // and no piece longer than max_piece_px (shading)
+                        // (most segments need one piece by both rules: no square root or rounding for them)
+                        const double tol = std::max(1e-3f, in.tolerance_px);
+                        nsub = dev <= tol ? 1 : ceil_int(std::sqrt(dev / tol));
+                        if (in.max_piece_px > 0.f && chord > in.max_piece_px)  // and no piece longer than max_piece_px (shading)
                             nsub = std::max(nsub, ceil_int(chord / in.max_piece_px));
                     } else {
                         nsub = cubic ? 4 : 1;  // partly behind the camera: a modest fixed split
