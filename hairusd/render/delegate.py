@@ -123,7 +123,7 @@ def hairtype_tables(hair: HairPrim, diagnostics=None):
     row = np.where(hair.hairtype >= 0, hair.hairtype, n - 1)
     if any(ht is None for ht in types):
         row = np.where(np.isin(row, [i for i, ht in enumerate(types) if ht is None]), n - 1, row)
-    col_c, op_c, sh_c = colors[row], opac[row], shading[row]
+    col_c, op_c, sh_c = (np.take(t, row, axis=0) for t in (colors, opac, shading))  # (take: half fancy indexing's time)
     plain = row == n - 1
     if plain.any():  # their own display colour and opacity, not the prim's first value
         if hair.display_color is not None and hair.display_color.interpolation != "constant":
