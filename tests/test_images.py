@@ -3,9 +3,11 @@ from __future__ import annotations
 
 import numpy as np
 import OpenImageIO as oiio
+import pytest
 
 from hairusd import _core
-from hairusd.io.images import srgb_encode, write_exr, write_png
+from hairusd.errors import InputError
+from hairusd.io.images import srgb_encode, write_exr, write_exr_and_png, write_png
 
 
 def _premultiplied(h=30, w=40, seed=0):
@@ -43,6 +45,23 @@ def test_srgb8_codes_match_the_transfer_function_on_a_dense_ramp():
     assert (np.abs(got - expected) == 1).mean() < 1e-4
     assert (np.diff(got[:2_000_001]) >= 0).all() and got[0] == 0 and got[2_000_000] == 255
     assert list(got[-4:]) == [0, 255, 255, 0]
+
+
+def test_exr_and_png_written_together_equal_the_separate_writers(tmp_path):
+    rgba = _premultiplied(12, 16)
+    depth = np.full((12, 16), 3.0, np.float32)
+    ids = np.arange(12 * 16, dtype=np.int32).reshape(12, 16)
+    trans = np.full((12, 16), 0.5, np.float32)
+    write_exr(str(tmp_path / "a.exr"), rgba, depth, ids, trans)
+    write_png(str(tmp_path / "a.png"), rgba)
+    assert write_exr_and_png(str(tmp_path / "b.exr"), rgba, depth, ids, trans) == str(tmp_path / "b.png")
+    for ext in ("exr", "png"):
+        assert (tmp_path / f"a.{ext}").read_bytes() == (tmp_path / f"b.{ext}").read_bytes()
+    # the PNG's failure is raised, after the EXR is written
+    (tmp_path / "c.png").mkdir()
+    with pytest.raises(InputError):
+        write_exr_and_png(str(tmp_path / "c.exr"), rgba, depth, ids, trans)
+    assert (tmp_path / "c.exr").is_file()
 
 
 def test_exr_channels_types_and_windows(tmp_path):

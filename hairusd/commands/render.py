@@ -18,7 +18,7 @@ from tqdm import tqdm
 from hairusd import __version__
 from hairusd.commands import frame_list
 from hairusd.errors import Diagnostics, InputError
-from hairusd.io.images import write_exr, write_png
+from hairusd.io.images import write_exr_and_png
 from hairusd.render.delegate import RenderOptions
 from hairusd.render.frame import hair_bounds, render_scene
 from hairusd.render.reference import REFERENCE_SPP, reference_options, shadow_volume
@@ -130,9 +130,8 @@ def run(args) -> int:
             "hairusd:tolerance_px": options.tolerance_px,
         }
         origin = (view.data_window[0], view.data_window[1]) if view.data_window else (0, 0)
-        write_exr(out, result.rgba, result.depth, result.hair_id, result.transmittance, half=not args.float,
-                  attributes=header, display=(view.width, view.height), origin=origin)
-        write_png(os.path.splitext(out)[0] + ".png", result.rgba)
+        write_exr_and_png(out, result.rgba, result.depth, result.hair_id, result.transmittance, half=not args.float,
+                          attributes=header, display=(view.width, view.height), origin=origin)
         times["write"] = time.perf_counter() - t1
         times["total"] = time.perf_counter() - t0
         stats = {
