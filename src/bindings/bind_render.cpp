@@ -268,15 +268,20 @@ void bind_render(nb::module_& m) {
         .def(nb::init<>())
         .def_prop_ro("vertex_count", &Ribbons::vertex_count)
         .def_prop_ro("segments", [](const Ribbons& r) { return r.segments; })
-        .def_prop_ro("strips", [](const Ribbons& r) { return r.strip_start.empty() ? 0 : r.strip_start.size() - 1; })
+        .def_prop_ro("strips", &Ribbons::strip_count)
         .def("arrays", [](const Ribbons& r) {
-            const size_t n = r.v.size();
+            const size_t n = r.vertex_count();
             std::vector<float> x(n), y(n), z(n), rad(n), rgb(n * 3), alpha(n);
             std::vector<int32_t> id(n);
-            for (size_t i = 0; i < n; ++i) {
-                const RibbonVertex& v = r.v[i];
-                x[i] = v.x; y[i] = v.y; z[i] = v.z; rad[i] = v.r; alpha[i] = v.alpha; id[i] = v.id;
-                for (int k = 0; k < 3; ++k) rgb[i * 3 + k] = v.rgb[k];
+            std::vector<int64_t> strip_start{0};
+            size_t i = 0;
+            for (const RibbonPart& part : r.parts) {  // the parts one after another
+                for (size_t k = 1; k < part.strip_start.size(); ++k) strip_start.push_back(int64_t(i) + part.strip_start[k]);
+                for (const RibbonVertex& v : part.v) {
+                    x[i] = v.x; y[i] = v.y; z[i] = v.z; rad[i] = v.r; alpha[i] = v.alpha; id[i] = v.id;
+                    for (int k = 0; k < 3; ++k) rgb[i * 3 + k] = v.rgb[k];
+                    ++i;
+                }
             }
             nb::dict d;
             d["x"] = to_numpy(std::move(x), {n});
@@ -286,7 +291,8 @@ void bind_render(nb::module_& m) {
             d["rgb"] = to_numpy(std::move(rgb), {n, size_t(3)});
             d["alpha"] = to_numpy(std::move(alpha), {n});
             d["id"] = to_numpy(std::move(id), {n});
-            d["strip_start"] = to_numpy(std::vector<int64_t>(r.strip_start), {r.strip_start.size()});
+            const size_t ns = strip_start.size();
+            d["strip_start"] = to_numpy(std::move(strip_start), {ns});
             return d;
         }, "Copies of the vertex arrays (for tests and debugging).");
     m.def("tessellate", &tessellate_py, nb::arg("out"), nb::arg("points"), nb::arg("counts"), nb::arg("type"),

@@ -45,14 +45,15 @@ void Framebuffer::resize(int w, int h) {
 
 namespace {
 
-// A segment in a tile's bin: its nearer end's depth (the sort key), its first vertex, and its pixel
-// bounds inside the tile (x0, x1, y0, y1 from the tile's corner, a byte each; kWholeTile without
-// binning), so that a segment hidden everywhere it could reach is skipped before its vertices are
-// fetched (the raster waits on those fetches more than on anything else).
+// A segment in a tile's bin: its nearer end's depth (the sort key), its pixel bounds inside the tile
+// (x0, x1, y0, y1 from the tile's corner, a byte each; kWholeTile without binning), so that a segment
+// hidden everywhere it could reach is skipped before its vertices are fetched (the raster waits on
+// those fetches more than on anything else), and its first vertex (the next is the one after it, in
+// the same part).
 struct BinEntry {
     float z;
-    uint32_t v;
     uint32_t box;
+    const RibbonVertex* v;
 };
 constexpr uint32_t kWholeTile = 0xffffffffu;
 
@@ -106,12 +107,11 @@ void sort_by_depth(BinEntry* a, size_t n, std::vector<BinEntry>& scratch) {
 void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& opt, Framebuffer& fb,
                  RasterStats& stats) {
     const int W = fb.width, H = fb.height, TS = std::max(4, std::min(opt.tile, 256));
-    const RibbonVertex* V = R.v.data();
-    const size_t strips = R.strip_start.empty() ? 0 : R.strip_start.size() - 1;
+    const size_t nparts = R.parts.size();
     const int tx = (W + TS - 1) / TS, ty = (H + TS - 1) / TS, ntiles = tx * ty;
-    // pixel bounds of segment (i, i + 1), false when it misses the image
-    auto bounds = [&](uint32_t i, int& x0, int& x1, int& y0, int& y1) {
-        const RibbonVertex &p = V[i], &q = V[i + 1];
+    // pixel bounds of the segment from vertex V[0] to V[1], false when it misses the image
+    auto bounds = [&](const RibbonVertex* V, int& x0, int& x1, int& y0, int& y1) {
+        const RibbonVertex &p = V[0], &q = V[1];
         const float ra = p.r + 1.f, rb = q.r + 1.f;  // joint wedges reach past r + 1/2
         const float lx = std::min(p.x - ra, q.x - rb), hx = std::max(p.x + ra, q.x + rb);
         const float ly = std::min(p.y - ra, q.y - rb), hy = std::max(p.y + ra, q.y + rb);
@@ -122,9 +122,9 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
         y1 = std::min(H - 1, floor_int(hy));
         return true;
     };
-    auto nearer_end = [&](uint32_t i) { return std::min(V[i].z, V[i + 1].z); };
+    auto nearer_end = [](const RibbonVertex* V) { return std::min(V[0].z, V[1].z); };
 
-    // binning, in parallel over strips: each worker counts its segments per tile, then fills
+    // binning, in parallel over the parts: each worker counts its segments per tile, then fills
     // its own stretch of every bin (bins keep strip order, so the result does not depend on
     // the number of workers). Without binning, one list of every segment serves every tile.
     const unsigned workers = worker_count();
@@ -133,23 +133,27 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
     if (opt.binning) {
         std::vector<std::vector<int64_t>> count(workers, std::vector<int64_t>(size_t(ntiles), 0));
         auto for_segments = [&](size_t b, size_t e, auto&& fn) {
-            for (size_t s = b; s < e; ++s)
-                for (int64_t i = R.strip_start[s]; i + 1 < R.strip_start[s + 1]; ++i) {
-                    int x0, x1, y0, y1;
-                    if (!bounds(uint32_t(i), x0, x1, y0, y1)) continue;
-                    for (int j = y0 / TS; j <= y1 / TS; ++j)
-                        for (int k = x0 / TS; k <= x1 / TS; ++k) {
-                            const int bx = k * TS, by = j * TS;  // the bounds inside this tile
-                            fn(size_t(j) * tx + k, uint32_t(i),
-                               pack_box(std::max(x0, bx) - bx, std::min(x1, bx + TS - 1) - bx, std::max(y0, by) - by,
-                                        std::min(y1, by + TS - 1) - by));
-                        }
-                }
+            for (size_t k0 = b; k0 < e; ++k0) {
+                const RibbonPart& part = R.parts[k0];
+                for (size_t s = 0; s < part.strip_count(); ++s)
+                    for (int64_t i = part.strip_start[s]; i + 1 < part.strip_start[s + 1]; ++i) {
+                        const RibbonVertex* V = part.v.data() + i;
+                        int x0, x1, y0, y1;
+                        if (!bounds(V, x0, x1, y0, y1)) continue;
+                        for (int j = y0 / TS; j <= y1 / TS; ++j)
+                            for (int k = x0 / TS; k <= x1 / TS; ++k) {
+                                const int bx = k * TS, by = j * TS;  // the bounds inside this tile
+                                fn(size_t(j) * tx + k, V,
+                                   pack_box(std::max(x0, bx) - bx, std::min(x1, bx + TS - 1) - bx,
+                                            std::max(y0, by) - by, std::min(y1, by + TS - 1) - by));
+                            }
+                    }
+            }
         };
-        parallel_for(strips, [&](size_t b, size_t e, unsigned w) {
+        parallel_for(nparts, [&](size_t b, size_t e, unsigned w) {
             int64_t* c = count[w].data();
-            for_segments(b, e, [c](size_t t, uint32_t, uint32_t) { ++c[t]; });
-        }, 1024);
+            for_segments(b, e, [c](size_t t, const RibbonVertex*, uint32_t) { ++c[t]; });
+        }, 1);
         for (int t = 0; t < ntiles; ++t) {
             int64_t at = bin_start[size_t(t)];
             for (unsigned w = 0; w < workers; ++w) {
@@ -160,15 +164,20 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
             bin_start[size_t(t) + 1] = at;
         }
         bins.resize(size_t(bin_start.back()));
-        parallel_for(strips, [&](size_t b, size_t e, unsigned w) {
+        parallel_for(nparts, [&](size_t b, size_t e, unsigned w) {
             int64_t* at = count[w].data();
-            for_segments(b, e, [&](size_t t, uint32_t i, uint32_t box) { bins[size_t(at[t]++)] = BinEntry{nearer_end(i), i, box}; });
-        }, 1024);
+            for_segments(b, e, [&](size_t t, const RibbonVertex* V, uint32_t box) {
+                bins[size_t(at[t]++)] = BinEntry{nearer_end(V), box, V};
+            });
+        }, 1);
         stats.bin_entries += int64_t(bins.size());
     } else {
-        for (size_t s = 0; s < strips; ++s)
-            for (int64_t i = R.strip_start[s]; i + 1 < R.strip_start[s + 1]; ++i)
-                bins.push_back(BinEntry{nearer_end(uint32_t(i)), uint32_t(i), kWholeTile});
+        for (const RibbonPart& part : R.parts)
+            for (size_t s = 0; s < part.strip_count(); ++s)
+                for (int64_t i = part.strip_start[s]; i + 1 < part.strip_start[s + 1]; ++i) {
+                    const RibbonVertex* V = part.v.data() + i;
+                    bins.push_back(BinEntry{nearer_end(V), kWholeTile, V});
+                }
         std::vector<BinEntry> scratch;
         if (opt.early_termination) sort_by_depth(bins.data(), bins.size(), scratch);
     }
@@ -256,14 +265,14 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
             const bool depth_sorted = opt.early_termination;  // here, or once for all tiles without binning
             // in depth order the segments' vertices are scattered over the whole array: fetch ahead
             constexpr size_t kAhead = 8;
-            for (size_t q = 0; q < std::min(nb, kAhead); ++q) __builtin_prefetch(V + entries[q].v);
+            for (size_t q = 0; q < std::min(nb, kAhead); ++q) __builtin_prefetch(entries[q].v);
             for (size_t q = 0; q < nb; ++q) {
                 if (!(entries[q].z < tile_far)) {  // every pixel of the tile is covered in front
                     if (depth_sorted) break;  // and so is every later segment
                     continue;
                 }
                 if (q + kAhead < nb && !hidden(entries[q + kAhead])) {  // (a cut never moves back)
-                    const char* ahead = reinterpret_cast<const char*>(V + entries[q + kAhead].v);
+                    const char* ahead = reinterpret_cast<const char*>(entries[q + kAhead].v);
                     for (size_t b = 0; b < 2 * sizeof(RibbonVertex); b += 64) __builtin_prefetch(ahead + b);
                     __builtin_prefetch(ahead + 2 * sizeof(RibbonVertex) - 1);
                 }
@@ -271,13 +280,13 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                     ++my_hidden;
                     continue;
                 }
-                const uint32_t i = entries[q].v;
+                const RibbonVertex* V = entries[q].v;
                 int x0, x1, y0, y1;
-                if (!bounds(i, x0, x1, y0, y1)) continue;
+                if (!bounds(V, x0, x1, y0, y1)) continue;
                 x0 = std::max(x0, tx0); x1 = std::min(x1, tx1 - 1);
                 y0 = std::max(y0, ty0); y1 = std::min(y1, ty1 - 1);
                 if (x0 > x1 || y0 > y1) continue;
-                const RibbonVertex &va = V[i], &vb = V[i + 1];
+                const RibbonVertex &va = V[0], &vb = V[1];
                 const float ax = va.x, ay = va.y, dx = vb.x - ax, dy = vb.y - ay;
                 const float l2 = dx * dx + dy * dy, len = std::sqrt(l2);
                 const bool dot_like = len < 1e-4f;

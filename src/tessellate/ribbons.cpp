@@ -165,31 +165,29 @@ void set_joint_directions(RibbonVertex* V, size_t n) {
     }
 }
 
-void Ribbons::reserve(size_t vertices, size_t strips) {
+void RibbonPart::reserve(size_t vertices, size_t strips) {
     v.reserve(vertices);
     strip_start.reserve(strips);
 }
 
-void Ribbons::append_parts(const std::vector<Ribbons>& parts) {
-    // sizes first, then each part's vertices copied by the workers into their place (the array is
-    // not zeroed first: its allocator default-initialises)
-    std::vector<size_t> at(parts.size() + 1, v.size());
-    size_t strips = strip_start.size();
-    for (size_t k = 0; k < parts.size(); ++k) {
-        at[k + 1] = at[k] + parts[k].v.size();
-        strips += parts[k].strip_start.size();
+void Ribbons::add_parts(std::vector<RibbonPart>&& more) {
+    for (RibbonPart& p : more) {
+        if (p.strip_count() == 0) continue;
+        segments += p.segments;
+        parts.push_back(std::move(p));
     }
-    v.resize(at.back());
-    parallel_for_dynamic(parts.size(), 1, [&](size_t b, size_t e, unsigned) {
-        for (size_t k = b; k < e; ++k) std::copy(parts[k].v.begin(), parts[k].v.end(), v.begin() + int64_t(at[k]));
-    });
-    strip_start.reserve(strips);
-    if (strip_start.empty()) strip_start.push_back(0);
-    for (size_t k = 0; k < parts.size(); ++k) {
-        const Ribbons& o = parts[k];
-        for (size_t j = 1; j < o.strip_start.size(); ++j) strip_start.push_back(int64_t(at[k]) + o.strip_start[j]);
-        segments += o.segments;
-    }
+}
+
+size_t Ribbons::vertex_count() const {
+    size_t n = 0;
+    for (const RibbonPart& p : parts) n += p.v.size();
+    return n;
+}
+
+size_t Ribbons::strip_count() const {
+    size_t n = 0;
+    for (const RibbonPart& p : parts) n += p.strip_count();
+    return n;
 }
 
 void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std::vector<LightParams>& lights,
@@ -242,12 +240,12 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
     const size_t wanted = std::max<size_t>(1, std::min<size_t>(in.curves / 512, size_t(worker_count()) * 16));
     const size_t per_chunk = std::max<size_t>(1, (in.curves + wanted - 1) / wanted);
     const size_t chunks = std::max<size_t>(1, (in.curves + per_chunk - 1) / per_chunk);
-    std::vector<Ribbons> part(chunks);
+    std::vector<RibbonPart> part(chunks);
     std::vector<TessellateStats> pstats(chunks);
     const double points_per_curve = in.curves ? double(total_points) / double(in.curves) : 0.0;
     parallel_for_dynamic(in.curves, per_chunk, [&](size_t b, size_t e, unsigned) {
         const size_t chunk = b / per_chunk;
-        Ribbons& R = part[chunk];
+        RibbonPart& R = part[chunk];
         TessellateStats& S = pstats[chunk];
         R.strip_start.assign(1, 0);
         // reserve once: growing ten arrays by doubling costs more in page faults than the shading
@@ -615,9 +613,9 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
         }
         shade_batch();
     });
-    // join the parts in chunk (input) order: the result does not depend on the workers. (Strips in
-    // screen order, for the raster's cache, were tried: the gather cost what the raster gained.)
-    out.append_parts(part);
+    // the parts in chunk (input) order: the result does not depend on the workers. (Strips in screen
+    // order, for the raster's cache, were tried: the gather cost what the raster gained.)
+    out.add_parts(std::move(part));
     for (size_t w = 0; w < chunks; ++w) {
         stats.curves_drawn += pstats[w].curves_drawn;
         stats.samples += pstats[w].samples;

@@ -10,7 +10,6 @@
 #include <cstdint>
 #include <vector>
 
-#include "common/default_init_allocator.hpp"
 #include "curves/curves.hpp"
 #include "raster/mesh_layer.hpp"
 #include "shading/kajiya_kay.hpp"
@@ -82,17 +81,26 @@ struct RibbonVertex {
     uint32_t flags;          // 1: first vertex of its strip, 2: last
 };
 
-// Screen-space ribbon vertices of many strips.
-struct Ribbons {
-    // not zeroed when resized: every vertex is written
-    std::vector<RibbonVertex, DefaultInitAllocator<RibbonVertex>> v;
+// Strips of screen-space ribbon vertices in one array: what one chunk of the tessellation writes.
+struct RibbonPart {
+    std::vector<RibbonVertex> v;
     std::vector<int64_t> strip_start;  // strip k spans [strip_start[k], strip_start[k+1])
     size_t segments = 0;
 
-    // appends the parts' strips in order (vertices copied on all cores)
-    void append_parts(const std::vector<Ribbons>& parts);
     void reserve(size_t vertices, size_t strips);
-    size_t vertex_count() const { return v.size(); }
+    size_t strip_count() const { return strip_start.empty() ? 0 : strip_start.size() - 1; }
+};
+
+// Screen-space ribbon vertices of many strips, as the tessellation's parts in input order. They are
+// not joined into one array: the raster addresses a segment by its vertex's address, and a join was
+// a copy of every vertex into fresh pages (354 MB, 0.1 s on the 1M furball).
+struct Ribbons {
+    std::vector<RibbonPart> parts;
+    size_t segments = 0;
+
+    void add_parts(std::vector<RibbonPart>&& more);  // moved in, empty ones dropped
+    size_t vertex_count() const;
+    size_t strip_count() const;
 };
 
 // Sets the joint directions of the vertices [begin, end) of one strip: the shared edge of two
