@@ -109,6 +109,12 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
     const int W = fb.width, H = fb.height, TS = std::max(4, std::min(opt.tile, 256));
     const size_t nparts = R.parts.size();
     const int tx = (W + TS - 1) / TS, ty = (H + TS - 1) / TS, ntiles = tx * ty;
+    // the tile of a pixel coordinate (>= 0): a shift for the usual power-of-two tile, not a division
+    // (four per segment in the binning, at 20-odd cycles each)
+    int ts_shift = -1;
+    for (int k = 0; k < 9; ++k)
+        if (TS == 1 << k) ts_shift = k;
+    auto tile_of = [TS, ts_shift](int x) { return ts_shift >= 0 ? x >> ts_shift : x / TS; };
     // pixel bounds of the segment from vertex V[0] to V[1], false when it misses the image
     auto bounds = [&](const RibbonVertex* V, int& x0, int& x1, int& y0, int& y1) {
         const RibbonVertex &p = V[0], &q = V[1];
@@ -140,8 +146,9 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                         const RibbonVertex* V = part.v.data() + i;
                         int x0, x1, y0, y1;
                         if (!bounds(V, x0, x1, y0, y1)) continue;
-                        for (int j = y0 / TS; j <= y1 / TS; ++j)
-                            for (int k = x0 / TS; k <= x1 / TS; ++k) {
+                        const int j1 = tile_of(y1), k0 = tile_of(x0), k1 = tile_of(x1);
+                        for (int j = tile_of(y0); j <= j1; ++j)
+                            for (int k = k0; k <= k1; ++k) {
                                 const int bx = k * TS, by = j * TS;  // the bounds inside this tile
                                 fn(size_t(j) * tx + k, V,
                                    pack_box(std::max(x0, bx) - bx, std::min(x1, bx + TS - 1) - bx,
