@@ -41,9 +41,9 @@ inline int ceil_int(double x) {
 
 // exp2, natural log, exp and pow for the shading's batch loops (shading/vertex_shading.cpp):
 // branch-free, so that the compiler vectorises the loops that call them (std::exp and std::pow
-// are library calls, one value at a time). Cephes' polynomials: relative error below 3e-7 for
-// exp2 over its range and 2e-7 for log over the normal floats (tests/test_render_invariants.py
-// checks them against numpy across the domain the shading uses).
+// are library calls, one value at a time). Cephes' polynomials: relative error 1e-7 for exp2 of a
+// float and 8e-8 for log over the normal floats; exp(-tau) to tau = 80 within 4e-6 (the rounding of
+// tau log2 e) and c^p within 8e-6 to p = 500 (tests/test_stability.py checks both against numpy).
 inline float bits_to_float(uint32_t b) {
     float f;
     std::memcpy(&f, &b, sizeof f);
