@@ -1,6 +1,8 @@
 """Image output (hairusd.io.images): the EXR's channels and windows, the PNG's sRGB encoding."""
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import OpenImageIO as oiio
 import pytest
@@ -55,8 +57,12 @@ def test_exr_and_png_written_together_equal_the_separate_writers(tmp_path):
     write_exr(str(tmp_path / "a.exr"), rgba, depth, ids, trans)
     write_png(str(tmp_path / "a.png"), rgba)
     assert write_exr_and_png(str(tmp_path / "b.exr"), rgba, depth, ids, trans) == str(tmp_path / "b.png")
+    umask = os.umask(0o022)
+    os.umask(umask)
     for ext in ("exr", "png"):
         assert (tmp_path / f"a.{ext}").read_bytes() == (tmp_path / f"b.{ext}").read_bytes()
+        # a new file's permissions (the temporary file it was written as is owner-only)
+        assert (tmp_path / f"b.{ext}").stat().st_mode & 0o777 == 0o666 & ~umask
     # the PNG's failure is raised, after the EXR is written
     (tmp_path / "c.png").mkdir()
     with pytest.raises(InputError):

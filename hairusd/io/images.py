@@ -18,6 +18,12 @@ import OpenImageIO as oiio
 from hairusd.errors import InputError
 
 
+# the process's umask, read once at import (os.umask can only be read by setting it): images get the
+# permissions any new file would, not mkstemp's owner-only 0600
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
 @contextlib.contextmanager
 def _atomic_file(path: str):
     """Yields a temporary path beside `path`; renamed onto it when the block succeeds, removed otherwise."""
@@ -32,6 +38,7 @@ def _atomic_file(path: str):
     try:
         yield tmp
         try:
+            os.chmod(tmp, 0o666 & ~_UMASK)
             os.replace(tmp, path)
         except OSError as exc:  # e.g. a folder of that name: one clear line, and nothing left behind
             raise InputError(f"{path}: cannot write: {exc.strerror}") from None
