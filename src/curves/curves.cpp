@@ -133,6 +133,20 @@ void PrimvarSampler::eval(int32_t c, float u, float* o, float* d) const {
     eval_vertex_curve(topo_, v + off_[c] * K, n, K, u, o, d);
 }
 
+void complete_segment_rows(const Topology& topo, float* rows, int n, int K) {
+    if (n <= 0) return;
+    if (topo.pinned()) {
+        if (n < 2) return;  // no segment
+        float* last = rows + size_t(n) * K;  // the tuple of point n - 1
+        for (int k = 0; k < K; ++k) {
+            rows[k] = 2.f * rows[K + k] - rows[2 * K + k];
+            last[K + k] = 2.f * last[k] - last[k - K];
+        }
+    } else if (topo.periodic()) {
+        for (int j = 0; j < 3; ++j) std::copy_n(rows + size_t(j % n) * K, K, rows + size_t(n + j) * K);
+    }
+}
+
 void basis_weights(Basis basis, float t, float w[4], float dw[4]) { cubic_weights(basis_matrix(basis), t, w, dw); }
 
 void segment_points(const Topology& topo, const float* P, int n, int K, int seg, float* q) {

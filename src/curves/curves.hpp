@@ -58,6 +58,16 @@ void eval_vertex_curve(const Topology& topo, const float* P, int n, int K, float
 // pinned phantoms included.
 void segment_points(const Topology& topo, const float* P, int n, int K, int seg, float* q);
 
+// A curve's control tuples laid out so that the tuples segment s blends are consecutive, from tuple
+// s * vstep on (4 for cubics, 2 for linear curves): pinned curves get their phantom end tuples (the
+// reflections of segment_points) before the first and after the last, periodic curves their first
+// tuples again after the last. The caller writes the n tuples (K floats each) from tuple
+// segment_rows_lead(topo) on, in a buffer of n + segment_rows_extra(topo) tuples, then calls
+// complete_segment_rows.
+inline int segment_rows_lead(const Topology& topo) { return topo.pinned() ? 1 : 0; }
+inline int segment_rows_extra(const Topology& topo) { return topo.pinned() ? 2 : topo.periodic() ? 3 : 0; }
+void complete_segment_rows(const Topology& topo, float* rows, int n, int K);
+
 // Blending weights of a cubic basis at t (and their derivatives): P(t) = sum w[j] q[j].
 void basis_weights(Basis basis, float t, float w[4], float dw[4]);
 

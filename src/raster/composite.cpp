@@ -129,6 +129,14 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
         return true;
     };
     auto nearer_end = [](const RibbonVertex* V) { return std::min(V[0].z, V[1].z); };
+    // fn(V) for the first vertex V of every segment of parts [b, e), in strip order
+    auto each_segment = [&](size_t b, size_t e, auto&& fn) {
+        for (size_t k = b; k < e; ++k) {
+            const RibbonPart& part = R.parts[k];
+            for (size_t s = 0; s < part.strip_count(); ++s)
+                for (int64_t i = part.strip_start[s]; i + 1 < part.strip_start[s + 1]; ++i) fn(part.v.data() + i);
+        }
+    };
 
     // binning, in parallel over the parts: each worker counts its segments per tile, then fills
     // its own stretch of every bin (bins keep strip order, so the result does not depend on
@@ -138,24 +146,20 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
     std::vector<BinEntry> bins;
     if (opt.binning) {
         std::vector<std::vector<int64_t>> count(workers, std::vector<int64_t>(size_t(ntiles), 0));
+        // fn(tile, V, its bounds in the tile) for every tile a segment of parts [b, e) overlaps
         auto for_segments = [&](size_t b, size_t e, auto&& fn) {
-            for (size_t k0 = b; k0 < e; ++k0) {
-                const RibbonPart& part = R.parts[k0];
-                for (size_t s = 0; s < part.strip_count(); ++s)
-                    for (int64_t i = part.strip_start[s]; i + 1 < part.strip_start[s + 1]; ++i) {
-                        const RibbonVertex* V = part.v.data() + i;
-                        int x0, x1, y0, y1;
-                        if (!bounds(V, x0, x1, y0, y1)) continue;
-                        const int j1 = tile_of(y1), k0 = tile_of(x0), k1 = tile_of(x1);
-                        for (int j = tile_of(y0); j <= j1; ++j)
-                            for (int k = k0; k <= k1; ++k) {
-                                const int bx = k * TS, by = j * TS;  // the bounds inside this tile
-                                fn(size_t(j) * tx + k, V,
-                                   pack_box(std::max(x0, bx) - bx, std::min(x1, bx + TS - 1) - bx,
-                                            std::max(y0, by) - by, std::min(y1, by + TS - 1) - by));
-                            }
+            each_segment(b, e, [&](const RibbonVertex* V) {
+                int x0, x1, y0, y1;
+                if (!bounds(V, x0, x1, y0, y1)) return;
+                const int j1 = tile_of(y1), k0 = tile_of(x0), k1 = tile_of(x1);
+                for (int j = tile_of(y0); j <= j1; ++j)
+                    for (int k = k0; k <= k1; ++k) {
+                        const int bx = k * TS, by = j * TS;  // the bounds inside this tile
+                        fn(size_t(j) * tx + k, V,
+                           pack_box(std::max(x0, bx) - bx, std::min(x1, bx + TS - 1) - bx, std::max(y0, by) - by,
+                                    std::min(y1, by + TS - 1) - by));
                     }
-            }
+            });
         };
         parallel_for(nparts, [&](size_t b, size_t e, unsigned w) {
             int64_t* c = count[w].data();
@@ -179,12 +183,7 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
         }, 1);
         stats.bin_entries += int64_t(bins.size());
     } else {
-        for (const RibbonPart& part : R.parts)
-            for (size_t s = 0; s < part.strip_count(); ++s)
-                for (int64_t i = part.strip_start[s]; i + 1 < part.strip_start[s + 1]; ++i) {
-                    const RibbonVertex* V = part.v.data() + i;
-                    bins.push_back(BinEntry{nearer_end(V), kWholeTile, V});
-                }
+        each_segment(0, nparts, [&](const RibbonVertex* V) { bins.push_back(BinEntry{nearer_end(V), kWholeTile, V}); });
         std::vector<BinEntry> scratch;
         if (opt.early_termination) sort_by_depth(bins.data(), bins.size(), scratch);
     }
@@ -220,21 +219,6 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                     zcut[size_t((py - ty0) * TS + (px - tx0))] = zm;
                     closed += zm < kInf;
                 }
-            // once every pixel has a cut: the farthest of them, behind which nothing can show. Cuts
-            // only come nearer, so a stale tile_far is merely less tight: it is brought up to date
-            // when the tile closes and then after every 64 more pixels turn opaque (each pixel
-            // turning opaque was a scan of the whole tile: 28% of the fragment work on the furball)
-            int opaque_since = 0;
-            auto close_tile = [&]() {
-                float far = 0.f;
-                for (int py = ty0; py < ty1; ++py) {
-                    const float* row = zcut.data() + size_t(py - ty0) * TS;
-                    for (int px = 0; px < tx1 - tx0; ++px) far = std::max(far, row[px]);
-                }
-                tile_far = far;
-                opaque_since = 0;
-            };
-            if (closed == area) close_tile();
             std::fill(block_dirty.begin(), block_dirty.end(), char(1));
             auto far_of_block = [&](int bx, int by) {
                 const size_t b = size_t(by) * nbk + bx;
@@ -248,6 +232,19 @@ void raster_hair(const Ribbons& R, const MeshLayer* mesh, const RasterOptions& o
                 }
                 return block_far[b];
             };
+            // once every pixel has a cut: the farthest of them, behind which nothing can show. Cuts
+            // only come nearer, so a stale tile_far is merely less tight: it is brought up to date
+            // when the tile closes and then after every 64 more pixels turn opaque (each pixel
+            // turning opaque was a scan of the whole tile: 28% of the fragment work on the furball)
+            int opaque_since = 0;
+            auto close_tile = [&]() {  // the farthest of the blocks' farthest cuts
+                float far = 0.f;
+                for (int by = 0; by * 8 < ty1 - ty0; ++by)
+                    for (int bx = 0; bx * 8 < tx1 - tx0; ++bx) far = std::max(far, far_of_block(bx, by));
+                tile_far = far;
+                opaque_since = 0;
+            };
+            if (closed == area) close_tile();
             // true when every pixel a segment could reach has a cut in front of its nearer end: none of
             // its fragments could pass visit's depth test (with a margin of a few ulps for the rounding
             // of the depth interpolated along it)

@@ -19,10 +19,16 @@ inline Vec3 operator*(Vec3 a, float s) { return {a.x * s, a.y * s, a.z * s}; }
 inline float dot(Vec3 a, Vec3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
 inline Vec3 cross(Vec3 a, Vec3 b) { return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; }
 inline float length(Vec3 a) { return std::sqrt(dot(a, a)); }
+// a / |a|, or the fallback where |a| is 0 or not finite. Branch-free (selects), so that the vertex
+// shading's batch loops that call it vectorise.
 inline Vec3 normalize_or(Vec3 a, Vec3 fallback) {
-    float l = length(a);
-    return (l > 1e-20f && std::isfinite(l)) ? a * (1.f / l) : fallback;
+    const float l = length(a);
+    const bool ok = l > 1e-20f && l < std::numeric_limits<float>::infinity();
+    const float k = ok ? 1.f / l : 0.f;
+    return {ok ? a.x * k : fallback.x, ok ? a.y * k : fallback.y, ok ? a.z * k : fallback.z};
 }
+
+inline float clamp_unit(float c) { return std::min(std::max(c, -1.f), 1.f); }
 
 struct KajiyaKay {
     float diffuse = 0.8f, specular = 0.3f, exponent = 60.f;
@@ -33,7 +39,7 @@ struct KajiyaKay {
 // around T (R.T = -L.T), max(0, sinTL sinTE - (T.L)(T.E))^p. Branch-free: the vertex shading's
 // batch loops (vertex_shading.cpp) call it, and vectorise.
 inline void kajiya_kay_terms(float tl, float te, float se, float exponent, float& diff, float& spec) {
-    tl = std::min(std::max(tl, -1.f), 1.f);
+    tl = clamp_unit(tl);
     const float sl = std::sqrt(std::max(0.f, 1.f - tl * tl));
     diff = sl;
     const float c = sl * se - tl * te;
@@ -41,11 +47,18 @@ inline void kajiya_kay_terms(float tl, float te, float se, float exponent, float
     spec = c > 0.f ? lobe : 0.f;
 }
 
+// The cosine and sine of the angle between the unit tangent T and the unit direction E.
+inline void tangent_angle(Vec3 T, Vec3 E, float& cosine, float& sine) {
+    cosine = clamp_unit(dot(T, E));
+    sine = std::sqrt(std::max(0.f, 1.f - cosine * cosine));
+}
+
 // Returns (diffuse term, specular term) for tangent T, direction to light L, direction to eye E,
 // all unit. Symmetric under T -> -T.
 inline void kajiya_kay(Vec3 T, Vec3 L, Vec3 E, float exponent, float& diff, float& spec) {
-    const float te = std::min(std::max(dot(T, E), -1.f), 1.f);
-    kajiya_kay_terms(dot(T, L), te, std::sqrt(std::max(0.f, 1.f - te * te)), exponent, diff, spec);
+    float te, se;
+    tangent_angle(T, E, te, se);
+    kajiya_kay_terms(dot(T, L), te, se, exponent, diff, spec);
 }
 
 // Penetration distance in the unit sphere model: a point at normalised depth d
@@ -53,7 +66,7 @@ inline void kajiya_kay(Vec3 T, Vec3 L, Vec3 E, float exponent, float& diff, floa
 // t(n) = d, t(-n) = 2 - d.
 inline float sphere_penetration(Vec3 n, Vec3 L, float d) {
     d = std::fabs(d) <= std::numeric_limits<float>::max() ? std::min(std::max(d, 0.f), 1.f) : 0.f;  // non-finite: the surface
-    const float r = 1.f - d, c = std::min(std::max(dot(n, L), -1.f), 1.f);
+    const float r = 1.f - d, c = clamp_unit(dot(n, L));
     // a distance: never negative (float rounding at n = L gives -1e-5, i.e. attenuation > 1)
     return std::max(0.f, -r * c + std::sqrt(std::max(0.f, 1.f - r * r * (1.f - c * c))));
 }

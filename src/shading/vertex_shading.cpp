@@ -5,26 +5,11 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 
 #include "common/fastmath.hpp"
 
 namespace hairusd {
 namespace {
-
-constexpr float kInf = std::numeric_limits<float>::infinity();
-
-// a / |a|, or the fallback where |a| is 0 or not finite (as normalize_or)
-inline void normalize3(float& x, float& y, float& z, float fx, float fy, float fz) {
-    const float l = std::sqrt(x * x + y * y + z * z);
-    const bool ok = l > 1e-20f && l < kInf;
-    const float k = ok ? 1.f / l : 0.f;
-    x = ok ? x * k : fx;
-    y = ok ? y * k : fy;
-    z = ok ? z * k : fz;
-}
-
-inline float clamp_unit(float c) { return std::min(std::max(c, -1.f), 1.f); }
 
 // the direction to the light at a vertex and the light's falloff there (distant: 1)
 template <bool Positional>
@@ -35,9 +20,10 @@ inline void light_at(const LightParams& Lp, float px, float py, float pz, float&
         falloff = 1.f;
         return;
     }
-    lx = Lp.position.x - px, ly = Lp.position.y - py, lz = Lp.position.z - pz;
-    const float d2 = std::max(lx * lx + ly * ly + lz * lz, 1e-12f);
-    normalize3(lx, ly, lz, 0.f, 0.f, 1.f);
+    const Vec3 toL{Lp.position.x - px, Lp.position.y - py, Lp.position.z - pz};
+    const float d2 = std::max(dot(toL, toL), 1e-12f);
+    const Vec3 L = normalize_or(toL, Vec3{0.f, 0.f, 1.f});
+    lx = L.x, ly = L.y, lz = L.z;
     falloff = Lp.area / d2;
     const bool facing = Lp.kind == LightKind::Rect || Lp.kind == LightKind::Disk;  // one-sided emitters
     const float cos_axis = std::max(0.f, -(lx * Lp.direction.x + ly * Lp.direction.y + lz * Lp.direction.z));
@@ -110,14 +96,11 @@ void view_terms(const Inputs& in, size_t n, bool ortho, float* __restrict te, fl
     const float* __restrict tz = in.tz;
     const float persp = ortho ? 0.f : 1.f;  // orthographic: the eye is along +Z everywhere
     for (size_t i = 0; i < n; ++i) {
-        float x = -px[i], y = -py[i], z = -pz[i];
-        normalize3(x, y, z, 0.f, 0.f, 1.f);
-        x *= persp;
-        y *= persp;
-        z = z * persp + (1.f - persp);
-        const float c = clamp_unit(tx[i] * x + ty[i] * y + tz[i] * z);
+        const Vec3 e = normalize_or(Vec3{-px[i], -py[i], -pz[i]}, Vec3{0.f, 0.f, 1.f});
+        float c, sn;
+        tangent_angle({tx[i], ty[i], tz[i]}, {e.x * persp, e.y * persp, e.z * persp + (1.f - persp)}, c, sn);
         te[i] = c;
-        se[i] = std::sqrt(std::max(0.f, 1.f - c * c));
+        se[i] = sn;
     }
 }
 
@@ -183,6 +166,7 @@ void VertexBatch::shade(const Context& ctx) {
     std::fill(b, b + n, 0.f);
     std::fill(key, key + n, 1.f);
     const ShadowVolume* vol = ctx.volume;
+    const Attenuation mode = vol ? Attenuation::Given : ctx.baked ? Attenuation::Sphere : Attenuation::None;
     bool key_done = false;
     for (const LightParams& Lp : *ctx.lights) {
         if (Lp.kind == LightKind::Dome) {  // ambient, occluded by the depth below the hair's surface
@@ -195,8 +179,7 @@ void VertexBatch::shade(const Context& ctx) {
                     att[i] = occ / float(dirs.size());
                 }
             }
-            shade_dome(Lp.radiance, vol ? Attenuation::Given : ctx.baked ? Attenuation::Sphere : Attenuation::None,
-                       in, n, att, r, g, b);
+            shade_dome(Lp.radiance, mode, in, n, att, r, g, b);
             continue;
         }
         const bool is_key = !key_done;
@@ -209,7 +192,6 @@ void VertexBatch::shade(const Context& ctx) {
                 att[i] = std::exp(-density[i] * vol->optical_depth({in.px[i], in.py[i], in.pz[i]}, {lx, ly, lz}, ctx.volume_skip));
             }
         }
-        const Attenuation mode = vol ? Attenuation::Given : ctx.baked ? Attenuation::Sphere : Attenuation::None;
         if (Lp.kind == LightKind::Distant) shade_light<false>(Lp, mode, in, n, att, r, g, b);
         else shade_light<true>(Lp, mode, in, n, att, r, g, b);
         if (is_key) std::copy(att, att + n, key);

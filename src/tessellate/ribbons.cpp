@@ -143,6 +143,11 @@ struct Sample {
     float shadow[4];
 };
 
+// component k of the cubic with weights w over the 4 rows (K floats apart) from q
+inline float blend(const float* w, const float* q, int K, int k) {
+    return w[0] * q[k] + w[1] * q[K + k] + w[2] * q[2 * K + k] + w[3] * q[3 * K + k];
+}
+
 // vertices shaded together (vertex_shading.hpp): enough to fill the vector lanes many times, few
 // enough to stay in the cache
 constexpr size_t kShadeBatch = 2048;
@@ -248,7 +253,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
         RibbonPart& R = part[chunk];
         TessellateStats& S = pstats[chunk];
         R.strip_start.assign(1, 0);
-        // reserve once: growing ten arrays by doubling costs more in page faults than the shading
+        // reserve once: growing the vertex array by doubling costs more in page faults than the shading
         R.reserve(size_t(1.25 * points_per_curve * double(e - b)) + 16, e - b + 1);
         VertexBatch batch;  // the vertices at the end of R.v not shaded yet, in the same order
         auto shade_batch = [&]() {
@@ -290,14 +295,12 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             wscale *= in.curve_width_scale ? in.curve_width_scale[c] : 1.f;
             const VertexMaterial material{kk.diffuse, kk.specular, kk.exponent, spec_col,
                                           in.shading.self_shadow_scale * density, density};
-            // 0. the curve's rows (control points in camera space, double-precision transform). Pinned
-            // curves get their phantom end rows (the schema's reflection 2 P0 - P1) and periodic ones
-            // their first rows again after the last, so that each segment's control rows are
-            // consecutive: segment s blends the rows from s * vstep on.
+            // 0. the curve's rows (control points in camera space, double-precision transform), laid
+            // out so that segment s blends the rows from s * vstep on (complete_segment_rows)
             const int n = in.counts[c];
             const size_t off = size_t(vertex_offset[c]);
-            const int lead = topo.pinned() ? 1 : 0, tail = topo.pinned() ? 1 : topo.periodic() ? 3 : 0;
-            rows.resize(size_t(n + lead + tail) * K);
+            const int lead = segment_rows_lead(topo);
+            rows.resize(size_t(n + segment_rows_extra(topo)) * K);
             for (int i = 0; i < n; ++i) {
                 float* row = rows.data() + size_t(lead + i) * K;
                 const CamPoint q = to_cam(M, in.points + (off + i) * 3);
@@ -309,17 +312,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     row[kShadow + 3] = in.ss_depth[off + i];
                 }
             }
-            if (lead) {  // pinned: n >= 2 (a segment)
-                float* r = rows.data();
-                float* last = rows.data() + size_t(n) * K;  // the row of point n - 1
-                for (int k = 0; k < K; ++k) {
-                    r[k] = 2.f * r[K + k] - r[2 * K + k];
-                    last[K + k] = 2.f * last[k] - last[k - K];
-                }
-            } else {
-                for (int j = 0; j < tail; ++j)
-                    std::copy_n(rows.data() + size_t(j % n) * K, K, rows.data() + size_t(n + j) * K);
-            }
+            complete_segment_rows(topo, rows.data(), n, K);
             const int vstep = topo.vstep();
             auto seg_rows = [&](int s) { return rows.data() + size_t(s) * vstep * K; };
             // a sample at (segment, t): every row value with one set of basis weights
@@ -336,12 +329,11 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                         w = wt, dw = dwt;
                     }
                     for (int k = 0; k < 3; ++k) {
-                        out.p[k] = w[0] * q[k] + w[1] * q[K + k] + w[2] * q[2 * K + k] + w[3] * q[3 * K + k];
-                        out.d[k] = dw[0] * q[k] + dw[1] * q[K + k] + dw[2] * q[2 * K + k] + dw[3] * q[3 * K + k];
+                        out.p[k] = blend(w, q, K, k);
+                        out.d[k] = blend(dw, q, K, k);
                     }
-                    auto at = [&](int k) { return w[0] * q[k] + w[1] * q[K + k] + w[2] * q[2 * K + k] + w[3] * q[3 * K + k]; };
-                    if (kWidth >= 0) out.width = at(kWidth);
-                    if (kShadow >= 0) for (int k = 0; k < 4; ++k) out.shadow[k] = at(kShadow + k);
+                    if (kWidth >= 0) out.width = blend(w, q, K, kWidth);
+                    if (kShadow >= 0) for (int k = 0; k < 4; ++k) out.shadow[k] = blend(w, q, K, kShadow + k);
                 } else {
                     const float* a = rows.data() + size_t(s) * K;
                     const float* z = a + K;
@@ -396,8 +388,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     if (cubic) {
                         const int sq = std::min(s, nseg - 1);
                         const float* w = s < nseg ? w_start : w_end;
-                        const float* q = seg_rows(sq) + kShadow + 3;
-                        d = w[0] * q[0] + w[1] * q[K] + w[2] * q[2 * K] + w[3] * q[3 * K];
+                        d = blend(w, seg_rows(sq), K, kShadow + 3);
                     } else {
                         d = rows[size_t(s) * K + kShadow + 3];
                     }
