@@ -1,4 +1,5 @@
-"""Repeat one render phase in one process: tessellation (sync_hair) or rasterisation (execute), N times.
+"""Repeat one render phase in one process: tessellation (sync_hair), rasterisation (execute) or image
+writing (the EXR and the PNG beside it), N times.
 
 For A/B work on the core, where the end-to-end benchmark (tools/bench.py render) is too noisy to see a
 few percent: the stage is read and filtered once, then the phase runs N times; the first run is cold
@@ -6,7 +7,7 @@ few percent: the stage is read and filtered once, then the phase runs N times; t
 two builds, install each into its own folder (pip install --target) and run this script with
 PYTHONPATH pointing at each in turn, interleaved (this machine's speed drifts between runs).
 
-    python tools/phase_bench.py STAGE [--phase tessellate|raster] [--repeat N] [--resolution W H]
+    python tools/phase_bench.py STAGE [--phase tessellate|raster|write] [--repeat N] [--resolution W H]
                                 [--save FRAME.npz]
 
 --save writes the frame (rgba, depth, hair id, transmittance) after the last run, for bit-identity
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import tempfile
 import time
 
 import numpy as np
@@ -29,10 +31,23 @@ from hairusd.scene.filters import apply_filters
 from hairusd.scene.pipeline import build_scene
 
 
+def write_frame(path: str, frame) -> None:
+    """The render command's image output: the EXR and the PNG beside it (written one after the other by
+    builds older than write_exr_and_png, so that this compares with them)."""
+    from hairusd.io import images
+
+    arrays = (frame.rgba, frame.depth, frame.hair_id, frame.transmittance)
+    if hasattr(images, "write_exr_and_png"):
+        images.write_exr_and_png(path, *arrays)
+    else:
+        images.write_exr(path, *arrays)
+        images.write_png(os.path.splitext(path)[0] + ".png", frame.rgba)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("stage")
-    ap.add_argument("--phase", choices=("tessellate", "raster"), default="tessellate")
+    ap.add_argument("--phase", choices=("tessellate", "raster", "write"), default="tessellate")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--resolution", type=int, nargs=2, default=(1920, 1080))
     ap.add_argument("--save", metavar="FRAME.npz")
@@ -55,13 +70,17 @@ def main() -> None:
         return delegate
 
     walls, cpus = [], []
-    delegate = synced() if args.phase == "raster" else None
+    delegate = synced() if args.phase != "tessellate" else None
+    frame = delegate.execute() if args.phase == "write" else None
+    out = os.path.join(tempfile.mkdtemp(prefix="phase_bench."), "frame.exr")
     for _ in range(max(1, args.repeat)):
         t, c = time.perf_counter(), time.process_time()
         if args.phase == "tessellate":
             delegate = synced()
-        else:
+        elif args.phase == "raster":
             result = delegate.execute()
+        else:
+            write_frame(out, frame)
         walls.append(time.perf_counter() - t)
         cpus.append(time.process_time() - c)
     print(f"{args.phase}: runs {[round(w, 3) for w in walls]} s, cpu {[round(c, 3) for c in cpus]} s")

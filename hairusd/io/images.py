@@ -98,8 +98,8 @@ def write_exr_and_png(path: str, rgba: np.ndarray, depth: np.ndarray, hair_id: n
                       transmittance: np.ndarray, **exr_options) -> str:
     """The EXR at ``path`` and the sRGB PNG beside it (same stem), written at the same time: both
     libraries release the GIL while they compress, so the PNG's zlib runs on its own thread beside
-    OpenEXR's (1920x1080: 0.21 -> 0.18 s; 3840x2160: 1.44 -> 0.75 s). Returns the PNG's path; an error
-    of either is raised once both are done."""
+    OpenEXR's (``tools/phase_bench.py --phase write``). Returns the PNG's path; an error of either is
+    raised once both are done."""
     png_path = os.path.splitext(path)[0] + ".png"
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         png = pool.submit(write_png, png_path, rgba)

@@ -104,10 +104,8 @@ def load_texture(path: str, diagnostics=None) -> Texture | None:
 def mip_level(tex: Texture, uv: np.ndarray) -> float:
     """The level with about one texel per hair over the hairs' uv range (0 when hairs outnumber texels)."""
     h, w = tex.levels[0].shape[:2]
-    if len(uv) and np.isfinite(uv).all():  # the common case, without a per-row mask or a copy (10x faster)
-        good = uv
-    else:
-        good = uv[np.isfinite(uv).all(axis=1)] if len(uv) else uv
+    # every uv finite, the common case: no per-row mask and no copy
+    good = uv if np.isfinite(uv).all() else uv[np.isfinite(uv).all(axis=1)]
     n = len(good)
     if n == 0:
         return 0.0

@@ -16,7 +16,7 @@ inline int srgb_code(float x) { return int(std::lround(srgb_encode(x) * 255.f));
 // threshold[k], k = 1..255: the smallest float whose code is k or more (the code never falls as the
 // value grows), found by bisection over the floats in [0, 1] with srgb_code itself, so that counting
 // the thresholds at or below a value gives exactly its code: eight comparisons instead of a pow
-// (std::pow per channel took 0.15 s on a 1920x1080 frame).
+// per channel (tools/phase_bench.py --phase write times the PNG with the EXR).
 struct SrgbThresholds {
     float t[256];
     SrgbThresholds() {
@@ -43,11 +43,6 @@ struct SrgbThresholds {
 float srgb_encode(float x) {
     x = x > 0.f ? std::min(x, 1.f) : 0.f;  // NaN fails the test: 0
     return x <= 0.0031308f ? 12.92f * x : 1.055f * std::pow(x, 1.f / 2.4f) - 0.055f;
-}
-
-uint8_t srgb8_code(float linear) {
-    static const SrgbThresholds table;
-    return table.code(linear);
 }
 
 void srgb8_from_premultiplied(const float* rgba, size_t n, uint8_t* out) {

@@ -9,11 +9,9 @@ namespace hairusd {
 // The sRGB transfer function of a linear value, clamped to [0, 1] (NaN -> 0).
 float srgb_encode(float linear);
 
-// lround(srgb_encode(linear) * 255), exactly, from a table of the 255 code thresholds.
-uint8_t srgb8_code(float linear);
-
 // rgba: n pixels of premultiplied linear RGBA; out: n pixels of straight-alpha sRGB bytes,
-// rounded to nearest. Threaded.
+// rounded to nearest (exactly lround(srgb_encode(x) * 255), from a table of the 255 code
+// thresholds). Threaded.
 void srgb8_from_premultiplied(const float* rgba, size_t n, uint8_t* out);
 
 }  // namespace hairusd
