@@ -180,14 +180,16 @@ inline uint64_t splitmix64(uint64_t x) {
     return x ^ (x >> 31);
 }
 
+void add_to(FilterStats& out, const FilterStats& s) {
+    out.changed_to_zero += s.changed_to_zero;
+    out.faded += s.faded;
+    out.no_data += s.no_data;
+    out.fraction_sum += s.fraction_sum;
+    out.judged += s.judged;
+}
+
 void merge(std::vector<FilterStats>& part, FilterStats& out) {
-    for (const FilterStats& s : part) {
-        out.changed_to_zero += s.changed_to_zero;
-        out.faded += s.faded;
-        out.no_data += s.no_data;
-        out.fraction_sum += s.fraction_sum;
-        out.judged += s.judged;
-    }
+    for (const FilterStats& s : part) add_to(out, s);
 }
 
 }  // namespace
@@ -201,7 +203,7 @@ void clip_curves(const FilterCurves& in, const ViewParams& view, const ClipParam
     const std::vector<Plane> planes = frustum(view, std::max(0.0, p.margin_px));
     std::vector<FilterStats> part(worker_count());
     parallel_for(in.curves, [&](size_t b, size_t e, unsigned w) {
-        FilterStats& S = part[w];
+        FilterStats S;  // local: the workers' entries share a cache line
         std::vector<float> cam;
         float q[12];
         for (size_t ci = b; ci < e; ++ci) {
@@ -259,6 +261,7 @@ void clip_curves(const FilterCurves& in, const ViewParams& view, const ClipParam
                 ++S.changed_to_zero;
             }
         }
+        add_to(part[w], S);
     }, 1024);
     merge(part, stats);
 }
@@ -293,7 +296,7 @@ void cull_curves(const FilterCurves& in, const float* ss_normal, const ViewParam
     }
     std::vector<FilterStats> part(worker_count());
     parallel_for(in.curves, [&](size_t bgn, size_t end, unsigned w) {
-        FilterStats& S = part[w];
+        FilterStats S;  // local: the workers' entries share a cache line
         for (size_t ci = bgn; ci < end; ++ci) {
             const int32_t c = int32_t(ci);
             if (!(weight[c] > 0.f)) continue;
@@ -347,6 +350,7 @@ void cull_curves(const FilterCurves& in, const float* ss_normal, const ViewParam
             if (fac <= 0.f) ++S.changed_to_zero;
             else if (fac < 1.f) ++S.faded;
         }
+        add_to(part[w], S);
     }, 1024);
     merge(part, stats);
 }
@@ -504,7 +508,7 @@ void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams&
     const float dt = std::max(1e-6f, p.hairs_per_pixel), wmax = std::max(1e-6f, p.max_width_px);
     const float fmin = std::clamp(p.min_fraction, 1e-4f, 1.f);
     parallel_for(in.curves, [&](size_t b, size_t e, unsigned w) {
-        FilterStats& S = part[w];
+        FilterStats S;  // local: the workers' entries share a cache line
         for (size_t ci = b; ci < e; ++ci) {
             const int32_t c = int32_t(ci);
             width_scale_out[c] = 1.f;
@@ -545,6 +549,7 @@ void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams&
                 if (lw < 1.f) ++S.faded;
             }
         }
+        add_to(part[w], S);
     }, 1024);
     merge(part, stats);
 }

@@ -250,8 +250,10 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
     const double points_per_curve = in.curves ? double(total_points) / double(in.curves) : 0.0;
     parallel_for_dynamic(in.curves, per_chunk, [&](size_t b, size_t e, unsigned) {
         const size_t chunk = b / per_chunk;
-        RibbonPart& R = part[chunk];
-        TessellateStats& S = pstats[chunk];
+        // built in locals and moved out at the end: neighbouring chunks' headers and counters share cache
+        // lines, and two workers writing them per vertex kept those lines bouncing between the cores
+        RibbonPart R;
+        TessellateStats S;
         R.strip_start.assign(1, 0);
         // reserve once: growing the vertex array by doubling costs more in page faults than the shading
         R.reserve(size_t(1.25 * points_per_curve * double(e - b)) + 16, e - b + 1);
@@ -603,6 +605,8 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             if (batch.size() >= kShadeBatch) shade_batch();
         }
         shade_batch();
+        part[chunk] = std::move(R);
+        pstats[chunk] = S;
     });
     // the parts in chunk (input) order: the result does not depend on the workers. (Strips in screen
     // order, for the raster's cache, were tried: the gather cost what the raster gained.)
