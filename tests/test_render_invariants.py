@@ -82,37 +82,102 @@ def test_hair_behind_an_opaque_mesh_contributes_nothing():
     assert (fb["hair_id"] == 0).any()
 
 
-def test_occlusion_culling_drops_only_hair_wholly_behind_the_mesh():
+def perspective_view(focal=96.0):
+    # a pinhole at the origin looking down -Z, `focal` pixels of focal length
+    return dict(width=W, height=H, sx=focal, sy=focal, cx=W / 2, cy=H / 2, ortho=False, near=0.1, far=1e6)
+
+
+# (type, basis, wrap, points per hair, widths per vertex): the early test (the control points' box)
+# grows the box for Catmull-Rom and reads pinned phantoms; vertex widths vary along the hair
+OCCLUSION_CURVES = {"linear, constant width": (0, 0, 0, 3, False),
+                    "catmullRom, vertex widths": (1, 2, 0, 6, True),
+                    "pinned bspline, vertex widths": (1, 1, 2, 5, True),
+                    "bezier, uniform width": (1, 0, 0, 4, None)}
+
+
+@pytest.mark.parametrize("projection", ["ortho", "perspective"])
+@pytest.mark.parametrize("curves", list(OCCLUSION_CURVES))
+def test_occlusion_culling_drops_only_hair_wholly_behind_the_mesh(curves, projection):
     # a square of mesh at depth 20 over the image's centre; random hairs in front, behind, across
-    # its edge and straddling its depth: the occluder drops some, and the image is bit-identical
-    quad = np.array([[24, 24, 20, 72, 24, 20, 72, 72, 20], [24, 24, 20, 72, 72, 20, 24, 72, 20]], np.float32)
+    # its edge and straddling its depth: the occluder drops some (most from their control points'
+    # box, before any sample), and the image is bit-identical
+    ty, bs, wr, per, vertex_widths = OCCLUSION_CURVES[curves]
+    ortho = projection == "ortho"
+    view = ortho_view() if ortho else perspective_view()
+    # the quad covers the same pixels (24..72) in both views: at depth 20, 24 px = 5 units in perspective
+    q = 24.0 if ortho else 5.0
+    quad = np.array([[-q, -q, -20, q, -q, -20, q, q, -20], [-q, -q, -20, q, q, -20, -q, q, -20]], np.float32)
+    if ortho:
+        quad[:, [0, 3, 6]] += 48
+        quad[:, [1, 4, 7]] += 48
+        quad[:, [2, 5, 8]] *= -1
+    else:  # the mesh layer takes screen positions and depth
+        quad = quad.reshape(-1, 3)
+        quad = np.c_[W / 2 + 96 * quad[:, 0] / 20, H / 2 - 96 * quad[:, 1] / 20, np.full(len(quad), 20)]
+        quad = quad.reshape(2, 9).astype(np.float32)
     cols = np.array([[0.2, 0.3, 0.4], [0.2, 0.3, 0.4]], np.float32)
     layer = _core.MeshLayer(quad, cols, W, H)
     rng = np.random.default_rng(7)
     n = 400
-    a = np.c_[rng.uniform(-40, 40, (n, 2)), -rng.uniform(5, 40, n)]
-    b = a + np.c_[rng.uniform(-8, 8, (n, 2)), rng.uniform(-6, 6, n)]
-    pts = np.stack([a, (a + b) / 2 + rng.normal(0, 1, (n, 3)), b], axis=1).reshape(-1, 3).astype(np.float32)
+    s = 1.0 if ortho else 0.125  # scene units per pixel at depth 8..40, roughly
+    depth = rng.uniform(5, 40, n)
+    a = np.c_[rng.uniform(-40, 40, (n, 2)) * (1.0 if ortho else depth[:, None] / 96), -depth]
+    step = np.c_[rng.uniform(-8, 8, (n, 2)) * (1.0 if ortho else depth[:, None] / 96), rng.uniform(-6, 6, n)]
+    t = np.linspace(0, 1, per)
+    pts = (a[:, None, :] + t[None, :, None] * step[:, None, :] + rng.normal(0, s, (n, per, 3)) * (t * (1 - t))[None, :, None])
+    pts = pts.reshape(-1, 3).astype(np.float32)
+    if vertex_widths is None:  # one width per hair
+        widths, interp = rng.uniform(0.5, 3.0, n).astype(np.float32), 1
+    elif vertex_widths:
+        widths, interp = rng.uniform(0.5, 3.0, n * per).astype(np.float32), 3
+    else:
+        widths, interp = np.array([1.5], np.float32), 0
+    if not ortho:
+        widths = widths * np.float32(s)
     lights = [distant((0.2, 0.4, 1))]
     images = {}
     for occ in (None, layer):
         rb = _core.Ribbons()
-        st = _core.tessellate(rb, pts, np.full(n, 3, np.int32), 0, 0, 0, np.eye(4), ortho_view(), lights,
-                              widths=np.array([1.5], np.float32), widths_interp=0, occluder=occ,
+        st = _core.tessellate(rb, pts, np.full(n, per, np.int32), ty, bs, wr, np.eye(4), view, lights,
+                              widths=widths, widths_interp=interp, occluder=occ,
                               color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0)
         images[occ is not None] = (_core.rasterize(rb, W, H, mesh_layer=layer), st)
     (plain, st0), (culled, st1) = images[False], images[True]
     assert st0["curves_occluded"] == 0 and 20 < st1["curves_occluded"] < n - 20
+    assert st1["curves_occluded_early"] > st1["curves_occluded"] // 2
     assert st1["segments"] < st0["segments"]
     for key in ("rgba", "depth", "hair_id", "transmittance"):
         assert np.array_equal(plain[key], culled[key]), key
-    # a hair wholly behind the mesh is dropped, one reaching past its edge is not
-    for x0, x1, dropped in ((30, 60, 1), (30, 80, 0)):
-        rb = _core.Ribbons()
-        st = _core.tessellate(rb, np.array([[x0 - 48, 0, -30], [x1 - 48, 0, -30]], np.float32), np.array([2], np.int32),
-                              0, 0, 0, np.eye(4), ortho_view(), lights, widths=np.array([2.0], np.float32),
-                              widths_interp=0, occluder=layer)
-        assert st["curves_occluded"] == dropped
+
+
+# hairs against the quad's edge (pixels 24..72) in screen coordinates, 10 units behind it: (points,
+# (type, basis), width, dropped). A hair reaching past the edge by its width, or by a Catmull-Rom
+# curve's overshoot beyond its control points (all inside: the curve dips to y = 23.5, 22.5 with its
+# width), must be drawn; the others are dropped
+EDGE_HAIRS = {"inside": ([(30, 48), (60, 48)], (0, 0), 2.0, 1),
+              "past the edge": ([(30, 48), (80, 48)], (0, 0), 2.0, 0),
+              "inside, its width past the edge": ([(30, 26), (60, 26)], (0, 0), 6.0, 0),
+              "its width inside": ([(30, 32), (60, 32)], (0, 0), 6.0, 1),
+              "catmullRom overshooting the edge": ([(30, 64), (32, 28), (66, 28), (68, 64)], (1, 2), 2.0, 0),
+              "catmullRom inside": ([(30, 64), (32, 40), (66, 40), (68, 64)], (1, 2), 2.0, 1)}
+
+
+@pytest.mark.parametrize("hair", list(EDGE_HAIRS))
+def test_occlusion_culling_at_the_edge_of_the_mesh(hair):
+    quad = np.array([[24, 24, 20, 72, 24, 20, 72, 72, 20], [24, 24, 20, 72, 72, 20, 24, 72, 20]], np.float32)
+    layer = _core.MeshLayer(quad, np.full((2, 3), 0.3, np.float32), W, H)
+    lights = [distant((0.2, 0.4, 1))]
+    points, (ty, bs), width, dropped = EDGE_HAIRS[hair]
+    pts = np.array([[x - W / 2, H / 2 - y, -30] for x, y in points], np.float32)  # ortho: screen = centre + (x, -y)
+    rb = _core.Ribbons()
+    st = _core.tessellate(rb, pts, np.array([len(pts)], np.int32), ty, bs, 0, np.eye(4), ortho_view(), lights,
+                          widths=np.array([width], np.float32), widths_interp=0, occluder=layer)
+    assert st["curves_occluded"] == dropped
+    if not dropped:  # and what shows past the edge is drawn
+        fb = _core.rasterize(rb, W, H, mesh_layer=layer)
+        free = np.ones((H, W), bool)
+        free[24:72, 24:72] = False  # the pixels the quad leaves uncovered
+        assert fb["rgba"][..., 3][free].sum() > 1.0
 
 
 @pytest.mark.parametrize("angle", [0.0, 30.0, 60.0, 89.0, 90.0])

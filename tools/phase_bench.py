@@ -8,7 +8,7 @@ two builds, install each into its own folder (pip install --target) and run this
 PYTHONPATH pointing at each in turn, interleaved (this machine's speed drifts between runs).
 
     python tools/phase_bench.py STAGE [--phase tessellate|raster|write] [--repeat N] [--resolution W H]
-                                [--save FRAME.npz]
+                                [--save FRAME.npz] [--option NAME=VALUE ...]
 
 --save writes the frame (rgba, depth, hair id, transmittance) after the last run, for bit-identity
 checks between builds (numpy.array_equal on each).
@@ -51,11 +51,17 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--resolution", type=int, nargs=2, default=(1920, 1080))
     ap.add_argument("--save", metavar="FRAME.npz")
+    ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                    help="a RenderOptions field for both phases, e.g. tile=64 (repeatable)")
     args = ap.parse_args()
     diag = Diagnostics(echo=False)
     scene = build_scene(args.stage, diagnostics=diag)
     view = resolve_view(scene.cameras(), scene.render_settings(), diag, None, None, tuple(args.resolution))
     options = RenderOptions()
+    for item in args.option:
+        name, _, text = item.partition("=")
+        kind = type(getattr(options, name))
+        setattr(options, name, text.lower() in ("1", "true", "yes") if kind is bool else kind(text))
     scene = apply_filters(scene, diag, view, None, options)
     hair = scene.hair_prims()  # the filters run here, once
 
@@ -85,7 +91,8 @@ def main() -> None:
         cpus.append(time.process_time() - c)
     print(f"{args.phase}: runs {[round(w, 3) for w in walls]} s, cpu {[round(c, 3) for c in cpus]} s")
     print(f"{args.phase} wall min {min(walls):.3f} med {statistics.median(walls):.3f} | cpu min {min(cpus):.3f} "
-          f"med {statistics.median(cpus):.3f} | segments {delegate.stats['segments']}")
+          f"med {statistics.median(cpus):.3f} | segments {delegate.stats['segments']} | hairs occluded "
+          f"{delegate.stats['hairs_occluded']} (early {delegate.stats.get('hairs_occluded_early', '-')})")
     if args.save:
         result = delegate.execute()
         np.savez(args.save, rgba=result.rgba, depth=result.depth, hair_id=result.hair_id, tr=result.transmittance)

@@ -211,7 +211,7 @@ class HairRenderDelegate:
         self.mesh_layer = None  # _core.MeshLayer once sync_meshes has drawn any triangle
         self.lights: list[dict] = []
         self.skin: list[MeshPrim] = []  # the meshes, for the skin-normal self-shadow method
-        self.stats = {"hairs_total": 0, "hairs_rendered": 0, "hairs_occluded": 0, "segments": 0, "samples": 0,
+        self.stats = {"hairs_total": 0, "hairs_rendered": 0, "hairs_occluded": 0, "hairs_occluded_early": 0, "segments": 0, "samples": 0,
                       "self_shadow": {"bake": 0, "skin": 0, "none": 0}}  # prims by the method they got
         self.times = {"tessellate": 0.0, "meshes": 0.0, "raster": 0.0}
 
@@ -275,6 +275,7 @@ class HairRenderDelegate:
             min_width_px=min_w, id_base=id_base, **kwargs)
         self.stats["hairs_rendered"] += st["curves_drawn"]
         self.stats["hairs_occluded"] += st["curves_occluded"]
+        self.stats["hairs_occluded_early"] += st["curves_occluded_early"]
         self.stats["segments"] += st["segments"]
         self.stats["samples"] += st["samples"]
         self.times["tessellate"] += time.perf_counter() - t0

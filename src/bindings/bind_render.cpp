@@ -120,6 +120,7 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
     d["segments"] = st.segments;
     d["clipped_samples"] = st.clipped_samples;
     d["curves_occluded"] = st.curves_occluded;
+    d["curves_occluded_early"] = st.curves_occluded_early;
     return d;
 }
 

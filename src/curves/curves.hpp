@@ -100,6 +100,7 @@ public:
     PrimvarSampler(const Topology& topo, const int32_t* counts, size_t curves, const PrimvarView& pv);
     bool valid() const { return pv_.values != nullptr && pv_.value_count > 0; }
     int components() const { return pv_.components; }
+    Interp interp() const { return pv_.interp; }
     // out[K]; deriv[K] (vertex data only, else zeros) when non-null
     void eval(int32_t curve, float u, float* out, float* deriv = nullptr) const;
 

@@ -39,6 +39,50 @@ inline bool project(const ViewParams& v, const CamPoint& p, double& px, double& 
     return std::isfinite(px) && std::isfinite(py);
 }
 
+// True when the camera-space box of `count` rows (K floats each: x, y, z first, the width at kWidth;
+// `width` for the whole curve when kWidth < 0), grown by a sixth of its extent on every side when
+// `grow` (Catmull-Rom's inner Bezier points), projects wholly behind the occluder: its screen
+// bounds, padded as the exact hull test pads them, and its nearest depth. False whenever the box is
+// not wholly in front of the camera or anything is not finite: the exact test decides then.
+bool box_occluded(const float* rows, int count, int K, int kWidth, bool grow, float wscale, float width,
+                  float min_width_px, const ViewParams& view, const MeshLayer& occluder) {
+    float lo[4] = {HUGE_VALF, HUGE_VALF, HUGE_VALF, HUGE_VALF}, hi[4] = {-HUGE_VALF, -HUGE_VALF, -HUGE_VALF, -HUGE_VALF};
+    const int dims = kWidth >= 0 ? 4 : 3;
+    for (int i = 0; i < count; ++i) {
+        const float* r = rows + size_t(i) * K;
+        for (int k = 0; k < dims; ++k) {
+            const float v = r[k < 3 ? k : kWidth];
+            lo[k] = std::min(lo[k], v);  // NaN leaves lo/hi as they were: caught below, per value
+            hi[k] = std::max(hi[k], v);
+            if (!std::isfinite(v)) return false;
+        }
+    }
+    if (count <= 0) return false;
+    if (grow) {
+        for (int k = 0; k < dims; ++k) {
+            const float g = (hi[k] - lo[k]) * (1.f / 6.f);
+            lo[k] -= g, hi[k] += g;
+        }
+    }
+    const double wmax = double(kWidth >= 0 ? std::max(0.f, hi[3]) : std::max(0.f, width)) * wscale;
+    const double dmin = -double(hi[2]) * (1.0 - 1e-6), dmax = -double(lo[2]);  // depth = -z
+    if (!(dmin > 0.0) || !(dmax <= view.far_clip) || !std::isfinite(wmax)) return false;
+    double x0, x1, y0, y1, scale;
+    if (view.ortho) {
+        scale = 1.0;
+        x0 = view.cx + view.sx * lo[0], x1 = view.cx + view.sx * hi[0];
+        y0 = view.cy - view.sy * hi[1], y1 = view.cy - view.sy * lo[1];
+    } else {
+        if (dmin < view.near_clip) return false;
+        scale = 1.0 / dmin;
+        const double n = 1.0 / dmin, f = 1.0 / dmax;  // X / D is extreme at the box's corners
+        x0 = view.cx + view.sx * std::min(lo[0] * n, lo[0] * f), x1 = view.cx + view.sx * std::max(hi[0] * n, hi[0] * f);
+        y0 = view.cy - view.sy * std::max(hi[1] * n, hi[1] * f), y1 = view.cy - view.sy * std::min(lo[1] * n, lo[1] * f);
+    }
+    const double pad = std::max(0.5 * wmax * view.sx * scale, 0.5 * double(min_width_px)) + 2.0;
+    return occluder.hides(float(x0 - pad), float(y0 - pad), float(x1 + pad), float(y1 + pad), float(dmin));
+}
+
 // Merged runs (mergeable_run below) stay within about 10 degrees of the first segment's direction in camera space:
 // Kajiya-Kay shading follows the tangent, and a run bending towards the viewer looks straight on
 // screen (furball 100k at 1920x1080, MAE against 32 uniform pieces per segment: 0.0026 without
@@ -315,6 +359,23 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 }
             }
             complete_segment_rows(topo, rows.data(), n, K);
+            // 0b. early occlusion culling, before any sample: every Bezier control point of the curve
+            // lies in the rows' camera-space box (grown by a sixth of its extent for Catmull-Rom's
+            // inner points), so the box's screen bounds and nearest depth bound the hull's that the
+            // exact test (1b) takes; a hair behind the mesh everywhere there costs no more than its rows
+            // (widths per vertex are in the rows; constant and uniform ones are one value per curve)
+            float curve_width = in.fallback_width;
+            const bool width_known = kWidth >= 0 || !W.valid() || W.interp() == Interp::Constant ||
+                                     W.interp() == Interp::Uniform;
+            if (in.occluder && width_known && kWidth < 0 && W.valid()) W.eval(c, 0.f, &curve_width);
+            if (in.occluder && width_known &&
+                box_occluded(rows.data(), n + segment_rows_extra(topo), K, kWidth,
+                             topo.type == CurveType::Cubic && topo.basis == Basis::CatmullRom, wscale, curve_width,
+                             in.min_width_px, view, *in.occluder)) {
+                ++S.curves_occluded;
+                ++S.curves_occluded_early;
+                continue;
+            }
             const int vstep = topo.vstep();
             auto seg_rows = [&](int s) { return rows.data() + size_t(s) * vstep * K; };
             // a sample at (segment, t): every row value with one set of basis weights
@@ -617,6 +678,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
         stats.segments += pstats[w].segments;
         stats.clipped_samples += pstats[w].clipped_samples;
         stats.curves_occluded += pstats[w].curves_occluded;
+        stats.curves_occluded_early += pstats[w].curves_occluded_early;
     }
 }
 

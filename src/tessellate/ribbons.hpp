@@ -110,6 +110,7 @@ void set_joint_directions(RibbonVertex* v, size_t count);
 struct TessellateStats {
     int64_t curves_drawn = 0, samples = 0, segments = 0, clipped_samples = 0;
     int64_t curves_occluded = 0;  // wholly behind the occluder: never shaded
+    int64_t curves_occluded_early = 0;  // of those, found from the control points' box alone (no samples)
 };
 
 void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std::vector<LightParams>& lights,
