@@ -7,6 +7,7 @@ usage, 1 for an internal fault; --debug shows the traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import traceback
 
@@ -157,5 +158,22 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
 
+def run() -> None:
+    """The console script: main(), then out of the process without tearing it down.
+
+    By then every file is written and closed (the writers are atomic: a temporary file renamed into
+    place), so what is left is freeing the stage, the scene's arrays and the ribbons one object at a
+    time: 40-50 ms after a 1M-hair render, for nothing. Output streams are flushed first; atexit
+    handlers do not run (none of ours is registered). Tests and other callers use main().
+    """
+    code = main()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (BrokenPipeError, ValueError):  # a closed pipe or stream: nothing more to say
+        pass
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

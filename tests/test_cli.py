@@ -10,7 +10,9 @@ import json
 import os
 import re
 import subprocess
+import sys
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -255,3 +257,39 @@ def test_other_commands_fail_cleanly_on_a_missing_stage(tmp_path, capsys):
         assert rc == 2, (command, err)
         assert "Traceback" not in err
         one_line(err)
+
+
+def test_progress_bar_only_on_a_terminal():
+    import io
+
+    from hairusd.commands import progress_bar
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    with progress_bar(3, "bake", "step", stream=io.StringIO()) as bar:  # a log file or a pipe: nothing drawn
+        bar.update(1)
+        bar.set_postfix_str("voxels")
+    assert type(bar).__name__ == "_NoBar"
+    term = Terminal()
+    with progress_bar(3, "bake", "step", stream=term) as bar:
+        bar.update(2)
+    assert type(bar).__module__.startswith("tqdm") and "bake:" in term.getvalue() and "0/3" in term.getvalue()
+
+
+def test_commands_start_without_tqdm_when_not_on_a_terminal(tmp_path):
+    # the progress bar's library is imported only where a bar is drawn (35 ms of start-up otherwise)
+    code = "import sys, hairusd.commands.render, hairusd.commands.bake; print('tqdm' in sys.modules)"
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "False"
+
+
+def test_console_script_flushes_its_output_before_its_fast_exit(tmp_path):
+    # cli.run leaves by os._exit: what was printed must still arrive, through a pipe, with the exit code
+    r = run(["info", str(Path(__file__).resolve().parents[1] / "sample_stages" / "hairball.usda"), "--json"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["totals"]["curves"] > 0
+    bad = run(["info", str(tmp_path / "missing.usda")], tmp_path)
+    assert bad.returncode == 2 and bad.stderr.strip()

@@ -7,10 +7,8 @@ import sys
 import time
 from pathlib import Path
 
-from tqdm import tqdm
-
 from hairusd.bake.selfshadow import bake_scene
-from hairusd.commands import frame_list
+from hairusd.commands import frame_list, progress_bar
 from hairusd.errors import Diagnostics
 from hairusd.scene.pipeline import build_scene
 from hairusd.stage.reader import open_stage
@@ -25,9 +23,8 @@ def run(args) -> int:
     writer = BakeWriter(stage.GetRootLayer(), mode, args.output)
     frames = frame_list(args.frames)
     stats = {}
-    # a step per frame for reading + voxel bake and for authoring, and one for writing the files;
-    # tqdm draws nothing when stderr is not a terminal
-    with tqdm(total=2 * len(frames) + 1, desc="bake", unit="step", disable=None, leave=False) as bar:
+    # a step per frame for reading + voxel bake and for authoring, and one for writing the files
+    with progress_bar(2 * len(frames) + 1, "bake", "step") as bar:
         for frame in frames:
             bar.set_postfix_str("voxels" if frame is None else f"frame {frame:g}: voxels")
             scene = build_scene(stage, time=frame, diagnostics=diag)

@@ -13,10 +13,8 @@ import sys
 import time
 from pathlib import Path
 
-from tqdm import tqdm
-
 from hairusd import __version__
-from hairusd.commands import frame_list
+from hairusd.commands import frame_list, progress_bar
 from hairusd.errors import Diagnostics, InputError
 from hairusd.io.images import write_exr_and_png
 from hairusd.render.delegate import RenderOptions
@@ -117,7 +115,7 @@ def run(args) -> int:
             t_sv = time.perf_counter()
             volume = shadow_volume(scene.hair_prims(), view, meshes=scene.meshes())
             fstats["time_s"]["reference_shadows"] = time.perf_counter() - t_sv
-        with tqdm(total=len(hair), desc="tessellate", unit="prim", disable=None, leave=False) as bar:
+        with progress_bar(len(hair), "tessellate", "prim") as bar:
             result = render_scene(scene, view, options, progress=bar, spp=spp, shadow_volume=volume)
         t1 = time.perf_counter()
         times = dict(result.stats.pop("times"), read=t_read)
