@@ -159,13 +159,18 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run() -> None:
-    """The console script: main(), then out of the process without tearing it down.
+    """The console script: main() with one BLAS thread, then out of the process without tearing it down.
 
     By then every file is written and closed (the writers are atomic: a temporary file renamed into
     place), so what is left is freeing the stage, the scene's arrays and the ribbons one object at a
     time: 40-50 ms after a 1M-hair render, for nothing. Output streams are flushed first; atexit
     handlers do not run (none of ours is registered). Tests and other callers use main().
     """
+    # numpy's OpenBLAS starts a thread per core and keeps them spinning after each matrix product,
+    # on the cores the core's own threads need (every big loop is the core's; numpy's products here
+    # are of 3x3 and 4x4 matrices): one BLAS thread, set before the commands first import numpy.
+    # 1M-hair render: 2.88 -> 2.75 s wall, 4.84 -> 4.61 s CPU (medians of 6, interleaved)
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     code = main()
     try:
         sys.stdout.flush()

@@ -293,3 +293,14 @@ def test_console_script_flushes_its_output_before_its_fast_exit(tmp_path):
     assert json.loads(r.stdout)["totals"]["curves"] > 0
     bad = run(["info", str(tmp_path / "missing.usda")], tmp_path)
     assert bad.returncode == 2 and bad.stderr.strip()
+
+
+def test_console_script_keeps_numpy_to_one_blas_thread(tmp_path):
+    # set before numpy's first import, so that OpenBLAS starts no spinning threads beside the core's
+    code = ("import os, sys; from hairusd import cli; assert 'numpy' not in sys.modules; "
+            "cli.main = lambda: print(os.environ.get('OPENBLAS_NUM_THREADS')) or 0; cli.run()")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                       env=env)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "1"
