@@ -461,3 +461,21 @@ def test_too_few_values_is_an_error_not_an_out_of_bounds_read(interp, rows):
     out, _ = core_eval(np.zeros((0, 3), np.float32), interp, counts, ("cubic", "catmullRom", "pinned"),
                        [1], [0.0])
     assert np.isnan(out).all()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_data_checks_count_what_numpy_counts(seed):
+    # the validation filter's counts of non-finite points and bad widths, against numpy, on arrays large
+    # enough to be split over the workers, with the bad values in rows of their own and in shared ones
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(0, 100, (300_001, 3)).astype(np.float32)
+    rows = rng.choice(len(pts), 40, replace=False)
+    cols = rng.integers(0, 3, 40)
+    pts[rows, cols] = rng.choice([np.nan, np.inf, -np.inf], 40)
+    pts[rows[:5], (cols[:5] + 1) % 3] = np.nan  # two bad values in one row count once
+    assert _core.count_nonfinite_rows(pts) == int((~np.isfinite(pts).all(axis=1)).sum())
+    assert _core.count_nonfinite_rows(np.abs(pts[np.isfinite(pts).all(axis=1)])) == 0
+    w = rng.uniform(0, 1, 500_003).astype(np.float32)
+    w[rng.choice(len(w), 60, replace=False)] = rng.choice([np.nan, np.inf, -np.inf, -1e-30, -2.0, 0.0, 3e38], 60)
+    assert _core.count_bad_widths(w) == int((~np.isfinite(w) | (w < 0)).sum())
+    assert _core.count_nonfinite_rows(np.zeros((0, 3), np.float32)) == 0

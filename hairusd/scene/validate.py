@@ -127,12 +127,8 @@ def validate_hair(hair: HairPrim, diag: Diagnostics) -> HairPrim | None:
     if total != hair.point_count:
         diag.bad_prim(*where, f"curveVertexCounts sum to {total} but there are {hair.point_count} points")
         return None
-    # min/max propagate NaN and inf: one pass without temporaries for the common all-finite case
-    # (np.isfinite(points).all(axis=1) costs ~0.25 s on 16M points, over half of reading the stage)
-    if hair.points.size and np.isfinite(hair.points.min()) and np.isfinite(hair.points.max()):
-        hair.nonfinite_points = 0
-    else:
-        hair.nonfinite_points = int((~np.isfinite(hair.points).all(axis=1)).sum())
+    # one pass on both cores (numpy's min and max took 35 ms on 16M points, on one)
+    hair.nonfinite_points = _core.count_nonfinite_rows(np.ascontiguousarray(hair.points, np.float32).reshape(-1, 3))
     if hair.nonfinite_points:
         diag.warn(f"{hair.source}: {hair.path}: {hair.nonfinite_points} NaN/inf points; "
                   "the segments that use them are not drawn")
@@ -181,7 +177,7 @@ def validate_hair(hair: HairPrim, diag: Diagnostics) -> HairPrim | None:
     hair.display_color, hair.display_opacity = resolved["display_color"], resolved["display_opacity"]
     if hair.widths is not None:
         wv = hair.widths.values
-        bad_widths = int((~np.isfinite(wv) | (wv < 0)).sum())  # zero is a legitimate taper
+        bad_widths = _core.count_bad_widths(np.ascontiguousarray(wv, np.float32))  # zero is a legitimate taper
         if bad_widths:
             diag.warn(f"{hair.source}: {hair.path}: {bad_widths} widths are negative, NaN or inf; "
                       "those parts are not drawn")

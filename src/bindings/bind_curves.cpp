@@ -91,9 +91,24 @@ nb::tuple uniform_samples_py(In<int32_t> counts, int type, int basis, int wrap, 
     return nb::make_tuple(to_numpy(std::move(cid), {n}), to_numpy(std::move(u), {n}));
 }
 
+int64_t count_nonfinite_rows_py(In<float> values) {
+    const size_t width = values.ndim() <= 1 ? 1 : row_width(values), n = values.ndim() == 0 ? 1 : values.shape(0);
+    nb::gil_scoped_release release;
+    return count_nonfinite_rows(values.data(), n, width);
+}
+
+int64_t count_bad_widths_py(In<float> values) {
+    nb::gil_scoped_release release;
+    return count_bad_widths(values.data(), values.size());
+}
+
 }  // namespace
 
 void bind_curves(nb::module_& m) {
+    m.def("count_nonfinite_rows", &count_nonfinite_rows_py, nb::arg("values"),
+          "Rows of values (N, K) with a NaN or inf among them (both cores).");
+    m.def("count_bad_widths", &count_bad_widths_py, nb::arg("values"),
+          "Values that are negative, NaN or inf (both cores); zero is a legitimate taper.");
     m.def("segment_counts", &segment_counts, nb::arg("counts"), nb::arg("type"), nb::arg("basis"),
           nb::arg("wrap"), "Segments per curve (never negative).");
     m.def("varying_counts", &varying_counts, nb::arg("counts"), nb::arg("type"), nb::arg("basis"),

@@ -242,4 +242,45 @@ void uniform_samples(const Topology& topo, const int32_t* counts, size_t curves,
     }
 }
 
+namespace {
+// Sum over workers of count(b, e) on [0, n), each worker's count kept in its own local
+template <class Count>
+int64_t parallel_count(size_t n, Count count) {
+    std::vector<int64_t> part(worker_count(), 0);
+    parallel_for(n, [&](size_t b, size_t e, unsigned w) { part[w] = count(b, e); }, 1 << 16);
+    int64_t total = 0;
+    for (int64_t v : part) total += v;
+    return total;
+}
+}  // namespace
+
+int64_t count_nonfinite_rows(const float* values, size_t rows, size_t width) {
+    // the usual answer, 0, from one flat pass that vectorises (the row loop below does not: 47 ms
+    // on 16M points, against 8)
+    const int64_t flat = parallel_count(rows * width, [&](size_t b, size_t e) {
+        int64_t bad = 0;
+        for (size_t i = b; i < e; ++i) bad += !(std::fabs(values[i]) < HUGE_VALF);  // NaN fails too
+        return bad;
+    });
+    if (flat == 0) return 0;
+    return parallel_count(rows, [&](size_t b, size_t e) {
+        int64_t bad = 0;
+        for (size_t i = b; i < e; ++i) {
+            const float* v = values + i * width;
+            bool ok = true;
+            for (size_t k = 0; k < width; ++k) ok &= std::isfinite(v[k]);
+            bad += !ok;
+        }
+        return bad;
+    });
+}
+
+int64_t count_bad_widths(const float* values, size_t count) {
+    return parallel_count(count, [&](size_t b, size_t e) {
+        int64_t bad = 0;
+        for (size_t i = b; i < e; ++i) bad += !(values[i] >= 0.f && values[i] < HUGE_VALF);  // NaN fails both
+        return bad;
+    });
+}
+
 }  // namespace hairusd

@@ -122,4 +122,9 @@ void evaluate(const Topology& topo, const int32_t* counts, size_t curves, const 
 void uniform_samples(const Topology& topo, const int32_t* counts, size_t curves, int per_segment,
                      std::vector<int32_t>& curve_out, std::vector<float>& u_out);
 
+// The validation filter's data checks, one parallel pass each: rows of `rows` x `width` values with a
+// NaN or inf among them (points), and values that are negative, NaN or inf (widths; zero is a taper).
+int64_t count_nonfinite_rows(const float* values, size_t rows, size_t width);
+int64_t count_bad_widths(const float* values, size_t count);
+
 }  // namespace hairusd
