@@ -368,7 +368,7 @@ def test_mip_level_follows_how_many_hairs_share_a_texel():
 def test_furball_body_hairs_take_the_tabby_stripes_at_their_root_uv():
     scene = build_scene(str(SAMPLES / "furball.usda"), diagnostics=Diagnostics(echo=False))
     hair = scene.hair_prims()[0]
-    colors, opacity, shading = hairtype_tables(hair)
+    colors, opacity, shading = hairtype_tables(hair).per_curve()
     body, tuft = hair.hairtype == 0, hair.hairtype == 1
     mid = colors[body, 1]  # the mapped sample
     tex = maps.load_texture(str(SAMPLES / "textures" / "tabby_stripes.tx"))
@@ -379,7 +379,7 @@ def test_furball_body_hairs_take_the_tabby_stripes_at_their_root_uv():
     assert np.allclose(colors[tuft], colors[tuft][0])  # no map: constants
     # only the hairs the filters kept are looked up; dropped ones keep the constant
     hair.curve_weight = _f32(np.r_[np.zeros(100), np.ones(hair.curve_count - 100)])
-    c2 = hairtype_tables(hair)[0]
+    c2 = hairtype_tables(hair).per_curve()[0]
     assert np.allclose(c2[100:], colors[100:]) and np.allclose(c2[:100][body[:100], 1], [0.5, 0.33, 0.17])
 
 
@@ -394,7 +394,7 @@ def test_curves_without_a_hairtype_keep_their_display_colour():
     own = _f32(rng.random((C, 3)))
     hair.display_color = Primvar("displayColor", own, "uniform")
     hair.display_opacity = Primvar("displayOpacity", _f32(np.full(C, 0.4)), "uniform")
-    colors, opacity, _ = hairtype_tables(hair)
+    colors, opacity, _ = hairtype_tables(hair).per_curve()
     plain = np.arange(C) % 2 == 0
     assert np.allclose(colors[plain], own[plain][:, None, :]) and np.allclose(opacity[plain], 0.4)
 

@@ -326,3 +326,34 @@ def test_hair_crossing_the_near_plane_is_cut_on_it():
     assert depth.min() == pytest.approx(1.0, rel=1e-3) and depth.max() == pytest.approx(5.0)
     fb = _core.rasterize(rb, W, H)
     assert np.isfinite(fb["rgba"]).all() and fb["rgba"][..., 3].sum() > 0
+
+
+def test_hairtype_tables_by_row_draw_what_per_curve_copies_draw():
+    # the tessellator reads a curve's hairtype attributes from its table row (hairtype_row) or from
+    # per-curve copies of the same rows: the images are identical, and a row outside the tables is refused
+    rng = np.random.default_rng(3)
+    n = 60
+    a = np.c_[rng.uniform(-40, 40, (n, 2)), -rng.uniform(5, 40, n)]
+    pts = np.stack([a, a + rng.uniform(-10, 10, (n, 3))], axis=1).reshape(-1, 3).astype(np.float32)
+    shading = np.array([[0.8, 0.3, 20, 1, 0.9, 0.8, 1, 1.0], [0.5, 0.6, 80, 1, 1, 1, 2, 2.0],
+                        [0.2, 0.1, 10, 0.5, 0.5, 1, 0.5, 0.5]], np.float32)
+    color = rng.uniform(0, 1, (3, 4, 3)).astype(np.float32)
+    opacity = rng.uniform(0.3, 1, (3, 2)).astype(np.float32)
+    row = rng.integers(0, 3, n).astype(np.int32)
+    common = dict(widths=np.array([2.0], np.float32), widths_interp=0)
+    lights = [distant((0.2, 0.4, 1)), distant((-1, 0.3, 0.2))]
+
+    def draw(**kw):
+        rb = _core.Ribbons()
+        _core.tessellate(rb, pts, np.full(n, 2, np.int32), 0, 0, 0, np.eye(4), ortho_view(), lights, **common, **kw)
+        return _core.rasterize(rb, W, H)
+
+    by_row = draw(hairtype_row=row, hairtype_shading=shading, hairtype_color=color, hairtype_opacity=opacity)
+    copies = draw(curve_shading=shading[row], strand_color=color[row], strand_opacity=opacity[row])
+    mixed = draw(hairtype_row=row, hairtype_shading=shading, strand_color=color[row], hairtype_opacity=opacity)
+    for key in ("rgba", "depth", "hair_id", "transmittance"):
+        assert np.array_equal(by_row[key], copies[key]), key
+        assert np.array_equal(mixed[key], copies[key]), key
+    assert by_row["rgba"][..., 3].sum() > 50
+    with pytest.raises(ValueError, match="hairtype_row"):
+        draw(hairtype_row=np.where(row == 2, 3, row).astype(np.int32), hairtype_shading=shading)

@@ -90,13 +90,45 @@ def _root_values(pv, hair: HairPrim, components: int) -> np.ndarray:
     return np.asarray(_per_curve(pv, hair), np.float32).reshape(hair.curve_count, components)
 
 
-def hairtype_tables(hair: HairPrim, diagnostics=None):
-    """Per-curve colour (C, S, 3) and opacity (C, So) samples root -> tip, and shading (C, 8).
+@dataclass
+class HairtypeTables:
+    """A prim's hairtype attributes for the tessellator: a row per hairtype (plus one, last, for curves
+    without a valid hairtype) and each curve's row. Colour and opacity are per curve only where they
+    must be (``curve_color`` (C, S, 3), ``curve_opacity`` (C, So)): a texture map looked up at each
+    hair's root, or curves without a hairtype carrying their own display colour or opacity. A copy per
+    curve of everything was 80 MB of fresh pages for 1M hairs, written on one core.
+    """
 
-    Built from the prim's hairtypes by indexing one small table per hairtype (no per-point work: the
-    core interpolates along each strand). A sample with a texture map takes the map's value at each
-    hair's root uv (render.maps: all hairs of the hairtype in one core call per map). Curves without a
-    (valid) hairtype keep their displayColor / displayOpacity. None when the prim has no hairtypes.
+    row: np.ndarray  # (C,) int32
+    shading: np.ndarray  # (R, 8): kd ks exponent spec_rgb density width_scale
+    color: np.ndarray  # (R, S, 3) root -> tip
+    opacity: np.ndarray  # (R, So)
+    curve_color: np.ndarray | None = None
+    curve_opacity: np.ndarray | None = None
+
+    def tessellate_kwargs(self) -> dict:
+        kw = dict(hairtype_row=self.row, hairtype_shading=self.shading)
+        kw.update(strand_color=self.curve_color) if self.curve_color is not None else kw.update(hairtype_color=self.color)
+        if self.curve_opacity is not None:
+            kw.update(strand_opacity=self.curve_opacity)
+        else:
+            kw.update(hairtype_opacity=self.opacity)
+        return kw
+
+    def per_curve(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(colour (C, S, 3), opacity (C, So), shading (C, 8)) of every curve (for inspection and tests)."""
+        color = self.curve_color if self.curve_color is not None else self.color[self.row]
+        opacity = self.curve_opacity if self.curve_opacity is not None else self.opacity[self.row]
+        return color, opacity, self.shading[self.row]
+
+
+def hairtype_tables(hair: HairPrim, diagnostics=None) -> HairtypeTables | None:
+    """The prim's hairtype attributes (HairtypeTables): colour and opacity samples root -> tip, shading.
+
+    Built from the prim's hairtypes (no per-point work: the core interpolates along each strand). A
+    sample with a texture map takes the map's value at each hair's root uv (render.maps: all hairs of
+    the hairtype in one core call per map). Curves without a (valid) hairtype keep their displayColor /
+    displayOpacity. None when the prim has no hairtypes.
     """
     types = list(hair.hair_types)
     if hair.hairtype is None or not types or not any(types):
@@ -120,22 +152,30 @@ def hairtype_tables(hair: HairPrim, diagnostics=None):
         opac[i] = _resample(len(ht.opacity), So) @ ht.opacity.astype(np.float32)
         shading[i] = (ht.diffuse, ht.specular, ht.specular_exponent, *ht.specular_color, ht.shadow_density,
                       ht.width_scale)
-    row = np.where(hair.hairtype >= 0, hair.hairtype, n - 1)
+    row = np.where(hair.hairtype >= 0, hair.hairtype, n - 1).astype(np.int32)
     if any(ht is None for ht in types):
-        row = np.where(np.isin(row, [i for i, ht in enumerate(types) if ht is None]), n - 1, row)
-    col_c, op_c, sh_c = (np.take(t, row, axis=0) for t in (colors, opac, shading))  # (take: half fancy indexing's time)
+        row = np.where(np.isin(row, [i for i, ht in enumerate(types) if ht is None]), n - 1, row).astype(np.int32)
+    tables = HairtypeTables(row, shading, colors, opac)
+    mapped = [ht is not None and any(ht.color_maps) for ht in types]
+    mapped_opacity = [ht is not None and any(ht.opacity_maps) for ht in types]
     plain = row == n - 1
-    if plain.any():  # their own display colour and opacity, not the prim's first value
-        if hair.display_color is not None and hair.display_color.interpolation != "constant":
-            col_c[plain] = _root_values(hair.display_color, hair, 3)[plain][:, None, :]
-        if hair.display_opacity is not None and hair.display_opacity.interpolation != "constant":
-            op_c[plain] = _root_values(hair.display_opacity, hair, 1)[plain]
-    _apply_maps(hair, types, row, col_c, op_c, diagnostics)
-    return np.ascontiguousarray(col_c), np.ascontiguousarray(op_c), np.ascontiguousarray(sh_c)
+    own_color = hair.display_color is not None and hair.display_color.interpolation != "constant" and plain.any()
+    own_opacity = hair.display_opacity is not None and hair.display_opacity.interpolation != "constant" and plain.any()
+    if any(mapped) or own_color:
+        tables.curve_color = colors[row]
+        if own_color:  # their own display colour, not the prim's first value
+            tables.curve_color[plain] = _root_values(hair.display_color, hair, 3)[plain][:, None, :]
+    if any(mapped_opacity) or own_opacity:
+        tables.curve_opacity = opac[row]
+        if own_opacity:
+            tables.curve_opacity[plain] = _root_values(hair.display_opacity, hair, 1)[plain]
+    _apply_maps(hair, types, row, tables.curve_color, tables.curve_opacity, diagnostics)
+    return tables
 
 
 def _apply_maps(hair: HairPrim, types, row, col_c, op_c, diagnostics=None) -> None:
-    """Overwrites the mapped samples of col_c (C, S, 3) / op_c (C, So) with lookups at the root uv.
+    """Overwrites the mapped samples of col_c (C, S, 3) / op_c (C, So) with lookups at the root uv
+    (either is None where no hairtype maps it).
 
     Only the hairs the scene filters kept are looked up; the MIP level comes from all the hairs of the
     hairtype, so that it does not change as filters drop hairs.
@@ -151,7 +191,8 @@ def _apply_maps(hair: HairPrim, types, row, col_c, op_c, diagnostics=None) -> No
                      "the constant samples are used", diagnostics)
         return
     alive = hair.curve_weight > 0 if hair.curve_weight is not None else None
-    S, So = col_c.shape[1], op_c.shape[1]
+    S = col_c.shape[1] if col_c is not None else 0
+    So = op_c.shape[1] if op_c is not None else 0
     for i, ht in mapped:
         members = np.flatnonzero(row == i)
         sel = members[alive[members]] if alive is not None else members
@@ -161,7 +202,7 @@ def _apply_maps(hair: HairPrim, types, row, col_c, op_c, diagnostics=None) -> No
         for values, paths, out, width, is_color in ((ht.color, ht.color_maps, col_c, S, True),
                                                       (ht.opacity, ht.opacity_maps, op_c, So, False)):
             todo = [(k, p) for k, p in enumerate(paths[:len(values)]) if p]
-            if not todo:
+            if not todo or out is None:  # (out is None where no hairtype maps this attribute)
                 continue
             k_n = len(values)
             direct = k_n == width  # the table holds the hairtype's own samples: write the lookups in place
@@ -239,7 +280,7 @@ class HairRenderDelegate:
         kwargs = {}
         ht = hairtype_tables(hair, getattr(self, "diagnostics", None))
         if ht is not None:
-            kwargs.update(strand_color=ht[0], strand_opacity=ht[1], curve_shading=ht[2])
+            kwargs.update(ht.tessellate_kwargs())
         else:
             if hair.display_color is not None:
                 kwargs.update(color=hair.display_color.values, color_interp=hair.display_color.interp_code)

@@ -3,6 +3,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <cstdint>
 #include <optional>
 
 #include "bindings/ndarray_util.hpp"
@@ -56,6 +57,8 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
                        std::optional<In<float>> normals, int normals_interp, std::optional<In<float>> ss_normal,
                        std::optional<In<float>> ss_depth, float ss_scale, std::optional<In<float>> curve_shading,
                        std::optional<In<float>> strand_color, std::optional<In<float>> strand_opacity,
+                       std::optional<In<int32_t>> hairtype_row, std::optional<In<float>> hairtype_shading,
+                       std::optional<In<float>> hairtype_color, std::optional<In<float>> hairtype_opacity,
                        std::optional<In<float>> curve_weight, std::optional<In<float>> curve_width_scale,
                        const ShadowVolume* shadow_volume, const MeshLayer* occluder,
                        std::vector<float> shading, float width_scale, float fallback_width, float tolerance_px, float max_piece_px,
@@ -93,6 +96,32 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
                 "strand_opacity must be (curves, samples)");
         in.strand_opacity = strand_opacity->data();
         in.opacity_samples = int(strand_opacity->shape(1));
+    }
+    if (hairtype_row && hairtype_row->size() > 0) {
+        require(hairtype_row->size() == in.curves, "hairtype_row must have one row index per curve");
+        size_t rows = SIZE_MAX;  // the fewest rows of the tables given: every index must be below it
+        if (hairtype_shading) {
+            require(hairtype_shading->ndim() == 2 && hairtype_shading->shape(1) == 8, "hairtype_shading must be (rows, 8)");
+            rows = std::min(rows, hairtype_shading->shape(0));
+            if (!in.curve_shading) in.hairtype_shading = hairtype_shading->data();
+        }
+        if (hairtype_color && !in.strand_color) {
+            require(hairtype_color->ndim() == 3 && hairtype_color->shape(2) == 3 && hairtype_color->shape(1) > 0,
+                    "hairtype_color must be (rows, samples, 3)");
+            rows = std::min(rows, hairtype_color->shape(0));
+            in.hairtype_color = hairtype_color->data();
+            in.color_samples = int(hairtype_color->shape(1));
+        }
+        if (hairtype_opacity && !in.strand_opacity) {
+            require(hairtype_opacity->ndim() == 2 && hairtype_opacity->shape(1) > 0, "hairtype_opacity must be (rows, samples)");
+            rows = std::min(rows, hairtype_opacity->shape(0));
+            in.hairtype_opacity = hairtype_opacity->data();
+            in.opacity_samples = int(hairtype_opacity->shape(1));
+        }
+        const int32_t* row = hairtype_row->data();
+        for (size_t c = 0; c < in.curves; ++c)
+            require(row[c] >= 0 && size_t(row[c]) < rows, "hairtype_row: an index outside the tables");
+        in.hairtype_row = row;
     }
     in.shading.kk = {shading[0], shading[1], shading[2]};
     in.shading.specular_color = {shading[3], shading[4], shading[5]};
@@ -305,6 +334,8 @@ void bind_render(nb::module_& m) {
           nb::arg("ss_normal").none() = nb::none(), nb::arg("ss_depth").none() = nb::none(),
           nb::arg("ss_scale") = 1.f, nb::arg("curve_shading").none() = nb::none(),
           nb::arg("strand_color").none() = nb::none(), nb::arg("strand_opacity").none() = nb::none(),
+          nb::arg("hairtype_row").none() = nb::none(), nb::arg("hairtype_shading").none() = nb::none(),
+          nb::arg("hairtype_color").none() = nb::none(), nb::arg("hairtype_opacity").none() = nb::none(),
           nb::arg("curve_weight").none() = nb::none(), nb::arg("curve_width_scale").none() = nb::none(),
           nb::arg("shadow_volume").none() = nb::none(), nb::arg("occluder").none() = nb::none(),
           nb::arg("shading") = std::vector<float>{0.8f, 0.3f, 60.f, 1.f, 1.f, 1.f, 1.f},

@@ -331,8 +331,15 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
             KajiyaKay kk = in.shading.kk;
             Vec3 spec_col = in.shading.specular_color;
             float density = in.shading.shadow_density, wscale = in.width_scale;
-            if (in.curve_shading) {
-                const float* cs = in.curve_shading + size_t(c) * 8;
+            // the curve's hairtype attributes: its own rows where given, else its hairtype's
+            const size_t trow = in.hairtype_row ? size_t(in.hairtype_row[c]) : 0;
+            const float* cs = in.curve_shading ? in.curve_shading + size_t(c) * 8
+                              : in.hairtype_shading ? in.hairtype_shading + trow * 8 : nullptr;
+            const float* strand_color = in.strand_color ? in.strand_color + size_t(c) * in.color_samples * 3
+                                        : in.hairtype_color ? in.hairtype_color + trow * in.color_samples * 3 : nullptr;
+            const float* strand_opacity = in.strand_opacity ? in.strand_opacity + size_t(c) * in.opacity_samples
+                                          : in.hairtype_opacity ? in.hairtype_opacity + trow * in.opacity_samples : nullptr;
+            if (cs) {
                 kk = {cs[0], cs[1], cs[2]};
                 spec_col = {cs[3], cs[4], cs[5]};
                 density = cs[6];
@@ -602,7 +609,7 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                 const float u = smp.u;
                 const float along = u / float(nseg);  // 0 at the root, 1 at the tip
                 float alpha = 1.f;
-                if (in.strand_opacity) strand_sample(in.strand_opacity + size_t(c) * in.opacity_samples, in.opacity_samples, 1, along, &alpha);
+                if (strand_opacity) strand_sample(strand_opacity, in.opacity_samples, 1, along, &alpha);
                 else if (Op.valid()) Op.eval(c, u, &alpha);
                 alpha = std::clamp(std::isfinite(alpha) ? alpha : 1.f, 0.f, 1.f) * std::min(curve_weight, 1.f);
                 if (in.min_width_px > 0.f && 2.f * radius < in.min_width_px) {
@@ -610,8 +617,8 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     radius = 0.5f * in.min_width_px;
                 }
                 Vec3 color{0.5f, 0.5f, 0.5f};
-                if (in.strand_color) {
-                    strand_sample(in.strand_color + size_t(c) * in.color_samples * 3, in.color_samples, 3, along, tmp);
+                if (strand_color) {
+                    strand_sample(strand_color, in.color_samples, 3, along, tmp);
                     color = {tmp[0], tmp[1], tmp[2]};
                 } else if (Col.valid()) {
                     Col.eval(c, u, tmp);

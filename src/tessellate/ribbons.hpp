@@ -58,6 +58,13 @@ struct HairInput {
     int color_samples = 0;
     const float* strand_opacity = nullptr;  // (C, So)
     int opacity_samples = 0;
+    // optional per-hairtype tables, a row per hairtype (the per-curve arrays above win where given):
+    // curve c takes row hairtype_row[c], so that the curves need not each carry a copy (80 MB of
+    // fresh pages for 1M hairs, written on one core)
+    const int32_t* hairtype_row = nullptr;     // (C,), each in [0, rows of the tables)
+    const float* hairtype_shading = nullptr;   // (R, 8), as curve_shading
+    const float* hairtype_color = nullptr;     // (R, S, 3), S = color_samples
+    const float* hairtype_opacity = nullptr;   // (R, So), So = opacity_samples
     HairShading shading;
     float width_scale = 1.f;
     float fallback_width = 0.f;  // world width when none is authored (0: min_width_px applies)
