@@ -418,7 +418,8 @@ void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams&
     parallel_for(in.curves, [&](size_t b, size_t e, unsigned w) {
         std::vector<float>& G = grids[w];
         G.assign(size_t(gw) * gh, 0.f);
-        std::vector<float> px, seg;
+        // at most 10 points (below), so 9 pieces: on the stack
+        float px[10 * 3], seg[9 * 5];
         for (size_t ci = b; ci < e; ++ci) {
             const int32_t c = int32_t(ci);
             const int nc = in.counts[c];
@@ -426,7 +427,6 @@ void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams&
             // at most 9 of the control points, ends included: enough for a density and a mean width
             const int stride = std::max(1, (nc - 1 + 7) / 8), n = (nc - 1) / stride + 1 + ((nc - 1) % stride ? 1 : 0);
             const float* P = in.points + voff[size_t(c)] * 3;
-            px.resize(size_t(n) * 3);
             const bool per_point = W.per_point();
             const float* wv = per_point ? W.curve_values(c) : nullptr;
             double wsum = 0.0;
@@ -454,7 +454,7 @@ void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams&
                 w_px[size_t(c)] = float(wsum / wn * view.sx) * (per_point ? 1.f : meanw) * scale_of(in, c);
             }
             // the drawable pieces of the polygon and their total length
-            seg.clear();
+            size_t nseg5 = 0;
             double total = 0.0;
             for (int i = 0; i + 1 < n; ++i) {
                 const float* a = &px[size_t(i) * 3];
@@ -462,9 +462,8 @@ void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams&
                 if (a[2] == 0.f || q[2] == 0.f) continue;
                 const float dx = q[0] - a[0], dy = q[1] - a[1], l = std::sqrt(dx * dx + dy * dy);
                 if (!(l > 0.f) || !std::isfinite(l)) continue;
-                const size_t at = seg.size();
-                seg.resize(at + 5);
-                float* o = &seg[at];
+                float* o = &seg[nseg5];
+                nseg5 += 5;
                 o[0] = a[0], o[1] = a[1], o[2] = dx, o[3] = dy, o[4] = l;
                 total += l;
             }
@@ -473,7 +472,7 @@ void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams&
             const double step = total / ns;
             const float mass = float(step) * weight[c];
             double next = 0.5 * step, start = 0.0;  // arc position of the next sample, of the piece
-            for (size_t k = 0; k < seg.size(); k += 5) {
+            for (size_t k = 0; k < nseg5; k += 5) {
                 const double l = seg[k + 4];
                 while (next < start + l) {
                     const double t = (next - start) / l;
@@ -520,7 +519,7 @@ void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams&
             int dn = 0;
             const float* P = in.points + voff[size_t(c)] * 3;
             for (int k = 0; k < 5; ++k) {
-                const int i = int(std::lround(double(k) * (n - 1) / 4.0));
+                const int i = (k * (n - 1) + 2) / 4;  // lround(k (n - 1) / 4): non-negative, halves up
                 const P3 q = to_cam(in.to_camera, P + size_t(i) * 3);
                 const float qf[3] = {float(q.x), float(q.y), float(q.z)};
                 double x, y, inv_d;
