@@ -196,6 +196,18 @@ void merge(std::vector<FilterStats>& part, FilterStats& out) {
 
 // -- clipping -----------------------------------------------------------------------------------
 
+namespace {
+// Point i (in camera space, rounded to float as the hull's box is) strictly inside every plane.
+bool point_inside(const FilterCurves& in, int64_t i, const std::vector<Plane>& planes) {
+    const P3 q = to_cam(in.to_camera, in.points + size_t(i) * 3);
+    const double x = float(q.x), y = float(q.y), z = float(q.z);
+    const double eps = 1e-6 * (1.0 + std::fabs(x) + std::fabs(y) + std::fabs(z));
+    for (const Plane& pl : planes)
+        if (!(pl.a * x + pl.b * y + pl.c * z + pl.d > eps)) return false;  // NaN: not inside
+    return true;
+}
+}  // namespace
+
 void clip_curves(const FilterCurves& in, const ViewParams& view, const ClipParams& p, float* weight,
                  FilterStats& stats) {
     const std::vector<int64_t> voff = prefix_offsets(in.counts, in.curves);
@@ -212,6 +224,10 @@ void clip_curves(const FilterCurves& in, const ViewParams& view, const ClipParam
             const int n = in.counts[c], nseg = segment_count(in.topo, n);
             if (nseg <= 0) continue;  // draws nothing anyway
             ++S.judged;
+            // a control point inside every plane is inside the hull's box, which then cannot lie
+            // outside any plane: the root decides most visible hairs alone, before any other point is
+            // transformed (a margin of a few ulps for the box's own rounding)
+            if (point_inside(in, voff[size_t(c)], planes)) continue;
             curve_to_cam(in, voff, c, cam);
             // camera-space box of a hull of the curve: its control points hold every bezier, bspline and
             // linear segment (convex hulls), plus pinned phantoms; Catmull-Rom adds each segment's inner
