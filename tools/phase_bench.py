@@ -21,7 +21,8 @@ import statistics
 import tempfile
 import time
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the console script sets it (hairusd.cli.run)
+import numpy as np  # noqa: E402
 
 import hairusd  # noqa: F401  (registers the schema before any stage opens)
 from hairusd.errors import Diagnostics
