@@ -94,3 +94,38 @@ def test_exr_channels_types_and_windows(tmp_path):
     assert hair[2, 3] == 42 and hair[0, 0] == 0 and hair.max() == 42  # id + 1, 0 where no hair
     write_exr(str(path), rgba, depth, ids, trans, half=False)
     assert str(oiio.ImageInput.open(str(path)).spec().channelformats[0]) == "float"
+
+
+def test_half_rounding_matches_numpy_on_a_dense_sample_of_floats():
+    # the EXR's float -> half (round to nearest even; overflow to inf, subnormals, signed zeros) against
+    # numpy's astype(float16), on every 409th float32 bit pattern and the boundaries around each regime
+    bits = np.arange(0, 1 << 32, 409, dtype=np.uint64).astype(np.uint32)
+    edges = np.array([0x00000000, 0x80000000, 0x33000000, 0x33000001, 0x387fffff, 0x38800000, 0x38800001,
+                      0x477fe000, 0x477fefff, 0x477ff000, 0x477fffff, 0x47800000, 0x7f7fffff, 0x7f800000,
+                      0xff800000, 0x7fc00000, 0x7f800001], np.uint32)
+    f = np.concatenate([bits, edges, edges | np.uint32(0x80000000)]).view(np.float32)
+    with np.errstate(over="ignore"):
+        ref = f.astype(np.float16)
+    got = _core.to_half(f).view(np.float16)
+    nan = np.isnan(f)
+    assert np.array_equal(got[~nan].view(np.uint16), ref[~nan].view(np.uint16))
+    assert np.isnan(got[nan]).all()
+
+
+def test_exr_channels_are_the_frame_in_the_files_types():
+    rng = np.random.default_rng(2)
+    h, w = 37, 53
+    rgba = rng.uniform(-0.1, 70000, (h, w, 4)).astype(np.float32)
+    depth = rng.uniform(1, 100, (h, w)).astype(np.float32)
+    depth.flat[[0, 5, 9]] = [np.inf, np.nan, -np.inf]
+    hair_id = rng.integers(-1, 2**31 - 1, (h, w)).astype(np.int32)
+    tr = rng.uniform(0, 1, (h, w)).astype(np.float32)
+    for half in (True, False):
+        ch = _core.exr_channels(rgba, depth, hair_id, tr, half=half)
+        kind = np.float16 if half else np.float32
+        with np.errstate(over="ignore"):
+            assert np.array_equal(ch["rgba_planes"].view(kind), rgba.transpose(2, 0, 1).astype(kind))
+            assert np.array_equal(ch["transmittance"].view(kind), tr.astype(kind))
+        big = np.finfo(np.float32).max
+        assert np.array_equal(ch["depth"], np.nan_to_num(depth, nan=big, posinf=big, neginf=big))
+        assert np.array_equal(ch["hair_id"], hair_id.view(np.uint32) + np.uint32(1))

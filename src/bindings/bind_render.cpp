@@ -7,7 +7,9 @@
 #include <optional>
 
 #include "bindings/ndarray_util.hpp"
+#include "common/parallel.hpp"
 #include "bindings/view_params.hpp"
+#include "image/exr_channels.hpp"
 #include "image/srgb.hpp"
 #include "raster/composite.hpp"
 #include "tessellate/ribbons.hpp"
@@ -284,6 +286,43 @@ void bind_render(nb::module_& m) {
         }
         return to_numpy(std::move(out), {h, w, size_t(4)});
     }, nb::arg("rgba"), "Premultiplied linear RGBA (H, W, 4) -> straight-alpha 8-bit sRGB (H, W, 4).");
+    m.def("exr_channels", [](In<float> rgba, In<float> depth, In<int32_t> hair_id, In<float> transmittance, bool half) {
+        require(rgba.ndim() == 3 && rgba.shape(2) == 4, "rgba must be (H, W, 4)");
+        const size_t h = rgba.shape(0), w = rgba.shape(1), n = h * w;
+        require(depth.size() == n && hair_id.size() == n && transmittance.size() == n,
+                "depth, hair_id and transmittance must have one value per pixel");
+        const size_t bytes = half ? 2 : 4;
+        std::vector<uint8_t> planes(4 * n * bytes), tr(n * bytes);
+        std::vector<float> z(n);
+        std::vector<uint32_t> id(n);
+        {
+            nb::gil_scoped_release release;
+            exr_channels(rgba.data(), depth.data(), hair_id.data(), transmittance.data(), n, half,
+                         ExrChannels{planes.data(), z.data(), id.data(), tr.data()});
+        }
+        nb::dict d;
+        d["rgba_planes"] = to_numpy(std::move(planes), {size_t(4), h, w * bytes});
+        d["transmittance"] = to_numpy(std::move(tr), {h, w * bytes});
+        d["depth"] = to_numpy(std::move(z), {h, w});
+        d["hair_id"] = to_numpy(std::move(id), {h, w});
+        return d;
+    }, nb::arg("rgba"), nb::arg("depth"), nb::arg("hair_id"), nb::arg("transmittance"), nb::arg("half") = true,
+    "The EXR's channels in one threaded pass: rgba_planes (4, H, W) and transmittance (H, W) as half or float "
+    "(raw bytes: view them as float16 / float32), depth with non-finite values as the largest float, hair_id + 1.");
+    m.def("to_half", [](In<float> values) {
+        std::vector<size_t> shape(values.ndim());
+        for (size_t i = 0; i < values.ndim(); ++i) shape[i] = values.shape(i);
+        std::vector<uint16_t> out(values.size());
+        {
+            nb::gil_scoped_release release;
+            const float* v = values.data();
+            uint16_t* o = out.data();
+            parallel_for(values.size(), [&](size_t b, size_t e, unsigned) {
+                for (size_t i = b; i < e; ++i) o[i] = float_to_half(v[i]);
+            }, 1 << 15);
+        }
+        return to_numpy(std::move(out), shape);
+    }, nb::arg("values"), "float32 -> IEEE half bits (uint16), same shape (the EXR writer's rounding, for checks).");
     nb::class_<MeshLayer>(m, "MeshLayer", "Opaque meshes z-buffered at the image's resolution (drawn before hair).")
         .def("__init__", [](MeshLayer* self, In<float> tris, In<float> colors, int width, int height) {
             require(width >= 1 && height >= 1 && double(width) * double(height) <= 1.0e9, "bad resolution");
