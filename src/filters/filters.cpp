@@ -327,13 +327,14 @@ void cull_curves(const FilterCurves& in, const float* ss_normal, const ViewParam
                 for (int j = 0; j < 3; ++j) out[j] /= l;
                 return true;
             };
-            double nsum[3] = {0, 0, 0}, centre[3] = {0, 0, 0}, ncam[3];
+            // the centre of the hair's points in object space, transformed once (the transform is
+            // affine: the centre of the transformed points, for one transform instead of n)
+            double nsum[3] = {0, 0, 0}, osum[3] = {0, 0, 0}, ncam[3];
             int valid = 0;
             for (int i = 0; i < n; ++i) {
                 const float* q = in.points + (o + i) * 3;
-                const P3 pc = to_cam(M, q);
-                if (std::isfinite(pc.x) && std::isfinite(pc.y) && std::isfinite(pc.z)) {
-                    centre[0] += pc.x; centre[1] += pc.y; centre[2] += pc.z;
+                if (std::isfinite(q[0]) && std::isfinite(q[1]) && std::isfinite(q[2])) {
+                    osum[0] += q[0]; osum[1] += q[1]; osum[2] += q[2];
                     ++valid;
                 }
                 if (p.mean_normal || i == 0) {
@@ -354,6 +355,10 @@ void cull_curves(const FilterCurves& in, const float* ss_normal, const ViewParam
             }
             double E[3] = {0, 0, 1};
             if (!view.ortho) {
+                const double inv_n = 1.0 / valid, mean[3] = {osum[0] * inv_n, osum[1] * inv_n, osum[2] * inv_n};
+                const double centre[3] = {mean[0] * M[0] + mean[1] * M[4] + mean[2] * M[8] + M[12],
+                                          mean[0] * M[1] + mean[1] * M[5] + mean[2] * M[9] + M[13],
+                                          mean[0] * M[2] + mean[1] * M[6] + mean[2] * M[10] + M[14]};
                 const double l = std::sqrt(centre[0] * centre[0] + centre[1] * centre[1] + centre[2] * centre[2]);
                 if (l > 0.0) for (int j = 0; j < 3; ++j) E[j] = -centre[j] / l;
             }
