@@ -355,6 +355,30 @@ def test_texture_lookup_bilinear_wraps_and_flip():
         [pytest.approx([0.1, 0.2, 0.3])]
 
 
+@pytest.mark.parametrize("level", [0.0, 0.4, 2.7, 8.0])
+def test_lookups_in_place_equal_the_gathered_lookups(level):
+    # maps.lookup_rows (the hairs' lookups written into their rows of the per-curve table) gives the
+    # values of color_lookup / opacity_lookup on the gathered uv, bit for bit, fallback included
+    tex = maps.load_texture(str(SAMPLES / "textures" / "tabby_stripes.tx"))
+    rng = np.random.default_rng(int(level * 10))
+    C = 20_000
+    uv = _f32(rng.uniform(-0.5, 1.5, (C, 2)))
+    uv[rng.choice(C, 50, replace=False)] = np.nan
+    rows = np.sort(rng.choice(C, C // 2, replace=False)).astype(np.int64)
+    fallback = [0.5, 0.33, 0.17]
+    out = np.full((C, 3, 3), 7.0, np.float32)
+    maps.lookup_rows(tex, uv, rows, level, 0, fallback, out, 1)
+    assert np.array_equal(out[rows, 1], maps.color_lookup(tex, uv[rows], level, fallback))
+    untouched = np.ones(C, bool)
+    untouched[rows] = False
+    assert (out[untouched] == 7.0).all() and (out[rows][:, [0, 2]] == 7.0).all()
+    op = np.full((C, 2), 7.0, np.float32)
+    maps.lookup_rows(tex, uv, rows, level, 0, 0.25, op[:, :, None], 0)
+    assert np.array_equal(op[rows, 0], maps.opacity_lookup(tex, uv[rows], level, 0.25))
+    with pytest.raises(ValueError, match="rows"):
+        maps.lookup_rows(tex, uv, np.array([C], np.int64), level, 0, fallback, out, 1)
+
+
 def test_mip_level_follows_how_many_hairs_share_a_texel():
     tex = maps.load_texture(str(SAMPLES / "textures" / "tabby_stripes.tx"))
     assert tex is not None and len(tex.levels) == 9 and tex.levels[0].shape == (128, 256, 3)

@@ -198,7 +198,7 @@ def _apply_maps(hair: HairPrim, types, row, col_c, op_c, diagnostics=None) -> No
         sel = members[alive[members]] if alive is not None else members
         if not len(sel):
             continue
-        uv = uv_all[sel]
+        uv = None  # gathered only where the lookups cannot go in place
         for values, paths, out, width, is_color in ((ht.color, ht.color_maps, col_c, S, True),
                                                       (ht.opacity, ht.opacity_maps, op_c, So, False)):
             todo = [(k, p) for k, p in enumerate(paths[:len(values)]) if p]
@@ -209,19 +209,22 @@ def _apply_maps(hair: HairPrim, types, row, col_c, op_c, diagnostics=None) -> No
             samples = None if direct else np.empty((len(sel),) + values.shape, np.float32)
             if samples is not None:
                 samples[:] = values.astype(np.float32)
+                uv = uv_all[sel] if uv is None else uv
             for k, path in todo:
                 tex = maps.load_texture(path, diagnostics)
                 if tex is None:
                     continue
                 level = maps.mip_level(tex, uv_all[members])
+                if direct:  # in place, in the core: no gather of the hairs' uv, no scatter of the values
+                    channel = 0 if is_color or tex.alpha_channel < 0 else tex.alpha_channel
+                    maps.lookup_rows(tex, uv_all, sel, level, channel, values[k],
+                                     out if is_color else out[:, :, None], k)
+                    continue
                 if is_color:
                     got = maps.color_lookup(tex, uv, level, values[k])
                 else:
                     got = maps.opacity_lookup(tex, uv, level, float(values[k]))
-                if direct:
-                    out[sel, k] = got
-                else:
-                    samples[:, k] = got
+                samples[:, k] = got
             if not direct:  # resample to the table's sample count, as the constants were
                 R = _resample(k_n, width)
                 res = np.zeros((len(sel), width) + values.shape[1:], np.float32)

@@ -131,6 +131,22 @@ def lookup(tex: Texture, uv: np.ndarray, level: float, first: int, count: int,
     return out
 
 
+def lookup_rows(tex: Texture, uv_all: np.ndarray, rows: np.ndarray, level: float, first: int, fallback,
+                out: np.ndarray, sample: int) -> None:
+    """``lookup`` of the curves ``rows`` at their uv (uv_all (C, 2)), written in place into
+    out[rows, sample, :] (out (C, S, count) float32), bit for bit the same values, without the gather
+    of the rows' uv, the two levels' arrays, their blend and the scatter (about 70 MB of fresh pages
+    for 1M hairs, which cost more than the lookups)."""
+    count = out.shape[2]
+    fb = [float(v) for v in np.broadcast_to(np.asarray(fallback, np.float32), (count,))]
+    ws, wt = tex.wrap
+    l0 = int(np.floor(level))
+    frac = level - l0
+    hi = tex.levels[l0 + 1] if frac > 1e-3 and l0 + 1 < len(tex.levels) else None
+    _core.texture_lookup_rows(tex.levels[l0], hi, float(frac), np.ascontiguousarray(uv_all, np.float32),
+                              np.ascontiguousarray(rows, np.int64), out, sample, ws, wt, first, fb)
+
+
 def color_lookup(tex: Texture, uv: np.ndarray, level: float, fallback) -> np.ndarray:
     """(n, 3) RGB; grey (one-channel) maps give grey."""
     return lookup(tex, uv, level, 0, 3, fallback)

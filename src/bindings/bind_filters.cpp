@@ -132,13 +132,8 @@ nb::tuple lod_py(In<float> points, In<int32_t> counts, int type, int basis, int 
                           to_numpy(std::move(frac), {C}), stats_dict(st));
 }
 
-Out<float> texture_py(In<float> texels, In<float> st, int wrap_s, int wrap_t, int first, int count,
-                      std::vector<float> fallback) {
+TextureLevel level_of(const In<float>& texels, int wrap_s, int wrap_t) {
     require(texels.ndim() == 3, "texels must be (height, width, channels)");
-    require(st.ndim() == 2 && st.shape(1) == 2, "st must be (n, 2)");
-    require(wrap_s >= 0 && wrap_s <= 3 && wrap_t >= 0 && wrap_t <= 3, "unknown wrap mode");
-    require(count >= 1 && first >= 0, "channel range");
-    require(fallback.empty() || fallback.size() == size_t(count), "fallback needs one value per channel");
     TextureLevel tex;
     tex.texels = texels.data();
     tex.height = int(texels.shape(0));
@@ -146,6 +141,16 @@ Out<float> texture_py(In<float> texels, In<float> st, int wrap_s, int wrap_t, in
     tex.channels = int(texels.shape(2));
     tex.wrap_s = TexWrap(wrap_s);
     tex.wrap_t = TexWrap(wrap_t);
+    return tex;
+}
+
+Out<float> texture_py(In<float> texels, In<float> st, int wrap_s, int wrap_t, int first, int count,
+                      std::vector<float> fallback) {
+    require(st.ndim() == 2 && st.shape(1) == 2, "st must be (n, 2)");
+    require(wrap_s >= 0 && wrap_s <= 3 && wrap_t >= 0 && wrap_t <= 3, "unknown wrap mode");
+    require(count >= 1 && first >= 0, "channel range");
+    require(fallback.empty() || fallback.size() == size_t(count), "fallback needs one value per channel");
+    const TextureLevel tex = level_of(texels, wrap_s, wrap_t);
     const size_t n = st.shape(0);
     std::vector<float> out(n * size_t(count), 0.f);
     if (!fallback.empty())
@@ -157,9 +162,34 @@ Out<float> texture_py(In<float> texels, In<float> st, int wrap_s, int wrap_t, in
     return to_numpy(std::move(out), {n, size_t(count)});
 }
 
+void texture_rows_py(In<float> lo, std::optional<In<float>> hi, double frac, In<float> st, In<int64_t> rows,
+                     nb::ndarray<float, nb::c_contig, nb::device::cpu> out, int sample, int wrap_s, int wrap_t,
+                     int first, std::vector<float> fallback) {
+    require(wrap_s >= 0 && wrap_s <= 3 && wrap_t >= 0 && wrap_t <= 3, "unknown wrap mode");
+    require(st.ndim() == 2 && st.shape(1) == 2, "st must be (curves, 2)");
+    require(out.ndim() == 3 && out.shape(0) == st.shape(0), "out must be (curves, samples, channels)");
+    const int count = int(out.shape(2));
+    require(count >= 1 && count <= 4 && first >= 0 && fallback.size() == size_t(count), "channel range and fallback");
+    require(sample >= 0 && size_t(sample) < out.shape(1), "sample outside out");
+    const int64_t C = int64_t(st.shape(0));
+    const int64_t* r = rows.data();
+    for (size_t i = 0; i < rows.size(); ++i) require(r[i] >= 0 && r[i] < C, "rows outside st");
+    const TextureLevel tlo = level_of(lo, wrap_s, wrap_t);
+    TextureLevel thi;
+    if (hi) thi = level_of(*hi, wrap_s, wrap_t);
+    nb::gil_scoped_release release;
+    texture_trilinear_rows(tlo, hi ? &thi : nullptr, frac, st.data(), r, rows.size(), first, count,
+                           fallback.data(), out.data() + size_t(sample) * count, out.shape(1) * size_t(count));
+}
+
 }  // namespace
 
 void bind_filters(nb::module_& m) {
+    m.def("texture_lookup_rows", &texture_rows_py, nb::arg("lo"), nb::arg("hi").none(), nb::arg("frac"),
+          nb::arg("st"), nb::arg("rows"), nb::arg("out"), nb::arg("sample"), nb::arg("wrap_s") = 2,
+          nb::arg("wrap_t") = 1, nb::arg("first") = 0, nb::arg("fallback") = std::vector<float>{},
+          "Trilinear lookups (levels lo and hi, hi's weight frac; hi None: lo alone) of the curves `rows` at "
+          "their st (curves, 2), written in place into out[rows, sample, :] (out (curves, samples, channels)).");
     m.def("clip_curves", &clip_py, nb::arg("points"), nb::arg("counts"), nb::arg("type"), nb::arg("basis"),
           nb::arg("wrap"), nb::arg("to_camera"), nb::arg("view"), nb::arg("widths").none() = nb::none(),
           nb::arg("widths_interp") = 0, nb::arg("width_scale").none() = nb::none(),

@@ -3,6 +3,7 @@
 // (hairusd/render/maps.py); the lookup of every hair at once is here.
 #pragma once
 #include <cstddef>
+#include <cstdint>
 
 namespace hairusd {
 
@@ -19,5 +20,13 @@ struct TextureLevel {
 // centres at half-integers. Writes out[i * count + k]; non-finite coordinates leave out[i] untouched
 // (the caller's fallback). Channels past the image's repeat its last one (grey maps give grey RGB).
 void texture_bilinear(const TextureLevel& tex, const float* st, size_t n, int first, int count, float* out);
+
+// The lookups of the hairs `rows` (n indices into st (C, 2)), trilinear between `lo` and `hi` (hi null:
+// lo alone) with hi's weight `frac`, written in place: out[row * row_stride + k] for k < count (<= 4).
+// A coordinate that is not finite gives `fallback` (count values), blended as a lookup is: the values
+// of texture_bilinear on each level blended in float, bit for bit, without the arrays in between.
+void texture_trilinear_rows(const TextureLevel& lo, const TextureLevel* hi, double frac, const float* st,
+                            const int64_t* rows, size_t n, int first, int count, const float* fallback, float* out,
+                            size_t row_stride);
 
 }  // namespace hairusd
