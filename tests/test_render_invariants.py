@@ -357,3 +357,17 @@ def test_hairtype_tables_by_row_draw_what_per_curve_copies_draw():
     assert by_row["rgba"][..., 3].sum() > 50
     with pytest.raises(ValueError, match="hairtype_row"):
         draw(hairtype_row=np.where(row == 2, 3, row).astype(np.int32), hairtype_shading=shading)
+
+
+@pytest.mark.parametrize("tile", [32, 7])
+def test_every_pixel_is_written_with_no_hair_at_all(tile):
+    # the frame's planes start uninitialised: the raster must write every pixel of every tile, partial
+    # tiles at the right and bottom edges included, with nothing to draw (and with a mesh alone)
+    fb = _core.rasterize(_core.Ribbons(), 45, 38, tile=tile)
+    assert (fb["rgba"] == 0).all() and np.isinf(fb["depth"]).all()
+    assert (fb["hair_id"] == -1).all() and (fb["transmittance"] == 1).all()
+    quad = np.array([[0, 0, 5, 45, 0, 5, 45, 38, 5]], np.float32)
+    fb = _core.rasterize(_core.Ribbons(), 45, 38, quad, np.array([[0.5, 0.25, 1.0]], np.float32), tile=tile)
+    covered = fb["rgba"][..., 3] == 1
+    assert covered.sum() > 500 and (fb["hair_id"] == -1).all() and (fb["transmittance"] == 1).all()
+    assert np.isinf(fb["depth"][~covered]).all() and np.allclose(fb["depth"][covered], 5, atol=1e-5)

@@ -21,10 +21,10 @@ template <class T>
 using Out = nb::ndarray<nb::numpy, T>;
 
 // Moves a std::vector into a numpy array that owns it.
-template <class T>
-Out<T> to_numpy(std::vector<T>&& v, std::initializer_list<size_t> shape) {
-    auto* heap = new std::vector<T>(std::move(v));
-    nb::capsule owner(heap, [](void* p) noexcept { delete static_cast<std::vector<T>*>(p); });
+template <class T, class A>
+Out<T> to_numpy(std::vector<T, A>&& v, std::initializer_list<size_t> shape) {
+    auto* heap = new std::vector<T, A>(std::move(v));
+    nb::capsule owner(heap, [](void* p) noexcept { delete static_cast<std::vector<T, A>*>(p); });
     return Out<T>(heap->data(), shape.size(), shape.begin(), owner);
 }
 

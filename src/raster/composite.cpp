@@ -37,10 +37,10 @@ void Framebuffer::resize(int w, int h) {
     width = w;
     height = h;
     const size_t n = size_t(w) * size_t(h);
-    rgba.assign(n * 4, 0.f);
-    depth.assign(n, kInf);
-    hair_id.assign(n, -1);
-    transmittance.assign(n, 1.f);
+    rgba.resize(n * 4);
+    depth.resize(n);
+    hair_id.resize(n);
+    transmittance.resize(n);
 }
 
 namespace {
@@ -54,6 +54,11 @@ struct BinEntry {
     float z;
     uint32_t box;
     const RibbonVertex* v;
+    // a user-provided constructor that leaves the entry as it is: the bins are sized before they are
+    // filled, and value-initialising them wrote every page of them (100 MB for 1M hairs) on one core
+    // before the two workers' fill wrote them again
+    BinEntry() {}
+    BinEntry(float z_, uint32_t box_, const RibbonVertex* v_) : z(z_), box(box_), v(v_) {}
 };
 constexpr uint32_t kWholeTile = 0xffffffffu;
 

@@ -10,6 +10,8 @@
 // no double coverage.
 #pragma once
 #include <cstdint>
+#include <memory>
+#include <utility>
 #include <vector>
 
 #include "raster/mesh_layer.hpp"
@@ -17,12 +19,36 @@
 
 namespace hairusd {
 
+// An allocator whose vectors leave new elements of trivial types uninitialised (resize writes nothing).
+template <class T>
+struct UninitAllocator : std::allocator<T> {
+    template <class U>
+    struct rebind {
+        using other = UninitAllocator<U>;
+    };
+    UninitAllocator() = default;
+    template <class U>
+    UninitAllocator(const UninitAllocator<U>&) noexcept {}
+    template <class U>
+    void construct(U* p) noexcept {
+        ::new (static_cast<void*>(p)) U;  // default-initialised: nothing for floats and ints
+    }
+    template <class U, class... Args>
+    void construct(U* p, Args&&... args) {
+        ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+    }
+};
+template <class T>
+using UninitVector = std::vector<T, UninitAllocator<T>>;
+
+// The raster writes every pixel of every tile, so the planes start uninitialised: filling them first
+// was 56 MB written on one core at 1920x1080 before the workers wrote them again.
 struct Framebuffer {
     int width = 0, height = 0;
-    std::vector<float> rgba;      // premultiplied, 4 per pixel
-    std::vector<float> depth;     // nearest visible surface (inf where none)
-    std::vector<int32_t> hair_id; // hair contributing most (-1 where none)
-    std::vector<float> transmittance;  // composited self-shadow transmittance of the hair
+    UninitVector<float> rgba;      // premultiplied, 4 per pixel
+    UninitVector<float> depth;     // nearest visible surface (inf where none)
+    UninitVector<int32_t> hair_id; // hair contributing most (-1 where none)
+    UninitVector<float> transmittance;  // composited self-shadow transmittance of the hair
     void resize(int w, int h);
 };
 
