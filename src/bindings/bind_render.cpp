@@ -279,7 +279,7 @@ void bind_render(nb::module_& m) {
     m.def("srgb8", [](In<float> rgba) {
         require(rgba.ndim() == 3 && rgba.shape(2) == 4, "rgba must be (H, W, 4)");
         const size_t h = rgba.shape(0), w = rgba.shape(1);
-        std::vector<uint8_t> out(h * w * 4);
+        UninitVector<uint8_t> out(h * w * 4);  // every byte written below
         {
             nb::gil_scoped_release release;
             srgb8_from_premultiplied(rgba.data(), h * w, out.data());
@@ -292,9 +292,9 @@ void bind_render(nb::module_& m) {
         require(depth.size() == n && hair_id.size() == n && transmittance.size() == n,
                 "depth, hair_id and transmittance must have one value per pixel");
         const size_t bytes = half ? 2 : 4;
-        std::vector<uint8_t> planes(4 * n * bytes), tr(n * bytes);
-        std::vector<float> z(n);
-        std::vector<uint32_t> id(n);
+        UninitVector<uint8_t> planes(4 * n * bytes), tr(n * bytes);  // every value written below
+        UninitVector<float> z(n);
+        UninitVector<uint32_t> id(n);
         {
             nb::gil_scoped_release release;
             exr_channels(rgba.data(), depth.data(), hair_id.data(), transmittance.data(), n, half,

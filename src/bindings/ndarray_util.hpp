@@ -28,10 +28,10 @@ Out<T> to_numpy(std::vector<T, A>&& v, std::initializer_list<size_t> shape) {
     return Out<T>(heap->data(), shape.size(), shape.begin(), owner);
 }
 
-template <class T>
-Out<T> to_numpy(std::vector<T>&& v, const std::vector<size_t>& shape) {
-    auto* heap = new std::vector<T>(std::move(v));
-    nb::capsule owner(heap, [](void* p) noexcept { delete static_cast<std::vector<T>*>(p); });
+template <class T, class A>
+Out<T> to_numpy(std::vector<T, A>&& v, const std::vector<size_t>& shape) {
+    auto* heap = new std::vector<T, A>(std::move(v));
+    nb::capsule owner(heap, [](void* p) noexcept { delete static_cast<std::vector<T, A>*>(p); });
     return Out<T>(heap->data(), shape.size(), shape.data(), owner);
 }
 

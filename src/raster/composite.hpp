@@ -10,36 +10,13 @@
 // no double coverage.
 #pragma once
 #include <cstdint>
-#include <memory>
-#include <utility>
 #include <vector>
 
+#include "common/uninit.hpp"
 #include "raster/mesh_layer.hpp"
 #include "tessellate/ribbons.hpp"
 
 namespace hairusd {
-
-// An allocator whose vectors leave new elements of trivial types uninitialised (resize writes nothing).
-template <class T>
-struct UninitAllocator : std::allocator<T> {
-    template <class U>
-    struct rebind {
-        using other = UninitAllocator<U>;
-    };
-    UninitAllocator() = default;
-    template <class U>
-    UninitAllocator(const UninitAllocator<U>&) noexcept {}
-    template <class U>
-    void construct(U* p) noexcept {
-        ::new (static_cast<void*>(p)) U;  // default-initialised: nothing for floats and ints
-    }
-    template <class U, class... Args>
-    void construct(U* p, Args&&... args) {
-        ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
-    }
-};
-template <class T>
-using UninitVector = std::vector<T, UninitAllocator<T>>;
 
 // The raster writes every pixel of every tile, so the planes start uninitialised: filling them first
 // was 56 MB written on one core at 1920x1080 before the workers wrote them again.
