@@ -479,3 +479,15 @@ def test_data_checks_count_what_numpy_counts(seed):
     w[rng.choice(len(w), 60, replace=False)] = rng.choice([np.nan, np.inf, -np.inf, -1e-30, -2.0, 0.0, 3e38], 60)
     assert _core.count_bad_widths(w) == int((~np.isfinite(w) | (w < 0)).sum())
     assert _core.count_nonfinite_rows(np.zeros((0, 3), np.float32)) == 0
+
+
+def test_vertex_offsets_of_many_curves_split_over_the_workers():
+    # the per-curve vertex offsets (a threaded prefix sum) as seen through evaluation: linear curves whose
+    # vertex values are their indices give, at u = 0, each curve's first vertex
+    rng = np.random.default_rng(9)
+    counts = rng.integers(2, 9, 300_001).astype(np.int32)
+    values = np.arange(int(counts.sum()), dtype=np.float32) % 4096  # exact in float32
+    curve = np.arange(counts.size, dtype=np.int32)
+    got, _ = _core.evaluate(values, 3, counts, 0, 0, 0, curve, np.zeros(counts.size, np.float32))
+    first = np.concatenate([[0], np.cumsum(counts[:-1], dtype=np.int64)])
+    assert np.array_equal(got, (first % 4096).astype(np.float32))

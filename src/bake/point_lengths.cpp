@@ -28,7 +28,7 @@ inline void curve_shares(const float* points, int64_t a, int64_t z, float* out) 
 }  // namespace
 
 void point_length_shares(const float* points, const int32_t* counts, size_t curves, float* out) {
-    const std::vector<int64_t> off = prefix_offsets(counts, curves);
+    const Offsets off = prefix_offsets(counts, curves);
     parallel_for(curves, [&](size_t b, size_t e, unsigned) {
         for (size_t c = b; c < e; ++c) curve_shares(points, off[c], off[c + 1], out);
     }, 1024);
@@ -36,7 +36,7 @@ void point_length_shares(const float* points, const int32_t* counts, size_t curv
 
 void point_hair_areas(const float* points, const int32_t* counts, size_t curves, const float* widths,
                       float scale, float* out) {
-    const std::vector<int64_t> off = prefix_offsets(counts, curves);
+    const Offsets off = prefix_offsets(counts, curves);
     parallel_for(curves, [&](size_t b, size_t e, unsigned) {
         for (size_t c = b; c < e; ++c) {
             const int64_t a = off[c], z = off[c + 1];

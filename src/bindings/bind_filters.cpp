@@ -8,6 +8,7 @@
 #include <string>
 
 #include "bindings/ndarray_util.hpp"
+#include "common/uninit.hpp"
 #include "bindings/view_params.hpp"
 #include "filters/filters.hpp"
 #include "filters/texture.hpp"
@@ -121,7 +122,7 @@ nb::tuple lod_py(In<float> points, In<int32_t> counts, int type, int basis, int 
     p.min_fraction = min_fraction;
     p.cell_px = cell_px;
     p.seed = seed;
-    std::vector<float> scale(in.curves, 1.f), frac(in.curves, 1.f);
+    UninitVector<float> scale(in.curves), frac(in.curves);  // lod_curves writes every curve's
     FilterStats st;
     {
         nb::gil_scoped_release release;

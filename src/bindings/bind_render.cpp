@@ -7,6 +7,7 @@
 #include <optional>
 
 #include "bindings/ndarray_util.hpp"
+#include "common/uninit.hpp"
 #include "common/parallel.hpp"
 #include "bindings/view_params.hpp"
 #include "image/exr_channels.hpp"

@@ -65,9 +65,23 @@ int varying_count(const Topology& topo, int n) {
     return topo.periodic() ? s : s + 1;
 }
 
-std::vector<int64_t> prefix_offsets(const int32_t* counts, size_t curves) {
-    std::vector<int64_t> off(curves + 1, 0);
-    for (size_t c = 0; c < curves; ++c) off[c + 1] = off[c] + std::max<int32_t>(0, counts[c]);
+Offsets prefix_offsets(const int32_t* counts, size_t curves) {
+    Offsets off(curves + 1);
+    off[0] = 0;
+    // two passes over the same split into workers' ranges: each range's total, then each range's
+    // running sums from the totals before it
+    const unsigned workers = worker_count();
+    std::vector<int64_t> total(workers + 1, 0);
+    parallel_for(curves, [&](size_t b, size_t e, unsigned w) {
+        int64_t sum = 0;
+        for (size_t c = b; c < e; ++c) sum += std::max<int32_t>(0, counts[c]);
+        total[w + 1] = sum;
+    }, 1 << 16);
+    for (unsigned w = 0; w < workers; ++w) total[w + 1] += total[w];
+    parallel_for(curves, [&](size_t b, size_t e, unsigned w) {
+        int64_t at = total[w];
+        for (size_t c = b; c < e; ++c) off[c + 1] = at += std::max<int32_t>(0, counts[c]);
+    }, 1 << 16);
     return off;
 }
 

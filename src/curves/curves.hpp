@@ -9,6 +9,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/uninit.hpp"
+
 namespace hairusd {
 
 enum class CurveType : int { Linear = 0, Cubic = 1 };
@@ -35,8 +37,11 @@ int segment_count(const Topology& topo, int n);
 // USD rule (one per segment boundary; periodic curves share the last).
 int varying_count(const Topology& topo, int n);
 
-// Per-curve offsets into a vertex (or varying) array: size curves+1.
-std::vector<int64_t> prefix_offsets(const int32_t* counts, size_t curves);
+// Per-curve offsets into a vertex (or varying) array: size curves+1 (negative counts count as 0).
+// Threaded, into pages the workers touch first (8 MB for 1M curves; the filters and the tessellator
+// each take them).
+using Offsets = UninitVector<int64_t>;
+Offsets prefix_offsets(const int32_t* counts, size_t curves);
 
 // Evaluates a K-component primvar at samples (curve index, u). `values` is laid
 // out per `interp`; for vertex data the curve basis is used, for varying data
@@ -109,7 +114,7 @@ private:
     const int32_t* counts_;
     size_t curves_;
     PrimvarView pv_;
-    std::vector<int64_t> off_;      // vertex offsets, or varying offsets
+    Offsets off_;                   // vertex offsets, or varying offsets
     std::vector<int32_t> ycount_;   // varying values per curve
 };
 

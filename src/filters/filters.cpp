@@ -23,7 +23,7 @@ inline P3 to_cam(const double* M, const float* p) {
 
 // One curve's control points in camera space (float after the double-precision transform: camera-space
 // coordinates are small where precision matters, near the eye).
-inline void curve_to_cam(const FilterCurves& in, const std::vector<int64_t>& voff, int32_t c, std::vector<float>& cam) {
+inline void curve_to_cam(const FilterCurves& in, const Offsets& voff, int32_t c, std::vector<float>& cam) {
     const int n = std::max(0, in.counts[c]);
     cam.resize(size_t(n) * 3);
     const float* P = in.points + voff[size_t(c)] * 3;
@@ -41,7 +41,7 @@ inline void curve_to_cam(const FilterCurves& in, const std::vector<int64_t>& vof
 // nothing.
 class CurveWidths {
 public:
-    CurveWidths(const FilterCurves& in, const std::vector<int64_t>& voff) : in_(in), voff_(voff) {
+    CurveWidths(const FilterCurves& in, const Offsets& voff) : in_(in), voff_(voff) {
         const PrimvarView& w = in.widths;
         if (!w.values || w.value_count == 0) return;
         has_ = true;
@@ -114,7 +114,7 @@ public:
 
 private:
     const FilterCurves& in_;
-    const std::vector<int64_t>& voff_;
+    const Offsets& voff_;
     bool has_ = false, bad_vertex_ = false;
     float gmax_ = 0.f;
     double gsum_ = 0.0;
@@ -210,7 +210,7 @@ bool point_inside(const FilterCurves& in, int64_t i, const std::vector<Plane>& p
 
 void clip_curves(const FilterCurves& in, const ViewParams& view, const ClipParams& p, float* weight,
                  FilterStats& stats) {
-    const std::vector<int64_t> voff = prefix_offsets(in.counts, in.curves);
+    const Offsets voff = prefix_offsets(in.counts, in.curves);
     const CurveWidths W(in, voff);
     const std::vector<Plane> planes = frustum(view, std::max(0.0, p.margin_px));
     std::vector<FilterStats> part(worker_count());
@@ -294,7 +294,7 @@ float cull_factor(float angle, float fade, float cull) {
 
 void cull_curves(const FilterCurves& in, const float* ss_normal, const ViewParams& view, const CullParams& p,
                  float* weight, FilterStats& stats) {
-    const std::vector<int64_t> voff = prefix_offsets(in.counts, in.curves);
+    const Offsets voff = prefix_offsets(in.counts, in.curves);
     // normals go object -> camera through the inverse transpose: n_cam[j] = sum_i n[i] inv(M3)[j][i]
     const double* M = in.to_camera;
     const double a = M[0], b = M[1], c3 = M[2], d = M[4], e = M[5], f = M[6], g = M[8], h = M[9], k = M[10];
@@ -415,7 +415,7 @@ float lod_weight(float rank, float s, float band) {
 
 void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams& p, float* weight,
                 float* width_scale_out, float* fraction_out, FilterStats& stats) {
-    const std::vector<int64_t> voff = prefix_offsets(in.counts, in.curves);
+    const Offsets voff = prefix_offsets(in.counts, in.curves);
     const CurveWidths W(in, voff);
     const int cell = std::max(1, p.cell_px);
     const int gw = (view.width + cell - 1) / cell + 2, gh = (view.height + cell - 1) / cell + 2;

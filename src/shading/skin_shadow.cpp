@@ -273,7 +273,7 @@ SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t c
                             const float* root_normals, float* normal, float* depth, size_t density_samples,
                             const float* root_curvature) {
     SkinShadowStats st;
-    const std::vector<int64_t> off = prefix_offsets(counts, curves);
+    const Offsets off = prefix_offsets(counts, curves);
     std::atomic<int64_t> from_skin{0}, from_segment{0}, fallback{0};
     std::vector<HairLayer> layers(curves);
     std::vector<char> skin_normal(curves, 0);  // the hair's normal is its root's skin normal

@@ -242,7 +242,7 @@ size_t Ribbons::strip_count() const {
 void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std::vector<LightParams>& lights,
                           Ribbons& out, TessellateStats& stats) {
     const Topology topo = in.topo;
-    const std::vector<int64_t> vertex_offset = prefix_offsets(in.counts, in.curves);
+    const Offsets vertex_offset = prefix_offsets(in.counts, in.curves);
     const size_t total_points = size_t(vertex_offset[in.curves]);
     const PrimvarSampler W(topo, in.counts, in.curves, in.widths);
     const PrimvarSampler Col(topo, in.counts, in.curves, in.color);
