@@ -6,6 +6,7 @@
 #include <limits>
 
 #include "common/fastmath.hpp"
+#include "common/parallel.hpp"
 
 namespace hairusd {
 
@@ -38,8 +39,13 @@ void raster_meshes(const float* tris, const float* colors, size_t count, int wid
     const size_t n = size_t(width) * size_t(height);
     out.width = width;
     out.height = height;
-    out.depth.assign(n, kInf);
-    out.rgb.assign(n * 3, 0.f);
+    // cleared by the workers (32 MB of fresh pages at 1920x1080: on one core, most of the layer's time)
+    out.depth.resize(n);
+    out.rgb.resize(n * 3);
+    parallel_for(n, [&](size_t b, size_t e, unsigned) {
+        std::fill(out.depth.begin() + b, out.depth.begin() + e, kInf);
+        std::fill(out.rgb.begin() + b * 3, out.rgb.begin() + e * 3, 0.f);
+    }, 1 << 16);
     for (size_t t = 0; t < count; ++t) {
         const float* v = tris + t * 9;
         bool ok = true;

@@ -5,12 +5,14 @@
 #include <cstddef>
 #include <vector>
 
+#include "common/uninit.hpp"
+
 namespace hairusd {
 
 struct MeshLayer {
     int width = 0, height = 0;
-    std::vector<float> depth;  // per pixel: nearest mesh depth (inf where empty)
-    std::vector<float> rgb;    // per pixel: the mesh's colour
+    UninitVector<float> depth;  // per pixel: nearest mesh depth (inf where empty)
+    UninitVector<float> rgb;    // per pixel: the mesh's colour
     static constexpr int kBlock = 8;
     int blocks_x = 0, blocks_y = 0;
     std::vector<float> block_far;  // per 8x8 block: its farthest mesh depth (inf if any pixel is empty)
