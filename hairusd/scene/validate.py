@@ -35,8 +35,9 @@ class PrimvarSizes:
         counts = np.ascontiguousarray(hair.counts, np.int32)
         varying = int(_core.varying_counts(counts, t, b, w).sum())
         pinned = hair.wrap == "pinned" and hair.curve_type == "cubic" and hair.basis != "bezier"
-        alt = int(np.maximum(counts.astype(np.int64) - 2, 0).sum()) if pinned else None
-        return cls(1, int(counts.size), varying, alt, int(counts.astype(np.int64).sum()))
+        # max(n - 2, 0) = max(n, 2) - 2; sums in int64 without int64 copies of the counts
+        alt = int(np.maximum(counts, 2).sum(dtype=np.int64)) - 2 * int(counts.size) if pinned else None
+        return cls(1, int(counts.size), varying, alt, int(counts.sum(dtype=np.int64)))
 
     def matches(self, interpolation: str, size: int) -> bool:
         if interpolation == "varying" and self.varying_pinned_alt is not None and size == self.varying_pinned_alt:
@@ -123,7 +124,7 @@ def validate_hair(hair: HairPrim, diag: Diagnostics) -> HairPrim | None:
     if counts.min() < 0:
         diag.bad_prim(*where, "negative curveVertexCounts")
         return None
-    total = int(counts.astype(np.int64).sum())
+    total = int(counts.sum(dtype=np.int64))
     if total != hair.point_count:
         diag.bad_prim(*where, f"curveVertexCounts sum to {total} but there are {hair.point_count} points")
         return None
