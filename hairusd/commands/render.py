@@ -59,7 +59,9 @@ def filter_settings(args) -> FilterSettings:
 
 def run(args) -> int:
     stage_path = args.stage or str(default_stage_path())
+    t_open = time.perf_counter()
     stage = open_stage(stage_path)
+    t_open = time.perf_counter() - t_open  # counted in the first frame's read (and total)
     diag = Diagnostics(strict=args.strict)
     frames = frame_list(args.frames, args.frame)
     options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)),
@@ -80,7 +82,8 @@ def run(args) -> int:
     warned_unbaked = False
     all_stats = []
     for frame in frames:
-        t0 = time.perf_counter()
+        t0 = time.perf_counter() - t_open
+        t_open = 0.0
         scene = build_scene(stage, time=frame, diagnostics=diag)
         hair = scene.hair_prims()
         t_read = time.perf_counter() - t0
