@@ -449,6 +449,26 @@ def _render(base, view, settings, options=None):
     return render_scene(scene, view, options), filter_stats(scene)
 
 
+def test_hairtype_tables_built_ahead_of_the_filters_render_the_same_frame(furball):
+    # the render command builds the tables from the validated prims on a thread while the filters run;
+    # the filters only spare the lookups of the hairs they drop, which are not drawn: the same image
+    import concurrent.futures
+
+    from hairusd.render.frame import prefetch_hairtype_tables
+
+    base, view = furball
+    options = RenderOptions()
+    plain, _ = _render(base, view, FilterSettings(), options)
+    scene = apply_filters(base, base.diagnostics, view, FilterSettings(), options)
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+        tables = prefetch_hairtype_tables(base.hair_prims(), pool, base.diagnostics)
+        scene.hair_prims()  # the filters, meanwhile
+        ahead = render_scene(scene, view, options, hairtype_tables=tables)
+    assert any(h.curve_weight is not None and (h.curve_weight == 0).any() for h in scene.hair_prims())
+    for key in ("rgba", "depth", "hair_id", "transmittance"):
+        assert np.array_equal(getattr(plain, key), getattr(ahead, key)), key
+
+
 def _moved(view, eye, rotation=np.eye(3)):
     c2w = np.linalg.inv(view.world_to_camera)
     new = c2w.copy()

@@ -6,6 +6,7 @@ one dropped.
 """
 from __future__ import annotations
 
+import concurrent.futures
 import json
 import os
 import resource
@@ -18,7 +19,7 @@ from hairusd.commands import frame_list, progress_bar
 from hairusd.errors import Diagnostics, InputError
 from hairusd.io.images import write_exr_and_png
 from hairusd.render.delegate import RenderOptions
-from hairusd.render.frame import hair_bounds, render_scene
+from hairusd.render.frame import hair_bounds, prefetch_hairtype_tables, render_scene
 from hairusd.render.reference import REFERENCE_SPP, reference_options, shadow_volume
 from hairusd.render.view import resolve_view
 from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
@@ -98,28 +99,33 @@ def run(args) -> int:
             out = os.path.splitext(out)[0] + ".exr"
         out = _frame_path(out, frame if frame is not None else 0, len(frames) > 1)
         scene = apply_filters(scene, diag, view, settings, options)
-        scene.hair_prims()
-        fstats = filter_stats(scene)
-        if fstats["cull_unbaked_prims"] and not notes:
-            unbaked = fstats["cull_unbaked_prims"]
-            more = f" and {len(unbaked) - 1} more prim(s)" if len(unbaked) > 1 else ""
-            notes.append(f"{unbaked[0]}{more} without a self-shadow bake: rendered unculled "
-                         f"(run 'hairusd bake' to cull)")
-            print(f"hairusd: note: {notes[-1]}", file=sys.stderr)
-        if options.self_shadow == "bake" and not reference and not warned_unbaked:
-            unbaked = [h.path for h in scene.hair_prims() if not h.baked]
-            warned_unbaked = bool(unbaked)
-            if unbaked:
+        # the hairtype tables do not need the filters: they are built on a thread while the filters'
+        # core calls run without the GIL, and render_scene takes them
+        with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+            tables = prefetch_hairtype_tables(hair, pool, diag)
+            scene.hair_prims()
+            fstats = filter_stats(scene)
+            if fstats["cull_unbaked_prims"] and not notes:
+                unbaked = fstats["cull_unbaked_prims"]
                 more = f" and {len(unbaked) - 1} more prim(s)" if len(unbaked) > 1 else ""
-                diag.warn(f"--self-shadow bake: {unbaked[0]}{more} without a self-shadow bake: rendered without "
-                          "self-shadowing (run 'hairusd bake', or use --self-shadow skin)")
-        volume = None
-        if reference:
-            t_sv = time.perf_counter()
-            volume = shadow_volume(scene.hair_prims(), view, meshes=scene.meshes())
-            fstats["time_s"]["reference_shadows"] = time.perf_counter() - t_sv
-        with progress_bar(len(hair), "tessellate", "prim") as bar:
-            result = render_scene(scene, view, options, progress=bar, spp=spp, shadow_volume=volume)
+                notes.append(f"{unbaked[0]}{more} without a self-shadow bake: rendered unculled "
+                             f"(run 'hairusd bake' to cull)")
+                print(f"hairusd: note: {notes[-1]}", file=sys.stderr)
+            if options.self_shadow == "bake" and not reference and not warned_unbaked:
+                unbaked = [h.path for h in scene.hair_prims() if not h.baked]
+                warned_unbaked = bool(unbaked)
+                if unbaked:
+                    more = f" and {len(unbaked) - 1} more prim(s)" if len(unbaked) > 1 else ""
+                    diag.warn(f"--self-shadow bake: {unbaked[0]}{more} without a self-shadow bake: rendered without "
+                              "self-shadowing (run 'hairusd bake', or use --self-shadow skin)")
+            volume = None
+            if reference:
+                t_sv = time.perf_counter()
+                volume = shadow_volume(scene.hair_prims(), view, meshes=scene.meshes())
+                fstats["time_s"]["reference_shadows"] = time.perf_counter() - t_sv
+            with progress_bar(len(hair), "tessellate", "prim") as bar:
+                result = render_scene(scene, view, options, progress=bar, spp=spp, shadow_volume=volume,
+                                      hairtype_tables=tables)
         t1 = time.perf_counter()
         times = dict(result.stats.pop("times"), read=t_read)
         for name, secs in fstats["time_s"].items():

@@ -271,7 +271,9 @@ class HairRenderDelegate:
             if diagnostics is not None:
                 diagnostics.warn("the stage has no lights: using a default key light and fill")
 
-    def sync_hair(self, hair: HairPrim, id_base: int) -> None:
+    def sync_hair(self, hair: HairPrim, id_base: int, tables=None) -> None:
+        """Tessellate and shade one prim into the ribbons. ``tables``: its hairtype_tables, or a future
+        of them, when they were built ahead (render_scene's ``hairtype_tables``)."""
         t0 = time.perf_counter()
         opt = self.options
         self.stats["hairs_total"] += hair.curve_count
@@ -281,7 +283,10 @@ class HairRenderDelegate:
         to_camera = np.ascontiguousarray(hair.to_world @ self.view.world_to_camera)
         ty, bs, wr = hair.codes
         kwargs = {}
-        ht = hairtype_tables(hair, getattr(self, "diagnostics", None))
+        if tables is None:
+            ht = hairtype_tables(hair, getattr(self, "diagnostics", None))
+        else:
+            ht = tables.result() if hasattr(tables, "result") else tables
         if ht is not None:
             kwargs.update(ht.tessellate_kwargs())
         else:

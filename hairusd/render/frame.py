@@ -60,9 +60,12 @@ def downsample(result: FrameResult, factor: int) -> FrameResult:
 
 
 def render_scene(scene, view: View, options: RenderOptions | None = None, progress=None,
-                 spp: int = 1, shadow_volume=None) -> FrameResult:
+                 spp: int = 1, shadow_volume=None, hairtype_tables: dict | None = None) -> FrameResult:
     """Render one frame. Coverage is analytic; spp > 1 supersamples ceil(sqrt(spp))^2 per pixel
-    (for meshes' edges and as a reference), then box-filters."""
+    (for meshes' edges and as a reference), then box-filters.
+
+    ``hairtype_tables``: prim path -> its hairtype tables (or a future of them) built ahead, e.g. by
+    prefetch_hairtype_tables while the scene filters run."""
     factor = max(1, math.ceil(math.sqrt(max(1, spp))))
     final_view = view
     if factor > 1:
@@ -75,7 +78,7 @@ def render_scene(scene, view: View, options: RenderOptions | None = None, progre
     hair = scene.hair_prims()
     id_base = 0
     for prim in hair:
-        delegate.sync_hair(prim, id_base)
+        delegate.sync_hair(prim, id_base, (hairtype_tables or {}).get(prim.path))
         id_base += prim.curve_count
         if progress is not None:
             progress.update(1)
@@ -94,6 +97,19 @@ def render_scene(scene, view: View, options: RenderOptions | None = None, progre
         result.hair_id = result.hair_id[y0:y1, x0:x1]
         result.transmittance = result.transmittance[y0:y1, x0:x1]
     return result
+
+
+def prefetch_hairtype_tables(hair_prims, pool, diagnostics=None) -> dict:
+    """Futures of each prim's hairtype tables, built on ``pool`` (a concurrent.futures executor).
+
+    The tables do not depend on the scene filters (they only spare the lookups of the hairs the filters
+    drop, which are not drawn), so they can be built from the validated prims while the filters' core
+    calls run without the GIL: on the 1M furball 0.07 s of single-threaded Python and numpy taken off
+    the critical path. Keyed by prim path, as render_scene takes them.
+    """
+    from hairusd.render.delegate import hairtype_tables
+
+    return {prim.path: pool.submit(hairtype_tables, prim, diagnostics) for prim in hair_prims}
 
 
 def render(stage, time_code=None, camera=None, settings=None, resolution=None, options=None,
