@@ -108,7 +108,10 @@ class HairtypeTables:
 
     def tessellate_kwargs(self) -> dict:
         kw = dict(hairtype_row=self.row, hairtype_shading=self.shading)
-        kw.update(strand_color=self.curve_color) if self.curve_color is not None else kw.update(hairtype_color=self.color)
+        if self.curve_color is not None:
+            kw.update(strand_color=self.curve_color)
+        else:
+            kw.update(hairtype_color=self.color)
         if self.curve_opacity is not None:
             kw.update(strand_opacity=self.curve_opacity)
         else:
@@ -199,6 +202,7 @@ def _apply_maps(hair: HairPrim, types, row, col_c, op_c, diagnostics=None) -> No
         if not len(sel):
             continue
         uv = None  # gathered only where the lookups cannot go in place
+        member_uv = None  # every member's uv, for the MIP level: gathered once per hairtype
         for values, paths, out, width, is_color in ((ht.color, ht.color_maps, col_c, S, True),
                                                       (ht.opacity, ht.opacity_maps, op_c, So, False)):
             todo = [(k, p) for k, p in enumerate(paths[:len(values)]) if p]
@@ -214,7 +218,8 @@ def _apply_maps(hair: HairPrim, types, row, col_c, op_c, diagnostics=None) -> No
                 tex = maps.load_texture(path, diagnostics)
                 if tex is None:
                     continue
-                level = maps.mip_level(tex, uv_all[members])
+                member_uv = uv_all[members] if member_uv is None else member_uv
+                level = maps.mip_level(tex, member_uv)
                 if direct:  # in place, in the core: no gather of the hairs' uv, no scatter of the values
                     channel = 0 if is_color or tex.alpha_channel < 0 else tex.alpha_channel
                     maps.lookup_rows(tex, uv_all, sel, level, channel, values[k],

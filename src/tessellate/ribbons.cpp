@@ -39,10 +39,20 @@ inline bool project(const ViewParams& v, const CamPoint& p, double& px, double& 
     return std::isfinite(px) && std::isfinite(py);
 }
 
+// True when the occluder is nearer than `zmin` everywhere a ribbon could draw whose centre line lies
+// within screen bounds [x0, x1] x [y0, y1]: the bounds grown by its largest half-width (`wmax` world
+// units at `scale` pixels per unit over sx) or half the minimum width, and the joints' reach. The one
+// padding both occlusion tests use (the exact one must never hide less than the early one assumes).
+bool ribbon_hidden(const MeshLayer& occluder, const ViewParams& view, double x0, double y0, double x1, double y1,
+                   double zmin, double wmax, double scale, float min_width_px) {
+    const double pad = std::max(0.5 * wmax * view.sx * scale, 0.5 * double(min_width_px)) + 2.0;
+    return occluder.hides(float(x0 - pad), float(y0 - pad), float(x1 + pad), float(y1 + pad), float(zmin));
+}
+
 // True when the camera-space box of `count` rows (K floats each: x, y, z first, the width at kWidth;
 // `width` for the whole curve when kWidth < 0), grown by a sixth of its extent on every side when
 // `grow` (Catmull-Rom's inner Bezier points), projects wholly behind the occluder: its screen
-// bounds, padded as the exact hull test pads them, and its nearest depth. False whenever the box is
+// bounds, padded as the exact hull test pads them (ribbon_hidden), and its nearest depth. False whenever the box is
 // not wholly in front of the camera or anything is not finite: the exact test decides then.
 bool box_occluded(const float* rows, int count, int K, int kWidth, bool grow, float wscale, float width,
                   float min_width_px, const ViewParams& view, const MeshLayer& occluder) {
@@ -79,8 +89,7 @@ bool box_occluded(const float* rows, int count, int K, int kWidth, bool grow, fl
         x0 = view.cx + view.sx * std::min(lo[0] * n, lo[0] * f), x1 = view.cx + view.sx * std::max(hi[0] * n, hi[0] * f);
         y0 = view.cy - view.sy * std::max(hi[1] * n, hi[1] * f), y1 = view.cy - view.sy * std::min(lo[1] * n, lo[1] * f);
     }
-    const double pad = std::max(0.5 * wmax * view.sx * scale, 0.5 * double(min_width_px)) + 2.0;
-    return occluder.hides(float(x0 - pad), float(y0 - pad), float(x1 + pad), float(y1 + pad), float(dmin));
+    return ribbon_hidden(occluder, view, x0, y0, x1, y1, dmin, wmax, scale, min_width_px);
 }
 
 // Merged runs (mergeable_run below) stay within about 10 degrees of the first segment's direction in camera space:
@@ -567,10 +576,8 @@ void tessellate_and_shade(const HairInput& in, const ViewParams& view, const std
                     for (const Sample& smp : samples) wmax = std::max(wmax, std::isfinite(smp.width) ? smp.width : 0.f);
                 }
                 wmax *= wscale;
-                const double scale = view.ortho ? 1.0 : 1.0 / hull_z;
-                const double pad = std::max(0.5 * wmax * view.sx * scale, 0.5 * double(in.min_width_px)) + 2.0;
-                if (in.occluder->hides(float(hull_x0 - pad), float(hull_y0 - pad), float(hull_x1 + pad),
-                                       float(hull_y1 + pad), float(hull_z))) {
+                if (ribbon_hidden(*in.occluder, view, hull_x0, hull_y0, hull_x1, hull_y1, hull_z, wmax,
+                                  view.ortho ? 1.0 : 1.0 / hull_z, in.min_width_px)) {
                     ++S.curves_occluded;
                     continue;
                 }
