@@ -4,7 +4,7 @@
 #include <nanobind/nanobind.h>
 
 #include "bindings/ndarray_util.hpp"
-#include "tessellate/ribbons.hpp"
+#include "common/view.hpp"
 
 namespace hairusd::bind {
 

@@ -22,7 +22,7 @@
 #include <cstdint>
 
 #include "curves/curves.hpp"
-#include "tessellate/ribbons.hpp"  // ViewParams
+#include "common/view.hpp"
 
 namespace hairusd {
 

@@ -13,8 +13,8 @@
 #include <vector>
 
 #include "common/uninit.hpp"
+#include "common/ribbon_buffer.hpp"
 #include "raster/mesh_layer.hpp"
-#include "tessellate/ribbons.hpp"
 
 namespace hairusd {
 

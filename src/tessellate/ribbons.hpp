@@ -10,6 +10,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/ribbon_buffer.hpp"
+#include "common/view.hpp"
 #include "curves/curves.hpp"
 #include "raster/mesh_layer.hpp"
 #include "shading/kajiya_kay.hpp"
@@ -17,14 +19,6 @@
 #include "shading/vertex_shading.hpp"
 
 namespace hairusd {
-
-struct ViewParams {
-    int width = 640, height = 480;
-    // pixel = (cx + sx * X / D, cy - sy * Y / D) with D = -Z (perspective) or 1 (ortho)
-    double sx = 1, sy = 1, cx = 0, cy = 0;
-    bool ortho = false;
-    double near_clip = 0.1, far_clip = 1e6;
-};
 
 struct HairShading {
     KajiyaKay kk;
@@ -76,43 +70,6 @@ struct HairInput {
     int fixed_subdivisions = 8;  // when !adaptive
     int32_t id_base = 0;
 };
-
-// One shaded screen-space ribbon vertex. An array of these (not one array per field): the
-// rasteriser reads two neighbouring vertices per segment, so one record is one cache miss.
-struct RibbonVertex {
-    float x, y, z, r;        // pixels, depth, half-width in pixels
-    float rgb[3], alpha;     // shaded colour (not premultiplied), opacity
-    float transmittance;     // self-shadow transmittance towards the key light
-    float mx, my;            // joint direction: the mean of the neighbouring segments' screen directions
-    int32_t id;              // hair id
-    uint32_t flags;          // 1: first vertex of its strip, 2: last
-};
-
-// Strips of screen-space ribbon vertices in one array: what one chunk of the tessellation writes.
-struct RibbonPart {
-    std::vector<RibbonVertex> v;
-    std::vector<int64_t> strip_start;  // strip k spans [strip_start[k], strip_start[k+1])
-    size_t segments = 0;
-
-    void reserve(size_t vertices, size_t strips);
-    size_t strip_count() const { return strip_start.empty() ? 0 : strip_start.size() - 1; }
-};
-
-// Screen-space ribbon vertices of many strips, as the tessellation's parts in input order. They are
-// not joined into one array: the raster addresses a segment by its vertex's address, and a join was
-// a copy of every vertex into fresh pages (354 MB, 0.1 s on the 1M furball).
-struct Ribbons {
-    std::vector<RibbonPart> parts;
-    size_t segments = 0;
-
-    void add_parts(std::vector<RibbonPart>&& more);  // moved in, empty ones dropped
-    size_t vertex_count() const;
-    size_t strip_count() const;
-};
-
-// Sets the joint directions of the vertices [begin, end) of one strip: the shared edge of two
-// trapezoids is perpendicular to the mean of their screen directions.
-void set_joint_directions(RibbonVertex* v, size_t count);
 
 struct TessellateStats {
     int64_t curves_drawn = 0, samples = 0, segments = 0, clipped_samples = 0;
