@@ -27,7 +27,7 @@ import hairusd  # noqa: F401  registers the schema before any stage is created
 from hairusd import preview
 from hairusd.errors import Diagnostics, InputError
 
-from helpers import hairusd_script
+from helpers import REPO, hairusd_script
 from hairusd.preview.colors import clip_segments, segment_starts, sphere_penetration
 from hairusd.preview.data import gather_hair
 from hairusd.preview.viewer import angles_from_light, light_from_angles
@@ -404,6 +404,22 @@ def test_sphere_model_limits():
 
 
 # -- decimation, text, unbaked and bad input ------------------------------------------------------
+def test_the_two_segment_counts_are_named_for_what_they_count(tmp_path):
+    """The stage's control segments and the drawn line segments (cubic curves sampled several times per
+    control segment) differ; the text names each, so that they cannot be read as one count."""
+    stage = REPO / "sample_stages" / "longhair.usda"
+    win = preview.open_preview(str(stage), off_screen=True, size=SIZE)
+    try:
+        h = win.hair
+        first, second = win.info_lines()[:2]
+        assert f"{h.segments_total:,} control segments" in first
+        assert h.samples_per_segment > 1 and h.segments_shown != h.segments_total
+        assert (f"{h.segments_shown:,} line segments, {h.samples_per_segment} per control segment"
+                in second)
+    finally:
+        win.close()
+
+
 def test_decimation_beyond_the_budget_shows_every_kth_hair_and_says_so(tmp_path):
     hairs = straight_hairs(100, 5, spacing=0.07)
     stage = make_stage(tmp_path / "many.usda", [dict(hairs=hairs, normal=[(0, 0, 1)] * 100, depth=[0.1] * 100)])
@@ -413,11 +429,14 @@ def test_decimation_beyond_the_budget_shows_every_kth_hair_and_says_so(tmp_path)
         assert (h.step, h.hairs_total, h.hairs_shown, h.segments_shown) == (4, 100, 25, 100)
         assert np.allclose(h.points, np.concatenate(hairs[::4]))
         assert win.hair_poly.n_lines == 25 and win.hair_poly.n_points == 125  # one polyline dataset
-        assert any("every 4th hair drawn (25 hairs, 100 segments; budget 100 segments" in ln
+        assert any("every 4th hair drawn (25 hairs as 100 line segments; budget 100 line segments" in ln
                    for ln in win.info_lines())
         text = win.plotter.actors["info"]
         assert "every 4th hair" in text.GetText(2)  # the upper-left corner text in the window
         assert "100 hairs" in text.GetText(2)
+        # both overlays sit on a box, so that hair drawn behind them cannot hide them
+        for name in ("info", "mode"):
+            assert win.plotter.actors[name].GetTextProperty().GetBackgroundOpacity() > 0.5
     finally:
         win.close()
     full = gather_hair(build_scene(str(stage)).hair_prims())

@@ -32,9 +32,17 @@ from hairusd.render.view import View
 
 BACKGROUND = (0.09, 0.10, 0.13)
 TEXT_COLOR = (0.92, 0.92, 0.92)
+TEXT_BOX_OPACITY = 0.75  # the overlays' background box: hair shows faintly through, text stays legible
 DEFAULT_SIZE = (1280, 720)
 ALWAYS_UPDATE_SEGMENTS = 600_000  # below this, sliders update while dragging, above on release
 DEFAULT_KEY_CAMERA = np.array([0.35, 0.6, 1.0]) / np.linalg.norm([0.35, 0.6, 1.0])  # as the renderer's
+
+
+def _boxed(text_actor) -> None:
+    """Draws a text overlay on a box of the background colour, so that hair behind it cannot hide it."""
+    prop = text_actor.GetTextProperty()
+    prop.SetBackgroundColor(*BACKGROUND)
+    prop.SetBackgroundOpacity(TEXT_BOX_OPACITY)
 
 
 def up_frame(up_axis: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -302,16 +310,22 @@ class PreviewWindow:
 
     # -- text and controls ------------------------------------------------------------------------
     def info_lines(self) -> list[str]:
+        """The stage's hair, then what is drawn of it. Control segments (what the stage holds) and
+        line segments (what is drawn: cubic curves are sampled several times per control segment) are
+        named as such, so that the two counts cannot be read as one."""
         h = self.hair
         prims = f"{h.prims} prim{'s' if h.prims != 1 else ''}"
-        lines = [f"{self.stage_label}: {_fmt(h.hairs_total)} hairs in {prims}, {_fmt(h.segments_total)} segments"
+        lines = [f"{self.stage_label}: {_fmt(h.hairs_total)} hairs in {prims}, "
+                 f"{_fmt(h.segments_total)} control segments"
                  if self.stage_label else f"{_fmt(h.hairs_total)} hairs in {prims}"]
+        drawn = f"{_fmt(h.segments_shown)} line segments"
+        if h.samples_per_segment > 1:
+            drawn += f", {h.samples_per_segment} per control segment"
         if h.step > 1:
-            lines.append(f"decimated: every {_ordinal(h.step)} hair drawn ({_fmt(h.hairs_shown)} hairs, "
-                         f"{_fmt(h.segments_shown)} segments; budget {_fmt(h.budget)} segments"
-                         f"{', software OpenGL' if self.software_gl else ''})")
+            lines.append(f"decimated: every {_ordinal(h.step)} hair drawn ({_fmt(h.hairs_shown)} hairs as {drawn}; "
+                         f"budget {_fmt(h.budget)} line segments{', software OpenGL' if self.software_gl else ''})")
         else:
-            lines.append(f"all hair drawn ({_fmt(h.hairs_shown)} hairs, {_fmt(h.segments_shown)} segments)")
+            lines.append(f"all hair drawn ({_fmt(h.hairs_shown)} hairs as {drawn})")
         if h.dropped_nonfinite:
             lines.append(f"{_fmt(h.dropped_nonfinite)} hairs with NaN/inf points not drawn")
         return lines
@@ -334,14 +348,14 @@ class PreviewWindow:
         extra = list(self.messages)
         if self.mode != "plain" and self.hair.unbaked_prims:
             extra.append(f"{len(self.hair.unbaked_prims)} prim(s) without a bake drawn plain")
-        self.plotter.add_text("\n".join(lines + extra), position="upper_left", font_size=9, color=TEXT_COLOR,
-                              name="info", render=False)
+        _boxed(self.plotter.add_text("\n".join(lines + extra), position="upper_left", font_size=9,
+                                     color=TEXT_COLOR, name="info", render=False))
         mode = self.mode_line()
         if not self.off_screen:
             mode += ("\nm: self-shadow / depth   arrows: turn the light   r: reset camera   q: quit"
                      if self.hair.any_baked else "\nr: reset camera   q: quit")
-        self.plotter.add_text(mode, position="lower_left", font_size=9, color=TEXT_COLOR, name="mode",
-                              render=False)
+        _boxed(self.plotter.add_text(mode, position="lower_left", font_size=9, color=TEXT_COLOR, name="mode",
+                                     render=False))
 
     def _controls(self) -> None:
         pl = self.plotter
