@@ -14,12 +14,23 @@ import traceback
 from hairusd.errors import Diagnostics, InputError
 
 
-def _frames(text: str) -> tuple[float, float]:
+def _frames(text: str) -> tuple[float, float, float]:
+    from hairusd.farm.frames import parse_frame_range
+
     try:
-        a, b = text.split(":")
-        return float(a), float(b)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected A:B, got '{text}'") from None
+        return parse_frame_range(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix(f"--frames {text}: ")) from None
+
+
+def _farm_options(p) -> None:
+    """Where a frame range runs: Dask (an embedded local cluster, or the farm's scheduler)."""
+    g = p.add_argument_group("frame ranges (--frames): each frame a Dask task")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="submit the frames to this Dask scheduler (default: DASK_SCHEDULER_ADDRESS, else a "
+                        "local cluster sized to this machine's cores)")
+    g.add_argument("--sequential", action="store_true",
+                   help="run the frames one after another in this process, without Dask")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,9 +51,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--in-place", action="store_true", help="write into the stage's root layer")
     p.add_argument("--resolution", type=int, help="voxels on the longest axis (default: from point density)")
     p.add_argument("--directions", type=int, default=64, help="escape directions per voxel (default 64)")
-    p.add_argument("--frames", type=_frames, metavar="A:B", help="bake frames A..B as time samples")
+    p.add_argument("--frames", type=_frames, metavar="A:B[xSTEP]",
+                   help="bake frames A..B (every STEP-th) as time samples of one layer")
     p.add_argument("--json-stats", metavar="FILE")
     p.add_argument("--strict", action="store_true")
+    _farm_options(p)
 
     p = sub.add_parser("render", help="render the stage's hair to OpenEXR (+ PNG)")
     p.add_argument("stage", nargs="?", help="stage to render (default: the bundled sample stage)")
@@ -59,7 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "16 spp, self-shadowing counted through the actual strands")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--frame", type=float)
-    g.add_argument("--frames", type=_frames, metavar="A:B")
+    g.add_argument("--frames", type=_frames, metavar="A:B[xSTEP]",
+                   help="render frames A..B (every STEP-th), one image each: name them with -o out.####.exr, "
+                        "out.%%04d.exr or out.$F4.exr (else .#### is added)")
     p.add_argument("--float", action="store_true", help="32-bit float EXR instead of half")
     p.add_argument("--json-stats", metavar="FILE")
     p.add_argument("--strict", action="store_true")
@@ -76,6 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="LOD keeps about D hairs through each pixel where they are denser (default 16)")
     g.add_argument("--min-width", type=float, default=0.0, metavar="PX",
                    help="widen thinner hair to PX pixels, fainter in proportion (default 0: coverage is analytic)")
+    _farm_options(p)
+    p.add_argument("--resume", action="store_true",
+                   help="with --frames: skip the frames whose EXR and PNG are already complete")
 
     p = sub.add_parser("preview", help="interactive self-shadow and depth-range viewer")
     p.add_argument("stage")
@@ -133,6 +151,25 @@ def _command(name: str):
             return _not_built(name)
         raise
     return module.run
+
+
+def command_options(args, exclude: set[str]) -> list[str]:
+    """The options of args' command as a command line again (those that differ from their defaults),
+    less the destinations in `exclude`: what a frame range hands each frame's task. Every option of
+    ours is spelled --DEST with dashes for underscores (tests/test_farm.py checks the round trip)."""
+    defaults = vars(build_parser().parse_args([args.command, "STAGE"]))
+    argv: list[str] = []
+    for dest, value in vars(args).items():
+        if dest in exclude or dest in ("command", "stage", "debug") or value == defaults.get(dest, None):
+            continue
+        flag = "--" + dest.replace("_", "-")
+        if value is True:
+            argv.append(flag)
+        elif isinstance(value, (list, tuple)):
+            argv += [flag, *map(str, value)]
+        else:
+            argv += [flag, str(value)]
+    return argv
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -33,11 +33,13 @@ def progress_bar(total: int, desc: str, unit: str, stream=None):
     return tqdm(total=total, desc=desc, unit=unit, leave=False, file=stream)
 
 
-def frame_list(frames: tuple[float, float] | None, single: float | None = None) -> list[float | None]:
-    """The time codes a command works on: every whole frame of --frames A:B, else the one given."""
+def frame_list(frames: tuple[float, ...] | None, single: float | None = None) -> list[float | None]:
+    """The time codes a command works on: the frames of --frames A:B[xSTEP], else the one given."""
     if not frames:
         return [single]
-    a, b = frames
-    if b < a:
-        raise InputError(f"--frames {a:g}:{b:g}: the end is before the start")
-    return [float(f) for f in range(int(a), int(b) + 1)]
+    from hairusd.farm.frames import frames_in_range
+
+    start, end = frames[0], frames[1]
+    if end < start:
+        raise InputError(f"--frames {start:g}:{end:g}: the end is before the start")
+    return frames_in_range(start, end, frames[2] if len(frames) > 2 else 1.0)

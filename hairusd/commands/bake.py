@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import resource
 import sys
 import time
@@ -15,6 +16,33 @@ from hairusd.stage.reader import open_stage
 from hairusd.stage.writer import BakeWriter
 
 
+def _bake_range(args, stage, writer: BakeWriter, frames: list[float], t0: float) -> int:
+    """--frames A:B: every frame's bake a task on Dask (hairusd.farm); this process authors them all as
+    time samples into the one layer and writes it once."""
+    from hairusd.farm.schedule import report_range, run_bake_frames, static_stage_note
+
+    note = static_stage_note(stage)
+    if note:
+        print(f"hairusd: note: {note}", file=sys.stderr)
+    results, summary = run_bake_frames(os.path.abspath(args.stage), frames, args.resolution, args.directions,
+                                       args.strict, scheduler=getattr(args, "scheduler", None))
+    seen = set()
+    for result in results:
+        writer.add(result["prims"], result["scale"], result["stats"], result["frame"])
+        summary.frames.append(dict(result["stats"], frame=result["frame"], worker=result["worker"]))
+        for line in result["warnings"]:
+            if line not in seen:
+                seen.add(line)
+                print(f"hairusd: {line}", file=sys.stderr)
+    if results:
+        target = writer.commit()
+        print(f"hairusd: baked {len(results)} frame(s) into {target}", file=sys.stderr)
+    elif summary.failed:
+        print("hairusd: no frame baked: the stage is unchanged", file=sys.stderr)
+    summary.wall_s = time.perf_counter() - t0
+    return report_range(summary, "baked", args.json_stats)
+
+
 def run(args) -> int:
     t0 = time.perf_counter()
     stage = open_stage(args.stage)
@@ -22,6 +50,8 @@ def run(args) -> int:
     mode = "in_place" if args.in_place else "output" if args.output else "sibling"
     writer = BakeWriter(stage.GetRootLayer(), mode, args.output)
     frames = frame_list(args.frames)
+    if len(frames) > 1 and not getattr(args, "sequential", False):
+        return _bake_range(args, stage, writer, frames, t0)
     stats = {}
     # a step per frame for reading + voxel bake and for authoring, and one for writing the files
     with progress_bar(2 * len(frames) + 1, "bake", "step") as bar:

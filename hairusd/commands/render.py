@@ -17,6 +17,7 @@ from pathlib import Path
 from hairusd import __version__
 from hairusd.commands import frame_list, progress_bar
 from hairusd.errors import Diagnostics, InputError
+from hairusd.farm.frames import frame_output
 from hairusd.io.images import write_exr_and_png
 from hairusd.render.delegate import RenderOptions
 from hairusd.render.frame import hair_bounds, prefetch_hairtype_tables, render_scene
@@ -26,14 +27,6 @@ from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
 from hairusd.scene.pipeline import build_scene
 from hairusd.stage.reader import open_stage
 from hairusd.sample import default_stage_path
-
-
-def _frame_path(base: str, frame: float | None, many: bool) -> str:
-    if not many:
-        return base
-    stem, ext = os.path.splitext(base)
-    number = f"{int(frame):04d}" if float(frame).is_integer() else f"{frame:09.3f}"
-    return f"{stem}.{number}{ext}"
 
 
 def _peak_rss_mb() -> float:
@@ -58,6 +51,36 @@ def filter_settings(args) -> FilterSettings:
     return settings
 
 
+# what a frame range sets per frame itself, or keeps on the client
+_RANGE_OPTIONS = {"frames", "frame", "output", "json_stats", "scheduler", "resume", "sequential"}
+
+
+def _default_output(stage, stage_path: str, args, frame: float | None) -> str:
+    """The output name when -o is not given: the render product's name, else the stage's stem."""
+    quiet = Diagnostics(echo=False)
+    scene = build_scene(stage, time=frame, diagnostics=quiet)
+    view = resolve_view(scene.cameras(), scene.render_settings(), quiet, args.camera, args.settings,
+                        tuple(args.resolution) if args.resolution else None,
+                        frame_bounds=hair_bounds(scene) if not scene.cameras() else None)
+    return (view.product_name and os.path.basename(view.product_name)) or f"{Path(stage_path).stem}.exr"
+
+
+def _render_range(args, stage_path: str, stage, frames: list[float]) -> int:
+    """--frames A:B: every frame a task on Dask (hairusd.farm), each running this command for its frame."""
+    from hairusd.cli import command_options
+    from hairusd.farm.schedule import render_jobs, report_range, run_render_jobs, static_stage_note
+
+    note = static_stage_note(stage)
+    if note:
+        print(f"hairusd: note: {note}", file=sys.stderr)
+    output = args.output or _default_output(stage, stage_path, args, frames[0])
+    stage_path = os.path.abspath(stage_path)
+    jobs = render_jobs(stage_path, command_options(args, _RANGE_OPTIONS), frames, output)
+    summary = run_render_jobs(stage_path, jobs, scheduler=getattr(args, "scheduler", None),
+                              resume=getattr(args, "resume", False))
+    return report_range(summary, "rendered", args.json_stats)
+
+
 def run(args) -> int:
     stage_path = args.stage or str(default_stage_path())
     t_open = time.perf_counter()
@@ -65,6 +88,8 @@ def run(args) -> int:
     t_open = time.perf_counter() - t_open  # counted in the first frame's read (and total)
     diag = Diagnostics(strict=args.strict)
     frames = frame_list(args.frames, args.frame)
+    if len(frames) > 1 and not getattr(args, "sequential", False):
+        return _render_range(args, stage_path, stage, frames)
     options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)),
                             self_shadow=getattr(args, "self_shadow", None) or "auto")
     tolerance = getattr(args, "tolerance", None)
@@ -97,7 +122,8 @@ def run(args) -> int:
             f"{Path(stage_path).stem}.exr"
         if not out.lower().endswith(".exr"):
             out = os.path.splitext(out)[0] + ".exr"
-        out = _frame_path(out, frame if frame is not None else 0, len(frames) > 1)
+        number = frame if frame is not None else (stage.GetStartTimeCode() if stage.HasAuthoredTimeCodeRange() else 0)
+        out = frame_output(out, number, len(frames) > 1)
         scene = apply_filters(scene, diag, view, settings, options)
         # the hairtype tables do not need the filters: they are built on a thread while the filters'
         # core calls run without the GIL, and render_scene takes them

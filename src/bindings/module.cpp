@@ -1,6 +1,8 @@
 // The hairusd._core extension module: each concern registers its functions.
 #include <nanobind/nanobind.h>
 
+#include "common/parallel.hpp"
+
 namespace nb = nanobind;
 
 void bind_curves(nb::module_& m);
@@ -16,4 +18,7 @@ NB_MODULE(_core, m) {
     bind_bake(m);
     bind_filters(m);
     bind_skin_shadow(m);
+    m.def("worker_count", &hairusd::worker_count,
+          "Threads the core's parallel loops use: HAIRUSD_THREADS when set to a positive number, else one "
+          "per hardware thread (read once per process).");
 }

@@ -5,14 +5,24 @@
 #include <algorithm>
 #include <atomic>
 #include <cstddef>
+#include <cstdlib>
 #include <thread>
 #include <vector>
 
 namespace hairusd {
 
+// The core's threads: HAIRUSD_THREADS when set to a positive number (a farm worker that runs several
+// frames at once gives each a share of the cores), else one per hardware thread. Read once.
 inline unsigned worker_count() {
-    unsigned n = std::thread::hardware_concurrency();
-    return n == 0 ? 1u : n;
+    static const unsigned count = [] {
+        if (const char* env = std::getenv("HAIRUSD_THREADS")) {
+            const long n = std::strtol(env, nullptr, 10);
+            if (n > 0) return unsigned(std::min<long>(n, 1024));
+        }
+        const unsigned n = std::thread::hardware_concurrency();
+        return n == 0 ? 1u : n;
+    }();
+    return count;
 }
 
 // Calls fn(begin, end, worker) over [0, n) split into contiguous chunks, one per
