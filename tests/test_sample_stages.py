@@ -321,3 +321,30 @@ def test_bench_mode_writes_n_hairs(tmp_path):
     with pytest.raises(SystemExit) as exc:
         mss.main(["--out", str(tmp_path), "--only", "longhair", "--hairs", "10", "-q"])
     assert exc.value.code == 2
+
+
+# -- the animated stage (furball in wind) -----------------------------------------------------------
+def test_the_wind_stage_is_deterministic_and_moves_as_it_says(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert mss.main(["--out", str(a), "--wind", "200", "-q"]) == 0
+    assert mss.main(["--out", str(b), "--wind", "200", "-q"]) == 0
+    name = "furball_wind_200.usdc"
+    assert (a / name).read_bytes() == (b / name).read_bytes()
+    stage = Usd.Stage.Open(str(a / name))
+    assert (stage.GetStartTimeCode(), stage.GetEndTimeCode(), stage.GetTimeCodesPerSecond()) == (1, 24, 24)
+    fur = UsdGeom.BasisCurves(stage.GetPrimAtPath("/furball/Fur"))
+    counts = np.asarray(fur.GetCurveVertexCountsAttr().Get())
+    roots = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    assert fur.GetPointsAttr().GetTimeSamples() == [float(f) for f in range(1, 25)]
+    p1, p12 = np.asarray(fur.GetPointsAttr().Get(1)), np.asarray(fur.GetPointsAttr().Get(12))
+    assert np.array_equal(p1[roots], p12[roots])  # the roots stay on the skin
+    moved = np.linalg.norm(p12 - p1, axis=1)
+    tips = roots + counts - 1
+    assert moved[tips].mean() > 0.05 and moved[tips].mean() > 5 * moved[roots + 1].mean()
+    # the velocities are the points' rate of change per second: against a fine difference of the wind
+    # (which reads only the roots of the points it is given, and those do not move)
+    v = np.asarray(fur.GetVelocitiesAttr().Get(12))
+    fine = (mss.wind_offsets(p12, counts, 12.001) - mss.wind_offsets(p12, counts, 11.999)) / 0.002 * 24.0
+    assert np.abs(v - fine).max() < 0.01 * np.abs(fine).max()
+    walk = UsdGeom.Xformable(stage.GetPrimAtPath("/furball")).ComputeLocalToWorldTransform(24)
+    assert abs(walk.ExtractTranslation()[0] - 23 * mss.WIND_WALK[0]) < 1e-9

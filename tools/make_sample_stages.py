@@ -911,6 +911,57 @@ def build_bench(out: Path, name: str, n_hairs: int) -> Path:
     return path
 
 
+# ----------------------------------------------------------------------------------------------
+# furball in wind: the animated stage
+
+WIND_FRAMES = (1, 24)
+WIND_FPS = 24.0
+WIND_DIR = _unit(1.0, 0.0, 0.35)  # the wind blows along +x, a little towards the face
+WIND_WALK = np.array([0.25, 0.0, 0.0])  # the creature's translation per frame (cm): transform motion
+
+
+def wind_offsets(rest: np.ndarray, counts: np.ndarray, frame: float) -> np.ndarray:
+    """The wind's displacement of every control point at `frame`: nothing at the root, growing with
+    the square of the share of the strand towards the tip, in gusts that travel across the body."""
+    offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    along = (np.arange(int(counts.sum())) - np.repeat(offsets, counts)) / np.repeat(np.maximum(counts - 1, 1), counts)
+    roots = np.repeat(rest[offsets], counts, axis=0)
+    phase = 0.35 * roots[:, 0] + 0.2 * roots[:, 2]
+    gust = 0.6 + 0.4 * np.sin(2.0 * np.pi * frame / 12.0 - phase) + 0.15 * np.sin(2.0 * np.pi * frame / 5.0 + 2 * phase)
+    return (WIND_DIR[None, :] * (0.8 * gust * along**2)[:, None]).astype(_F32)
+
+
+def build_wind(out: Path, n_hairs: int, velocities: bool = True) -> Path:
+    """furball_wind_<N>.usdc: the furball's fur deforming in wind over frames 1-24 (points per frame,
+    and their velocities where asked), the creature walking along +x (a time-sampled translate)."""
+    rng = np.random.default_rng(SEEDS["furball"] + 24 * n_hairs)
+    counts, rest, widths, hairtype, uv = furball_hair(rng, n_hairs, (6, 8))
+    write_textures(out)
+    path = out / f"furball_wind_{n_hairs}.usdc"
+    with _NewStage(path) as stage:
+        root = "/furball"
+        _stage_metadata(stage, "furball", f"The furball's fur ({n_hairs} hairs) in wind over frames "
+                        f"{WIND_FRAMES[0]}-{WIND_FRAMES[1]}, the creature walking along +x. Units cm, Y up.")
+        stage.SetStartTimeCode(WIND_FRAMES[0])
+        stage.SetEndTimeCode(WIND_FRAMES[1])
+        stage.SetTimeCodesPerSecond(WIND_FPS)
+        stage.SetFramesPerSecond(WIND_FPS)
+        _furball_geo(stage, counts, rest, widths, hairtype, uv)
+        walk = UsdGeom.Xformable(stage.GetPrimAtPath(root)).AddTranslateOp()
+        fur = UsdGeom.BasisCurves(stage.GetPrimAtPath(f"{root}/Fur"))
+        for frame in range(WIND_FRAMES[0], WIND_FRAMES[1] + 1):
+            walk.Set(Gf.Vec3d(*(WIND_WALK * (frame - WIND_FRAMES[0]))), frame)
+            fur.GetPointsAttr().Set(_v3(rest + wind_offsets(rest, counts, frame)), frame)
+            if velocities:  # the points' rate of change in object space, per second (central differences)
+                h = 0.05  # frames: the gusts' 5-frame harmonic is differentiated to 0.1%
+                ahead, behind = wind_offsets(rest, counts, frame + h), wind_offsets(rest, counts, frame - h)
+                fur.GetVelocitiesAttr().Set(_v3((ahead - behind) * (WIND_FPS / (2 * h))), frame)
+        fur.GetExtentAttr().Clear()  # the extent of the rest pose does not hold the wind's
+        _furball_scene(stage, root, f"furball_wind_{n_hairs}.####.exr")
+        _apply_hair_api(stage, f"{root}/Fur", _furball_types(stage, root))
+    return path
+
+
 BUILDERS = {"hairball": build_hairball, "furball": build_furball, "longhair": build_longhair,
             "hardcases": build_hardcases}
 
@@ -924,10 +975,21 @@ def main(argv=None) -> int:
     ap.add_argument("--hairs", type=int, metavar="N",
                     help="write benchmark stages bench_<name>_<N>.usdc (N hairs x 16 points) for "
                     "--only furball and/or hairball instead of the sample stages")
+    ap.add_argument("--wind", type=int, metavar="N",
+                    help="write the animated stage furball_wind_<N>.usdc (N furball hairs in wind, frames 1-24, "
+                    "with velocities) instead of the sample stages")
     ap.add_argument("-q", "--quiet", action="store_true", help="print nothing")
     args = ap.parse_args(argv)
     out = args.out.resolve()
     say = (lambda *a: None) if args.quiet else print
+    if args.wind is not None:
+        if args.wind < 1:
+            ap.error("--wind N needs N >= 1")
+        t0 = time.perf_counter()
+        path = build_wind(out, args.wind)
+        say(f"{path}: {args.wind} hairs x frames {WIND_FRAMES[0]}-{WIND_FRAMES[1]}, "
+            f"{path.stat().st_size / 2**20:.1f} MiB, {time.perf_counter() - t0:.2f} s")
+        return 0
     if args.hairs is not None:
         names = args.only or list(BENCH_STAGES)
         wrong = [n for n in names if n not in BENCH_STAGES]
