@@ -47,11 +47,13 @@ class RangeSummary:
     wall_s: float = 0.0
     task_s: float = 0.0  # the frames' own time in the workers, summed
     stale_removed: int = 0  # temporary files of lost workers removed after the range
+    startup_s: float = 0.0  # connecting to the cluster, or starting the local one
 
     def as_dict(self) -> dict:
         return {"cluster": self.cluster, "frames": self.frames, "failed": self.failed, "skipped": self.skipped,
                 "workers": self.workers, "stage_opens": self.stage_opens, "stale_removed": self.stale_removed,
-                "time_s": {"wall": round(self.wall_s, 4), "frames_summed": round(self.task_s, 4)}}
+                "time_s": {"wall": round(self.wall_s, 4), "cluster_startup": round(self.startup_s, 4),
+                           "frames_summed": round(self.task_s, 4)}}
 
 
 def outputs_complete(paths: list[str]) -> bool:
@@ -135,6 +137,7 @@ def run_render_jobs(stage_path: str, jobs: list[FrameJob], *, scheduler: str | N
     warnings: Counter = Counter()
     with frame_client(len(todo), scheduler) as (client, described):
         summary.cluster = described
+        summary.startup_s = time.perf_counter() - t0
         futures = {client.submit(run_command_frame, stage_path, job.argv, pure=False,
                                  key=f"hairusd-render-{token}-{k}"): job for k, job in enumerate(todo)}
         with progress_bar(len(todo), "frames", "frame") as bar:
@@ -185,6 +188,7 @@ def run_bake_frames(stage_path: str, frames: list[float], resolution: int | None
     done: list[dict] = []
     with frame_client(len(frames), scheduler) as (client, described):
         summary.cluster = described
+        summary.startup_s = time.perf_counter() - t0
         futures = {client.submit(bake_frame, stage_path, frame, resolution, directions, strict, pure=False,
                                  key=f"hairusd-bake-{token}-{k}"): frame for k, frame in enumerate(frames)}
         with progress_bar(len(frames), "bake", "frame") as bar:
