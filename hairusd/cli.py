@@ -94,6 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     _farm_options(p)
     p.add_argument("--resume", action="store_true",
                    help="with --frames: skip the frames whose EXR and PNG are already complete")
+    p.add_argument("--bake", action="store_true",
+                   help="with --frames: bake each frame's self-shadowing (a Dask task) before its render, which "
+                        "uses it; the stage is not changed (run 'hairusd bake --frames' to keep a bake)")
 
     p = sub.add_parser("preview", help="interactive self-shadow and depth-range viewer")
     p.add_argument("stage")

@@ -275,3 +275,34 @@ def test_a_worker_killed_mid_frame_means_a_retried_frame_never_a_partial_file(tm
         assert outputs_complete(job.outputs)
     leftovers = [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]
     assert leftovers == []
+
+
+def test_render_with_bake_renders_each_frame_with_that_frames_bake_and_leaves_the_stage(tmp_path):
+    """render --frames --bake: a bake task per frame, its render depending on it, equal to baking the
+    range into the stage first and rendering that (same core thread count as the cluster's workers)."""
+    stage = _animated_stage(tmp_path / "anim.usda")
+    before = stage.read_bytes()
+    stats = tmp_path / "b.json"
+    proc = _run_cli(["render", stage, "--frames", "1:3", "--bake", "-o", tmp_path / "b.####.exr", *SMALL,
+                     "--json-stats", stats])
+    assert proc.returncode == 0, proc.stderr
+    assert stage.read_bytes() == before and not (tmp_path / "anim.selfshadow.usdc").exists()
+    summary = json.loads(stats.read_text())
+    assert all(f["self_shadow"]["prims"] for f in summary["frames"])
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    (copy / "anim.usda").write_bytes(before)
+    env = {"HAIRUSD_THREADS": "1"}
+    assert _run_cli(["bake", copy / "anim.usda", "--frames", "1:3", "--sequential"], env=env).returncode == 0
+    seq = _run_cli(["render", copy / "anim.usda", "--frames", "1:3", "--sequential", "-o", copy / "s.####.exr",
+                    *SMALL], env=env)
+    assert seq.returncode == 0, seq.stderr
+    for frame in (1, 2, 3):
+        a = oiio.ImageBuf(str(tmp_path / f"b.000{frame}.exr")).get_pixels(oiio.FLOAT)
+        b = oiio.ImageBuf(str(copy / f"s.000{frame}.exr")).get_pixels(oiio.FLOAT)
+        assert np.array_equal(a, b), frame
+    unbaked = _run_cli(["render", stage, "--frames", "1:3", "--sequential", "-o", tmp_path / "u.####.exr", *SMALL],
+                       env=env)
+    assert unbaked.returncode == 0
+    u = oiio.ImageBuf(str(tmp_path / "u.0002.exr")).get_pixels(oiio.FLOAT)
+    assert not np.array_equal(u, oiio.ImageBuf(str(tmp_path / "b.0002.exr")).get_pixels(oiio.FLOAT))

@@ -52,7 +52,7 @@ def filter_settings(args) -> FilterSettings:
 
 
 # what a frame range sets per frame itself, or keeps on the client
-_RANGE_OPTIONS = {"frames", "frame", "output", "json_stats", "scheduler", "resume", "sequential"}
+_RANGE_OPTIONS = {"frames", "frame", "output", "json_stats", "scheduler", "resume", "sequential", "bake"}
 
 
 def _default_output(stage, stage_path: str, args, frame: float | None) -> str:
@@ -68,7 +68,7 @@ def _default_output(stage, stage_path: str, args, frame: float | None) -> str:
 def _render_range(args, stage_path: str, stage, frames: list[float]) -> int:
     """--frames A:B: every frame a task on Dask (hairusd.farm), each running this command for its frame."""
     from hairusd.cli import command_options
-    from hairusd.farm.schedule import render_jobs, report_range, run_render_jobs, static_stage_note
+    from hairusd.farm.schedule import BakeOptions, render_jobs, report_range, run_render_jobs, static_stage_note
 
     note = static_stage_note(stage)
     if note:
@@ -76,8 +76,9 @@ def _render_range(args, stage_path: str, stage, frames: list[float]) -> int:
     output = args.output or _default_output(stage, stage_path, args, frames[0])
     stage_path = os.path.abspath(stage_path)
     jobs = render_jobs(stage_path, command_options(args, _RANGE_OPTIONS), frames, output)
+    bake = BakeOptions(strict=args.strict) if getattr(args, "bake", False) else None
     summary = run_render_jobs(stage_path, jobs, scheduler=getattr(args, "scheduler", None),
-                              resume=getattr(args, "resume", False))
+                              resume=getattr(args, "resume", False), bake=bake)
     return report_range(summary, "rendered", args.json_stats)
 
 
@@ -90,6 +91,9 @@ def run(args) -> int:
     frames = frame_list(args.frames, args.frame)
     if len(frames) > 1 and not getattr(args, "sequential", False):
         return _render_range(args, stage_path, stage, frames)
+    if getattr(args, "bake", False):
+        raise InputError("--bake: bakes each frame of a range on Dask before its render; for one frame, or "
+                         "with --sequential, run 'hairusd bake' first")
     options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)),
                             self_shadow=getattr(args, "self_shadow", None) or "auto")
     tolerance = getattr(args, "tolerance", None)

@@ -120,9 +120,18 @@ def _first_error(lines: list[str]) -> str:
     return lines[-1].removeprefix("hairusd: ") if lines else "failed with no message"
 
 
+@dataclass(frozen=True)
+class BakeOptions:
+    """A bake per frame before its render (render --bake): the bake task's arguments."""
+    resolution: int | None = None
+    directions: int = 64
+    strict: bool = False
+
+
 def run_render_jobs(stage_path: str, jobs: list[FrameJob], *, scheduler: str | None = None,
-                    resume: bool = False) -> RangeSummary:
-    """Renders the jobs on a Dask cluster; returns what happened to each frame."""
+                    resume: bool = False, bake: BakeOptions | None = None) -> RangeSummary:
+    """Renders the jobs on a Dask cluster; returns what happened to each frame. With `bake`, each
+    frame's render task depends on a bake task for that frame, whose arrays Dask hands it."""
     from distributed import as_completed
 
     summary = RangeSummary()
@@ -138,8 +147,13 @@ def run_render_jobs(stage_path: str, jobs: list[FrameJob], *, scheduler: str | N
     with frame_client(len(todo), scheduler) as (client, described):
         summary.cluster = described
         summary.startup_s = time.perf_counter() - t0
-        futures = {client.submit(run_command_frame, stage_path, job.argv, pure=False,
-                                 key=f"hairusd-render-{token}-{k}"): job for k, job in enumerate(todo)}
+        futures = {}
+        for k, job in enumerate(todo):
+            baked = None if bake is None else client.submit(
+                bake_frame, stage_path, job.frame, bake.resolution, bake.directions, bake.strict, pure=False,
+                key=f"hairusd-bake-{token}-{k}")
+            futures[client.submit(run_command_frame, stage_path, job.argv, baked, pure=False,
+                                  key=f"hairusd-render-{token}-{k}")] = job
         with progress_bar(len(todo), "frames", "frame") as bar:
             for future in as_completed(futures):
                 job = futures[future]

@@ -62,11 +62,25 @@ def worker_name() -> str:
         return f"pid {os.getpid()}"
 
 
-def run_command_frame(stage_path: str, argv: list[str]) -> dict:
+def _apply_bake(stage_path: str, bake: dict) -> None:
+    """Authors a frame's bake (bake_frame's result) into this worker's stage's session layer, at the
+    frame's time: the render that follows reads it as if the stage held it. The session layer is
+    anonymous, so the next frame's reload clears it."""
+    from pxr import Usd
+
+    from hairusd.stage.writer import author_bake
+
+    stage = Usd.Stage.Open(stage_path)  # inside worker_stage: this worker's stage
+    author_bake(stage.GetSessionLayer(), bake["prims"], bake["scale"], bake["stats"], bake["frame"])
+
+
+def run_command_frame(stage_path: str, argv: list[str], bake: dict | None = None) -> dict:
     """`hairusd ARGV` for one frame in this worker: exit code, its stderr lines and its --json-stats.
 
     argv names the command, the stage, the frame and the outputs; the stats file is added here (a
     temporary file of the worker's, read back and removed) so that the client needs no shared folder.
+    With `bake` (that frame's bake_frame result, from whichever worker computed it), the frame renders
+    with that bake.
     """
     from hairusd import cli
 
@@ -74,6 +88,8 @@ def run_command_frame(stage_path: str, argv: list[str]) -> dict:
         stats_path = os.path.join(tmp, "stats.json")
         err = io.StringIO()
         with worker_stage(stage_path), contextlib.redirect_stderr(err):
+            if bake is not None:
+                _apply_bake(stage_path, bake)
             code = cli.main([*argv, "--json-stats", stats_path])
         stats = None
         if os.path.exists(stats_path):

@@ -240,7 +240,8 @@ class StageSceneIndex:
             hair.self_shadow_normal = n
             hair.self_shadow_depth = d
             scale = prim.GetAttribute(tokens.SELF_SHADOW_SCALE)
-            hair.self_shadow_scale = float(scale.Get()) if scale and scale.HasAuthoredValue() else 1.0
+            # a bake of a frame range samples the scale per frame, beside the arrays it normalises
+            hair.self_shadow_scale = float(scale.Get(self.time)) if scale and scale.HasAuthoredValue() else 1.0
         return hair
 
     def _instanced_curves(self, instancer_prim: Usd.Prim) -> list[HairPrim]:

@@ -66,8 +66,14 @@ def author_bake(layer: Sdf.Layer, bakes, scale: float, stats: dict, time_code: f
                     attr.default = value
                 else:
                     layer.SetTimeSample(attr.path, time_code, value)
+            # the scale normalises this frame's depths: sampled with them (each frame has its own)
+            attr = layer.GetAttributeAtPath(path.AppendProperty(tokens.SELF_SHADOW_SCALE)) or \
+                Sdf.AttributeSpec(spec, tokens.SELF_SHADOW_SCALE, Sdf.ValueTypeNames.Float)
+            if time_code is None:
+                attr.default = float(scale)
+            else:
+                layer.SetTimeSample(attr.path, time_code, float(scale))
             for name, type_name, value in (
-                (tokens.SELF_SHADOW_SCALE, Sdf.ValueTypeNames.Float, float(scale)),
                 (tokens.BAKE_RESOLUTION, Sdf.ValueTypeNames.Int, int(stats["resolution"])),
                 (tokens.BAKE_VOXEL_SIZE, Sdf.ValueTypeNames.Float, float(stats["voxel_size"])),
                 (tokens.BAKE_DIRECTIONS, Sdf.ValueTypeNames.Int, int(stats["directions"])),
