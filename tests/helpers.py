@@ -1,7 +1,6 @@
-"""Shared test helpers: where the test data lives."""
+"""Shared test helpers: where the test data lives (tests/data, in the repository), running the CLI."""
 from __future__ import annotations
 
-import os
 import shutil
 import sys
 from pathlib import Path
@@ -11,15 +10,15 @@ import pytest
 import hairusd  # noqa: F401  registers the schema before any test opens a stage
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("HAIRUSD_SHARED", REPO.parent / "shared"))
-TESTDATA = SHARED / "testdata"
-TESTDATA_STAGES = sorted(p for p in TESTDATA.glob("*/*.usd*")) if TESTDATA.is_dir() else []
+TESTDATA = REPO / "tests" / "data"  # third-party files, each folder's origin and licence in its README.md
+TESTDATA_STAGES = sorted(TESTDATA.glob("*/*.usd*"))
+if not TESTDATA_STAGES:  # part of the repository: a checkout without it is broken, not a reason to skip
+    raise RuntimeError(f"no test data stages under {TESTDATA}: the checkout is incomplete")
 
 
 @pytest.fixture
 def testdata():
-    if not TESTDATA.is_dir():
-        pytest.skip(f"shared test data not found at {TESTDATA} (set HAIRUSD_SHARED)")
+    """The test data folder (tests/data)."""
     return TESTDATA
 
 

@@ -1,8 +1,8 @@
 """The console script as users run it: `hairusd ...` in a subprocess, cwd=tmp_path so that the
 installed package (not the source tree) is imported.
 
-`hairusd info` runs on every stage of the shared test data (OpenUSD and arnold-usd test files; see
-testdata/README.md) and its counts are checked against usd-core's own reading of the same prims.
+`hairusd info` runs on every stage of the test data (OpenUSD and arnold-usd test files; see
+tests/data/README.md) and its counts are checked against usd-core's own reading of the same prims.
 """
 from __future__ import annotations
 
@@ -66,12 +66,10 @@ def test_usage_error_exits_2(capsys):
     assert rc == 2
 
 
-# -- info on the shared test data -----------------------------------------------------------------
+# -- info on the test data (tests/data) -----------------------------------------------------------------
 @pytest.fixture(scope="module")
 def info_runs(tmp_path_factory):
     """`hairusd info --json` through the console script for every test data stage, two at a time."""
-    if not TESTDATA_STAGES:
-        pytest.skip("shared test data not found (set HAIRUSD_SHARED)")
     cwd = tmp_path_factory.mktemp("info")
     with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
         results = list(pool.map(lambda p: run(["info", p, "--json"], cwd), TESTDATA_STAGES))
@@ -103,7 +101,7 @@ def _expected_hair(stage: Usd.Stage, time: Usd.TimeCode):
 
 
 @pytest.mark.parametrize("stage_path", TESTDATA_STAGES, ids=[f"{p.parent.name}/{p.name}" for p in TESTDATA_STAGES])
-def test_info_on_shared_test_data(info_runs, stage_path, capsys):
+def test_info_on_the_test_data(info_runs, stage_path, capsys):
     js = info_runs[stage_path]
     assert js.returncode == 0, js.stderr
     info = json.loads(js.stdout)

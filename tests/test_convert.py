@@ -1,6 +1,6 @@
 """`hairusd convert`: TressFX .tfx (3.0, 4.0) and cyHair .hair to clean BasisCurves.
 
-Real data: ``../shared/testdata/tressfx/ponytail_{back,tail}_v3.tfx`` from GPUOpen-Effects/TressFX
+Real data: ``tests/data/tressfx/ponytail_{back,tail}_v3.tfx`` from GPUOpen-Effects/TressFX
 (``amd_tressfx_viewer/media/ponytail/``, MIT licence): TressFX 3.0, 517 and 474 strands x 16
 points. TressFX 4.0 and .hair files are written by the tests (``tfx_v4`` below, ``cyhair.write``),
 including truncated and corrupted ones: each must fail with exit 2, one line naming the file and

@@ -2,7 +2,7 @@
 numpy implementation written from the basis matrices, and against usd-core's own segment counts.
 
 The segment-count oracle is usd-core's `UsdGeom.BasisCurves.ComputeSegmentCounts`, run on the
-shared test data (OpenUSD and arnold-usd test files; see testdata/README.md for their origins).
+test data (OpenUSD and arnold-usd test files; see tests/data/README.md for their origins).
 """
 from __future__ import annotations
 
@@ -344,7 +344,7 @@ def _usd_segment_counts(counts, t, b, w):
 
 
 def _testdata_curves():
-    """(file name, stage, prim) for every BasisCurves prim of the shared test data (stages kept alive)."""
+    """(file name, stage, prim) for every BasisCurves prim of the test data (stages kept alive)."""
     out = []
     for path in TESTDATA_STAGES:
         if path.suffix not in (".usd", ".usda", ".usdc", ".usdz"):
@@ -356,7 +356,7 @@ def _testdata_curves():
     return out
 
 
-def test_segment_counts_match_usd_core_on_the_shared_test_data(testdata):
+def test_segment_counts_match_usd_core_on_the_test_data(testdata):
     checked = 0
     for name, _stage, prim in _testdata_curves():
         curves = UsdGeom.BasisCurves(prim)
