@@ -1,4 +1,4 @@
-"""The command line: `hairusd info | bake | render | preview` (DESIGN §4).
+"""The command line: `hairusd info | bake | render | preview` (docs/design.md §4).
 
 argparse from the standard library: the contract is small and stable, and it
 needs no dependency. Errors: one line on stderr, exit 2 for bad input or

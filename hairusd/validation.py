@@ -7,7 +7,7 @@ stage metadata, attribute types, gprim nesting, unresolvable references, ...). P
 instance prototypes are checked once, by their prototype path.
 
 The size rules are the renderer's (``scene.validate``: ``PrimvarSizes``, ``resolve_interpolation``;
-DESIGN §5), never ``UsdGeom.BasisCurves.ComputeVaryingDataSize`` (wrong for pinned and short
+docs/design.md §5), never ``UsdGeom.BasisCurves.ComputeVaryingDataSize`` (wrong for pinned and short
 curves). Defect classes, by the error name each finding carries:
 
 errors    UnknownCurveType UnknownBasis UnknownWrap MissingCurveVertexCounts MissingPoints

@@ -321,7 +321,7 @@ def test_zero_length_and_coincident_points_stay_finite():
 
 
 def test_far_from_origin_float32():
-    """DESIGN §7: coordinates around 1e5 in float32 keep about 1e-2 absolute accuracy."""
+    """docs/design.md §7: coordinates around 1e5 in float32 keep about 1e-2 absolute accuracy."""
     rng = np.random.default_rng(2)
     P = (1e5 + rng.normal(size=(8, 3))).astype(np.float32)
     for b in BASES[1:]:

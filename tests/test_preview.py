@@ -154,7 +154,7 @@ def srgb8(x: float) -> int:
 
 
 def expected_grey(n, d, scale, L) -> int:
-    """DESIGN §3: t(L) = -(1-d)(n.L) + sqrt(1 - (1-d)^2 (1 - (n.L)^2)), attenuation exp(-scale t)."""
+    """docs/design.md §3: t(L) = -(1-d)(n.L) + sqrt(1 - (1-d)^2 (1 - (n.L)^2)), attenuation exp(-scale t)."""
     n = np.asarray(n, float) / np.linalg.norm(n)
     L = np.asarray(L, float) / np.linalg.norm(L)
     c = float(n @ L)

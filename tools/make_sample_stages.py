@@ -12,7 +12,7 @@ the same on every run) and regenerable by this script:
   ``textures/tabby_stripes.tx`` (a tiled, MIP-mapped texture made by OpenImageIO's make_texture).
 - ``longhair.usda``  (+ ``longhair_geo.usdc``): long clumped hair falling from the scalp of a head
   ellipsoid, plus a guide-purpose curves prim that readers must skip.
-- ``hardcases.usda``: every hard case of DESIGN section 7 as its own prim, named for its case; the
+- ``hardcases.usda``: every hard case of docs/design.md §7 as its own prim, named for its case; the
   deliberately invalid prims live under ``/hardcases/Bad``.
 
 Every stage is Y up with metersPerUnit 0.01 (centimetres; camera focal lengths and apertures are in
@@ -751,7 +751,7 @@ def build_hardcases(out: Path) -> list[Path]:
     path = out / "hardcases.usda"
     const = UsdGeom.Tokens.constant
     with _NewStage(path) as stage:
-        _stage_metadata(stage, "hardcases", "The hard cases of DESIGN section 7, one prim per case, named for it; "
+        _stage_metadata(stage, "hardcases", "The hard cases of docs/design.md section 7, one prim per case, named for it; "
                         "deliberately invalid prims under /hardcases/Bad (readers skip them with a warning). "
                         "Camera at (0, 0, 50) looking down -Z. Units cm, Y up.")
         _camera(stage, f"{HC}/Camera", eye=HC_EYE, target=(0.0, 0.0, 0.0), clip=(HC_NEAR, 1.0e6), focus=50.0)

@@ -3,7 +3,7 @@
 All vectorised numpy over the drawn points (a handful of array ops each, no per-point Python):
 
 - ``attenuation``: exp(-scale * density * t(L)) with the sphere penetration
-  t(L) = -(1-d)(n.L) + sqrt(1 - (1-d)^2 (1 - (n.L)^2)) of DESIGN §3 (the same formula as the
+  t(L) = -(1-d)(n.L) + sqrt(1 - (1-d)^2 (1 - (n.L)^2)) of docs/design.md §3 (the same formula as the
   core's ``sphere_penetration``), shown as a grey level (linear transmittance, sRGB-encoded).
 - ``depth_rgb8``: normalised depth 0 -> cyan, 1 -> red along the hue circle (cyan, green,
   yellow, red), as in the seed's preview.

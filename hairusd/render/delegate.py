@@ -1,4 +1,4 @@
-"""The hair render delegate (Hydra's render-delegate seam, DESIGN §2).
+"""The hair render delegate (Hydra's render-delegate seam, docs/design.md §2).
 
 ``sync`` turns scene prims into what the core draws: hair prims into shaded
 screen-space ribbons (one C++ call per prim, all curves at once), meshes into

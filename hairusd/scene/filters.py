@@ -1,4 +1,4 @@
-"""The render-time scene filters: clipping, hair culling, level of detail (DESIGN §2; seed: "Hair
+"""The render-time scene filters: clipping, hair culling, level of detail (docs/design.md §2; seed: "Hair
 Geometry", "Hair Culling").
 
 Each is a single-input filter that wraps the scene index and rewrites one aspect of its hair prims, the

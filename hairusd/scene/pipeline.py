@@ -1,4 +1,4 @@
-"""The one place where the scene filter chain is assembled (DESIGN §2).
+"""The one place where the scene filter chain is assembled (docs/design.md §2).
 
 stage scene index -> validation -> (render-time filters: clip, cull, LOD) ->
 delegate. Each filter wraps the previous index and rewrites one aspect of it,

@@ -1,4 +1,4 @@
-"""The validation filter: our own size rules for BasisCurves data (DESIGN §5).
+"""The validation filter: our own size rules for BasisCurves data (docs/design.md §5).
 
 First filter of the chain (scene.pipeline). Resolves every primvar's
 interpolation (inferred from its size when the metadata is missing: OpenUSD's

@@ -1,6 +1,6 @@
 """The stage scene index: one traversal of a USD stage into prim records.
 
-First stage of the pipeline (DESIGN §2): stage -> *stage scene index* ->
+First stage of the pipeline (docs/design.md §2): stage -> *stage scene index* ->
 filters -> delegate. Reads only what a render or bake needs, at one time
 code, without flattening: BasisCurves (also through native instances and
 PointInstancers), meshes (triangulated), cameras, UsdLux lights, UsdRender

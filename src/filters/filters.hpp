@@ -1,4 +1,4 @@
-// The render-time scene filters' per-hair work (DESIGN §2; seed: "Hair Geometry", "Hair Culling").
+// The render-time scene filters' per-hair work (docs/design.md §2; seed: "Hair Geometry", "Hair Culling").
 //
 // Each filter turns one prim's curves into a per-curve opacity weight (0: the hair is dropped before
 // any tessellation) and, for LOD, a width multiplier. They run before the tessellator and read only
