@@ -9,6 +9,8 @@ import sys
 import numpy as np
 import pytest
 
+import hairusd
+
 from helpers import REPO
 
 TOOLS = REPO / "tools"
@@ -52,6 +54,8 @@ def test_a_child_program_reports_its_record(tmp_path):
         record = harness.run_child(program, path, tmp_path)
         assert (record["curves"], record["points"]) == (300, 1200)
         assert record["wall_s"] > 0 and record["peak_rss_mb"] >= record["import_rss_mb"] > 0
+    versions = harness.machine(tmp_path)
+    assert versions["hairusd"] == hairusd.__version__ and versions["usd"] and versions["cpus"] >= 1
 
 
 def test_a_failing_child_says_why(tmp_path):
