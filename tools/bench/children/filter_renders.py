@@ -16,7 +16,7 @@ from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
 from hairusd.scene.pipeline import build_scene
 
 from bench.children.measure import emit, rss_mb
-from bench.children.view import dolly, filter_settings
+from bench.children.render_setup import dolly, filter_settings
 
 
 def main(stage: str, cfg_json: str) -> None:

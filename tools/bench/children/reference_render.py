@@ -15,7 +15,7 @@ from hairusd.render.view import resolve_view
 from hairusd.scene.pipeline import build_scene
 
 from bench.children.measure import emit, rss_mb
-from bench.children.view import dolly
+from bench.children.render_setup import dolly
 
 
 def main(stage: str, cfg_json: str) -> None:

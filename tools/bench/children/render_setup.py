@@ -1,4 +1,4 @@
-"""The children's camera moves: a view dollied along its axis about the point it looks at."""
+"""What the render children share: a view dollied along its axis, FilterSettings from a JSON config."""
 import dataclasses
 
 import numpy as np
