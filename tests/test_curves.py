@@ -2,7 +2,7 @@
 numpy implementation written from the basis matrices, and against usd-core's own segment counts.
 
 The segment-count oracle is usd-core's `UsdGeom.BasisCurves.ComputeSegmentCounts`, run on the
-shared test data (OpenUSD and arnold-usd test files; see testdata/README.md for their origins).
+test data (OpenUSD and arnold-usd test files; see tests/data/README.md for their origins).
 """
 from __future__ import annotations
 
@@ -321,7 +321,7 @@ def test_zero_length_and_coincident_points_stay_finite():
 
 
 def test_far_from_origin_float32():
-    """DESIGN §7: coordinates around 1e5 in float32 keep about 1e-2 absolute accuracy."""
+    """docs/design.md §7: coordinates around 1e5 in float32 keep about 1e-2 absolute accuracy."""
     rng = np.random.default_rng(2)
     P = (1e5 + rng.normal(size=(8, 3))).astype(np.float32)
     for b in BASES[1:]:
@@ -344,7 +344,7 @@ def _usd_segment_counts(counts, t, b, w):
 
 
 def _testdata_curves():
-    """(file name, stage, prim) for every BasisCurves prim of the shared test data (stages kept alive)."""
+    """(file name, stage, prim) for every BasisCurves prim of the test data (stages kept alive)."""
     out = []
     for path in TESTDATA_STAGES:
         if path.suffix not in (".usd", ".usda", ".usdc", ".usdz"):
@@ -356,7 +356,7 @@ def _testdata_curves():
     return out
 
 
-def test_segment_counts_match_usd_core_on_the_shared_test_data(testdata):
+def test_segment_counts_match_usd_core_on_the_test_data(testdata):
     checked = 0
     for name, _stage, prim in _testdata_curves():
         curves = UsdGeom.BasisCurves(prim)

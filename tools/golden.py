@@ -37,10 +37,7 @@ OPTION_SETS = {
 
 
 def testdata_stages() -> list[Path]:
-    for root in (REPO / "tests" / "data", REPO.parent / "shared" / "testdata"):
-        if root.is_dir():
-            return sorted(p for p in root.glob("*/*.usd*"))
-    return []
+    return sorted((REPO / "tests" / "data").glob("*/*.usd*"))
 
 
 def cli(args: list[str]) -> int:
