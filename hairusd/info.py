@@ -5,8 +5,8 @@ import json
 
 import numpy as np
 
+from hairusd.prims import HairPrim
 from hairusd.scene.pipeline import build_scene
-from hairusd.scene.prims import HairPrim
 
 
 def _hair_summary(hair: HairPrim) -> dict:

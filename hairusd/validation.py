@@ -28,7 +28,8 @@ from pxr import Usd, UsdGeom, UsdValidation, Vt
 
 import hairusd  # noqa: F401  (schema first)
 from hairusd import _core, tokens
-from hairusd.scene.prims import BASES, CURVE_TYPES, WRAPS, HairPrim, Primvar
+from hairusd.defaults import HAIR_API_INTERPOLATION
+from hairusd.prims import BASES, CURVE_TYPES, WRAPS, HairPrim, Primvar
 from hairusd.scene.validate import PrimvarSizes, resolve_interpolation
 
 VALIDATOR_NAME = "hairusdValidators:BasisCurvesChecker"
@@ -49,8 +50,8 @@ SEVERITY = {"Error": "error", "Warn": "warning", "Info": "info", "None_": "info"
 _SELF_SHADOW = (tokens.SELF_SHADOW_NORMAL, *tokens.SELF_SHADOW_NORMAL_ALT,
                 tokens.SELF_SHADOW_DEPTH, *tokens.SELF_SHADOW_DEPTH_ALT)
 
-# HairAPI primvars and their schema interpolation
-_SCHEMA_PRIMVARS = {tokens.HAIRTYPE: "uniform", tokens.SELF_SHADOW_NORMAL: "vertex", tokens.SELF_SHADOW_DEPTH: "vertex"}
+# HairAPI primvars and their schema interpolation (as the registered schema gives it)
+_SCHEMA_PRIMVARS = HAIR_API_INTERPOLATION
 
 # the time code the BasisCurves checker reads (UsdValidation hands a prim validator no time code of
 # ours, and may call it on its worker threads): set by validate_stage, one run at a time

@@ -410,7 +410,7 @@ def test_furball_body_hairs_take_the_tabby_stripes_at_their_root_uv():
 def test_curves_without_a_hairtype_keep_their_display_colour():
     scene = build_scene(str(SAMPLES / "furball.usda"), diagnostics=Diagnostics(echo=False))
     hair = scene.hair_prims()[0]
-    from hairusd.scene.prims import Primvar
+    from hairusd.prims import Primvar
 
     C = hair.curve_count
     hair.hairtype = np.where(np.arange(C) % 2 == 0, -1, hair.hairtype).astype(np.int32)

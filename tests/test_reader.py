@@ -398,6 +398,62 @@ def test_hairtype_with_the_hair_types_relationship(tmp_path):
     assert "/hair" in diag.lines[0] and "2 hairtype ids" in diag.lines[0]
 
 
+def test_validated_fields_have_one_type_and_the_authored_primvars_stay_apart(tmp_path):
+    # the reader leaves hairtype, root uv and bake in hair.authored; validation fills the array fields
+    stage, path = new_stage(tmp_path)
+    c = add_curves(stage, "/hair", counts=(4, 4))
+    prim = c.GetPrim()
+    prim.ApplyAPI("HairAPI")
+    _hair_type(stage, "/types/a", (1, 0, 0))
+    prim.CreateRelationship("hairusd:hairTypes").SetTargets([Sdf.Path("/types/a")])
+    prim.GetAttribute("primvars:hairtype").Set(Vt.IntArray([0, 0]))
+    api = UsdGeom.PrimvarsAPI(c)
+    api.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, "vertex").Set(
+        Vt.Vec2fArray.FromNumpy(np.arange(16, dtype=np.float32).reshape(8, 2)))
+    api.CreatePrimvar("selfShadow:normal", Sdf.ValueTypeNames.Normal3fArray, "constant").Set(
+        Vt.Vec3fArray([(0, 1, 0)]))
+    api.CreatePrimvar("selfShadow:depth", Sdf.ValueTypeNames.FloatArray, "vertex").Set(
+        Vt.FloatArray.FromNumpy(np.linspace(0, 1, 8).astype(np.float32)))
+    stage.GetRootLayer().Save()
+    _, hair, diag = read(path)
+    h = hair["/hair"]
+    for name in ("hairtype", "root_uv", "self_shadow_normal", "self_shadow_depth"):
+        assert isinstance(getattr(h, name), np.ndarray), name
+        assert getattr(h.authored, name).__class__.__name__ == "Primvar", name
+    assert h.hairtype.tolist() == [0, 0] and h.root_uv.tolist() == [[0, 1], [8, 9]]
+    assert h.self_shadow_normal.shape == (8, 3) and (h.self_shadow_normal == [0, 1, 0]).all()
+    plain = read(_plain_stage(tmp_path))[1]["/plain"]
+    assert plain.hairtype is None and plain.root_uv is None and not plain.baked
+    assert plain.authored.hairtype is None and plain.authored.root_uv is None
+
+
+def _plain_stage(tmp_path):
+    stage, path = new_stage(tmp_path, "plain.usda")
+    add_curves(stage, "/plain")
+    stage.GetRootLayer().Save()
+    return path
+
+
+def test_hair_type_without_authored_attributes_gets_the_schema_fallbacks(tmp_path):
+    from hairusd import defaults
+
+    stage, path = new_stage(tmp_path)
+    prim = add_curves(stage, "/hair", counts=(4,)).GetPrim()
+    prim.ApplyAPI("HairAPI")
+    stage.DefinePrim("/types/bare", "HairType")
+    prim.CreateRelationship("hairusd:hairTypes").SetTargets([Sdf.Path("/types/bare")])
+    prim.GetAttribute("primvars:hairtype").Set(Vt.IntArray([0]))
+    stage.GetRootLayer().Save()
+    ht = read(path)[1]["/hair"].hair_types[0]
+    fb = defaults.HAIR_TYPE
+    np.testing.assert_array_equal(ht.color, np.array(fb.color, np.float32))
+    np.testing.assert_array_equal(ht.opacity, np.array(fb.opacity, np.float32))
+    assert (ht.diffuse, ht.specular, ht.specular_exponent, ht.specular_color, ht.shadow_density, ht.width_scale,
+            ht.cull_fade_angle, ht.cull_angle) == (fb.diffuse, fb.specular, fb.specular_exponent, fb.specular_color,
+                                                   fb.shadow_density, fb.width_scale, fb.cull_fade_angle,
+                                                   fb.cull_angle)
+
+
 def test_hairtype_relationship_to_a_missing_prim_warns(tmp_path):
     stage, path = new_stage(tmp_path)
     c = add_curves(stage, "/hair", counts=(4, 4))

@@ -1,4 +1,5 @@
-"""The codeless schema: generated files reproduce, ship in the package, register before stages open."""
+"""The codeless schema: generated files reproduce, ship in the package, register before stages open;
+its fallbacks are hairusd's defaults (hairusd.defaults)."""
 from __future__ import annotations
 
 import filecmp
@@ -6,6 +7,7 @@ import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from pxr import Usd, UsdGeom
 
@@ -75,3 +77,35 @@ def test_registration_first_is_silent(tmp_path):
     assert ok.returncode == 0, ok.stderr
     assert ok.stdout.strip() == "True"
     assert "did not register" not in ok.stderr
+
+
+def test_defaults_are_the_schemas_fallbacks():
+    from hairusd import defaults
+
+    ht = defaults.HAIR_TYPE
+    f32 = lambda v: np.asarray(v, np.float32).tolist()  # noqa: E731
+    # the values schemas/schema.usda gives (and the README documents: culling fades from 90 to 125 degrees)
+    assert f32(ht.color) == f32([(0.35, 0.22, 0.12)]) and ht.opacity.tolist() == [1.0]
+    assert f32([ht.diffuse, ht.specular, ht.specular_exponent]) == f32([0.8, 0.3, 60.0])
+    assert ht.specular_color == (1.0, 1.0, 1.0) and ht.shadow_density == 1.0 and ht.width_scale == 1.0
+    assert (ht.cull_fade_angle, ht.cull_angle) == (90.0, 125.0)
+    assert defaults.SELF_SHADOW_SCALE == 1.0 and defaults.FALLBACKS_FROM == "registry"
+    assert defaults.HAIR_API_INTERPOLATION == {"primvars:hairtype": "uniform", "primvars:selfShadow:normal": "vertex",
+                                               "primvars:selfShadow:depth": "vertex"}
+    # as the registry holds them
+    definition = Usd.SchemaRegistry().FindConcretePrimDefinition("HairType")
+    assert ht.cull_angle == definition.GetAttributeFallbackValue("hairusd:cullAngle")
+    assert ht.diffuse == definition.GetAttributeFallbackValue("hairusd:diffuse")
+
+
+def test_defaults_without_the_registry_come_from_the_generated_schema(tmp_path):
+    from hairusd import defaults
+
+    # the registry built before hairusd is imported: the fallbacks come from the schema layer instead
+    code = ("import warnings; warnings.simplefilter('ignore'); from pxr import Usd; Usd.SchemaRegistry(); "
+            "import hairusd.defaults as d; assert d.FALLBACKS_FROM == 'generatedSchema.usda', d.FALLBACKS_FROM; "
+            "print(repr((d.HAIR_TYPE, d.SELF_SHADOW_SCALE, d.HAIR_API_INTERPOLATION)))")
+    late = _run(code, tmp_path)
+    assert late.returncode == 0, late.stderr
+    assert late.stdout.strip() == repr((defaults.HAIR_TYPE, defaults.SELF_SHADOW_SCALE,
+                                        defaults.HAIR_API_INTERPOLATION))

@@ -264,8 +264,8 @@ def _uv_sphere(radius=1.0, n_lat=48, n_lon=96, inward=False):
 
 
 def test_vertex_curvature_of_a_sphere_is_one_over_r():
+    from hairusd.prims import MeshPrim
     from hairusd.render.skin_shadow import vertex_curvature, vertex_normals
-    from hairusd.scene.prims import MeshPrim
     from hairusd.stage.reader import triangulate
 
     for inward in (False, True):

@@ -15,7 +15,8 @@ import numpy as np
 
 from hairusd import _core
 from hairusd.errors import Diagnostics, InputError
-from hairusd.scene.prims import HairPrim, MeshPrim
+from hairusd.prims import HairPrim, MeshPrim
+from hairusd.scene.primvars import point_widths
 
 
 @dataclass
@@ -40,29 +41,6 @@ def default_resolution(points: int) -> int:
     return int(np.clip(round(np.cbrt(max(points, 1)) / 2.0), 32, 256))
 
 
-def _per_point_widths(hair: HairPrim) -> np.ndarray | None:
-    if hair.widths is None:
-        return None
-    pv, n = hair.widths, hair.point_count
-    vals = np.asarray(pv.values.reshape(-1), np.float32)  # (no copy: it is only read)
-    if pv.interpolation == "constant":
-        return np.full(n, vals[0], np.float32)
-    if pv.interpolation == "uniform":
-        return np.repeat(vals, hair.counts.astype(np.int64))
-    if pv.interpolation == "vertex":
-        return vals
-    # varying: evaluate at each control point's share of the curve parameter
-    t, b, w = hair.codes
-    counts = hair.counts.astype(np.int64)
-    segs = _core.segment_counts(hair.counts, t, b, w).astype(np.float32)
-    curve = np.repeat(np.arange(len(counts), dtype=np.int32), counts)
-    starts = np.repeat(np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
-    k = (np.arange(n) - starts).astype(np.float32)
-    u = k / np.maximum(np.repeat(counts - 1, counts), 1).astype(np.float32) * np.repeat(segs, counts)
-    out, _ = _core.evaluate(vals, 2, hair.counts, t, b, w, curve, np.ascontiguousarray(u, np.float32))
-    return out.astype(np.float32)
-
-
 def _to_world(hair: HairPrim) -> np.ndarray:
     """World-space points (float32); no copy when the prim's transform is the identity."""
     if np.array_equal(hair.to_world, np.eye(4)):
@@ -76,7 +54,7 @@ def _width_scale(hair: HairPrim) -> np.float32:
 
 def point_weights(hair: HairPrim, lengths: np.ndarray, fallback_width: float) -> np.ndarray:
     """Hair area per control point: its share of the adjacent segment lengths x its width."""
-    widths = _per_point_widths(hair)
+    widths = point_widths(hair)
     if widths is None:
         return (lengths * np.float32(fallback_width)).astype(np.float32)
     return (lengths * np.maximum(widths, 0.0) * _width_scale(hair)).astype(np.float32)
@@ -114,7 +92,7 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
     worlds = [np.ascontiguousarray(w, np.float32) for w in worlds]
     if all(h.widths is not None for h in hair):
         # lengths x widths x scale in one core pass (the same float32 values as point_weights)
-        weights = [_core.point_hair_areas(w, h.counts, np.ascontiguousarray(_per_point_widths(h), np.float32),
+        weights = [_core.point_hair_areas(w, h.counts, np.ascontiguousarray(point_widths(h), np.float32),
                                           float(_width_scale(h))) for h, w in zip(hair, worlds)]
     else:
         shares = [_core.point_length_shares(w, h.counts) for h, w in zip(hair, worlds)]

@@ -34,22 +34,15 @@ from hairusd.convert.usd_writer import (
     save_atomically,
 )
 from hairusd.errors import Diagnostics, InputError
+from hairusd.prims import Primvar
 from hairusd.scene.pipeline import build_scene
-from hairusd.scene.prims import Primvar
+from hairusd.scene.primvars import per_point
 from hairusd.scene.validate import PrimvarSizes, resolve_interpolation
 from hairusd.stage.reader import open_stage
 
 _HANDLED = {tokens.PRIMVARS_WIDTHS, tokens.PRIMVARS_NORMALS, tokens.DISPLAY_COLOR, tokens.DISPLAY_OPACITY,
             tokens.HAIRTYPE, tokens.SELF_SHADOW_NORMAL, tokens.SELF_SHADOW_DEPTH,
             *tokens.SELF_SHADOW_NORMAL_ALT, *tokens.SELF_SHADOW_DEPTH_ALT}
-
-
-def _expand_to_vertex(values: np.ndarray, interpolation: str, counts: np.ndarray) -> tuple[np.ndarray, str]:
-    if interpolation == "constant":
-        return np.repeat(values[:1], int(counts.sum()), axis=0), "vertex"
-    if interpolation == "uniform":
-        return np.repeat(values, counts, axis=0), "vertex"
-    return values, interpolation
 
 
 def _copy_hair_type(stage_out: Usd.Stage, src: Usd.Prim, dst_path: Sdf.Path) -> None:
@@ -114,26 +107,28 @@ def convert_stage(src: str, out: str, *, root_name: str | None = None, meters_pe
             key = "/".join(parts[:-1] + [name])
             k += 1
         used.add(key)
-        counts = hair.counts.astype(np.int64)
         primvars: list[PrimvarOut] = []
         widths = widths_interp = None
-        if hair.widths is not None:
-            widths, widths_interp = _expand_to_vertex(hair.widths.values, hair.widths.interpolation, counts)
-        if isinstance(hair.root_uv, np.ndarray):
+        if hair.widths is not None:  # constant and uniform expanded to vertex data, varying kept
+            widths_interp = hair.widths.interpolation
+            widths = hair.widths.values
+            if widths_interp in ("constant", "uniform"):
+                widths, widths_interp = per_point(hair.widths, hair), "vertex"
+        if hair.root_uv is not None:
             primvars.append(PrimvarOut("st", Sdf.ValueTypeNames.TexCoord2fArray, "uniform", hair.root_uv))
-        if isinstance(hair.hairtype, np.ndarray):
+        if hair.hairtype is not None:
             primvars.append(PrimvarOut("hairtype", Sdf.ValueTypeNames.IntArray, "uniform", hair.hairtype))
         for pv, pv_name, type_name in ((hair.normals, "normals", Sdf.ValueTypeNames.Normal3fArray),
                                        (hair.display_color, "displayColor", Sdf.ValueTypeNames.Color3fArray),
                                        (hair.display_opacity, "displayOpacity", Sdf.ValueTypeNames.FloatArray)):
-            if isinstance(pv, Primvar):
+            if pv is not None:
                 primvars.append(PrimvarOut(pv_name, type_name, pv.interpolation, pv.values))
         if hair.baked:
             primvars.append(PrimvarOut("selfShadow:normal", Sdf.ValueTypeNames.Normal3fArray, "vertex",
                                        hair.self_shadow_normal))
             primvars.append(PrimvarOut("selfShadow:depth", Sdf.ValueTypeNames.FloatArray, "vertex",
                                        hair.self_shadow_depth))
-        skipped_uv = hair.root_uv_name if isinstance(hair.root_uv, np.ndarray) else None
+        skipped_uv = hair.root_uv_name if hair.root_uv is not None else None
         sizes = PrimvarSizes.of(hair)
         for pv in UsdGeom.PrimvarsAPI(prim).GetAuthoredPrimvars() if prim else []:
             name_full = str(pv.GetName())
@@ -172,7 +167,7 @@ def convert_stage(src: str, out: str, *, root_name: str | None = None, meters_pe
         c = CurvesOut(name=name, parents=parts[:-1], points=hair.points, counts=hair.counts, widths=widths,
                       widths_interpolation=widths_interp or "vertex", curve_type=hair.curve_type,
                       basis=hair.basis, wrap=hair.wrap, primvars=primvars, transform=hair.to_world,
-                      hair_api=hair.has_hair_api or hair.baked or isinstance(hair.hairtype, np.ndarray),
+                      hair_api=hair.has_hair_api or hair.baked or hair.hairtype is not None,
                       hair_types=hair_types, custom_data={"source": f"{os.path.basename(src)}:{hair.path}"})
         out_prim = author_curves(stage_out, root, c)
         written[str(out_prim.GetPath())] = hair

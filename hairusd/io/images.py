@@ -47,7 +47,9 @@ def _atomic_file(path: str):
             os.unlink(tmp)
 
 
-def _write(buf_spec: oiio.ImageSpec, pixels: np.ndarray, path: str) -> None:
+def write_image(buf_spec: oiio.ImageSpec, pixels: np.ndarray, path: str) -> None:
+    """``pixels`` as ``buf_spec`` describes them, in the format of ``path``'s extension (OpenImageIO),
+    written atomically; InputError with one line when the file cannot be written."""
     with _atomic_file(path) as tmp:
         out = oiio.ImageOutput.create(path)
         if out is None:
@@ -135,4 +137,4 @@ def write_png(path: str, rgba: np.ndarray) -> None:
     # one row filter (Sub) instead of libpng's adaptive choice among all five for every row: the PNG
     # of a 3840x2160 frame in 0.21 s instead of 0.42, for 5% more bytes
     spec.attribute("png:filter", 16)
-    _write(spec, pixels, path)
+    write_image(spec, pixels, path)

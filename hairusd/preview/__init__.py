@@ -83,12 +83,12 @@ def open_preview(stage, *, off_screen: bool, size=None, depth_range=None, light=
 def _write_png(path: str, rgb: np.ndarray) -> None:
     import OpenImageIO as oiio
 
-    from hairusd.io.images import _write
+    from hairusd.io.images import write_image
 
     h, w = rgb.shape[:2]
     spec = oiio.ImageSpec(w, h, 3, oiio.UINT8)
     spec.channelnames = ("R", "G", "B")
-    _write(spec, np.ascontiguousarray(rgb, np.uint8), path)
+    write_image(spec, np.ascontiguousarray(rgb, np.uint8), path)
 
 
 def stats_of(win, out: str | None = None) -> dict:

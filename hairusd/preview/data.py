@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hairusd import _core
+from hairusd.defaults import HAIR_TYPE, PLAIN_HAIR_COLOR, SELF_SHADOW_SCALE
 from hairusd.preview.colors import linear_to_srgb8
-from hairusd.render.delegate import DEFAULT_HAIR_COLOR
-from hairusd.scene.prims import HairPrim, LightPrim, MeshPrim
+from hairusd.prims import HairPrim, LightPrim, MeshPrim
 
 DEFAULT_SEGMENT_BUDGET = 2_000_000  # segments drawn before decimation (hardware OpenGL; screenshots)
 SOFTWARE_SEGMENT_BUDGET = 500_000  # interactive on a software rasteriser (llvmpipe: ~2.3M segments/s)
@@ -78,9 +78,10 @@ def _point_index(counts: np.ndarray, kept: np.ndarray) -> np.ndarray:
 def _curve_density(hair: HairPrim) -> np.ndarray | float:
     """Shadow density per curve from the hairtypes (1 without)."""
     types = list(hair.hair_types)
-    if hair.hairtype is None or not types or not any(types) or not isinstance(hair.hairtype, np.ndarray):
+    if hair.hairtype is None or not types or not any(types):
         return 1.0
-    table = np.array([ht.shadow_density if ht else 1.0 for ht in types] + [1.0], np.float32)
+    fallback = HAIR_TYPE.shadow_density
+    table = np.array([ht.shadow_density if ht else fallback for ht in types] + [fallback], np.float32)
     dens = table[np.where(hair.hairtype >= 0, hair.hairtype, len(types))]
     return float(dens[0]) if len(dens) and np.all(dens == dens[0]) else dens
 
@@ -88,10 +89,10 @@ def _curve_density(hair: HairPrim) -> np.ndarray | float:
 def _curve_colors(hair: HairPrim) -> np.ndarray | None:
     """(C, 3) linear root colour per curve from the hairtypes; None without hairtypes."""
     types = list(hair.hair_types)
-    if hair.hairtype is None or not types or not any(types) or not isinstance(hair.hairtype, np.ndarray):
+    if hair.hairtype is None or not types or not any(types):
         return None
     fallback = (hair.display_color.values.reshape(-1, 3)[0] if hair.display_color is not None
-                else np.asarray(DEFAULT_HAIR_COLOR, np.float32))
+                else np.asarray(PLAIN_HAIR_COLOR, np.float32))
     table = np.array([ht.color.reshape(-1, 3)[0] if ht is not None and len(ht.color) else fallback
                       for ht in types] + [fallback], np.float32)
     return table[np.where(hair.hairtype >= 0, hair.hairtype, len(types))]
@@ -107,7 +108,7 @@ def _plain_colors(hair: HairPrim, kept: np.ndarray | None, kept_counts: np.ndarr
         vals = pv.values.reshape(-1, 3)
         per_curve = vals if pv.interpolation == "uniform" and len(vals) == hair.curve_count else vals[:1]
     if per_curve is None:
-        per_curve = np.asarray([DEFAULT_HAIR_COLOR], np.float32)
+        per_curve = np.asarray([PLAIN_HAIR_COLOR], np.float32)
     if len(per_curve) == 1:
         return np.broadcast_to(linear_to_srgb8(per_curve), (n, 3))
     rows = per_curve if kept is None else per_curve[kept]
@@ -224,7 +225,7 @@ def gather_hair(hair_prims: list[HairPrim], budget: int = DEFAULT_SEGMENT_BUDGET
                 nrm = (nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)).astype(np.float32)
             dep = per_point["depth"]
             dens = _curve_density(hair)
-            scale = float(hair.self_shadow_scale or 1.0)
+            scale = float(hair.self_shadow_scale or SELF_SHADOW_SCALE)
             optical = scale * dens if np.isscalar(dens) else np.repeat(
                 scale * (dens if kept is None else dens[kept]), kc)
         else:

@@ -13,12 +13,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hairusd import _core
+from hairusd.defaults import HAIR_TYPE, PLAIN_HAIR_COLOR, SELF_SHADOW_SCALE
+from hairusd.prims import HairPrim, LightPrim, MeshPrim
 from hairusd.render.skin_shadow import skin_self_shadow
 from hairusd.render.view import View
-from hairusd.scene.prims import HairPrim, LightPrim, MeshPrim
+from hairusd.scene.primvars import per_curve
 
 LIGHT_CODES = {"distant": 0, "sphere": 1, "rect": 2, "disk": 3, "dome": 4, "cylinder": 1}
-DEFAULT_HAIR_COLOR = (0.45, 0.32, 0.22)
 
 
 @dataclass
@@ -85,9 +86,7 @@ def _resample(samples: int, to: int) -> np.ndarray:
 
 def _root_values(pv, hair: HairPrim, components: int) -> np.ndarray:
     """One value per curve of a resolved display primvar (the root value of vertex/varying data)."""
-    from hairusd.scene.validate import _per_curve
-
-    return np.asarray(_per_curve(pv, hair), np.float32).reshape(hair.curve_count, components)
+    return np.asarray(per_curve(pv, hair), np.float32).reshape(hair.curve_count, components)
 
 
 @dataclass
@@ -142,11 +141,13 @@ def hairtype_tables(hair: HairPrim, diagnostics=None) -> HairtypeTables | None:
     colors = np.zeros((n, S, 3), np.float32)
     opac = np.ones((n, So), np.float32)
     shading = np.zeros((n, 8), np.float32)
-    base = hair.display_color.values.reshape(-1, 3)[0] if hair.display_color is not None else DEFAULT_HAIR_COLOR
+    base = hair.display_color.values.reshape(-1, 3)[0] if hair.display_color is not None else PLAIN_HAIR_COLOR
     colors[-1] = base
     if hair.display_opacity is not None:
         opac[-1] = float(hair.display_opacity.values.reshape(-1)[0])
-    shading[-1] = (0.8, 0.3, 60.0, 1, 1, 1, 1, 1)
+    fallback = HAIR_TYPE  # curves without a hairtype shade with the schema's HairType fallbacks
+    shading[-1] = (fallback.diffuse, fallback.specular, fallback.specular_exponent, *fallback.specular_color,
+                   fallback.shadow_density, fallback.width_scale)
     for i, ht in enumerate(types):  # a handful of hairtypes
         if ht is None:
             colors[i], opac[i], shading[i] = colors[-1], opac[-1], shading[-1]
@@ -188,10 +189,10 @@ def _apply_maps(hair: HairPrim, types, row, col_c, op_c, diagnostics=None) -> No
     mapped = [(i, ht) for i, ht in enumerate(types) if ht is not None and any(ht.color_maps + ht.opacity_maps)]
     if not mapped:
         return
-    uv_all = hair.root_uv if isinstance(hair.root_uv, np.ndarray) else None
+    uv_all = hair.root_uv
     if uv_all is None or uv_all.shape != (hair.curve_count, 2):
-        maps._report(f"{hair.source}: {hair.path}: hairtype texture maps need a root uv (primvars:st); "
-                     "the constant samples are used", diagnostics)
+        maps.report_once(f"{hair.source}: {hair.path}: hairtype texture maps need a root uv (primvars:st); "
+                         "the constant samples are used", diagnostics)
         return
     alive = hair.curve_weight > 0 if hair.curve_weight is not None else None
     S = col_c.shape[1] if col_c is not None else 0
@@ -298,7 +299,7 @@ class HairRenderDelegate:
             if hair.display_color is not None:
                 kwargs.update(color=hair.display_color.values, color_interp=hair.display_color.interp_code)
             else:
-                kwargs.update(color=np.array(DEFAULT_HAIR_COLOR, np.float32), color_interp=0)
+                kwargs.update(color=np.array(PLAIN_HAIR_COLOR, np.float32), color_interp=0)
             if hair.display_opacity is not None:
                 kwargs.update(opacity=hair.display_opacity.values, opacity_interp=hair.display_opacity.interp_code)
         if hair.widths is not None:
@@ -313,7 +314,7 @@ class HairRenderDelegate:
         self.stats["self_shadow"][method] += 1
         if method == "bake":
             kwargs.update(ss_normal=hair.self_shadow_normal, ss_depth=hair.self_shadow_depth,
-                          ss_scale=float(hair.self_shadow_scale or 1.0))
+                          ss_scale=float(hair.self_shadow_scale or SELF_SHADOW_SCALE))
         elif method == "skin":
             skin = skin_self_shadow(hair, self.skin)
             kwargs.update(ss_normal=skin.normal, ss_depth=skin.depth, ss_scale=skin.scale)

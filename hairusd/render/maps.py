@@ -41,7 +41,7 @@ _cache: dict[tuple, Texture | None] = {}
 _reported: set[str] = set()
 
 
-def _report(message: str, diagnostics=None) -> None:
+def report_once(message: str, diagnostics=None) -> None:
     """A map problem, once per process (and in the diagnostics when given)."""
     if message in _reported:
         return
@@ -66,7 +66,7 @@ def load_texture(path: str, diagnostics=None) -> Texture | None:
     try:
         st = os.stat(path)
     except OSError:
-        _report(f"texture '{path}' not found; the constant sample is used", diagnostics)
+        report_once(f"texture '{path}' not found; the constant sample is used", diagnostics)
         return None
     key = (os.path.abspath(path), st.st_size, st.st_mtime_ns)
     if key in _cache:
@@ -76,7 +76,7 @@ def load_texture(path: str, diagnostics=None) -> Texture | None:
     tex = None
     inp = oiio.ImageInput.open(path)
     if inp is None:
-        _report(f"texture '{path}' cannot be read ({oiio.geterror()}); the constant sample is used", diagnostics)
+        report_once(f"texture '{path}' cannot be read ({oiio.geterror()}); the constant sample is used", diagnostics)
     else:
         try:
             levels, level = [], 0
@@ -92,7 +92,7 @@ def load_texture(path: str, diagnostics=None) -> Texture | None:
             if levels:
                 tex = Texture(path, levels, _wrap_modes(spec0), int(spec0.alpha_channel))
             else:
-                _report(f"texture '{path}' has no readable pixels; the constant sample is used", diagnostics)
+                report_once(f"texture '{path}' has no readable pixels; the constant sample is used", diagnostics)
         finally:
             inp.close()
     if len(_cache) >= _CACHE_SIZE:

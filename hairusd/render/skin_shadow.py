@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hairusd import _core
-from hairusd.bake.selfshadow import _per_point_widths
-from hairusd.scene.prims import HairPrim, MeshPrim
+from hairusd.prims import HairPrim, MeshPrim
+from hairusd.scene.primvars import point_widths
 
 
 @dataclass
@@ -127,7 +127,7 @@ def root_skin_normals(hair: HairPrim, meshes: list[MeshPrim]) -> tuple[np.ndarra
 
 def skin_self_shadow(hair: HairPrim, meshes: list[MeshPrim] | None = None) -> SkinShadow:
     """The skin-normal method's per-point normal and depth for one hair prim, and its depth scale."""
-    widths = _per_point_widths(hair)
+    widths = point_widths(hair)
     root_normals, root_curvature, _ = root_skin_normals(hair, list(meshes or []))
     out = _core.skin_shadow(hair.points, hair.counts,
                             None if widths is None else np.ascontiguousarray(widths, np.float32), root_normals,

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hairusd.errors import Diagnostics, InputError
-from hairusd.scene.prims import CameraPrim, RenderProductRecord, RenderSettingsRecord
+from hairusd.prims import CameraPrim, RenderProductRecord, RenderSettingsRecord
 
 FALLBACK_APERTURE = (20.955, 15.2908)
 APERTURE_UNIT = 0.1  # apertures and focal lengths are in tenths of a scene unit

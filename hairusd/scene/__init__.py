@@ -1,1 +1,2 @@
-"""The scene as hairusd sees it: prim records, the scene index and its filters."""
+"""The scene filter chain over the stage scene index: validation, primvar expansion, the render-time
+filters (clip, cull, LOD) and the one place they are assembled (pipeline)."""

@@ -31,10 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from hairusd import _core
+from hairusd.defaults import HAIR_TYPE
 from hairusd.errors import Diagnostics
-from hairusd.scene.prims import HairPrim
-
-FALLBACK_CULL_ANGLES = (90.0, 125.0)  # HairType's schema fallbacks, for curves without a hairtype
+from hairusd.prims import HairPrim
 
 
 @dataclass
@@ -65,12 +64,14 @@ def _copy(hair: HairPrim, **changes) -> HairPrim:
 
 def _hairtype_rows(hair: HairPrim) -> np.ndarray | None:
     """Per-curve index into hair.hair_types, -1 where none (None when the prim has no hairtypes)."""
-    if hair.hairtype is None or not isinstance(hair.hairtype, np.ndarray) or not any(hair.hair_types):
+    if hair.hairtype is None or not any(hair.hair_types):
         return None
     return hair.hairtype
 
 
-def _per_curve_from_types(hair: HairPrim, attr: str, fallback: float) -> np.ndarray | None:
+def _per_curve_from_types(hair: HairPrim, attr: str) -> np.ndarray | None:
+    """Each curve's hairtype attribute ``attr``; HairType's schema fallback where a curve has none."""
+    fallback = getattr(HAIR_TYPE, attr)
     rows = _hairtype_rows(hair)
     if rows is None:
         return None
@@ -81,7 +82,7 @@ def _per_curve_from_types(hair: HairPrim, attr: str, fallback: float) -> np.ndar
 
 def width_multiplier(hair: HairPrim) -> np.ndarray | None:
     """Per-curve width multiplier the tessellator will apply: hairtype widthScale x curve_width_scale."""
-    ws = _per_curve_from_types(hair, "width_scale", 1.0)
+    ws = _per_curve_from_types(hair, "width_scale")
     if hair.curve_width_scale is not None:
         ws = hair.curve_width_scale if ws is None else ws * hair.curve_width_scale
     return None if ws is None else np.ascontiguousarray(ws, np.float32)
@@ -191,9 +192,9 @@ class CullFilter(_HairFilter):
             fade, cull = None, None
             fade_c, cull_c = self.angles
         else:
-            fade = _per_curve_from_types(hair, "cull_fade_angle", FALLBACK_CULL_ANGLES[0])
-            cull = _per_curve_from_types(hair, "cull_angle", FALLBACK_CULL_ANGLES[1])
-            fade_c, cull_c = FALLBACK_CULL_ANGLES
+            fade = _per_curve_from_types(hair, "cull_fade_angle")
+            cull = _per_curve_from_types(hair, "cull_angle")
+            fade_c, cull_c = HAIR_TYPE.cull_fade_angle, HAIR_TYPE.cull_angle
         normals = np.ascontiguousarray(hair.self_shadow_normal, np.float32).reshape(-1, 3)
         weight, st = _core.cull_curves(*self._camera(hair), normals, fade_deg=fade, cull_deg=cull, fade=fade_c,
                                        cull=cull_c, mean_normal=self.mean_normal, weight=hair.curve_weight)

@@ -16,7 +16,8 @@ import numpy as np
 
 from hairusd import _core
 from hairusd.errors import Diagnostics
-from hairusd.scene.prims import HairPrim, Primvar
+from hairusd.prims import HairPrim, Primvar
+from hairusd.scene.primvars import per_curve, per_point
 
 
 @dataclass(frozen=True)
@@ -64,25 +65,6 @@ def resolve_interpolation(pv: Primvar, sizes: PrimvarSizes) -> tuple[str | None,
         if sizes.matches(candidate, n):
             return candidate, pv.interpolation_authored
     return None, False
-
-
-def _per_curve(pv: Primvar, hair: HairPrim) -> np.ndarray:
-    """One value per curve: the root value for vertex/varying data."""
-    vals = pv.values
-    C = hair.curve_count
-    if pv.interpolation == "constant":
-        return np.repeat(vals[:1], C, axis=0)
-    if pv.interpolation == "uniform":
-        return vals
-    if pv.interpolation == "vertex":
-        starts = np.concatenate([[0], np.cumsum(hair.counts[:-1], dtype=np.int64)])
-        return vals[starts]
-    t, b, w = hair.codes
-    per = _core.varying_counts(np.ascontiguousarray(hair.counts, np.int32), t, b, w).astype(np.int64)
-    if vals.shape[0] != per.sum():  # pinned n-2 reading
-        per = np.maximum(hair.counts.astype(np.int64) - 2, 0)
-    starts = np.concatenate([[0], np.cumsum(per[:-1])])
-    return vals[np.minimum(starts, max(len(vals) - 1, 0))]
 
 
 class ValidationFilter:
@@ -159,19 +141,21 @@ def validate_hair(hair: HairPrim, diag: Diagnostics) -> HairPrim | None:
         return Primvar(pv.name, np.ascontiguousarray(values), interp, pv.interpolation_authored)
 
     resolved = {}
-    for attr, label, k in (("widths", "widths", 1), ("normals", "normals", 3),
-                           ("display_color", "displayColor", 3), ("display_opacity", "displayOpacity", 1),
-                           ("root_uv", hair.root_uv_name or "st", 2), ("hairtype", "primvars:hairtype", 1),
-                           ("self_shadow_normal", "selfShadow:normal", 3),
-                           ("self_shadow_depth", "selfShadow:depth", 1)):
-        value = getattr(hair, attr)
-        pv = resolve(value, label, k) if isinstance(value, Primvar) else value
+    authored = hair.authored
+    for source, attr, label, k in ((hair, "widths", "widths", 1), (hair, "normals", "normals", 3),
+                                   (hair, "display_color", "displayColor", 3),
+                                   (hair, "display_opacity", "displayOpacity", 1),
+                                   (authored, "root_uv", hair.root_uv_name or "st", 2),
+                                   (authored, "hairtype", "primvars:hairtype", 1),
+                                   (authored, "self_shadow_normal", "selfShadow:normal", 3),
+                                   (authored, "self_shadow_depth", "selfShadow:depth", 1)):
+        pv = resolve(getattr(source, attr), label, k)
         if pv is False:
             return None
         resolved[attr] = pv
     for attr in ("self_shadow_normal", "self_shadow_depth"):
         pv = resolved[attr]
-        if isinstance(pv, Primvar) and pv.interpolation not in ("vertex", "constant"):
+        if pv is not None and pv.interpolation not in ("vertex", "constant"):
             diag.bad_prim(*where, f"{pv.name} must be vertex data ({sizes.vertex} values)")
             return None
     hair.widths, hair.normals = resolved["widths"], resolved["normals"]
@@ -182,18 +166,16 @@ def validate_hair(hair: HairPrim, diag: Diagnostics) -> HairPrim | None:
         if bad_widths:
             diag.warn(f"{hair.source}: {hair.path}: {bad_widths} widths are negative, NaN or inf; "
                       "those parts are not drawn")
-    if isinstance(resolved["root_uv"], Primvar):
-        hair.root_uv = np.ascontiguousarray(_per_curve(resolved["root_uv"], hair), np.float32)
-    if isinstance(resolved["hairtype"], Primvar):
-        ht = _per_curve(resolved["hairtype"], hair).astype(np.int32)
+    if resolved["root_uv"] is not None:
+        hair.root_uv = np.ascontiguousarray(per_curve(resolved["root_uv"], hair), np.float32)
+    if resolved["hairtype"] is not None:
+        ht = per_curve(resolved["hairtype"], hair).astype(np.int32)
         out_of_range = (ht < 0) | (ht >= len(hair.hair_types))
         if out_of_range.any() and hair.hair_types:
             diag.warn(f"{hair.source}: {hair.path}: {int(out_of_range.sum())} hairtype ids outside "
                       f"0..{len(hair.hair_types) - 1}; those hairs use displayColor")
         hair.hairtype = np.where(out_of_range, -1, ht).astype(np.int32)
-    for attr, k in (("self_shadow_normal", 3), ("self_shadow_depth", 1)):
-        pv = resolved[attr]
-        if isinstance(pv, Primvar):
-            vals = pv.values if pv.interpolation == "vertex" else np.repeat(pv.values[:1], sizes.vertex, axis=0)
-            setattr(hair, attr, np.ascontiguousarray(vals, np.float32))
+    for attr in ("self_shadow_normal", "self_shadow_depth"):
+        if resolved[attr] is not None:
+            setattr(hair, attr, np.ascontiguousarray(per_point(resolved[attr], hair), np.float32))
     return hair

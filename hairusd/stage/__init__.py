@@ -1,1 +1,2 @@
-"""Reading USD stages into the scene records of hairusd.scene, and writing back."""
+"""Reading USD stages into the prim records of hairusd.prims (the stage scene index), and writing
+bake layers back."""

@@ -17,9 +17,9 @@ import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, UsdLux, UsdRender
 
 import hairusd  # noqa: F401  (registers the schema before any stage opens)
-from hairusd import tokens
+from hairusd import defaults, tokens
 from hairusd.errors import Diagnostics, InputError
-from hairusd.scene.prims import (
+from hairusd.prims import (
     BASES,
     CURVE_TYPES,
     INTERPOLATIONS,
@@ -224,11 +224,9 @@ class StageSceneIndex:
                 vals = uv.values.reshape(len(uv.values), width)  # (not -1: an empty array has no inferable width)
                 uv.values = np.ascontiguousarray(vals[:, :2]) if vals.shape[1] >= 2 else None
                 if uv.values is not None:
-                    hair.root_uv = uv  # resolved to one uv per curve by scene.validate
+                    hair.authored.root_uv = uv  # resolved to one uv per curve by scene.validate
                 break
-        ht = self._primvar(pv_api, tokens.HAIRTYPE, np.int32)
-        if ht is not None:
-            hair.hairtype = ht
+        hair.authored.hairtype = self._primvar(pv_api, tokens.HAIRTYPE, np.int32)
         hair.has_hair_api = prim.HasAPI(tokens.HAIR_API) or "HairAPI" in prim.GetAppliedSchemas()
         rel = prim.GetRelationship(tokens.HAIR_TYPES_REL)
         if rel:
@@ -237,10 +235,11 @@ class StageSceneIndex:
         n = self._first_primvar(pv_api, (tokens.SELF_SHADOW_NORMAL, *tokens.SELF_SHADOW_NORMAL_ALT), np.float32)
         d = self._first_primvar(pv_api, (tokens.SELF_SHADOW_DEPTH, *tokens.SELF_SHADOW_DEPTH_ALT), np.float32)
         if n is not None and d is not None:
-            hair.self_shadow_normal = n
-            hair.self_shadow_depth = d
+            hair.authored.self_shadow_normal = n
+            hair.authored.self_shadow_depth = d
             scale = prim.GetAttribute(tokens.SELF_SHADOW_SCALE)
-            hair.self_shadow_scale = float(scale.Get()) if scale and scale.HasAuthoredValue() else 1.0
+            hair.self_shadow_scale = float(scale.Get()) if scale and scale.HasAuthoredValue() \
+                else defaults.SELF_SHADOW_SCALE
         return hair
 
     def _instanced_curves(self, instancer_prim: Usd.Prim) -> list[HairPrim]:
@@ -388,23 +387,13 @@ def read_hair_type(prim: Usd.Prim, time, diagnostics: Diagnostics) -> HairType:
                 resolved.append("")
         return resolved + [""] * (count - len(resolved))
 
-    color = np.asarray(get(tokens.HT_COLOR, [(0.35, 0.22, 0.12)]), np.float32).reshape(-1, 3)
-    opacity = np.asarray(get(tokens.HT_OPACITY, [1.0]), np.float32).reshape(-1)
-    if color.shape[0] == 0:
-        color = np.array([[0.35, 0.22, 0.12]], np.float32)
-    if opacity.shape[0] == 0:
-        opacity = np.ones(1, np.float32)
-    return HairType(
-        path=str(prim.GetPath()), color=color, color_maps=maps(tokens.HT_COLOR_MAPS, len(color)),
-        opacity=opacity, opacity_maps=maps(tokens.HT_OPACITY_MAPS, len(opacity)),
-        diffuse=float(get(tokens.HT_DIFFUSE, 0.8)), specular=float(get(tokens.HT_SPECULAR, 0.3)),
-        specular_exponent=float(get(tokens.HT_SPECULAR_EXPONENT, 60.0)),
-        specular_color=tuple(float(c) for c in get(tokens.HT_SPECULAR_COLOR, (1.0, 1.0, 1.0))),
-        shadow_density=float(get(tokens.HT_SHADOW_DENSITY, 1.0)),
-        width_scale=float(get(tokens.HT_WIDTH_SCALE, 1.0)),
-        cull_fade_angle=float(get(tokens.HT_CULL_FADE_ANGLE, 90.0)),
-        cull_angle=float(get(tokens.HT_CULL_ANGLE, 125.0)),
-    )
+    fallback = defaults.HAIR_TYPE
+    values = {field: get(name, getattr(fallback, field)) for field, name in defaults.HAIR_TYPE_ATTRIBUTES.items()}
+    for field in ("color", "opacity"):  # an empty array of samples: the fallback's
+        if np.size(values[field]) == 0:
+            values[field] = getattr(fallback, field)
+    return HairType.from_values(str(prim.GetPath()), values, lambda n: maps(tokens.HT_COLOR_MAPS, n),
+                                lambda n: maps(tokens.HT_OPACITY_MAPS, n))
 
 
 def triangulate(face_counts: np.ndarray, face_indices: np.ndarray) -> np.ndarray:

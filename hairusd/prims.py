@@ -1,4 +1,4 @@
-"""Prim records: what the stage scene index hands to filters and delegates.
+"""Prim records: what the stage scene index (stage.reader) hands to the scene filters and delegates.
 
 Plain data, read once from USD and never flattened: arrays are numpy views of
 the USD arrays (float32/int32), transforms are float64 4x4 in USD's row-vector
@@ -40,19 +40,49 @@ class HairType:
     color_maps: list[str]  # resolved paths, "" where the constant applies
     opacity: np.ndarray  # (S,)
     opacity_maps: list[str]
-    diffuse: float = 0.8
-    specular: float = 0.3
-    specular_exponent: float = 60.0
-    specular_color: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    shadow_density: float = 1.0
-    width_scale: float = 1.0
-    cull_fade_angle: float = 90.0
-    cull_angle: float = 125.0
+    # the rest as authored, or the schema's fallbacks (hairusd.defaults.HAIR_TYPE)
+    diffuse: float
+    specular: float
+    specular_exponent: float
+    specular_color: tuple[float, float, float]
+    shadow_density: float
+    width_scale: float
+    cull_fade_angle: float
+    cull_angle: float
+
+    @classmethod
+    def from_values(cls, path: str, values: dict, color_maps, opacity_maps) -> "HairType":
+        """The record from its attributes' values by field name (colour and opacity as samples, the
+        rest scalars or an RGB triple); ``color_maps(count)`` and ``opacity_maps(count)`` give the
+        resolved texture paths of that many samples."""
+        color = np.array(values["color"], np.float32).reshape(-1, 3)
+        opacity = np.array(values["opacity"], np.float32).reshape(-1)
+        scalars = {k: float(v) for k, v in values.items() if k not in ("color", "opacity", "specular_color")}
+        return cls(path=path, color=color, color_maps=color_maps(len(color)), opacity=opacity,
+                   opacity_maps=opacity_maps(len(opacity)),
+                   specular_color=tuple(float(c) for c in values["specular_color"]), **scalars)
+
+
+@dataclass
+class AuthoredPerHair:
+    """The primvars that ``scene.validate`` reduces to plain arrays, as the stage reader found them
+    (interpolation unresolved, sizes unchecked). Read by the validator only."""
+
+    hairtype: Primvar | None = None
+    root_uv: Primvar | None = None
+    self_shadow_normal: Primvar | None = None
+    self_shadow_depth: Primvar | None = None
 
 
 @dataclass
 class HairPrim:
-    """A BasisCurves prim (or one instance of it) in object space."""
+    """A BasisCurves prim (or one instance of it) in object space.
+
+    Every field has one type, before and after validation. The stage reader leaves the hairtype,
+    root uv and bake in ``authored``; ``scene.validate`` checks them and fills the array fields
+    (None until then, and where the prim has no such data). The Primvar fields hold the resolved
+    interpolation once validated.
+    """
 
     path: str
     source: str  # the layer file the prim's points come from, for messages
@@ -66,13 +96,14 @@ class HairPrim:
     normals: Primvar | None = None
     display_color: Primvar | None = None
     display_opacity: Primvar | None = None
-    # The next four are Primvars as read; scene.validate resolves them to arrays:
-    hairtype: Primvar | np.ndarray | None = None  # (C,) int32, -1 = no hairtype
+    authored: AuthoredPerHair = field(default_factory=AuthoredPerHair)
+    # set by scene.validate from ``authored``:
+    hairtype: np.ndarray | None = None  # (C,) int32, -1 = no hairtype
     hair_types: list[HairType | None] = field(default_factory=list)
-    root_uv: Primvar | np.ndarray | None = None  # (C, 2) float32
+    root_uv: np.ndarray | None = None  # (C, 2) float32
     root_uv_name: str | None = None
-    self_shadow_normal: Primvar | np.ndarray | None = None  # (N, 3) float32, object space
-    self_shadow_depth: Primvar | np.ndarray | None = None  # (N,) float32
+    self_shadow_normal: np.ndarray | None = None  # (N, 3) float32, object space
+    self_shadow_depth: np.ndarray | None = None  # (N,) float32
     self_shadow_scale: float | None = None
     has_hair_api: bool = False
     primvar_names: list[str] = field(default_factory=list)
