@@ -121,3 +121,43 @@ def test_analytic_coverage_agrees_with_supersampling():
     assert many.stats["spp"] == 16 and many.rgba.shape == one.rgba.shape
     assert many.rgba[..., 3].sum() == pytest.approx(one.rgba[..., 3].sum(), rel=0.01)
     assert np.abs(many.rgba - one.rgba).mean() < 0.01
+
+
+def test_cli_and_the_api_render_the_same_frame(tmp_path, capsys):
+    # one render path (render.frame.render_frame): the CLI's image and counts are render()'s
+    from helpers import run_here
+
+    stage = SAMPLES / "furball.usda"
+    rc, _, err = run_here(["render", stage, "-o", tmp_path / "f.exr", "--float", "--resolution", "96", "72",
+                           "--json-stats", tmp_path / "s.json"], capsys)
+    assert rc == 0, err
+    result, view, _ = render(str(stage), resolution=(96, 72), diagnostics=Diagnostics(echo=False))
+    pixels, spec = _read(tmp_path / "f.exr")
+    channels = list(spec.channelnames)
+    rgba = pixels[..., [channels.index(c) for c in "RGBA"]]
+    assert rgba.shape == result.rgba.shape and rgba.tobytes() == result.rgba.tobytes()
+    stats = json.loads((tmp_path / "s.json").read_text())
+    for key in ("hairs_total", "hairs_clipped", "hairs_culled", "hairs_lod_dropped", "hairs_rendered",
+                "hairs_occluded", "segments", "fragments"):
+        assert stats[key] == result.stats[key], key
+    assert stats["hairs_lod_dropped"] > 0  # the filters ran in both
+    assert {"read", "filter_clip", "filter_cull", "filter_lod", "tessellate", "raster"} <= set(result.stats["times"])
+
+
+def test_once_per_run_messages_are_given_once_across_frames():
+    # the unculled-unbaked note and the --self-shadow bake warning, at the first frame only
+    from hairusd.render.delegate import RenderOptions
+    from hairusd.render.frame import RunMessages, render_frame
+
+    diag, messages = Diagnostics(echo=False), RunMessages(echo=False)
+    for frame in (1.0, 2.0):
+        done = render_frame(str(SAMPLES / "hairball.usda"), frame, resolution=(32, 24), diagnostics=diag,
+                            options=RenderOptions(self_shadow="bake"), messages=messages)
+        assert done.result.rgba.shape == (24, 32, 4)
+    assert len(messages.notes) == 1 and "rendered unculled" in messages.notes[0]
+    assert sum("--self-shadow bake" in line for line in diag.lines) == 1
+    # render() says it too, once
+    diag = Diagnostics(echo=False)
+    render(str(SAMPLES / "hairball.usda"), resolution=(32, 24), diagnostics=diag,
+           options=RenderOptions(self_shadow="bake"))
+    assert sum("--self-shadow bake" in line for line in diag.lines) == 1

@@ -1,17 +1,23 @@
-"""Rendering one frame of a stage: scene -> view -> delegate -> image buffers.
+"""Rendering one frame of a stage: scene -> view -> filters -> delegate -> image buffers.
 
-The public Python entry point that the CLI also uses (``hairusd.render``).
+``render_frame`` is the one render path: `hairusd render` (commands/render.py) calls it for each
+frame and writes the images, and the Python API's ``render`` returns its arrays.
 """
 from __future__ import annotations
 
+import concurrent.futures
+import contextlib
 import dataclasses
 import math
+import sys
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from hairusd.errors import Diagnostics, InputError
 from hairusd.render.delegate import FrameResult, HairRenderDelegate, RenderOptions
+from hairusd.render.delegate import hairtype_tables as build_hairtype_tables
 from hairusd.render.reference import REFERENCE_SPP, reference_options, shadow_volume
 from hairusd.render.view import View, resolve_view
 from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
@@ -107,35 +113,118 @@ def prefetch_hairtype_tables(hair_prims, pool, diagnostics=None) -> dict:
     calls run without the GIL: on the 1M furball 0.07 s of single-threaded Python and numpy taken off
     the critical path. Keyed by prim path, as render_scene takes them.
     """
-    from hairusd.render.delegate import hairtype_tables
+    return {prim.path: pool.submit(build_hairtype_tables, prim, diagnostics) for prim in hair_prims}
 
-    return {prim.path: pool.submit(hairtype_tables, prim, diagnostics) for prim in hair_prims}
+
+@dataclass
+class RunMessages:
+    """What a run of frames says once, at the first frame that has cause: the note that prims without
+    a bake are rendered unculled, and (self_shadow "bake") the warning that prims without one are
+    rendered without self-shadowing. One of these is shared by every frame of a run."""
+
+    notes: list[str] = field(default_factory=list)
+    warned_unbaked: bool = False
+    echo: bool = True  # print each note on stderr as it comes (warnings go through the Diagnostics)
+
+    def note(self, text: str) -> None:
+        self.notes.append(text)
+        if self.echo:
+            print(f"hairusd: note: {text}", file=sys.stderr)
+
+
+@dataclass
+class RenderedFrame:
+    """One frame as render_frame leaves it, with what `hairusd render` reports of it."""
+
+    result: FrameResult  # result.stats["times"]: read, filter_<name>, and render_scene's phases
+    view: View
+    scene: object  # the scene index, render-time filters included
+    filter_stats: dict  # filter_stats(scene); its time_s also has the reference shadows' time
+    options: RenderOptions  # as rendered: the reference's where reference=True
+    filters: FilterSettings
+    spp: int
+
+
+def _more(paths: list[str]) -> str:
+    return f"{paths[0]} and {len(paths) - 1} more prim(s)" if len(paths) > 1 else paths[0]
+
+
+def _unbaked_messages(scene, fstats: dict, options: RenderOptions, reference: bool, diagnostics: Diagnostics,
+                      messages: RunMessages) -> None:
+    if fstats["cull_unbaked_prims"] and not messages.notes:
+        messages.note(f"{_more(fstats['cull_unbaked_prims'])} without a self-shadow bake: rendered unculled "
+                      "(run 'hairusd bake' to cull)")
+    if options.self_shadow == "bake" and not reference and not messages.warned_unbaked:
+        unbaked = [h.path for h in scene.hair_prims() if not h.baked]
+        messages.warned_unbaked = bool(unbaked)
+        if unbaked:
+            diagnostics.warn(f"--self-shadow bake: {_more(unbaked)} without a self-shadow bake: rendered without "
+                             "self-shadowing (run 'hairusd bake', or use --self-shadow skin)")
+
+
+def render_frame(stage, time_code=None, *, camera=None, settings=None, resolution=None,
+                 options: RenderOptions | None = None, diagnostics: Diagnostics | None = None, spp: int = 1,
+                 filters: FilterSettings | None = None, reference: bool = False, progress=None,
+                 messages: RunMessages | None = None) -> RenderedFrame:
+    """Render one frame of a stage (path or Usd.Stage): the path both `hairusd render` and render() take.
+
+    Reads and validates the scene, resolves the view (camera, settings and resolution override the
+    stage's render settings), wraps the scene in the render-time filters (``filters``, default clip,
+    cull and LOD; none for the reference), builds the hairtype tables on a thread while the filters'
+    core calls run, and renders. ``reference`` renders the ground truth instead (render/reference.py:
+    its options, at least REFERENCE_SPP, self-shadowing through the strands). ``progress(total)``
+    makes a progress bar for the tessellation (a context manager with ``update``). ``messages``
+    carries the once-per-run notes and warnings across the frames of a run.
+    """
+    t0 = time.perf_counter()
+    diagnostics = diagnostics or Diagnostics()
+    messages = messages if messages is not None else RunMessages(echo=False)
+    options = options or RenderOptions()
+    filters = filters or FilterSettings()
+    spp = max(1, int(spp))
+    if reference:  # every hair, uniform fine tessellation, exact compositing, true shadows
+        options, filters, spp = reference_options(options), FilterSettings.off(), max(spp, REFERENCE_SPP)
+    scene = build_scene(stage, time=time_code, diagnostics=diagnostics)
+    hair = scene.hair_prims()
+    t_read = time.perf_counter() - t0
+    view = resolve_view(scene.cameras(), scene.render_settings(), diagnostics, camera, settings, resolution,
+                        frame_bounds=hair_bounds(scene) if not scene.cameras() else None)
+    if not hair:
+        diagnostics.warn(f"{scene.stage_path}: no renderable hair; the image shows meshes only")
+    scene = apply_filters(scene, diagnostics, view, filters, options)
+    # the hairtype tables do not need the filters: they are built on a thread while the filters'
+    # core calls run without the GIL, and render_scene takes them
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+        tables = prefetch_hairtype_tables(hair, pool, diagnostics)
+        scene.hair_prims()
+        fstats = filter_stats(scene)
+        _unbaked_messages(scene, fstats, options, reference, diagnostics, messages)
+        volume = None
+        if reference:
+            t_sv = time.perf_counter()
+            volume = shadow_volume(scene.hair_prims(), view, meshes=scene.meshes())
+            fstats["time_s"]["reference_shadows"] = time.perf_counter() - t_sv
+        with progress(len(hair)) if progress is not None else contextlib.nullcontext() as bar:
+            result = render_scene(scene, view, options, progress=bar, spp=spp, shadow_volume=volume,
+                                  hairtype_tables=tables)
+    times = result.stats["times"]
+    times["read"] = t_read
+    for name, secs in fstats["time_s"].items():
+        times[f"filter_{name}"] = secs
+    return RenderedFrame(result, view, scene, fstats, options, filters, spp)
 
 
 def render(stage, time_code=None, camera=None, settings=None, resolution=None, options=None,
            diagnostics: Diagnostics | None = None, strict: bool = False, spp: int = 1,
            filters: FilterSettings | None = None, reference: bool = False):
-    """Render a stage (path or Usd.Stage) to arrays, as `hairusd render` does: returns (FrameResult, View, scene).
+    """Render a stage (path or Usd.Stage) to arrays, as `hairusd render` does (render_frame):
+    returns (FrameResult, View, scene), the filters' counts in the result's stats.
 
     ``filters`` chooses the render-time scene filters (default: clip, cull and LOD on);
     ``reference`` renders the ground truth instead (render/reference.py).
     """
-    t0 = time.perf_counter()
     diagnostics = diagnostics or Diagnostics(strict=strict)
-    scene = build_scene(stage, time=time_code, diagnostics=diagnostics)
-    scene.hair_prims()
-    t_read = time.perf_counter() - t0
-    bounds = hair_bounds(scene) if not scene.cameras() else None
-    view = resolve_view(scene.cameras(), scene.render_settings(), diagnostics, camera, settings, resolution,
-                        frame_bounds=bounds)
-    volume = None
-    if reference:
-        options = reference_options(options)
-        spp = max(spp, REFERENCE_SPP)
-        volume = shadow_volume(scene.hair_prims(), view, meshes=scene.meshes())
-    else:
-        scene = apply_filters(scene, diagnostics, view, filters, options)
-    result = render_scene(scene, view, options, spp=spp, shadow_volume=volume)
-    result.stats["times"]["read"] = t_read
-    result.stats.update({k: v for k, v in filter_stats(scene).items() if k != "time_s"})
-    return result, view, scene
+    frame = render_frame(stage, time_code, camera=camera, settings=settings, resolution=resolution,
+                         options=options, diagnostics=diagnostics, spp=spp, filters=filters, reference=reference)
+    frame.result.stats.update({k: v for k, v in frame.filter_stats.items() if k != "time_s"})
+    return frame.result, frame.view, frame.scene
