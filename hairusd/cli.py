@@ -156,25 +156,6 @@ def _command(name: str):
     return module.run
 
 
-def command_options(args, exclude: set[str]) -> list[str]:
-    """The options of args' command as a command line again (those that differ from their defaults),
-    less the destinations in `exclude`: what a frame range hands each frame's task. Every option of
-    ours is spelled --DEST with dashes for underscores (tests/test_farm.py checks the round trip)."""
-    defaults = vars(build_parser().parse_args([args.command, "STAGE"]))
-    argv: list[str] = []
-    for dest, value in vars(args).items():
-        if dest in exclude or dest in ("command", "stage", "debug") or value == defaults.get(dest, None):
-            continue
-        flag = "--" + dest.replace("_", "-")
-        if value is True:
-            argv.append(flag)
-        elif isinstance(value, (list, tuple)):
-            argv += [flag, *map(str, value)]
-        else:
-            argv += [flag, str(value)]
-    return argv
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -63,24 +63,24 @@ def test_output_names_follow_the_conventions_users_type(name, frame, expected):
 def test_one_frame_of_a_tokened_name_is_still_numbered_and_names_may_not_collide(tmp_path):
     assert frame_output("out.####.exr", 9, many=False) == "out.0009.exr"
     assert frame_output("out.exr", 9, many=False) == "out.exr"
-    jobs = render_jobs(str(HAIRBALL), [], [1.0, 2.0], str(tmp_path / "out.%04d.png"))
+    args = cli.build_parser().parse_args(["render", str(HAIRBALL)])
+    jobs = render_jobs(args, str(HAIRBALL), [1.0, 2.0], str(tmp_path / "out.%04d.exr"))
     assert [Path(j.outputs[0]).name for j in jobs] == ["out.0001.exr", "out.0002.exr"]
-    assert [j.argv[-4:] for j in jobs] == [["--frame", "1.0", "-o", jobs[0].outputs[0]],
-                                           ["--frame", "2.0", "-o", jobs[1].outputs[0]]]
+    assert [Path(j.outputs[1]).name for j in jobs] == ["out.0001.png", "out.0002.png"]
+    with pytest.raises(InputError, match="same file"):  # names keep three decimals of a sub-frame
+        render_jobs(args, str(HAIRBALL), [1.0001, 1.0002], str(tmp_path / "out.####.exr"))
 
 
-def test_a_range_command_line_round_trips_every_option_the_user_gave():
-    argv = ["render", "stage.usda", "--resolution", "320", "240", "--spp", "4", "--tolerance", "0.25",
-            "--no-cull", "--cull-angles", "80", "120", "--self-shadow", "skin", "--float", "--min-width", "0.5",
-            "--camera", "/Cam", "--frames", "1:4", "-o", "x.exr", "--scheduler", "tcp://h:1", "--strict"]
+def test_a_frames_arguments_are_the_users_with_that_frame_alone(tmp_path):
+    argv = ["render", "stage.usda", "--resolution", "320", "240", "--spp", "4", "--no-cull", "--self-shadow", "skin",
+            "--frames", "1:4", "-o", "x.####.exr", "--resume"]
     args = cli.build_parser().parse_args(argv)
-    options = cli.command_options(args, {"frames", "frame", "output", "json_stats", "scheduler", "resume",
-                                         "sequential"})
-    again = vars(cli.build_parser().parse_args(["render", "stage.usda", *options]))
-    original = vars(args)
-    for dest in ("frames", "output", "scheduler"):
-        original.pop(dest), again.pop(dest)
-    assert again == original
+    jobs = render_jobs(args, "/abs/stage.usda", [1.0, 2.0], str(tmp_path / "x.####.exr"))
+    a = jobs[1].args
+    assert (a.frame, a.frames, a.output, a.stage) == (2.0, None, str(tmp_path / "x.0002.exr"), "/abs/stage.usda")
+    assert (a.resolution, a.spp, a.no_cull, a.self_shadow) == ([320, 240], 4, True, "skin")
+    assert a.sequential and not a.resume and a.json_stats is None
+    assert vars(args)["frame"] is None  # the user's arguments are not changed
 
 
 def test_local_layout_never_oversubscribes_the_cores():
@@ -116,6 +116,8 @@ def test_a_range_on_a_local_cluster_renders_each_frame_once_each_worker_opening_
     assert sum(summary["workers"].values()) == 5
     assert set(summary["stage_opens"].values()) == {1}  # 5 frames, each worker opened the stage once
     assert "every frame is the same" in proc.stderr  # the sample stage has no animation
+    notes = [ln for ln in proc.stderr.splitlines() if "without a self-shadow bake" in ln]
+    assert len(notes) == 1 and "(in 5 frames)" in notes[0]  # each frame's note, said once
     # the frames are the sequential loop's images
     seq = _run_cli(["render", HAIRBALL, "--frames", "1:2", "-o", tmp_path / "seq.####.exr", *SMALL,
                     "--sequential"], env={"HAIRUSD_THREADS": "1"})
@@ -247,13 +249,15 @@ def test_a_worker_killed_mid_frame_means_a_retried_frame_never_a_partial_file(tm
 
     from hairusd.farm.cluster import frame_client
     from hairusd.farm.schedule import remove_stale_temporaries
+    from hairusd.commands.render import run as render_command
     from hairusd.farm.tasks import run_command_frame
 
     stage = str(REPO / "sample_stages" / "furball.usda")
-    jobs = render_jobs(stage, ["--resolution", "320", "240", "--spp", "16"], [1.0, 2.0, 3.0, 4.0],
-                       str(tmp_path / "k.####.exr"))
+    args = cli.build_parser().parse_args(["render", stage, "--resolution", "320", "240", "--spp", "16"])
+    jobs = render_jobs(args, stage, [1.0, 2.0, 3.0, 4.0], str(tmp_path / "k.####.exr"))
     with frame_client(len(jobs), cores=2) as (client, _):
-        futures = {client.submit(run_command_frame, stage, job.argv, pure=False, key=f"kill-test-{k}"): job
+        futures = {client.submit(run_command_frame, render_command, stage, job.args, pure=False,
+                                 key=f"kill-test-{k}"): job
                    for k, job in enumerate(jobs)}
         victim, victim_keys = None, []
         for _ in range(600):

@@ -410,7 +410,7 @@ def test_furball_body_hairs_take_the_tabby_stripes_at_their_root_uv():
 def test_curves_without_a_hairtype_keep_their_display_colour():
     scene = build_scene(str(SAMPLES / "furball.usda"), diagnostics=Diagnostics(echo=False))
     hair = scene.hair_prims()[0]
-    from hairusd.scene.prims import Primvar
+    from hairusd.prims import Primvar
 
     C = hair.curve_count
     hair.hairtype = np.where(np.arange(C) % 2 == 0, -1, hair.hairtype).astype(np.int32)
@@ -588,7 +588,7 @@ def test_cli_switches_and_the_stats_they_change(tmp_path, baked_furball):
 
 
 def test_cli_unbaked_stage_renders_unculled_with_one_notice(tmp_path):
-    stats, err = _cli_stats(tmp_path, SAMPLES / "furball.usda", "--frames", "1:2")
+    stats, err = _cli_stats(tmp_path, SAMPLES / "furball.usda", "--frames", "1:2", "--sequential")
     notes = [line for line in err.splitlines() if "note:" in line]
     assert len(notes) == 1 and "/furball/Fur" in notes[0] and "bake" in notes[0]
     assert all(s["hairs_culled"] == 0 and s["filters"]["cull"] is False for s in stats)

@@ -25,7 +25,8 @@ def _bake_range(args, stage, writer: BakeWriter, frames: list[float], t0: float)
     if note:
         print(f"hairusd: note: {note}", file=sys.stderr)
     results, summary = run_bake_frames(os.path.abspath(args.stage), frames, args.resolution, args.directions,
-                                       args.strict, scheduler=getattr(args, "scheduler", None))
+                                       args.strict, scheduler=getattr(args, "scheduler", None),
+                                       progress=progress_bar)
     seen = set()
     for result in results:
         writer.add(result["prims"], result["scale"], result["stats"], result["frame"])

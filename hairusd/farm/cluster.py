@@ -55,11 +55,12 @@ def scheduler_address(explicit: str | None) -> str | None:
 
 
 def warm_worker() -> None:
-    """Imports what a frame needs (USD, the core, the commands) once per worker when the cluster
-    starts, rather than inside the first frame each worker runs."""
-    import hairusd.cli  # noqa: F401
-    import hairusd.commands.render  # noqa: F401
+    """Imports what a frame needs (USD, the core, images, the scene and render layers) once per
+    worker when the cluster starts, rather than inside the first frame each worker runs."""
     import hairusd.farm.tasks  # noqa: F401
+    import hairusd.io.images  # noqa: F401
+    import hairusd.render.frame  # noqa: F401
+    import hairusd.scene.pipeline  # noqa: F401
 
 
 @contextlib.contextmanager

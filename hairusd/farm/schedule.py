@@ -22,7 +22,6 @@ import uuid
 from collections import Counter
 from dataclasses import dataclass, field
 
-from hairusd.commands import progress_bar
 from hairusd.errors import InputError
 from hairusd.farm.cluster import frame_client
 from hairusd.farm.frames import frame_output
@@ -33,7 +32,23 @@ from hairusd.farm.tasks import bake_frame, run_command_frame
 class FrameJob:
     frame: float
     outputs: list[str]  # the EXR, then the PNG beside it
-    argv: list[str]  # the whole `hairusd` command line for this frame
+    args: object  # the command's parsed arguments for this frame alone
+
+
+class _NoBar:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def update(self, n: int = 1) -> None:
+        pass
+
+
+def no_bar(total: int, desc: str, unit: str):
+    """The progress factory where the caller gives none: draws nothing."""
+    return _NoBar()
 
 
 @dataclass
@@ -72,16 +87,23 @@ def outputs_complete(paths: list[str]) -> bool:
     return True
 
 
-def render_jobs(stage_path: str, options: list[str], frames: list[float], output: str) -> list[FrameJob]:
-    """One job per frame: its outputs named by the output's frame token (or .#### inserted)."""
+def render_jobs(args, stage_path: str, frames: list[float], output: str) -> list[FrameJob]:
+    """One job per frame: the command's arguments with that frame alone and its outputs, named by the
+    output's frame token (or .#### inserted)."""
+    import argparse
+
     output = os.path.abspath(output)
-    if not output.lower().endswith(".exr"):
+    if not output.lower().endswith((".exr", ".png")):
         output = os.path.splitext(output)[0] + ".exr"
     jobs = []
     for frame in frames:
-        exr = frame_output(output, frame, many=True)
-        argv = ["render", stage_path, *options, "--frame", repr(float(frame)), "-o", exr]
-        jobs.append(FrameJob(frame, [exr, os.path.splitext(exr)[0] + ".png"], argv))
+        named = frame_output(output, frame, many=True)
+        frame_args = argparse.Namespace(**{**vars(args), "stage": stage_path, "frame": float(frame), "frames": None,
+                                           "output": named, "json_stats": None, "sequential": True,
+                                           "resume": False, "bake": False, "scheduler": None})
+        stem = os.path.splitext(named)[0]
+        outputs = [named] if named.lower().endswith(".png") else [named, stem + ".png"]
+        jobs.append(FrameJob(frame, outputs, frame_args))
     if len({job.outputs[0] for job in jobs}) < len(jobs):
         raise InputError(f"-o {output}: several frames would write the same file (give the name a frame "
                          "token: out.####.exr, out.%04d.exr or out.$F4.exr)")
@@ -128,10 +150,11 @@ class BakeOptions:
     strict: bool = False
 
 
-def run_render_jobs(stage_path: str, jobs: list[FrameJob], *, scheduler: str | None = None,
-                    resume: bool = False, bake: BakeOptions | None = None) -> RangeSummary:
-    """Renders the jobs on a Dask cluster; returns what happened to each frame. With `bake`, each
-    frame's render task depends on a bake task for that frame, whose arrays Dask hands it."""
+def run_render_jobs(run_command, stage_path: str, jobs: list[FrameJob], *, scheduler: str | None = None,
+                    resume: bool = False, bake: BakeOptions | None = None, progress=no_bar) -> RangeSummary:
+    """Renders the jobs on a Dask cluster, each by run_command(job.args) in a worker; returns what
+    happened to each frame. With `bake`, each frame's render task depends on a bake task for that
+    frame, whose arrays Dask hands it. progress(total, desc, unit) makes the progress bar."""
     from distributed import as_completed
 
     summary = RangeSummary()
@@ -152,9 +175,9 @@ def run_render_jobs(stage_path: str, jobs: list[FrameJob], *, scheduler: str | N
             baked = None if bake is None else client.submit(
                 bake_frame, stage_path, job.frame, bake.resolution, bake.directions, bake.strict, pure=False,
                 key=f"hairusd-bake-{token}-{k}")
-            futures[client.submit(run_command_frame, stage_path, job.argv, baked, pure=False,
+            futures[client.submit(run_command_frame, run_command, stage_path, job.args, baked, pure=False,
                                   key=f"hairusd-render-{token}-{k}")] = job
-        with progress_bar(len(todo), "frames", "frame") as bar:
+        with progress(len(todo), "frames", "frame") as bar:
             for future in as_completed(futures):
                 job = futures[future]
                 _collect_frame(summary, job, future, warnings)
@@ -179,7 +202,7 @@ def _collect_frame(summary: RangeSummary, job: FrameJob, future, warnings: Count
     summary.workers[worker] = summary.workers.get(worker, 0) + 1
     summary.stage_opens[worker] = result["stage_opens"]
     for line in result["stderr"]:
-        if line.startswith("hairusd: warning:"):
+        if line.startswith(("hairusd: warning:", "hairusd: note:")):  # said once for the range, counted
             warnings[line.removeprefix("hairusd: ")] += 1
         elif line.startswith("hairusd: wrote "):
             print(f"hairusd: frame {job.frame:g}: {line.removeprefix('hairusd: ')}", file=sys.stderr)
@@ -192,7 +215,7 @@ def _collect_frame(summary: RangeSummary, job: FrameJob, future, warnings: Count
 
 
 def run_bake_frames(stage_path: str, frames: list[float], resolution: int | None, directions: int,
-                    strict: bool, *, scheduler: str | None = None) -> tuple[list[dict], RangeSummary]:
+                    strict: bool, *, scheduler: str | None = None, progress=no_bar) -> tuple[list[dict], RangeSummary]:
     """Every frame's bake computed on a Dask cluster, in frame order, with what failed."""
     from distributed import as_completed
 
@@ -205,7 +228,7 @@ def run_bake_frames(stage_path: str, frames: list[float], resolution: int | None
         summary.startup_s = time.perf_counter() - t0
         futures = {client.submit(bake_frame, stage_path, frame, resolution, directions, strict, pure=False,
                                  key=f"hairusd-bake-{token}-{k}"): frame for k, frame in enumerate(frames)}
-        with progress_bar(len(frames), "bake", "frame") as bar:
+        with progress(len(frames), "bake", "frame") as bar:
             for future in as_completed(futures):
                 frame = futures[future]
                 try:

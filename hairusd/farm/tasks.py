@@ -1,7 +1,8 @@
 """What a Dask worker runs for one frame: the CLI's own command, on the stage this worker keeps open.
 
 Where it sits: hairusd.farm.schedule submits these functions; they run in worker processes (one frame
-at a time per worker), here or on farm machines, and import nothing from the client.
+at a time per worker), here or on farm machines. The command a frame runs is handed in by the
+commands layer, so that farm imports nothing above it.
 
 A worker opens each stage once. The stages live in a per-process Usd.StageCache, made current around
 each frame with Usd.StageCacheContext, so the commands' own Usd.Stage.Open finds the open stage and
@@ -11,9 +12,11 @@ layers whose files changed on disk (a bake between two submissions, say) and is 
 from __future__ import annotations
 
 import contextlib
+import copy
 import io
 import json
 import os
+import sys
 import tempfile
 from types import SimpleNamespace
 
@@ -74,28 +77,38 @@ def _apply_bake(stage_path: str, bake: dict) -> None:
     author_bake(stage.GetSessionLayer(), bake["prims"], bake["scale"], bake["stats"], bake["frame"])
 
 
-def run_command_frame(stage_path: str, argv: list[str], bake: dict | None = None) -> dict:
-    """`hairusd ARGV` for one frame in this worker: exit code, its stderr lines and its --json-stats.
+def run_command_frame(run_command, stage_path: str, args, bake: dict | None = None) -> dict:
+    """One frame of a command in this worker: its exit code, stderr lines and --json-stats record.
 
-    argv names the command, the stage, the frame and the outputs; the stats file is added here (a
-    temporary file of the worker's, read back and removed) so that the client needs no shared folder.
-    With `bake` (that frame's bake_frame result, from whichever worker computed it), the frame renders
-    with that bake.
+    run_command is the command's own ``run(args)`` (the commands layer hands it over: Dask sends it by
+    name), args its parsed arguments for this one frame; the stats file is the worker's own temporary
+    file, read back and removed, so that the client needs no folder shared with the workers. Bad input
+    is exit 2 and an internal fault exit 1, each with one line, as the CLI reports them. With `bake`
+    (that frame's bake_frame result, from whichever worker computed it), the frame renders with it.
     """
-    from hairusd import cli
+    from hairusd.errors import InputError
 
     with tempfile.TemporaryDirectory(prefix="hairusd-frame-") as tmp:
         stats_path = os.path.join(tmp, "stats.json")
+        frame_args = copy.copy(args)
+        frame_args.json_stats = stats_path
         err = io.StringIO()
         with worker_stage(stage_path), contextlib.redirect_stderr(err):
             if bake is not None:
                 _apply_bake(stage_path, bake)
-            code = cli.main([*argv, "--json-stats", stats_path])
+            try:
+                code = int(run_command(frame_args) or 0)
+            except InputError as exc:
+                print(f"hairusd: error: {exc}", file=sys.stderr)
+                code = 2
+            except Exception as exc:  # an internal fault: one line, as the CLI says it
+                print(f"hairusd: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+                code = 1
         stats = None
         if os.path.exists(stats_path):
             with open(stats_path) as f:
                 stats = json.load(f)
-    return {"code": int(code), "stderr": err.getvalue().splitlines(), "stats": stats,
+    return {"code": code, "stderr": err.getvalue().splitlines(), "stats": stats,
             "worker": worker_name(), "stage_opens": stage_opens(stage_path)}
 
 
