@@ -1,4 +1,5 @@
 """The self-shadow bake kernel (_core.bake_self_shadow): escape normals and optical depth.
+(tests/test_bake_stages.py tests its stages one by one.)
 
 Scenes are built here in numpy: radial fur on a triangulated sphere, vertical hair under an
 overhanging dome, a smooth density blob checked against a brute-force ray march, and the hard
@@ -13,6 +14,13 @@ import hairusd  # noqa: F401  (registers the schema before anything opens a stag
 from hairusd import _core
 
 NO_SKIN = np.zeros((0, 3, 3), np.float32)
+
+
+def bake(points, weights, skin, resolution, directions, padding=2, debug=False, **outputs):
+    """_core.bake_self_shadow with its typed inputs and options."""
+    return _core.bake_self_shadow(_core.BakeInputs(points, weights, skin),
+                                  _core.BakeOptions(resolution=resolution, directions=directions, padding=padding,
+                                                    debug=debug), **outputs)
 
 
 # ---- scene helpers ------------------------------------------------------------------------
@@ -116,7 +124,7 @@ def ray_hits(origins, dirs, tris):
 
 
 def assert_sane(r, n):
-    normals, depth = r["normals"], r["depth"]
+    normals, depth = r.normals, r.depth
     assert normals.shape == (n, 3) and normals.dtype == np.float32
     assert depth.shape == (n,) and depth.dtype == np.float32
     assert np.isfinite(normals).all() and np.isfinite(depth).all()
@@ -135,18 +143,18 @@ def test_sphere_fur_normals_radial_and_depth_falls_to_the_tip():
     s = np.linspace(0, 1, n_pts)
     pts = (roots[:, None, :] * (1 + length * s[None, :, None])).astype(np.float32)
     w = hair_weights(np.full(hairs, length), n_pts, 0.005).astype(np.float32)
-    r = _core.bake_self_shadow(pts.reshape(-1, 3), w.reshape(-1), icosphere(3), 40, 64)
+    r = bake(pts.reshape(-1, 3), w.reshape(-1), icosphere(3), 40, 64)
     assert_sane(r, hairs * n_pts)
-    assert r["skin_voxels"] > 0 and r["inside_voxels"] > 0  # the closed sphere's inside is filled
-    assert r["enclosed_points"] == 0
+    assert r.stats.skin_voxels > 0 and r.stats.inside_voxels > 0  # the closed sphere's inside is filled
+    assert r.stats.enclosed_points == 0
 
     radial = pts / np.linalg.norm(pts, axis=2, keepdims=True)
-    cos = (r["normals"].reshape(hairs, n_pts, 3) * radial).sum(-1)
+    cos = (r.normals.reshape(hairs, n_pts, 3) * radial).sum(-1)
     angle = np.degrees(np.arccos(np.clip(cos, -1, 1)))
     assert np.mean(angle < 10) >= 0.95, np.percentile(angle, [50, 90, 95, 99])
     assert np.median(angle) < 5
 
-    depth = r["depth"].reshape(hairs, n_pts)
+    depth = r.depth.reshape(hairs, n_pts)
     steps = np.diff(depth, axis=1)
     assert (depth.mean(0)[1:] < depth.mean(0)[:-1]).all()          # falls on average, step by step
     assert np.mean((steps <= 0).all(1)) >= 0.99                     # and along (almost) every hair
@@ -172,13 +180,13 @@ def test_no_escape_through_an_overhanging_shell():
     w = hair_weights(height, n_pts, 0.005)
     shell = dome()
     skin = np.concatenate([shell, square_floor()])
-    r = _core.bake_self_shadow(pts.reshape(-1, 3).astype(np.float32), w.reshape(-1).astype(np.float32),
-                               skin, 48, 64)
+    r = bake(pts.reshape(-1, 3).astype(np.float32), w.reshape(-1).astype(np.float32),
+             skin, 48, 64)
     assert_sane(r, hairs * n_pts)
 
     under = rr < 0.4
     p = pts[under][:, 1:].reshape(-1, 3)               # skip the roots on the floor
-    n = r["normals"].reshape(hairs, n_pts, 3)[under][:, 1:].reshape(-1, 3)
+    n = r.normals.reshape(hairs, n_pts, 3)[under][:, 1:].reshape(-1, 3)
     bound = np.degrees(np.arctan2(0.4 - p[:, 2], 0.5 - np.linalg.norm(p[:, :2], axis=1)))
     elevation = np.degrees(np.arcsin(np.clip(n[:, 2], -1, 1)))
     excess = elevation - bound
@@ -235,11 +243,11 @@ def test_sweep_matches_brute_force_ray_march():
     reference's depth along the normal. Bounds below have ~2x margin."""
     res, k = 16, 64
     pts, w = _smooth_blob(res)
-    r = _core.bake_self_shadow(pts, w, NO_SKIN, res, k, debug=True)
-    nx, ny, nz = r["grid"]
-    h = r["voxel_size"]
-    origin = np.array(r["origin"])
-    assert r["voxel_tau"].shape == (r["active_voxels"], k)
+    r = bake(pts, w, NO_SKIN, res, k, debug=True)
+    nx, ny, nz = r.stats.grid
+    h = r.stats.voxel_size
+    origin = np.array(r.stats.origin)
+    assert r.debug.voxel_tau.shape == (r.stats.active_voxels, k)
 
     g = np.floor((pts.astype(float) - origin) / h).astype(int)
     sigma = np.zeros((nz, ny, nx))
@@ -248,10 +256,10 @@ def test_sweep_matches_brute_force_ray_march():
 
     dirs = _core.bake_directions(k).astype(float)
     np.testing.assert_allclose(np.linalg.norm(dirs, axis=1), 1, atol=1e-6)
-    vi = r["voxel_index"]
+    vi = r.debug.voxel_index
     centre = origin + (np.stack([vi % nx, (vi // nx) % ny, vi // (nx * ny)], 1) + 0.5) * h
     # voxels in the blob: the kernel's least depth picks them, the reference judges them
-    kernel_tau = r["voxel_tau"].astype(float)
+    kernel_tau = r.debug.voxel_tau.astype(float)
     inside = np.flatnonzero(kernel_tau.min(1) > 0.1 * kernel_tau.min(1).max())
     sel = np.random.default_rng(0).choice(inside, min(80, len(inside)), replace=False)
     m = len(sel)
@@ -266,11 +274,11 @@ def test_sweep_matches_brute_force_ray_march():
     argmin_angle = np.degrees(np.arccos(np.clip((dirs[ker.argmin(1)] * dirs[ref.argmin(1)]).sum(1), -1, 1)))
     assert np.median(argmin_angle) < 1.0 and np.percentile(argmin_angle, 90) < 35, np.percentile(argmin_angle, [50, 90])
 
-    normal = r["voxel_normal"][sel].astype(float)
+    normal = r.debug.voxel_normal[sel].astype(float)
     along = _march(sigma, origin, h, centre[sel], normal, h / 10)
     regret = along / ref_min - 1
     assert np.median(regret) < 0.03 and np.percentile(regret, 90) < 0.08, np.percentile(regret, [50, 90])
-    depth_err = np.abs(r["voxel_depth"][sel] - along) / along
+    depth_err = np.abs(r.debug.voxel_depth[sel] - along) / along
     assert np.median(depth_err) < 0.08, np.median(depth_err)
 
 
@@ -287,19 +295,19 @@ def test_directions_are_a_deterministic_even_sphere():
 # ---- (4) hard cases -----------------------------------------------------------------------
 
 def test_empty_input():
-    r = _core.bake_self_shadow(np.zeros((0, 3), np.float32), np.zeros(0, np.float32), NO_SKIN, 64, 64)
+    r = bake(np.zeros((0, 3), np.float32), np.zeros(0, np.float32), NO_SKIN, 64, 64)
     assert_sane(r, 0)
-    assert r["grid"] == (0, 0, 0) and r["invalid_points"] == 0
+    assert r.stats.grid == (0, 0, 0) and r.stats.invalid_points == 0
 
 
 def test_all_points_in_one_voxel():
     pts = np.full((50, 3), 0.25, np.float32)
-    r = _core.bake_self_shadow(pts, np.full(50, 1e-4, np.float32), NO_SKIN, 128, 64)
+    r = bake(pts, np.full(50, 1e-4, np.float32), NO_SKIN, 128, 64)
     assert_sane(r, 50)
-    assert min(r["grid"]) >= 1 and r["voxel_size"] > 0
-    assert r["depth"].max() > 0
+    assert min(r.stats.grid) >= 1 and r.stats.voxel_size > 0
+    assert r.depth.max() > 0
     far = np.full((50, 3), 1e5, np.float32)                       # float32 spacing 0.0078 here
-    r = _core.bake_self_shadow(far, np.full(50, 1e-4, np.float32), NO_SKIN, 64, 64)
+    r = bake(far, np.full(50, 1e-4, np.float32), NO_SKIN, 64, 64)
     assert_sane(r, 50)
 
 
@@ -309,22 +317,22 @@ def test_hair_sealed_in_a_closed_skin_box():
     outer = rng.uniform(-1.5, 1.5, (4000, 3))
     outer = outer[np.abs(outer).max(1) > 1.1]
     pts = np.concatenate([inner, outer]).astype(np.float32)
-    r = _core.bake_self_shadow(pts, np.full(len(pts), 1e-3, np.float32), closed_box([-0.8] * 3, [0.8] * 3), 32, 64)
+    r = bake(pts, np.full(len(pts), 1e-3, np.float32), closed_box([-0.8] * 3, [0.8] * 3), 32, 64)
     assert_sane(r, len(pts))
-    assert r["inside_voxels"] > 0
-    assert r["enclosed_points"] == len(inner)                        # every sealed point, no other
-    np.testing.assert_allclose(r["depth"][:len(inner)], r["max_depth"])
-    assert r["max_depth"] > 0
+    assert r.stats.inside_voxels > 0
+    assert r.stats.enclosed_points == len(inner)  # every sealed point, no other
+    np.testing.assert_allclose(r.depth[:len(inner)], r.stats.max_depth)
+    assert r.stats.max_depth > 0
 
 
 def test_single_hair_and_single_point():
     pts = np.stack([np.zeros(12), np.zeros(12), np.linspace(0, 1, 12)], 1).astype(np.float32)
-    r = _core.bake_self_shadow(pts, np.full(12, 1e-3, np.float32), NO_SKIN, 32, 64)
+    r = bake(pts, np.full(12, 1e-3, np.float32), NO_SKIN, 32, 64)
     assert_sane(r, 12)
-    assert abs(r["normals"][6, 2]) < 0.5                             # mid-hair escapes sideways
-    r = _core.bake_self_shadow(pts[:1], np.zeros(1, np.float32), NO_SKIN, 32, 64)
+    assert abs(r.normals[6, 2]) < 0.5  # mid-hair escapes sideways
+    r = bake(pts[:1], np.zeros(1, np.float32), NO_SKIN, 32, 64)
     assert_sane(r, 1)
-    assert r["depth"][0] == 0
+    assert r.depth[0] == 0
 
 
 def test_nan_and_inf_points_and_weights():
@@ -339,32 +347,32 @@ def test_nan_and_inf_points_and_weights():
     w[1::5] = np.nan
     w[2::5] = -1
     w[4] = np.inf
-    r = _core.bake_self_shadow(pts, w, NO_SKIN, 32, 64)
+    r = bake(pts, w, NO_SKIN, 32, 64)
     assert_sane(r, 1000)
-    assert r["invalid_points"] == bad.sum()
-    np.testing.assert_array_equal(r["normals"][bad], np.tile([0, 0, 1], (bad.sum(), 1)))
-    assert (r["depth"][bad] == 0).all()
+    assert r.stats.invalid_points == bad.sum()
+    np.testing.assert_array_equal(r.normals[bad], np.tile([0, 0, 1], (bad.sum(), 1)))
+    assert (r.depth[bad] == 0).all()
     pts[:] = np.nan
-    r = _core.bake_self_shadow(pts, w, icosphere(1), 32, 64)
+    r = bake(pts, w, icosphere(1), 32, 64)
     assert_sane(r, 1000)
-    assert r["invalid_points"] == 1000
+    assert r.stats.invalid_points == 1000
 
 
 def test_skin_without_hair_near_it_and_bad_triangles():
     pts = np.random.default_rng(4).uniform(0, 1, (500, 3)).astype(np.float32)
     tris = np.concatenate([icosphere(1, radius=50.0), np.full((2, 3, 3), np.nan, np.float32)])
-    r = _core.bake_self_shadow(pts, np.full(500, 1e-3, np.float32), tris, 16, 32)
+    r = bake(pts, np.full(500, 1e-3, np.float32), tris, 16, 32)
     assert_sane(r, 500)
-    assert r["skin_voxels"] == 0 and r["enclosed_points"] == 0
+    assert r.stats.skin_voxels == 0 and r.stats.enclosed_points == 0
 
 
 def test_deterministic_across_calls():
     pts = np.random.default_rng(5).normal(size=(20000, 3)).astype(np.float32)
     w = np.full(20000, 1e-3, np.float32)
-    a = _core.bake_self_shadow(pts, w, icosphere(2, 0.5), 24, 48)
-    b = _core.bake_self_shadow(pts, w, icosphere(2, 0.5), 24, 48)
-    np.testing.assert_array_equal(a["normals"], b["normals"])
-    np.testing.assert_array_equal(a["depth"], b["depth"])
+    a = bake(pts, w, icosphere(2, 0.5), 24, 48)
+    b = bake(pts, w, icosphere(2, 0.5), 24, 48)
+    np.testing.assert_array_equal(a.normals, b.normals)
+    np.testing.assert_array_equal(a.depth, b.depth)
 
 
 def test_results_written_into_given_usd_arrays_are_the_same():
@@ -373,18 +381,18 @@ def test_results_written_into_given_usd_arrays_are_the_same():
 
     pts = np.random.default_rng(5).normal(size=(20000, 3)).astype(np.float32)
     w = np.full(20000, 1e-3, np.float32)
-    a = _core.bake_self_shadow(pts, w, icosphere(2, 0.5), 24, 48)
+    a = bake(pts, w, icosphere(2, 0.5), 24, 48)
     vn, vd = Vt.Vec3fArray(20000), Vt.FloatArray(20000)
-    b = _core.bake_self_shadow(pts, w, icosphere(2, 0.5), 24, 48, out_normals=np.asarray(vn), out_depth=np.asarray(vd))
-    assert "normals" not in b and "depth" not in b and b["grid"] == a["grid"]
-    assert np.asarray(vn).tobytes() == a["normals"].tobytes() and np.asarray(vd).tobytes() == a["depth"].tobytes()
-    d = a["depth"] * np.float32(0.25)
+    b = bake(pts, w, icosphere(2, 0.5), 24, 48, out_normals=np.asarray(vn), out_depth=np.asarray(vd))
+    assert b.normals is None and b.depth is None and b.stats.grid == a.stats.grid
+    assert np.asarray(vn).tobytes() == a.normals.tobytes() and np.asarray(vd).tobytes() == a.depth.tobytes()
+    d = a.depth * np.float32(0.25)
     _core.scale_into_unit(np.asarray(vd), np.float32(0.25))
     assert np.asarray(vd).tobytes() == np.clip(d, 0, 1).tobytes()
     with pytest.raises(ValueError):
-        _core.bake_self_shadow(pts, w, NO_SKIN, 8, 8, out_normals=np.zeros(5, np.float32), out_depth=np.asarray(vd))
+        bake(pts, w, NO_SKIN, 8, 8, out_normals=np.zeros(5, np.float32), out_depth=np.asarray(vd))
     with pytest.raises(ValueError):
-        _core.bake_self_shadow(pts, w, NO_SKIN, 8, 8, out_normals=np.asarray(vn))
+        bake(pts, w, NO_SKIN, 8, 8, out_normals=np.asarray(vn))
 
 
 @pytest.mark.parametrize("kwargs", [dict(resolution=0), dict(directions=0), dict(padding=-1),
@@ -394,15 +402,20 @@ def test_bad_parameters_and_oversized_grids_are_refused(kwargs):
     args.update(kwargs)
     pts = np.random.default_rng(6).uniform(0, 1, (10, 3)).astype(np.float32)
     with pytest.raises(ValueError):
-        _core.bake_self_shadow(pts, np.ones(10, np.float32), NO_SKIN, **args)
+        bake(pts, np.ones(10, np.float32), NO_SKIN, **args)
 
 
-def test_mismatched_arrays_are_refused():
+def test_mismatched_arrays_are_refused_naming_the_argument_and_shape():
     pts = np.zeros((10, 3), np.float32)
-    with pytest.raises(ValueError):
-        _core.bake_self_shadow(pts, np.ones(9, np.float32), NO_SKIN, 8, 8)
-    with pytest.raises(ValueError):
-        _core.bake_self_shadow(pts, np.ones(10, np.float32), np.zeros((4, 3), np.float32), 8, 8)
+    with pytest.raises(ValueError, match=r"weights must be float32, one per point, of shape \(10,\), got \(9,\)"):
+        bake(pts, np.ones(9, np.float32), NO_SKIN, 8, 8)
+    with pytest.raises(ValueError, match=r"skin_triangles must be float32 of shape \(N, 3, 3\), got \(4, 3\)"):
+        bake(pts, np.ones(10, np.float32), np.zeros((4, 3), np.float32), 8, 8)
+    with pytest.raises(ValueError, match=r"points must be float32 of shape \(N, 3\), got \(30,\)"):
+        bake(pts.reshape(-1), np.ones(10, np.float32), NO_SKIN, 8, 8)
+    with pytest.raises(ValueError, match=r"out_normals must be float32 of shape \(10, 3\), got \(30,\)"):
+        bake(pts, np.ones(10, np.float32), NO_SKIN, 8, 8, out_normals=np.zeros(30, np.float32),
+             out_depth=np.zeros(10, np.float32))
 
 
 @pytest.mark.parametrize("stage", ["hairball", "longhair"])

@@ -139,10 +139,11 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
         usd_values = (Vt.Vec3fArray(n_points), Vt.FloatArray(n_points))
         outputs = {"out_normals": np.asarray(usd_values[0]), "out_depth": np.asarray(usd_values[1])}
     t_gather = time.perf_counter() - t0
-    out = _core.bake_self_shadow(np.ascontiguousarray(all_world, np.float32), np.ascontiguousarray(weights),
-                                 skin, res, int(directions), **outputs)
+    out = _core.bake_self_shadow(
+        _core.BakeInputs(np.ascontiguousarray(all_world, np.float32), np.ascontiguousarray(weights), skin),
+        _core.BakeOptions(resolution=res, directions=int(directions)), **outputs)
     t_kernel = time.perf_counter() - t0 - t_gather
-    tau = outputs["out_depth"] if outputs else np.asarray(out["depth"], np.float32)
+    tau = outputs["out_depth"] if outputs else out.depth
     top = float(tau.max()) if len(tau) else 0.0
     if np.isfinite(top):  # as the kernel promises: normalise its array in place
         scale = max(top, 1e-6) if top > 0 else 1.0
@@ -154,7 +155,7 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
         depth = np.nan_to_num(tau * np.float32(1.0 / scale), nan=0.0, posinf=1.0, neginf=0.0)
         np.clip(depth, 0.0, 1.0, out=depth)
         usd_values = None  # a new array: the writer copies it
-    normals = outputs["out_normals"] if outputs else np.asarray(out["normals"], np.float32)
+    normals = outputs["out_normals"] if outputs else out.normals
     prims, start = [], 0
     for h in hair:
         n = h.point_count
@@ -170,10 +171,10 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
             obj = (obj / np.maximum(np.linalg.norm(obj, axis=1, keepdims=True), 1e-30)).astype(np.float32)
         prims.append(PrimBake(h, np.ascontiguousarray(obj, np.float32), depth[start:start + n], usd_values))
         start += n
-    grid = [int(v) for v in out["grid"]]
-    stats = {"hairs": int(sum(h.curve_count for h in hair)), "points": n_points, "grid": grid,
-             "resolution": res, "voxel_size": float(out["voxel_size"]), "directions": int(out["directions"]),
-             "skin_voxels": int(out["skin_voxels"]), "enclosed_points": int(out.get("enclosed_points", 0)),
-             "fallback_points": int(out.get("fallback_points", 0)), "scale": scale,
+    kernel = out.stats
+    stats = {"hairs": int(sum(h.curve_count for h in hair)), "points": n_points, "grid": list(kernel.grid),
+             "resolution": res, "voxel_size": kernel.voxel_size, "directions": kernel.directions,
+             "skin_voxels": kernel.skin_voxels, "enclosed_points": kernel.enclosed_points,
+             "fallback_points": kernel.fallback_points, "scale": scale,
              "time_s": {"gather": round(t_gather, 4), "kernel": round(t_kernel, 4)}}
     return BakeResult(prims, scale, stats)

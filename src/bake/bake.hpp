@@ -8,6 +8,15 @@
 // width). A voxel's extinction is sigma = (pi/4) * sum(weights) / voxel volume
 // (mean projected area of randomly oriented thin cylinders), so the optical
 // depth tau = integral of sigma ds is absolute; depth is NOT normalised here.
+//
+// bake_self_shadow runs the stages in order, one file each in src/bake:
+//   grid.hpp         bounds of the finite points, voxel size, dimensions
+//   deposit.hpp      extinction per voxel, and which octants hold points
+//   skin.hpp         skin voxels and the inside of closed skin
+//   active.hpp       the voxels some point interpolates from
+//   sweep.hpp        per direction, every active voxel's tau and escape
+//   estimator.hpp    per active voxel, the escape normal and depth
+//   interpolate.hpp  per point, the mix of its 8 surrounding voxels
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -45,7 +54,8 @@ constexpr double kBakeConeDeg = 90.0;
 constexpr int kMaxBakeDirections = 8192;
 constexpr int kMaxBakeResolution = 4096;
 
-struct BakeResult {
+// What a bake did, beside its per-point results.
+struct BakeStats {
     int64_t grid[3] = {0, 0, 0};
     double origin[3] = {0, 0, 0};
     double voxel_size = 0;
@@ -58,12 +68,22 @@ struct BakeResult {
     double max_depth = 0;         // largest escapable tau in the grid (the enclosed depth)
     int directions = 0;
     int64_t active_voxels = 0;    // voxels next to a point (the ones that keep results)
-    // debug only: canonical index (x + nx*(y + ny*z)) of each active voxel, its
-    // tau per direction (inf: no escape) and its escape normal and depth (depth
-    // -1: no escape).
-    std::vector<int64_t> debug_voxels;
-    std::vector<float> debug_tau, debug_normal, debug_depth;
 };
+
+// With BakeParams::debug: per active voxel, its canonical index (x + nx*(y + ny*z)), its tau per
+// direction ([voxel][direction], inf: no escape) and its escape normal and depth (-1: no escape).
+struct BakeDebug {
+    std::vector<int64_t> voxels;
+    std::vector<float> tau, normal, depth;
+};
+
+struct BakeResult {
+    BakeStats stats;
+    BakeDebug debug;  // empty without BakeParams::debug
+};
+
+// Throws std::invalid_argument naming the first parameter out of its range.
+void check_bake_params(const BakeParams& params);
 
 // The K deterministic unit directions (Fibonacci sphere), xyz interleaved.
 std::vector<double> bake_directions(int k);
