@@ -218,7 +218,6 @@ Out<int64_t> bake_active_py(const BakeGrid& g, In<uint8_t> occupancy) {
 
 // The active voxels of a list of canonical indices (each once, within the grid).
 ActiveVoxels active_from(const BakeGrid& g, const In<int64_t>& active, const char* fn) {
-    require_shape(active, {kAny}, fn, "active", "int64 voxel indices");
     ActiveVoxels act;
     act.map.assign(size_t(g.voxels()), -1);
     act.voxels.resize(active.shape(0));
@@ -246,12 +245,13 @@ nb::tuple bake_sweep_py(const BakeGrid& g, In<float> sigma, In<float> blocked, I
                                      dirs[3 * j + 2] * dirs[3 * j + 2]);
         require(std::fabs(len - 1.0) < 1e-6, "bake_sweep: directions must be unit vectors");
     }
-    const ActiveVoxels act = active_from(g, active, "bake_sweep");
-    const size_t A = act.voxels.size();
+    require_shape(active, {kAny}, "bake_sweep", "active", "int64 voxel indices");
+    const size_t A = active.shape(0);
     std::vector<float> tau(A * K);
     std::vector<uint8_t> escapes(A * K);
     {
         nb::gil_scoped_release release;
+        const ActiveVoxels act = active_from(g, active, "bake_sweep");
         const std::vector<uint16_t> codes = sweep_directions(g, sigma.data(), blocked.data(), act, dirs);
         for (size_t j = 0; j < K; ++j)
             for (size_t i = 0; i < A; ++i) {
@@ -269,16 +269,16 @@ nb::tuple bake_estimate_py(In<float> tau, In<bool> escapes) {
     require(K >= 1 && K <= size_t(kMaxBakeDirections),
             "bake_estimate: tau must have 1.." + std::to_string(kMaxBakeDirections) + " directions (columns)");
     require_shape(escapes, {int64_t(A), int64_t(K)}, "bake_estimate", "escapes", "bool, like tau,");
-    std::vector<uint16_t> codes(A * K);  // [direction][voxel], as the sweep writes them
-    for (size_t i = 0; i < A; ++i)
-        for (size_t j = 0; j < K; ++j) {
-            const float t = tau.data()[i * K + j];
-            require(t >= 0.f && t <= kMaxTau, "bake_estimate: tau must be finite and >= 0");
-            codes[j * A + i] = uint16_t(tau_code(t) | (escapes.data()[i * K + j] ? 0u : kBlockedBit));
-        }
     std::vector<float> normals(A * 3), depth(A);
     {
         nb::gil_scoped_release release;
+        std::vector<uint16_t> codes(A * K);  // [direction][voxel], as the sweep writes them
+        for (size_t i = 0; i < A; ++i)
+            for (size_t j = 0; j < K; ++j) {
+                const float t = tau.data()[i * K + j];
+                require(t >= 0.f && t <= kMaxTau, "bake_estimate: tau must be finite and >= 0");
+                codes[j * A + i] = uint16_t(tau_code(t) | (escapes.data()[i * K + j] ? 0u : kBlockedBit));
+            }
         std::vector<uint32_t> voxels(A);
         std::iota(voxels.begin(), voxels.end(), 0u);
         const std::vector<uint8_t> free_voxels(A, kVoxelFree);
@@ -300,18 +300,18 @@ nb::tuple bake_interpolate_py(const BakeGrid& g, In<float> voxel_normals, In<flo
     require_voxels(voxel_classes, g, fn, "voxel_classes", "uint8 (0 free, 1 skin, 2 inside)");
     require_shape(points, {kAny, 3}, fn, "points", "float32");
     const size_t V = size_t(g.voxels()), N = points.shape(0);
-    HugeVector<VoxelRec> rec(V);
-    for (size_t v = 0; v < V; ++v) {
-        const uint8_t c = voxel_classes.data()[v];
-        require(c <= kVoxelInside, "bake_interpolate: voxel_classes must be 0 (free), 1 (skin) or 2 (inside)");
-        const float d = voxel_depth.data()[v];
-        for (int a = 0; a < 3; ++a) rec[v].n[a] = voxel_normals.data()[3 * v + size_t(a)];
-        rec[v].d = voxel_record_d(d >= 0.f, d, c);
-    }
     std::vector<float> normals(N * 3), depth(N);
     PointCounts pc;
     {
         nb::gil_scoped_release release;
+        HugeVector<VoxelRec> rec(V);  // the records as estimate_voxels writes them
+        for (size_t v = 0; v < V; ++v) {
+            const uint8_t c = voxel_classes.data()[v];
+            require(c <= kVoxelInside, "bake_interpolate: voxel_classes must be 0 (free), 1 (skin) or 2 (inside)");
+            const float d = voxel_depth.data()[v];
+            for (int a = 0; a < 3; ++a) rec[v].n[a] = voxel_normals.data()[3 * v + size_t(a)];
+            rec[v].d = voxel_record_d(d >= 0.f, d, c);
+        }
         pc = interpolate_points(g, rec.data(), max_depth, points.data(), N, normals.data(), depth.data());
     }
     return nb::make_tuple(to_numpy(std::move(normals), {N, size_t(3)}), to_numpy(std::move(depth), {N}), pc);
