@@ -119,8 +119,9 @@ float* output_buffer(const std::optional<In<float>>& a, std::initializer_list<in
     return const_cast<float*>(a->data());
 }
 
-BakeOutput bake_self_shadow_py(const BakeInputs& in, const BakeParams& options, std::optional<In<float>> out_normals,
+BakeOutput bake_self_shadow_py(const BakeInputs& in, std::optional<BakeParams> given, std::optional<In<float>> out_normals,
                                std::optional<In<float>> out_depth) {
+    const BakeParams options = given.value_or(BakeParams{});
     const size_t N = in.n;
     require(bool(out_normals) == bool(out_depth), "bake_self_shadow: give both out_normals and out_depth, or neither");
     float* normals_out = output_buffer(out_normals, {int64_t(N), 3}, "out_normals");
@@ -177,7 +178,8 @@ BakeGrid make_grid(std::array<int64_t, 3> dims, std::array<double, 3> origin, do
     return g;
 }
 
-BakeGrid bake_grid_py(const BakeInputs& in, const BakeParams& options) {
+BakeGrid bake_grid_py(const BakeInputs& in, std::optional<BakeParams> given) {
+    const BakeParams options = given.value_or(BakeParams{});
     check_bake_params(options);
     nb::gil_scoped_release release;
     const PointBounds bounds = point_bounds(in.points.data(), in.weights.data(), in.n);
@@ -383,8 +385,9 @@ void bind_records(nb::module_& m) {
 }
 
 void bind_stages(nb::module_& m) {
-    m.def("bake_grid", &bake_grid_py, nb::arg("inputs"), nb::arg("options") = BakeParams{},
-          "Stage 1: the grid the bake would use for these inputs (ValueError without a finite point).");
+    m.def("bake_grid", &bake_grid_py, nb::arg("inputs"), nb::arg("options") = nb::none(),
+          "Stage 1: the grid the bake would use for these inputs (options None: BakeOptions());\n"
+          "ValueError without a finite point.");
     m.def("bake_deposit", &bake_deposit_py, nb::arg("grid"), nb::arg("inputs"),
           "Stage 2: (sigma float32[nz, ny, nx], occupancy uint8[nz, ny, nx]): extinction\n"
           "pi/4 * sum(weights) / voxel volume, and per voxel the octants (bit x + 2y + 4z) holding points.");
@@ -412,12 +415,12 @@ void bind_stages(nb::module_& m) {
 
 void bind_bake(nb::module_& m) {
     bind_records(m);
-    m.def("bake_self_shadow", &bake_self_shadow_py, nb::arg("inputs"), nb::arg("options") = BakeParams{},
+    m.def("bake_self_shadow", &bake_self_shadow_py, nb::arg("inputs"), nb::arg("options") = nb::none(),
           nb::arg("out_normals") = nb::none(), nb::arg("out_depth") = nb::none(),
           "Self-shadow bake: per point a unit escape normal and the optical depth (absolute, not\n"
-          "normalised) along it. out_normals float32[N, 3] and out_depth float32[N], when given, receive\n"
-          "the results instead (written even when the arrays are read-only: meant for fresh VtArrays), and\n"
-          "BakeOutput.normals and .depth are then None.");
+          "normalised) along it (options None: BakeOptions()). out_normals float32[N, 3] and out_depth\n"
+          "float32[N], when given, receive the results instead (written even when the arrays are\n"
+          "read-only: meant for fresh VtArrays), and BakeOutput.normals and .depth are then None.");
     bind_stages(m);
     m.def("scale_into_unit", [](In<float> values, float factor) {
         // in place, the same float32 arithmetic as numpy's values *= factor; np.clip(values, 0, 1)
