@@ -29,7 +29,7 @@ def render(points, counts, widths, lights, view=None, shading=(0.8, 0.3, 20.0, 1
                      widths_interp=0 if np.size(widths) == 1 else 3,
                      color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0, shading=list(shading), **kw)
     tris, cols = (None, None) if mesh is None else mesh
-    return _core.rasterize(rb, W, H, tris, cols)
+    return _core.rasterize(rb, W, H, mesh_triangles=tris, mesh_colors=cols)
 
 
 def kk_closed_form(T, L, E, kd, ks, p):
@@ -43,16 +43,16 @@ def kk_closed_form(T, L, E, kd, ks, p):
 def test_single_straight_hair_matches_kajiya_kay(light):
     # a wide straight hair along x: centre pixels are fully covered and shaded exactly
     fb = render([[-30, 0, -10], [30, 0, -10]], [2], [12.0], [distant(light)])
-    value = fb["rgba"][H // 2, W // 2, 0]
+    value = fb.rgba[H // 2, W // 2, 0]
     expected = kk_closed_form((1, 0, 0), light, (0, 0, 1), 0.8, 0.3, 20.0)
-    assert fb["rgba"][H // 2, W // 2, 3] == pytest.approx(1.0)
+    assert fb.rgba[H // 2, W // 2, 3] == pytest.approx(1.0)
     assert value == pytest.approx(expected, rel=0.01, abs=1e-6)
 
 
 def test_back_lighting_lights_the_hair():
     # light behind the hair (towards -Z from the viewer): Kajiya-Kay keeps it lit
     fb = render([[-30, 0, -10], [30, 0, -10]], [2], [12.0], [distant((0, 0.2, -1))])
-    assert fb["rgba"][H // 2, W // 2, 0] > 0.5
+    assert fb.rgba[H // 2, W // 2, 0] > 0.5
 
 
 @pytest.mark.parametrize("angle", [0.0, 17.0, 45.0, 90.0, 133.0])
@@ -65,7 +65,7 @@ def test_total_alpha_of_thin_hairs_matches_analytic_coverage(angle):
         c = n * (k * 4.0) + np.array([0.0, 0.0, -10.0])
         pts += [c - d * 30, c - d * 10, c + d * 10, c + d * 30]  # 3 segments each
     fb = render(pts, [4] * 9, [0.3], [distant((0, 0, 1))])
-    total = fb["rgba"][..., 3].sum()
+    total = fb.rgba[..., 3].sum()
     assert total == pytest.approx(9 * 60 * 0.3, rel=0.02)
 
 
@@ -74,12 +74,12 @@ def test_hair_behind_an_opaque_mesh_contributes_nothing():
     tri = np.array([[[0, 0, 5], [W, 0, 5], [W / 2, H, 5]]], np.float32).reshape(1, 9)
     col = np.array([[0.2, 0.3, 0.4]], np.float32)
     fb = render([[-20, -5, -10], [20, -5, -10]], [2], [6.0], [distant((0, 0, 1))], mesh=(tri, col))
-    centre = fb["rgba"][H // 2 - 5 + 0, W // 2]
+    centre = fb.rgba[H // 2 - 5 + 0, W // 2]
     assert np.allclose(centre[:3], col[0], atol=1e-6) and centre[3] == 1.0
-    assert (fb["hair_id"] == -1).all()
+    assert (fb.hair_id == -1).all()
     # and the same hair in front of it does show
     fb = render([[-20, -5, -2], [20, -5, -2]], [2], [6.0], [distant((0, 0, 1))], mesh=(tri, col))
-    assert (fb["hair_id"] == 0).any()
+    assert (fb.hair_id == 0).any()
 
 
 def perspective_view(focal=96.0):
@@ -147,7 +147,7 @@ def test_occlusion_culling_drops_only_hair_wholly_behind_the_mesh(curves, projec
     assert st1["curves_occluded_early"] > st1["curves_occluded"] // 2
     assert st1["segments"] < st0["segments"]
     for key in ("rgba", "depth", "hair_id", "transmittance"):
-        assert np.array_equal(plain[key], culled[key]), key
+        assert np.array_equal(getattr(plain, key), getattr(culled, key)), key
 
 
 # hairs against the quad's edge (pixels 24..72) in screen coordinates, 10 units behind it: (points,
@@ -177,7 +177,7 @@ def test_occlusion_culling_at_the_edge_of_the_mesh(hair):
         fb = _core.rasterize(rb, W, H, mesh_layer=layer)
         free = np.ones((H, W), bool)
         free[24:72, 24:72] = False  # the pixels the quad leaves uncovered
-        assert fb["rgba"][..., 3][free].sum() > 1.0
+        assert fb.rgba[..., 3][free].sum() > 1.0
 
 
 @pytest.mark.parametrize("angle", [0.0, 30.0, 60.0, 89.0, 90.0])
@@ -187,8 +187,8 @@ def test_projected_width_equals_authored_width(angle):
     d = np.array([math.cos(a), 0.0, math.sin(a)])
     c = np.array([0.0, 0.0, -100.0])
     fb = render([c - d * 30, c + d * 30], [2], [8.0], [distant((0, 0, 1))])
-    alpha = fb["rgba"][..., 3]
-    assert np.isfinite(fb["rgba"]).all()
+    alpha = fb.rgba[..., 3]
+    assert np.isfinite(fb.rgba).all()
     if angle < 89.5:
         column = alpha[:, W // 2]  # across the hair at its centre
         assert column.sum() == pytest.approx(8.0, abs=0.5)
@@ -260,9 +260,9 @@ def test_early_termination_does_not_change_the_image_beyond_its_threshold():
                      [distant((0.2, 0.4, 1))], widths=np.array([2.0], np.float32), widths_interp=0,
                      color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0,
                      shading=[0.8, 0.3, 20.0, 1, 1, 1, 1])
-    plain = _core.rasterize(rb, W, H, None, None, early_termination=False, binning=False)
-    assert np.abs(exact["rgba"] - plain["rgba"]).max() < 2e-3
-    assert exact["composited"] <= plain["composited"]
+    plain = _core.rasterize(rb, W, H, options=_core.RasterOptions(early_termination=False, binning=False))
+    assert np.abs(exact.rgba - plain.rgba).max() < 2e-3
+    assert exact.stats.composited <= plain.stats.composited
 
 
 def test_segments_hidden_behind_opaque_hair_are_skipped_without_changing_the_image():
@@ -282,12 +282,12 @@ def test_segments_hidden_behind_opaque_hair_are_skipped_without_changing_the_ima
                      [distant((0.2, 0.4, 1))], widths=np.array([9.0], np.float32), widths_interp=0,
                      color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0,
                      shading=[0.8, 0.3, 20.0, 1, 1, 1, 1])
-    binned = _core.rasterize(rb, W, H, None, None)
-    unbinned = _core.rasterize(rb, W, H, None, None, binning=False)
-    assert binned["segments_hidden"] > rb.segments // 2
-    assert unbinned["segments_hidden"] == 0
+    binned = _core.rasterize(rb, W, H)
+    unbinned = _core.rasterize(rb, W, H, options=_core.RasterOptions(binning=False))
+    assert binned.stats.segments_hidden > rb.segments // 2
+    assert unbinned.stats.segments_hidden == 0
     for key in ("rgba", "depth", "hair_id", "transmittance"):
-        assert np.array_equal(binned[key], unbinned[key]), key
+        assert np.array_equal(getattr(binned, key), getattr(unbinned, key)), key
 
 
 def test_compositing_without_early_termination_agrees_over_an_opaque_backdrop():
@@ -306,12 +306,13 @@ def test_compositing_without_early_termination_agrees_over_an_opaque_backdrop():
                      [distant((0.2, 0.4, 1))], widths=np.array([2.0], np.float32), widths_interp=0,
                      color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0,
                      shading=[0.8, 0.3, 20.0, 1, 1, 1, 1])
-    exact = _core.rasterize(rb, W, H, tri, col)
-    assert (exact["hair_id"] >= 0).mean() > 0.3
+    exact = _core.rasterize(rb, W, H, mesh_triangles=tri, mesh_colors=col)
+    assert (exact.hair_id >= 0).mean() > 0.3
     for binning in (True, False):
-        plain = _core.rasterize(rb, W, H, tri, col, early_termination=False, binning=binning)
-        assert np.abs(exact["rgba"] - plain["rgba"]).max() < 2e-3
-        assert (plain["hair_id"] == exact["hair_id"]).mean() > 0.99
+        plain = _core.rasterize(rb, W, H, mesh_triangles=tri, mesh_colors=col,
+                                options=_core.RasterOptions(early_termination=False, binning=binning))
+        assert np.abs(exact.rgba - plain.rgba).max() < 2e-3
+        assert (plain.hair_id == exact.hair_id).mean() > 0.99
 
 
 def test_hair_crossing_the_near_plane_is_cut_on_it():
@@ -325,7 +326,7 @@ def test_hair_crossing_the_near_plane_is_cut_on_it():
     assert st["segments"] == 1 and len(depth) == 2
     assert depth.min() == pytest.approx(1.0, rel=1e-3) and depth.max() == pytest.approx(5.0)
     fb = _core.rasterize(rb, W, H)
-    assert np.isfinite(fb["rgba"]).all() and fb["rgba"][..., 3].sum() > 0
+    assert np.isfinite(fb.rgba).all() and fb.rgba[..., 3].sum() > 0
 
 
 def test_hairtype_tables_by_row_draw_what_per_curve_copies_draw():
@@ -352,9 +353,9 @@ def test_hairtype_tables_by_row_draw_what_per_curve_copies_draw():
     copies = draw(curve_shading=shading[row], strand_color=color[row], strand_opacity=opacity[row])
     mixed = draw(hairtype_row=row, hairtype_shading=shading, strand_color=color[row], hairtype_opacity=opacity)
     for key in ("rgba", "depth", "hair_id", "transmittance"):
-        assert np.array_equal(by_row[key], copies[key]), key
-        assert np.array_equal(mixed[key], copies[key]), key
-    assert by_row["rgba"][..., 3].sum() > 50
+        assert np.array_equal(getattr(by_row, key), getattr(copies, key)), key
+        assert np.array_equal(getattr(mixed, key), getattr(copies, key)), key
+    assert by_row.rgba[..., 3].sum() > 50
     with pytest.raises(ValueError, match="hairtype_row"):
         draw(hairtype_row=np.where(row == 2, 3, row).astype(np.int32), hairtype_shading=shading)
 
@@ -363,11 +364,12 @@ def test_hairtype_tables_by_row_draw_what_per_curve_copies_draw():
 def test_every_pixel_is_written_with_no_hair_at_all(tile):
     # the frame's planes start uninitialised: the raster must write every pixel of every tile, partial
     # tiles at the right and bottom edges included, with nothing to draw (and with a mesh alone)
-    fb = _core.rasterize(_core.Ribbons(), 45, 38, tile=tile)
-    assert (fb["rgba"] == 0).all() and np.isinf(fb["depth"]).all()
-    assert (fb["hair_id"] == -1).all() and (fb["transmittance"] == 1).all()
+    fb = _core.rasterize(_core.Ribbons(), 45, 38, options=_core.RasterOptions(tile=tile))
+    assert (fb.rgba == 0).all() and np.isinf(fb.depth).all()
+    assert (fb.hair_id == -1).all() and (fb.transmittance == 1).all()
     quad = np.array([[0, 0, 5, 45, 0, 5, 45, 38, 5]], np.float32)
-    fb = _core.rasterize(_core.Ribbons(), 45, 38, quad, np.array([[0.5, 0.25, 1.0]], np.float32), tile=tile)
-    covered = fb["rgba"][..., 3] == 1
-    assert covered.sum() > 500 and (fb["hair_id"] == -1).all() and (fb["transmittance"] == 1).all()
-    assert np.isinf(fb["depth"][~covered]).all() and np.allclose(fb["depth"][covered], 5, atol=1e-5)
+    fb = _core.rasterize(_core.Ribbons(), 45, 38, mesh_triangles=quad, mesh_colors=np.array([[0.5, 0.25, 1.0]], np.float32),
+                         options=_core.RasterOptions(tile=tile))
+    covered = fb.rgba[..., 3] == 1
+    assert covered.sum() > 500 and (fb.hair_id == -1).all() and (fb.transmittance == 1).all()
+    assert np.isinf(fb.depth[~covered]).all() and np.allclose(fb.depth[covered], 5, atol=1e-5)

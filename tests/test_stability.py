@@ -89,7 +89,7 @@ def test_ribbons_are_finite_for_any_curve(pts, width, basis, wrap):
     for key in ("x", "y", "z", "r", "rgb", "alpha"):
         assert np.isfinite(a[key]).all(), key
     fb = _core.rasterize(rb, 64, 64)
-    assert np.isfinite(fb["rgba"]).all() and (fb["rgba"][..., 3] <= 1 + 1e-6).all()
+    assert np.isfinite(fb.rgba).all() and (fb.rgba[..., 3] <= 1 + 1e-6).all()
 
 
 def _hair_stage(path, offset):

@@ -377,10 +377,10 @@ class HairRenderDelegate:
     def execute(self) -> FrameResult:
         t0 = time.perf_counter()
         opt = self.options
+        raster = _core.RasterOptions(tile=opt.tile, early_termination=opt.early_termination, binning=opt.binning)
         fb = _core.rasterize(self.ribbons, self.view.width, self.view.height, mesh_layer=self.mesh_layer,
-                             tile=opt.tile, early_termination=opt.early_termination,
-                             binning=opt.binning)
+                             options=raster)
         self.times["raster"] += time.perf_counter() - t0
-        stats = dict(self.stats, fragments=fb["fragments"], composited=fb["composited"],
-                     max_depth_complexity=fb["max_depth_complexity"])
-        return FrameResult(fb["rgba"], fb["depth"], fb["hair_id"], fb["transmittance"], stats)
+        stats = dict(self.stats, fragments=fb.stats.fragments, composited=fb.stats.composited,
+                     max_depth_complexity=fb.stats.max_depth_complexity)
+        return FrameResult(fb.rgba, fb.depth, fb.hair_id, fb.transmittance, stats)

@@ -1,4 +1,5 @@
-// Bindings for tessellation, shading and compositing (src/tessellate, src/raster).
+// Bindings for tessellation and shading (src/tessellate), and the mesh layer and ribbons they share with
+// the raster (whose bindings are in bind_raster.cpp).
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
@@ -12,7 +13,7 @@
 #include "bindings/view_params.hpp"
 #include "image/exr_channels.hpp"
 #include "image/srgb.hpp"
-#include "raster/composite.hpp"
+#include "raster/mesh_layer.hpp"
 #include "tessellate/ribbons.hpp"
 
 namespace nb = nanobind;
@@ -153,45 +154,6 @@ nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int t
     d["clipped_samples"] = st.clipped_samples;
     d["curves_occluded"] = st.curves_occluded;
     d["curves_occluded_early"] = st.curves_occluded_early;
-    return d;
-}
-
-nb::dict rasterize_py(Ribbons& ribbons, int width, int height, std::optional<In<float>> mesh_tris,
-                      std::optional<In<float>> mesh_colors, const MeshLayer* mesh_layer, int tile,
-                      bool early_termination, bool binning) {
-    require(width >= 1 && height >= 1, "resolution must be at least 1x1");
-    require(double(width) * double(height) <= 1.0e9, "resolution too large to fit in memory");
-    Framebuffer fb;
-    MeshLayer own;
-    const bool has_tris = mesh_tris && mesh_tris->size() > 0;
-    require(!(has_tris && mesh_layer), "give mesh triangles or a mesh layer, not both");
-    if (mesh_layer) require(mesh_layer->width == width && mesh_layer->height == height, "mesh layer size differs");
-    RasterStats st;
-    RasterOptions opt;
-    opt.tile = tile;
-    opt.early_termination = early_termination;
-    opt.binning = binning;
-    {
-        nb::gil_scoped_release release;
-        fb.resize(width, height);
-        if (has_tris) {
-            require(mesh_colors && mesh_colors->size() * 3 == mesh_tris->size(), "one colour per triangle");
-            raster_meshes(mesh_tris->data(), mesh_colors->data(), mesh_tris->size() / 9, width, height, own);
-            mesh_layer = &own;
-        }
-        raster_hair(ribbons, mesh_layer, opt, fb, st);
-    }
-    const size_t W = size_t(width), H = size_t(height);
-    nb::dict d;
-    d["rgba"] = to_numpy(std::move(fb.rgba), {H, W, size_t(4)});
-    d["depth"] = to_numpy(std::move(fb.depth), {H, W});
-    d["hair_id"] = to_numpy(std::move(fb.hair_id), {H, W});
-    d["transmittance"] = to_numpy(std::move(fb.transmittance), {H, W});
-    d["fragments"] = st.fragments;
-    d["composited"] = st.composited;
-    d["bin_entries"] = st.bin_entries;
-    d["segments_hidden"] = st.segments_hidden;
-    d["max_depth_complexity"] = st.max_depth_complexity;
     return d;
 }
 
@@ -383,8 +345,4 @@ void bind_render(nb::module_& m) {
           nb::arg("min_width_px") = 0.f, nb::arg("adaptive") = true, nb::arg("fixed_subdivisions") = 8,
           nb::arg("id_base") = 0,
           "Tessellate one prim's curves into camera-facing ribbons, shaded per vertex, appended to `out`.");
-    m.def("rasterize", &rasterize_py, nb::arg("ribbons"), nb::arg("width"), nb::arg("height"),
-          nb::arg("mesh_triangles").none() = nb::none(), nb::arg("mesh_colors").none() = nb::none(),
-          nb::arg("mesh_layer").none() = nb::none(), nb::arg("tile") = 32, nb::arg("early_termination") = true, nb::arg("binning") = true,
-          "Composite ribbons (front to back, exact order) over opaque mesh triangles.");
 }

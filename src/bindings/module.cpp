@@ -5,6 +5,7 @@ namespace nb = nanobind;
 
 void bind_curves(nb::module_& m);
 void bind_render(nb::module_& m);
+void bind_raster(nb::module_& m);
 void bind_bake(nb::module_& m);
 void bind_filters(nb::module_& m);
 void bind_skin_shadow(nb::module_& m);
@@ -13,6 +14,7 @@ NB_MODULE(_core, m) {
     m.doc() = "hairusd C++ core: curve evaluation, tessellation, shading, raster, bake, scene filters";
     bind_curves(m);
     bind_render(m);
+    bind_raster(m);
     bind_bake(m);
     bind_filters(m);
     bind_skin_shadow(m);

@@ -1,0 +1,72 @@
+// Raster stage 4 for a deep shadow map, the transmittance resolve (plugged into the tile stage,
+// tile_raster.hpp, in place of the image's compositing): per pixel, the hair's transmittance as a
+// function of depth, as the (depth, transmittance behind it) pair after each fragment in depth order,
+// ending where the pixel turns opaque (early termination) and, over an opaque mesh, with the mesh's
+// depth and transmittance 0. This is the function a deep shadow map stores per map pixel before
+// compression; rendered from the camera, 1 minus its last transmittance is the image's hair alpha.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "common/ribbon_buffer.hpp"
+#include "raster/mesh_layer.hpp"
+#include "raster/pixel_sort.hpp"
+#include "raster/raster_options.hpp"
+
+namespace hairusd {
+
+struct DeepTransmittance {
+    int width = 0, height = 0;
+    std::vector<int64_t> start;  // pixel p = y * width + x has the nodes [start[p], start[p + 1])
+    std::vector<float> depth;           // per node, increasing along a pixel's nodes
+    std::vector<float> transmittance;   // per node: the transmittance behind that depth
+};
+
+class TransmittanceResolve {
+public:
+    struct Fragment {
+        float z, a;
+        uint16_t pixel;
+    };
+    struct Segment {  // nothing but depth and opacity, which the tile stage interpolates
+        Segment(const RibbonVertex&, const RibbonVertex&) {}
+        Fragment fragment(float z, float a, float, uint16_t pixel) const { return Fragment{z, a, pixel}; }
+    };
+
+    // One worker's nodes, in the order it resolved its pixels.
+    class Worker {
+    public:
+        int64_t resolve_pixel(int px, int py, Fragment* first, Fragment* last);
+
+    private:
+        friend class TransmittanceResolve;
+        TransmittanceResolve* owner_ = nullptr;
+        uint16_t index_ = 0;
+        std::vector<float> depth_, transmittance_;
+    };
+
+    // For a width x height raster over mesh (may be null; else that size).
+    TransmittanceResolve(int width, int height, const MeshLayer* mesh, const RasterOptions& opt);
+    Worker& worker(unsigned w) { return workers_[w]; }
+    // The nodes of every pixel, in pixel order (after raster_tiles).
+    void collect(DeepTransmittance& out) const;
+
+private:
+    int width_, height_;
+    const MeshLayer* mesh_;
+    bool early_;
+    float threshold_;
+    std::vector<Worker> workers_;
+    // per pixel: the worker that resolved it, and where its nodes start in that worker's arrays and
+    // how many there are
+    std::vector<uint16_t> owner_of_;
+    std::vector<int64_t> offset_;
+    std::vector<int32_t> count_;
+};
+
+// The ribbons' transmittance functions over a width x height raster, through the same stages as
+// raster_hair (binning, tiles, span walk, cuts, per-pixel sort); adds to stats.
+void raster_transmittance(const Ribbons& ribbons, int width, int height, const MeshLayer* mesh,
+                          const RasterOptions& opt, DeepTransmittance& out, RasterStats& stats);
+
+}  // namespace hairusd
