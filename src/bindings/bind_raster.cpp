@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "bindings/ndarray_util.hpp"
+#include "common/ribbon_buffer.hpp"
 #include "raster/binning.hpp"
 #include "raster/raster_hair.hpp"
 #include "raster/resolve_transmittance.hpp"
@@ -109,6 +110,57 @@ DeepFrame raster_transmittance_py(const Ribbons& ribbons, int width, int height,
     const size_t nodes = out.depth.size(), n = out.start.size();
     return DeepFrame{nb::cast(to_numpy(std::move(out.start), {n})), nb::cast(to_numpy(std::move(out.depth), {nodes})),
                      nb::cast(to_numpy(std::move(out.transmittance), {nodes})), st};
+}
+
+// Appends strips of screen-space vertices to ribbons as one part, as tessellation would: joint
+// directions set, first and last vertex flagged.
+void add_strips_py(Ribbons& ribbons, In<float> points, In<int64_t> strip_start, std::optional<In<float>> rgb,
+                   std::optional<In<float>> alpha, std::optional<In<float>> transmittance,
+                   std::optional<In<int32_t>> hair_id) {
+    require(points.ndim() == 2 && points.shape(1) == 4,
+            "add_strips: points must have shape (N, 4) (x, y in pixels, depth, half-width in pixels), got " +
+                shape_of(points));
+    const size_t n = points.shape(0), ns = strip_start.size();
+    const std::string per_vertex = "(" + std::to_string(n);
+    require(strip_start.ndim() == 1 && ns >= 2 && strip_start.data()[0] == 0 && strip_start.data()[ns - 1] == int64_t(n),
+            "add_strips: strip_start must have shape (S + 1,), from 0 to the number of points (" + std::to_string(n) +
+                "), got " + shape_of(strip_start));
+    for (size_t s = 0; s + 1 < ns; ++s)
+        require(strip_start.data()[s + 1] - strip_start.data()[s] >= 2, "add_strips: every strip needs 2 points or more");
+    auto check = [&](const auto& a, const char* name, size_t width) {
+        if (!a) return;
+        const bool ok = width == 1 ? (a->ndim() == 1 && a->shape(0) == n)
+                                   : (a->ndim() == 2 && a->shape(0) == n && a->shape(1) == width);
+        require(ok, std::string("add_strips: ") + name + " must have shape " + per_vertex +
+                        (width == 1 ? ",)" : ", " + std::to_string(width) + ")") + ", one per point, got " + shape_of(*a));
+    };
+    check(rgb, "rgb", 3);
+    check(alpha, "alpha", 1);
+    check(transmittance, "transmittance", 1);
+    check(hair_id, "hair_id", 1);
+    RibbonPart part;
+    part.reserve(n, ns);
+    part.strip_start.assign(strip_start.data(), strip_start.data() + ns);
+    for (size_t i = 0; i < n; ++i) {
+        const float* p = points.data() + 4 * i;
+        RibbonVertex v{};
+        v.x = p[0], v.y = p[1], v.z = p[2], v.r = p[3];
+        for (int k = 0; k < 3; ++k) v.rgb[k] = rgb ? rgb->data()[3 * i + k] : 1.f;
+        v.alpha = alpha ? alpha->data()[i] : 1.f;
+        v.transmittance = transmittance ? transmittance->data()[i] : 1.f;
+        v.id = hair_id ? hair_id->data()[i] : 0;
+        part.v.push_back(v);
+    }
+    for (size_t s = 0; s + 1 < ns; ++s) {
+        const size_t b = size_t(part.strip_start[s]), e = size_t(part.strip_start[s + 1]);
+        set_joint_directions(part.v.data() + b, e - b);
+        part.v[b].flags |= 1u;
+        part.v[e - 1].flags |= 2u;
+        part.segments += e - b - 1;
+    }
+    std::vector<RibbonPart> parts;
+    parts.push_back(std::move(part));
+    ribbons.add_parts(std::move(parts));
 }
 
 // The index of each segment's first vertex in the ribbons' vertices taken part after part (the
@@ -275,6 +327,12 @@ void bind_raster(nb::module_& m) {
           nb::arg("mesh_layer").none() = nb::none(), nb::arg("options") = RasterOptions(),
           "The ribbons' transmittance function per pixel through the raster's stages (the resolve a deep "
           "shadow map builds on).");
+    m.def("add_strips", &add_strips_py, nb::arg("ribbons"), nb::arg("points"), nb::arg("strip_start"),
+          nb::arg("rgb").none() = nb::none(), nb::arg("alpha").none() = nb::none(),
+          nb::arg("transmittance").none() = nb::none(), nb::arg("hair_id").none() = nb::none(),
+          "Append strips of screen-space ribbon vertices, points (N, 4) = x, y in pixels, depth, half-width in "
+          "pixels, to ribbons as one part, as tessellation would (joint directions set, strip ends flagged); "
+          "rgb (N, 3), alpha, transmittance default to 1, hair_id to 0. For the raster's tests.");
     m.def("raster_bins", &raster_bins_py, nb::arg("ribbons"), nb::arg("width"), nb::arg("height"),
           nb::arg("tile") = RasterOptions().tile, nb::arg("depth_sorted") = false,
           "The binning stage alone: (tile_start (tiles + 1,), vertex (N,) of each entry's segment, box (N, 4) "
