@@ -90,7 +90,7 @@ inline uint32_t depth_key(float z) {
 }  // namespace
 
 // LSD radix (11 + 11 + 10 bits; a pass whose digit is the same for every entry is skipped, which is
-// common since a tile's depths share their high bits); insertion-friendly std::stable_sort below 64.
+// common since a tile's depths share their high bits); std::stable_sort below 64 entries.
 void sort_by_depth(BinEntry* a, size_t n, std::vector<BinEntry>& scratch) {
     if (n < 64) {
         std::stable_sort(a, a + n, [](const BinEntry& p, const BinEntry& q) { return p.z < q.z; });

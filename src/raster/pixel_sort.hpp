@@ -1,6 +1,7 @@
-// Raster stage 3c, the per-pixel sort: a tile's fragments grouped by pixel (a counting sort), and one
-// pixel's fragments visited front to back, which is the order every resolve consumes them in.
-// Header-only, templated on the resolve's fragment type (it needs a float z and a uint16_t pixel).
+// The per-pixel sort, between raster stages 2 and 3 (tile_raster.hpp): a tile's fragments grouped by
+// pixel (a counting sort), and one pixel's fragments visited front to back, which is the order every
+// resolve consumes them in. Header-only, templated on the resolve's fragment type (it needs a float z
+// and a uint16_t pixel).
 #pragma once
 #include <algorithm>
 #include <cstddef>

@@ -1,9 +1,10 @@
 // The raster: hair ribbons rasterised and composited in exact front-to-back order over opaque meshes.
-// Its stages, one file each: binning.hpp (segments into 32x32 tile bins), tile_raster.hpp (per tile,
-// in parallel: the bin sorted by depth and drawn front to back through span_walk.hpp's analytic
-// coverage, with tile_cuts.hpp's early termination, then the fragments grouped and sorted per pixel
-// by pixel_sort.hpp), and the resolve, resolve_composite.hpp here. A deep shadow map runs the same
-// stages with another resolve (resolve_transmittance.hpp).
+// Its stages, one file each: 1. binning.hpp (segments into 32x32 tile bins); then per tile, in
+// parallel (tile_raster.hpp): the bin sorted by depth and drawn front to back through 2. the span
+// walk's analytic coverage (span_walk.hpp), with early termination (tile_cuts.hpp), the fragments
+// grouped and sorted per pixel (pixel_sort.hpp), and 3. the resolve, here the compositing
+// (resolve_composite.hpp). A deep shadow map runs the same stages with another resolve
+// (resolve_transmittance.hpp).
 #pragma once
 #include "common/ribbon_buffer.hpp"
 #include "raster/mesh_layer.hpp"

@@ -1,4 +1,4 @@
-// Raster stage 4 for the image, the compositing resolve (plugged into the tile stage, tile_raster.hpp):
+// Raster stage 3 for the image, the compositing resolve (plugged into the tile stage, tile_raster.hpp):
 // each pixel's hair fragments composited front to back in exact depth order over the opaque mesh
 // layer, stopping once the pixel is opaque, into the framebuffer's colour, depth, hair id and
 // self-shadow transmittance.

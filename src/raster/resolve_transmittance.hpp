@@ -1,4 +1,4 @@
-// Raster stage 4 for a deep shadow map, the transmittance resolve (plugged into the tile stage,
+// Raster stage 3 for a deep shadow map, the transmittance resolve (plugged into the tile stage,
 // tile_raster.hpp, in place of the image's compositing): per pixel, the hair's transmittance as a
 // function of depth, as the (depth, transmittance behind it) pair after each fragment in depth order,
 // ending where the pixel turns opaque (early termination) and, over an opaque mesh, with the mesh's

@@ -1,10 +1,10 @@
-// Raster stage 2, the span walk: the pixels one ribbon segment covers, each with its analytic
-// coverage and the parameter t of the segment point nearest it. Coverage across the ribbon is the
-// overlap of its cross-section with the pixel, so thin and sub-pixel hair is antialiased without
-// supersampling; along it, the segment is cut by its joint lines (the bisector shared with the next
-// segment of the strip; square at the strip's ends), so consecutive trapezoids neither crack nor
-// overlap. Header-only: the walk calls its visitor for every pixel, and the tile stage's visitor
-// (depth test, fragment, early termination) must inline into it.
+// Raster stage 2, the span walk (run per tile by tile_raster.hpp): the pixels one ribbon segment
+// covers, each with its analytic coverage and the parameter t of the segment point nearest it.
+// Coverage across the ribbon is the overlap of its cross-section with the pixel, so thin and
+// sub-pixel hair is antialiased without supersampling; along it, the segment is cut by its joint
+// lines (the bisector shared with the next segment of the strip; square at the strip's ends), so
+// consecutive trapezoids neither crack nor overlap. Header-only: the walk calls its visitor for every
+// pixel, and the tile stage's visitor (depth test, fragment, early termination) must inline into it.
 #pragma once
 #include <algorithm>
 #include <cmath>

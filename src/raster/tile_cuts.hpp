@@ -1,10 +1,10 @@
-// Raster stage 3a, early termination within a tile: per pixel, the cut, the depth behind which
-// nothing can show (the mesh's, or where the hair drawn so far became opaque), so that the tile
-// stage (tile_raster.hpp) generates no fragment behind it and skips, unfetched, any segment that is
-// behind the cuts everywhere it could reach. Segments come front to back by their nearer end, so a
-// pixel turns opaque at the farthest depth drawn into it so far, and whatever comes later behind
-// that depth could not show after the resolve's own early termination: the image is that of
-// resolving every fragment. Header-only: add runs for every fragment.
+// Early termination within a tile, part of raster stage 2 (tile_raster.hpp): per pixel, the cut, the
+// depth behind which nothing can show (the mesh's, or where the hair drawn so far became opaque), so
+// that the tile stage (tile_raster.hpp) generates no fragment behind it and skips, unfetched, any
+// segment that is behind the cuts everywhere it could reach. Segments come front to back by their
+// nearer end, so a pixel turns opaque at the farthest depth drawn into it so far, and whatever comes
+// later behind that depth would not show once the resolve's own early termination stopped before it:
+// the result is that of resolving every fragment. Header-only: add runs for every fragment.
 #pragma once
 #include <algorithm>
 #include <cmath>

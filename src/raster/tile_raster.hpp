@@ -1,9 +1,10 @@
-// Raster stage 3, the tiles: each tile's bin (binning.hpp) drawn front to back through the span walk
-// (span_walk.hpp) into fragments, depth-tested against the tile's cuts (tile_cuts.hpp); the fragments
-// grouped by pixel (pixel_sort.hpp); and every pixel handed to the resolve, the one stage that differs
-// between the image's compositing (resolve_composite.hpp) and a transmittance function per pixel
-// (resolve_transmittance.hpp, what a deep shadow map builds). The resolve is a template parameter so
-// that its per-fragment code inlines into the walk: no virtual call or std::function per fragment.
+// The raster's tile stage, stages 2 and 3 per tile after binning (stage 1, binning.hpp): each tile's
+// bin drawn front to back through the span walk (stage 2, span_walk.hpp) into fragments, depth-tested
+// against the tile's cuts (tile_cuts.hpp); the fragments grouped by pixel (pixel_sort.hpp); and every
+// pixel handed to the resolve (stage 3), the one stage that differs between the image's compositing
+// (resolve_composite.hpp) and a transmittance function per pixel (resolve_transmittance.hpp, what a
+// deep shadow map builds). The resolve is a template parameter so that its per-fragment code inlines
+// into the walk: no virtual call or std::function per fragment.
 //
 // A resolve R provides:
 //   R::Fragment  what a pixel keeps of a segment: at least `float z` and `uint16_t pixel` (the tile
