@@ -138,6 +138,7 @@ void add_strips_py(Ribbons& ribbons, In<float> points, In<int64_t> strip_start, 
     check(alpha, "alpha", 1);
     check(transmittance, "transmittance", 1);
     check(hair_id, "hair_id", 1);
+    nb::gil_scoped_release release;
     RibbonPart part;
     part.reserve(n, ns);
     part.strip_start.assign(strip_start.data(), strip_start.data() + ns);
