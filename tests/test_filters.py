@@ -31,7 +31,7 @@ from hairusd.render.view import resolve_view
 from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
 from hairusd.scene.pipeline import build_scene
 
-from helpers import REPO
+from helpers import REPO, core_view, tessellate
 
 SAMPLES = REPO / "sample_stages"
 ORBIT_BOUND = 0.10
@@ -52,13 +52,27 @@ def _f32(a):
     return np.ascontiguousarray(a, np.float32)
 
 
+def _batch(pts, counts, type_, basis, wrap, to_camera=EYE, widths=None, widths_interp=0):
+    """The curves as the filters take them (a core HairBatch), with their widths."""
+    batch = _core.HairBatch(_f32(pts), np.ascontiguousarray(counts, np.int32), type_, basis, wrap,
+                            np.ascontiguousarray(to_camera, np.float64))
+    batch.set_widths(widths, widths_interp)
+    return batch
+
+
+def _clip_curves(pts, counts, type_, basis, wrap, to_camera, view, widths=None, widths_interp=0, margin_px=2.0,
+                 **kw):
+    return _core.clip_curves(_batch(pts, counts, type_, basis, wrap, to_camera, widths, widths_interp),
+                             core_view(view), margin_px, **kw)
+
+
 def _clip(curves, basis=BSPLINE, type_=CUBIC, wrap=NONPERIODIC, widths=None, view=VIEW, to_camera=EYE,
           margin=2.0):
     pts = _f32(np.concatenate([np.asarray(c, np.float64) for c in curves]))
     counts = np.array([len(c) for c in curves], np.int32)
     w, interp = (None, 0) if widths is None else (_f32(widths), 1 if len(widths) == len(curves) else 0)
-    weight, st = _core.clip_curves(pts, counts, type_, basis, wrap, np.ascontiguousarray(to_camera, np.float64),
-                                   view, widths=w, widths_interp=interp, margin_px=margin)
+    weight, st = _clip_curves(pts, counts, type_, basis, wrap, to_camera, view, widths=w, widths_interp=interp,
+                              margin_px=margin)
     return weight, st
 
 
@@ -85,7 +99,7 @@ def test_clip_keeps_what_is_in_view_and_drops_what_is_not():
     ]
     weight, st = _clip(curves, type_=LINEAR)
     assert weight.tolist() == [1, 0, 0, 0, 0, 0, 0, 1, 0, 1, 1]
-    assert st["dropped"] == 7 and st["judged"] == 11
+    assert st.dropped == 7 and st.judged == 11
 
 
 def test_clip_widens_by_the_hair_width_and_respects_existing_weights():
@@ -93,10 +107,10 @@ def test_clip_widens_by_the_hair_width_and_respects_existing_weights():
     weight, _ = _clip(curves, type_=LINEAR, widths=[0.01, 1.0, 0.1])  # radius 0.05, 5 and 0.5 px
     assert weight.tolist() == [0, 1, 0]
     pts = _f32(np.concatenate(curves))
-    w, st = _core.clip_curves(pts, np.full(3, 2, np.int32), LINEAR, BSPLINE, NONPERIODIC, EYE, VIEW,
-                              widths=_f32([1.0, 1.0, 1.0]), widths_interp=1, width_scale=_f32([1.0, 0.01, 1.0]),
-                              weight=_f32([1.0, 1.0, 0.0]))
-    assert w.tolist() == [1, 0, 0] and st["judged"] == 2  # width scale applies; weight 0 stays, not judged
+    w, st = _clip_curves(pts, np.full(3, 2, np.int32), LINEAR, BSPLINE, NONPERIODIC, EYE, VIEW,
+                         widths=_f32([1.0, 1.0, 1.0]), widths_interp=1, width_scale=_f32([1.0, 0.01, 1.0]),
+                         weight=_f32([1.0, 1.0, 0.0]))
+    assert w.tolist() == [1, 0, 0] and st.judged == 2  # width scale applies; weight 0 stays, not judged
 
 
 def test_clip_reads_every_width_interpolation():
@@ -109,11 +123,10 @@ def test_clip_reads_every_width_interpolation():
              "varying n-2": (2, [0.01, 0.01, 0.01, 1.0]),  # the other reading of pinned varying data
              "uniform": (1, [0.01, 1.0])}
     for label, (interp, widths) in cases.items():
-        weight, _ = _core.clip_curves(pts, counts, CUBIC, BSPLINE, PINNED, EYE, VIEW, widths=_f32(widths),
-                                      widths_interp=interp)
+        weight, _ = _clip_curves(pts, counts, CUBIC, BSPLINE, PINNED, EYE, VIEW, widths=_f32(widths),
+                                 widths_interp=interp)
         assert weight.tolist() == [0, 1], label
-    weight, _ = _core.clip_curves(pts, counts, CUBIC, BSPLINE, PINNED, EYE, VIEW, widths=_f32([1.0]),
-                                  widths_interp=0)
+    weight, _ = _clip_curves(pts, counts, CUBIC, BSPLINE, PINNED, EYE, VIEW, widths=_f32([1.0]), widths_interp=0)
     assert weight.tolist() == [1, 1]
 
 
@@ -123,8 +136,8 @@ def test_clip_is_conservative_for_catmull_rom_overshoot():
     weight, _ = _clip([cr], basis=CATMULL)
     assert weight[0] == 1
     ribbons = _core.Ribbons()
-    _core.tessellate(ribbons, _f32(cr), np.array([4], np.int32), CUBIC, CATMULL, NONPERIODIC, EYE, VIEW, [],
-                     widths=_f32([0.05]), widths_interp=0)
+    tessellate(ribbons, _f32(cr), np.array([4], np.int32), CUBIC, CATMULL, NONPERIODIC, EYE, VIEW, [],
+               widths=_f32([0.05]), widths_interp=0)
     assert (ribbons.arrays()["x"] < 100).any(), "the curve does reach into the image"
     weight, _ = _clip([[[20, 0, -10], [8, 0, -10], [8, 1, -10], [20, 1, -10]]], basis=CATMULL)
     assert weight[0] == 0
@@ -139,16 +152,16 @@ def test_clip_never_drops_a_hair_that_draws_into_the_image():
         pts = _f32((centre + rng.normal(0, 1.2, (n_curves, n, 3))).reshape(-1, 3))
         counts = np.full(n_curves, n, np.int32)
         widths = _f32(rng.uniform(0.0, 0.3, n_curves))
-        weight, st = _core.clip_curves(pts, counts, CUBIC, basis, wrap, EYE, VIEW, widths=widths, widths_interp=1,
-                                       margin_px=0.0)
+        weight, st = _clip_curves(pts, counts, CUBIC, basis, wrap, EYE, VIEW, widths=widths, widths_interp=1,
+                                  margin_px=0.0)
         ribbons = _core.Ribbons()
-        _core.tessellate(ribbons, pts, counts, CUBIC, basis, wrap, EYE, VIEW, [], widths=widths, widths_interp=1,
-                         tolerance_px=0.1)
+        tessellate(ribbons, pts, counts, CUBIC, basis, wrap, EYE, VIEW, [], widths=widths, widths_interp=1,
+                   tolerance_px=0.1)
         a = ribbons.arrays()
         touches = (a["x"] + a["r"] > 0) & (a["x"] - a["r"] < 100) & (a["y"] + a["r"] > 0) & (a["y"] - a["r"] < 80)
         drawn = np.unique(a["id"][touches])
         assert (weight[drawn] == 1).all(), f"basis {basis} wrap {wrap}: a clipped hair draws into the image"
-        assert 0.2 * n_curves < st["dropped"], "and many that do not are dropped"
+        assert 0.2 * n_curves < st.dropped, "and many that do not are dropped"
 
 
 def test_clip_far_from_the_origin_and_orthographic():
@@ -172,15 +185,16 @@ def test_clip_keeps_nan_hair_for_the_tessellator_to_judge():
 
 # -- hair culling ----------------------------------------------------------------------------------
 
-def _cull(normals, *, n_points=2, to_camera=EYE, **kw):
-    """One hair per normal row (the normal repeated at its points), at (0, 0, -10) in front of the eye."""
+def _cull(normals, *, n_points=2, to_camera=EYE, fade=60.0, cull=90.0, mean_normal=True, **kw):
+    """One hair per normal row (the normal repeated at its points), at (0, 0, -10) in front of the eye;
+    fading from 60 to 90 degrees unless told."""
     normals = np.asarray(normals, np.float64).reshape(len(normals), -1, 3)
     C = len(normals)
     pts = np.tile(_line(0, -0.25, -10, 0, 0.25, -10, n_points), (C, 1))  # centred on the view axis
     nrm = np.repeat(normals, n_points // normals.shape[1], axis=1).reshape(-1, 3) if normals.shape[1] < n_points \
         else normals.reshape(-1, 3)
-    return _core.cull_curves(_f32(pts), np.full(C, n_points, np.int32), LINEAR, BSPLINE, NONPERIODIC,
-                             np.ascontiguousarray(to_camera, np.float64), VIEW, _f32(nrm), **kw)
+    return _core.cull_curves(_batch(pts, np.full(C, n_points, np.int32), LINEAR, BSPLINE, NONPERIODIC, to_camera),
+                             core_view(VIEW), _f32(nrm), fade, cull, mean_normal, **kw)
 
 
 def _dir(deg):
@@ -199,7 +213,7 @@ def test_cull_factor_fades_linearly_between_the_two_angles():
 def test_cull_weights_by_the_normal_against_the_view_direction():
     weight, st = _cull([_dir(0), _dir(45), _dir(75), _dir(90), _dir(135), _dir(180)])
     assert weight == pytest.approx([1, 1, 0.5, 0, 0, 0], abs=1e-4)
-    assert st["dropped"] == 3 and st["faded"] == 1
+    assert st.dropped == 3 and st.faded == 1
     weight, _ = _cull([_dir(75), _dir(75)], fade_deg=_f32([80, 30]), cull_deg=_f32([100, 90]))
     assert weight == pytest.approx([1, 0.25], abs=1e-4)  # per-curve (hairtype) angles
 
@@ -213,8 +227,8 @@ def test_cull_mean_or_root_normal_and_fallbacks():
     assert _cull(normals, mean_normal=False, fade=40, cull=60)[0][0] == 1.0  # the root at 0 degrees
     # normals that cancel fall back to the root's; zero normals leave the hair alone
     weight, st = _cull([[_dir(100), [-v for v in _dir(100)]], [[0, 0, 0], [0, 0, 0]]])
-    assert weight.tolist() == [0.0, 1.0] and st["no_data"] == 1
-    assert _cull([_dir(120)], weight=_f32([0.0]))[1]["judged"] == 0
+    assert weight.tolist() == [0.0, 1.0] and st.no_data == 1
+    assert _cull([_dir(120)], weight=_f32([0.0]))[1].judged == 0
 
 
 def test_cull_transforms_normals_by_the_inverse_transpose():
@@ -223,7 +237,8 @@ def test_cull_transforms_normals_by_the_inverse_transpose():
     M[3, 2] = -10.0  # the hair at z = 0 in object space lands at depth 10
     pts = _f32([[0, -0.25, 0], [0, 0.25, 0]])  # centred on the view axis: the eye is along +Z
     n = _f32(np.tile(np.array([0, 1, 1]) / np.sqrt(2), (2, 1)))
-    weight, _ = _core.cull_curves(pts, np.array([2], np.int32), LINEAR, BSPLINE, NONPERIODIC, M, VIEW, n)
+    weight, _ = _core.cull_curves(_batch(pts, np.array([2], np.int32), LINEAR, BSPLINE, NONPERIODIC, M),
+                                  core_view(VIEW), n, fade=60.0, cull=90.0, mean_normal=True)
     angle = np.degrees(np.arccos(0.1 / np.sqrt(1.01)))  # 84.3
     assert weight[0] == pytest.approx((90 - angle) / 30, abs=1e-3)
 
@@ -272,8 +287,13 @@ def _patch(n_hairs, size_px=20.0, length_px=6.0, width=0.001, seed=0):
     return pts, np.full(n_hairs, 2, np.int32), _f32(np.full(n_hairs, width))
 
 
-def _lod(pts, counts, widths, **kw):
-    return _core.lod_curves(pts, counts, LINEAR, BSPLINE, NONPERIODIC, EYE, VIEW, widths=widths, widths_interp=1, **kw)
+def _lod(pts, counts, widths, weight=None, fallback_width_px=1.0, **kw):
+    """lod_curves with FilterSettings' LOD settings but where given (hairs_per_pixel=...)."""
+    d = FilterSettings()
+    params = _core.LodParams(**{k: kw.get(k, getattr(d, f"lod_{k}")) for k in
+                                ("hairs_per_pixel", "max_width_px", "band", "min_fraction", "cell_px", "seed")})
+    return _core.lod_curves(_batch(pts, counts, LINEAR, BSPLINE, NONPERIODIC, EYE, widths, 1), core_view(VIEW),
+                            params, fallback_width_px, weight=weight)
 
 
 def test_lod_keeps_the_target_density_and_the_covered_area():
@@ -285,7 +305,7 @@ def test_lod_keeps_the_target_density_and_the_covered_area():
     assert (weight * scale).sum() == pytest.approx(len(counts), rel=0.03)
     kept = weight > 0
     assert np.allclose(scale[kept], 1 / frac[kept]) and (scale[~kept] == 1).all()
-    assert st["dropped"] == (weight == 0).sum() and st["dropped"] > 0.6 * len(counts)
+    assert st.dropped == (weight == 0).sum() and st.dropped > 0.6 * len(counts)
     again = _lod(pts, counts, widths, hairs_per_pixel=8.0)
     assert np.array_equal(again[0], weight) and np.array_equal(again[1], scale)  # deterministic
 
@@ -299,7 +319,7 @@ def test_lod_leaves_sparse_thick_and_already_dropped_hair_alone():
     assert (weight == 1).all() and (scale == 1).all()
     w_in = _f32(np.r_[np.zeros(2000), np.ones(2000)])
     weight, _, _, st = _lod(pts, counts, _f32(np.full(4000, 0.001)), weight=w_in, hairs_per_pixel=8.0)
-    assert (weight[:2000] == 0).all() and st["judged"] == 2000
+    assert (weight[:2000] == 0).all() and st.judged == 2000
 
 
 def test_lod_drops_hairs_in_rank_order():

@@ -8,6 +8,8 @@ import pytest
 
 from hairusd import _core
 
+from helpers import tessellate
+
 W = H = 96
 
 
@@ -24,7 +26,7 @@ def distant(direction, radiance=(1.0, 1.0, 1.0)):
 
 def render(points, counts, widths, lights, view=None, shading=(0.8, 0.3, 20.0, 1, 1, 1, 1), mesh=None, **kw):
     rb = _core.Ribbons()
-    _core.tessellate(rb, np.asarray(points, np.float32).reshape(-1, 3), np.asarray(counts, np.int32), 0, 0, 0,
+    tessellate(rb, np.asarray(points, np.float32).reshape(-1, 3), np.asarray(counts, np.int32), 0, 0, 0,
                      np.eye(4), view or ortho_view(), lights, widths=np.asarray(widths, np.float32),
                      widths_interp=0 if np.size(widths) == 1 else 3,
                      color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0, shading=list(shading), **kw)
@@ -138,14 +140,14 @@ def test_occlusion_culling_drops_only_hair_wholly_behind_the_mesh(curves, projec
     images = {}
     for occ in (None, layer):
         rb = _core.Ribbons()
-        st = _core.tessellate(rb, pts, np.full(n, per, np.int32), ty, bs, wr, np.eye(4), view, lights,
+        st = tessellate(rb, pts, np.full(n, per, np.int32), ty, bs, wr, np.eye(4), view, lights,
                               widths=widths, widths_interp=interp, occluder=occ,
                               color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0)
         images[occ is not None] = (_core.rasterize(rb, W, H, mesh_layer=layer), st)
     (plain, st0), (culled, st1) = images[False], images[True]
-    assert st0["curves_occluded"] == 0 and 20 < st1["curves_occluded"] < n - 20
-    assert st1["curves_occluded_early"] > st1["curves_occluded"] // 2
-    assert st1["segments"] < st0["segments"]
+    assert st0.curves_occluded == 0 and 20 < st1.curves_occluded < n - 20
+    assert st1.curves_occluded_early > st1.curves_occluded // 2
+    assert st1.segments < st0.segments
     for key in ("rgba", "depth", "hair_id", "transmittance"):
         assert np.array_equal(plain[key], culled[key]), key
 
@@ -170,9 +172,9 @@ def test_occlusion_culling_at_the_edge_of_the_mesh(hair):
     points, (ty, bs), width, dropped = EDGE_HAIRS[hair]
     pts = np.array([[x - W / 2, H / 2 - y, -30] for x, y in points], np.float32)  # ortho: screen = centre + (x, -y)
     rb = _core.Ribbons()
-    st = _core.tessellate(rb, pts, np.array([len(pts)], np.int32), ty, bs, 0, np.eye(4), ortho_view(), lights,
+    st = tessellate(rb, pts, np.array([len(pts)], np.int32), ty, bs, 0, np.eye(4), ortho_view(), lights,
                           widths=np.array([width], np.float32), widths_interp=0, occluder=layer)
-    assert st["curves_occluded"] == dropped
+    assert st.curves_occluded == dropped
     if not dropped:  # and what shows past the edge is drawn
         fb = _core.rasterize(rb, W, H, mesh_layer=layer)
         free = np.ones((H, W), bool)
@@ -201,7 +203,7 @@ def tessellate_curve(points, **kw):
     """One pinned catmull-rom curve through `points` (ortho view, 1 unit = 1 px): the ribbon's centre line."""
     rb = _core.Ribbons()
     pts = np.asarray(points, np.float32)
-    st = _core.tessellate(rb, pts, np.array([len(pts)], np.int32), 1, 2, 2, np.eye(4), ortho_view(),
+    st = tessellate(rb, pts, np.array([len(pts)], np.int32), 1, 2, 2, np.eye(4), ortho_view(),
                           [distant((0, 0, 1))], widths=np.array([1.0], np.float32), widths_interp=0, **kw)
     a = rb.arrays()
     return st, np.stack([a["x"], a["y"]], axis=1).astype(float)
@@ -219,9 +221,9 @@ def test_adaptive_tessellation_merges_a_straight_run_of_control_points():
     # 41 control points on a straight 100 px hair: one piece per max_piece_px, not one per segment
     pts = [[-50 + 2.5 * k, 3.0, -10.0] for k in range(41)]
     st, _ = tessellate_curve(pts, max_piece_px=16.0)
-    assert st["segments"] == math.ceil(100 / 16)
+    assert st.segments == math.ceil(100 / 16)
     st, _ = tessellate_curve(pts, max_piece_px=0.0)
-    assert st["segments"] == 1
+    assert st.segments == 1
 
 
 @pytest.mark.parametrize("tolerance", [0.1, 0.5, 2.0])
@@ -235,7 +237,7 @@ def test_adaptive_tessellation_stays_within_its_tolerance(tolerance):
     # and it does not oversample: the sagitta of a chord c on radius R is c^2 / 8R, so about
     # arc / sqrt(8 R tol) pieces suffice, or 180 / 10 where the turn limit (10 degrees) binds
     enough = max(math.ceil(math.pi * 30 / math.sqrt(8 * 30 * tolerance)), 18)
-    assert st["segments"] <= 2 * enough
+    assert st.segments <= 2 * enough
 
 
 def test_adaptive_tessellation_follows_a_turn_towards_the_viewer():
@@ -244,7 +246,7 @@ def test_adaptive_tessellation_follows_a_turn_towards_the_viewer():
     phi = np.linspace(0, math.pi / 2, 41)
     pts = np.stack([20 * np.sin(phi), np.zeros_like(phi), -50 + 20 * np.cos(phi)], axis=1)
     st, _ = tessellate_curve(pts, max_piece_px=16.0)
-    assert st["segments"] >= 7
+    assert st.segments >= 7
 
 
 def test_early_termination_does_not_change_the_image_beyond_its_threshold():
@@ -256,7 +258,7 @@ def test_early_termination_does_not_change_the_image_beyond_its_threshold():
     args = (pts, [2] * 300, [2.0], [distant((0.2, 0.4, 1))])
     exact = render(*args)
     rb = _core.Ribbons()
-    _core.tessellate(rb, np.asarray(pts, np.float32), np.full(300, 2, np.int32), 0, 0, 0, np.eye(4), ortho_view(),
+    tessellate(rb, np.asarray(pts, np.float32), np.full(300, 2, np.int32), 0, 0, 0, np.eye(4), ortho_view(),
                      [distant((0.2, 0.4, 1))], widths=np.array([2.0], np.float32), widths_interp=0,
                      color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0,
                      shading=[0.8, 0.3, 20.0, 1, 1, 1, 1])
@@ -278,7 +280,7 @@ def test_segments_hidden_behind_opaque_hair_are_skipped_without_changing_the_ima
             pts += [[-46, y + rng.uniform(-1, 1), z], [46, y + rng.uniform(-1, 1), z]]
     n = len(pts) // 2
     rb = _core.Ribbons()
-    _core.tessellate(rb, np.asarray(pts, np.float32), np.full(n, 2, np.int32), 0, 0, 0, np.eye(4), ortho_view(),
+    tessellate(rb, np.asarray(pts, np.float32), np.full(n, 2, np.int32), 0, 0, 0, np.eye(4), ortho_view(),
                      [distant((0.2, 0.4, 1))], widths=np.array([9.0], np.float32), widths_interp=0,
                      color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0,
                      shading=[0.8, 0.3, 20.0, 1, 1, 1, 1])
@@ -302,7 +304,7 @@ def test_compositing_without_early_termination_agrees_over_an_opaque_backdrop():
     tri = np.array([[0, 0, 40, W, 0, 40, W, H, 40], [0, 0, 40, W, H, 40, 0, H, 40]], np.float32)
     col = np.array([[0.2, 0.3, 0.4], [0.2, 0.3, 0.4]], np.float32)
     rb = _core.Ribbons()
-    _core.tessellate(rb, np.asarray(pts, np.float32), np.full(300, 2, np.int32), 0, 0, 0, np.eye(4), ortho_view(),
+    tessellate(rb, np.asarray(pts, np.float32), np.full(300, 2, np.int32), 0, 0, 0, np.eye(4), ortho_view(),
                      [distant((0.2, 0.4, 1))], widths=np.array([2.0], np.float32), widths_interp=0,
                      color=np.array([1.0, 1.0, 1.0], np.float32), color_interp=0,
                      shading=[0.8, 0.3, 20.0, 1, 1, 1, 1])
@@ -318,11 +320,11 @@ def test_hair_crossing_the_near_plane_is_cut_on_it():
     # perspective camera, near = 1: a hair from 5 units in front to 5 behind the camera
     view = dict(width=W, height=H, sx=50.0, sy=50.0, cx=W / 2, cy=H / 2, ortho=False, near=1.0, far=1e6)
     rb = _core.Ribbons()
-    st = _core.tessellate(rb, np.array([[0.3, 0.2, -5.0], [0.3, 0.2, 5.0]], np.float32), np.array([2], np.int32),
+    st = tessellate(rb, np.array([[0.3, 0.2, -5.0], [0.3, 0.2, 5.0]], np.float32), np.array([2], np.int32),
                           0, 0, 0, np.eye(4), view, [distant((0, 0, 1))], widths=np.array([0.02], np.float32),
                           widths_interp=0)
     depth = rb.arrays()["z"]
-    assert st["segments"] == 1 and len(depth) == 2
+    assert st.segments == 1 and len(depth) == 2
     assert depth.min() == pytest.approx(1.0, rel=1e-3) and depth.max() == pytest.approx(5.0)
     fb = _core.rasterize(rb, W, H)
     assert np.isfinite(fb["rgba"]).all() and fb["rgba"][..., 3].sum() > 0
@@ -345,7 +347,7 @@ def test_hairtype_tables_by_row_draw_what_per_curve_copies_draw():
 
     def draw(**kw):
         rb = _core.Ribbons()
-        _core.tessellate(rb, pts, np.full(n, 2, np.int32), 0, 0, 0, np.eye(4), ortho_view(), lights, **common, **kw)
+        tessellate(rb, pts, np.full(n, 2, np.int32), 0, 0, 0, np.eye(4), ortho_view(), lights, **common, **kw)
         return _core.rasterize(rb, W, H)
 
     by_row = draw(hairtype_row=row, hairtype_shading=shading, hairtype_color=color, hairtype_opacity=opacity)
@@ -355,7 +357,7 @@ def test_hairtype_tables_by_row_draw_what_per_curve_copies_draw():
         assert np.array_equal(by_row[key], copies[key]), key
         assert np.array_equal(mixed[key], copies[key]), key
     assert by_row["rgba"][..., 3].sum() > 50
-    with pytest.raises(ValueError, match="hairtype_row"):
+    with pytest.raises(ValueError, match="set_hairtypes: row 3 of curve"):
         draw(hairtype_row=np.where(row == 2, 3, row).astype(np.int32), hairtype_shading=shading)
 
 

@@ -2,12 +2,19 @@
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from helpers import REPO, run_here
 
 from hairusd import _core
+
+
+def _skin(*args, **kw):
+    """_core.skin_shadow as one record: normals, depth and the stats (SkinShadowStats)."""
+    normals, depth, stats = _core.skin_shadow(*args, **kw)
+    return SimpleNamespace(normals=normals, depth=depth, stats=stats)
 
 
 def _straight_fur(hairs: int, points: int, length: float, width: float, seed: int = 0):
@@ -25,32 +32,32 @@ def _straight_fur(hairs: int, points: int, length: float, width: float, seed: in
 def test_straight_fur_on_a_sphere_closed_form():
     H, P, L, w = 40_000, 9, 0.5, 0.002
     normal, s, pts, counts, widths = _straight_fur(H, P, L, w)
-    out = _core.skin_shadow(pts, counts, widths)
+    out = _skin(pts, counts, widths)
     # the normal is radial (the first segment's direction), the same at every point of a hair
-    np.testing.assert_allclose(out["normals"].reshape(H, P, 3), np.broadcast_to(normal[:, None, :], (H, P, 3)),
+    np.testing.assert_allclose(out.normals.reshape(H, P, 3), np.broadcast_to(normal[:, None, :], (H, P, 3)),
                                atol=1e-5)
     # the depth: the share of the layer's optical depth above the point, (1/r - 1/(R+L)) / (1/R - 1/(R+L)) at
     # radius r (1 at the root, 0 at the tip; on a flat skin it would be linear, 1 - s)
     r = 1.0 + L * s
     want = (1.0 / r - 1.0 / (1.0 + L)) / (1.0 - 1.0 / (1.0 + L))
-    np.testing.assert_allclose(out["depth"].reshape(H, P), np.broadcast_to(want, (H, P)), atol=1e-4)
-    assert out["segment_normal_curves"] == H and out["fallback_curves"] == 0
+    np.testing.assert_allclose(out.depth.reshape(H, P), np.broadcast_to(want, (H, P)), atol=1e-4)
+    assert out.stats.segment_normal_curves == H and out.stats.fallback_curves == 0
     # the scale: the layer's optical depth along the normal, the integral of the extinction
     # (pi/4) x w x H / (4 pi r^2) from r = 1 to 1 + L: (pi/4) x rho_root x w x L x R / (R + L). The
     # density comes from the mean nearest-neighbour distance of a Poisson process (within a few percent),
     # R from the radial normals of neighbouring roots, the height is L
     density = H / (4.0 * np.pi)
-    assert out["root_density"] == pytest.approx(density, rel=0.05)
-    assert out["skin_radius"] == pytest.approx(1.0, rel=0.02)
-    assert out["mean_height"] == pytest.approx(L, rel=1e-4)
-    assert out["mean_hair_area"] == pytest.approx(L * w, rel=1e-4)
-    assert out["scale"] == pytest.approx(np.pi / 4.0 * density * w * L / (1.0 + L), rel=0.05)
+    assert out.stats.root_density == pytest.approx(density, rel=0.05)
+    assert out.stats.skin_radius == pytest.approx(1.0, rel=0.02)
+    assert out.stats.mean_height == pytest.approx(L, rel=1e-4)
+    assert out.stats.mean_hair_area == pytest.approx(L * w, rel=1e-4)
+    assert out.stats.scale == pytest.approx(np.pi / 4.0 * density * w * L / (1.0 + L), rel=0.05)
 
 
 def _flat_fur(roots2d: np.ndarray, height=0.2, width=0.001, points=5, samples=20_000):
     roots = np.concatenate([roots2d, np.zeros((len(roots2d), 1))], axis=1)
     pts = roots[:, None, :] + np.array([0, 0, height])[None, None, :] * np.linspace(0, 1, points)[None, :, None]
-    return _core.skin_shadow(pts.reshape(-1, 3).astype(np.float32), np.full(len(roots), points, np.int32),
+    return _skin(pts.reshape(-1, 3).astype(np.float32), np.full(len(roots), points, np.int32),
                              np.full(len(roots) * points, width, np.float32), density_samples=samples)
 
 
@@ -63,10 +70,10 @@ def test_flat_skin_scale_is_the_flat_layer():
     g = np.stack(np.meshgrid(np.arange(300), np.arange(300)), -1).reshape(-1, 2).astype(np.float64)
     g += rng.uniform(-0.3, 0.3, g.shape)
     out = _flat_fur(g * 0.01)
-    assert np.isinf(out["skin_radius"])
-    assert out["root_density"] == pytest.approx(1e4, rel=0.08)
-    assert out["scale"] == pytest.approx(np.pi / 4.0 * 1e4 * 0.2 * 0.001, rel=0.08)
-    assert out["scale"] == pytest.approx(np.pi / 4.0 * out["root_density"] * 0.2 * 0.001, rel=1e-6)
+    assert np.isinf(out.stats.skin_radius)
+    assert out.stats.root_density == pytest.approx(1e4, rel=0.08)
+    assert out.stats.scale == pytest.approx(np.pi / 4.0 * 1e4 * 0.2 * 0.001, rel=0.08)
+    assert out.stats.scale == pytest.approx(np.pi / 4.0 * out.stats.root_density * 0.2 * 0.001, rel=1e-6)
 
 
 @pytest.mark.parametrize("layout", ["square", "hexagonal", "random"])
@@ -82,15 +89,15 @@ def test_root_density_does_not_depend_on_the_layout(layout):
                           j * (np.sqrt(0.75) if layout == "hexagonal" else 1.0)], -1).reshape(-1, 2) * 0.01
         area = 3.0 * 3.0 * (np.sqrt(0.75) if layout == "hexagonal" else 1.0)
     out = _flat_fur(roots)
-    assert out["root_density"] == pytest.approx(len(roots) / area, rel=0.03 if layout == "random" else 0.06)
+    assert out.stats.root_density == pytest.approx(len(roots) / area, rel=0.03 if layout == "random" else 0.06)
 
 
 def test_depth_follows_arc_length_not_point_index():
     # one hair with unequal segments: 1, 3 (arc 0, 1, 4 of 4)
     pts = np.array([[0, 0, 0], [0, 0, 1], [0, 0, 4]], np.float32)
-    out = _core.skin_shadow(pts, np.array([3], np.int32))
-    np.testing.assert_allclose(out["depth"], [1.0, 0.75, 0.0], atol=1e-6)
-    assert out["scale"] == 1.0  # no widths: no layer to measure
+    out = _skin(pts, np.array([3], np.int32))
+    np.testing.assert_allclose(out.depth, [1.0, 0.75, 0.0], atol=1e-6)
+    assert out.stats.scale == 1.0  # no widths: no layer to measure
 
 
 def test_depth_is_the_share_of_the_hair_above_the_point():
@@ -101,8 +108,8 @@ def test_depth_is_the_share_of_the_hair_above_the_point():
                     [5, 0, 0], [5, 0, 2], [6, 0, 1]], np.float32)
     counts = np.array([4, 3], np.int32)
     up = np.array([[0, 0, 1], [0, 0, 1]], np.float32)
-    out = _core.skin_shadow(pts, counts, None, up, root_curvature=np.zeros(2, np.float32))
-    np.testing.assert_allclose(out["depth"], [1, 2 / 3, 1 / 3, 0, 1, 0, (1 + np.sqrt(2)) / (2 + np.sqrt(2))],
+    out = _skin(pts, counts, None, up, root_curvature=np.zeros(2, np.float32))
+    np.testing.assert_allclose(out.depth, [1, 2 / 3, 1 / 3, 0, 1, 0, (1 + np.sqrt(2)) / (2 + np.sqrt(2))],
                                atol=1e-6)
 
 
@@ -113,25 +120,25 @@ def test_root_normals_win_and_degenerate_hairs_fall_back():
                     [np.nan, 0, 0], [0, 0, 1]], np.float32)  # non-finite root: fallback, depth 0
     counts = np.array([2, 3, 1, 2], np.int32)
     roots = np.array([[0, 2, 0], [np.nan] * 3, [np.nan] * 3, [np.nan] * 3], np.float32)
-    out = _core.skin_shadow(pts, counts, None, roots)
-    n, d = out["normals"], out["depth"]
+    out = _skin(pts, counts, None, roots)
+    n, d = out.normals, out.depth
     np.testing.assert_allclose(n[0], [0, 1, 0], atol=1e-6)
     np.testing.assert_allclose(n[2], [0, 0, 1], atol=1e-6)
     np.testing.assert_allclose(n[5], [0, 0, 1], atol=1e-6)
     assert np.isfinite(n).all() and np.isfinite(d).all()
     np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-6)
     assert d[5] == 0.0 and d[6] == 0.0
-    assert (out["skin_normal_curves"], out["segment_normal_curves"], out["fallback_curves"]) == (1, 1, 2)
+    assert (out.stats.skin_normal_curves, out.stats.segment_normal_curves, out.stats.fallback_curves) == (1, 1, 2)
     with pytest.raises(ValueError):
-        _core.skin_shadow(pts, counts, None, roots[:2])
+        _skin(pts, counts, None, roots[:2])
 
 
 def test_a_non_finite_point_inside_a_hair_leaves_every_depth_finite():
     # the segments next to the NaN point carry no material; the rest of the hair keeps its depths
     pts = np.array([[0, 0, 0], [0, 0, 1], [np.nan, np.nan, np.nan], [0, 0, 3], [0, 0, 4]], np.float32)
-    out = _core.skin_shadow(pts, np.array([5], np.int32), None, np.array([[0, 0, 1]], np.float32),
+    out = _skin(pts, np.array([5], np.int32), None, np.array([[0, 0, 1]], np.float32),
                             root_curvature=np.zeros(1, np.float32))
-    d = out["depth"]
+    d = out.depth
     assert np.isfinite(d).all()
     # material: segments 0-1 (height 0..1) and 3-4 (3..4), equal lengths; the NaN point gets 0
     np.testing.assert_allclose(d, [1, 0.5, 0, 0.5, 0], atol=1e-6)

@@ -12,6 +12,8 @@ from hairusd import _core
 from hairusd.errors import Diagnostics
 from hairusd.render.frame import render
 
+from helpers import tessellate
+
 finite = st.floats(-1e3, 1e3, allow_nan=False, width=32)
 
 
@@ -83,7 +85,7 @@ def test_ribbons_are_finite_for_any_curve(pts, width, basis, wrap):
     p[:, 2] -= 50.0
     rb = _core.Ribbons()
     light = [dict(kind=0, direction=[0.0, 0.0, 1.0], position=[0, 0, 0], radiance=[1, 1, 1], area=1.0)]
-    _core.tessellate(rb, np.ascontiguousarray(p), np.array([4], np.int32), 1, basis, wrap, np.eye(4), view, light,
+    tessellate(rb, np.ascontiguousarray(p), np.array([4], np.int32), 1, basis, wrap, np.eye(4), view, light,
                      widths=np.array([width], np.float32), widths_interp=0)
     a = rb.arrays()
     for key in ("x", "y", "z", "r", "rgb", "alpha"):

@@ -19,6 +19,9 @@ from hairusd.scene.prims import HairPrim, LightPrim, MeshPrim
 
 LIGHT_CODES = {"distant": 0, "sphere": 1, "rect": 2, "disk": 3, "dome": 4, "cylinder": 1}
 DEFAULT_HAIR_COLOR = (0.45, 0.32, 0.22)
+# a prim's own shading, for curves without a hairtype: Kajiya-Kay weights and exponent, specular colour
+# and self-shadow density (the core takes them from here: it has no defaults of its own)
+PRIM_SHADING = dict(diffuse=0.8, specular=0.3, exponent=60.0, specular_color=(1.0, 1.0, 1.0), shadow_density=1.0)
 
 
 @dataclass
@@ -74,6 +77,12 @@ def camera_space_lights(lights: list[LightPrim], view: View) -> list[dict]:
     return out
 
 
+def core_lights(lights: list[dict]) -> list[_core.Light]:
+    """camera_space_lights' records as the core's typed lights."""
+    return [_core.Light(kind=li["kind"], direction=li["direction"], position=li["position"], radiance=li["radiance"],
+                        area=li["area"]) for li in lights]
+
+
 def _resample(samples: int, to: int) -> np.ndarray:
     """(to, samples) matrix: linear resampling of equidistant root->tip samples (identity when equal)."""
     if samples == to:
@@ -106,17 +115,10 @@ class HairtypeTables:
     curve_color: np.ndarray | None = None
     curve_opacity: np.ndarray | None = None
 
-    def tessellate_kwargs(self) -> dict:
-        kw = dict(hairtype_row=self.row, hairtype_shading=self.shading)
-        if self.curve_color is not None:
-            kw.update(strand_color=self.curve_color)
-        else:
-            kw.update(hairtype_color=self.color)
-        if self.curve_opacity is not None:
-            kw.update(strand_opacity=self.curve_opacity)
-        else:
-            kw.update(hairtype_opacity=self.opacity)
-        return kw
+    def apply_to(self, batch: _core.HairBatch) -> None:
+        """Hand the tables to a core hair batch (the per-curve samples win over the tables' rows)."""
+        batch.set_hairtypes(self.row, self.shading, self.color, self.opacity)
+        batch.set_strands(self.curve_color, self.curve_opacity)
 
     def per_curve(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(colour (C, S, 3), opacity (C, So), shading (C, 8)) of every curve (for inspection and tests)."""
@@ -146,7 +148,8 @@ def hairtype_tables(hair: HairPrim, diagnostics=None) -> HairtypeTables | None:
     colors[-1] = base
     if hair.display_opacity is not None:
         opac[-1] = float(hair.display_opacity.values.reshape(-1)[0])
-    shading[-1] = (0.8, 0.3, 60.0, 1, 1, 1, 1, 1)
+    ps = PRIM_SHADING
+    shading[-1] = (ps["diffuse"], ps["specular"], ps["exponent"], *ps["specular_color"], ps["shadow_density"], 1.0)
     for i, ht in enumerate(types):  # a handful of hairtypes
         if ht is None:
             colors[i], opac[i], shading[i] = colors[-1], opac[-1], shading[-1]
@@ -286,52 +289,46 @@ class HairRenderDelegate:
             self.times["tessellate"] += time.perf_counter() - t0  # the scene filters dropped every hair
             return
         to_camera = np.ascontiguousarray(hair.to_world @ self.view.world_to_camera)
-        ty, bs, wr = hair.codes
-        kwargs = {}
+        batch = _core.HairBatch(hair.points, hair.counts, *hair.codes, to_camera)
+        batch.id_base = id_base
+        batch.set_shading(_core.HairShading(**PRIM_SHADING, base_color=DEFAULT_HAIR_COLOR))
         if tables is None:
             ht = hairtype_tables(hair, getattr(self, "diagnostics", None))
         else:
             ht = tables.result() if hasattr(tables, "result") else tables
         if ht is not None:
-            kwargs.update(ht.tessellate_kwargs())
-        else:
+            ht.apply_to(batch)
+        else:  # displayColor / displayOpacity (without a colour: the shading's base colour)
             if hair.display_color is not None:
-                kwargs.update(color=hair.display_color.values, color_interp=hair.display_color.interp_code)
-            else:
-                kwargs.update(color=np.array(DEFAULT_HAIR_COLOR, np.float32), color_interp=0)
+                batch.set_color(hair.display_color.values, hair.display_color.interp_code)
             if hair.display_opacity is not None:
-                kwargs.update(opacity=hair.display_opacity.values, opacity_interp=hair.display_opacity.interp_code)
+                batch.set_opacity(hair.display_opacity.values, hair.display_opacity.interp_code)
         if hair.widths is not None:
-            kwargs.update(widths=hair.widths.values, widths_interp=hair.widths.interp_code)
-        if hair.curve_weight is not None:
-            kwargs.update(curve_weight=np.ascontiguousarray(hair.curve_weight, np.float32))
-        if hair.curve_width_scale is not None:
-            kwargs.update(curve_width_scale=np.ascontiguousarray(hair.curve_width_scale, np.float32))
+            batch.set_widths(hair.widths.values, hair.widths.interp_code)
+        weight, scale = hair.curve_weight, hair.curve_width_scale  # the scene filters'
+        batch.set_curve_weights(None if weight is None else np.ascontiguousarray(weight, np.float32),
+                                None if scale is None else np.ascontiguousarray(scale, np.float32))
         if hair.normals is not None:
-            kwargs.update(normals=hair.normals.values, normals_interp=hair.normals.interp_code)
+            batch.set_normals(hair.normals.values, hair.normals.interp_code)
         method = self_shadow_method(opt.self_shadow, hair)
         self.stats["self_shadow"][method] += 1
         if method == "bake":
-            kwargs.update(ss_normal=hair.self_shadow_normal, ss_depth=hair.self_shadow_depth,
-                          ss_scale=float(hair.self_shadow_scale or 1.0))
+            batch.set_self_shadow(hair.self_shadow_normal, hair.self_shadow_depth, float(hair.self_shadow_scale or 1.0))
         elif method == "skin":
             skin = skin_self_shadow(hair, self.skin)
-            kwargs.update(ss_normal=skin.normal, ss_depth=skin.depth, ss_scale=skin.scale)
-        if self.shadow_volume is not None:
-            kwargs.update(shadow_volume=self.shadow_volume)
-        if opt.occlusion_culling and self.mesh_layer is not None:
-            kwargs.update(occluder=self.mesh_layer)  # meshes are synced first (render_scene)
+            batch.set_self_shadow(skin.normal, skin.depth, skin.scale)
+        occluder = self.mesh_layer if opt.occlusion_culling else None  # meshes are synced first (render_scene)
         min_w = opt.min_width_px if hair.widths is not None else max(opt.min_width_px, opt.fallback_width_px)
-        st = _core.tessellate(
-            self.ribbons, hair.points, hair.counts, ty, bs, wr, to_camera, self.view.core_params(),
-            [{k: v for k, v in li.items() if k != "path"} for li in self.lights],
-            tolerance_px=opt.tolerance_px, max_piece_px=opt.max_piece_px, adaptive=opt.adaptive, fixed_subdivisions=opt.fixed_subdivisions,
-            min_width_px=min_w, id_base=id_base, **kwargs)
-        self.stats["hairs_rendered"] += st["curves_drawn"]
-        self.stats["hairs_occluded"] += st["curves_occluded"]
-        self.stats["hairs_occluded_early"] += st["curves_occluded_early"]
-        self.stats["segments"] += st["segments"]
-        self.stats["samples"] += st["samples"]
+        options = _core.TessellateOptions(tolerance_px=opt.tolerance_px, max_piece_px=opt.max_piece_px,
+                                          min_width_px=min_w, adaptive=opt.adaptive,
+                                          fixed_subdivisions=opt.fixed_subdivisions)
+        st = _core.tessellate(self.ribbons, batch, self.view.core_params(), core_lights(self.lights), options,
+                              shadow_volume=self.shadow_volume, occluder=occluder)
+        self.stats["hairs_rendered"] += st.curves_drawn
+        self.stats["hairs_occluded"] += st.curves_occluded
+        self.stats["hairs_occluded_early"] += st.curves_occluded_early
+        self.stats["segments"] += st.segments
+        self.stats["samples"] += st.samples
         self.times["tessellate"] += time.perf_counter() - t0
 
     def sync_meshes(self, meshes: list[MeshPrim]) -> None:

@@ -129,9 +129,10 @@ def skin_self_shadow(hair: HairPrim, meshes: list[MeshPrim] | None = None) -> Sk
     """The skin-normal method's per-point normal and depth for one hair prim, and its depth scale."""
     widths = _per_point_widths(hair)
     root_normals, root_curvature, _ = root_skin_normals(hair, list(meshes or []))
-    out = _core.skin_shadow(hair.points, hair.counts,
-                            None if widths is None else np.ascontiguousarray(widths, np.float32), root_normals,
-                            root_curvature=root_curvature)
-    stats = {k: out[k] for k in ("root_density", "mean_hair_area", "mean_root_spacing", "skin_radius", "mean_height",
-                                 "skin_normal_curves", "segment_normal_curves", "fallback_curves")}
-    return SkinShadow(out["normals"], out["depth"], float(out["scale"]), stats)
+    normal, depth, st = _core.skin_shadow(hair.points, hair.counts,
+                                          None if widths is None else np.ascontiguousarray(widths, np.float32),
+                                          root_normals, root_curvature=root_curvature)
+    stats = {k: getattr(st, k) for k in ("root_density", "mean_hair_area", "mean_root_spacing", "skin_radius",
+                                         "mean_height", "skin_normal_curves", "segment_normal_curves",
+                                         "fallback_curves")}
+    return SkinShadow(normal, depth, float(st.scale), stats)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hairusd import _core
 from hairusd.errors import Diagnostics, InputError
 from hairusd.scene.prims import CameraPrim, RenderProductRecord, RenderSettingsRecord
 
@@ -37,9 +38,10 @@ class View:
     data_window: tuple[int, int, int, int] | None = None  # x0, y0, x1, y1 in pixels (exclusive end)
     pixel_aspect_ratio: float = 1.0
 
-    def core_params(self) -> dict:
-        return dict(width=self.width, height=self.height, sx=self.sx, sy=self.sy, cx=self.cx, cy=self.cy,
-                    ortho=self.ortho, near=self.near, far=self.far)
+    def core_params(self) -> _core.View:
+        """The projection as the core's projecting calls take it (tessellate, the scene filters)."""
+        return _core.View(width=self.width, height=self.height, sx=self.sx, sy=self.sy, cx=self.cx, cy=self.cy,
+                          ortho=self.ortho, near=self.near, far=self.far)
 
     def project(self, world_points: np.ndarray) -> np.ndarray:
         """(N, 3) world -> (N, 3) pixel x, pixel y, depth (vectorised; for meshes and tests)."""

@@ -120,15 +120,19 @@ class _HairFilter:
     def filter_hair(self, hair: HairPrim) -> HairPrim:
         raise NotImplementedError
 
-    def _camera(self, hair: HairPrim):
+    def _camera(self, hair: HairPrim, widths: bool = False):
+        """(the prim's curves as a core HairBatch, with their widths when asked; the core's view)."""
         t, b, w = hair.codes
         to_camera = np.ascontiguousarray(hair.to_world @ self.view.world_to_camera, np.float64)
-        return (np.ascontiguousarray(hair.points, np.float32), np.ascontiguousarray(hair.counts, np.int32),
-                t, b, w, to_camera, self.view.core_params())
+        batch = _core.HairBatch(np.ascontiguousarray(hair.points, np.float32),
+                                np.ascontiguousarray(hair.counts, np.int32), t, b, w, to_camera)
+        if widths:
+            batch.set_widths(*_widths(hair))
+        return batch, self.view.core_params()
 
-    def _count(self, st: dict) -> None:
+    def _count(self, st: _core.FilterStats) -> None:
         for k in self.counts:
-            self.counts[k] += int(st[k])
+            self.counts[k] += int(getattr(st, k))
 
     def own_stats(self) -> dict:
         return {}
@@ -155,10 +159,8 @@ class ClipFilter(_HairFilter):
     def filter_hair(self, hair: HairPrim) -> HairPrim:
         if hair.curve_count == 0:
             return hair
-        widths, interp = _widths(hair)
-        weight, st = _core.clip_curves(*self._camera(hair), widths=widths, widths_interp=interp,
-                                       width_scale=width_multiplier(hair), weight=hair.curve_weight,
-                                       margin_px=self.margin_px)
+        weight, st = _core.clip_curves(*self._camera(hair, widths=True), margin_px=self.margin_px,
+                                       width_scale=width_multiplier(hair), weight=hair.curve_weight)
         self._count(st)
         return _copy(hair, curve_weight=weight)
 
@@ -195,10 +197,11 @@ class CullFilter(_HairFilter):
             cull = _per_curve_from_types(hair, "cull_angle", FALLBACK_CULL_ANGLES[1])
             fade_c, cull_c = FALLBACK_CULL_ANGLES
         normals = np.ascontiguousarray(hair.self_shadow_normal, np.float32).reshape(-1, 3)
-        weight, st = _core.cull_curves(*self._camera(hair), normals, fade_deg=fade, cull_deg=cull, fade=fade_c,
-                                       cull=cull_c, mean_normal=self.mean_normal, weight=hair.curve_weight)
+        weight, st = _core.cull_curves(*self._camera(hair), normals, fade=fade_c, cull=cull_c,
+                                       mean_normal=self.mean_normal, fade_deg=fade, cull_deg=cull,
+                                       weight=hair.curve_weight)
         self._count(st)
-        self.no_normal += int(st["no_data"])
+        self.no_normal += int(st.no_data)
         return _copy(hair, curve_weight=weight)
 
     def own_stats(self) -> dict:
@@ -221,14 +224,14 @@ class LodFilter(_HairFilter):
         if hair.curve_count == 0:
             return hair
         s = self.settings
-        widths, interp = _widths(hair)
+        params = _core.LodParams(hairs_per_pixel=s.lod_hairs_per_pixel, max_width_px=s.lod_max_width_px,
+                                 band=s.lod_band, min_fraction=s.lod_min_fraction, cell_px=s.lod_cell_px,
+                                 seed=s.lod_seed)
         weight, boost, _fraction, st = _core.lod_curves(
-            *self._camera(hair), widths=widths, widths_interp=interp, width_scale=width_multiplier(hair),
-            weight=hair.curve_weight, hairs_per_pixel=s.lod_hairs_per_pixel, max_width_px=s.lod_max_width_px,
-            band=s.lod_band, min_fraction=s.lod_min_fraction, cell_px=s.lod_cell_px, seed=s.lod_seed,
-            fallback_width_px=self.fallback_width_px)
+            *self._camera(hair, widths=True), params, fallback_width_px=self.fallback_width_px,
+            width_scale=width_multiplier(hair), weight=hair.curve_weight)
         self._count(st)
-        self.fraction_sum += float(st["mean_fraction"]) * int(st["judged"])
+        self.fraction_sum += float(st.mean_fraction) * int(st.judged)
         scale = boost if hair.curve_width_scale is None else boost * hair.curve_width_scale
         return _copy(hair, curve_weight=weight, curve_width_scale=np.ascontiguousarray(scale, np.float32))
 

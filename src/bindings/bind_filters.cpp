@@ -9,7 +9,7 @@
 
 #include "bindings/ndarray_util.hpp"
 #include "common/uninit.hpp"
-#include "bindings/view_params.hpp"
+#include "bindings/hair_batch.hpp"
 #include "filters/filters.hpp"
 #include "filters/texture.hpp"
 
@@ -19,32 +19,18 @@ using namespace hairusd::bind;
 
 namespace {
 
-FilterCurves curves_of(const In<float>& points, const In<int32_t>& counts, int type, int basis, int wrap,
-                       const In<double>& to_camera, const std::optional<In<float>>& widths, int widths_interp,
-                       const std::optional<In<float>>& width_scale, float fallback_width_px) {
-    require(type >= 0 && type <= 1 && basis >= 0 && basis <= 2 && wrap >= 0 && wrap <= 2, "unknown curve codes");
-    require(to_camera.size() == 16, "to_camera must be a 4x4 matrix");
-    require(points.size() % 3 == 0, "points must be (N, 3)");
+// The filters' view of a hair batch: its points, topology and widths, with the per-curve width
+// multiplier `width_scale` (hairtype widthScale x earlier filters').
+FilterCurves curves_of(const HairBatch& hair, const std::optional<In<float>>& width_scale, float fallback_width_px) {
+    const HairInput& h = hair.raw();
     FilterCurves in;
-    in.topo = Topology{CurveType(type), Basis(basis), Wrap(wrap)};
-    in.points = points.data();
-    in.counts = counts.data();
-    in.curves = counts.size();
-    in.point_count = points.size() / 3;
-    int64_t total = 0;
-    for (size_t c = 0; c < in.curves; ++c) {
-        require(counts.data()[c] >= 0, "negative curve vertex count");
-        total += counts.data()[c];
-    }
-    require(total == int64_t(in.point_count), "curve vertex counts do not sum to the number of points");
-    std::copy(to_camera.data(), to_camera.data() + 16, in.to_camera);
-    if (widths && widths->size() > 0) {
-        require(widths_interp >= 0 && widths_interp <= 3, "unknown interpolation code");
-        in.widths.values = widths->data();
-        in.widths.value_count = widths->size();
-        in.widths.components = 1;
-        in.widths.interp = Interp(widths_interp);
-    }
+    in.topo = h.topo;
+    in.points = h.points;
+    in.counts = h.counts;
+    in.curves = h.curves;
+    in.point_count = hair.points();
+    std::copy(h.to_camera, h.to_camera + 16, in.to_camera);
+    in.widths = h.widths;
     in.width_scale = optional_per_curve(width_scale, in.curves, "width_scale");
     in.fallback_width_px = fallback_width_px;
     return in;
@@ -52,44 +38,33 @@ FilterCurves curves_of(const In<float>& points, const In<int32_t>& counts, int t
 
 std::vector<float> weights_of(const std::optional<In<float>>& weight, size_t curves) {
     if (!weight || weight->size() == 0) return std::vector<float>(curves, 1.f);
-    require(weight->size() == curves, "weight needs one value per curve");
+    require(weight->size() == curves, "weight must have shape (" + std::to_string(curves) +
+                                          ",), one value per curve, got " + std::to_string(weight->size()) + " values");
     return std::vector<float>(weight->data(), weight->data() + curves);
 }
 
-nb::dict stats_dict(const FilterStats& s) {
-    nb::dict d;
-    d["dropped"] = s.changed_to_zero;
-    d["faded"] = s.faded;
-    d["no_data"] = s.no_data;
-    d["judged"] = s.judged;
-    d["mean_fraction"] = s.judged ? s.fraction_sum / double(s.judged) : 1.0;
-    return d;
-}
-
-nb::tuple clip_py(In<float> points, In<int32_t> counts, int type, int basis, int wrap, In<double> to_camera,
-                  const nb::dict& view, std::optional<In<float>> widths, int widths_interp,
-                  std::optional<In<float>> width_scale, std::optional<In<float>> weight, double margin_px) {
-    FilterCurves in = curves_of(points, counts, type, basis, wrap, to_camera, widths, widths_interp, width_scale, 1.f);
-    ViewParams vp = view_from_dict(view);
+nb::tuple clip_py(const HairBatch& hair, const ViewParams& view, double margin_px,
+                  std::optional<In<float>> width_scale, std::optional<In<float>> weight) {
+    // hair without widths is judged 1 px wide: the caller's margin covers any wider fallback
+    FilterCurves in = curves_of(hair, width_scale, 1.f);
     std::vector<float> w = weights_of(weight, in.curves);
     ClipParams p;
     p.margin_px = margin_px;
     FilterStats st;
     {
         nb::gil_scoped_release release;
-        clip_curves(in, vp, p, w.data(), st);
+        clip_curves(in, view, p, w.data(), st);
     }
     const size_t C = in.curves;
-    return nb::make_tuple(to_numpy(std::move(w), {C}), stats_dict(st));
+    return nb::make_tuple(to_numpy(std::move(w), {C}), st);
 }
 
-nb::tuple cull_py(In<float> points, In<int32_t> counts, int type, int basis, int wrap, In<double> to_camera,
-                  const nb::dict& view, In<float> ss_normal, std::optional<In<float>> fade_deg,
-                  std::optional<In<float>> cull_deg, float fade, float cull, bool mean_normal,
+nb::tuple cull_py(const HairBatch& hair, const ViewParams& view, In<float> ss_normal, float fade, float cull,
+                  bool mean_normal, std::optional<In<float>> fade_deg, std::optional<In<float>> cull_deg,
                   std::optional<In<float>> weight) {
-    FilterCurves in = curves_of(points, counts, type, basis, wrap, to_camera, std::nullopt, 0, std::nullopt, 1.f);
-    require(ss_normal.size() == in.point_count * 3, "ss_normal must be (N, 3), one per control point");
-    ViewParams vp = view_from_dict(view);
+    FilterCurves in = curves_of(hair, std::nullopt, 1.f);
+    require(ss_normal.size() == in.point_count * 3, "cull_curves: ss_normal must be float32 (" +
+                                                        std::to_string(in.point_count) + ", 3), one per control point");
     std::vector<float> w = weights_of(weight, in.curves);
     CullParams p;
     p.fade_deg = optional_per_curve(fade_deg, in.curves, "fade_deg");
@@ -100,37 +75,25 @@ nb::tuple cull_py(In<float> points, In<int32_t> counts, int type, int basis, int
     FilterStats st;
     {
         nb::gil_scoped_release release;
-        cull_curves(in, ss_normal.data(), vp, p, w.data(), st);
+        cull_curves(in, ss_normal.data(), view, p, w.data(), st);
     }
     const size_t C = in.curves;
-    return nb::make_tuple(to_numpy(std::move(w), {C}), stats_dict(st));
+    return nb::make_tuple(to_numpy(std::move(w), {C}), st);
 }
 
-nb::tuple lod_py(In<float> points, In<int32_t> counts, int type, int basis, int wrap, In<double> to_camera,
-                 const nb::dict& view, std::optional<In<float>> widths, int widths_interp,
-                 std::optional<In<float>> width_scale, std::optional<In<float>> weight, float hairs_per_pixel,
-                 float max_width_px, float band, float min_fraction, int cell_px, uint64_t seed,
-                 float fallback_width_px) {
-    FilterCurves in = curves_of(points, counts, type, basis, wrap, to_camera, widths, widths_interp, width_scale,
-                                fallback_width_px);
-    ViewParams vp = view_from_dict(view);
+nb::tuple lod_py(const HairBatch& hair, const ViewParams& view, const LodParams& p, float fallback_width_px,
+                 std::optional<In<float>> width_scale, std::optional<In<float>> weight) {
+    FilterCurves in = curves_of(hair, width_scale, fallback_width_px);
     std::vector<float> w = weights_of(weight, in.curves);
-    LodParams p;
-    p.hairs_per_pixel = hairs_per_pixel;
-    p.max_width_px = max_width_px;
-    p.band = band;
-    p.min_fraction = min_fraction;
-    p.cell_px = cell_px;
-    p.seed = seed;
     UninitVector<float> scale(in.curves), frac(in.curves);  // lod_curves writes every curve's
     FilterStats st;
     {
         nb::gil_scoped_release release;
-        lod_curves(in, vp, p, w.data(), scale.data(), frac.data(), st);
+        lod_curves(in, view, p, w.data(), scale.data(), frac.data(), st);
     }
     const size_t C = in.curves;
     return nb::make_tuple(to_numpy(std::move(w), {C}), to_numpy(std::move(scale), {C}),
-                          to_numpy(std::move(frac), {C}), stats_dict(st));
+                          to_numpy(std::move(frac), {C}), st);
 }
 
 TextureLevel level_of(const In<float>& texels, int wrap_s, int wrap_t) {
@@ -191,25 +154,30 @@ void bind_filters(nb::module_& m) {
           nb::arg("wrap_t") = 1, nb::arg("first") = 0, nb::arg("fallback") = std::vector<float>{},
           "Trilinear lookups (levels lo and hi, hi's weight frac; hi None: lo alone) of the curves `rows` at "
           "their st (curves, 2), written in place into out[rows, sample, :] (out (curves, samples, channels)).");
-    m.def("clip_curves", &clip_py, nb::arg("points"), nb::arg("counts"), nb::arg("type"), nb::arg("basis"),
-          nb::arg("wrap"), nb::arg("to_camera"), nb::arg("view"), nb::arg("widths").none() = nb::none(),
-          nb::arg("widths_interp") = 0, nb::arg("width_scale").none() = nb::none(),
-          nb::arg("weight").none() = nb::none(), nb::arg("margin_px") = 2.0,
-          "Frustum clipping of whole hairs (cubic hull + widths): returns (weight, stats); "
+    nb::class_<LodParams>(m, "LodParams", "The hair-count LOD's settings (FilterSettings.lod_*).")
+        .def("__init__", [](LodParams* p, float hairs_per_pixel, float max_width_px, float band, float min_fraction,
+                            int cell_px, uint64_t seed) {
+            new (p) LodParams{hairs_per_pixel, max_width_px, band, min_fraction, cell_px, seed};
+        }, nb::arg("hairs_per_pixel"), nb::arg("max_width_px"), nb::arg("band"), nb::arg("min_fraction"),
+           nb::arg("cell_px"), nb::arg("seed"))
+        .def_ro("hairs_per_pixel", &LodParams::hairs_per_pixel)
+        .def_ro("max_width_px", &LodParams::max_width_px)
+        .def_ro("band", &LodParams::band)
+        .def_ro("min_fraction", &LodParams::min_fraction)
+        .def_ro("cell_px", &LodParams::cell_px)
+        .def_ro("seed", &LodParams::seed);
+    m.def("clip_curves", &clip_py, nb::arg("hair"), nb::arg("view"), nb::arg("margin_px"),
+          nb::arg("width_scale").none() = nb::none(), nb::arg("weight").none() = nb::none(),
+          "Frustum clipping of whole hairs (cubic hull + widths): returns (weight, FilterStats); "
           "clipped hairs get weight 0.");
-    m.def("cull_curves", &cull_py, nb::arg("points"), nb::arg("counts"), nb::arg("type"), nb::arg("basis"),
-          nb::arg("wrap"), nb::arg("to_camera"), nb::arg("view"), nb::arg("ss_normal"),
-          nb::arg("fade_deg").none() = nb::none(), nb::arg("cull_deg").none() = nb::none(),
-          nb::arg("fade") = 60.f, nb::arg("cull") = 90.f, nb::arg("mean_normal") = true,
-          nb::arg("weight").none() = nb::none(),
-          "Hair culling by the self-shadow normal against the view direction, two angles: (weight, stats).");
-    m.def("lod_curves", &lod_py, nb::arg("points"), nb::arg("counts"), nb::arg("type"), nb::arg("basis"),
-          nb::arg("wrap"), nb::arg("to_camera"), nb::arg("view"), nb::arg("widths").none() = nb::none(),
-          nb::arg("widths_interp") = 0, nb::arg("width_scale").none() = nb::none(),
-          nb::arg("weight").none() = nb::none(), nb::arg("hairs_per_pixel") = 16.f, nb::arg("max_width_px") = 1.f,
-          nb::arg("band") = 0.5f, nb::arg("min_fraction") = 0.02f, nb::arg("cell_px") = 4,
-          nb::arg("seed") = 0, nb::arg("fallback_width_px") = 1.f,
-          "Hair-count LOD by projected density: (weight, width_scale, keep_fraction, stats).");
+    m.def("cull_curves", &cull_py, nb::arg("hair"), nb::arg("view"), nb::arg("ss_normal"), nb::arg("fade"),
+          nb::arg("cull"), nb::arg("mean_normal"), nb::arg("fade_deg").none() = nb::none(),
+          nb::arg("cull_deg").none() = nb::none(), nb::arg("weight").none() = nb::none(),
+          "Hair culling by the self-shadow normal against the view direction, two angles (per-curve fade_deg "
+          "and cull_deg where given, else fade and cull): (weight, FilterStats).");
+    m.def("lod_curves", &lod_py, nb::arg("hair"), nb::arg("view"), nb::arg("params"), nb::arg("fallback_width_px"),
+          nb::arg("width_scale").none() = nb::none(), nb::arg("weight").none() = nb::none(),
+          "Hair-count LOD by projected density: (weight, width_scale, keep_fraction, FilterStats).");
     m.def("lod_rank", [](In<int64_t> curves, uint64_t seed) {
         std::vector<float> r(curves.size());
         for (size_t i = 0; i < r.size(); ++i) r[i] = lod_rank(uint64_t(curves.data()[i]), seed);

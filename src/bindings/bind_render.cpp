@@ -1,4 +1,5 @@
-// Bindings for tessellation, shading and compositing (src/tessellate, src/raster).
+// Bindings for tessellation, shading and compositing (src/tessellate, src/raster); the hair batch and
+// the records it takes are bound in bind_hair_batch.cpp and bind_records.cpp.
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
@@ -9,10 +10,13 @@
 #include "bindings/ndarray_util.hpp"
 #include "common/uninit.hpp"
 #include "common/parallel.hpp"
-#include "bindings/view_params.hpp"
+#include "bindings/hair_batch.hpp"
+#include "common/records.hpp"
 #include "image/exr_channels.hpp"
 #include "image/srgb.hpp"
 #include "raster/composite.hpp"
+#include "shading/kajiya_kay.hpp"
+#include "shading/shadow_volume.hpp"
 #include "tessellate/ribbons.hpp"
 
 namespace nb = nanobind;
@@ -21,139 +25,20 @@ using namespace hairusd::bind;
 
 namespace {
 
-PrimvarView view_of(const std::optional<In<float>>& a, int interp, int components) {
-    PrimvarView v;
-    if (!a || a->size() == 0) return v;
-    require(interp >= 0 && interp <= 3, "unknown interpolation code");
-    require(a->size() % size_t(components) == 0, "primvar size is not a multiple of its components");
-    v.values = a->data();
-    v.value_count = a->size() / size_t(components);
-    v.components = components;
-    v.interp = Interp(interp);
-    return v;
-}
-
-std::vector<LightParams> lights_from(const nb::list& lights) {
-    std::vector<LightParams> out;
-    for (nb::handle h : lights) {
-        nb::dict d = nb::cast<nb::dict>(h);
-        LightParams l;
-        l.kind = LightKind(nb::cast<int>(d["kind"]));
-        auto v3 = [&](const char* k) {
-            auto t = nb::cast<std::vector<float>>(d[k]);
-            require(t.size() == 3, std::string("light ") + k + " needs 3 values");
-            return Vec3{t[0], t[1], t[2]};
-        };
-        l.direction = v3("direction");
-        l.position = v3("position");
-        l.radiance = v3("radiance");
-        l.area = nb::cast<float>(d["area"]);
-        out.push_back(l);
-    }
-    return out;
-}
-
-nb::dict tessellate_py(Ribbons& out, In<float> points, In<int32_t> counts, int type, int basis, int wrap,
-                       In<double> to_camera, const nb::dict& view, const nb::list& lights,
-                       std::optional<In<float>> widths, int widths_interp, std::optional<In<float>> color,
-                       int color_interp, std::optional<In<float>> opacity, int opacity_interp,
-                       std::optional<In<float>> normals, int normals_interp, std::optional<In<float>> ss_normal,
-                       std::optional<In<float>> ss_depth, float ss_scale, std::optional<In<float>> curve_shading,
-                       std::optional<In<float>> strand_color, std::optional<In<float>> strand_opacity,
-                       std::optional<In<int32_t>> hairtype_row, std::optional<In<float>> hairtype_shading,
-                       std::optional<In<float>> hairtype_color, std::optional<In<float>> hairtype_opacity,
-                       std::optional<In<float>> curve_weight, std::optional<In<float>> curve_width_scale,
-                       const ShadowVolume* shadow_volume, const MeshLayer* occluder,
-                       std::vector<float> shading, float width_scale, float fallback_width, float tolerance_px, float max_piece_px,
-                       float min_width_px, bool adaptive, int fixed_subdivisions, int id_base) {
-    require(to_camera.size() == 16, "to_camera must be a 4x4 matrix");
-    require(shading.size() == 7, "shading = (kd, ks, exponent, spec r, g, b, density)");
-    HairInput in;
-    in.topo = Topology{CurveType(type), Basis(basis), Wrap(wrap)};
-    in.points = points.data();
-    in.counts = counts.data();
-    in.curves = counts.size();
-    const size_t total = checked_point_total(points, counts, "tessellate");
-    std::copy(to_camera.data(), to_camera.data() + 16, in.to_camera);
-    in.widths = view_of(widths, widths_interp, 1);
-    in.color = view_of(color, color_interp, 3);
-    in.opacity = view_of(opacity, opacity_interp, 1);
-    in.normals = view_of(normals, normals_interp, 3);
-    if (ss_normal && ss_depth && ss_normal->size() == total * 3 && ss_depth->size() == total) {
-        in.ss_normal = ss_normal->data();
-        in.ss_depth = ss_depth->data();
-    }
-    if (curve_shading && curve_shading->size() == in.curves * 8) in.curve_shading = curve_shading->data();
+TessellateStats tessellate_py(Ribbons& out, const HairBatch& hair, const ViewParams& view,
+                              const std::vector<LightParams>& lights, const TessellateOptions& options,
+                              const ShadowVolume* shadow_volume, const MeshLayer* occluder) {
+    HairInput in = hair.input();
     if (shadow_volume && !shadow_volume->empty()) in.shadow_volume = shadow_volume;
+    if (occluder) require(occluder->width == view.width && occluder->height == view.height,
+                          "tessellate: occluder size differs from the view");
     in.occluder = occluder;
-    in.curve_weight = optional_per_curve(curve_weight, in.curves, "curve_weight");
-    in.curve_width_scale = optional_per_curve(curve_width_scale, in.curves, "curve_width_scale");
-    if (strand_color && strand_color->size() > 0) {
-        require(strand_color->ndim() == 3 && strand_color->shape(0) == in.curves && strand_color->shape(2) == 3,
-                "strand_color must be (curves, samples, 3)");
-        in.strand_color = strand_color->data();
-        in.color_samples = int(strand_color->shape(1));
-    }
-    if (strand_opacity && strand_opacity->size() > 0) {
-        require(strand_opacity->ndim() == 2 && strand_opacity->shape(0) == in.curves,
-                "strand_opacity must be (curves, samples)");
-        in.strand_opacity = strand_opacity->data();
-        in.opacity_samples = int(strand_opacity->shape(1));
-    }
-    if (hairtype_row && hairtype_row->size() > 0) {
-        require(hairtype_row->size() == in.curves, "hairtype_row must have one row index per curve");
-        size_t rows = SIZE_MAX;  // the fewest rows of the tables given: every index must be below it
-        if (hairtype_shading) {
-            require(hairtype_shading->ndim() == 2 && hairtype_shading->shape(1) == 8, "hairtype_shading must be (rows, 8)");
-            rows = std::min(rows, hairtype_shading->shape(0));
-            if (!in.curve_shading) in.hairtype_shading = hairtype_shading->data();
-        }
-        if (hairtype_color && !in.strand_color) {
-            require(hairtype_color->ndim() == 3 && hairtype_color->shape(2) == 3 && hairtype_color->shape(1) > 0,
-                    "hairtype_color must be (rows, samples, 3)");
-            rows = std::min(rows, hairtype_color->shape(0));
-            in.hairtype_color = hairtype_color->data();
-            in.color_samples = int(hairtype_color->shape(1));
-        }
-        if (hairtype_opacity && !in.strand_opacity) {
-            require(hairtype_opacity->ndim() == 2 && hairtype_opacity->shape(1) > 0, "hairtype_opacity must be (rows, samples)");
-            rows = std::min(rows, hairtype_opacity->shape(0));
-            in.hairtype_opacity = hairtype_opacity->data();
-            in.opacity_samples = int(hairtype_opacity->shape(1));
-        }
-        const int32_t* row = hairtype_row->data();
-        for (size_t c = 0; c < in.curves; ++c)
-            require(row[c] >= 0 && size_t(row[c]) < rows, "hairtype_row: an index outside the tables");
-        in.hairtype_row = row;
-    }
-    in.shading.kk = {shading[0], shading[1], shading[2]};
-    in.shading.specular_color = {shading[3], shading[4], shading[5]};
-    in.shading.shadow_density = shading[6];
-    in.shading.self_shadow_scale = ss_scale;
-    in.width_scale = width_scale;
-    in.fallback_width = fallback_width;
-    in.tolerance_px = tolerance_px;
-    in.max_piece_px = max_piece_px;
-    in.min_width_px = min_width_px;
-    in.adaptive = adaptive;
-    in.fixed_subdivisions = fixed_subdivisions;
-    in.id_base = id_base;
-    ViewParams vp = view_from_dict(view);
-    if (occluder) require(occluder->width == vp.width && occluder->height == vp.height, "occluder size differs from the view");
-    std::vector<LightParams> lp = lights_from(lights);
     TessellateStats st;
     {
         nb::gil_scoped_release release;
-        tessellate_and_shade(in, vp, lp, out, st);
+        tessellate_and_shade(in, options, view, lights, out, st);
     }
-    nb::dict d;
-    d["curves_drawn"] = st.curves_drawn;
-    d["samples"] = st.samples;
-    d["segments"] = st.segments;
-    d["clipped_samples"] = st.clipped_samples;
-    d["curves_occluded"] = st.curves_occluded;
-    d["curves_occluded_early"] = st.curves_occluded_early;
-    return d;
+    return st;
 }
 
 nb::dict rasterize_py(Ribbons& ribbons, int width, int height, std::optional<In<float>> mesh_tris,
@@ -365,24 +250,10 @@ void bind_render(nb::module_& m) {
             d["strip_start"] = to_numpy(std::move(strip_start), {ns});
             return d;
         }, "Copies of the vertex arrays (for tests and debugging).");
-    m.def("tessellate", &tessellate_py, nb::arg("out"), nb::arg("points"), nb::arg("counts"), nb::arg("type"),
-          nb::arg("basis"), nb::arg("wrap"), nb::arg("to_camera"), nb::arg("view"), nb::arg("lights"),
-          nb::arg("widths").none() = nb::none(), nb::arg("widths_interp") = 0,
-          nb::arg("color").none() = nb::none(), nb::arg("color_interp") = 0,
-          nb::arg("opacity").none() = nb::none(), nb::arg("opacity_interp") = 0,
-          nb::arg("normals").none() = nb::none(), nb::arg("normals_interp") = 0,
-          nb::arg("ss_normal").none() = nb::none(), nb::arg("ss_depth").none() = nb::none(),
-          nb::arg("ss_scale") = 1.f, nb::arg("curve_shading").none() = nb::none(),
-          nb::arg("strand_color").none() = nb::none(), nb::arg("strand_opacity").none() = nb::none(),
-          nb::arg("hairtype_row").none() = nb::none(), nb::arg("hairtype_shading").none() = nb::none(),
-          nb::arg("hairtype_color").none() = nb::none(), nb::arg("hairtype_opacity").none() = nb::none(),
-          nb::arg("curve_weight").none() = nb::none(), nb::arg("curve_width_scale").none() = nb::none(),
-          nb::arg("shadow_volume").none() = nb::none(), nb::arg("occluder").none() = nb::none(),
-          nb::arg("shading") = std::vector<float>{0.8f, 0.3f, 60.f, 1.f, 1.f, 1.f, 1.f},
-          nb::arg("width_scale") = 1.f, nb::arg("fallback_width") = 0.f, nb::arg("tolerance_px") = 0.5f, nb::arg("max_piece_px") = 16.f,
-          nb::arg("min_width_px") = 0.f, nb::arg("adaptive") = true, nb::arg("fixed_subdivisions") = 8,
-          nb::arg("id_base") = 0,
-          "Tessellate one prim's curves into camera-facing ribbons, shaded per vertex, appended to `out`.");
+    m.def("tessellate", &tessellate_py, nb::arg("out"), nb::arg("hair"), nb::arg("view"), nb::arg("lights"),
+          nb::arg("options"), nb::arg("shadow_volume").none() = nb::none(), nb::arg("occluder").none() = nb::none(),
+          "Tessellate one prim's curves (HairBatch) into camera-facing ribbons, shaded per vertex, appended to "
+          "`out`; returns the TessellateStats.");
     m.def("rasterize", &rasterize_py, nb::arg("ribbons"), nb::arg("width"), nb::arg("height"),
           nb::arg("mesh_triangles").none() = nb::none(), nb::arg("mesh_colors").none() = nb::none(),
           nb::arg("mesh_layer").none() = nb::none(), nb::arg("tile") = 32, nb::arg("early_termination") = true, nb::arg("binning") = true,

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "bindings/ndarray_util.hpp"
+#include "common/records.hpp"
 #include "shading/skin_shadow.hpp"
 
 namespace nb = nanobind;
@@ -14,7 +15,7 @@ using namespace hairusd::bind;
 
 namespace {
 
-nb::dict skin_shadow_py(In<float> points, In<int32_t> counts, std::optional<In<float>> widths,
+nb::tuple skin_shadow_py(In<float> points, In<int32_t> counts, std::optional<In<float>> widths,
                         std::optional<In<float>> root_normals, size_t density_samples,
                         std::optional<In<float>> root_curvature) {
     const size_t N = checked_point_total(points, counts, "skin_shadow"), C = counts.size();
@@ -39,19 +40,7 @@ nb::dict skin_shadow_py(In<float> points, In<int32_t> counts, std::optional<In<f
         nb::gil_scoped_release release;
         st = skin_shadow(points.data(), counts.data(), C, w, rn, normal.data(), depth.data(), density_samples, rk);
     }
-    nb::dict d;
-    d["normals"] = to_numpy(std::move(normal), {N, size_t(3)});
-    d["depth"] = to_numpy(std::move(depth), {N});
-    d["scale"] = st.scale;
-    d["root_density"] = st.root_density;
-    d["mean_hair_area"] = st.mean_hair_area;
-    d["mean_root_spacing"] = st.mean_root_spacing;
-    d["skin_radius"] = st.skin_radius;
-    d["mean_height"] = st.mean_height;
-    d["skin_normal_curves"] = st.skin_normal_curves;
-    d["segment_normal_curves"] = st.segment_normal_curves;
-    d["fallback_curves"] = st.fallback_curves;
-    return d;
+    return nb::make_tuple(to_numpy(std::move(normal), {N, size_t(3)}), to_numpy(std::move(depth), {N}), st);
 }
 
 Out<int64_t> nearest_points_py(In<float> points, In<float> queries, int max_rings) {
@@ -80,7 +69,7 @@ void bind_skin_shadow(nb::module_& m) {
           "2.5-4x the mean nearest-root distance of each sampled root (density_samples of them); 1/R, the\n"
           "skin's curvature under each root, from root_curvature[C] where given and finite, else from the\n"
           "normals of neighbouring roots; 1 without widths) and counts of where each curve's normal came\n"
-          "from. Returns a dict.");
+          "from (SkinShadowStats). Returns (normals, depth, stats).");
     m.def("nearest_points", &nearest_points_py, nb::arg("points"), nb::arg("queries"), nb::arg("max_rings") = 8,
           "For each query (float32[Q, 3]) the index of the nearest row of points (float32[N, 3]), int64[Q];\n"
           "-1 where none lies within max_rings cells of the hash grid.");

@@ -62,7 +62,8 @@ inline size_t checked_point_total(const In<float>& points, const In<int32_t>& co
 template <class T>
 const T* optional_per_curve(const std::optional<In<T>>& a, size_t curves, const char* name) {
     if (!a || a->size() == 0) return nullptr;
-    require(a->size() == curves, std::string(name) + " needs one value per curve");
+    require(a->size() == curves, std::string(name) + " must have shape (" + std::to_string(curves) +
+                                     ",), one value per curve, got " + std::to_string(a->size()) + " values");
     return a->data();
 }
 

@@ -181,7 +181,7 @@ inline uint64_t splitmix64(uint64_t x) {
 }
 
 void add_to(FilterStats& out, const FilterStats& s) {
-    out.changed_to_zero += s.changed_to_zero;
+    out.dropped += s.dropped;
     out.faded += s.faded;
     out.no_data += s.no_data;
     out.fraction_sum += s.fraction_sum;
@@ -274,7 +274,7 @@ void clip_curves(const FilterCurves& in, const ViewParams& view, const ClipParam
             }
             if (outside) {
                 weight[c] = 0.f;
-                ++S.changed_to_zero;
+                ++S.dropped;
             }
         }
         add_to(part[w], S);
@@ -368,7 +368,7 @@ void cull_curves(const FilterCurves& in, const float* ss_normal, const ViewParam
             const float cull = p.cull_deg ? p.cull_deg[c] : p.cull_const;
             const float fac = cull_factor(angle, fade, cull);
             weight[c] *= fac;
-            if (fac <= 0.f) ++S.changed_to_zero;
+            if (fac <= 0.f) ++S.dropped;
             else if (fac < 1.f) ++S.faded;
         }
         add_to(part[w], S);
@@ -563,7 +563,7 @@ void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams&
             const float lw = lod_weight(lod_rank(uint64_t(c), p.seed), s, p.band);
             weight[c] *= lw;
             if (lw <= 0.f) {
-                ++S.changed_to_zero;
+                ++S.dropped;
             } else {
                 width_scale_out[c] = 1.f / kept;  // the expected area (weight x width) stays the hair's
                 if (lw < 1.f) ++S.faded;

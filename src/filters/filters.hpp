@@ -22,7 +22,7 @@
 #include <cstdint>
 
 #include "curves/curves.hpp"
-#include "common/view.hpp"
+#include "common/records.hpp"
 
 namespace hairusd {
 
@@ -36,35 +36,28 @@ struct FilterCurves {
     double to_camera[16];  // row vectors: p_cam = [p, 1] * M
     PrimvarView widths;    // values == nullptr: none authored
     const float* width_scale = nullptr;  // optional (C,): hairtype widthScale x earlier width multipliers
-    float fallback_width_px = 1.f;       // screen width of hair without widths
+    float fallback_width_px;             // screen width of hair without widths
 };
 
+// The filters' settings: every value the caller's (FilterSettings and the schema's fallbacks).
 struct ClipParams {
-    double margin_px = 2.0;  // the frustum grows by this many pixels on each side
+    double margin_px;  // the frustum grows by this many pixels on each side
 };
 
 struct CullParams {
     const float* fade_deg = nullptr;  // optional (C,) per-curve fade angle (degrees), else fade_const
     const float* cull_deg = nullptr;  // optional (C,) per-curve cull angle, else cull_const
-    float fade_const = 60.f, cull_const = 90.f;
-    bool mean_normal = true;  // false: the root's normal
+    float fade_const, cull_const;
+    bool mean_normal;  // false: the root's normal
 };
 
 struct LodParams {
-    float hairs_per_pixel = 16.f;  // D_target: hairs kept through a pixel where they are this dense
-    float max_width_px = 1.f;      // never boost a hair past this screen width (keep f >= w_px / this)
-    float band = 0.5f;             // relative width of the fade band in rank (0 < band <= 0.95)
-    float min_fraction = 0.02f;    // never keep fewer than this fraction (caps the width boost)
-    int cell_px = 4;               // density grid cell, pixels
-    uint64_t seed = 0;             // rank hash seed
-};
-
-struct FilterStats {
-    int64_t changed_to_zero = 0;  // hairs this filter dropped (weight > 0 before, 0 after)
-    int64_t faded = 0;            // hairs left with 0 < factor < 1
-    int64_t no_data = 0;          // cull: hairs without a usable normal (left as they were)
-    double fraction_sum = 0.0;    // lod: sum of f over the hairs it judged
-    int64_t judged = 0;           // hairs with weight > 0 on entry
+    float hairs_per_pixel;  // D_target: hairs kept through a pixel where they are this dense
+    float max_width_px;     // never boost a hair past this screen width (keep f >= w_px / this)
+    float band;             // relative width of the fade band in rank (0 < band <= 0.95)
+    float min_fraction;     // never keep fewer than this fraction (caps the width boost)
+    int cell_px;            // density grid cell, pixels
+    uint64_t seed;          // rank hash seed
 };
 
 // weight: (C,) in/out (multiplied by the filter's factor). width_scale_out (lod): (C,) written.

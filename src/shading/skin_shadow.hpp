@@ -25,6 +25,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/records.hpp"
+
 namespace hairusd {
 
 // Exact nearest neighbours among a fixed point set, on a dense uniform grid (at most 4M cells).
@@ -53,18 +55,6 @@ private:
     int64_t dims_[3] = {0, 0, 0};
     std::vector<uint32_t> start_;  // cell c's points: order_[start_[c] .. start_[c + 1])
     std::vector<uint32_t> order_;  // finite point indices, by cell
-};
-
-struct SkinShadowStats {
-    double scale = 1.0;             // optical depth at depth 1 (the root), >= 1e-6
-    double root_density = 0.0;      // roots per unit area (object space)
-    double mean_hair_area = 0.0;    // mean over hairs of length x mean width (object space)
-    double mean_root_spacing = 0.0; // mean nearest-root distance of the sampled roots
-    double skin_radius = 0.0;       // 1 / the mean curvature used (inf: flat)
-    double mean_height = 0.0;       // mean of the hairs' greatest height above their roots, along the normal
-    int64_t skin_normal_curves = 0;    // normal from root_normals
-    int64_t segment_normal_curves = 0; // normal from the first non-degenerate segment
-    int64_t fallback_curves = 0;       // no usable direction: (0, 0, 1)
 };
 
 // points: N x 3 object space; counts: C curves; widths: N per point (or null: the

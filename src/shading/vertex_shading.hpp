@@ -10,20 +10,11 @@
 #include <cstddef>
 #include <vector>
 
+#include "common/records.hpp"
 #include "shading/kajiya_kay.hpp"
 #include "shading/shadow_volume.hpp"
 
 namespace hairusd {
-
-enum class LightKind : int { Distant = 0, Sphere = 1, Rect = 2, Disk = 3, Dome = 4 };
-
-struct LightParams {
-    LightKind kind = LightKind::Distant;
-    Vec3 direction;  // distant: unit vector towards the light; rect/disk: emission axis
-    Vec3 position;   // camera space
-    Vec3 radiance;   // colour * intensity * 2^exposure
-    float area = 1.f;  // sphere/rect/disk emitting area (for the solid angle)
-};
 
 // One hair's material, as the vertices of its curve share it.
 struct VertexMaterial {

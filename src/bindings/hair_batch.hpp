@@ -1,0 +1,50 @@
+// The bindings' hair batch: one prim's curves and what is known about them (what HairInput
+// carries), built from numpy arrays that it keeps alive, every array checked against the curves'
+// shape when it is set (a mis-sized one is a ValueError naming it and the shape expected). The
+// tessellation and the scene filters both take it.
+#pragma once
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+
+#include <map>
+#include <optional>
+#include <string>
+
+#include "bindings/ndarray_util.hpp"
+#include "tessellate/hair_input.hpp"
+
+namespace hairusd::bind {
+
+class HairBatch {
+public:
+    HairBatch(In<float> points, In<int32_t> counts, int type, int basis, int wrap, In<double> to_camera);
+    size_t curves() const { return in_.curves; }
+    size_t points() const { return points_; }
+
+    // a primvar: "widths" (1 component), "color" (3), "opacity" (1) or "normals" (3); None clears it
+    void set_primvar(const char* name, const std::optional<In<float>>& values, int interp);
+    void set_self_shadow(In<float> normal, In<float> depth, float scale);
+    void set_shading(const HairShading& shading);
+    void set_curve_shading(const std::optional<In<float>>& shading);
+    void set_strands(const std::optional<In<float>>& color, const std::optional<In<float>>& opacity);
+    void set_hairtypes(In<int32_t> row, In<float> shading, const std::optional<In<float>>& color,
+                       const std::optional<In<float>>& opacity);
+    void set_curve_weights(const std::optional<In<float>>& weight, const std::optional<In<float>>& width_scale);
+
+    // The input the tessellation takes: per-curve rows win over the hairtype tables.
+    HairInput input() const;
+    const HairInput& raw() const { return in_; }  // as set (for the filters: topology, points, widths)
+    HairInput& raw() { return in_; }
+    bool has_shading() const { return has_shading_; }
+
+private:
+    const float* keep(const char* name, const std::optional<In<float>>& a);  // null for None / empty
+    size_t primvar_count(Interp interp) const;
+    HairInput in_;
+    size_t points_ = 0;
+    bool has_shading_ = false;
+    int strand_color_samples_ = 0, strand_opacity_samples_ = 0, table_color_samples_ = 0, table_opacity_samples_ = 0;
+    std::map<std::string, nanobind::ndarray<>> arrays_;  // what in_ points into
+};
+
+}  // namespace hairusd::bind

@@ -1,0 +1,75 @@
+// What the tessellation takes for one prim's curves (HairInput, the bindings' HairBatch) and for the
+// whole render (TessellateOptions). Every value is the caller's: the defaults live with the schema
+// and the Python options, not here.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+
+#include "common/vec3.hpp"
+#include "curves/curves.hpp"
+
+namespace hairusd {
+
+struct MeshLayer;
+class ShadowVolume;
+
+// The prim's own shading, for curves without per-curve or hairtype shading rows.
+struct HairShading {
+    float kd, ks, exponent;  // Kajiya-Kay diffuse and specular weights, specular exponent
+    Vec3 specular_color;
+    float shadow_density;     // self-shadow extinction scale (a shading row's density)
+    float self_shadow_scale;  // optical depth at self-shadow depth 1 (the bake's or skin model's scale)
+    Vec3 base_color;          // where the curve has neither a colour primvar nor strand colours
+};
+
+struct HairInput {
+    Topology topo;
+    const float* points = nullptr;  // object space (N, 3)
+    const int32_t* counts = nullptr;
+    size_t curves = 0;
+    double to_camera[16];  // row-vector convention: p_cam = [p, 1] * M
+    PrimvarView widths, color, opacity, normals;  // values == nullptr when absent
+    const float* ss_normal = nullptr;  // (N, 3) object space, or null
+    const float* ss_depth = nullptr;   // (N,)
+    const float* curve_shading = nullptr;  // optional (C, 8): kd ks exp spec_rgb density width_scale
+    // optional hairtype attributes along the strand, per curve: S colour and So opacity samples
+    // root -> tip (Catmull-Rom between them); they override color/opacity when given
+    const float* strand_color = nullptr;    // (C, S, 3)
+    // optional per-curve results of the scene filters: opacity weight in [0, 1] (0: not drawn)
+    // and a width multiplier (LOD thickness boost)
+    const float* curve_weight = nullptr;       // (C,)
+    // reference self-shadowing: when set, attenuation is counted through this volume of the
+    // actual strands (camera space) instead of the baked sphere model
+    const ShadowVolume* shadow_volume = nullptr;
+    // occlusion culling: a hair wholly behind this opaque layer is dropped before it is shaded
+    const MeshLayer* occluder = nullptr;
+    const float* curve_width_scale = nullptr;  // (C,)
+    int color_samples = 0;
+    const float* strand_opacity = nullptr;  // (C, So)
+    int opacity_samples = 0;
+    // optional per-hairtype tables, a row per hairtype (the per-curve arrays above win where given):
+    // curve c takes row hairtype_row[c], so that the curves need not each carry a copy (80 MB of
+    // fresh pages for 1M hairs, written on one core)
+    const int32_t* hairtype_row = nullptr;     // (C,), each in [0, rows of the tables)
+    const float* hairtype_shading = nullptr;   // (R, 8), as curve_shading
+    const float* hairtype_color = nullptr;     // (R, S, 3), S = color_samples
+    const float* hairtype_opacity = nullptr;   // (R, So), So = opacity_samples
+    HairShading shading;
+    float width_scale = 1.f;     // the prim's width multiplier
+    float fallback_width = 0.f;  // world width when none is authored (0: min_width_px applies)
+    int32_t id_base = 0;         // hair ids are id_base + curve index
+
+    bool baked() const { return ss_normal && ss_depth; }
+};
+
+// How finely curves are cut into ribbon pieces: the render's options.
+struct TessellateOptions {
+    float tolerance_px;  // adaptive: a piece's projected deviation from its chord, at most
+    float max_piece_px;  // adaptive: pieces no longer than this on screen (per-vertex shading); 0: no limit
+    float min_width_px;  // thinner hair is widened to this and its opacity lowered in proportion
+    bool adaptive;
+    int fixed_subdivisions;  // pieces per segment when !adaptive
+    int max_subdivisions = 64;  // adaptive: pieces per segment, at most (the core's own bound)
+};
+
+}  // namespace hairusd

@@ -1,0 +1,56 @@
+// Tessellation stage 5: the vertex shading step. The strips stage hands each vertex's shading inputs
+// (camera-space position, tangent, self-shadow normal and depth, colour, material) to a shader and
+// leaves the vertex's colour unset; the shader shades its pending vertices in batches (Kajiya-Kay
+// with the sphere self-shadow model or the reference's shadow volume: shading/vertex_shading.hpp)
+// and writes their colour and key-light transmittance back into the ribbon part. Another shading
+// model is another shader with the same push / pop / flush: the strips do not know the model, and
+// nothing is called per vertex but push.
+#pragma once
+#include <cstddef>
+#include <vector>
+
+#include "common/records.hpp"
+#include "common/ribbon_buffer.hpp"
+#include "shading/vertex_shading.hpp"
+#include "tessellate/hair_input.hpp"
+
+namespace hairusd {
+
+// What shading a call's vertices needs, shared by its workers: the lights, the view's kind and the
+// self-shadow mode (sphere model when baked; the reference's volume and its dome directions).
+class ShadeSetup {
+public:
+    ShadeSetup(const HairInput& in, const ViewParams& view, const std::vector<LightParams>& lights);
+    ShadeSetup(const ShadeSetup&) = delete;
+    ShadeSetup& operator=(const ShadeSetup&) = delete;
+    const VertexBatch::Context& context() const { return ctx_; }
+
+private:
+    std::vector<Vec3> dome_dirs_;
+    VertexBatch::Context ctx_;
+};
+
+// One worker's shader: the vertices at the end of a ribbon part not shaded yet, in the same order.
+class RibbonShader {
+public:
+    // vertices shaded together: enough to fill the vector lanes many times, few enough to stay in the cache
+    static constexpr size_t kBatch = 2048;
+
+    explicit RibbonShader(const ShadeSetup& setup) : ctx_(setup.context()) {}
+    void push(Vec3 pos, Vec3 T, Vec3 n, float depth, Vec3 color, const VertexMaterial& m) {
+        batch_.push(pos, T, n, depth, color, m);
+    }
+    void pop() { batch_.pop(); }  // the last pushed vertex was dropped from the part
+    size_t pending() const { return batch_.size(); }
+    // Shades the pending vertices, the last pending() of R.v, into their rgb and transmittance.
+    void flush(RibbonPart& R);
+    void flush_if_full(RibbonPart& R) {
+        if (batch_.size() >= kBatch) flush(R);
+    }
+
+private:
+    const VertexBatch::Context& ctx_;
+    VertexBatch batch_;
+};
+
+}  // namespace hairusd
