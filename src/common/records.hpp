@@ -24,6 +24,13 @@ struct TessellateStats {
     int64_t curves_drawn = 0, samples = 0, segments = 0, clipped_samples = 0;
     int64_t curves_occluded = 0;  // wholly behind the occluder: never shaded
     int64_t curves_occluded_early = 0;  // of those, found from the control points' box alone (no samples)
+
+    TessellateStats& operator+=(const TessellateStats& s) {
+        curves_drawn += s.curves_drawn, samples += s.samples, segments += s.segments;
+        clipped_samples += s.clipped_samples, curves_occluded += s.curves_occluded;
+        curves_occluded_early += s.curves_occluded_early;
+        return *this;
+    }
 };
 
 // One scene filter's pass over one prim's curves (filters/filters.hpp).
@@ -33,6 +40,12 @@ struct FilterStats {
     int64_t no_data = 0;          // cull: hairs without a usable normal (left as they were)
     double fraction_sum = 0.0;    // lod: sum of f over the hairs it judged
     int64_t judged = 0;           // hairs with weight > 0 on entry
+
+    FilterStats& operator+=(const FilterStats& s) {
+        dropped += s.dropped, faded += s.faded, no_data += s.no_data;
+        fraction_sum += s.fraction_sum, judged += s.judged;
+        return *this;
+    }
 };
 
 // The skin-normal self-shadow model's figures for one prim (shading/skin_shadow.hpp).

@@ -180,16 +180,8 @@ inline uint64_t splitmix64(uint64_t x) {
     return x ^ (x >> 31);
 }
 
-void add_to(FilterStats& out, const FilterStats& s) {
-    out.dropped += s.dropped;
-    out.faded += s.faded;
-    out.no_data += s.no_data;
-    out.fraction_sum += s.fraction_sum;
-    out.judged += s.judged;
-}
-
 void merge(std::vector<FilterStats>& part, FilterStats& out) {
-    for (const FilterStats& s : part) add_to(out, s);
+    for (const FilterStats& s : part) out += s;
 }
 
 }  // namespace
@@ -277,7 +269,7 @@ void clip_curves(const FilterCurves& in, const ViewParams& view, const ClipParam
                 ++S.dropped;
             }
         }
-        add_to(part[w], S);
+        part[w] += S;
     }, 1024);
     merge(part, stats);
 }
@@ -371,7 +363,7 @@ void cull_curves(const FilterCurves& in, const float* ss_normal, const ViewParam
             if (fac <= 0.f) ++S.dropped;
             else if (fac < 1.f) ++S.faded;
         }
-        add_to(part[w], S);
+        part[w] += S;
     }, 1024);
     merge(part, stats);
 }
@@ -569,7 +561,7 @@ void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams&
                 if (lw < 1.f) ++S.faded;
             }
         }
-        add_to(part[w], S);
+        part[w] += S;
     }, 1024);
     merge(part, stats);
 }

@@ -18,13 +18,9 @@ namespace {
 
 // What every worker of one call reads.
 struct CallSetup {
-    const HairInput& in;
-    const TessellateOptions& opt;
-    const ViewParams& view;
+    StripSetup strips;  // the input, the options, the primvars and the view
     const Offsets& vertex_offset;
-    const HairPrimvars& primvars;
     const RowLayout& layout;
-    const ShadeSetup& shade;
 };
 
 // One worker's scratch, kept over the curves of its chunk.
@@ -32,42 +28,35 @@ struct CurveWork {
     CurveRows rows;
     SegmentPlan plan;
     std::vector<Sample> samples;
-    CurveWork(const CallSetup& k) : rows(k.in, k.layout, k.vertex_offset, k.primvars.widths) {}
+    explicit CurveWork(const CallSetup& k)
+        : rows(k.strips.in, k.layout, k.vertex_offset, k.strips.primvars.widths) {}
 };
 
 // Curve c through every stage into R (its vertices' shading inputs into the shader).
 void tessellate_curve(const CallSetup& k, int32_t c, CurveWork& w, RibbonPart& R, RibbonShader& shader,
                       TessellateStats& S) {
-    const HairInput& in = k.in;
+    const HairInput& in = k.strips.in;
+    const TessellateOptions& opt = k.strips.opt;
+    const ViewParams& view = k.strips.view;
     const int nseg = segment_count(in.topo, in.counts[c]);
     if (nseg <= 0) return;
     CurveMaterial material;
     if (!curve_material(in, c, material)) return;
     w.rows.load(c, nseg);
-    const PrimvarSampler& W = k.primvars.widths;
-    if (in.occluder && early_occluded(in, w.rows, W, material.width_scale, k.opt.min_width_px, k.view)) {
+    const PrimvarSampler& W = k.strips.primvars.widths;
+    if (in.occluder && early_occluded(in, w.rows, W, material.width_scale, opt.min_width_px, view)) {
         ++S.curves_occluded;
         ++S.curves_occluded_early;
         return;
     }
-    plan_segments(in, k.opt, w.rows, material.vertex.optical, k.view, w.plan);
-    plan_samples(k.opt, w.rows, w.plan, w.samples);
-    if (hull_occluded(in, w.plan.hull, W, w.samples, material.width_scale, k.opt.min_width_px, k.view)) {
+    plan_segments(in, opt, w.rows, material.vertex.optical, view, w.plan);
+    plan_samples(opt, w.rows, w.plan, w.samples);
+    if (hull_occluded(in, w.plan.hull, W, w.samples, material.width_scale, opt.min_width_px, view)) {
         ++S.curves_occluded;
         return;
     }
-    const StripSetup strips{in, k.opt, k.primvars, k.view};
-    if (build_strips(strips, w.rows, material, w.samples, R, shader, S)) ++S.curves_drawn;
+    if (build_strips(k.strips, w.rows, material, w.samples, R, shader, S)) ++S.curves_drawn;
     shader.flush_if_full(R);
-}
-
-void add_stats(TessellateStats& to, const TessellateStats& s) {
-    to.curves_drawn += s.curves_drawn;
-    to.samples += s.samples;
-    to.segments += s.segments;
-    to.clipped_samples += s.clipped_samples;
-    to.curves_occluded += s.curves_occluded;
-    to.curves_occluded_early += s.curves_occluded_early;
 }
 
 }  // namespace
@@ -79,7 +68,7 @@ void tessellate_and_shade(const HairInput& in, const TessellateOptions& opt, con
     const HairPrimvars primvars(in);
     const RowLayout layout(in, vertex_offset, primvars.widths);
     const ShadeSetup shade(in, view, lights);
-    const CallSetup setup{in, opt, view, vertex_offset, primvars, layout, shade};
+    const CallSetup setup{StripSetup{in, opt, primvars, view}, vertex_offset, layout};
 
     // curves in chunks that the workers take in turn; each chunk writes its own part
     const size_t wanted = std::max<size_t>(1, std::min<size_t>(in.curves / 512, size_t(worker_count()) * 16));
@@ -107,7 +96,7 @@ void tessellate_and_shade(const HairInput& in, const TessellateOptions& opt, con
     // the parts in chunk (input) order: the result does not depend on the workers. (Strips in screen
     // order, for the raster's cache, were tried: the gather cost what the raster gained.)
     out.add_parts(std::move(part));
-    for (size_t w = 0; w < chunks; ++w) add_stats(stats, pstats[w]);
+    for (const TessellateStats& s : pstats) stats += s;
 }
 
 }  // namespace hairusd

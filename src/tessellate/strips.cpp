@@ -31,8 +31,8 @@ class StripWriter {
 public:
     StripWriter(const StripSetup& setup, const CurveRows& rows, const CurveMaterial& m, RibbonPart& R,
                 RibbonShader& shader, TessellateStats& S)
-        : in_(setup.in), opt_(setup.opt), pv_(setup.primvars), view_(setup.view), rows_(rows), m_(m), R_(R),
-          shader_(shader), S_(S), c_(rows.curve()), nseg_(rows.segments()) {}
+        : in_(setup.in), opt_(setup.opt), pv_(setup.primvars), view_(setup.view), m_(m), R_(R), shader_(shader),
+          S_(S), c_(rows.curve()), nseg_(rows.segments()) {}
 
     // one sample at (u, camera-space position, d/du, width, self-shadow row values); an invalid
     // one ends the strip
@@ -41,11 +41,11 @@ public:
     bool drew() const { return drew_; }
 
 private:
+    // the call's (StripSetup), unpacked: read per vertex
     const HairInput& in_;
     const TessellateOptions& opt_;
     const HairPrimvars& pv_;
     const ViewParams& view_;
-    const CurveRows& rows_;
     const CurveMaterial& m_;
     RibbonPart& R_;
     RibbonShader& shader_;
