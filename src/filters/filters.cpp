@@ -405,103 +405,146 @@ float lod_weight(float rank, float s, float band) {
     return std::clamp((s - rank) / (band * s), 0.f, 1.f);
 }
 
-void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams& p, float* weight,
-                float* width_scale_out, float* fraction_out, FilterStats& stats) {
-    const Offsets voff = prefix_offsets(in.counts, in.curves);
-    const CurveWidths W(in, voff);
-    const int cell = std::max(1, p.cell_px);
-    const int gw = (view.width + cell - 1) / cell + 2, gh = (view.height + cell - 1) / cell + 2;
-    const double inv_cell = 1.0 / double(cell);
-    const unsigned workers = worker_count();
-    std::vector<std::vector<float>> grids(workers);
-    std::vector<float> w_px(in.curves, 0.f);
+namespace {
 
-    // grid coordinates of a pixel position (+1: a border cell on each side takes the bilinear spill)
-    auto bilinear = [&](double x, double y, int& i0, int& j0, float& fx, float& fy) {
+// The LOD's coarse screen grid of hair length per pixel, a border cell on each side taking the
+// bilinear spill.
+struct LodGrid {
+    int cell, gw, gh;
+    double inv_cell;
+    LodGrid(const ViewParams& view, int cell_px)
+        : cell(std::max(1, cell_px)), gw((view.width + cell - 1) / cell + 2), gh((view.height + cell - 1) / cell + 2),
+          inv_cell(1.0 / double(cell)) {}
+    // grid coordinates of a pixel position (+1: the border)
+    bool bilinear(double x, double y, int& i0, int& j0, float& fx, float& fy) const {
         const double gx = x * inv_cell + 0.5, gy = y * inv_cell + 0.5;
         if (!(gx >= 0.0 && gy >= 0.0 && gx < double(gw - 1) && gy < double(gh - 1))) return false;
         i0 = int(gx), j0 = int(gy);
         fx = float(gx - i0), fy = float(gy - j0);
         return true;
-    };
+    }
+};
 
-    // 1. hair length per cell: the projected control polygon resampled at about one cell of arc length
-    //    (each hair touches about one pixel per pixel of its length), weighted by what clipping and
-    //    culling left of the hair; and each hair's mean projected width
+// Hair c's length into the grid G: its projected control polygon resampled at about one cell of arc
+// length (each hair touches about one pixel per pixel of its length), weighted by what clipping and
+// culling left of the hair (`weight`); and its mean projected width into w_px.
+void splat_hair(const FilterCurves& in, const CurveWidths& W, const Offsets& voff, const ViewParams& view,
+                const LodGrid& grid, int32_t c, float weight, float* G, float& w_px) {
+    const int gw = grid.gw;
+    // at most 10 points (below), so 9 pieces: on the stack
+    float px[10 * 3], seg[9 * 5];
+    const int nc = in.counts[c];
+    // at most 9 of the control points, ends included: enough for a density and a mean width
+    const int stride = std::max(1, (nc - 1 + 7) / 8), n = (nc - 1) / stride + 1 + ((nc - 1) % stride ? 1 : 0);
+    const float* P = in.points + voff[size_t(c)] * 3;
+    const bool per_point = W.per_point();
+    const float* wv = per_point ? W.curve_values(c) : nullptr;
+    double wsum = 0.0;
+    int wn = 0;
+    for (int j = 0; j < n; ++j) {
+        const int i = std::min(j * stride, nc - 1);
+        const P3 q = to_cam(in.to_camera, P + size_t(i) * 3);
+        const float qf[3] = {float(q.x), float(q.y), float(q.z)};
+        double x, y, inv_d;
+        float* o = &px[size_t(j) * 3];
+        o[2] = 0.f;
+        if (!project(view, qf, x, y, inv_d)) continue;
+        o[0] = float(x), o[1] = float(y), o[2] = 1.f;
+        const float wi = per_point ? wv[i] : 1.f;
+        if (std::isfinite(wi) && wi >= 0.f) {
+            wsum += double(wi) * inv_d;
+            ++wn;
+        }
+    }
+    if (!W.present()) {
+        w_px = in.fallback_width_px;
+    } else if (wn) {
+        float maxw = 1.f, meanw = 1.f;
+        if (!per_point) W.range(c, maxw, meanw);
+        w_px = float(wsum / wn * view.sx) * (per_point ? 1.f : meanw) * scale_of(in, c);
+    }
+    // the drawable pieces of the polygon and their total length
+    size_t nseg5 = 0;
+    double total = 0.0;
+    for (int i = 0; i + 1 < n; ++i) {
+        const float* a = &px[size_t(i) * 3];
+        const float* q = &px[size_t(i + 1) * 3];
+        if (a[2] == 0.f || q[2] == 0.f) continue;
+        const float dx = q[0] - a[0], dy = q[1] - a[1], l = std::sqrt(dx * dx + dy * dy);
+        if (!(l > 0.f) || !std::isfinite(l)) continue;
+        float* o = &seg[nseg5];
+        nseg5 += 5;
+        o[0] = a[0], o[1] = a[1], o[2] = dx, o[3] = dy, o[4] = l;
+        total += l;
+    }
+    if (!(total > 0.0)) return;
+    const int ns = std::max(1, int(std::ceil(total * grid.inv_cell)));
+    const double step = total / ns;
+    const float mass = float(step) * weight;
+    double next = 0.5 * step, start = 0.0;  // arc position of the next sample, of the piece
+    for (size_t k = 0; k < nseg5; k += 5) {
+        const double l = seg[k + 4];
+        while (next < start + l) {
+            const double t = (next - start) / l;
+            int i0, j0;
+            float fx, fy;
+            if (grid.bilinear(seg[k] + t * seg[k + 2], seg[k + 1] + t * seg[k + 3], i0, j0, fx, fy)) {
+                float* g = &G[size_t(j0) * gw + i0];
+                g[0] += mass * (1 - fx) * (1 - fy);
+                g[1] += mass * fx * (1 - fy);
+                g[gw] += mass * (1 - fx) * fy;
+                g[gw + 1] += mass * fx * fy;
+            }
+            next += step;
+        }
+        start += l;
+    }
+}
+
+// Hair c's density: the hairs-per-pixel field D's mean at five points along it (it is smooth on the
+// scale of a cell).
+double hair_density(const FilterCurves& in, const Offsets& voff, const ViewParams& view, const LodGrid& grid,
+                    const std::vector<float>& D, int32_t c) {
+    const int gw = grid.gw, n = in.counts[c];
+    double dsum = 0.0;
+    int dn = 0;
+    const float* P = in.points + voff[size_t(c)] * 3;
+    for (int k = 0; k < 5; ++k) {
+        const int i = (k * (n - 1) + 2) / 4;  // lround(k (n - 1) / 4): non-negative, halves up
+        const P3 q = to_cam(in.to_camera, P + size_t(i) * 3);
+        const float qf[3] = {float(q.x), float(q.y), float(q.z)};
+        double x, y, inv_d;
+        int i0, j0;
+        float fx, fy;
+        if (!project(view, qf, x, y, inv_d)) continue;
+        ++dn;
+        if (!grid.bilinear(x, y, i0, j0, fx, fy)) continue;
+        const float* g = &D[size_t(j0) * gw + i0];
+        dsum += (1 - fx) * (1 - fy) * g[0] + fx * (1 - fy) * g[1] + (1 - fx) * fy * g[gw] + fx * fy * g[gw + 1];
+    }
+    return dn ? dsum / dn : 0.0;
+}
+
+}  // namespace
+
+void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams& p, float* weight,
+                float* width_scale_out, float* fraction_out, FilterStats& stats) {
+    const Offsets voff = prefix_offsets(in.counts, in.curves);
+    const CurveWidths W(in, voff);
+    const LodGrid grid(view, p.cell_px);
+    const int cell = grid.cell, gw = grid.gw, gh = grid.gh;
+    const unsigned workers = worker_count();
+    std::vector<std::vector<float>> grids(workers);
+    std::vector<float> w_px(in.curves, 0.f);
+
+    // 1. hair length per cell, and each hair's mean projected width
     parallel_for(in.curves, [&](size_t b, size_t e, unsigned w) {
         std::vector<float>& G = grids[w];
         G.assign(size_t(gw) * gh, 0.f);
-        // at most 10 points (below), so 9 pieces: on the stack
-        float px[10 * 3], seg[9 * 5];
         for (size_t ci = b; ci < e; ++ci) {
             const int32_t c = int32_t(ci);
-            const int nc = in.counts[c];
-            if (!(weight[c] > 0.f) || segment_count(in.topo, nc) <= 0) continue;
-            // at most 9 of the control points, ends included: enough for a density and a mean width
-            const int stride = std::max(1, (nc - 1 + 7) / 8), n = (nc - 1) / stride + 1 + ((nc - 1) % stride ? 1 : 0);
-            const float* P = in.points + voff[size_t(c)] * 3;
-            const bool per_point = W.per_point();
-            const float* wv = per_point ? W.curve_values(c) : nullptr;
-            double wsum = 0.0;
-            int wn = 0;
-            for (int j = 0; j < n; ++j) {
-                const int i = std::min(j * stride, nc - 1);
-                const P3 q = to_cam(in.to_camera, P + size_t(i) * 3);
-                const float qf[3] = {float(q.x), float(q.y), float(q.z)};
-                double x, y, inv_d;
-                float* o = &px[size_t(j) * 3];
-                o[2] = 0.f;
-                if (!project(view, qf, x, y, inv_d)) continue;
-                o[0] = float(x), o[1] = float(y), o[2] = 1.f;
-                const float wi = per_point ? wv[i] : 1.f;
-                if (std::isfinite(wi) && wi >= 0.f) {
-                    wsum += double(wi) * inv_d;
-                    ++wn;
-                }
-            }
-            if (!W.present()) {
-                w_px[size_t(c)] = in.fallback_width_px;
-            } else if (wn) {
-                float maxw = 1.f, meanw = 1.f;
-                if (!per_point) W.range(c, maxw, meanw);
-                w_px[size_t(c)] = float(wsum / wn * view.sx) * (per_point ? 1.f : meanw) * scale_of(in, c);
-            }
-            // the drawable pieces of the polygon and their total length
-            size_t nseg5 = 0;
-            double total = 0.0;
-            for (int i = 0; i + 1 < n; ++i) {
-                const float* a = &px[size_t(i) * 3];
-                const float* q = &px[size_t(i + 1) * 3];
-                if (a[2] == 0.f || q[2] == 0.f) continue;
-                const float dx = q[0] - a[0], dy = q[1] - a[1], l = std::sqrt(dx * dx + dy * dy);
-                if (!(l > 0.f) || !std::isfinite(l)) continue;
-                float* o = &seg[nseg5];
-                nseg5 += 5;
-                o[0] = a[0], o[1] = a[1], o[2] = dx, o[3] = dy, o[4] = l;
-                total += l;
-            }
-            if (!(total > 0.0)) continue;
-            const int ns = std::max(1, int(std::ceil(total * inv_cell)));
-            const double step = total / ns;
-            const float mass = float(step) * weight[c];
-            double next = 0.5 * step, start = 0.0;  // arc position of the next sample, of the piece
-            for (size_t k = 0; k < nseg5; k += 5) {
-                const double l = seg[k + 4];
-                while (next < start + l) {
-                    const double t = (next - start) / l;
-                    int i0, j0;
-                    float fx, fy;
-                    if (bilinear(seg[k] + t * seg[k + 2], seg[k + 1] + t * seg[k + 3], i0, j0, fx, fy)) {
-                        float* g = &G[size_t(j0) * gw + i0];
-                        g[0] += mass * (1 - fx) * (1 - fy);
-                        g[1] += mass * fx * (1 - fy);
-                        g[gw] += mass * (1 - fx) * fy;
-                        g[gw + 1] += mass * fx * fy;
-                    }
-                    next += step;
-                }
-                start += l;
-            }
+            if (!(weight[c] > 0.f) || segment_count(in.topo, in.counts[c]) <= 0) continue;
+            splat_hair(in, W, voff, view, grid, c, weight[c], G.data(), w_px[size_t(c)]);
         }
     }, 1024);
     // hairs per pixel: the workers' grids summed in a fixed order (deterministic for a worker count)
@@ -528,23 +571,7 @@ void lod_curves(const FilterCurves& in, const ViewParams& view, const LodParams&
             const int n = in.counts[c];
             if (!(weight[c] > 0.f) || segment_count(in.topo, n) <= 0) continue;
             ++S.judged;
-            double dsum = 0.0;
-            int dn = 0;
-            const float* P = in.points + voff[size_t(c)] * 3;
-            for (int k = 0; k < 5; ++k) {
-                const int i = (k * (n - 1) + 2) / 4;  // lround(k (n - 1) / 4): non-negative, halves up
-                const P3 q = to_cam(in.to_camera, P + size_t(i) * 3);
-                const float qf[3] = {float(q.x), float(q.y), float(q.z)};
-                double x, y, inv_d;
-                int i0, j0;
-                float fx, fy;
-                if (!project(view, qf, x, y, inv_d)) continue;
-                ++dn;
-                if (!bilinear(x, y, i0, j0, fx, fy)) continue;
-                const float* g = &D[size_t(j0) * gw + i0];
-                dsum += (1 - fx) * (1 - fy) * g[0] + fx * (1 - fy) * g[1] + (1 - fx) * fy * g[gw] + fx * fy * g[gw + 1];
-            }
-            const double dens = dn ? dsum / dn : 0.0;
+            const double dens = hair_density(in, voff, view, grid, D, c);
             float f = 1.f;
             if (dens > 0.0) f = std::max(float(dt / dens), w_px[size_t(c)] / wmax);
             f = std::clamp(std::isfinite(f) ? f : 1.f, fmin, 1.f);
