@@ -2,10 +2,11 @@
 // attenuated by the sphere self-shadow model (or, for --reference, by a shadow volume of the
 // actual strands); the dome light is ambient, occluded by the baked depth.
 //
-// The tessellator (tessellate/ribbons.cpp) evaluates each vertex's position, tangent, colour and
-// self-shadow normal/depth and pushes them here; a batch is shaded light by light over arrays,
-// so that the compiler vectorises the loops (fast_exp / fast_pow from common/fastmath.hpp instead
-// of the one-value-at-a-time library calls). Same formulas as shading/kajiya_kay.hpp.
+// The tessellator's strips (tessellate/strips.cpp) evaluate each vertex's position, tangent, colour
+// and self-shadow normal/depth, and its shading step (tessellate/shade_step.hpp) pushes them here; a
+// batch is shaded light by light over arrays, so that the compiler vectorises the loops (fast_exp /
+// fast_pow from common/fastmath.hpp instead of the one-value-at-a-time library calls). Same formulas
+// as shading/kajiya_kay.hpp.
 #pragma once
 #include <cstddef>
 #include <vector>
