@@ -67,11 +67,11 @@ private:
 // root_normals row (null, NaN, or a hair whose normal falls back: from neighbouring roots' normals).
 SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t curves, const float* widths,
                             const float* root_normals, float* normal, float* depth,
-                            size_t density_samples = 20000, const float* root_curvature = nullptr);
+                            size_t density_samples, const float* root_curvature);
 
 // For each of q query points (q x 3) the row index of the nearest of the n
 // points (n x 3), -1 where none is within max_rings grid cells.
 void nearest_points(const float* points, size_t n, const float* queries, size_t q, int64_t* out,
-                    int max_rings = 8);
+                    int max_rings);
 
 }  // namespace hairusd
