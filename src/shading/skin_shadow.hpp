@@ -25,6 +25,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/records.hpp"
+
 namespace hairusd {
 
 // Exact nearest neighbours among a fixed point set, on a dense uniform grid (at most 4M cells).
@@ -55,18 +57,6 @@ private:
     std::vector<uint32_t> order_;  // finite point indices, by cell
 };
 
-struct SkinShadowStats {
-    double scale = 1.0;             // optical depth at depth 1 (the root), >= 1e-6
-    double root_density = 0.0;      // roots per unit area (object space)
-    double mean_hair_area = 0.0;    // mean over hairs of length x mean width (object space)
-    double mean_root_spacing = 0.0; // mean nearest-root distance of the sampled roots
-    double skin_radius = 0.0;       // 1 / the mean curvature used (inf: flat)
-    double mean_height = 0.0;       // mean of the hairs' greatest height above their roots, along the normal
-    int64_t skin_normal_curves = 0;    // normal from root_normals
-    int64_t segment_normal_curves = 0; // normal from the first non-degenerate segment
-    int64_t fallback_curves = 0;       // no usable direction: (0, 0, 1)
-};
-
 // points: N x 3 object space; counts: C curves; widths: N per point (or null: the
 // scale is then 1); root_normals: C x 3 (or null: the direction of each hair's first
 // non-degenerate control-polygon segment; a zero or non-finite row also falls back
@@ -77,11 +67,11 @@ struct SkinShadowStats {
 // root_normals row (null, NaN, or a hair whose normal falls back: from neighbouring roots' normals).
 SkinShadowStats skin_shadow(const float* points, const int32_t* counts, size_t curves, const float* widths,
                             const float* root_normals, float* normal, float* depth,
-                            size_t density_samples = 20000, const float* root_curvature = nullptr);
+                            size_t density_samples, const float* root_curvature);
 
 // For each of q query points (q x 3) the row index of the nearest of the n
 // points (n x 3), -1 where none is within max_rings grid cells.
 void nearest_points(const float* points, size_t n, const float* queries, size_t q, int64_t* out,
-                    int max_rings = 8);
+                    int max_rings);
 
 }  // namespace hairusd

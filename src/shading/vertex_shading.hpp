@@ -2,28 +2,20 @@
 // attenuated by the sphere self-shadow model (or, for --reference, by a shadow volume of the
 // actual strands); the dome light is ambient, occluded by the baked depth.
 //
-// The tessellator (tessellate/ribbons.cpp) evaluates each vertex's position, tangent, colour and
-// self-shadow normal/depth and pushes them here; a batch is shaded light by light over arrays,
-// so that the compiler vectorises the loops (fast_exp / fast_pow from common/fastmath.hpp instead
-// of the one-value-at-a-time library calls). Same formulas as shading/kajiya_kay.hpp.
+// The tessellator's strips (tessellate/strips.cpp) evaluate each vertex's position, tangent, colour
+// and self-shadow normal/depth, and its shading step (tessellate/shade_step.hpp) pushes them here; a
+// batch is shaded light by light over arrays, so that the compiler vectorises the loops (fast_exp /
+// fast_pow from common/fastmath.hpp instead of the one-value-at-a-time library calls). Same formulas
+// as shading/kajiya_kay.hpp.
 #pragma once
 #include <cstddef>
 #include <vector>
 
+#include "common/records.hpp"
 #include "shading/kajiya_kay.hpp"
 #include "shading/shadow_volume.hpp"
 
 namespace hairusd {
-
-enum class LightKind : int { Distant = 0, Sphere = 1, Rect = 2, Disk = 3, Dome = 4 };
-
-struct LightParams {
-    LightKind kind = LightKind::Distant;
-    Vec3 direction;  // distant: unit vector towards the light; rect/disk: emission axis
-    Vec3 position;   // camera space
-    Vec3 radiance;   // colour * intensity * 2^exposure
-    float area = 1.f;  // sphere/rect/disk emitting area (for the solid angle)
-};
 
 // One hair's material, as the vertices of its curve share it.
 struct VertexMaterial {
