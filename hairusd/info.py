@@ -7,6 +7,7 @@ import numpy as np
 
 from hairusd.scene.pipeline import build_scene
 from hairusd.scene.prims import HairPrim
+from hairusd.scene.validate import DEFAULT_WIDTH_NAME
 
 
 def _hair_summary(hair: HairPrim) -> dict:
@@ -19,6 +20,7 @@ def _hair_summary(hair: HairPrim) -> dict:
             "min": float(wv.min()) if wv.size else None,
             "max": float(wv.max()) if wv.size else None,
             "source": hair.widths.name,
+            "default": hair.widths.name == DEFAULT_WIDTH_NAME,  # none authored: drawn this wide
         }
     return {
         "path": hair.path,
@@ -73,8 +75,9 @@ def format_info(info: dict) -> str:
     out.append(f"hair: {t['prims']} prims, {t['curves']} curves, {t['points']} points")
     for h in info["hair"]:
         w = h["widths"]
-        wtxt = (f"widths {w['interpolation']}{' (inferred)' if w['inferred'] else ''} "
-                f"{w['min']:.4g}..{w['max']:.4g}" if w and w["min"] is not None else "no widths")
+        wtxt = ("no widths" if not w or w["min"] is None else
+                f"no widths (drawn {w['min']:.4g} wide)" if w.get("default") else
+                f"widths {w['interpolation']}{' (inferred)' if w['inferred'] else ''} {w['min']:.4g}..{w['max']:.4g}")
         flags = [x for x, on in (("HairAPI", h["hair_api"]), ("baked", h["baked"])) if on]
         out.append(f"  {h['path']}: {h['curves']} curves, {h['points']} points, {h['type']} {h['basis']} "
                    f"{h['wrap']}, {wtxt}" + (f" [{', '.join(flags)}]" if flags else ""))

@@ -16,6 +16,8 @@ import numpy as np
 from hairusd import _core
 from hairusd.errors import Diagnostics, InputError
 from hairusd.scene.prims import HairPrim, MeshPrim
+from hairusd.scene.validate import (default_widths, object_bounds, sample_rows, transform_width_scale,
+                                    widths_limit)
 
 
 @dataclass
@@ -40,10 +42,11 @@ def default_resolution(points: int) -> int:
     return int(np.clip(round(np.cbrt(max(points, 1)) / 2.0), 32, 256))
 
 
-def _per_point_widths(hair: HairPrim) -> np.ndarray | None:
-    if hair.widths is None:
+def _per_point_widths(hair: HairPrim, pv=None) -> np.ndarray | None:
+    pv = hair.widths if pv is None else pv
+    if pv is None:
         return None
-    pv, n = hair.widths, hair.point_count
+    n = hair.point_count
     vals = np.asarray(pv.values.reshape(-1), np.float32)  # (no copy: it is only read)
     if pv.interpolation == "constant":
         return np.full(n, vals[0], np.float32)
@@ -63,15 +66,55 @@ def _per_point_widths(hair: HairPrim) -> np.ndarray | None:
     return out.astype(np.float32)
 
 
-def _to_world(hair: HairPrim) -> np.ndarray:
-    """World-space points (float32); no copy when the prim's transform is the identity."""
-    if np.array_equal(hair.to_world, np.eye(4)):
+def _to_world(hair: HairPrim, origin: np.ndarray | None = None) -> np.ndarray:
+    """World-space points (float32), less ``origin`` where given; no copy when the prim's transform is
+    the identity and there is no origin."""
+    if origin is None and np.array_equal(hair.to_world, np.eye(4)):
         return hair.points
-    return (hair.points.astype(np.float64) @ hair.to_world[:3, :3] + hair.to_world[3, :3]).astype(np.float32)
+    world = hair.points.astype(np.float64) @ hair.to_world[:3, :3] + hair.to_world[3, :3]
+    if origin is not None:
+        world -= origin
+    return world.astype(np.float32)
 
 
-def _width_scale(hair: HairPrim) -> np.float32:
-    return np.float32(abs(np.linalg.det(hair.to_world[:3, :3])) ** (1.0 / 3.0))
+def bake_origin(hair: list[HairPrim]) -> np.ndarray | None:
+    """Where the bake's float32 world space is centred: None (the world origin) unless the hair lies so
+    far from it, for its size, that float32 would quantise it (a groom placed 1e7 units out by its
+    transform); then the centre of the hair's bounds, which the bake's results do not depend on."""
+    corners = []
+    for h in hair:
+        bounds = object_bounds(h)
+        if bounds is None:
+            continue
+        box = np.array([[x, y, z] for x in (bounds[0][0], bounds[1][0]) for y in (bounds[0][1], bounds[1][1])
+                        for z in (bounds[0][2], bounds[1][2])])
+        corners.append(box @ h.to_world[:3, :3] + h.to_world[3, :3])
+    if not corners:
+        return None
+    corners = np.concatenate(corners)
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    size = float(np.linalg.norm(hi - lo))
+    reach = float(np.abs(corners).max())
+    if not np.isfinite(reach) or size <= 0 or np.spacing(np.float32(reach)) <= 1e-4 * size:
+        return None
+    return 0.5 * (lo + hi)
+
+
+def _bake_widths(hair: HairPrim) -> np.ndarray:
+    """The widths the bake weighs each control point by: the authored ones (or the default width),
+    with widths wider than the prim itself (which would set the depth scale alone and leave every
+    other hair's shadow at 0 or 1; scene.validate warns about them) counted as the prim's median width."""
+    widths = _per_point_widths(hair, hair.widths if hair.widths is not None else default_widths(hair))
+    limit = widths_limit(hair)
+    if limit is None or not widths.size or not float(widths.max()) > limit:
+        return widths
+    sample = sample_rows(widths)
+    sane = sample[np.isfinite(sample) & (sample <= limit)]
+    median = np.float32(np.median(sane)) if sane.size else np.float32(0)
+    return np.where(widths > limit, median, widths).astype(np.float32)
+
+
+_width_scale = transform_width_scale
 
 
 def point_weights(hair: HairPrim, lengths: np.ndarray, fallback_width: float) -> np.ndarray:
@@ -82,10 +125,12 @@ def point_weights(hair: HairPrim, lengths: np.ndarray, fallback_width: float) ->
     return (lengths * np.maximum(widths, 0.0) * _width_scale(hair)).astype(np.float32)
 
 
-def _skin_triangles(meshes: list[MeshPrim]) -> np.ndarray:
+def _skin_triangles(meshes: list[MeshPrim], origin: np.ndarray | None = None) -> np.ndarray:
     tris = []
     for mesh in meshes:
         world = mesh.points.astype(np.float64) @ mesh.to_world[:3, :3] + mesh.to_world[3, :3]
+        if origin is not None:
+            world -= origin
         tris.append(world[mesh.triangles].astype(np.float32))
     return np.ascontiguousarray(np.concatenate(tris)) if tris else np.zeros((0, 3, 3), np.float32)
 
@@ -106,34 +151,25 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
         raise InputError(f"{scene.stage_path}: no hair to bake (no renderable BasisCurves prims)")
     if directions < 1:
         raise InputError(f"--directions {directions}: must be at least 1")
-    worlds = [_to_world(h) for h in hair]
+    origin = bake_origin(hair)
+    worlds = [_to_world(h, origin) for h in hair]
     all_world = worlds[0] if len(worlds) == 1 else np.concatenate(worlds)
     n_finite = n_points_total = int(len(all_world))
     if sum(h.nonfinite_points for h in hair):
         n_finite -= sum(h.nonfinite_points for h in hair)
     worlds = [np.ascontiguousarray(w, np.float32) for w in worlds]
-    if all(h.widths is not None for h in hair):
-        # lengths x widths x scale in one core pass (the same float32 values as point_weights)
-        weights = [_core.point_hair_areas(w, h.counts, np.ascontiguousarray(_per_point_widths(h), np.float32),
-                                          float(_width_scale(h))) for h, w in zip(hair, worlds)]
-    else:
-        shares = [_core.point_length_shares(w, h.counts) for h, w in zip(hair, worlds)]
-        # hair without widths: the median segment length sets their width (0.3 s at 16M points)
-        seg_lengths = np.concatenate(shares) if len(shares) > 1 else shares[0]
-        seg_lengths = seg_lengths[seg_lengths > 0]  # interior points: about one segment length each
-        fallback_width = 0.1 * float(np.median(seg_lengths)) if len(seg_lengths) else 1e-3
-        diagnostics.warn(f"{scene.stage_path}: hair without widths is baked as {fallback_width:.3g} wide "
-                         "(a tenth of the median segment length)")
-        weights = [point_weights(h, sh, fallback_width) for h, sh in zip(hair, shares)]
+    # lengths x widths x scale in one core pass (the same float32 values as point_weights)
+    weights = [_core.point_hair_areas(w, h.counts, np.ascontiguousarray(_bake_widths(h), np.float32),
+                                      float(_width_scale(h))) for h, w in zip(hair, worlds)]
     weights = weights[0] if len(weights) == 1 else np.concatenate(weights)
     n_points = n_points_total
     res = int(resolution or default_resolution(n_finite))
     if res < 1 or res > 2048:
         raise InputError(f"--resolution {res}: must be between 1 and 2048")
-    skin = _skin_triangles(scene.meshes())
+    skin = _skin_triangles(scene.meshes(), origin)
     usd_values = None
     outputs = {}
-    if usd_arrays and len(hair) == 1 and np.array_equal(hair[0].to_world, np.eye(4)):
+    if usd_arrays and len(hair) == 1 and np.array_equal(hair[0].to_world, np.eye(4)) and origin is None:
         from pxr import Vt
 
         usd_values = (Vt.Vec3fArray(n_points), Vt.FloatArray(n_points))

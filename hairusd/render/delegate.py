@@ -16,9 +16,12 @@ from hairusd import _core
 from hairusd.render.skin_shadow import skin_self_shadow
 from hairusd.render.view import View
 from hairusd.scene.prims import HairPrim, LightPrim, MeshPrim
+from hairusd.scene.validate import object_bounds, sample_rows, transform_width_scale
 
 LIGHT_CODES = {"distant": 0, "sphere": 1, "rect": 2, "disk": 3, "dome": 4, "cylinder": 1}
 DEFAULT_HAIR_COLOR = (0.45, 0.32, 0.22)
+# hair whose median on-screen width is below this renders as a faint ghost: hint at --min-width
+THIN_HAIR_PX = 0.2
 
 
 @dataclass
@@ -263,6 +266,8 @@ class HairRenderDelegate:
         self.stats = {"hairs_total": 0, "hairs_rendered": 0, "hairs_occluded": 0, "hairs_occluded_early": 0, "segments": 0, "samples": 0,
                       "self_shadow": {"bake": 0, "skin": 0, "none": 0}}  # prims by the method they got
         self.times = {"tessellate": 0.0, "meshes": 0.0, "raster": 0.0}
+        self.diagnostics = None  # set by the caller (render_scene) to report through
+        self._thin = []  # (curves, median width in pixels, prim path) of prims far below a pixel wide
 
     def sync_lights(self, lights: list[LightPrim], diagnostics=None) -> None:
         self.lights = camera_space_lights(lights, self.view)
@@ -326,13 +331,40 @@ class HairRenderDelegate:
             self.ribbons, hair.points, hair.counts, ty, bs, wr, to_camera, self.view.core_params(),
             [{k: v for k, v in li.items() if k != "path"} for li in self.lights],
             tolerance_px=opt.tolerance_px, max_piece_px=opt.max_piece_px, adaptive=opt.adaptive, fixed_subdivisions=opt.fixed_subdivisions,
-            min_width_px=min_w, id_base=id_base, **kwargs)
+            min_width_px=min_w, width_scale=float(transform_width_scale(hair)), id_base=id_base, **kwargs)
+        self._note_thin(hair, to_camera)
         self.stats["hairs_rendered"] += st["curves_drawn"]
         self.stats["hairs_occluded"] += st["curves_occluded"]
         self.stats["hairs_occluded_early"] += st["curves_occluded_early"]
         self.stats["segments"] += st["segments"]
         self.stats["samples"] += st["samples"]
         self.times["tessellate"] += time.perf_counter() - t0
+
+    def _note_thin(self, hair: HairPrim, to_camera: np.ndarray) -> None:
+        """Estimate the prim's median on-screen hair width (its median width at its centre's depth) and
+        remember prims far below a pixel, for the --min-width hint (execute)."""
+        if self.options.min_width_px > 0 or hair.widths is None or hair.widths.values.size == 0:
+            return
+        widths = sample_rows(hair.widths.values.reshape(-1))
+        widths = widths[np.isfinite(widths) & (widths > 0)]
+        bounds = object_bounds(hair)
+        if not widths.size or bounds is None:
+            return
+        centre = np.append(0.5 * (bounds[0] + bounds[1]), 1.0) @ to_camera
+        depth = 1.0 if self.view.ortho else -float(centre[2])
+        if depth <= 0:
+            return
+        px = float(np.median(widths)) * float(transform_width_scale(hair)) * self.view.sx / depth
+        if px < THIN_HAIR_PX:
+            self._thin.append((hair.curve_count, px, hair.path))
+
+    def _thin_hair_hint(self) -> None:
+        thin = sum(c for c, _, _ in self._thin)
+        if self.diagnostics is None or not thin or 2 * thin <= self.stats["hairs_total"]:
+            return
+        count, px, path = max(self._thin)
+        self.diagnostics.warn(f"most hair is far below a pixel wide ({count} hairs of {path} about {px:.2g} px): "
+                              "it renders faint; --min-width 1 draws it a pixel wide, fainter in proportion")
 
     def sync_meshes(self, meshes: list[MeshPrim]) -> None:
         """Project and Lambert-shade all mesh triangles (vectorised over triangles)."""
@@ -375,6 +407,7 @@ class HairRenderDelegate:
         self.times["meshes"] += time.perf_counter() - t0
 
     def execute(self) -> FrameResult:
+        self._thin_hair_hint()
         t0 = time.perf_counter()
         opt = self.options
         fb = _core.rasterize(self.ribbons, self.view.width, self.view.height, mesh_layer=self.mesh_layer,

@@ -73,6 +73,7 @@ def render_scene(scene, view: View, options: RenderOptions | None = None, progre
             raise InputError(f"--spp {spp} at {view.width}x{view.height} would not fit in memory")
         view = supersampled(view, factor)
     delegate = HairRenderDelegate(view, options, shadow_volume)
+    delegate.diagnostics = scene.diagnostics
     delegate.sync_lights(scene.lights(), scene.diagnostics)
     delegate.sync_meshes(scene.meshes())
     hair = scene.hair_prims()

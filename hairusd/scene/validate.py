@@ -16,7 +16,13 @@ import numpy as np
 
 from hairusd import _core
 from hairusd.errors import Diagnostics
-from hairusd.scene.prims import HairPrim, Primvar
+from hairusd.scene.prims import INTERPOLATIONS, HairPrim, Primvar
+
+# hair without widths is drawn (and baked) this fraction of its median segment length wide
+DEFAULT_WIDTH_SEGMENT_FRACTION = 0.1
+DEFAULT_WIDTH_NAME = "(default width)"  # the Primvar name of such a width, for info and messages
+# displayColor is an albedo: beyond this it is not a colour but a broken value (1e38 overflows the shading)
+MAX_DISPLAY_COLOR = 1000.0
 
 
 @dataclass(frozen=True)
@@ -85,6 +91,89 @@ def _per_curve(pv: Primvar, hair: HairPrim) -> np.ndarray:
     return vals[np.minimum(starts, max(len(vals) - 1, 0))]
 
 
+def _clamped(pv: Primvar | None, lo: float, hi: float, nan: float, diag: Diagnostics,
+             hair: HairPrim) -> Primvar | None:
+    """A display primvar with its NaN/inf and out-of-range values replaced (one warning), so that no
+    NaN or inf pixel reaches the image; unchanged (the same object) when every value is in range."""
+    if pv is None or pv.values.size == 0:
+        return pv
+    v = pv.values
+    vmin, vmax = float(v.min()), float(v.max())  # NaN propagates: two reductions in the common case
+    if vmin >= lo and vmax <= hi:
+        return pv
+    bad = int((~((v >= lo) & (v <= hi))).sum())
+    fixed = np.clip(np.nan_to_num(v, nan=nan, posinf=hi, neginf=lo), lo, hi).astype(np.float32)
+    diag.warn(f"{hair.source}: {hair.path}: {bad} {pv.name} value(s) are NaN, inf or outside {lo:g}..{hi:g}; "
+              "clamped")
+    return Primvar(pv.name, np.ascontiguousarray(fixed), pv.interpolation, pv.interpolation_authored)
+
+
+def sample_rows(values: np.ndarray, limit: int = 65536) -> np.ndarray:
+    """At most about ``limit`` evenly strided rows (a view): enough for bounds-level estimates."""
+    return values[::max(1, len(values) // limit)]
+
+
+def object_bounds(hair: HairPrim) -> tuple[np.ndarray, np.ndarray] | None:
+    """(lo, hi) of the prim's finite points in object space, estimated from a strided sample; None when none."""
+    p = sample_rows(hair.points).astype(np.float64)
+    p = p[np.isfinite(p).all(axis=1)]
+    return (p.min(axis=0), p.max(axis=0)) if len(p) else None
+
+
+def default_widths(hair: HairPrim) -> Primvar:
+    """The constant width hair without authored widths is drawn and baked with: a fraction of the
+    prim's median segment length (DEFAULT_WIDTH_SEGMENT_FRACTION)."""
+    shares = _core.point_length_shares(np.ascontiguousarray(hair.points, np.float32),
+                                       np.ascontiguousarray(hair.counts, np.int32))
+    shares = shares[np.isfinite(shares) & (shares > 0)]  # interior points: about one segment length each
+    width = DEFAULT_WIDTH_SEGMENT_FRACTION * float(np.median(shares)) if len(shares) else 1e-3
+    return Primvar(DEFAULT_WIDTH_NAME, np.array([width], np.float32), "constant", False)
+
+
+def transform_width_scale(hair: HairPrim) -> np.float32:
+    """How the prim's transform scales its widths: the cube root of its 3x3 part's determinant (the
+    mean scale; 1 for rotations). The renderer and the bake both apply it."""
+    return np.float32(abs(np.linalg.det(hair.to_world[:3, :3])) ** (1.0 / 3.0))
+
+
+def widths_limit(hair: HairPrim) -> float | None:
+    """The widest a hair of this prim can plausibly be: the prim's own size (its bounds' diagonal)."""
+    bounds = object_bounds(hair)
+    if bounds is None:
+        return None
+    size = float(np.linalg.norm(bounds[1] - bounds[0]))
+    return size if size > 0 else None
+
+
+def check_scale(hair: HairPrim, diag: Diagnostics) -> None:
+    """Warn where the prim's numbers cannot mean what they say: hair wider than the whole prim (a
+    black image, or one hair that swamps the bake's depth scale), or points so far from the origin
+    that float32 no longer resolves the hair."""
+    bounds = object_bounds(hair)
+    if bounds is None:
+        return
+    lo, hi = bounds
+    size = float(np.linalg.norm(hi - lo))
+    where = f"{hair.source}: {hair.path}"
+    reach = float(max(np.abs(lo).max(), np.abs(hi).max()))
+    step = float(np.spacing(np.float32(reach)))
+    if size > 0 and step > 1e-4 * size:
+        diag.warn(f"{where}: points lie up to {reach:.3g} from the origin, where float32 resolves only "
+                  f"{step:.3g} ({step / size:.2g} of the prim's size {size:.3g}): positions are quantised; "
+                  "author them near the origin and place the prim with its transform")
+    if hair.widths is None or hair.widths.values.size == 0 or size <= 0:
+        return
+    wmax = float(hair.widths.values.max())
+    if not np.isfinite(wmax):
+        finite = hair.widths.values[np.isfinite(hair.widths.values)]
+        wmax = float(finite.max()) if finite.size else 0.0
+    if wmax > size:
+        wide = int((hair.widths.values > size).sum())
+        diag.warn(f"{where}: {wide} width(s) up to {wmax:.3g}, wider than the prim itself ({size:.3g} across): "
+                  "such hair covers everything behind it (widths are diameters in scene units); the bake "
+                  "counts them as the prim's median width")
+
+
 class ValidationFilter:
     """Scene filter: keeps the hair prims whose data is consistent, resolved."""
 
@@ -144,6 +233,10 @@ def validate_hair(hair: HairPrim, diag: Diagnostics) -> HairPrim | None:
     def resolve(pv: Primvar | None, label: str, components: int) -> Primvar | None | bool:
         if pv is None:
             return None
+        if pv.interpolation not in INTERPOLATIONS and pv.interpolation != "faceVarying":
+            diag.bad_prim(*where, f"{label} has unknown interpolation '{pv.interpolation}' "
+                          "(constant, uniform, varying or vertex)")
+            return False
         interp, reinterpreted = resolve_interpolation(pv, sizes)
         n = int(pv.values.shape[0])
         if interp is None:
@@ -175,13 +268,19 @@ def validate_hair(hair: HairPrim, diag: Diagnostics) -> HairPrim | None:
             diag.bad_prim(*where, f"{pv.name} must be vertex data ({sizes.vertex} values)")
             return None
     hair.widths, hair.normals = resolved["widths"], resolved["normals"]
-    hair.display_color, hair.display_opacity = resolved["display_color"], resolved["display_opacity"]
-    if hair.widths is not None:
+    hair.display_color = _clamped(resolved["display_color"], 0.0, MAX_DISPLAY_COLOR, 0.0, diag, hair)
+    hair.display_opacity = _clamped(resolved["display_opacity"], 0.0, 1.0, 1.0, diag, hair)
+    if hair.widths is None:
+        hair.widths = default_widths(hair)
+        diag.warn(f"{hair.source}: {hair.path}: no widths authored; drawn {float(hair.widths.values[0]):.3g} wide "
+                  f"({DEFAULT_WIDTH_SEGMENT_FRACTION:g} x the median segment length)")
+    else:
         wv = hair.widths.values
         bad_widths = _core.count_bad_widths(np.ascontiguousarray(wv, np.float32))  # zero is a legitimate taper
         if bad_widths:
             diag.warn(f"{hair.source}: {hair.path}: {bad_widths} widths are negative, NaN or inf; "
                       "those parts are not drawn")
+    check_scale(hair, diag)
     if isinstance(resolved["root_uv"], Primvar):
         hair.root_uv = np.ascontiguousarray(_per_curve(resolved["root_uv"], hair), np.float32)
     if isinstance(resolved["hairtype"], Primvar):

@@ -19,10 +19,10 @@ from pxr import Sdf, Tf, Usd, UsdGeom, UsdLux, UsdRender
 import hairusd  # noqa: F401  (registers the schema before any stage opens)
 from hairusd import tokens
 from hairusd.errors import Diagnostics, InputError
+from hairusd.scene.validate import MAX_DISPLAY_COLOR
 from hairusd.scene.prims import (
     BASES,
     CURVE_TYPES,
-    INTERPOLATIONS,
     WRAPS,
     CameraPrim,
     HairPrim,
@@ -35,6 +35,11 @@ from hairusd.scene.prims import (
 )
 
 RENDERED_PURPOSES = ("default", "render")
+
+
+class _SkipPrim(Exception):
+    """A prim found unusable while it is read (after its one warning line)."""
+
 _LIGHT_KINDS = {
     "DistantLight": "distant",
     "SphereLight": "sphere",
@@ -179,12 +184,21 @@ class StageSceneIndex:
         return {}
 
     def _read_curves(self, prim: Usd.Prim, to_world, prototype_key: str | None = None) -> HairPrim | None:
+        try:
+            return self._read_curves_data(prim, to_world, prototype_key)
+        except _SkipPrim:  # (its one warning line is out)
+            return None
+        except Tf.ErrorException as exc:  # a value usd-core cannot decode (a corrupt crate file, ...)
+            raise InputError(f"{_source_of(prim)}: {prim.GetPath()}: cannot read: {_usd_error_text(exc)}") from None
+
+    def _read_curves_data(self, prim: Usd.Prim, to_world, prototype_key: str | None) -> HairPrim | None:
         curves = UsdGeom.BasisCurves(prim)
         path = str(prim.GetPath())
         source = _source_of(prim)
         t = self.time
-        points = _np(curves.GetPointsAttr().Get(t), np.float32)
-        counts = _np(curves.GetCurveVertexCountsAttr().Get(t), np.int32)
+        points = self._typed(curves.GetPointsAttr().Get(t), np.float32, source, path, "points", 3)
+        counts = self._typed(curves.GetCurveVertexCountsAttr().Get(t), np.int32, source, path,
+                             "curveVertexCounts", 1)
         if counts is None or counts.size == 0:
             if points is not None and len(points):
                 self.diagnostics.bad_prim(source, path, "points but no curveVertexCounts")
@@ -291,14 +305,46 @@ class StageSceneIndex:
                     out.append(copy)
         return out
 
+    def _typed(self, value, dtype, source: str, path: str, label: str, width: int) -> np.ndarray | None:
+        """An attribute's value as a numeric array of rows of ``width``; the prim is skipped (one
+        warning) when the value is not numeric or not made of such rows (a type-mismatched attribute)."""
+        try:
+            arr = _np(value, dtype)
+        except (TypeError, ValueError):
+            arr = None
+            ok = False
+        else:
+            ok = arr is None or (arr.dtype.kind in "fiu" and (arr.ndim == 0 and width == 1
+                                                              or arr.size % width == 0))
+        if not ok:
+            self.diagnostics.bad_prim(source, path, f"{label} holds {type(value).__name__} values, not "
+                                      f"{'numbers' if width == 1 else f'{width}-vectors'}")
+            raise _SkipPrim
+        return arr
+
     def _primvar(self, api: UsdGeom.PrimvarsAPI, name: str, dtype) -> Primvar | None:
         pv = api.GetPrimvar(name[len("primvars:"):] if name.startswith("primvars:") else name)
         if not pv or not pv.HasAuthoredValue():
             return None
+        prim = api.GetPrim()
+        if pv.IsIndexed():  # usd-core's ComputeFlattened only warns (two lines) on indices out of range
+            indices = np.asarray(pv.GetIndices(self.time))
+            raw = pv.Get(self.time)
+            n = 0 if raw is None else len(raw) if hasattr(raw, "__len__") else 1
+            if indices.size and (int(indices.min()) < 0 or int(indices.max()) >= n):
+                self.diagnostics.bad_prim(_source_of(prim), str(prim.GetPath()),
+                                          f"{name} indices reach {int(indices.min())}..{int(indices.max())} but "
+                                          f"there are {n} values")
+                raise _SkipPrim
         values = pv.ComputeFlattened(self.time)
         if values is None:
             return None
-        arr = _np(values, dtype)
+        try:
+            arr = _np(values, dtype)
+        except (TypeError, ValueError):
+            self.diagnostics.bad_prim(_source_of(prim), str(prim.GetPath()),
+                                      f"{name} holds {type(values).__name__} values, not numbers")
+            raise _SkipPrim from None
         if arr.ndim == 0:
             arr = arr.reshape(1)
         return Primvar(name, arr, str(pv.GetInterpolation()), bool(pv.HasAuthoredInterpolation()))
@@ -322,7 +368,7 @@ class StageSceneIndex:
             return None
         authored = attr.HasMetadata("interpolation")
         interp = str(attr.GetMetadata("interpolation")) if authored else "vertex"
-        return Primvar(attr_name, arr, interp if interp in INTERPOLATIONS else "vertex", authored)
+        return Primvar(attr_name, arr, interp, authored)  # (scene.validate rejects an unknown interpolation)
 
     def _hair_type(self, path: Sdf.Path, source: str, hair_path: str) -> HairType | None:
         key = str(path)
@@ -394,6 +440,8 @@ def read_hair_type(prim: Usd.Prim, time, diagnostics: Diagnostics) -> HairType:
         color = np.array([[0.35, 0.22, 0.12]], np.float32)
     if opacity.shape[0] == 0:
         opacity = np.ones(1, np.float32)
+    color = _in_range(color, MAX_DISPLAY_COLOR, 0.0, "color", prim, diagnostics)
+    opacity = _in_range(opacity, 1.0, 1.0, "opacity", prim, diagnostics)
     return HairType(
         path=str(prim.GetPath()), color=color, color_maps=maps(tokens.HT_COLOR_MAPS, len(color)),
         opacity=opacity, opacity_maps=maps(tokens.HT_OPACITY_MAPS, len(opacity)),
@@ -405,6 +453,15 @@ def read_hair_type(prim: Usd.Prim, time, diagnostics: Diagnostics) -> HairType:
         cull_fade_angle=float(get(tokens.HT_CULL_FADE_ANGLE, 90.0)),
         cull_angle=float(get(tokens.HT_CULL_ANGLE, 125.0)),
     )
+
+
+def _in_range(values: np.ndarray, hi: float, nan: float, label: str, prim: Usd.Prim, diagnostics) -> np.ndarray:
+    """A HairType's colour or opacity samples within 0..hi (NaN -> nan), with one warning where not."""
+    if values.size == 0 or (float(values.min()) >= 0.0 and float(values.max()) <= hi):
+        return values
+    diagnostics.warn(f"{_source_of(prim)}: {prim.GetPath()}: {label} samples are NaN, inf or outside 0..{hi:g}; "
+                     "clamped")
+    return np.clip(np.nan_to_num(values, nan=nan, posinf=hi, neginf=0.0), 0.0, hi).astype(np.float32)
 
 
 def triangulate(face_counts: np.ndarray, face_indices: np.ndarray) -> np.ndarray:
