@@ -12,6 +12,7 @@ import sys
 import traceback
 
 from hairusd.errors import Diagnostics, InputError
+from hairusd.usd_diagnostics import routed
 
 
 def _frames(text: str) -> tuple[float, float]:
@@ -139,7 +140,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(_command(args.command)(args) or 0)
+        with routed(enabled=not args.debug):  # usd-core's diagnostics as hairusd warnings
+            return int(_command(args.command)(args) or 0)
     except InputError as exc:
         if args.debug:
             traceback.print_exc()

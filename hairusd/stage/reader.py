@@ -9,6 +9,7 @@ only what it cannot read at all.
 """
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -20,6 +21,8 @@ import hairusd  # noqa: F401  (registers the schema before any stage opens)
 from hairusd import tokens
 from hairusd.errors import Diagnostics, InputError
 from hairusd.scene.validate import MAX_DISPLAY_COLOR
+from hairusd.stage.layer_guard import guard_text_layers
+from hairusd.usd_diagnostics import discard, drain, one_line
 from hairusd.scene.prims import (
     BASES,
     CURVE_TYPES,
@@ -60,19 +63,60 @@ def open_stage(path: str | os.PathLike) -> Usd.Stage:
         raise InputError(f"{path}: is a directory, not a USD stage")
     if not os.access(path, os.R_OK):
         raise InputError(f"{path}: not readable (permission denied)")
+    guard_text_layers(path)
     try:
         stage = Usd.Stage.Open(path)
     except Tf.ErrorException as exc:
         raise InputError(f"{path}: cannot open as a USD stage: {_usd_error_text(exc)}") from None
     if stage is None:
         raise InputError(f"{path}: cannot open as a USD stage")
+    _check_sublayers(stage.GetRootLayer())
     return stage
 
 
+def _check_sublayers(layer: Sdf.Layer, seen: set | None = None) -> None:
+    """Raise InputError when a sublayer that exists could not be read (usd-core only warns and composes
+    the stage without it: an empty image, 'no hair'). A missing sublayer stays usd-core's warning."""
+    seen = set() if seen is None else seen
+    for sub in layer.subLayerPaths:
+        resolved = Sdf.ComputeAssetPathRelativeToLayer(layer, sub)
+        if not resolved or resolved in seen:
+            continue
+        seen.add(resolved)
+        found = Sdf.Layer.Find(resolved)
+        if found is None:
+            if not os.path.exists(resolved):
+                continue
+            try:
+                found = Sdf.Layer.FindOrOpen(resolved)
+                why = "unreadable"
+            except Tf.ErrorException as exc:
+                why = _usd_error_text(exc)
+            if found is None:
+                discard()  # usd-core's "Could not load sublayer" warning: the line below says it
+                raise InputError(f"{layer.realPath or layer.identifier}: sublayer {sub} could not be read: {why}")
+        _check_sublayers(found, seen)
+
+
 def _usd_error_text(exc: Exception) -> str:
-    """The human part of a Tf error: drop the 'Error in ... at line N in file F :' prefix."""
+    """The human part of a Tf error, on one line and cut short: drop the 'Error in ... at line N in
+    file F :' prefix (a type-mismatched array's message quotes the whole array: MBs)."""
     first = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "unreadable")
-    return first.split(" : ", 1)[-1].strip() if " : " in first else first
+    return one_line(first.split(" : ", 1)[-1].strip() if " : " in first else first)
+
+
+def _reading(method):
+    """A scene-index read that turns a value usd-core cannot decode (a corrupt crate file: a range
+    out of bounds, an LZ4 error) into one line naming the stage, and routes usd-core's warnings."""
+    @functools.wraps(method)
+    def read(self, *args):
+        try:
+            return method(self, *args)
+        except Tf.ErrorException as exc:
+            raise InputError(f"{self.stage_path}: cannot read: {_usd_error_text(exc)}") from None
+        finally:
+            drain(self.diagnostics)
+    return read
 
 
 def default_time(stage: Usd.Stage) -> Usd.TimeCode:
@@ -114,6 +158,9 @@ class StageSceneIndex:
     diagnostics: Diagnostics = field(default_factory=Diagnostics)
     purposes: tuple[str, ...] = RENDERED_PURPOSES
 
+    def __post_init__(self):
+        drain(self.diagnostics)  # what usd-core said while the stage opened
+
     @property
     def stage_path(self) -> str:
         return self.stage.GetRootLayer().realPath or self.stage.GetRootLayer().identifier
@@ -132,6 +179,7 @@ class StageSceneIndex:
         return UsdGeom.XformCache(self.time)
 
     @cached_property
+    @_reading
     def _prims(self) -> dict[str, list[Usd.Prim]]:
         found: dict[str, list[Usd.Prim]] = {
             "curves": [], "mesh": [], "camera": [], "light": [], "settings": [], "instancer": []}
@@ -167,6 +215,7 @@ class StageSceneIndex:
         return self._hair
 
     @cached_property
+    @_reading
     def _hair(self) -> list[HairPrim]:
         out: list[HairPrim] = []
         for prim in self._prims["curves"]:
@@ -388,6 +437,7 @@ class StageSceneIndex:
         return self._meshes
 
     @cached_property
+    @_reading
     def _meshes(self) -> list[MeshPrim]:
         out = []
         for prim in self._prims["mesh"]:
@@ -399,12 +449,15 @@ class StageSceneIndex:
         return out
 
     # -- sprims --------------------------------------------------------------------
+    @_reading
     def cameras(self) -> list[CameraPrim]:
         return [read_camera(p, self.time) for p in self._prims["camera"]]
 
+    @_reading
     def lights(self) -> list[LightPrim]:
         return [read_light(p, self.time, self._xform_cache.GetLocalToWorldTransform(p)) for p in self._prims["light"]]
 
+    @_reading
     def render_settings(self) -> list[RenderSettingsRecord]:
         default = UsdRender.Settings.GetStageRenderSettings(self.stage)
         default_path = str(default.GetPath()) if default else None
