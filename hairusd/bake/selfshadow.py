@@ -71,7 +71,8 @@ def _to_world(hair: HairPrim, origin: np.ndarray | None = None) -> np.ndarray:
     the identity and there is no origin."""
     if origin is None and np.array_equal(hair.to_world, np.eye(4)):
         return hair.points
-    world = hair.points.astype(np.float64) @ hair.to_world[:3, :3] + hair.to_world[3, :3]
+    with np.errstate(invalid="ignore"):  # NaN points (counted by scene.validate) stay NaN: the kernel skips them
+        world = hair.points.astype(np.float64) @ hair.to_world[:3, :3] + hair.to_world[3, :3]
     if origin is not None:
         world -= origin
     return world.astype(np.float32)

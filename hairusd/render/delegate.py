@@ -21,7 +21,7 @@ from hairusd.scene.validate import object_bounds, sample_rows, transform_width_s
 LIGHT_CODES = {"distant": 0, "sphere": 1, "rect": 2, "disk": 3, "dome": 4, "cylinder": 1}
 DEFAULT_HAIR_COLOR = (0.45, 0.32, 0.22)
 # hair whose median on-screen width is below this renders as a faint ghost: hint at --min-width
-THIN_HAIR_PX = 0.2
+THIN_HAIR_PX = 0.05
 
 
 @dataclass

@@ -39,7 +39,8 @@ def _polylines(hair, view: View) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         widths = np.zeros(len(u), np.float32)
     m = hair.to_world @ view.world_to_camera
     scale = abs(np.linalg.det(m[:3, :3])) ** (1.0 / 3.0)
-    cam = (pos.astype(np.float64) @ m[:3, :3] + m[3, :3]).astype(np.float32)
+    with np.errstate(invalid="ignore"):  # NaN points (counted and warned about by scene.validate) stay NaN
+        cam = (pos.astype(np.float64) @ m[:3, :3] + m[3, :3]).astype(np.float32)
     counts = np.bincount(cid, minlength=hair.curve_count).astype(np.int32)
     return np.ascontiguousarray(cam), counts, np.ascontiguousarray(widths.reshape(-1) * scale, np.float32)
 
