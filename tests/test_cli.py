@@ -194,6 +194,7 @@ def _stage_with_a_bad_prim(tmp_path):
         c.CreateCurveVertexCountsAttr(Vt.IntArray(counts))
         c.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.zeros((8, 3), np.float32)))
         c.CreateBasisAttr("catmullRom")
+        c.CreateWidthsAttr(Vt.FloatArray([0.01]))  # (hair without widths is drawn, with a warning)
     stage.GetRootLayer().Save()
     return path
 

@@ -22,7 +22,8 @@ def new_stage(tmp_path, name="s.usda"):
 
 
 def add_curves(stage, path, counts=(4, 4), basis="catmullRom", wrap="nonperiodic", curve_type="cubic",
-               offset=(0.0, 0.0, 0.0)):
+               offset=(0.0, 0.0, 0.0), width=0.05):
+    """Curves with a constant width (``width=None``: none authored, which hairusd warns about)."""
     curves = UsdGeom.BasisCurves.Define(stage, path)
     counts = list(counts)
     n = sum(counts)
@@ -35,6 +36,9 @@ def add_curves(stage, path, counts=(4, 4), basis="catmullRom", wrap="nonperiodic
     curves.CreateTypeAttr(curve_type)
     curves.CreateBasisAttr(basis)
     curves.CreateWrapAttr(wrap)
+    if width is not None:
+        curves.CreateWidthsAttr(Vt.FloatArray([width]))
+        curves.SetWidthsInterpolation("constant")
     return curves
 
 
@@ -233,7 +237,7 @@ def test_primvars_widths_override_widths(tmp_path):
 def test_widths_of_every_interpolation(tmp_path, interp, size, as_primvar):
     stage, path = new_stage(tmp_path)
     c = add_curves(stage, "/hair", counts=(4, 5, 6), basis="bspline")  # varying 1+2+3 + 3
-    vals = Vt.FloatArray.FromNumpy(np.arange(1, size + 1, dtype=np.float32))
+    vals = Vt.FloatArray.FromNumpy(np.arange(1, size + 1, dtype=np.float32) * np.float32(0.01))
     if as_primvar:
         UsdGeom.PrimvarsAPI(c).CreatePrimvar("widths", Sdf.ValueTypeNames.FloatArray, interp).Set(vals)
     else:
@@ -251,7 +255,7 @@ def test_widths_of_every_interpolation(tmp_path, interp, size, as_primvar):
 @pytest.mark.parametrize("as_primvar", (False, True))
 def test_widths_interpolation_inferred_from_size_when_metadata_is_missing(tmp_path, size, expect, as_primvar):
     stage, path = new_stage(tmp_path)
-    c = add_curves(stage, "/hair", counts=(4, 5, 6), basis="bspline")
+    c = add_curves(stage, "/hair", counts=(4, 5, 6), basis="bspline", width=None)
     vals = Vt.FloatArray.FromNumpy(np.full(size, 0.1, np.float32))
     if as_primvar:
         UsdGeom.PrimvarsAPI(c).CreatePrimvar("widths", Sdf.ValueTypeNames.FloatArray).Set(vals)
@@ -713,6 +717,7 @@ def test_time_sampled_only_curves_on_a_stage_without_a_time_range_are_not_droppe
     c.CreateTypeAttr("linear")
     c.CreateCurveVertexCountsAttr().Set(Vt.IntArray([2]), 5)
     c.CreatePointsAttr().Set(Vt.Vec3fArray([(0, 0, 0), (0, 1, 0)]), 5)
+    c.CreateWidthsAttr(Vt.FloatArray([0.1]))
     stage.GetRootLayer().Save()
     scene, hair, diag = read(path)
     assert scene.time.IsDefault() and not hair  # USD value resolution: Default reads no time samples
