@@ -7,19 +7,26 @@ exposes one, ``UsdUtils.CoalescingDiagnosticDelegate``. While any delegate is in
 TfDiagnosticMgr hands it every warning, status message and error not caught by an error mark
 (posted on any thread), and prints none of them (``TfDiagnosticMgr::PostWarning`` and
 ``_ReportError`` print only when no delegate took the diagnostic). Errors inside a Python-wrapped call
-still reach the caller as ``Tf.ErrorException``, which the reader turns into one line. We take the
-delegate's queue where the reader has a Diagnostics to hand (``drain``) and when the command ends
-(``routed``), and re-issue each source location's diagnostics as one hairusd warning with a count.
+still reach the caller as ``Tf.ErrorException``, which the reader turns into one line. The delegate
+hands over whole diagnostics with their source location: repeats are counted by location.
 
-The other way, capturing file descriptor 2 around the stage open, would also catch hairusd's own
-lines and Python's, and split usd-core's messages by nothing better than newlines; the delegate
-hands over whole diagnostics with their source location. Text that C++ code writes to stderr by
-itself, outside TfDiagnosticMgr, is not routed.
+Some of usd-core writes to file descriptor 2 itself, outside TfDiagnosticMgr (Arch's
+"failed call to posix_madvise" on a damaged crate file). For those, and only while routed, fd 2 is
+a temporary file; Python's own ``sys.stderr`` is moved to a duplicate of the real stderr first, so
+hairusd's lines (and progress bars) still go out as they are written. What C++ wrote there is
+re-issued line by line, repeats (differing only in numbers) counted.
+
+We take both where the reader has a Diagnostics to hand (``drain``: the lines then count in
+``info --json`` and ``--json-stats``) and when the command ends (``routed``).
 """
 from __future__ import annotations
 
 import contextlib
+import io
+import os
 import re
+import sys
+import tempfile
 
 from hairusd.errors import Diagnostics
 
@@ -42,9 +49,11 @@ class _Router:
         from pxr import UsdUtils
 
         self._delegate = UsdUtils.CoalescingDiagnosticDelegate()
+        self._fd = _Fd2Capture()
 
     def take(self) -> list[tuple[str, int]]:
-        """(first message, count) per source location, in order of first appearance."""
+        """(first message, count) per source location, in order of first appearance; then the lines
+        native code wrote to fd 2."""
         groups: dict[tuple, list] = {}
         for d in self._delegate.TakeUncoalescedDiagnostics():
             key = (d.sourceFileName, d.sourceLineNumber, d.sourceFunction, d.diagnosticCodeString)
@@ -52,10 +61,61 @@ class _Router:
                 groups[key][1] += 1
             else:
                 groups[key] = [d.commentary, 1]
+        return [(text, n) for text, n in groups.values()] + self._fd.take()
+
+    def close(self) -> None:
+        self._fd.close()
+        self._delegate = None  # its destructor removes it from TfDiagnosticMgr
+
+
+_DIGITS = re.compile(r"\d+")
+_READ_LIMIT = 1 << 20  # bytes of captured native stderr read per drain; the rest is skipped
+
+
+class _Fd2Capture:
+    """File descriptor 2 into a temporary file (sys.stderr kept on the real stderr)."""
+
+    def __init__(self):
+        sys.stderr.flush()
+        self._saved = os.dup(2)
+        self._file = tempfile.TemporaryFile()
+        self._pos = 0
+        os.dup2(self._file.fileno(), 2)
+        self._stderr = None
+        try:
+            on_fd2 = sys.stderr.fileno() == 2
+        except (AttributeError, OSError, ValueError):  # a captured or replaced stream: not on fd 2
+            on_fd2 = False
+        if on_fd2:
+            self._stderr = sys.stderr
+            sys.stderr = io.TextIOWrapper(os.fdopen(os.dup(self._saved), "wb", buffering=0),
+                                          encoding=getattr(sys.stderr, "encoding", None) or "utf-8",
+                                          errors="backslashreplace", line_buffering=True)
+
+    def take(self) -> list[tuple[str, int]]:
+        size = os.fstat(self._file.fileno()).st_size
+        if size <= self._pos:
+            return []
+        data = os.pread(self._file.fileno(), min(size - self._pos, _READ_LIMIT), self._pos)
+        self._pos = size
+        groups: dict[str, list] = {}
+        for line in data.decode("utf-8", "backslashreplace").splitlines():
+            if not line.strip():
+                continue
+            key = _DIGITS.sub("#", line)
+            if key in groups:
+                groups[key][1] += 1
+            else:
+                groups[key] = [line, 1]
         return [(text, n) for text, n in groups.values()]
 
     def close(self) -> None:
-        self._delegate = None  # its destructor removes it from TfDiagnosticMgr
+        if self._stderr is not None:
+            sys.stderr.flush()
+            sys.stderr = self._stderr
+        os.dup2(self._saved, 2)
+        os.close(self._saved)
+        self._file.close()
 
 
 def _emit(items: list[tuple[str, int]], diagnostics: Diagnostics) -> None:
@@ -93,6 +153,7 @@ def routed(enabled: bool = True):
     finally:
         _routers.remove(router)
         try:
-            _emit(router.take(), Diagnostics())
+            left = router.take()
         finally:
             router.close()
+        _emit(left, Diagnostics())

@@ -385,3 +385,36 @@ def test_nan_points_print_no_numpy_warning(tmp_path, capfd, options):
         rc, _, err = run(["bake", path], capfd)
         assert rc == 0, err
     assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], [str(w.message) for w in caught]
+
+
+def test_text_layer_with_bytes_that_are_not_utf8_is_one_error_line(tmp_path, capfd):
+    """usd-core's parse error quotes the damaged bytes; its exception then cannot even be printed
+    (a bare UnicodeDecodeError, exit 1)."""
+    path = tmp_path / "s.usda"
+    text = curves_layer().encode()
+    at = text.index(b"int[] curveVertexCounts")
+    path.write_bytes(text[:at] + b"\xae\xae\xae " + text[at:])
+    rc, _, err = run(["info", path], capfd)
+    assert rc == 2, err
+    lines = stderr_lines(err)
+    assert len(lines) == 1 and "not UTF-8" in lines[0] and str(path) in lines[0], lines
+
+
+def test_converted_hair_file_with_nonfinite_colours_renders_finite_pixels(tmp_path, capfd):
+    from hairusd.convert import cyhair
+
+    rng = np.random.default_rng(3)
+    counts = np.full(10, 6)
+    pts = (rng.uniform(-1, 1, (10, 1, 3)) + np.linspace(0, 1, 6)[None, :, None] * [0, 0, 2.0]).reshape(-1, 3)
+    colors = rng.uniform(0, 1, (60, 3)).astype(np.float32)
+    colors[5] = (1e38, 3e38, 1e38)  # (NaN and inf are refused by convert itself)
+    cyhair.write(str(tmp_path / "c.hair"), pts.astype(np.float32), counts, thickness=np.full(60, 0.05, np.float32),
+                 colors=colors)
+    rc, _, err = run(["convert", tmp_path / "c.hair", tmp_path / "c.usda"], capfd)
+    assert rc == 0, err
+    rc, _, err = run(["render", tmp_path / "c.usda", "-o", tmp_path / "o.exr", "--resolution", 48, 36, "--float"],
+                     capfd)
+    assert rc == 0, err
+    px = exr_pixels(tmp_path / "o.exr")
+    assert np.isfinite(px).all() and px[..., 3].sum() > 0
+    assert [ln for ln in stderr_lines(err) if "displayColor" in ln and "clamped" in ln]

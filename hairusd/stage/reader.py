@@ -101,7 +101,11 @@ def _check_sublayers(layer: Sdf.Layer, seen: set | None = None) -> None:
 def _usd_error_text(exc: Exception) -> str:
     """The human part of a Tf error, on one line and cut short: drop the 'Error in ... at line N in
     file F :' prefix (a type-mismatched array's message quotes the whole array: MBs)."""
-    first = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "unreadable")
+    try:
+        text = str(exc)
+    except UnicodeDecodeError:  # usd-core's message quotes the file's bytes, which are not UTF-8
+        return "the file holds bytes that are not UTF-8 text (a damaged or binary file?)"
+    first = next((ln.strip() for ln in text.splitlines() if ln.strip()), "unreadable")
     return one_line(first.split(" : ", 1)[-1].strip() if " : " in first else first)
 
 
