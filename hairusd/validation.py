@@ -14,6 +14,7 @@ errors    UnknownCurveType UnknownBasis UnknownWrap MissingCurveVertexCounts Mis
           NegativeCounts CountsMismatch NonFinitePoints PrimvarSize PrimvarIndices PrimvarElementSize
           NonFiniteWidths NegativeWidths StaleExtent SelfShadowNotVertex
 warnings  EmptyBasis ShortCurves MissingInterpolation InterpolationMismatch FaceVarying ZeroWidths
+          MissingWidths WidthsWiderThanPrim FloatPrecision
           MissingExtent LooseExtent WidthsShadowed HairtypeOutOfRange MissingHairType
           UniformWidthsBlender NonperiodicCatmullRomBlender
 """
@@ -29,7 +30,8 @@ from pxr import Usd, UsdGeom, UsdValidation, Vt
 import hairusd  # noqa: F401  (schema first)
 from hairusd import _core, tokens
 from hairusd.scene.prims import BASES, CURVE_TYPES, WRAPS, HairPrim, Primvar
-from hairusd.scene.validate import PrimvarSizes, resolve_interpolation
+from hairusd.scene.validate import (DEFAULT_WIDTH_SEGMENT_FRACTION, PrimvarSizes, object_bounds,
+                                    resolve_interpolation)
 
 VALIDATOR_NAME = "hairusdValidators:BasisCurvesChecker"
 # usd-core's built-ins that fit a hair stage (loaded where this usd-core has them)
@@ -143,6 +145,23 @@ def _all_finite(a: np.ndarray) -> bool:
 def _box(b) -> str:
     b = np.asarray(b, np.float64).reshape(2, 3)
     return "(" + ", ".join(f"{v:.6g}" for v in b[0]) + ")..(" + ", ".join(f"{v:.6g}" for v in b[1]) + ")"
+
+
+def _check_scale(hair: HairPrim, widths: np.ndarray | None, out: _Out) -> None:
+    """The renderer's scale checks (scene.validate.check_scale) as findings."""
+    bounds = object_bounds(hair)
+    if bounds is None:
+        return
+    size = float(np.linalg.norm(bounds[1] - bounds[0]))
+    reach = float(max(np.abs(bounds[0]).max(), np.abs(bounds[1]).max()))
+    step = float(np.spacing(np.float32(reach)))
+    if size > 0 and step > 1e-4 * size:
+        out.warn("FloatPrecision", f"points lie up to {reach:.3g} from the origin, where float32 resolves only "
+                 f"{step:.3g} ({step / size:.2g} of the prim's size): author them near the origin and place the "
+                 "prim with its transform", "points")
+    if widths is not None and widths.size and size > 0 and float(widths.max()) > size:
+        out.warn("WidthsWiderThanPrim", f"{int((widths > size).sum())} width(s) up to {float(widths.max()):.3g}, "
+                 f"wider than the prim itself ({size:.3g} across): widths are diameters in scene units", "widths")
 
 
 def check_curves(prim: Usd.Prim, time: Usd.TimeCode, out: _Out) -> None:
@@ -294,6 +313,10 @@ def check_curves(prim: Usd.Prim, time: Usd.TimeCode, out: _Out) -> None:
                      "the per-curve array); author vertex widths for interchange", label)
         if resolved is not None and widths_finite:
             widths_values, widths_resolved = wv, resolved
+    else:
+        out.warn("MissingWidths", f"no widths: hairusd draws and bakes it {DEFAULT_WIDTH_SEGMENT_FRACTION:g} x its "
+                 "median segment length wide; other renderers use their own default", "widths")
+    _check_scale(hair, widths_values, out)
     found = attr_or_primvar(tokens.PRIMVARS_NORMALS, tokens.NORMALS)
     if found:
         label, values, interp, authored = found
