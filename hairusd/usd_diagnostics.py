@@ -49,11 +49,14 @@ class _Router:
         from pxr import UsdUtils
 
         self._delegate = UsdUtils.CoalescingDiagnosticDelegate()
-        self._fd = _Fd2Capture()
+        try:
+            self._fd = _Fd2Capture()
+        except OSError:  # no usable fd 2 (stderr closed): nothing to capture
+            self._fd = None
 
     def take(self) -> list[tuple[str, int]]:
-        """(first message, count) per source location, in order of first appearance; then the lines
-        native code wrote to fd 2."""
+        """(first message, count) per source location, in order of first appearance, labelled
+        "usd-core: "; then the lines native code wrote to fd 2, labelled "native stderr: "."""
         groups: dict[tuple, list] = {}
         for d in self._delegate.TakeUncoalescedDiagnostics():
             key = (d.sourceFileName, d.sourceLineNumber, d.sourceFunction, d.diagnosticCodeString)
@@ -61,10 +64,11 @@ class _Router:
                 groups[key][1] += 1
             else:
                 groups[key] = [d.commentary, 1]
-        return [(text, n) for text, n in groups.values()] + self._fd.take()
+        return [(f"usd-core: {text}", n) for text, n in groups.values()] + (self._fd.take() if self._fd else [])
 
     def close(self) -> None:
-        self._fd.close()
+        if self._fd is not None:
+            self._fd.close()
         self._delegate = None  # its destructor removes it from TfDiagnosticMgr
 
 
@@ -107,7 +111,7 @@ class _Fd2Capture:
                 groups[key][1] += 1
             else:
                 groups[key] = [line, 1]
-        return [(text, n) for text, n in groups.values()]
+        return [(f"native stderr: {text}", n) for text, n in groups.values()]
 
     def close(self) -> None:
         if self._stderr is not None:
@@ -120,7 +124,7 @@ class _Fd2Capture:
 
 def _emit(items: list[tuple[str, int]], diagnostics: Diagnostics) -> None:
     for text, n in items[:MAX_LINES]:
-        diagnostics.warn(f"usd-core: {one_line(_NOISE.sub('', text))}" + (f" ({n} times)" if n > 1 else ""))
+        diagnostics.warn(one_line(_NOISE.sub('', text)) + (f" ({n} times)" if n > 1 else ""))
     rest = sum(n for _, n in items[MAX_LINES:])
     if rest:
         diagnostics.warn(f"usd-core: {rest} more diagnostic(s) from {len(items) - MAX_LINES} other place(s) "

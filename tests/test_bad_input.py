@@ -418,3 +418,25 @@ def test_converted_hair_file_with_nonfinite_colours_renders_finite_pixels(tmp_pa
     px = exr_pixels(tmp_path / "o.exr")
     assert np.isfinite(px).all() and px[..., 3].sum() > 0
     assert [ln for ln in stderr_lines(err) if "displayColor" in ln and "clamped" in ln]
+
+
+def test_native_writes_to_stderr_become_counted_hairusd_lines(capfd):
+    """What C++ writes to fd 2 itself (Arch's "failed call to posix_madvise" on a damaged crate file) is
+    re-issued as hairusd warnings, repeats that differ only in numbers counted; Python's own stderr
+    lines still go straight out."""
+    import os
+    import sys
+
+    from hairusd.errors import Diagnostics
+    from hairusd.usd_diagnostics import drain, routed
+
+    diag = Diagnostics(echo=False)
+    capfd.readouterr()
+    with routed():
+        for i in range(3):
+            os.write(2, f"failed call to posix_madvise({1000 + i}, 4096)ret=12, errno=25\n".encode())
+        print("hairusd: warning: our own line", file=sys.stderr)
+        drain(diag)
+    err = capfd.readouterr().err
+    assert err == "hairusd: warning: our own line\n"
+    assert diag.lines == ["warning: native stderr: failed call to posix_madvise(1000, 4096)ret=12, errno=25 (3 times)"]
