@@ -25,10 +25,11 @@ import threading
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from pxr import Usd, UsdGeom, UsdValidation, Vt
+from pxr import Tf, Usd, UsdGeom, UsdValidation, Vt
 
 import hairusd  # noqa: F401  (schema first)
 from hairusd import _core, tokens
+from hairusd.errors import InputError
 from hairusd.scene.prims import BASES, CURVE_TYPES, WRAPS, HairPrim, Primvar
 from hairusd.scene.validate import (DEFAULT_WIDTH_SEGMENT_FRACTION, PrimvarSizes, object_bounds,
                                     resolve_interpolation)
@@ -463,7 +464,7 @@ def _finding(err) -> Finding:
 
 def validate_stage(stage: Usd.Stage, time: Usd.TimeCode | None = None, builtins: bool = True) -> Report:
     """Run the BasisCurves checker (and usd-core's fitting built-ins) over a stage."""
-    from hairusd.stage.reader import default_time
+    from hairusd.stage.reader import _usd_error_text, default_time
 
     ours = register_validator()
     reg = UsdValidation.ValidationRegistry()
@@ -479,10 +480,13 @@ def validate_stage(stage: Usd.Stage, time: Usd.TimeCode | None = None, builtins:
                         if p.IsA(UsdGeom.BasisCurves)]
         if proto_curves:
             errors += list(UsdValidation.ValidationContext([ours]).Validate(proto_curves))
+        n_curves = sum(1 for p in stage.Traverse() if p.IsA(UsdGeom.BasisCurves)) + len(proto_curves)
+    except Tf.ErrorException as exc:  # a stage usd-core cannot even traverse (a corrupt crate file)
+        root = stage.GetRootLayer()
+        raise InputError(f"{root.realPath or root.identifier}: cannot read: {_usd_error_text(exc)}") from None
     finally:
         _state["time"] = None
         _lock.release()
-    n_curves = sum(1 for p in stage.Traverse() if p.IsA(UsdGeom.BasisCurves)) + len(proto_curves)
     findings = [_finding(e) for e in errors if not e.HasNoError()]
     for proto in stage.GetPrototypes():
         instances = [str(p.GetPath()) for p in proto.GetInstances()]

@@ -27,7 +27,7 @@ from hairusd.convert import cyhair
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 REPO = Path(__file__).resolve().parents[1]
-SEEDS = range(int(__import__("os").environ.get("HAIRUSD_FUZZ_SEEDS", 24)))
+SEEDS = range(int(__import__("os").environ.get("HAIRUSD_FUZZ_SEEDS", 40)))
 COMMANDS = {
     "info": lambda stage, out: ["info", stage],
     "validate": lambda stage, out: ["validate", stage],
@@ -131,7 +131,6 @@ def originals(tmp_path_factory):
 
 # -- the mutators -------------------------------------------------------------------------------------------
 _NUMBER = re.compile(rb"-?\d+(?:\.\d+)?(?:e-?\d+)?")
-_TYPES = (b"point3f[]", b"float[]", b"int[]", b"color3f[]", b"texCoord2f[]")
 
 
 def mutate_text(data: bytes, rng: random.Random) -> tuple[str, bytes]:
@@ -145,9 +144,10 @@ def mutate_text(data: bytes, rng: random.Random) -> tuple[str, bytes]:
         new = (rng.choice([b"nan", b"inf", b"-inf", b"1e38", b"-1e38"]) if kind == "nonfinite"
                else str(rng.choice([0, -1, 1, 2, 3, 7, 1000, 2 ** 31 - 1, -2 ** 31])).encode())
         return kind, data[:a] + new + data[b:]
-    if kind == "type" and any(t in data for t in _TYPES):
-        old = rng.choice([t for t in _TYPES if t in data])
-        return kind, data.replace(old, rng.choice([b"int[]", b"string[]", b"float[]", b"double3[]", b"bool"]), 1)
+    spots = [m.span() for m in re.finditer(rb"\b(?:point3f|float|int|color3f|texCoord2f|float3|double3)\[\]", data)]
+    if kind == "type" and spots:  # one typed attribute of any prim (curves, mesh, camera) given another type
+        a, b = rng.choice(spots)
+        return kind, data[:a] + rng.choice([b"int[]", b"string[]", b"float[]", b"double3[]", b"bool", b"token"]) + data[b:]
     if kind == "interpolation":
         spots = [m.span(1) for m in re.finditer(rb'interpolation = "(\w*)"', data)]
         if spots:

@@ -20,9 +20,6 @@ from pxr import Sdf, Tf, Usd, UsdGeom, UsdLux, UsdRender
 import hairusd  # noqa: F401  (registers the schema before any stage opens)
 from hairusd import tokens
 from hairusd.errors import Diagnostics, InputError
-from hairusd.scene.validate import MAX_DISPLAY_COLOR
-from hairusd.stage.layer_guard import guard_text_layers
-from hairusd.usd_diagnostics import discard, drain, one_line
 from hairusd.scene.prims import (
     BASES,
     CURVE_TYPES,
@@ -36,13 +33,11 @@ from hairusd.scene.prims import (
     RenderProductRecord,
     RenderSettingsRecord,
 )
+from hairusd.scene.validate import MAX_DISPLAY_COLOR
+from hairusd.stage.layer_guard import guard_text_layers
+from hairusd.usd_diagnostics import discard, drain, one_line
 
 RENDERED_PURPOSES = ("default", "render")
-
-
-class _SkipPrim(Exception):
-    """A prim found unusable while it is read (after its one warning line)."""
-
 _LIGHT_KINDS = {
     "DistantLight": "distant",
     "SphereLight": "sphere",
@@ -52,6 +47,10 @@ _LIGHT_KINDS = {
     "DomeLight_1": "dome",
     "CylinderLight": "cylinder",
 }
+
+
+class _SkipPrim(Exception):
+    """A prim found unusable while it is read (after its one warning line)."""
 
 
 def open_stage(path: str | os.PathLike) -> Usd.Stage:
@@ -546,6 +545,15 @@ def is_closed(triangles: np.ndarray) -> bool:
 
 
 def read_mesh(prim: Usd.Prim, time, to_world, diagnostics: Diagnostics) -> MeshPrim | None:
+    try:
+        return _read_mesh(prim, time, to_world, diagnostics)
+    except (TypeError, ValueError):  # a type-mismatched attribute: strings, or values that are not 3-vectors
+        diagnostics.bad_prim(_source_of(prim), str(prim.GetPath()), "points/faceVertexCounts/faceVertexIndices/"
+                             "displayColor do not hold numeric arrays of the right shape")
+        return None
+
+
+def _read_mesh(prim: Usd.Prim, time, to_world, diagnostics: Diagnostics) -> MeshPrim | None:
     mesh = UsdGeom.Mesh(prim)
     path, source = str(prim.GetPath()), _source_of(prim)
     points = _np(mesh.GetPointsAttr().Get(time), np.float32)
