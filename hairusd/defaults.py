@@ -97,3 +97,8 @@ SELF_SHADOW_SCALE = float(_hair_api.value(tokens.SELF_SHADOW_SCALE))
 # HairAPI's primvars and the interpolation the schema gives them
 HAIR_API_INTERPOLATION = {name: str(_hair_api.metadata(name, "interpolation"))
                           for name in (tokens.HAIRTYPE, tokens.SELF_SHADOW_NORMAL, tokens.SELF_SHADOW_DEPTH)}
+
+
+# displayColor and HairType colours are albedos: beyond this a value is not a colour but a broken one
+# (1e38 overflows the shading); such values are clamped with a warning
+MAX_DISPLAY_COLOR = 1000.0

@@ -18,12 +18,15 @@ from hairusd.prims import HairPrim, LightPrim, MeshPrim
 from hairusd.render.skin_shadow import skin_self_shadow
 from hairusd.render.view import View
 from hairusd.scene.primvars import per_curve
+from hairusd.scene.validate import object_bounds, sample_rows, transform_width_scale
 
 LIGHT_CODES = {"distant": 0, "sphere": 1, "rect": 2, "disk": 3, "dome": 4, "cylinder": 1}
 # a prim's own shading, for curves without a hairtype: the schema's HairType fallbacks (the core takes
 # them from here: it has no defaults of its own)
 PRIM_SHADING = dict(diffuse=HAIR_TYPE.diffuse, specular=HAIR_TYPE.specular, exponent=HAIR_TYPE.specular_exponent,
                     specular_color=tuple(HAIR_TYPE.specular_color), shadow_density=HAIR_TYPE.shadow_density)
+# hair whose median on-screen width is below this renders as a faint ghost: hint at --min-width
+THIN_HAIR_PX = 0.05
 
 
 @dataclass
@@ -267,6 +270,8 @@ class HairRenderDelegate:
         self.stats = {"hairs_total": 0, "hairs_rendered": 0, "hairs_occluded": 0, "hairs_occluded_early": 0, "segments": 0, "samples": 0,
                       "self_shadow": {"bake": 0, "skin": 0, "none": 0}}  # prims by the method they got
         self.times = {"tessellate": 0.0, "meshes": 0.0, "raster": 0.0}
+        self.diagnostics = None  # set by the caller (render_scene) to report through
+        self._thin = []  # (curves, median width in pixels, prim path) of prims far below a pixel wide
 
     def sync_lights(self, lights: list[LightPrim], diagnostics=None) -> None:
         self.lights = camera_space_lights(lights, self.view)
@@ -324,14 +329,42 @@ class HairRenderDelegate:
         options = _core.TessellateOptions(tolerance_px=opt.tolerance_px, max_piece_px=opt.max_piece_px,
                                           min_width_px=min_w, adaptive=opt.adaptive,
                                           fixed_subdivisions=opt.fixed_subdivisions)
+        batch.width_scale = float(transform_width_scale(hair))  # the transform's scale, as the bake applies it
         st = _core.tessellate(self.ribbons, batch, self.view.core_params(), core_lights(self.lights), options,
                               shadow_volume=self.shadow_volume, occluder=occluder)
+        self._note_thin(hair, to_camera)
         self.stats["hairs_rendered"] += st.curves_drawn
         self.stats["hairs_occluded"] += st.curves_occluded
         self.stats["hairs_occluded_early"] += st.curves_occluded_early
         self.stats["segments"] += st.segments
         self.stats["samples"] += st.samples
         self.times["tessellate"] += time.perf_counter() - t0
+
+    def _note_thin(self, hair: HairPrim, to_camera: np.ndarray) -> None:
+        """Estimate the prim's median on-screen hair width (its median width at its centre's depth) and
+        remember prims far below a pixel, for the --min-width hint (execute)."""
+        if self.options.min_width_px > 0 or hair.widths is None or hair.widths.values.size == 0:
+            return
+        widths = sample_rows(hair.widths.values.reshape(-1))
+        widths = widths[np.isfinite(widths) & (widths > 0)]
+        bounds = object_bounds(hair)
+        if not widths.size or bounds is None:
+            return
+        centre = np.append(0.5 * (bounds[0] + bounds[1]), 1.0) @ to_camera
+        depth = 1.0 if self.view.ortho else -float(centre[2])
+        if depth <= 0:
+            return
+        px = float(np.median(widths)) * float(transform_width_scale(hair)) * self.view.sx / depth
+        if px < THIN_HAIR_PX:
+            self._thin.append((hair.curve_count, px, hair.path))
+
+    def _thin_hair_hint(self) -> None:
+        thin = sum(c for c, _, _ in self._thin)
+        if self.diagnostics is None or not thin or 2 * thin <= self.stats["hairs_total"]:
+            return
+        count, px, path = max(self._thin)
+        self.diagnostics.warn(f"most hair is far below a pixel wide ({count} hairs of {path} about {px:.2g} px): "
+                              "it renders faint; --min-width 1 draws it a pixel wide, fainter in proportion")
 
     def sync_meshes(self, meshes: list[MeshPrim]) -> None:
         """Project and Lambert-shade all mesh triangles (vectorised over triangles)."""
@@ -374,6 +407,7 @@ class HairRenderDelegate:
         self.times["meshes"] += time.perf_counter() - t0
 
     def execute(self) -> FrameResult:
+        self._thin_hair_hint()
         t0 = time.perf_counter()
         opt = self.options
         raster = _core.RasterOptions(tile=opt.tile, early_termination=opt.early_termination, binning=opt.binning)

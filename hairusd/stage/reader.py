@@ -9,6 +9,7 @@ only what it cannot read at all.
 """
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -22,7 +23,6 @@ from hairusd.errors import Diagnostics, InputError
 from hairusd.prims import (
     BASES,
     CURVE_TYPES,
-    INTERPOLATIONS,
     WRAPS,
     CameraPrim,
     HairPrim,
@@ -33,6 +33,8 @@ from hairusd.prims import (
     RenderProductRecord,
     RenderSettingsRecord,
 )
+from hairusd.stage.layer_guard import guard_text_layers
+from hairusd.usd_diagnostics import discard, drain, one_line
 
 RENDERED_PURPOSES = ("default", "render")
 _LIGHT_KINDS = {
@@ -46,6 +48,10 @@ _LIGHT_KINDS = {
 }
 
 
+class _SkipPrim(Exception):
+    """A prim found unusable while it is read (after its one warning line)."""
+
+
 def open_stage(path: str | os.PathLike) -> Usd.Stage:
     """Open a stage file, or raise InputError with one line saying why not."""
     path = os.fspath(path)
@@ -55,19 +61,64 @@ def open_stage(path: str | os.PathLike) -> Usd.Stage:
         raise InputError(f"{path}: is a directory, not a USD stage")
     if not os.access(path, os.R_OK):
         raise InputError(f"{path}: not readable (permission denied)")
+    guard_text_layers(path)
     try:
         stage = Usd.Stage.Open(path)
     except Tf.ErrorException as exc:
-        raise InputError(f"{path}: cannot open as a USD stage: {_usd_error_text(exc)}") from None
+        raise InputError(f"{path}: cannot open as a USD stage: {usd_error_text(exc)}") from None
     if stage is None:
         raise InputError(f"{path}: cannot open as a USD stage")
+    _check_sublayers(stage.GetRootLayer())
     return stage
 
 
-def _usd_error_text(exc: Exception) -> str:
-    """The human part of a Tf error: drop the 'Error in ... at line N in file F :' prefix."""
-    first = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "unreadable")
-    return first.split(" : ", 1)[-1].strip() if " : " in first else first
+def _check_sublayers(layer: Sdf.Layer, seen: set | None = None) -> None:
+    """Raise InputError when a sublayer that exists could not be read (usd-core only warns and composes
+    the stage without it: an empty image, 'no hair'). A missing sublayer stays usd-core's warning."""
+    seen = set() if seen is None else seen
+    for sub in layer.subLayerPaths:
+        resolved = Sdf.ComputeAssetPathRelativeToLayer(layer, sub)
+        if not resolved or resolved in seen:
+            continue
+        seen.add(resolved)
+        found = Sdf.Layer.Find(resolved)
+        if found is None:
+            if not os.path.exists(resolved):
+                continue
+            try:
+                found = Sdf.Layer.FindOrOpen(resolved)
+                why = "unreadable"
+            except Tf.ErrorException as exc:
+                why = usd_error_text(exc)
+            if found is None:
+                discard()  # usd-core's "Could not load sublayer" warning: the line below says it
+                raise InputError(f"{layer.realPath or layer.identifier}: sublayer {sub} could not be read: {why}")
+        _check_sublayers(found, seen)
+
+
+def usd_error_text(exc: Exception) -> str:
+    """The human part of a Tf error, on one line and cut short: drop the 'Error in ... at line N in
+    file F :' prefix (a type-mismatched array's message quotes the whole array: MBs)."""
+    try:
+        text = str(exc)
+    except UnicodeDecodeError:  # usd-core's message quotes the file's bytes, which are not UTF-8
+        return "the file holds bytes that are not UTF-8 text (a damaged or binary file?)"
+    first = next((ln.strip() for ln in text.splitlines() if ln.strip()), "unreadable")
+    return one_line(first.split(" : ", 1)[-1].strip() if " : " in first else first)
+
+
+def _reading(method):
+    """A scene-index read that turns a value usd-core cannot decode (a corrupt crate file: a range
+    out of bounds, an LZ4 error) into one line naming the stage, and routes usd-core's warnings."""
+    @functools.wraps(method)
+    def read(self, *args):
+        try:
+            return method(self, *args)
+        except Tf.ErrorException as exc:
+            raise InputError(f"{self.stage_path}: cannot read: {usd_error_text(exc)}") from None
+        finally:
+            drain(self.diagnostics)
+    return read
 
 
 def default_time(stage: Usd.Stage) -> Usd.TimeCode:
@@ -109,6 +160,9 @@ class StageSceneIndex:
     diagnostics: Diagnostics = field(default_factory=Diagnostics)
     purposes: tuple[str, ...] = RENDERED_PURPOSES
 
+    def __post_init__(self):
+        drain(self.diagnostics)  # what usd-core said while the stage opened
+
     @property
     def stage_path(self) -> str:
         return self.stage.GetRootLayer().realPath or self.stage.GetRootLayer().identifier
@@ -127,6 +181,7 @@ class StageSceneIndex:
         return UsdGeom.XformCache(self.time)
 
     @cached_property
+    @_reading
     def _prims(self) -> dict[str, list[Usd.Prim]]:
         found: dict[str, list[Usd.Prim]] = {
             "curves": [], "mesh": [], "camera": [], "light": [], "settings": [], "instancer": []}
@@ -162,6 +217,7 @@ class StageSceneIndex:
         return self._hair
 
     @cached_property
+    @_reading
     def _hair(self) -> list[HairPrim]:
         out: list[HairPrim] = []
         for prim in self._prims["curves"]:
@@ -179,12 +235,21 @@ class StageSceneIndex:
         return {}
 
     def _read_curves(self, prim: Usd.Prim, to_world, prototype_key: str | None = None) -> HairPrim | None:
+        try:
+            return self._read_curves_data(prim, to_world, prototype_key)
+        except _SkipPrim:  # (its one warning line is out)
+            return None
+        except Tf.ErrorException as exc:  # a value usd-core cannot decode (a corrupt crate file, ...)
+            raise InputError(f"{_source_of(prim)}: {prim.GetPath()}: cannot read: {usd_error_text(exc)}") from None
+
+    def _read_curves_data(self, prim: Usd.Prim, to_world, prototype_key: str | None) -> HairPrim | None:
         curves = UsdGeom.BasisCurves(prim)
         path = str(prim.GetPath())
         source = _source_of(prim)
         t = self.time
-        points = _np(curves.GetPointsAttr().Get(t), np.float32)
-        counts = _np(curves.GetCurveVertexCountsAttr().Get(t), np.int32)
+        points = self._typed(curves.GetPointsAttr().Get(t), np.float32, source, path, "points", 3)
+        counts = self._typed(curves.GetCurveVertexCountsAttr().Get(t), np.int32, source, path,
+                             "curveVertexCounts", 1)
         if counts is None or counts.size == 0:
             if points is not None and len(points):
                 self.diagnostics.bad_prim(source, path, "points but no curveVertexCounts")
@@ -291,14 +356,46 @@ class StageSceneIndex:
                     out.append(copy)
         return out
 
+    def _typed(self, value, dtype, source: str, path: str, label: str, width: int) -> np.ndarray | None:
+        """An attribute's value as a numeric array of rows of ``width``; the prim is skipped (one
+        warning) when the value is not numeric or not made of such rows (a type-mismatched attribute)."""
+        try:
+            arr = _np(value, dtype)
+        except (TypeError, ValueError):
+            arr = None
+            ok = False
+        else:
+            ok = arr is None or (arr.dtype.kind in "fiu" and (arr.ndim == 0 and width == 1
+                                                              or arr.size % width == 0))
+        if not ok:
+            self.diagnostics.bad_prim(source, path, f"{label} holds {type(value).__name__} values, not "
+                                      f"{'numbers' if width == 1 else f'{width}-vectors'}")
+            raise _SkipPrim
+        return arr
+
     def _primvar(self, api: UsdGeom.PrimvarsAPI, name: str, dtype) -> Primvar | None:
         pv = api.GetPrimvar(name[len("primvars:"):] if name.startswith("primvars:") else name)
         if not pv or not pv.HasAuthoredValue():
             return None
+        prim = api.GetPrim()
+        if pv.IsIndexed():  # usd-core's ComputeFlattened only warns (two lines) on indices out of range
+            indices = np.asarray(pv.GetIndices(self.time))
+            raw = pv.Get(self.time)
+            n = 0 if raw is None else len(raw) if hasattr(raw, "__len__") else 1
+            if indices.size and (int(indices.min()) < 0 or int(indices.max()) >= n):
+                self.diagnostics.bad_prim(_source_of(prim), str(prim.GetPath()),
+                                          f"{name} indices reach {int(indices.min())}..{int(indices.max())} but "
+                                          f"there are {n} values")
+                raise _SkipPrim
         values = pv.ComputeFlattened(self.time)
         if values is None:
             return None
-        arr = _np(values, dtype)
+        try:
+            arr = _np(values, dtype)
+        except (TypeError, ValueError):
+            self.diagnostics.bad_prim(_source_of(prim), str(prim.GetPath()),
+                                      f"{name} holds {type(values).__name__} values, not numbers")
+            raise _SkipPrim from None
         if arr.ndim == 0:
             arr = arr.reshape(1)
         return Primvar(name, arr, str(pv.GetInterpolation()), bool(pv.HasAuthoredInterpolation()))
@@ -322,7 +419,7 @@ class StageSceneIndex:
             return None
         authored = attr.HasMetadata("interpolation")
         interp = str(attr.GetMetadata("interpolation")) if authored else "vertex"
-        return Primvar(attr_name, arr, interp if interp in INTERPOLATIONS else "vertex", authored)
+        return Primvar(attr_name, arr, interp, authored)  # (scene.validate rejects an unknown interpolation)
 
     def _hair_type(self, path: Sdf.Path, source: str, hair_path: str) -> HairType | None:
         key = str(path)
@@ -342,6 +439,7 @@ class StageSceneIndex:
         return self._meshes
 
     @cached_property
+    @_reading
     def _meshes(self) -> list[MeshPrim]:
         out = []
         for prim in self._prims["mesh"]:
@@ -353,12 +451,15 @@ class StageSceneIndex:
         return out
 
     # -- sprims --------------------------------------------------------------------
+    @_reading
     def cameras(self) -> list[CameraPrim]:
         return [read_camera(p, self.time) for p in self._prims["camera"]]
 
+    @_reading
     def lights(self) -> list[LightPrim]:
         return [read_light(p, self.time, self._xform_cache.GetLocalToWorldTransform(p)) for p in self._prims["light"]]
 
+    @_reading
     def render_settings(self) -> list[RenderSettingsRecord]:
         default = UsdRender.Settings.GetStageRenderSettings(self.stage)
         default_path = str(default.GetPath()) if default else None
@@ -393,8 +494,21 @@ def read_hair_type(prim: Usd.Prim, time, diagnostics: Diagnostics) -> HairType:
     for field in ("color", "opacity"):  # an empty array of samples: the fallback's
         if np.size(values[field]) == 0:
             values[field] = getattr(fallback, field)
+    values["color"] = _in_range(np.asarray(values["color"], np.float32).reshape(-1, 3), defaults.MAX_DISPLAY_COLOR, 0.0,
+                                "color", prim, diagnostics)
+    values["opacity"] = _in_range(np.asarray(values["opacity"], np.float32).reshape(-1), 1.0, 1.0, "opacity",
+                                  prim, diagnostics)
     return HairType.from_values(str(prim.GetPath()), values, lambda n: maps(tokens.HT_COLOR_MAPS, n),
                                 lambda n: maps(tokens.HT_OPACITY_MAPS, n))
+
+
+def _in_range(values: np.ndarray, hi: float, nan: float, label: str, prim: Usd.Prim, diagnostics) -> np.ndarray:
+    """A HairType's colour or opacity samples within 0..hi (NaN -> nan), with one warning where not."""
+    if values.size == 0 or (float(values.min()) >= 0.0 and float(values.max()) <= hi):
+        return values
+    diagnostics.warn(f"{_source_of(prim)}: {prim.GetPath()}: {label} samples are NaN, inf or outside 0..{hi:g}; "
+                     "clamped")
+    return np.clip(np.nan_to_num(values, nan=nan, posinf=hi, neginf=0.0), 0.0, hi).astype(np.float32)
 
 
 def triangulate(face_counts: np.ndarray, face_indices: np.ndarray) -> np.ndarray:
@@ -422,6 +536,15 @@ def is_closed(triangles: np.ndarray) -> bool:
 
 
 def read_mesh(prim: Usd.Prim, time, to_world, diagnostics: Diagnostics) -> MeshPrim | None:
+    try:
+        return _read_mesh(prim, time, to_world, diagnostics)
+    except (TypeError, ValueError):  # a type-mismatched attribute: strings, or values that are not 3-vectors
+        diagnostics.bad_prim(_source_of(prim), str(prim.GetPath()), "points/faceVertexCounts/faceVertexIndices/"
+                             "displayColor do not hold numeric arrays of the right shape")
+        return None
+
+
+def _read_mesh(prim: Usd.Prim, time, to_world, diagnostics: Diagnostics) -> MeshPrim | None:
     mesh = UsdGeom.Mesh(prim)
     path, source = str(prim.GetPath()), _source_of(prim)
     points = _np(mesh.GetPointsAttr().Get(time), np.float32)
