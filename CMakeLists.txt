@@ -41,6 +41,10 @@ endif()
 target_link_libraries(_core PRIVATE hairusd_core_lib)
 install(TARGETS _core LIBRARY DESTINATION hairusd)
 
+# The console script's entry point sits beside the package: it blocks SIGINT and SIGTERM before
+# `import hairusd` (usd-core's import) can be interrupted (hairusd_launch.py).
+install(FILES hairusd_launch.py DESTINATION .)
+
 # The codeless schema plugin ships inside the package.
 install(FILES schemas/schema.usda schemas/generatedSchema.usda schemas/plugInfo.json
         DESTINATION hairusd/schemas)

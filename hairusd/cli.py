@@ -7,11 +7,13 @@ usage, 1 for an internal fault; --debug shows the traceback.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import traceback
 
-from hairusd.errors import Diagnostics, InputError
+from hairusd import __version__
+from hairusd.errors import Diagnostics, InputError, WriteError
 
 
 def _frames(text: str) -> tuple[float, float]:
@@ -22,47 +24,118 @@ def _frames(text: str) -> tuple[float, float]:
         raise argparse.ArgumentTypeError(f"expected A:B, got '{text}'") from None
 
 
+def positive_int(text: str) -> int:
+    """A count or a size: a whole number of at least 1 (every such option is checked the same way)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """A tolerance, a density, a width, a scale: a finite number above 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
+    if not (value >= 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {text}")
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors on one line, like every other error: what is wrong, and where the help is."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _version() -> str:
+    from pxr import Usd
+
+    return f"hairusd {__version__} (usd-core {'.'.join(map(str, Usd.GetVersion()[1:]))})"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hairusd", description="Hair and fur for USD stages.")
+    from hairusd.preview.viewer import DEFAULT_SIZE
+    from hairusd.render.view import DEFAULT_RESOLUTION
+
+    parser = _Parser(prog="hairusd", description="Hair and fur for USD stages.")
+    parser.add_argument("--version", action="version", version=_version())
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    # --debug after the command too; SUPPRESS keeps the value given before it
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("info", help="what the stage holds: hair prims, cameras, lights, render settings")
+    def command(name: str, help: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=help, parents=[common])
+
+    p = command("info", "what the stage holds: hair prims, cameras, lights, render settings")
     p.add_argument("stage")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--frame", type=float, help="time code to read (default: start frame)")
     p.add_argument("--strict", action="store_true", help="a bad prim is an error, not a warning")
 
-    p = sub.add_parser("bake", help="bake voxel self-shadow normals and depths into the stage")
+    p = command("bake", "bake voxel self-shadow normals and depths into the stage")
     p.add_argument("stage")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--output", metavar="LAYER", help="write a new root layer that sublayers the original")
     g.add_argument("--in-place", action="store_true", help="write into the stage's root layer")
-    p.add_argument("--resolution", type=int, help="voxels on the longest axis (default: from point density)")
-    p.add_argument("--directions", type=int, default=64, help="escape directions per voxel (default 64)")
+    p.add_argument("--resolution", type=positive_int, metavar="N",
+                   help="voxels on the longest axis (default: from point density)")
+    p.add_argument("--directions", type=positive_int, default=64, metavar="K",
+                   help="escape directions per voxel (default 64)")
     p.add_argument("--frames", type=_frames, metavar="A:B", help="bake frames A..B as time samples")
-    p.add_argument("--json-stats", metavar="FILE")
-    p.add_argument("--strict", action="store_true")
+    p.add_argument("--json-stats", metavar="FILE", help="write the bake's figures and timings as JSON to FILE")
+    p.add_argument("--strict", action="store_true", help="a bad prim is an error, not a warning")
+    p.add_argument("--allow-read-only", action="store_true",
+                   help="write a layer whose file is read-only (mode bits without w, e.g. chmod 444), keeping "
+                        "its mode (default: refuse)")
 
-    p = sub.add_parser("render", help="render the stage's hair to OpenEXR (+ PNG)")
+    p = command("render", "render the stage's hair to OpenEXR (+ PNG)")
     p.add_argument("stage", nargs="?", help="stage to render (default: the bundled sample stage)")
-    p.add_argument("-o", "--output", metavar="OUT.exr")
-    p.add_argument("--camera", metavar="PRIM")
-    p.add_argument("--settings", metavar="PRIM")
-    p.add_argument("--resolution", type=int, nargs=2, metavar=("W", "H"))
-    p.add_argument("--spp", type=int, help="samples per pixel (default 1: coverage is analytic; N > 1 "
-                   "supersamples ceil(sqrt(N))^2 and box-filters)")
-    p.add_argument("--tolerance", type=float, metavar="PX",
+    p.add_argument("-o", "--output", metavar="OUT",
+                   help="OUT.exr writes OUT.exr and its sRGB preview OUT.png; OUT.png writes the PNG alone "
+                        "(default: the render product's name, else STAGE.exr)")
+    p.add_argument("--camera", metavar="PRIM",
+                   help="the Camera prim to render through (default: the render settings' camera, else the "
+                        "stage's first camera, else one framing all hair)")
+    p.add_argument("--settings", metavar="PRIM",
+                   help="the RenderSettings prim to use (default: the stage's renderSettingsPrimPath, else its "
+                        "first)")
+    p.add_argument("--resolution", type=positive_int, nargs=2, metavar=("W", "H"),
+                   help="image size in pixels (default: the render settings' resolution, else "
+                        f"{DEFAULT_RESOLUTION[0]} {DEFAULT_RESOLUTION[1]})")
+    p.add_argument("--spp", type=positive_int, metavar="N",
+                   help="samples per pixel (default 1: coverage is analytic; N > 1 supersamples ceil(sqrt(N))^2 "
+                        "and box-filters)")
+    p.add_argument("--tolerance", type=positive_float, metavar="PX",
                    help="tessellation tolerance: the ribbon stays within PX pixels of the curve (default 0.5)")
     p.add_argument("--reference", action="store_true",
                    help="the slow ground truth: every hair, fine uniform tessellation, exact compositing, "
                         "16 spp, self-shadowing counted through the actual strands")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--frame", type=float)
-    g.add_argument("--frames", type=_frames, metavar="A:B")
+    g.add_argument("--frame", type=float, metavar="F", help="time code to render (default: the stage's start frame)")
+    g.add_argument("--frames", type=_frames, metavar="A:B",
+                   help="render every whole frame from A to B, one file per frame (OUT.0001.exr, ...)")
     p.add_argument("--float", action="store_true", help="32-bit float EXR instead of half")
-    p.add_argument("--json-stats", metavar="FILE")
-    p.add_argument("--strict", action="store_true")
+    p.add_argument("--json-stats", metavar="FILE",
+                   help="write the render's figures (hairs drawn and dropped, segments, timings) as JSON to FILE")
+    p.add_argument("--strict", action="store_true", help="a bad prim is an error, not a warning")
     p.add_argument("--self-shadow", choices=("auto", "bake", "skin", "none"), default="auto",
                    help="self-shadowing: the stage's voxel bake, the skin normal at each root with depth along "
                         "the hair (no bake needed), or none (default auto: the bake where the stage has one)")
@@ -72,34 +145,39 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--no-lod", action="store_true", help="every hair at full count, whatever its screen size")
     g.add_argument("--cull-angles", type=float, nargs=2, metavar=("LO", "HI"),
                    help="culling fades from LO to HI degrees between normal and view (default: per hairtype)")
-    g.add_argument("--lod-density", type=float, metavar="D",
+    g.add_argument("--lod-density", type=positive_float, metavar="D",
                    help="LOD keeps about D hairs through each pixel where they are denser (default 16)")
-    g.add_argument("--min-width", type=float, default=0.0, metavar="PX",
+    g.add_argument("--min-width", type=non_negative_float, default=0.0, metavar="PX",
                    help="widen thinner hair to PX pixels, fainter in proportion (default 0: coverage is analytic)")
 
-    p = sub.add_parser("preview", help="interactive self-shadow and depth-range viewer")
-    p.add_argument("stage")
-    p.add_argument("--screenshot", metavar="OUT.png")
-    p.add_argument("--depth-range", type=float, nargs=2, metavar=("LO", "HI"))
-    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"))
+    p = command("preview", "interactive self-shadow and depth-range viewer")
+    p.add_argument("stage", help="the stage to show (baked, for self-shadowing and depth ranges)")
+    p.add_argument("--screenshot", metavar="OUT.png",
+                   help="render one frame offscreen to OUT.png and exit, instead of opening a window")
+    p.add_argument("--depth-range", type=float, nargs=2, metavar=("LO", "HI"),
+                   help="show the depth view, baked depths from LO (cyan) to HI (red) within 0..1, instead of "
+                        "the self-shadow view towards the light (needs a bake)")
+    p.add_argument("--size", type=positive_int, nargs=2, metavar=("W", "H"),
+                   help="window or screenshot size in pixels (default: the render settings' resolution, else "
+                        f"{DEFAULT_SIZE[0]} {DEFAULT_SIZE[1]})")
 
-    p = sub.add_parser("convert", help="TressFX .tfx / cyHair .hair (or a DCC's USD) to clean BasisCurves")
+    p = command("convert", "TressFX .tfx / cyHair .hair (or a DCC's USD) to clean BasisCurves")
     p.add_argument("input", metavar="IN", help=".tfx (TressFX 3.0/4.0), .hair (cyHair) or a USD stage")
     p.add_argument("output", metavar="OUT", help="the stage to write: .usda, .usdc or .usd")
-    p.add_argument("--meters-per-unit", type=float, metavar="M",
+    p.add_argument("--meters-per-unit", type=positive_float, metavar="M",
                    help="the input's unit in metres (default: 0.01, centimetres, for .tfx and .hair)")
     p.add_argument("--up-axis", choices=("Y", "Z"), type=str.upper,
                    help="the input's up axis (default: Y for .tfx, Z for .hair)")
-    p.add_argument("--width", type=float, metavar="W",
+    p.add_argument("--width", type=positive_float, metavar="W",
                    help="root width (diameter) in scene units: .tfx default 0.0042 (2 x TressFX's fiber radius); "
                         ".hair default: the file's thickness")
-    p.add_argument("--tip-ratio", type=float, metavar="R",
+    p.add_argument("--tip-ratio", type=non_negative_float, metavar="R",
                    help="tip width / root width, linear along the strand (.tfx default 0.463, TressFX's "
                         "thin tip; .hair default: none)")
     p.add_argument("--name", help="name of the default prim (default: from the input file name)")
-    p.add_argument("--json-stats", metavar="FILE")
+    p.add_argument("--json-stats", metavar="FILE", help="write the conversion's figures as JSON to FILE")
 
-    p = sub.add_parser("validate", help="check every BasisCurves prim (and run usd-core's validators)")
+    p = command("validate", "check every BasisCurves prim (and run usd-core's validators)")
     p.add_argument("stage")
     p.add_argument("--json", action="store_true", help="machine-readable report")
     p.add_argument("--frame", type=float, help="time code to check (default: start frame)")
@@ -140,11 +218,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(_command(args.command)(args) or 0)
-    except InputError as exc:
+    except InputError as exc:  # bad input (2), or an output that could not be written (1)
         if args.debug:
             traceback.print_exc()
         print(f"hairusd: error: {exc}", file=sys.stderr)
-        return 2
+        return 1 if isinstance(exc, WriteError) else 2
     except BrokenPipeError:  # output piped into head & co.
         return 0
     except KeyboardInterrupt:
@@ -153,15 +231,22 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # an internal fault: say so on one line
         if args.debug:
             traceback.print_exc()
-        print(f"hairusd: internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
-              file=sys.stderr)
+        print(f"hairusd: internal error: {type(exc).__name__}: {_one_line(str(exc))} "
+              "(rerun with --debug for the traceback)", file=sys.stderr)
         return 1
+
+
+def _one_line(text: str, limit: int = 300) -> str:
+    """A library's message (usd-core's run to several lines of source locations) as one line, cut."""
+    flat = " ".join(text.split())
+    return flat if len(flat) <= limit else flat[:limit - 3] + "..."
 
 
 def run() -> None:
     """The console script: main() with one BLAS thread, then out of the process without tearing it down.
 
-    By then every file is written and closed (the writers are atomic: a temporary file renamed into
+    SIGINT and SIGTERM are taken by ``hairusd.interrupts`` (blocked in every thread since
+    ``hairusd_launch``). By then every file is written and closed (the writers are atomic: a temporary file renamed into
     place), so what is left is freeing the stage, the scene's arrays and the ribbons one object at a
     time: 40-50 ms after a 1M-hair render, for nothing. Output streams are flushed first; atexit
     handlers do not run (none of ours is registered). Tests and other callers use main().
@@ -171,6 +256,9 @@ def run() -> None:
     # are of 3x3 and 4x4 matrices): one BLAS thread, set before the commands first import numpy.
     # 1M-hair render: 2.88 -> 2.75 s wall, 4.84 -> 4.61 s CPU (medians of 6, interleaved)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from hairusd import interrupts
+
+    interrupts.install()  # SIGINT and SIGTERM: one line and out, but never inside a commit
     code = main()
     try:
         sys.stdout.flush()

@@ -1,6 +1,7 @@
 """Errors and warnings as the user sees them: one line naming the file and prim.
 
-``InputError`` is bad input or usage (exit code 2); anything else escaping the
+``InputError`` is bad input or usage (exit code 2); ``WriteError``, an output
+that could not be written (exit code 1, one line); anything else escaping the
 CLI is an internal fault (exit code 1). Warnings about skipped or suspicious
 prims go through ``Diagnostics`` so that the CLI, ``info --json`` and
 ``--json-stats`` report the same lines.
@@ -13,6 +14,11 @@ from dataclasses import dataclass, field
 
 class InputError(Exception):
     """Bad input or usage: the CLI prints the message on one line and exits 2."""
+
+
+class WriteError(InputError):
+    """A file that could not be written though the request was sound (a full disk, an I/O error):
+    one line naming the file, as for bad input, but exit code 1; nothing partial is left."""
 
 
 @dataclass

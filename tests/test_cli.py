@@ -59,11 +59,55 @@ def test_help_lists_the_commands(tmp_path):
         assert re.search(rf"^\s+{command}\b", r.stdout, re.M), command
 
 
-def test_usage_error_exits_2(capsys):
+def test_usage_error_exits_2_with_one_line(capsys):
     rc, _, err = run_here(["info"], capsys)  # missing STAGE
-    assert rc == 2 and "usage" in err
-    rc, _, _ = run_here(["frobnicate"], capsys)
-    assert rc == 2
+    assert rc == 2 and "stage" in one_line(err) and "hairusd info --help" in err
+    rc, _, err = run_here(["frobnicate"], capsys)
+    assert rc == 2 and "frobnicate" in one_line(err)
+
+
+@pytest.mark.parametrize("args", [
+    ["render", "--spp", "0"], ["render", "--spp", "-2"], ["render", "--resolution", "0", "10"],
+    ["render", "--resolution", "10", "-1"], ["render", "--tolerance", "0"], ["render", "--lod-density", "0"],
+    ["render", "--min-width", "-1"], ["render", "--tolerance", "nan"],
+    ["bake", "s.usda", "--resolution", "0"], ["bake", "s.usda", "--directions", "0"],
+    ["preview", "s.usda", "--size", "0", "10"], ["convert", "a.tfx", "b.usda", "--width", "0"],
+    ["convert", "a.tfx", "b.usda", "--meters-per-unit", "-1"], ["convert", "a.tfx", "b.usda", "--tip-ratio", "-1"],
+], ids=lambda a: " ".join(a))
+def test_every_count_and_size_is_checked_the_same_way(args, capsys):
+    # --spp 0 and bake --resolution 0 were accepted while --tolerance 0 and --directions 0 were refused
+    rc, _, err = run_here(args, capsys)
+    option = next(a for a in args if a.startswith("--"))
+    assert rc == 2, err
+    line = one_line(err)
+    assert f"argument {option}" in line and ("at least 1" in line or "positive" in line or "0 or more" in line), line
+
+
+def test_debug_before_or_after_the_command(tmp_path, capsys):
+    missing = tmp_path / "missing.usda"
+    for args in (["--debug", "info", missing], ["info", missing, "--debug"], ["info", "--debug", missing]):
+        rc, _, err = run_here(args, capsys)
+        assert rc == 2 and "Traceback" in err and "no such file" in err, args
+    rc, _, err = run_here(["info", missing], capsys)
+    assert rc == 2 and "Traceback" not in err
+
+
+def test_version(tmp_path):
+    r = run(["--version"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert re.fullmatch(rf"hairusd {re.escape(hairusd.__version__)} \(usd-core [0-9.]+\)", r.stdout.strip())
+
+
+def test_every_option_has_help_text():
+    parser = cli.build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, cli.argparse._SubParsersAction)).choices
+    assert {"info", "bake", "render", "preview", "convert", "validate"} <= set(commands)
+    missing = [f"{name} {action.option_strings[-1]}" for name, p in commands.items() for action in p._actions
+               if action.option_strings and not (action.help and action.help.strip())]
+    assert not missing, missing
+    help_text = commands["render"].format_help()
+    for option in ("--camera", "--settings", "--resolution", "--frame", "--json-stats", "--strict", "--spp"):
+        assert option in help_text
 
 
 # -- info on the shared test data -----------------------------------------------------------------

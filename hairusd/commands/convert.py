@@ -9,10 +9,10 @@ import json
 import os
 import sys
 import time
-from pathlib import Path
 
 from hairusd.convert import read_hair_file
 from hairusd.convert.usd_writer import check_output_path, write_hair_stage
+from hairusd.io import atomic
 
 USD_INPUTS = (".usd", ".usda", ".usdc", ".usdz")
 
@@ -41,5 +41,5 @@ def run(args) -> int:
     print(f"hairusd: converted {stats['curves']} curves ({stats['points']} points, {stats['format']}) "
           f"from {args.input} to {out} in {stats['time_s']['total']:.2f} s", file=sys.stderr)
     if args.json_stats:
-        Path(args.json_stats).write_text(json.dumps(stats, indent=2))
+        atomic.write_text(args.json_stats, json.dumps(stats, indent=2))
     return 0

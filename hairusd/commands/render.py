@@ -17,7 +17,9 @@ from pathlib import Path
 from hairusd import __version__
 from hairusd.commands import frame_list, progress_bar
 from hairusd.errors import Diagnostics, InputError
-from hairusd.io.images import write_exr_and_png
+from hairusd.commands.checks import check_view_prims
+from hairusd.io import atomic
+from hairusd.io.images import render_outputs, write_images
 from hairusd.render.delegate import RenderOptions
 from hairusd.render.frame import hair_bounds, prefetch_hairtype_tables, render_scene
 from hairusd.render.reference import REFERENCE_SPP, reference_options, shadow_volume
@@ -34,6 +36,15 @@ def _frame_path(base: str, frame: float | None, many: bool) -> str:
     stem, ext = os.path.splitext(base)
     number = f"{int(frame):04d}" if float(frame).is_integer() else f"{frame:09.3f}"
     return f"{stem}.{number}{ext}"
+
+
+def _output_name(option: str | None, product_name: str | None, stage_path: str) -> str:
+    """-o as given (an .exr, or a .png alone: render_outputs), else the render product's name (as
+    an .exr where it names another type), else the stage's name."""
+    if option:
+        return option
+    out = (product_name and os.path.basename(product_name)) or f"{Path(stage_path).stem}.exr"
+    return out if out.lower().endswith((".exr", ".png")) else os.path.splitext(out)[0] + ".exr"
 
 
 def _peak_rss_mb() -> float:
@@ -60,6 +71,8 @@ def filter_settings(args) -> FilterSettings:
 
 def run(args) -> int:
     stage_path = args.stage or str(default_stage_path())
+    if args.output:
+        render_outputs(args.output)  # a name of another type is refused before the render, not after
     t_open = time.perf_counter()
     stage = open_stage(stage_path)
     t_open = time.perf_counter() - t_open  # counted in the first frame's read (and total)
@@ -88,16 +101,15 @@ def run(args) -> int:
         scene = build_scene(stage, time=frame, diagnostics=diag)
         hair = scene.hair_prims()
         t_read = time.perf_counter() - t0
+        check_view_prims(stage, args.camera, args.settings)
         view = resolve_view(scene.cameras(), scene.render_settings(), diag, args.camera, args.settings,
                             tuple(args.resolution) if args.resolution else None,
                             frame_bounds=hair_bounds(scene) if not scene.cameras() else None)
         if not hair:
             diag.warn(f"{stage_path}: no renderable hair; the image shows meshes only")
-        out = args.output or (view.product_name and os.path.basename(view.product_name)) or \
-            f"{Path(stage_path).stem}.exr"
-        if not out.lower().endswith(".exr"):
-            out = os.path.splitext(out)[0] + ".exr"
+        out = _output_name(args.output, view.product_name, stage_path)
         out = _frame_path(out, frame if frame is not None else 0, len(frames) > 1)
+        exr_path, png_path = render_outputs(out)
         scene = apply_filters(scene, diag, view, settings, options)
         # the hairtype tables do not need the filters: they are built on a thread while the filters'
         # core calls run without the GIL, and render_scene takes them
@@ -134,16 +146,16 @@ def run(args) -> int:
             "hairusd:version": __version__, "hairusd:stage": stage_path, "hairusd:camera": view.camera_path,
             "hairusd:settings": view.settings_path or "", "hairusd:frame": "default" if frame is None else frame,
             "hairusd:time_s": json.dumps({k: round(v, 4) for k, v in times.items()}),
-            "hairusd:tolerance_px": options.tolerance_px,
+            "hairusd:tolerance_px": options.tolerance_px, "hairusd:spp": spp,
         }
         origin = (view.data_window[0], view.data_window[1]) if view.data_window else (0, 0)
-        write_exr_and_png(out, result.rgba, result.depth, result.hair_id, result.transmittance, half=not args.float,
-                          attributes=header, display=(view.width, view.height), origin=origin)
+        written = write_images(exr_path, png_path, result.rgba, result.depth, result.hair_id, result.transmittance,
+                               half=not args.float, attributes=header, display=(view.width, view.height), origin=origin)
         times["write"] = time.perf_counter() - t1
         times["total"] = time.perf_counter() - t0
         stats = {
-            "stage": stage_path, "output": out, "frame": frame, "camera": view.camera_path,
-            "resolution": [view.width, view.height],
+            "stage": stage_path, "output": out, "outputs": written, "frame": frame, "camera": view.camera_path,
+            "resolution": [view.width, view.height], "spp": spp,
             "hairs_total": result.stats["hairs_total"], "hairs_clipped": fstats["hairs_clipped"],
             "hairs_culled": fstats["hairs_culled"], "hairs_lod_dropped": fstats["hairs_lod_dropped"],
             "hairs_rendered": result.stats["hairs_rendered"],
@@ -166,8 +178,8 @@ def run(args) -> int:
         # the stage closes, which would otherwise copy each one still referenced out of the mapping
         # (page by page, each fault a TLB shootdown: 2-3 s of system time at 1M hairs)
         del scene, hair, result, volume
-        print(f"hairusd: wrote {out} ({view.width}x{view.height}, {stats['hairs_rendered']} hairs, "
+        print(f"hairusd: wrote {' and '.join(written)} ({view.width}x{view.height}, {stats['hairs_rendered']} hairs, "
               f"{times['total']:.2f} s)", file=sys.stderr)
     if args.json_stats:
-        Path(args.json_stats).write_text(json.dumps(all_stats[0] if len(all_stats) == 1 else all_stats, indent=2))
+        atomic.write_text(args.json_stats, json.dumps(all_stats[0] if len(all_stats) == 1 else all_stats, indent=2))
     return 0

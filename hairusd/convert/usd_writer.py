@@ -11,7 +11,6 @@ centimetres), a default prim, and HairAPI applied.
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -162,18 +161,21 @@ def new_stage(out: str, root_name: str, meters_per_unit: float, up_axis: str, do
 
 
 def save_atomically(stage: Usd.Stage, out: str) -> None:
-    """Export the stage's root layer to `out` through a temporary file beside it."""
-    directory = os.path.dirname(os.path.abspath(out))
-    fd, tmp = tempfile.mkstemp(prefix=".hairusd-", suffix=os.path.splitext(out)[1], dir=directory)
-    os.close(fd)
-    os.unlink(tmp)  # Sdf creates the file itself
+    """Export the stage's root layer to `out` through a temporary file beside it: a failure (a full
+    disk) is one line naming `out` and leaves nothing behind."""
+    from hairusd.io import atomic
+
+    tmp = atomic.temp_beside(out, create=False)  # Sdf creates the file itself
     try:
-        if not stage.GetRootLayer().Export(tmp):
-            raise InputError(f"{out}: cannot write the stage")
-        os.replace(tmp, out)
+        try:
+            ok = stage.GetRootLayer().Export(tmp)
+        except Tf.ErrorException:  # usd-core's message: several lines of its own source locations
+            ok = False
+        if not ok:
+            raise atomic.library_write_error(out, tmp)
+        atomic.commit([(tmp, out)])
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        atomic.discard(tmp)
 
 
 def hair_curves(hair: HairData, name: str = "Hair") -> CurvesOut:

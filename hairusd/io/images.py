@@ -2,73 +2,83 @@
 
 EXR (OpenEXR's bindings): channels R G B A (premultiplied, linear), Z (depth,
 float), hairId (uint), selfShadow (transmittance, half); the PNG beside it
-(OpenImageIO) is straight-alpha sRGB for a quick look.
+(OpenImageIO) is straight-alpha sRGB for a quick look. Each file goes to a
+temporary (``hairusd.io.atomic``) and the EXR and PNG of one frame are renamed
+into place together; a failed write (a full disk) is one line naming the file.
 """
 from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import errno
 import os
-import tempfile
 
 import numpy as np
 import OpenEXR
 import OpenImageIO as oiio
 
-from hairusd.errors import InputError
+from hairusd.errors import InputError, WriteError
+from hairusd.io import atomic
 
 
-# the process's umask, read once at import (os.umask can only be read by setting it): images get the
-# permissions any new file would, not mkstemp's owner-only 0600
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
-
-
-@contextlib.contextmanager
-def _atomic_file(path: str):
-    """Yields a temporary path beside `path`; renamed onto it when the block succeeds, removed otherwise."""
+def _check_folder(path: str) -> None:
     directory = os.path.dirname(os.path.abspath(path)) or "."
     if not os.path.isdir(directory):
         raise InputError(f"{path}: output folder {directory} does not exist")
     if not os.access(directory, os.W_OK):
         raise InputError(f"{path}: output folder is not writable")
-    stem, ext = os.path.splitext(os.path.basename(path))
-    fd, tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=ext, dir=directory)
-    os.close(fd)
+
+
+@contextlib.contextmanager
+def _temporaries(paths: list[str]):
+    """Yields a temporary beside each path; all renamed onto their paths together when the block
+    succeeds (a killed or failed write leaves none of them, or all), removed otherwise."""
+    for path in paths:
+        _check_folder(path)
+    tmps = []
     try:
-        yield tmp
-        try:
-            os.chmod(tmp, 0o666 & ~_UMASK)
-            os.replace(tmp, path)
-        except OSError as exc:  # e.g. a folder of that name: one clear line, and nothing left behind
-            raise InputError(f"{path}: cannot write: {exc.strerror}") from None
+        for path in paths:
+            tmps.append(atomic.temp_beside(path))
+        yield tmps
+        atomic.commit(list(zip(tmps, paths)))
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        for tmp in tmps:
+            atomic.discard(tmp)
 
 
-def _write(buf_spec: oiio.ImageSpec, pixels: np.ndarray, path: str) -> None:
-    with _atomic_file(path) as tmp:
-        out = oiio.ImageOutput.create(path)
-        if out is None:
-            raise InputError(f"{path}: no image writer for this file type")
-        if not out.open(tmp, buf_spec):
-            raise InputError(f"{path}: cannot write: {out.geterror()}")
-        ok = out.write_image(pixels)
-        err = out.geterror()
-        out.close()
-        if not ok:
-            raise InputError(f"{path}: cannot write: {err}")
+def _write_oiio_to(tmp: str, path: str, spec: oiio.ImageSpec, pixels: np.ndarray) -> None:
+    out = oiio.ImageOutput.create(path)
+    if out is None:
+        raise InputError(f"{path}: no image writer for this file type")
+    if not out.open(tmp, spec):
+        raise _oiio_error(path, tmp, out.geterror())
+    ok = out.write_image(pixels)
+    closed = out.close()  # the last rows and the end of the file are written here
+    err = out.geterror()
+    if not (ok and closed):
+        raise _oiio_error(path, tmp, err)
 
 
-def write_exr(path: str, rgba: np.ndarray, depth: np.ndarray, hair_id: np.ndarray, transmittance: np.ndarray,
-              half: bool = True, attributes: dict | None = None, display: tuple[int, int] | None = None,
-              origin: tuple[int, int] = (0, 0)) -> None:
-    """Scanline EXR, zip: R G B A (half, or float with half=False), Z (float; inf where empty is
-    written as the largest float), hairId (uint: 0 = no hair, else id + 1), selfShadow.
+def _write(spec: oiio.ImageSpec, pixels: np.ndarray, path: str) -> None:
+    """One image through OpenImageIO, atomically (also the preview's screenshot)."""
+    with _temporaries([path]) as tmps:
+        _write_oiio_to(tmps[0], path, spec, pixels)
 
-    Written with the OpenEXR bindings: each channel goes in its own type, prepared in one threaded
-    pass of the core (OpenImageIO's per-channel conversion took 3x as long at 1080p)."""
+
+def _oiio_error(path: str, tmp: str, message: str) -> WriteError:
+    """One line for an image library's failure: disk full where the file system is full, else the
+    library's first line."""
+    if atomic.out_of_space(os.path.dirname(os.path.abspath(path)), os.path.getsize(tmp) if os.path.exists(tmp) else 0):
+        return WriteError(f"{path}: cannot write: {os.strerror(errno.ENOSPC)}")
+    first = next((ln.strip() for ln in str(message).splitlines() if ln.strip()), "write failed")
+    return WriteError(f"{path}: cannot write: {first}")
+
+
+def _exr_parts(rgba: np.ndarray, depth: np.ndarray, hair_id: np.ndarray, transmittance: np.ndarray,
+               half: bool = True, attributes: dict | None = None, display: tuple[int, int] | None = None,
+               origin: tuple[int, int] = (0, 0)) -> tuple[dict, dict]:
+    """The EXR's header and channels: each channel in its own type, prepared in one threaded pass of
+    the core (OpenImageIO's per-channel conversion took 3x as long at 1080p)."""
     h, w = rgba.shape[:2]
     color = np.float16 if half else np.float32
     x0, y0 = origin
@@ -88,31 +98,63 @@ def write_exr(path: str, rgba: np.ndarray, depth: np.ndarray, hair_id: np.ndarra
     channels["Z"] = ch["depth"]  # inf (no surface), or anything not finite, as the largest float
     channels["hairId"] = ch["hair_id"]  # -1 (no hair) -> 0, id -> id + 1
     channels["selfShadow"] = ch["transmittance"].view(color)
+    return header, channels
+
+
+def _write_exr_to(tmp: str, path: str, header: dict, channels: dict) -> None:
     if OpenEXR.global_thread_count() == 0:  # compress the scanline blocks on every core (default: none)
         OpenEXR.set_global_thread_count(os.cpu_count() or 1)
-    with _atomic_file(path) as tmp:
-        try:
-            with OpenEXR.File(header, channels) as exr:
-                exr.write(tmp)
-        except Exception as exc:  # the bindings raise plain exceptions with the library's message
-            raise InputError(f"{path}: cannot write: {exc}") from None
+    try:
+        with OpenEXR.File(header, channels) as exr:
+            exr.write(tmp)
+    except Exception as exc:  # the bindings raise plain exceptions with the library's message
+        raise _oiio_error(path, tmp, str(exc)) from None
+
+
+def write_exr(path: str, rgba: np.ndarray, depth: np.ndarray, hair_id: np.ndarray, transmittance: np.ndarray,
+              **exr_options) -> None:
+    """Scanline EXR, zip: R G B A (half, or float with half=False), Z (float; inf where empty is
+    written as the largest float), hairId (uint: 0 = no hair, else id + 1), selfShadow; options:
+    half, attributes (header), display (size), origin (of the data window)."""
+    write_images(path, None, rgba, depth, hair_id, transmittance, **exr_options)
+
+
+def render_outputs(path: str) -> tuple[str | None, str]:
+    """What ``-o`` names: ``OUT.exr`` is the EXR and its sRGB preview ``OUT.png`` beside it; ``OUT.png``
+    is the PNG alone. Returns (EXR path or None, PNG path)."""
+    stem, ext = os.path.splitext(path)
+    if ext.lower() == ".exr":
+        return path, stem + ".png"
+    if ext.lower() == ".png":
+        return None, path
+    raise InputError(f"{path}: the output must be an .exr (written with a .png beside it) or a .png file")
+
+
+def write_images(exr_path: str | None, png_path: str | None, rgba: np.ndarray, depth: np.ndarray,
+                 hair_id: np.ndarray, transmittance: np.ndarray, **exr_options) -> list[str]:
+    """The EXR and/or the sRGB PNG, each to a temporary, then both renamed into place together: a
+    failed or killed render leaves neither (or, past the renames, both). Written at the same time:
+    both libraries release the GIL while they compress, so the PNG's zlib runs on its own thread
+    beside OpenEXR's (``tools/phase_bench.py --phase write``). Returns the paths written."""
+    paths = [p for p in (exr_path, png_path) if p]
+    with _temporaries(paths) as tmps:
+        with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+            png = pool.submit(_write_oiio_to, tmps[-1], png_path, *_png_parts(rgba)) if png_path else None
+            try:
+                if exr_path:
+                    _write_exr_to(tmps[0], exr_path, *_exr_parts(rgba, depth, hair_id, transmittance, **exr_options))
+            finally:
+                png_error = png.exception() if png else None
+            if png_error is not None:
+                raise png_error
+    return paths
 
 
 def write_exr_and_png(path: str, rgba: np.ndarray, depth: np.ndarray, hair_id: np.ndarray,
                       transmittance: np.ndarray, **exr_options) -> str:
-    """The EXR at ``path`` and the sRGB PNG beside it (same stem), written at the same time: both
-    libraries release the GIL while they compress, so the PNG's zlib runs on its own thread beside
-    OpenEXR's (``tools/phase_bench.py --phase write``). Returns the PNG's path; an error of either is
-    raised once both are done."""
+    """The EXR at ``path`` and the sRGB PNG beside it (same stem); returns the PNG's path."""
     png_path = os.path.splitext(path)[0] + ".png"
-    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
-        png = pool.submit(write_png, png_path, rgba)
-        try:
-            write_exr(path, rgba, depth, hair_id, transmittance, **exr_options)
-        finally:
-            png_error = png.exception()
-        if png_error is not None:
-            raise png_error
+    write_images(path, png_path, rgba, depth, hair_id, transmittance, **exr_options)
     return png_path
 
 
@@ -121,7 +163,7 @@ def srgb_encode(linear: np.ndarray) -> np.ndarray:
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
 
 
-def write_png(path: str, rgba: np.ndarray) -> None:
+def _png_parts(rgba: np.ndarray) -> tuple[oiio.ImageSpec, np.ndarray]:
     """Straight-alpha 8-bit sRGB of premultiplied linear RGBA (the encoding runs in the core)."""
     from hairusd import _core
 
@@ -135,4 +177,9 @@ def write_png(path: str, rgba: np.ndarray) -> None:
     # one row filter (Sub) instead of libpng's adaptive choice among all five for every row: the PNG
     # of a 3840x2160 frame in 0.21 s instead of 0.42, for 5% more bytes
     spec.attribute("png:filter", 16)
-    _write(spec, pixels, path)
+    return spec, pixels
+
+
+def write_png(path: str, rgba: np.ndarray) -> None:
+    """Straight-alpha 8-bit sRGB of premultiplied linear RGBA, atomically."""
+    write_images(None, path, rgba, None, None, None)
