@@ -21,6 +21,12 @@ from helpers import REPO, hairusd_script
 FILL = "zz-fill"
 
 
+def _file_size_limit(size: int):
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (size, size))
+    return limit
+
+
 class Room:
     """A folder where hairusd runs with only `room` bytes to write."""
 
@@ -37,8 +43,7 @@ class Room:
                 f.truncate(0)
                 f.write(b"\0" * fill)  # tmpfs pages are allocated as written
         else:
-            def preexec():
-                resource.setrlimit(resource.RLIMIT_FSIZE, (room, room))
+            preexec = _file_size_limit(room)
         try:
             return subprocess.run(hairusd_script() + [str(a) for a in args], cwd=self.folder, capture_output=True,
                                   text=True, timeout=300, env=env, preexec_fn=preexec)

@@ -76,6 +76,7 @@ def run(args) -> int:
     t_open = time.perf_counter()
     stage = open_stage(stage_path)
     t_open = time.perf_counter() - t_open  # counted in the first frame's read (and total)
+    check_view_prims(stage, args.camera, args.settings)
     diag = Diagnostics(strict=args.strict)
     frames = frame_list(args.frames, args.frame)
     options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)),
@@ -101,7 +102,6 @@ def run(args) -> int:
         scene = build_scene(stage, time=frame, diagnostics=diag)
         hair = scene.hair_prims()
         t_read = time.perf_counter() - t0
-        check_view_prims(stage, args.camera, args.settings)
         view = resolve_view(scene.cameras(), scene.render_settings(), diag, args.camera, args.settings,
                             tuple(args.resolution) if args.resolution else None,
                             frame_bounds=hair_bounds(scene) if not scene.cameras() else None)

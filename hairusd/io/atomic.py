@@ -173,6 +173,8 @@ def commit(pairs: list[tuple[str, str]]) -> None:
 
     with interrupts.deferred():
         for tmp, target in pairs:
+            if _special(target):  # a folder, a device, a fifo
+                raise InputError(f"{target}: is not a regular file; not replaced")
             try:
                 _keep_mode(tmp, target)
                 os.replace(tmp, target)
@@ -182,8 +184,24 @@ def commit(pairs: list[tuple[str, str]]) -> None:
                 _live.discard(tmp)
 
 
+def _special(path: str) -> bool:
+    """An existing target that is not a regular file (/dev/stdout, a fifo): written to, never replaced."""
+    try:
+        return not stat.S_ISREG(os.stat(path).st_mode)
+    except OSError:
+        return False
+
+
 def write_text(path: str, text: str) -> None:
-    """A small text file (JSON stats), written atomically: all of it or, on failure, nothing."""
+    """A small text file (JSON stats), written atomically: all of it or, on failure, nothing (to a
+    device or a fifo such as /dev/stdout, written straight)."""
+    if _special(path):
+        try:
+            with open(path, "w") as f:
+                f.write(text)
+        except OSError as exc:
+            raise write_error(path, exc) from None
+        return
     tmp = temp_beside(path)
     try:
         try:
