@@ -79,10 +79,12 @@ def deferred():
         return
     with _lock:
         _state["depth"] += 1
+    done = False
     try:
         yield
+        done = True
     finally:
         with _lock:
             _state["depth"] -= 1
             if not _state["depth"] and _state["pending"]:
-                _exit(_state["pending"], committed=True)
+                _exit(_state["pending"], committed=done)
