@@ -16,23 +16,37 @@ from test_bake_command import _fur_stage, _snapshot
 from helpers import hairusd_script
 
 
-@pytest.mark.parametrize("delay", [0.05, 0.15, 0.3, 0.6])
+def _blocked(pid: int) -> bool:
+    """The process has blocked SIGINT and SIGTERM (the console script's first statement)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            mask = int(next(ln for ln in f if ln.startswith("SigBlk:")).split()[1], 16)
+    except (OSError, StopIteration):
+        return False
+    return all(mask & (1 << (s - 1)) for s in (signal.SIGINT, signal.SIGTERM))
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.02, 0.08, 0.2])
 def test_sigint_during_start_up_exits_130_with_one_line(tmp_path, delay):
     # start-up is half a second of imports (usd-core, the schema plugin): a Ctrl-C there was swallowed
-    # (the bake ran on, exit 0, after usd-core's tracebacks) or a traceback of the import
+    # (the bake ran on, exit 0, after usd-core's tracebacks) or a traceback of the import. The signal
+    # is sent `delay` after the console script's first statement (before it, the interpreter's own
+    # start-up and the generated script's `import re`, a few ms, are Python's)
+    if not os.path.exists("/proc/self/status"):
+        pytest.skip("needs /proc to see the process's signal mask")
     root = _fur_stage(tmp_path / "fur.usda")
     before = _snapshot(tmp_path)
     proc = subprocess.Popen(hairusd_script() + ["bake", str(root), "--resolution", "16", "--directions", "16"],
                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 30
+    while not _blocked(proc.pid) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.0005)
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
-    if proc.returncode == -signal.SIGINT:  # before the interpreter had a handler: killed, silently
-        assert not err.strip()
-    else:
-        assert proc.returncode == 130, err
-        assert err.strip().splitlines() == ["hairusd: interrupted"], err
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["hairusd: interrupted"], err
     assert _snapshot(tmp_path) == before
 
 
