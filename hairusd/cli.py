@@ -129,7 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the slow ground truth: every hair, fine uniform tessellation, exact compositing, "
                         "16 spp, self-shadowing counted through the actual strands")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--frame", type=float, metavar="F", help="time code to render (default: the stage's start time code, where it has a time range)")
+    g.add_argument("--frame", type=float, metavar="F",
+                   help="time code to render (default: the stage's start time code, where it has a time range)")
     g.add_argument("--frames", type=_frames, metavar="A:B",
                    help="render every whole frame from A to B, one file per frame (OUT.0001.exr, ...)")
     p.add_argument("--float", action="store_true", help="32-bit float EXR instead of half")
