@@ -17,9 +17,11 @@ from pathlib import Path
 
 from hairusd import __version__
 from hairusd.commands import frame_list, progress_bar
+from hairusd.commands.checks import check_view_prims
 from hairusd.errors import Diagnostics, InputError
 from hairusd.farm.frames import frame_output
-from hairusd.io.images import write_exr_and_png
+from hairusd.io import atomic
+from hairusd.io.images import render_outputs, write_images
 from hairusd.render.delegate import RenderOptions
 from hairusd.render.frame import RunMessages, render_frame
 from hairusd.sample import default_stage_path
@@ -49,8 +51,38 @@ def filter_settings(args) -> FilterSettings:
     return settings
 
 
+def render_options(args) -> RenderOptions:
+    """The render options the command line asks for."""
+    options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)),
+                            self_shadow=getattr(args, "self_shadow", None) or "auto")
+    tolerance = getattr(args, "tolerance", None)
+    if tolerance is not None:
+        if not tolerance > 0.0:
+            raise InputError(f"--tolerance {tolerance:g}: must be a positive number of pixels")
+        options.tolerance_px = float(tolerance)
+    return options
+
+
+def _output_name(option: str | None, product_name: str | None, stage_path: str) -> str:
+    """-o as given (an .exr, or a .png alone: render_outputs), else the render product's name (as
+    an .exr where it names another type), else the stage's name."""
+    if option:
+        return option
+    out = (product_name and os.path.basename(product_name)) or f"{Path(stage_path).stem}.exr"
+    return out if out.lower().endswith((".exr", ".png")) else os.path.splitext(out)[0] + ".exr"
+
+
+def _output_path(args, stage, stage_path: str, view, frame, many: bool) -> str:
+    """The output name, numbered by its frame token (or .#### added for several frames): a frame of the
+    default time takes the stage's start frame."""
+    out = _output_name(args.output, view.product_name, stage_path)
+    if frame is None:
+        frame = stage.GetStartTimeCode() if stage.HasAuthoredTimeCodeRange() else 0
+    return frame_output(out, frame, many)
+
+
 def _default_output(stage, stage_path: str, args, frame: float | None) -> str:
-    """The output name when -o is not given: the render product's name, else the stage's stem."""
+    """The output name of a range when -o is not given: the render product's name, else the stage's."""
     from hairusd.render.frame import hair_bounds
     from hairusd.render.view import resolve_view
     from hairusd.scene.pipeline import build_scene
@@ -60,7 +92,7 @@ def _default_output(stage, stage_path: str, args, frame: float | None) -> str:
     view = resolve_view(scene.cameras(), scene.render_settings(), quiet, args.camera, args.settings,
                         tuple(args.resolution) if args.resolution else None,
                         frame_bounds=hair_bounds(scene) if not scene.cameras() else None)
-    return (view.product_name and os.path.basename(view.product_name)) or f"{Path(stage_path).stem}.exr"
+    return _output_name(None, view.product_name, stage_path)
 
 
 def _render_range(args, stage_path: str, stage, frames: list[float]) -> int:
@@ -79,37 +111,14 @@ def _render_range(args, stage_path: str, stage, frames: list[float]) -> int:
     return report_range(summary, "rendered", args.json_stats)
 
 
-def render_options(args) -> RenderOptions:
-    """The render options the command line asks for."""
-    options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)),
-                            self_shadow=getattr(args, "self_shadow", None) or "auto")
-    tolerance = getattr(args, "tolerance", None)
-    if tolerance is not None:
-        if not tolerance > 0.0:
-            raise InputError(f"--tolerance {tolerance:g}: must be a positive number of pixels")
-        options.tolerance_px = float(tolerance)
-    return options
-
-
-def _output_path(args, stage, stage_path: str, view, frame, many: bool) -> str:
-    """-o, else the render product's name, else the stage's stem; .exr; numbered by its frame token
-    (or .#### added for several frames): a frame of the default time takes the stage's start frame."""
-    out = args.output or (view.product_name and os.path.basename(view.product_name)) or \
-        f"{Path(stage_path).stem}.exr"
-    if not out.lower().endswith(".exr"):
-        out = os.path.splitext(out)[0] + ".exr"
-    if frame is None:
-        frame = stage.GetStartTimeCode() if stage.HasAuthoredTimeCodeRange() else 0
-    return frame_output(out, frame, many)
-
-
-def _frame_stats(stage_path: str, out: str, frame, rendered, times: dict, reference: bool, diag, notes) -> dict:
+def _frame_stats(stage_path: str, out: str, written: list[str], frame, rendered, times: dict, reference: bool,
+                 diag, notes) -> dict:
     """The --json-stats record of one frame."""
     result, view, fstats = rendered.result, rendered.view, rendered.filter_stats
     options, settings = rendered.options, rendered.filters
     return {
-        "stage": stage_path, "output": out, "frame": frame, "camera": view.camera_path,
-        "resolution": [view.width, view.height],
+        "stage": stage_path, "output": out, "outputs": written, "frame": frame, "camera": view.camera_path,
+        "resolution": [view.width, view.height], "spp": rendered.spp,
         "hairs_total": result.stats["hairs_total"], "hairs_clipped": fstats["hairs_clipped"],
         "hairs_culled": fstats["hairs_culled"], "hairs_lod_dropped": fstats["hairs_lod_dropped"],
         "hairs_rendered": result.stats["hairs_rendered"],
@@ -131,9 +140,12 @@ def _frame_stats(stage_path: str, out: str, frame, rendered, times: dict, refere
 
 def run(args) -> int:
     stage_path = args.stage or str(default_stage_path())
+    if args.output:
+        render_outputs(args.output)  # a name of another type is refused before the render, not after
     t_open = time.perf_counter()
     stage = open_stage(stage_path)
     t_open = time.perf_counter() - t_open  # counted in the first frame's read (and total)
+    check_view_prims(stage, args.camera, args.settings)
     diag = Diagnostics(strict=args.strict)
     frames = frame_list(args.frames, args.frame)
     if len(frames) > 1 and not getattr(args, "sequential", False):
@@ -142,7 +154,7 @@ def run(args) -> int:
         raise InputError("--bake: bakes each frame of a range on Dask before its render; for one frame, or "
                          "with --sequential, run 'hairusd bake' first")
     options, settings = render_options(args), filter_settings(args)
-    spp = max(1, int(args.spp or 1))
+    spp = int(args.spp or 1)  # positive: the parser refuses the rest
     reference = bool(getattr(args, "reference", False))
     messages = RunMessages()
     all_stats = []
@@ -159,25 +171,27 @@ def run(args) -> int:
         times["read"] += t_open
         t_open = 0.0
         out = _output_path(args, stage, stage_path, view, frame, len(frames) > 1)
+        exr_path, png_path = render_outputs(out)
         header = {
             "hairusd:version": __version__, "hairusd:stage": stage_path, "hairusd:camera": view.camera_path,
             "hairusd:settings": view.settings_path or "", "hairusd:frame": "default" if frame is None else frame,
             "hairusd:time_s": json.dumps({k: round(v, 4) for k, v in times.items()}),
-            "hairusd:tolerance_px": rendered.options.tolerance_px,
+            "hairusd:tolerance_px": rendered.options.tolerance_px, "hairusd:spp": rendered.spp,
         }
         origin = (view.data_window[0], view.data_window[1]) if view.data_window else (0, 0)
-        write_exr_and_png(out, result.rgba, result.depth, result.hair_id, result.transmittance, half=not args.float,
-                          attributes=header, display=(view.width, view.height), origin=origin)
+        written = write_images(exr_path, png_path, result.rgba, result.depth, result.hair_id, result.transmittance,
+                               half=not args.float, attributes=header, display=(view.width, view.height),
+                               origin=origin)
         times["write"] = time.perf_counter() - t1
         times["total"] = time.perf_counter() - t0
-        stats = _frame_stats(stage_path, out, frame, rendered, times, reference, diag, messages.notes)
+        stats = _frame_stats(stage_path, out, written, frame, rendered, times, reference, diag, messages.notes)
         all_stats.append(stats)
         # the scene's arrays are views into the stage's memory-mapped crate file: drop them before
         # the stage closes, which would otherwise copy each one still referenced out of the mapping
         # (page by page, each fault a TLB shootdown: 2-3 s of system time at 1M hairs)
         del rendered, result
-        print(f"hairusd: wrote {out} ({view.width}x{view.height}, {stats['hairs_rendered']} hairs, "
+        print(f"hairusd: wrote {' and '.join(written)} ({view.width}x{view.height}, {stats['hairs_rendered']} hairs, "
               f"{times['total']:.2f} s)", file=sys.stderr)
     if args.json_stats:
-        Path(args.json_stats).write_text(json.dumps(all_stats[0] if len(all_stats) == 1 else all_stats, indent=2))
+        atomic.write_text(args.json_stats, json.dumps(all_stats[0] if len(all_stats) == 1 else all_stats, indent=2))
     return 0

@@ -111,28 +111,13 @@ def render_jobs(args, stage_path: str, frames: list[float], output: str) -> list
 
 
 def remove_stale_temporaries(jobs: list[FrameJob]) -> int:
-    """Removes the temporary files that workers lost mid-write left beside the outputs (the image
-    writers' `.STEM.XXXXXXXX.EXT`, from mkstemp): once every frame is in place, no writer of this
-    range can still own one. Returns how many it removed."""
-    import re
+    """Removes the temporaries that workers lost mid-write left in the outputs' folders (the atomic
+    writer's, named by their owner: only those whose owning process on this machine is gone; a farm
+    machine's own are removed by the next write there). Returns how many it removed."""
+    from hairusd.io import atomic
 
-    removed = 0
-    for job in jobs:
-        for path in job.outputs:
-            directory, base = os.path.split(path)
-            stem, ext = os.path.splitext(base)
-            pattern = re.compile(rf"^\.{re.escape(stem)}\.[A-Za-z0-9_]{{8}}{re.escape(ext)}$")
-            try:
-                names = [n for n in os.listdir(directory) if pattern.match(n)]
-            except OSError:
-                continue
-            for name in names:
-                try:
-                    os.unlink(os.path.join(directory, name))
-                    removed += 1
-                except OSError:
-                    pass
-    return removed
+    folders = {os.path.dirname(path) for job in jobs for path in job.outputs}
+    return sum(len(atomic.sweep_stale(folder)) for folder in sorted(folders))
 
 
 def _first_error(lines: list[str]) -> str:
@@ -260,7 +245,8 @@ def report_range(summary: RangeSummary, verb: str, json_stats: str | None) -> in
     """One line per failed frame and a closing line on stderr, the --json-stats summary; the exit
     code: 0 when every frame finished, else 2 when all failures were bad input, 1 otherwise."""
     import json
-    from pathlib import Path
+
+    from hairusd.io import atomic
 
     for failure in summary.failed:
         print(f"hairusd: frame {failure['frame']:g}: {failure['error']}", file=sys.stderr)
@@ -274,7 +260,7 @@ def report_range(summary: RangeSummary, verb: str, json_stats: str | None) -> in
     where = f" on {summary.cluster}" if summary.cluster else ""
     print(f"hairusd: {'; '.join(parts)}{where} in {summary.wall_s:.2f} s", file=sys.stderr)
     if json_stats:
-        Path(json_stats).write_text(json.dumps(summary.as_dict(), indent=2))
+        atomic.write_text(json_stats, json.dumps(summary.as_dict(), indent=2))
     if not summary.failed:
         return 0
     return 2 if all(f["code"] == 2 for f in summary.failed) else 1
