@@ -60,8 +60,12 @@ def _exit(sig: int, committed: bool) -> None:
         atomic.discard_all_live()
     word = "interrupted" if sig == signal.SIGINT else "terminated"
     more = "; the files it was writing were completed first" if committed else ""
+    try:  # the real stderr: while usd_diagnostics routes fd 2 into a file, sys.stderr is a copy of it
+        fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):
+        fd = 2
     with contextlib.suppress(OSError):
-        os.write(2, f"hairusd: {word}{more}\n".encode())
+        os.write(fd, f"hairusd: {word}{more}\n".encode())
     os._exit(128 + int(sig))
 
 
