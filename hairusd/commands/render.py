@@ -20,7 +20,7 @@ from hairusd.errors import Diagnostics, InputError
 from hairusd.io.images import write_exr_and_png
 from hairusd.render.delegate import RenderOptions
 from hairusd.render.frame import hair_bounds, prefetch_hairtype_tables, render_scene
-from hairusd.render.reference import REFERENCE_SPP, reference_options, shadow_volume
+from hairusd.render.reference import REFERENCE_SPP, reference_options, render_reference
 from hairusd.render.view import resolve_view
 from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
 from hairusd.scene.pipeline import build_scene
@@ -118,14 +118,9 @@ def run(args) -> int:
                     more = f" and {len(unbaked) - 1} more prim(s)" if len(unbaked) > 1 else ""
                     diag.warn(f"--self-shadow bake: {unbaked[0]}{more} without a self-shadow bake: rendered without "
                               "self-shadowing (run 'hairusd bake', or use --self-shadow skin)")
-            volume = None
-            if reference:
-                t_sv = time.perf_counter()
-                volume = shadow_volume(scene.hair_prims(), view, meshes=scene.meshes())
-                fstats["time_s"]["reference_shadows"] = time.perf_counter() - t_sv
             with progress_bar(len(hair), "tessellate", "prim") as bar:
-                result = render_scene(scene, view, options, progress=bar, spp=spp, shadow_volume=volume,
-                                      hairtype_tables=tables)
+                draw = render_reference if reference else render_scene  # the reference: the oracle's shadows
+                result = draw(scene, view, options, progress=bar, spp=spp, hairtype_tables=tables)
         t1 = time.perf_counter()
         times = dict(result.stats.pop("times"), read=t_read)
         for name, secs in fstats["time_s"].items():

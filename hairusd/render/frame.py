@@ -12,7 +12,6 @@ import numpy as np
 
 from hairusd.errors import Diagnostics, InputError
 from hairusd.render.delegate import FrameResult, HairRenderDelegate, RenderOptions
-from hairusd.render.reference import REFERENCE_SPP, reference_options, shadow_volume
 from hairusd.render.view import View, resolve_view
 from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
 from hairusd.scene.pipeline import build_scene
@@ -128,14 +127,13 @@ def render(stage, time_code=None, camera=None, settings=None, resolution=None, o
     bounds = hair_bounds(scene) if not scene.cameras() else None
     view = resolve_view(scene.cameras(), scene.render_settings(), diagnostics, camera, settings, resolution,
                         frame_bounds=bounds)
-    volume = None
     if reference:
-        options = reference_options(options)
-        spp = max(spp, REFERENCE_SPP)
-        volume = shadow_volume(scene.hair_prims(), view, meshes=scene.meshes())
+        from hairusd.render.reference import render_reference
+
+        result = render_reference(scene, view, options, spp=spp)
     else:
         scene = apply_filters(scene, diagnostics, view, filters, options)
-    result = render_scene(scene, view, options, spp=spp, shadow_volume=volume)
+        result = render_scene(scene, view, options, spp=spp)
     result.stats["times"]["read"] = t_read
     result.stats.update({k: v for k, v in filter_stats(scene).items() if k != "time_s"})
     return result, view, scene
