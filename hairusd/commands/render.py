@@ -160,7 +160,7 @@ def run(args) -> int:
         # the scene's arrays are views into the stage's memory-mapped crate file: drop them before
         # the stage closes, which would otherwise copy each one still referenced out of the mapping
         # (page by page, each fault a TLB shootdown: 2-3 s of system time at 1M hairs)
-        del scene, hair, result, volume
+        del scene, hair, result
         print(f"hairusd: wrote {out} ({view.width}x{view.height}, {stats['hairs_rendered']} hairs, "
               f"{times['total']:.2f} s)", file=sys.stderr)
     if args.json_stats:
