@@ -217,3 +217,34 @@ def test_reference_shadows_the_back_sheet_and_never_brightens(tmp_path):
     assert ref.rgba[..., :3].sum() < 0.95 * same.rgba[..., :3].sum()
     covered = ref.rgba[..., 3] > 0.2
     assert ref.transmittance[covered].max() > 0.97 and ref.transmittance[covered].min() < 0.8
+
+
+@pytest.mark.parametrize("curve_type,basis,wrap,count", [
+    ("cubic", "catmullRom", "nonperiodic", 7), ("cubic", "bspline", "periodic", 6), ("cubic", "bezier", "nonperiodic", 7),
+    ("linear", "bezier", "nonperiodic", 5)])
+def test_cut_curves_are_the_same_curves_with_their_vertices_as_piece_ends(curve_type, basis, wrap, count):
+    from hairusd.render.reference_curves import at_points, cut_curves
+
+    rng = np.random.default_rng(11)
+    hair = _prim(rng.normal(size=(2 * count, 3)), [count, count], np.linspace(0.05, 0.01, 2 * count), curve_type,
+                 basis, wrap, interpolation="vertex")
+    hair.display_color = Primvar("displayColor", rng.uniform(size=(2 * count, 3)).astype(np.float32), "vertex")
+    cut = cut_curves(hair, 4)
+    new = cut.hair
+    assert new.points.shape[0] == new.counts.sum() == len(new.widths.values) == len(new.display_color.values)
+    nseg = _core.segment_counts(hair.counts, *hair.codes)
+    # the new curve's piece j of curve c is the old curve's u in [j / 4, (j + 1) / 4]
+    t = rng.uniform(0, 1, 200)
+    c = rng.integers(0, 2, 200).astype(np.int32)
+    j = (rng.uniform(0, 1, 200) * 4 * nseg[c]).astype(np.int64)
+    for values, interp, new_values in ((hair.points, 3, new.points), (hair.widths.values, 3, new.widths.values),
+                                       (hair.display_color.values, 3, new.display_color.values)):
+        old, _ = _core.evaluate(np.ascontiguousarray(values, np.float32), interp, hair.counts, *hair.codes, c,
+                                ((j + t) / 4).astype(np.float32))
+        got, _ = _core.evaluate(np.ascontiguousarray(new_values, np.float32), interp, new.counts, *new.codes, c,
+                                (j + t).astype(np.float32))
+        np.testing.assert_allclose(got, old, atol=2e-5)
+    # piece ends are control points on the curve, and values given there come back at them
+    np.testing.assert_allclose(new.points[cut.end_point], evaluate_world(hair, cut.end_curve, cut.end_u)[0], atol=2e-5)
+    ends = rng.uniform(size=len(cut.end_u))
+    np.testing.assert_allclose(at_points(cut, ends)[cut.end_point], ends)

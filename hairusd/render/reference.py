@@ -8,16 +8,18 @@ difference between the two images is the approximations alone.
 
 How the oracle's light fractions reach the shading without a change to the core: the core multiplies
 each light's Kajiya-Kay terms by the sphere model's exp(-optical x penetration(n, L, depth)), with n and
-depth per control point. With n the direction to the light, the penetration is the depth itself, so a
-control point's depth -ln(f) / optical carries its light fraction f exactly, towards one light. The
-reference therefore renders one pass per light (the dome's pass carries its mean occlusion over the
-sphere, as its ambient term takes it) with that light alone and each control point's fraction towards
-it, and sums the passes' colour: coverage, depth and ids are the same in every pass. What this cannot
-do: the fraction is exact at the control points (on the curve at each point's parameter: the point
-itself for Catmull-Rom and linear curves, its Greville abscissa for B-splines and Bezier handles) and
-interpolated in between by the curve's basis, in log space (a shadow edge between two control points
-is blurred over the segment); fractions below SHADOW_FLOOR read as SHADOW_FLOOR; a positional light's
-direction is the control point's, not each vertex's; meshes are shaded unshadowed, as before.
+depth per control point, blended along the curve by its basis. With n the direction to the light, the
+penetration is the depth itself, so a control point's depth -ln(f) / optical carries its light
+fraction f exactly, towards one light. So that every vertex the reference draws has its own fraction,
+each prim is rewritten with its segments cut at those vertices (render/reference_curves.py: the same
+curves as Bezier or linear pieces, drawn one piece per segment), whose piece ends are control points on
+the curve. The reference then renders one pass per light with that light alone and every vertex's
+fraction towards it (ORACLE_SAMPLES rays each; a dome's pass carries its mean occlusion over the sphere,
+as its ambient term takes it, traced at the original segments' ends and linear in between), and sums
+the passes' colour: coverage, depth and ids are the same in every pass. What this cannot do: the
+fraction is per vertex (the raster interpolates the shaded colour between vertices, as everywhere);
+fractions below SHADOW_FLOOR read as SHADOW_FLOOR; a positional light is a point (no penumbra); meshes
+are shaded unshadowed, as before (the core takes no per-triangle light fraction).
 
 ``shadow_volume`` (the older 128^3 voxel march, ``_core.ShadowVolume``) stays for tools that still
 call it.
@@ -37,7 +39,7 @@ REFERENCE_SPP = 16
 REFERENCE_SUBDIVISIONS = 8  # pieces per segment, uniform
 SHADOW_RESOLUTION = 128  # voxels on the longest axis of the strands. box
 SHADOW_SAMPLES_PER_SEGMENT = 4
-ORACLE_SAMPLES = 16  # rays per control point and light (the disk of the fibre's radius)
+ORACLE_SAMPLES = 4  # rays per vertex and light (the disk of the fibre's radius; a pixel averages many vertices)
 SHADOW_FLOOR = 1e-4  # the least light fraction the sphere model's depth in [0, 1] carries
 
 
@@ -161,28 +163,43 @@ def encode_light_fraction(hair: HairPrim, fraction: np.ndarray, light) -> HairPr
     """A copy of the prim whose sphere-model bake carries ``fraction`` (per control point) towards
     ``light`` (a shadow_oracle.Light, None for a dome): normal = the direction to the light (object
     space), depth = -ln(fraction) / optical, so that the core's attenuation is the fraction."""
-    from hairusd.render.shadow_oracle import control_point_params, evaluate_world
-
-    curve, u = control_point_params(hair)
+    curve = np.repeat(np.arange(hair.curve_count), hair.counts)
     density = _receiver_density(hair).astype(np.float64)
     least = float(density[density > 0].min()) if (density > 0).any() else 1.0
     scale = -np.log(SHADOW_FLOOR) / least  # every fraction down to the floor fits a depth in [0, 1]
     optical = scale * density[curve]
     with np.errstate(divide="ignore", invalid="ignore"):
         depth = np.where(optical > 0, -np.log(np.clip(fraction, SHADOW_FLOOR, 1.0)) / optical, 0.0)
+    m = hair.to_world
     if light is None or light.direction is not None:
         to_light = np.broadcast_to(np.array([0.0, 0.0, 1.0]) if light is None else light.direction, (len(curve), 3))
     else:
-        pos, _, _ = evaluate_world(hair, curve, u)
-        to_light = light.position[None, :] - pos
+        to_light = light.position[None, :] - (hair.points.astype(np.float64) @ m[:3, :3] + m[3, :3])
     try:
-        normal = to_light @ np.linalg.inv(hair.to_world[:3, :3])  # directions: v_world = v_obj @ M
+        normal = to_light @ np.linalg.inv(m[:3, :3])  # directions: v_world = v_obj @ M
     except np.linalg.LinAlgError:
         normal = np.array(to_light)
     normal = np.nan_to_num(normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300))
     return dataclasses.replace(hair, self_shadow_normal=np.ascontiguousarray(normal, np.float32),
                                self_shadow_depth=np.ascontiguousarray(np.clip(depth, 0.0, 1.0), np.float32),
                                self_shadow_scale=float(scale))
+
+
+def end_fractions(oracle, hair: HairPrim, cut, light) -> np.ndarray:
+    """(E,) the light fraction at every piece end of ``cut`` (reference_curves.CutCurves of ``hair``):
+    traced at each end for a light (ORACLE_SAMPLES rays), at every segment's ends for a dome (its
+    occlusion is smooth along a hair) and linear in the parameter in between."""
+    from hairusd.render.shadow_oracle import evaluate_world
+
+    if light is not None:
+        pos, tangent, radius = evaluate_world(hair, cut.end_curve, cut.end_u)
+        return oracle.light_fraction(pos, light, radius, tangent, ORACLE_SAMPLES)
+    last = np.r_[cut.end_curve[1:] != cut.end_curve[:-1], True]
+    coarse = (cut.end_u == np.round(cut.end_u)) | last
+    pos, tangent, radius = evaluate_world(hair, cut.end_curve[coarse], cut.end_u[coarse])
+    f = oracle.dome_fraction(pos, radius, tangent)
+    key = cut.end_curve.astype(np.float64) * (float(cut.end_u.max(initial=0.0)) + 2.0) + cut.end_u
+    return np.interp(key, key[coarse], f)
 
 
 def oracle_for(scene):
@@ -199,21 +216,27 @@ def oracle_for(scene):
 def render_reference(scene, view: View, options: RenderOptions | None = None, spp: int = REFERENCE_SPP,
                      progress=None, hairtype_tables: dict | None = None) -> FrameResult:
     """The reference frame: reference_options, at least REFERENCE_SPP, and the oracle's shadows (one
-    render pass per light, colours summed; see the module docstring)."""
+    render pass per light, colours summed, every vertex with its own light fraction: see the module
+    docstring)."""
     import time
 
     from hairusd.render.frame import render_scene
+    from hairusd.render.reference_curves import at_points, cut_curves
     from hairusd.render.shadow_oracle import light_from_prim
 
-    options = dataclasses.replace(reference_options(options), self_shadow="bake")
+    options = reference_options(options)
+    pieces = max(1, int(options.fixed_subdivisions))
+    options = dataclasses.replace(options, fixed_subdivisions=1, self_shadow="bake")
     t0 = time.perf_counter()
     oracle = oracle_for(scene)
+    prims = scene.hair_prims()
+    cuts = [cut_curves(h, pieces) for h in prims]
     lights = reference_lights(scene, view)
     passes = []
     for light in lights:
         target = light_from_prim(light)
-        hair = [encode_light_fraction(h, oracle.control_point_fraction(h, target, ORACLE_SAMPLES), target)
-                for h in scene.hair_prims()]
+        hair = [encode_light_fraction(c.hair, at_points(c, end_fractions(oracle, h, c, target)), target)
+                for h, c in zip(prims, cuts)]
         passes.append((light, hair))
     t_oracle = time.perf_counter() - t0
     results = [render_scene(_LightPass(scene, light, hair), view, options, spp=max(spp, REFERENCE_SPP),

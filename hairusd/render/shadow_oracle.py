@@ -297,10 +297,11 @@ class ShadowOracle:
         return out
 
     def light_fraction(self, points: np.ndarray, light: Light, radius: np.ndarray | None = None,
-                       tangent: np.ndarray | None = None, samples: int = DEFAULT_SAMPLES) -> np.ndarray:
+                       tangent: np.ndarray | None = None, samples: int = DEFAULT_SAMPLES, turn: float = 0.0) -> np.ndarray:
         """(N,) the light fraction of each point towards ``light`` (the module's definition): rays from
         the disk of the point's fibre radius (0 or None: one ray from the point), outside its own fibre
-        (the local cylinder along ``tangent``); a non-finite point gets 1."""
+        (the local cylinder along ``tangent``); a non-finite point gets 1. ``turn`` turns every point's
+        spiral (in turns), for calls that spread few samples each over the disk."""
         points = np.asarray(points, np.float64).reshape(-1, 3)
         n = len(points)
         radius = np.zeros(n) if radius is None else np.broadcast_to(np.asarray(radius, np.float64), (n,))
@@ -312,7 +313,7 @@ class ShadowOracle:
         step = max(1, MAX_RAYS_PER_CALL // samples)
         for a in range(0, len(idx), step):
             sel = idx[a:a + step]
-            o, d, maxt = self._disk_rays(points[sel], radius[sel], tangent[sel], light, samples, sel)
+            o, d, maxt = self._disk_rays(points[sel], radius[sel], tangent[sel], light, samples, sel + turn)
             out[sel] = self.unblocked(o, d, maxt).reshape(len(sel), samples).mean(axis=1)
         return out
 
@@ -333,21 +334,26 @@ class ShadowOracle:
         e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
         e2 = np.cross(L, e1)
         k = np.arange(samples)
-        rho = np.sqrt((k + 0.5) / samples)  # area-uniform spiral, turned per point
+        jitter = np.mod(index * 0.7548776662466927, 1.0)[:, None]  # stratified radii, shifted per point
+        rho = np.sqrt((k[None, :] + jitter) / samples)  # an area-uniform spiral, turned per point
         theta = _GOLDEN_ANGLE * k[None, :] + 2 * np.pi * np.mod(index * 0.6180339887498949, 1.0)[:, None]
-        x = (r[:, None, None] * rho[None, :, None]) * (np.cos(theta)[..., None] * e1[:, None] + np.sin(theta)[..., None] * e2[:, None])
-        h = _cylinder_exit(x, L, T, r) + self.epsilon
-        origins = p[:, None, :] + x + h[..., None] * L[:, None, :]
+        f32 = np.float32  # the (n, samples, 3) arrays: in the rays' precision
+        x = (r[:, None, None] * rho[..., None]).astype(f32) * (
+            np.cos(theta).astype(f32)[..., None] * e1.astype(f32)[:, None] + np.sin(theta).astype(f32)[..., None] * e2.astype(f32)[:, None])
+        h = _cylinder_exit(x, L.astype(f32), T.astype(f32), r.astype(f32)) + f32(self.epsilon)
+        origins = p.astype(f32)[:, None, :] + x + h[..., None] * L.astype(f32)[:, None, :]
         dirs = np.broadcast_to(L[:, None, :], origins.shape)
         maxt = None if dist is None else np.maximum(dist[:, None] - h, 0.0).reshape(-1)
         return origins.reshape(-1, 3), dirs.reshape(-1, 3), maxt
 
     def dome_fraction(self, points: np.ndarray, radius: np.ndarray | None = None, tangent: np.ndarray | None = None,
-                      directions: int = DOME_DIRECTIONS, samples: int = 2) -> np.ndarray:
+                      directions: int = DOME_DIRECTIONS) -> np.ndarray:
         """(N,) the mean light fraction over ``directions`` directions evenly over the sphere (a dome
-        light's occlusion, as the renderer's ambient dome term takes it: unweighted)."""
+        light's occlusion, as the renderer's ambient dome term takes it: unweighted), one ray per
+        direction, each from another place on the disk."""
         dirs = dome_directions(directions)
-        return np.mean([self.light_fraction(points, Light.distant(d), radius, tangent, samples) for d in dirs], axis=0)
+        return np.mean([self.light_fraction(points, Light.distant(d), radius, tangent, 1, turn=k * 0.6180339887498949)
+                        for k, d in enumerate(dirs)], axis=0)
 
     def control_point_fraction(self, hair, light: Light | None, samples: int = DEFAULT_SAMPLES) -> np.ndarray:
         """(N,) the light fraction at each of a prim's control points (control_point_params: on the curve
