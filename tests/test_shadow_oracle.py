@@ -248,3 +248,18 @@ def test_cut_curves_are_the_same_curves_with_their_vertices_as_piece_ends(curve_
     np.testing.assert_allclose(new.points[cut.end_point], evaluate_world(hair, cut.end_curve, cut.end_u)[0], atol=2e-5)
     ends = rng.uniform(size=len(cut.end_u))
     np.testing.assert_allclose(at_points(cut, ends)[cut.end_point], ends)
+
+
+def test_without_mitsuba_the_oracle_and_the_reference_name_the_extra(tmp_path, monkeypatch, capsys):
+    import sys
+
+    from helpers import run_here
+
+    monkeypatch.setitem(sys.modules, "mitsuba", None)  # as if hairusd[reference] were not installed
+    with pytest.raises(ImportError, match=r"pip install 'hairusd\[reference\]'"):
+        ShadowOracle()
+    stage = _stage(tmp_path / "hair.usda", True, second_sheet=False)
+    rc, _, err = run_here(["render", stage, "--reference", "--resolution", "16", "12", "-o", tmp_path / "r.exr"], capsys)
+    assert rc == 2
+    assert err.strip().splitlines()[-1] == ("hairusd: error: --reference: the shadow oracle needs Mitsuba 3: "
+                                            "pip install 'hairusd[reference]'")

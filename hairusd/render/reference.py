@@ -204,13 +204,17 @@ def end_fractions(oracle, hair: HairPrim, cut, light) -> np.ndarray:
 
 def oracle_for(scene):
     """The exact shadow oracle of a scene's hair and meshes (warns about prims without widths)."""
+    from hairusd.errors import InputError
     from hairusd.render.shadow_oracle import ShadowOracle
 
     thin = [h.path for h in scene.hair_prims() if h.widths is None]
     if thin:
         more = f" and {len(thin) - 1} more prim(s)" if len(thin) > 1 else ""
         scene.diagnostics.warn(f"--reference: {thin[0]}{more} without widths cast no shadow in the reference")
-    return ShadowOracle.from_prims(scene.hair_prims(), scene.meshes())
+    try:
+        return ShadowOracle.from_prims(scene.hair_prims(), scene.meshes())
+    except ImportError as exc:  # the extra is not installed: a usage error, on one line
+        raise InputError(f"--reference: {exc}") from exc
 
 
 def render_reference(scene, view: View, options: RenderOptions | None = None, spp: int = REFERENCE_SPP,
