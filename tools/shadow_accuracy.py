@@ -32,7 +32,6 @@ from hairusd import _core
 from hairusd.errors import Diagnostics
 from hairusd.render.shadow_oracle import Light, ShadowOracle, dome_directions, evaluate_world
 
-MODES = ("none", "skin", "bake")
 GROOMS = ("fur_sphere", "long_hair", "curly_clumps", "flat_lawn")
 
 
