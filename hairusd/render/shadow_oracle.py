@@ -28,8 +28,9 @@ the fibre as the light sees it), each moved along L until it is outside the fibr
 cylinder (axis T through p, radius r), so that the fibre does not shadow itself; every other fibre,
 the fibre's own other parts and every mesh block. A distant light's rays are infinite, a positional
 light's stop at the light's position (a point: no penumbra). A point with radius 0 (a skin point)
-casts a single ray. A ray that starts inside any tube does not see that tube (Embree's round curves
-report no hit from inside), which only matters where fibres interpenetrate.
+casts a single ray. A ray that starts inside a tube does not see that tube (Embree's round curves
+report no hit from inside: 0.015% of random rays from inside a bent segment did), which only matters
+where fibres interpenetrate, or where a light runs within 1/64 rad of a fibre (the start stays inside).
 """
 from __future__ import annotations
 
