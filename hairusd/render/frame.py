@@ -18,7 +18,7 @@ import numpy as np
 from hairusd.errors import Diagnostics, InputError
 from hairusd.render.delegate import FrameResult, HairRenderDelegate, RenderOptions
 from hairusd.render.delegate import hairtype_tables as build_hairtype_tables
-from hairusd.render.reference import REFERENCE_SPP, reference_options, shadow_volume
+from hairusd.render.reference import REFERENCE_SPP, reference_options, render_reference
 from hairusd.render.view import View, resolve_view
 from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
 from hairusd.scene.pipeline import build_scene
@@ -140,7 +140,7 @@ class RenderedFrame:
     result: FrameResult  # result.stats["times"]: read, filter_<name>, and render_scene's phases
     view: View
     scene: object  # the scene index, render-time filters included
-    filter_stats: dict  # filter_stats(scene); its time_s also has the reference shadows' time
+    filter_stats: dict  # filter_stats(scene)
     options: RenderOptions  # as rendered: the reference's where reference=True
     filters: FilterSettings
     spp: int
@@ -200,14 +200,9 @@ def render_frame(stage, time_code=None, *, camera=None, settings=None, resolutio
         scene.hair_prims()
         fstats = filter_stats(scene)
         _unbaked_messages(scene, fstats, options, reference, diagnostics, messages)
-        volume = None
-        if reference:
-            t_sv = time.perf_counter()
-            volume = shadow_volume(scene.hair_prims(), view, meshes=scene.meshes())
-            fstats["time_s"]["reference_shadows"] = time.perf_counter() - t_sv
         with progress(len(hair)) if progress is not None else contextlib.nullcontext() as bar:
-            result = render_scene(scene, view, options, progress=bar, spp=spp, shadow_volume=volume,
-                                  hairtype_tables=tables)
+            draw = render_reference if reference else render_scene  # the reference: the oracle's shadows
+            result = draw(scene, view, options, progress=bar, spp=spp, hairtype_tables=tables)
     times = result.stats["times"]
     times["read"] = t_read
     for name, secs in fstats["time_s"].items():

@@ -69,7 +69,7 @@ def _hairtype_rows(hair: HairPrim) -> np.ndarray | None:
     return hair.hairtype
 
 
-def _per_curve_from_types(hair: HairPrim, attr: str) -> np.ndarray | None:
+def hairtype_values_per_curve(hair: HairPrim, attr: str) -> np.ndarray | None:
     """Each curve's hairtype attribute ``attr``; HairType's schema fallback where a curve has none."""
     fallback = getattr(HAIR_TYPE, attr)
     rows = _hairtype_rows(hair)
@@ -82,7 +82,7 @@ def _per_curve_from_types(hair: HairPrim, attr: str) -> np.ndarray | None:
 
 def width_multiplier(hair: HairPrim) -> np.ndarray | None:
     """Per-curve width multiplier the tessellator will apply: hairtype widthScale x curve_width_scale."""
-    ws = _per_curve_from_types(hair, "width_scale")
+    ws = hairtype_values_per_curve(hair, "width_scale")
     if hair.curve_width_scale is not None:
         ws = hair.curve_width_scale if ws is None else ws * hair.curve_width_scale
     return None if ws is None else np.ascontiguousarray(ws, np.float32)
@@ -194,8 +194,8 @@ class CullFilter(_HairFilter):
             fade, cull = None, None
             fade_c, cull_c = self.angles
         else:
-            fade = _per_curve_from_types(hair, "cull_fade_angle")
-            cull = _per_curve_from_types(hair, "cull_angle")
+            fade = hairtype_values_per_curve(hair, "cull_fade_angle")
+            cull = hairtype_values_per_curve(hair, "cull_angle")
             fade_c, cull_c = HAIR_TYPE.cull_fade_angle, HAIR_TYPE.cull_angle
         normals = np.ascontiguousarray(hair.self_shadow_normal, np.float32).reshape(-1, 3)
         weight, st = _core.cull_curves(*self._camera(hair), normals, fade=fade_c, cull=cull_c,
