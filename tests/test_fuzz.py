@@ -16,6 +16,7 @@ import re
 import shutil
 import struct
 import subprocess
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -228,12 +229,15 @@ def run_commands(folder: Path, out: Path, files: dict[str, bytes], main: str, co
         for p in out.iterdir():
             p.unlink()
         capfd.readouterr()
-        try:
-            rc = cli.main([str(a) for a in COMMANDS[command](folder / main, out)])
-        except SystemExit as exc:  # (argparse)
-            rc = exc.code
+        with warnings.catch_warnings(record=True) as caught:  # (a NumPy warning would reach stderr)
+            warnings.simplefilter("always")
+            try:
+                rc = cli.main([str(a) for a in COMMANDS[command](folder / main, out)])
+            except SystemExit as exc:  # (argparse)
+                rc = exc.code
         err = capfd.readouterr().err
         check_outcome(command, rc, err, f"{what} {command}")
+        assert not caught, f"{what} {command}: {[f'{w.category.__name__}: {w.message}' for w in caught]}"
         after = snapshot(folder)
         if command == "bake" and rc == 0:
             assert set(files) <= set(after)  # the bake adds its layer and edits the root layer only

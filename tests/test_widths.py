@@ -114,6 +114,24 @@ def test_render_widths_follow_the_transform_scale(tmp_path, capfd, scale):
     assert np.abs(a - b).max() < 0.05
 
 
+def test_lod_sees_the_scaled_widths(tmp_path, capfd):
+    """The LOD filter judges hair by its on-screen width: a scaled prim keeps the same hairs as the
+    same hair authored plainly (before, it saw widths 1,000 times too wide)."""
+    import json
+
+    kept = []
+    for name, kw in (("plain.usda", dict(width=0.01)),
+                     ("scaled.usda", dict(width=0.01 / 1e-3, scale=1e-3, points_scale=1e3))):
+        capfd.readouterr()
+        assert cli.main(["render", str(groom(tmp_path, name=name, n_curves=3000, **kw)), "-o",
+                         str(tmp_path / "o.exr"), "--resolution", "96", "72", "--json-stats",
+                         str(tmp_path / "s.json")]) == 0
+        stats = json.loads((tmp_path / "s.json").read_text())
+        kept.append((stats["hairs_lod_dropped"], stats["hairs_lod_faded"], stats["hairs_rendered"]))
+    assert kept[0][0] > 0  # the LOD does drop hairs here
+    assert kept[1] == kept[0]
+
+
 # -- one absurd width among normal ones --------------------------------------------------------------------
 def test_one_huge_width_does_not_set_the_bake_scale(tmp_path, capfd):
     n_curves, k = 60, 8

@@ -33,6 +33,7 @@ import numpy as np
 from hairusd import _core
 from hairusd.errors import Diagnostics
 from hairusd.scene.prims import HairPrim
+from hairusd.scene.validate import transform_width_scale
 
 FALLBACK_CULL_ANGLES = (90.0, 125.0)  # HairType's schema fallbacks, for curves without a hairtype
 
@@ -88,9 +89,12 @@ def width_multiplier(hair: HairPrim) -> np.ndarray | None:
 
 
 def _widths(hair: HairPrim):
+    """The widths as the tessellator draws them: scaled by the prim's transform (as the delegate does)."""
     if hair.widths is None:
         return None, 0
-    return np.ascontiguousarray(hair.widths.values.reshape(-1), np.float32), hair.widths.interp_code
+    widths = np.ascontiguousarray(hair.widths.values.reshape(-1), np.float32)
+    scale = transform_width_scale(hair)
+    return (widths if scale == 1 else widths * scale), hair.widths.interp_code
 
 
 class _HairFilter:

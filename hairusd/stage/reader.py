@@ -38,6 +38,8 @@ from hairusd.stage.layer_guard import guard_text_layers
 from hairusd.usd_diagnostics import discard, drain, one_line
 
 RENDERED_PURPOSES = ("default", "render")
+# mesh points beyond this overflow float32 once projected to pixels: refused like NaN
+MAX_MESH_COORDINATE = 1e18
 _LIGHT_KINDS = {
     "DistantLight": "distant",
     "SphereLight": "sphere",
@@ -566,8 +568,10 @@ def _read_mesh(prim: Usd.Prim, time, to_world, diagnostics: Diagnostics) -> Mesh
             (len(indices) and (indices.min() < 0 or indices.max() >= len(points))):
         diagnostics.bad_prim(source, path, "faceVertexCounts/faceVertexIndices do not match the points")
         return None
-    if not np.all(np.isfinite(points)):
-        diagnostics.bad_prim(source, path, f"{int((~np.isfinite(points)).any(axis=1).sum())} NaN/inf points")
+    if not (np.all(np.isfinite(points)) and float(np.abs(points).max()) <= MAX_MESH_COORDINATE):
+        bad = int((~(np.abs(points) <= MAX_MESH_COORDINATE)).any(axis=1).sum())
+        diagnostics.bad_prim(source, path, f"{bad} NaN, inf or absurdly distant (beyond "
+                             f"{MAX_MESH_COORDINATE:g}) points")
         return None
     tris = triangulate(counts, indices)
     color = (0.5, 0.5, 0.5)
