@@ -53,6 +53,11 @@ sys.exit(0)
 """
 
 
+# one usd-core worker thread and two malloc arenas in the child: threads' stacks and per-thread arenas
+# (64 MB of address space each) would otherwise make the limit depend on the machine's core count
+_CHILD_ENV = {**os.environ, "PXR_WORK_THREAD_LIMIT": "1", "MALLOC_ARENA_MAX": "2"}
+
+
 def _text_layers(root: str) -> list[str]:
     """The text layers of the root's sublayer tree (the root first), from their headers only."""
     from pxr import Sdf
@@ -85,7 +90,8 @@ def guard_text_layers(root: str) -> None:
         limit = budget(size)
         try:
             done = subprocess.run([sys.executable, "-c", _CHILD, path, str(limit)], stdin=subprocess.DEVNULL,
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=GUARD_SECONDS)
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=GUARD_SECONDS,
+                                  env=_CHILD_ENV)
         except subprocess.TimeoutExpired:
             raise InputError(f"{path}: parsing this text layer took over {GUARD_SECONDS:g} s; "
                              "refused (a malformed or type-mismatched array?)") from None
