@@ -113,7 +113,7 @@ def test_nonfinite_display_color_is_clamped_and_warned(tmp_path, capfd, bad):
 
 def test_in_range_display_color_renders_unchanged(tmp_path, capfd):
     """The clamp only touches broken values: a colour within 0..1000 keeps its exact pixels."""
-    from hairusd.scene.validate import MAX_DISPLAY_COLOR
+    from hairusd.defaults import MAX_DISPLAY_COLOR
 
     stage_a, stage_b = tmp_path / "a.usda", tmp_path / "b.usda"
     stage_a.write_text(curves_layer(extra='color3f[] primvars:displayColor = [(0.9, 0.5, 0.1)] '

@@ -153,9 +153,10 @@ def evaluate_world(hair, curve: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, 
     u = np.ascontiguousarray(u, np.float32)
     pos, dpos = _core.evaluate(hair.points, 3, hair.counts, t, b, w, curve, u, True)
     m = hair.to_world
-    world = pos.astype(np.float64) @ m[:3, :3] + m[3, :3]
-    tangent = dpos.astype(np.float64) @ m[:3, :3]
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-300)
+    with np.errstate(invalid="ignore"):  # NaN points (counted and warned about by scene.validate) stay NaN
+        world = pos.astype(np.float64) @ m[:3, :3] + m[3, :3]
+        tangent = dpos.astype(np.float64) @ m[:3, :3]
+        tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-300)
     if hair.widths is None:
         radius = np.zeros(len(u))
     else:
