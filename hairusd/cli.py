@@ -182,6 +182,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", type=positive_int, nargs=2, metavar=("W", "H"),
                    help="window or screenshot size in pixels (default: the render settings' resolution, else "
                         f"{DEFAULT_SIZE[0]} {DEFAULT_SIZE[1]})")
+    p.add_argument("--light", type=float, nargs=2, metavar=("AZIMUTH", "ELEVATION"),
+                   help="the light to show the self-shadowing towards, in degrees about the stage's up axis "
+                        "(azimuth 0: from the front, +Z for Y up; elevation 90: from above) instead of the "
+                        "stage's key light")
 
     p = command("convert", "TressFX .tfx / cyHair .hair (or a DCC's USD) to clean BasisCurves")
     p.add_argument("input", metavar="IN", help=".tfx (TressFX 3.0/4.0), .hair (cyHair) or a USD stage")

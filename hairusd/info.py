@@ -53,6 +53,7 @@ def collect_info(stage_path, time=None, diagnostics=None) -> dict:
         "hair": hair,
         "totals": {"prims": len(hair), "curves": sum(h["curves"] for h in hair),
                    "points": sum(h["points"] for h in hair)},
+        "not_rendered": [{"path": p, "purpose": purpose, "curves": n} for p, purpose, n in scene.unrendered_curves()],
         "meshes": [{"path": m.path, "triangles": int(len(m.triangles)), "closed": m.closed}
                    for m in scene.meshes()],
         "cameras": [{"path": c.path, "projection": c.projection, "focal_length": c.focal_length,
@@ -73,6 +74,9 @@ def format_info(info: dict) -> str:
            + (f", time {info['time']:g})" if info["time"] is not None else ")")]
     t = info["totals"]
     out.append(f"hair: {t['prims']} prims, {t['curves']} curves, {t['points']} points")
+    for skipped in info["not_rendered"]:
+        out.append(f"  not rendered: {skipped['path']}: {skipped['curves']} curves of purpose {skipped['purpose']} "
+                   "(only default and render purposes are drawn and baked)")
     for h in info["hair"]:
         w = h["widths"]
         wtxt = ("no widths" if not w or w["min"] is None else

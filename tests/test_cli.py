@@ -293,6 +293,16 @@ def test_info_at_a_frame(tmp_path, capsys):
     assert f2["time"] == 2.0 and f2["totals"] == {"prims": 1, "curves": 2, "points": 5}
 
 
+def test_info_names_the_curves_it_does_not_render_for_their_purpose(capsys):
+    stage = Path(__file__).resolve().parents[1] / "sample_stages" / "longhair.usda"
+    rc, out, _ = run_here(["info", stage], capsys)
+    assert rc == 0
+    assert "not rendered: /longhair/Guides: 160 curves of purpose guide" in out
+    data = json.loads(run_here(["info", stage, "--json"], capsys)[1])
+    assert data["not_rendered"] == [{"path": "/longhair/Guides", "purpose": "guide", "curves": 160}]
+    assert data["totals"]["curves"] == 5000
+
+
 def test_other_commands_fail_cleanly_on_a_missing_stage(tmp_path, capsys):
     # whatever exists of bake/preview yet, a missing stage is bad input: exit 2, one line
     for command in ("bake", "preview"):

@@ -369,6 +369,26 @@ def test_stage_key_light_sets_the_direction(tmp_path):
     _check_greys(read_png(out), hairs, view_of(stage), (1, 0, 0))
 
 
+def test_light_option_sets_the_direction_by_its_angles_about_the_up_axis(tmp_path):
+    # --light 90 0 on a Y-up stage: azimuth 90 from the front (+Z) is +X, on the horizon
+    hairs, stage = _light_stage(tmp_path / "angles.usda", light_rotate=(0, 0, 0))
+    out = tmp_path / "angles.png"
+    proc = hairusd_cli("preview", stage, "--screenshot", out, "--light", 90, 0, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    _check_greys(read_png(out), hairs, view_of(stage), (1, 0, 0))
+    stats = preview.screenshot(str(stage), None, size=SIZE, light_angles=(90.0, 0.0))
+    assert stats["light_source"] == "--light" and np.allclose(stats["light"], (1, 0, 0), atol=1e-6)
+
+
+def test_a_light_from_near_the_camera_says_that_little_shadow_shows(tmp_path):
+    # the front camera looks down -Z: a light along +Z comes from the camera, one along +X from the side
+    _, stage = _light_stage(tmp_path / "front.usda")
+    front = preview.screenshot(str(stage), None, size=SIZE, light=(0.1, 0.2, 1.0))
+    side = preview.screenshot(str(stage), None, size=SIZE, light=(1.0, 0.0, 0.2))
+    assert any("little self-shadow shows" in m for m in front["messages"])
+    assert not any("little self-shadow shows" in m for m in side["messages"])
+
+
 def test_turning_the_light_recolours_in_place(tmp_path):
     hairs, stage = _light_stage(tmp_path / "turn.usda", light_rotate=(0, 0, 0))  # towards +Z: azimuth 0
     view = view_of(stage)

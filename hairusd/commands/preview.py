@@ -29,14 +29,17 @@ def run(args) -> int:
     diag = Diagnostics()
     size = tuple(args.size) if args.size else None
     depth = tuple(args.depth_range) if args.depth_range else None
+    angles = tuple(args.light) if getattr(args, "light", None) else None
     if args.screenshot:
-        stats = preview.screenshot(args.stage, args.screenshot, size=size, depth_range=depth, diagnostics=diag)
+        stats = preview.screenshot(args.stage, args.screenshot, size=size, depth_range=depth, diagnostics=diag,
+                                   light_angles=angles)
         _say(stats)
         w, h = stats["size"]
         print(f"hairusd: wrote {args.screenshot} ({w}x{h}, {stats['hairs_drawn']:,} of {stats['hairs_total']:,} "
               f"hairs, {stats['mode']} view, {stats['time_s']['total']:.2f} s)", file=sys.stderr)
         return 0
-    win = preview.open_preview(args.stage, off_screen=False, size=size, depth_range=depth, diagnostics=diag)
+    win = preview.open_preview(args.stage, off_screen=False, size=size, depth_range=depth, diagnostics=diag,
+                               light_angles=angles)
     _say(preview.stats_of(win))
     win.show()
     return 0

@@ -54,7 +54,7 @@ def _check_range(depth_range):
 
 
 def open_preview(stage, *, off_screen: bool, size=None, depth_range=None, light=None, budget=None,
-                 diagnostics: Diagnostics | None = None):
+                 diagnostics: Diagnostics | None = None, light_angles=None):
     """Reads the stage and builds the window (not yet rendered): a ``viewer.PreviewWindow``."""
     from hairusd.render.view import resolve_view
     from hairusd.scene.pipeline import build_scene
@@ -75,7 +75,7 @@ def open_preview(stage, *, off_screen: bool, size=None, depth_range=None, light=
     view = resolve_view(scene.cameras(), scene.render_settings(), diag, resolution=(w, h)) \
         if scene.cameras() else None
     win = PreviewWindow(scene, view, off_screen=off_screen, size=(w, h), depth_range=depth_range, light=light,
-                        budget=budget, stage_label=label)
+                        budget=budget, stage_label=label, light_angles=light_angles)
     win.times["open"] = t_open
     return win
 
@@ -105,7 +105,7 @@ def stats_of(win, out: str | None = None) -> dict:
 
 
 def screenshot(stage, out: str | None, *, size=None, depth_range=None, light=None, budget=None,
-               diagnostics: Diagnostics | None = None, return_image: bool = False):
+               diagnostics: Diagnostics | None = None, return_image: bool = False, light_angles=None):
     """Renders the preview offscreen into ``out`` (PNG); returns its stats (and the image if asked)."""
     t0 = time.perf_counter()
     if out is not None:
@@ -113,7 +113,7 @@ def screenshot(stage, out: str | None, *, size=None, depth_range=None, light=Non
         if not os.path.isdir(folder):
             raise InputError(f"{out}: output folder {folder} does not exist")
     win = open_preview(stage, off_screen=True, size=size, depth_range=depth_range, light=light, budget=budget,
-                       diagnostics=diagnostics)
+                       diagnostics=diagnostics, light_angles=light_angles)
     try:
         img = win.render_image()
         if out is not None:

@@ -59,6 +59,21 @@ def light_from_angles(azimuth: float, elevation: float, up_axis: str) -> np.ndar
     return d / np.linalg.norm(d)
 
 
+FRONT_LIT_DEGREES = 35.0  # a key light this close to the view lights what the camera sees: little shadow shows
+
+
+def front_lit_note(light: np.ndarray, view_direction: np.ndarray) -> str | None:
+    """A note when the light comes from near the camera: the hair the camera sees faces the light, so
+    its self-shadowing is nearly white, and the shadowed side is out of view."""
+    towards_camera = -np.asarray(view_direction, np.float64)
+    cos = float(np.dot(light, towards_camera) / (np.linalg.norm(light) * np.linalg.norm(towards_camera)))
+    angle = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    if angle >= FRONT_LIT_DEGREES:
+        return None
+    return (f"the key light is {angle:.0f} deg from the view: the hair in view faces it, so little self-shadow "
+            "shows; turn the light (sliders, arrow keys, or --light AZIMUTH ELEVATION)")
+
+
 def angles_from_light(light: np.ndarray, up_axis: str) -> tuple[float, float]:
     right, up, front = up_frame(up_axis)
     L = np.asarray(light, np.float64) / np.linalg.norm(light)
@@ -115,7 +130,8 @@ class PreviewWindow:
 
     def __init__(self, scene, view: View | None, *, off_screen: bool, size=DEFAULT_SIZE,
                  depth_range: tuple[float, float] | None = None, light: np.ndarray | None = None,
-                 budget: int | None = None, stage_label: str = ""):
+                 budget: int | None = None, stage_label: str = "",
+                 light_angles: tuple[float, float] | None = None):
         import pyvista as pv
 
         self.pv = pv
@@ -174,8 +190,12 @@ class PreviewWindow:
             self.plotter.renderer.ResetCamera()
         self.plotter.renderer.camera_set = True
 
-        # key light: given, the stage's first non-dome light, else the renderer's default key
-        if light is not None:
+        # key light: given (a direction, or azimuth and elevation about the up axis), the stage's first
+        # non-dome light, else the renderer's default key
+        if light_angles is not None:
+            self.light = light_from_angles(*light_angles, self.up_axis)
+            self.light_source = "--light"
+        elif light is not None:
             self.light = np.asarray(light, np.float64) / np.linalg.norm(light)
             self.light_source = "given direction"
         else:
@@ -191,6 +211,9 @@ class PreviewWindow:
                 self.light, self.light_source = L / np.linalg.norm(L), "default key light (the stage has none)"
 
         self.mode = "shadow" if self.hair.any_baked else "plain"
+        note = front_lit_note(self.light, np.asarray(self.plotter.camera.GetDirectionOfProjection()))
+        if note and self.mode == "shadow":
+            self.messages.append(note)
         self.depth_range = (0.0, 1.0)
         if depth_range is not None:
             lo, hi = float(depth_range[0]), float(depth_range[1])

@@ -218,6 +218,17 @@ class StageSceneIndex:
     def hair_prims(self) -> list[HairPrim]:
         return self._hair
 
+    def unrendered_curves(self) -> list[tuple[str, str, int]]:
+        """(path, purpose, curves) of every BasisCurves prim left out for its purpose (guide or proxy
+        curves, as a DCC exports them beside the render hair): what `info` says it skips."""
+        out = []
+        for prim in self._prims["curves"]:
+            if not self._rendered_purpose(prim):
+                counts = UsdGeom.BasisCurves(prim).GetCurveVertexCountsAttr().Get(self.time)
+                out.append((str(prim.GetPath()), str(UsdGeom.Imageable(prim).ComputePurpose()),
+                            len(counts) if counts is not None else 0))
+        return out
+
     @cached_property
     @_reading
     def _hair(self) -> list[HairPrim]:
