@@ -47,25 +47,23 @@ def positive_int(text: str) -> int:
     return value
 
 
-def positive_float(text: str) -> float:
-    """A tolerance, a density, a width, a scale: a finite number above 0."""
+def _finite_float(text: str, accept, requirement: str) -> float:
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    if not (accept(value) and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"{requirement}, got {text}")
     return value
+
+
+def positive_float(text: str) -> float:
+    """A tolerance, a density, a width, a scale: a finite number above 0."""
+    return _finite_float(text, lambda v: v > 0, "must be a positive number")
 
 
 def non_negative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
-    if not (value >= 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be 0 or more, got {text}")
-    return value
+    return _finite_float(text, lambda v: v >= 0, "must be 0 or more")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -281,7 +279,6 @@ def run() -> None:
     # numpy's OpenBLAS starts a thread per core and keeps them spinning after each matrix product,
     # on the cores the core's own threads need (every big loop is the core's; numpy's products here
     # are of 3x3 and 4x4 matrices): one BLAS thread, set before the commands first import numpy.
-    # 1M-hair render: 2.88 -> 2.75 s wall, 4.84 -> 4.61 s CPU (medians of 6, interleaved)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from hairusd import interrupts
 

@@ -118,7 +118,7 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
                diagnostics: Diagnostics | None = None, usd_arrays: bool = False) -> BakeResult:
     """The bake of the scene's hair. usd_arrays: where the results need no per-prim copy (one hair
     prim, no transform), the kernel writes them straight into USD arrays (PrimBake.usd_values) for
-    the bake layer, which then takes them without Vt's element-by-element copy (0.3 s at 16M points)."""
+    the bake layer, which then takes them without Vt's element-by-element copy."""
     diagnostics = diagnostics or scene.diagnostics
     t0 = time.perf_counter()
     hair = [h for h in scene.hair_prims() if h.instance is None and h.prototype_key == h.path]

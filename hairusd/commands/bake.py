@@ -79,7 +79,7 @@ def run(args) -> int:
             stats = result.stats
             # the scene's arrays are views into the stage's memory-mapped crate file: drop them
             # before the stage closes, which would otherwise copy every one still referenced
-            # out of the mapping first (1-2 s at 16M points)
+            # out of the mapping first (seconds for a big stage)
             del scene, result
         bar.set_postfix_str("writing")
         t1 = time.perf_counter()

@@ -188,7 +188,7 @@ def run(args) -> int:
         all_stats.append(stats)
         # the scene's arrays are views into the stage's memory-mapped crate file: drop them before
         # the stage closes, which would otherwise copy each one still referenced out of the mapping
-        # (page by page, each fault a TLB shootdown: 2-3 s of system time at 1M hairs)
+        # (page by page, each fault a TLB shootdown: seconds of system time for a big stage)
         del rendered, result
         print(f"hairusd: wrote {' and '.join(written)} ({view.width}x{view.height}, {stats['hairs_rendered']} hairs, "
               f"{times['total']:.2f} s)", file=sys.stderr)

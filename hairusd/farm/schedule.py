@@ -35,22 +35,6 @@ class FrameJob:
     args: object  # the command's parsed arguments for this frame alone
 
 
-class _NoBar:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-    def update(self, n: int = 1) -> None:
-        pass
-
-
-def no_bar(total: int, desc: str, unit: str):
-    """The progress factory where the caller gives none: draws nothing."""
-    return _NoBar()
-
-
 @dataclass
 class RangeSummary:
     cluster: str = ""
@@ -69,6 +53,13 @@ class RangeSummary:
                 "workers": self.workers, "stage_opens": self.stage_opens, "stale_removed": self.stale_removed,
                 "time_s": {"wall": round(self.wall_s, 4), "cluster_startup": round(self.startup_s, 4),
                            "frames_summed": round(self.task_s, 4)}}
+
+
+def _bar(progress, total: int, desc: str):
+    """progress(total, desc, unit) where the caller gives one, else no bar (None)."""
+    import contextlib
+
+    return progress(total, desc, "frame") if progress is not None else contextlib.nullcontext()
 
 
 def outputs_complete(paths: list[str]) -> bool:
@@ -136,7 +127,7 @@ class BakeOptions:
 
 
 def run_render_jobs(run_command, stage_path: str, jobs: list[FrameJob], *, scheduler: str | None = None,
-                    resume: bool = False, bake: BakeOptions | None = None, progress=no_bar) -> RangeSummary:
+                    resume: bool = False, bake: BakeOptions | None = None, progress=None) -> RangeSummary:
     """Renders the jobs on a Dask cluster, each by run_command(job.args) in a worker; returns what
     happened to each frame. With `bake`, each frame's render task depends on a bake task for that
     frame, whose arrays Dask hands it. progress(total, desc, unit) makes the progress bar."""
@@ -162,11 +153,12 @@ def run_render_jobs(run_command, stage_path: str, jobs: list[FrameJob], *, sched
                 key=f"hairusd-bake-{token}-{k}")
             futures[client.submit(run_command_frame, run_command, stage_path, job.args, baked, pure=False,
                                   key=f"hairusd-render-{token}-{k}")] = job
-        with progress(len(todo), "frames", "frame") as bar:
+        with _bar(progress, len(todo), "frames") as bar:
             for future in as_completed(futures):
                 job = futures[future]
                 _collect_frame(summary, job, future, warnings)
-                bar.update(1)
+                if bar is not None:
+                    bar.update(1)
     summary.wall_s = time.perf_counter() - t0
     summary.stale_removed = remove_stale_temporaries(todo)
     summary.frames.sort(key=lambda s: s["frame"])
@@ -200,7 +192,7 @@ def _collect_frame(summary: RangeSummary, job: FrameJob, future, warnings: Count
 
 
 def run_bake_frames(stage_path: str, frames: list[float], resolution: int | None, directions: int,
-                    strict: bool, *, scheduler: str | None = None, progress=no_bar) -> tuple[list[dict], RangeSummary]:
+                    strict: bool, *, scheduler: str | None = None, progress=None) -> tuple[list[dict], RangeSummary]:
     """Every frame's bake computed on a Dask cluster, in frame order, with what failed."""
     from distributed import as_completed
 
@@ -213,7 +205,7 @@ def run_bake_frames(stage_path: str, frames: list[float], resolution: int | None
         summary.startup_s = time.perf_counter() - t0
         futures = {client.submit(bake_frame, stage_path, frame, resolution, directions, strict, pure=False,
                                  key=f"hairusd-bake-{token}-{k}"): frame for k, frame in enumerate(frames)}
-        with progress(len(frames), "bake", "frame") as bar:
+        with _bar(progress, len(frames), "bake") as bar:
             for future in as_completed(futures):
                 frame = futures[future]
                 try:
@@ -226,7 +218,8 @@ def run_bake_frames(stage_path: str, frames: list[float], resolution: int | None
                     done.append(result)
                     summary.workers[result["worker"]] = summary.workers.get(result["worker"], 0) + 1
                     summary.stage_opens[result["worker"]] = result["stage_opens"]
-                bar.update(1)
+                if bar is not None:
+                    bar.update(1)
     summary.wall_s = time.perf_counter() - t0
     done.sort(key=lambda r: r["frame"])
     summary.failed.sort(key=lambda f: f["frame"])

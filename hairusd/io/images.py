@@ -90,7 +90,7 @@ def _exr_parts(rgba: np.ndarray, depth: np.ndarray, hair_id: np.ndarray, transmi
         header[key] = value if isinstance(value, (int, float)) and not isinstance(value, bool) else str(value)
     from hairusd import _core
 
-    # one threaded pass in the core (numpy's transpose and casts: 0.25 s on one core at 3840x2160)
+    # one threaded pass in the core (numpy's transpose and casts run on one core)
     ch = _core.exr_channels(np.ascontiguousarray(rgba, np.float32), np.ascontiguousarray(depth, np.float32),
                             np.ascontiguousarray(hair_id, np.int32), np.ascontiguousarray(transmittance, np.float32),
                             half=half)
@@ -174,9 +174,9 @@ def _png_parts(rgba: np.ndarray) -> tuple[oiio.ImageSpec, np.ndarray]:
     spec.channelnames = ("R", "G", "B", "A")
     spec.alpha_channel = 3
     spec.attribute("oiio:UnassociatedAlpha", 1)  # already straight: OIIO would divide by alpha again
-    spec.attribute("png:compressionLevel", 3)  # zlib 3: 25% faster than 6 for 3% more bytes
-    # one row filter (Sub) instead of libpng's adaptive choice among all five for every row: the PNG
-    # of a 3840x2160 frame in 0.21 s instead of 0.42, for 5% more bytes
+    spec.attribute("png:compressionLevel", 3)  # zlib 3: faster than the default 6, for a few more bytes
+    # one row filter (Sub) instead of libpng's adaptive choice among all five for every row: about
+    # half the encoding time, for a few per cent more bytes
     spec.attribute("png:filter", 16)
     return spec, pixels
 

@@ -198,7 +198,7 @@ def validate_hair(hair: HairPrim, diag: Diagnostics) -> HairPrim | None:
     if total != hair.point_count:
         diag.bad_prim(*where, f"curveVertexCounts sum to {total} but there are {hair.point_count} points")
         return None
-    # one pass on both cores (numpy's min and max took 35 ms on 16M points, on one)
+    # one pass in the core on every core (numpy's reductions run on one)
     hair.nonfinite_points = _core.count_nonfinite_rows(np.ascontiguousarray(hair.points, np.float32).reshape(-1, 3))
     if hair.nonfinite_points:
         diag.warn(f"{hair.source}: {hair.path}: {hair.nonfinite_points} NaN/inf points; "

@@ -28,8 +28,8 @@ struct RibbonPart {
 };
 
 // Screen-space ribbon vertices of many strips, as the tessellation's parts in input order. They are
-// not joined into one array: the raster addresses a segment by its vertex's address, and a join was
-// a copy of every vertex into fresh pages (354 MB, 0.1 s on the 1M furball).
+// not joined into one array: the raster addresses a segment by its vertex's address, and a join would
+// copy every vertex into fresh pages.
 struct Ribbons {
     std::vector<RibbonPart> parts;
     size_t segments = 0;

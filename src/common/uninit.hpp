@@ -1,6 +1,6 @@
 // Vectors whose new elements are left uninitialised (resize writes nothing), for buffers that are
 // written in full right after, by the workers: value-initialising them first wrote every fresh page
-// on one core (on this VM about 1 ms per MB), before the workers wrote it again.
+// on one core, before the workers wrote it again.
 #pragma once
 #include <memory>
 #include <utility>

@@ -269,8 +269,7 @@ int64_t parallel_count(size_t n, Count count) {
 }  // namespace
 
 int64_t count_nonfinite_rows(const float* values, size_t rows, size_t width) {
-    // the usual answer, 0, from one flat pass that vectorises (the row loop below does not: 47 ms
-    // on 16M points, against 8)
+    // the usual answer, 0, from one flat pass that vectorises (the row loop below does not)
     const int64_t flat = parallel_count(rows * width, [&](size_t b, size_t e) {
         int64_t bad = 0;
         for (size_t i = b; i < e; ++i) bad += !(std::fabs(values[i]) < HUGE_VALF);  // NaN fails too

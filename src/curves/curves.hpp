@@ -38,8 +38,7 @@ int segment_count(const Topology& topo, int n);
 int varying_count(const Topology& topo, int n);
 
 // Per-curve offsets into a vertex (or varying) array: size curves+1 (negative counts count as 0).
-// Threaded, into pages the workers touch first (8 MB for 1M curves; the filters and the tessellator
-// each take them).
+// Threaded, into pages the workers touch first (the filters and the tessellator each take them).
 using Offsets = UninitVector<int64_t>;
 Offsets prefix_offsets(const int32_t* counts, size_t curves);
 

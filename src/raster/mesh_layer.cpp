@@ -39,7 +39,7 @@ void raster_meshes(const float* tris, const float* colors, size_t count, int wid
     const size_t n = size_t(width) * size_t(height);
     out.width = width;
     out.height = height;
-    // cleared by the workers (32 MB of fresh pages at 1920x1080: on one core, most of the layer's time)
+    // cleared by the workers (filling the fresh pages on one core was most of the layer's time)
     out.depth.resize(n);
     out.rgb.resize(n * 3);
     parallel_for(n, [&](size_t b, size_t e, unsigned) {

@@ -48,8 +48,8 @@ struct HairInput {
     const float* strand_opacity = nullptr;  // (C, So)
     int opacity_samples = 0;
     // optional per-hairtype tables, a row per hairtype (the per-curve arrays above win where given):
-    // curve c takes row hairtype_row[c], so that the curves need not each carry a copy (80 MB of
-    // fresh pages for 1M hairs, written on one core)
+    // curve c takes row hairtype_row[c], so that the curves need not each carry a copy (written on
+    // one core into fresh pages)
     const int32_t* hairtype_row = nullptr;     // (C,), each in [0, rows of the tables)
     const float* hairtype_shading = nullptr;   // (R, 8), as curve_shading
     const float* hairtype_color = nullptr;     // (R, S, 3), S = color_samples
