@@ -83,7 +83,7 @@ def frame_client(frames: int, scheduler: str | None = None, cores: int | None = 
     layout = local_layout(frames, cores)
     env = {"HAIRUSD_THREADS": str(layout.threads_per_frame), "OPENBLAS_NUM_THREADS": "1"}
     cluster = LocalCluster(n_workers=layout.workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR, env=env)
+                           dashboard_address=":0", silence_logs=logging.ERROR, env=env)
     try:
         client = Client(cluster)
         try:

@@ -225,8 +225,8 @@ ActiveVoxels active_from(const BakeGrid& g, const In<int64_t>& active, const cha
     act.voxels.resize(active.shape(0));
     for (size_t i = 0; i < act.voxels.size(); ++i) {
         const int64_t v = active.data()[i];
-        require(v >= 0 && v < g.voxels(), std::string(fn) + ": active voxel index outside the grid");
-        require(act.map[size_t(v)] < 0, std::string(fn) + ": active voxel listed twice");
+        if (!(v >= 0 && v < g.voxels())) require(false, std::string(fn) + ": active voxel index outside the grid");
+        if (act.map[size_t(v)] >= 0) require(false, std::string(fn) + ": active voxel listed twice");
         act.map[size_t(v)] = int32_t(i);
         act.voxels[i] = uint32_t(v);
     }

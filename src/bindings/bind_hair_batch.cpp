@@ -50,8 +50,10 @@ HairBatch::HairBatch(In<float> points, In<int32_t> counts, int type, int basis, 
     require(to_camera.size() == 16, "HairBatch: to_camera must be float64 (4, 4)");
     require(points.size() % 3 == 0 && (points.ndim() != 2 || points.shape(1) == 3),
             "HairBatch: points must be float32 (N, 3), got " + got_text(nb::ndarray<>(points)));
-    for (size_t c = 0; c < counts.size(); ++c)
-        require(counts.data()[c] >= 0, "HairBatch: counts must not be negative (curve " + std::to_string(c) + ")");
+    for (size_t c = 0; c < counts.size(); ++c) {
+        if (counts.data()[c] >= 0) continue;  // the message is built only for a bad count
+        require(false, "HairBatch: counts must not be negative (curve " + std::to_string(c) + ")");
+    }
     points_ = checked_point_total(points, counts, "HairBatch");
     in_.topo = Topology{CurveType(type), Basis(basis), Wrap(wrap)};
     in_.points = points.data();
@@ -165,10 +167,11 @@ void HairBatch::set_hairtypes(In<int32_t> row, In<float> shading, const std::opt
         rows = std::min(rows, opacity->shape(0));
     }
     const int32_t* r = row.data();
-    for (size_t c = 0; c < in_.curves; ++c)
-        require(r[c] >= 0 && size_t(r[c]) < rows, std::string(where) + ": row " + std::to_string(r[c]) + " of curve " +
-                                                      std::to_string(c) + " is outside the tables' " +
-                                                      std::to_string(rows) + " rows");
+    for (size_t c = 0; c < in_.curves; ++c) {
+        if (r[c] >= 0 && size_t(r[c]) < rows) continue;  // the message is built only for a bad row
+        require(false, std::string(where) + ": row " + std::to_string(r[c]) + " of curve " + std::to_string(c) +
+                           " is outside the tables' " + std::to_string(rows) + " rows");
+    }
     arrays_["hairtype_row"] = nb::ndarray<>(row);
     in_.hairtype_row = r;
     in_.hairtype_shading = keep("hairtype_shading", shading);

@@ -47,6 +47,11 @@ size_t row_width(const A& a) {
 inline void require(bool ok, const std::string& what) {
     if (!ok) throw std::invalid_argument(what);
 }
+// A literal message is made a string only on failure: checks inside per-element loops cost nothing
+// but the comparison (a std::string per call allocates for every message longer than its small buffer).
+inline void require(bool ok, const char* what) {
+    if (!ok) throw std::invalid_argument(what);
+}
 
 // The number of points of (N, 3) `points` split into curves by `counts`, checked: they must agree.
 inline size_t checked_point_total(const In<float>& points, const In<int32_t>& counts, const char* what) {

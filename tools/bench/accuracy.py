@@ -16,7 +16,7 @@ from bench.stages import ensure_baked, file_digest, sample_stage
 
 STAGES = ("hairball", "furball", "longhair")
 RESOLUTION = (160, 120)
-REFERENCE_VERSION = 1  # bump when the reference's look changes: cached reference images are rebuilt
+REFERENCE_VERSION = 2  # bump when the reference's look changes: cached reference images are rebuilt
 
 TOLERANCES = (0.1, 0.25, 0.5, 1.0, 2.0, 4.0)
 # at 160x120 the sample stages' spans are a pixel or two long and every setting gives one piece per

@@ -9,8 +9,8 @@ import numpy as np
 
 import hairusd  # noqa: F401
 from hairusd.errors import Diagnostics
-from hairusd.render.frame import render, render_scene
-from hairusd.render.reference import REFERENCE_SPP, reference_options, shadow_volume
+from hairusd.render.frame import render
+from hairusd.render.reference import REFERENCE_SPP, render_reference
 from hairusd.render.view import resolve_view
 from hairusd.scene.pipeline import build_scene
 
@@ -30,8 +30,7 @@ def main(stage: str, cfg_json: str) -> None:
         scene = build_scene(stage, diagnostics=diag)
         view = dolly(scene, resolve_view(scene.cameras(), scene.render_settings(), diag, None, None,
                                          tuple(cfg["resolution"])), cfg["distance"])
-        result = render_scene(scene, view, reference_options(), spp=REFERENCE_SPP,
-                              shadow_volume=shadow_volume(scene.hair_prims(), view, meshes=scene.meshes()))
+        result = render_reference(scene, view, spp=REFERENCE_SPP)  # the oracle's shadows, as --reference
     wall = time.perf_counter() - t0
     np.save(cfg["save"], np.asarray(result.rgba, np.float32))
     emit(wall, import_rss, {"times": result.stats["times"], "hairs_rendered": result.stats["hairs_rendered"]})
