@@ -10,6 +10,7 @@ void bind_render(nb::module_& m);
 void bind_bake(nb::module_& m);
 void bind_filters(nb::module_& m);
 void bind_skin_shadow(nb::module_& m);
+void bind_fiber(nb::module_& m);
 
 NB_MODULE(_core, m) {
     m.doc() = "hairusd C++ core: curve evaluation, tessellation, shading, raster, bake, scene filters";
@@ -18,6 +19,7 @@ NB_MODULE(_core, m) {
     bind_bake(m);
     bind_filters(m);
     bind_skin_shadow(m);
+    bind_fiber(m);
     m.def("worker_count", &hairusd::worker_count,
           "Threads the core's parallel loops use: HAIRUSD_THREADS when set to a positive number, else one "
           "per hardware thread (read once per process).");

@@ -1,0 +1,191 @@
+// Bindings for the physically based fibre model (src/shading/fiber_params, fiber_bsdf, fiber_table):
+// the per-hairtype parameter record, the model with its tables, and batch evaluation.
+#include <nanobind/stl/array.h>
+#include <nanobind/stl/string.h>
+
+#include <algorithm>
+#include <array>
+#include <string>
+
+#include "bindings/ndarray_util.hpp"
+#include "common/parallel.hpp"
+#include "shading/fiber_table.hpp"
+
+namespace nb = nanobind;
+using namespace hairusd;
+using namespace hairusd::bind;
+
+namespace {
+
+using Rgb = std::array<float, 3>;
+
+Rgb to_rgb(const float* v) { return {v[0], v[1], v[2]}; }
+void from_rgb(float* dst, const Rgb& v) { std::copy(v.begin(), v.end(), dst); }
+
+FiberParams make_params(FiberAbsorption absorption, float melanin, float melanin_redness, Rgb tint, Rgb color,
+                        Rgb sigma_a, float roughness, float radial_roughness, float alpha, float eta) {
+    FiberParams p;
+    p.absorption = absorption;
+    p.melanin = melanin;
+    p.melanin_redness = melanin_redness;
+    from_rgb(p.tint, tint);
+    from_rgb(p.color, color);
+    from_rgb(p.sigma_a, sigma_a);
+    p.roughness = roughness;
+    p.radial_roughness = radial_roughness;
+    p.alpha = alpha;
+    p.eta = eta;
+    resolve_fiber(p);  // range checks: ValueError here rather than at the model's build
+    return p;
+}
+
+// A float32[N, 3] or float32[3] array as direction rows; a single row repeats (stride 0).
+DirRows rows_of(const In<float>& a, const char* name, size_t& n) {
+    const bool single = (a.ndim() == 1 && a.shape(0) == 3) || (a.ndim() == 2 && a.shape(0) == 1 && a.shape(1) == 3);
+    require(single || (a.ndim() == 2 && a.shape(1) == 3),
+            std::string("FiberModel.evaluate: ") + name + " must be float32[N, 3] or float32[3]");
+    if (single) return DirRows::of_rows(a.data(), 0);
+    const size_t rows = a.shape(0);
+    require(n == 0 || n == rows, std::string("FiberModel.evaluate: ") + name + " has " + std::to_string(rows) +
+                                     " rows, the other directions " + std::to_string(n));
+    n = rows;
+    return DirRows::of_rows(a.data(), 3);
+}
+
+struct Batch {
+    DirRows t, l, e;
+    size_t n = 0;
+};
+
+Batch batch_of(const In<float>& tangents, const In<float>& lights, const In<float>& eyes) {
+    Batch b;
+    b.t = rows_of(tangents, "tangents", b.n);
+    b.l = rows_of(lights, "lights", b.n);
+    b.e = rows_of(eyes, "eyes", b.n);
+    if (b.n == 0) b.n = 1;  // three single directions
+    return b;
+}
+
+void check_lobes(int lobes) {
+    require(lobes >= 0 && lobes <= fiber::kLobesAll, "FiberModel.evaluate: lobes is a mask of R=1, TT=2, TRT=4, residual=8");
+}
+
+Out<float> evaluate_py(const FiberModel& m, In<float> tangents, In<float> lights, In<float> eyes, int lobes) {
+    check_lobes(lobes);
+    const Batch b = batch_of(tangents, lights, eyes);
+    std::vector<float> out(b.n * 3);
+    {
+        nb::gil_scoped_release release;
+        m.evaluate_parallel(b.t, b.l, b.e, b.n, out.data(), lobes);
+    }
+    return to_numpy(std::move(out), {b.n, size_t(3)});
+}
+
+Out<float> evaluate_integrated_py(const FiberModel& m, In<float> tangents, In<float> lights, In<float> eyes,
+                                  int samples, int lobes) {
+    check_lobes(lobes);
+    require(samples >= 1 && samples <= (1 << 22), "FiberModel.evaluate_integrated: samples must be in [1, 2^22]");
+    const Batch b = batch_of(tangents, lights, eyes);
+    std::vector<float> out(b.n * 3);
+    {
+        nb::gil_scoped_release release;
+        parallel_for(b.n, [&](size_t lo, size_t hi, unsigned) {
+            DirRows t = b.t, l = b.l, e = b.e;
+            auto shift = [lo](DirRows d) {
+                const size_t k = lo * d.stride;
+                return DirRows{d.x + k, d.y + k, d.z + k, d.stride};
+            };
+            m.evaluate_integrated(shift(t), shift(l), shift(e), hi - lo, out.data() + lo * 3, samples, lobes);
+        }, 64);
+    }
+    return to_numpy(std::move(out), {b.n, size_t(3)});
+}
+
+FiberModel* make_model(const FiberParams& p, int n_theta, int n_phi, int h_samples) {
+    FiberTableSize size{n_theta, n_phi, h_samples};
+    nb::gil_scoped_release release;
+    return new FiberModel(p, size);
+}
+
+void bind_params(nb::module_& m) {
+    nb::enum_<FiberAbsorption>(m, "FiberAbsorption", "Where a hairtype's fibre absorption comes from.")
+        .value("MELANIN", FiberAbsorption::Melanin, "melanin, melanin_redness and the dye tint (Cycles)")
+        .value("COLOR", FiberAbsorption::Color, "the colour of a mass of fibres (Chiang 2016's inversion)")
+        .value("SIGMA_A", FiberAbsorption::SigmaA, "sigma_a given, per unit radius");
+    const FiberParams d;  // the defaults, defined once in shading/fiber_params.hpp
+    nb::class_<FiberParams>(m, "FiberParams",
+                            "The fibre model's parameters for one hairtype. Defaults are Cycles' Principled Hair\n"
+                            "node's: melanin 0.8, redness 1, roughness 0.3, radial roughness 0.3, offset 2 degrees,\n"
+                            "IOR 1.55. Ranges are checked on construction and by FiberModel (ValueError).")
+        .def(nb::new_(&make_params), nb::arg("absorption") = d.absorption, nb::arg("melanin") = d.melanin,
+             nb::arg("melanin_redness") = d.melanin_redness, nb::arg("tint") = to_rgb(d.tint),
+             nb::arg("color") = to_rgb(d.color), nb::arg("sigma_a") = to_rgb(d.sigma_a),
+             nb::arg("roughness") = d.roughness, nb::arg("radial_roughness") = d.radial_roughness,
+             nb::arg("alpha") = d.alpha, nb::arg("eta") = d.eta)
+        .def_rw("absorption", &FiberParams::absorption)
+        .def_rw("melanin", &FiberParams::melanin)
+        .def_rw("melanin_redness", &FiberParams::melanin_redness)
+        .def_prop_rw("tint", [](const FiberParams& p) { return to_rgb(p.tint); },
+                     [](FiberParams& p, Rgb v) { from_rgb(p.tint, v); })
+        .def_prop_rw("color", [](const FiberParams& p) { return to_rgb(p.color); },
+                     [](FiberParams& p, Rgb v) { from_rgb(p.color, v); })
+        .def_prop_rw("sigma_a", [](const FiberParams& p) { return to_rgb(p.sigma_a); },
+                     [](FiberParams& p, Rgb v) { from_rgb(p.sigma_a, v); })
+        .def_rw("roughness", &FiberParams::roughness, "longitudinal roughness beta_m")
+        .def_rw("radial_roughness", &FiberParams::radial_roughness, "azimuthal roughness beta_n")
+        .def_rw("alpha", &FiberParams::alpha, "cuticle tilt in degrees (R shifts towards the root)")
+        .def_rw("eta", &FiberParams::eta, "index of refraction")
+        .def("resolved_sigma_a", [](const FiberParams& p) { return to_rgb(resolve_fiber(p).sigma_a); },
+             "The absorption the model uses, per unit radius, RGB.");
+    m.def("fiber_sigma_a_from_melanin", [](float melanin, float redness) {
+        float out[3];
+        fiber_sigma_a_from_melanin(melanin, redness, out);
+        return to_rgb(out);
+    }, nb::arg("melanin"), nb::arg("redness"),
+          "sigma_a (RGB) of Cycles' melanin parametrisation: -ln(1 - melanin) x ((1 - redness) eumelanin +\n"
+          "redness pheomelanin), eumelanin (0.506, 0.841, 1.653), pheomelanin (0.343, 0.733, 1.924).");
+    m.def("fiber_sigma_a_from_color", [](Rgb color, float radial_roughness) {
+        float out[3];
+        fiber_sigma_a_from_color(color.data(), radial_roughness, out);
+        return to_rgb(out);
+    }, nb::arg("color"), nb::arg("radial_roughness"),
+          "sigma_a (RGB) that gives a mass of fibres this colour (Chiang et al. 2016, eq. 9).");
+}
+
+void bind_model(nb::module_& m) {
+    nb::class_<FiberModel>(m, "FiberModel",
+                           "The fibre model of one hairtype (Chiang et al. 2016's far field, h-integrated) with its\n"
+                           "tables, built on construction (GIL released). n_theta, n_phi, h_samples: the tables'\n"
+                           "resolution, 0 for the default (picked from the radial roughness).")
+        .def(nb::new_(&make_model), nb::arg("params") = FiberParams(), nb::arg("n_theta") = 0, nb::arg("n_phi") = 0,
+             nb::arg("h_samples") = 0)
+        .def("evaluate", &evaluate_py, nb::arg("tangents"), nb::arg("lights"), nb::arg("eyes"),
+             nb::arg("lobes") = int(fiber::kLobesAll),
+             "S (float32[N, 3], RGB, per steradian) for unit tangents, directions to the light and to the eye\n"
+             "(each float32[N, 3], or float32[3] for one direction shared by all), from the tables: the\n"
+             "radiance of a fully covering fibre is S x the light's irradiance normal to its direction.\n"
+             "lobes: mask of R=1, TT=2, TRT=4, residual=8. GIL released; all cores.")
+        .def("evaluate_integrated", &evaluate_integrated_py, nb::arg("tangents"), nb::arg("lights"),
+             nb::arg("eyes"), nb::arg("samples") = 4096, nb::arg("lobes") = int(fiber::kLobesAll),
+             "The same S by direct numerical integration over h (midpoint rule, `samples` points, double):\n"
+             "the reference the tables are measured against. Slow.")
+        .def_prop_ro("params", [](const FiberModel& f) { return f.params(); })
+        .def_prop_ro("sigma_a", [](const FiberModel& f) { return to_rgb(f.lobes().sigma_a); })
+        .def_prop_ro("v", [](const FiberModel& f) {
+            const float* v = f.lobes().v;
+            return std::array<float, 4>{v[0], v[1], v[2], v[3]};
+        }, "longitudinal variances of R, TT, TRT and the residual")
+        .def_prop_ro("s", [](const FiberModel& f) { return f.lobes().s; }, "azimuthal logistic scale")
+        .def_prop_ro("table_size", [](const FiberModel& f) {
+            const FiberTableSize& s = f.size();
+            return std::array<int, 3>{s.n_theta, s.n_phi, s.h_samples};
+        }, "(n_theta, n_phi, h_samples)")
+        .def_prop_ro("table_bytes", &FiberModel::table_bytes);
+}
+
+}  // namespace
+
+void bind_fiber(nb::module_& m) {
+    bind_params(m);
+    bind_model(m);
+}

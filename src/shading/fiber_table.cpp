@@ -1,0 +1,230 @@
+// Building the per-hairtype tables of the fibre model and evaluating S from them (fiber_table.hpp).
+#include "shading/fiber_table.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/parallel.hpp"
+#include "shading/kajiya_kay.hpp"
+
+namespace hairusd {
+
+namespace {
+
+using fiber::kPi;
+
+// The default resolution. Nbar_p is as sharp in phi as the logistic (scale s) smoothed over the
+// caustics of TRT, so the phi step is a fraction of s (kPhiPerS samples per s, to kMaxPhi); the
+// midpoint rule over gamma_o moves Phi_p by at most 6 steps per sample, kept under s / 2.
+constexpr int kThetaSamples = 32;
+constexpr float kPhiPerS = 3.f;
+constexpr int kMinPhi = 64, kMaxPhi = 1024;
+constexpr int kMinH = 256, kMaxH = 8192;
+
+FiberTableSize pick_size(FiberTableSize size, float s) {
+    if (size.n_theta <= 0) size.n_theta = kThetaSamples;
+    if (size.n_phi <= 0) size.n_phi = std::clamp(int(std::ceil(kPhiPerS * kPi / s)) + 1, kMinPhi, kMaxPhi);
+    if (size.h_samples <= 0) size.h_samples = std::clamp(int(std::ceil(12.0 * kPi / s)), kMinH, kMaxH);
+    size.n_theta = std::clamp(size.n_theta, 2, 4096);
+    size.n_phi = std::clamp(size.n_phi, 2, 65536);
+    size.h_samples = std::clamp(size.h_samples, 1, 1 << 20);
+    return size;
+}
+
+// acos on [-1, 1] (Abramowitz & Stegun 4.4.46, |error| <= 2e-8 rad), branch-free.
+inline float fast_acos(float x) {
+    const float ax = std::fabs(x);
+    float p = -0.0012624911f;
+    p = p * ax + 0.0066700901f;
+    p = p * ax - 0.0170881256f;
+    p = p * ax + 0.0308918810f;
+    p = p * ax - 0.0501743046f;
+    p = p * ax + 0.0889789874f;
+    p = p * ax - 0.2145988016f;
+    p = p * ax + 1.5707963050f;
+    const float r = std::sqrt(std::max(0.f, 1.f - ax)) * p;
+    return x < 0.f ? float(kPi) - r : r;
+}
+
+// I0(x) e^-x for x >= 0 (Abramowitz & Stegun 9.8.1 and 9.8.2, relative error < 2e-7), branch-free.
+inline float bessel_i0_scaled(float x) {
+    const float t = x * (1.f / 3.75f), t2 = t * t;
+    float small = 0.0045813f;
+    small = small * t2 + 0.0360768f;
+    small = small * t2 + 0.2659732f;
+    small = small * t2 + 1.2067492f;
+    small = small * t2 + 3.0899424f;
+    small = small * t2 + 3.5156229f;
+    small = (small * t2 + 1.f) * fast_exp(-x);
+    const float xb = std::max(x, 3.75f), u = 3.75f / xb;
+    float big = 0.00392377f;
+    big = big * u - 0.01647633f;
+    big = big * u + 0.02635537f;
+    big = big * u - 0.02057706f;
+    big = big * u + 0.00916281f;
+    big = big * u - 0.00157565f;
+    big = big * u + 0.00225319f;
+    big = big * u + 0.01328592f;
+    big = (big * u + 0.39894228f) / std::sqrt(xb);
+    return x < 3.75f ? small : big;
+}
+
+// M_p (fiber::longitudinal) in float: I0(a) e^-a e^{(cos(theta_i + theta_o) - 1) / v} / (v (1 - e^{-2/v})),
+// with 1 - cos x = sin^2 x / (1 + cos x) near the lobe's peak so that a small v loses no precision.
+inline float longitudinal_fast(float si, float ci, float so, float co, float inv_v, float log_norm) {
+    const float cx = ci * co - si * so, sx = si * co + ci * so;
+    const float one_minus = cx > 0.f ? sx * sx / (1.f + cx) : 1.f - cx;
+    return bessel_i0_scaled(ci * co * inv_v) * fast_exp(log_norm - one_minus * inv_v);
+}
+
+inline Vec3 load(const DirRows& d, size_t i) {
+    const size_t k = i * d.stride;
+    return {d.x[k], d.y[k], d.z[k]};
+}
+
+// The angles of one (tangent, light, eye): sines and cosines of theta_i and theta_o and phi.
+struct FiberAngles {
+    float si, ci, so, co, phi;
+};
+
+inline FiberAngles fiber_angles(Vec3 t, Vec3 l, Vec3 e) {
+    t = normalize_or(t, Vec3{1.f, 0.f, 0.f});
+    l = normalize_or(l, Vec3{0.f, 0.f, 1.f});
+    e = normalize_or(e, Vec3{0.f, 0.f, 1.f});
+    FiberAngles a;
+    a.si = clamp_unit(dot(l, t));
+    a.so = clamp_unit(dot(e, t));
+    a.ci = std::sqrt(std::max(0.f, 1.f - a.si * a.si));
+    a.co = std::sqrt(std::max(0.f, 1.f - a.so * a.so));
+    // the projections on the normal plane have lengths ci and co; phi is arbitrary (0) when either
+    // direction lies along the tangent
+    const float den = a.ci * a.co;
+    const float cos_phi = clamp_unit((dot(l, e) - a.si * a.so) / std::max(den, 1e-12f));
+    a.phi = fast_acos(den > 1e-12f ? cos_phi : 1.f);
+    return a;
+}
+
+}  // namespace
+
+FiberModel::FiberModel(const FiberParams& params, FiberTableSize size)
+    : params_(params), lobes_(resolve_fiber(params)), size_(pick_size(size, lobes_.s)) {
+    for (int p = 0; p < 4; ++p) {
+        const double v = lobes_.v[p];
+        inv_v_[p] = float(1.0 / v);
+        log_norm_[p] = float(-std::log(v) - std::log1p(-std::exp(-2.0 / v)));
+    }
+    build();
+}
+
+void FiberModel::build() {
+    const int nt = size_.n_theta, np = size_.n_phi, nh = size_.h_samples;
+    azimuthal_.assign(size_t(3) * nt * np * 4, 0.f);
+    residual_.assign(size_t(nt) * 4, 0.f);
+    const double s = lobes_.s, dphi = kPi / (np - 1), step = kPi / nh;
+    // the logistic is below 1e-13 of its peak beyond 32 s: bins that far from Phi_p get nothing
+    const double window = std::min(kPi, 32.0 * s);
+    parallel_for(size_t(nt), [&](size_t b, size_t e, unsigned) {
+        std::vector<double> acc(size_t(3) * np * 3);
+        for (size_t it = b; it < e; ++it) {
+            std::fill(acc.begin(), acc.end(), 0.0);
+            double res[3] = {0, 0, 0};
+            const double cos_o = double(it) / (nt - 1), sin_o = std::sqrt(std::max(0.0, 1.0 - cos_o * cos_o));
+            for (int k = 0; k < nh; ++k) {
+                const double gamma_o = -0.5 * kPi + (k + 0.5) * step;
+                const double w = 0.5 * std::cos(gamma_o) * step;
+                const fiber::FiberPath path = fiber::fiber_path(lobes_, sin_o, cos_o, gamma_o);
+                for (int c = 0; c < 3; ++c) res[c] += w * path.a[3][c] / (2.0 * kPi);
+                for (int p = 0; p < 3; ++p) {
+                    const double wa[3] = {w * path.a[p][0], w * path.a[p][1], w * path.a[p][2]};
+                    const double phi_p = fiber::wrap_pi(path.phi[p]);
+                    for (int m = -1; m <= 1; ++m) {
+                        const double center = phi_p + 2.0 * kPi * m;
+                        const double lo = std::max(0.0, center - window), hi = std::min(kPi, center + window);
+                        if (lo > hi) continue;
+                        const int j0 = int(std::ceil(lo / dphi)), j1 = std::min(np - 1, int(std::floor(hi / dphi)));
+                        double* row = acc.data() + size_t(p) * np * 3;
+                        for (int j = j0; j <= j1; ++j) {
+                            const double n = fiber::trimmed_logistic(j * dphi - center, s);
+                            for (int c = 0; c < 3; ++c) row[size_t(j) * 3 + c] += wa[c] * n;
+                        }
+                    }
+                }
+            }
+            for (int p = 0; p < 3; ++p)
+                for (int j = 0; j < np; ++j)
+                    for (int c = 0; c < 3; ++c)
+                        azimuthal_[((size_t(p) * nt + it) * np + j) * 4 + c] = float(acc[(size_t(p) * np + j) * 3 + c]);
+            for (int c = 0; c < 3; ++c) residual_[it * 4 + c] = float(res[c]);
+        }
+    }, 1);
+}
+
+void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, float* out,
+                                int lobes) const {
+    constexpr size_t kChunk = 64;
+    alignas(64) float m[4][kChunk], ft[kChunk], fp[kChunk];
+    float on[4];
+    for (int p = 0; p < 4; ++p) on[p] = (lobes >> p) & 1 ? 1.f : 0.f;
+    const int nt = size_.n_theta, np = size_.n_phi;
+    const float theta_scale = float(nt - 1), phi_scale = float((np - 1) / kPi);
+    for (size_t c0 = begin; c0 < end; c0 += kChunk) {
+        const size_t n = std::min(kChunk, end - c0);
+        // closed-form part: angles, the four longitudinal lobes, table coordinates
+        for (size_t k = 0; k < n; ++k) {
+            const size_t i = c0 + k;
+            const FiberAngles a = fiber_angles(load(t, i), load(l, i), load(e, i));
+            for (int p = 0; p < 3; ++p) {
+                const float sp = a.so * lobes_.cos_tilt[p] + a.co * lobes_.sin_tilt[p];
+                const float cp = std::fabs(a.co * lobes_.cos_tilt[p] - a.so * lobes_.sin_tilt[p]);
+                m[p][k] = on[p] * longitudinal_fast(a.si, a.ci, sp, cp, inv_v_[p], log_norm_[p]);
+            }
+            m[3][k] = on[3] * longitudinal_fast(a.si, a.ci, a.so, a.co, inv_v_[3], log_norm_[3]);
+            ft[k] = a.co * theta_scale;
+            fp[k] = a.phi * phi_scale;
+        }
+        // the tables: bilinear in (cos theta_o, phi) for R, TT, TRT, linear in cos theta_o for the rest
+        for (size_t k = 0; k < n; ++k) {
+            const int i0 = std::min(std::max(int(ft[k]), 0), nt - 2), j0 = std::min(std::max(int(fp[k]), 0), np - 2);
+            const float u = std::min(std::max(ft[k] - float(i0), 0.f), 1.f);
+            const float w = std::min(std::max(fp[k] - float(j0), 0.f), 1.f);
+            const float w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
+            float rgb[3];
+            const float* r0 = residual_.data() + size_t(i0) * 4;
+            for (int c = 0; c < 3; ++c) rgb[c] = m[3][k] * ((1.f - u) * r0[c] + u * r0[4 + c]);
+            for (int p = 0; p < 3; ++p) {
+                const float* q = azimuthal_.data() + ((size_t(p) * nt + i0) * np + j0) * 4;
+                const float* q1 = q + size_t(np) * 4;
+                for (int c = 0; c < 3; ++c)
+                    rgb[c] += m[p][k] * (w00 * q[c] + w01 * q[4 + c] + w10 * q1[c] + w11 * q1[4 + c]);
+            }
+            float* o = out + (c0 + k) * 3;
+            o[0] = rgb[0];
+            o[1] = rgb[1];
+            o[2] = rgb[2];
+        }
+    }
+}
+
+void FiberModel::evaluate(DirRows t, DirRows l, DirRows e, size_t n, float* out, int lobes) const {
+    FlushDenormals ftz;
+    evaluate_chunk(t, l, e, 0, n, out, lobes);
+}
+
+void FiberModel::evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, float* out, int lobes) const {
+    parallel_for_dynamic(n, 16384, [&](size_t b, size_t end, unsigned) {
+        FlushDenormals ftz;
+        evaluate_chunk(t, l, e, b, end, out, lobes);
+    });
+}
+
+void FiberModel::evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, float* out, int samples,
+                                     int lobes) const {
+    for (size_t i = 0; i < n; ++i) {
+        const FiberAngles a = fiber_angles(load(t, i), load(l, i), load(e, i));
+        double s[3];
+        fiber::fiber_integrated(lobes_, a.si, a.so, a.phi, samples, lobes, s);
+        for (int c = 0; c < 3; ++c) out[i * 3 + c] = float(s[c]);
+    }
+}
+
+}  // namespace hairusd

@@ -1,0 +1,68 @@
+// The fibre model per hairtype, for per-vertex shading: the h-integrated response
+//   S(theta_i, theta_o, phi) = sum_{p<3} M_p(theta_i, theta_o') Nbar_p(phi, cos theta_o)
+//                              + M_3(theta_i, theta_o) Abar_3(cos theta_o) / (2 pi)
+// (shading/fiber_bsdf.hpp defines the terms), where Nbar_p = (1/2) int A_p N_p dh is tabulated once
+// per hairtype over phi in [0, pi] (it is even in phi) and cos theta_o in [0, 1], RGB, and M_p is
+// evaluated in closed form (d'Eon's lobe with Abramowitz & Stegun's I0). An evaluation is a table
+// lookup and four closed-form lobes: no integration per shading sample.
+//
+// Units: S is per steradian; the radiance a fully covering fibre sends to the eye from a light of
+// radiance L over a small solid angle w is S L w (a distant light of irradiance E: S E), no cosine.
+#pragma once
+#include <cstddef>
+#include <vector>
+
+#include "shading/fiber_bsdf.hpp"
+#include "shading/fiber_params.hpp"
+
+namespace hairusd {
+
+// Directions, entry i at (x[i * stride], y[i * stride], z[i * stride]): rows of a float[N, 3] array
+// (of_rows), or the vertex batch's separate component arrays (stride 1); stride 0 repeats one
+// direction for every entry.
+struct DirRows {
+    const float *x = nullptr, *y = nullptr, *z = nullptr;
+    size_t stride = 3;
+    static DirRows of_rows(const float* rows, size_t stride = 3) { return {rows, rows + 1, rows + 2, stride}; }
+};
+
+// The table's resolution. 0 picks it from the azimuthal roughness (fiber_table.cpp).
+struct FiberTableSize {
+    int n_theta = 0;    // cos theta_o samples in [0, 1]
+    int n_phi = 0;      // phi samples in [0, pi]
+    int h_samples = 0;  // midpoint-rule samples over gamma_o when building
+};
+
+class FiberModel {
+public:
+    explicit FiberModel(const FiberParams& params, FiberTableSize size = {});
+
+    const FiberParams& params() const { return params_; }
+    const FiberLobes& lobes() const { return lobes_; }
+    const FiberTableSize& size() const { return size_; }
+    size_t table_bytes() const { return (azimuthal_.size() + residual_.size()) * sizeof(float); }
+
+    // S (RGB) into out[3 * i] for i < n, for unit tangents t, directions to the light l and to the
+    // eye e (normalised here; any frame, the same for all three). Sums the lobes in the mask
+    // (fiber::kLobeR | ...). Finite for every input; runs in the calling thread.
+    void evaluate(DirRows t, DirRows l, DirRows e, size_t n, float* out, int lobes = fiber::kLobesAll) const;
+    // The same over all the core's workers (common/parallel.hpp), for batches outside a parallel loop.
+    void evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, float* out, int lobes = fiber::kLobesAll) const;
+
+    // The same S by direct integration over h (fiber::fiber_integrated), for measuring the table.
+    void evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, float* out, int samples,
+                             int lobes = fiber::kLobesAll) const;
+
+private:
+    void build();
+    void evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, float* out, int lobes) const;
+
+    FiberParams params_;
+    FiberLobes lobes_;
+    FiberTableSize size_;
+    float inv_v_[4], log_norm_[4];
+    std::vector<float> azimuthal_;  // [lobe 0..2][n_theta][n_phi][r, g, b, 0]
+    std::vector<float> residual_;   // [n_theta][r, g, b, 0]: Abar_3 / (2 pi)
+};
+
+}  // namespace hairusd
