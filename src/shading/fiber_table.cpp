@@ -13,18 +13,20 @@ namespace {
 
 using fiber::kPi;
 
-// The default resolution. Nbar_p is as sharp in phi as the logistic (scale s) smoothed over the
-// caustics of TRT, so the phi step is a fraction of s (kPhiPerS samples per s, to kMaxPhi); the
-// midpoint rule over gamma_o moves Phi_p by at most 6 steps per sample, kept under s / 2.
-constexpr int kThetaSamples = 32;
-constexpr float kPhiPerS = 3.f;
-constexpr int kMinPhi = 64, kMaxPhi = 1024;
-constexpr int kMinH = 256, kMaxH = 8192;
+// The default resolution, from the azimuthal logistic's scale s (measured against direct integration
+// over h, see tests/test_fiber_bsdf.py): Nbar_p is as sharp in phi as the logistic smoothed over
+// the caustics of TRT, and the caustics move with theta_o, so both steps shrink with s: 3 phi samples
+// per s (to 512), cos theta_o steps of s / 1.5 (32 to 128). The midpoint rule over gamma_o moves
+// Phi_p by at most 6 steps per sample, kept under s (the rule's error then decays as e^{-2 pi^2}).
+constexpr float kPhiPerS = 3.f, kThetaPerS = 1.5f;
+constexpr int kMinTheta = 32, kMaxTheta = 128;
+constexpr int kMinPhi = 32, kMaxPhi = 512;
+constexpr int kMinH = 128, kMaxH = 4096;
 
 FiberTableSize pick_size(FiberTableSize size, float s) {
-    if (size.n_theta <= 0) size.n_theta = kThetaSamples;
+    if (size.n_theta <= 0) size.n_theta = std::clamp(int(std::ceil(kThetaPerS / s)), kMinTheta, kMaxTheta);
     if (size.n_phi <= 0) size.n_phi = std::clamp(int(std::ceil(kPhiPerS * kPi / s)) + 1, kMinPhi, kMaxPhi);
-    if (size.h_samples <= 0) size.h_samples = std::clamp(int(std::ceil(12.0 * kPi / s)), kMinH, kMaxH);
+    if (size.h_samples <= 0) size.h_samples = std::clamp(int(std::ceil(6.0 * kPi / s)), kMinH, kMaxH);
     size.n_theta = std::clamp(size.n_theta, 2, 4096);
     size.n_phi = std::clamp(size.n_phi, 2, 65536);
     size.h_samples = std::clamp(size.h_samples, 1, 1 << 20);
@@ -121,8 +123,8 @@ void FiberModel::build() {
     azimuthal_.assign(size_t(3) * nt * np * 4, 0.f);
     residual_.assign(size_t(nt) * 4, 0.f);
     const double s = lobes_.s, dphi = kPi / (np - 1), step = kPi / nh;
-    // the logistic is below 1e-13 of its peak beyond 32 s: bins that far from Phi_p get nothing
-    const double window = std::min(kPi, 32.0 * s);
+    // the logistic is below 1e-8 of its peak beyond 20 s: bins that far from Phi_p get nothing
+    const double window = 20.0 * s;
     parallel_for(size_t(nt), [&](size_t b, size_t e, unsigned) {
         std::vector<double> acc(size_t(3) * np * 3);
         for (size_t it = b; it < e; ++it) {
@@ -137,16 +139,23 @@ void FiberModel::build() {
                 for (int p = 0; p < 3; ++p) {
                     const double wa[3] = {w * path.a[p][0], w * path.a[p][1], w * path.a[p][2]};
                     const double phi_p = fiber::wrap_pi(path.phi[p]);
+                    double* row = acc.data() + size_t(p) * np * 3;
+                    auto add = [&](int j, double x) {
+                        const double n = fiber::trimmed_logistic(x, s);
+                        for (int c = 0; c < 3; ++c) row[size_t(j) * 3 + c] += wa[c] * n;
+                    };
+                    if (window >= kPi) {  // every bin, each once
+                        for (int j = 0; j < np; ++j) add(j, fiber::wrap_pi(j * dphi - phi_p));
+                        continue;
+                    }
+                    // the bins within the window around Phi_p or its images 2 pi away (disjoint ranges)
                     for (int m = -1; m <= 1; ++m) {
                         const double center = phi_p + 2.0 * kPi * m;
                         const double lo = std::max(0.0, center - window), hi = std::min(kPi, center + window);
                         if (lo > hi) continue;
-                        const int j0 = int(std::ceil(lo / dphi)), j1 = std::min(np - 1, int(std::floor(hi / dphi)));
-                        double* row = acc.data() + size_t(p) * np * 3;
-                        for (int j = j0; j <= j1; ++j) {
-                            const double n = fiber::trimmed_logistic(j * dphi - center, s);
-                            for (int c = 0; c < 3; ++c) row[size_t(j) * 3 + c] += wa[c] * n;
-                        }
+                        const int j0 = std::max(0, int(std::ceil(lo / dphi - 1e-9)));
+                        const int j1 = std::min(np - 1, int(std::floor(hi / dphi + 1e-9)));
+                        for (int j = j0; j <= j1; ++j) add(j, j * dphi - center);
                     }
                 }
             }
