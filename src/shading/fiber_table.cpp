@@ -48,8 +48,15 @@ inline float fast_acos(float x) {
     return x < 0.f ? float(kPi) - r : r;
 }
 
-// I0(x) e^-x for x >= 0 (Abramowitz & Stegun 9.8.1 and 9.8.2, relative error < 2e-7), branch-free.
-inline float bessel_i0_scaled(float x) {
+// M_p (fiber::longitudinal) in float: I0(a) e^-a e^{(cos(theta_i + theta_o) - 1) / v} / (v (1 - e^{-2/v}))
+// with a = cos theta_i cos theta_o / v; I0 from Abramowitz & Stegun 9.8.1 (a < 3.75: the polynomial
+// times e^-a, which joins the other exponential) and 9.8.2 (I0(a) e^-a sqrt(a)), relative error < 2e-7;
+// 1 - cos x = sin^2 x / (1 + cos x) near the lobe's peak, so that a small v loses no precision.
+// Branch-free.
+inline float longitudinal_fast(float si, float ci, float so, float co, float inv_v, float log_norm) {
+    const float cx = ci * co - si * so, sx = si * co + ci * so;
+    const float one_minus = cx > 0.f ? sx * sx / (1.f + cx) : 1.f - cx;
+    const float x = ci * co * inv_v;
     const float t = x * (1.f / 3.75f), t2 = t * t;
     float small = 0.0045813f;
     small = small * t2 + 0.0360768f;
@@ -57,7 +64,7 @@ inline float bessel_i0_scaled(float x) {
     small = small * t2 + 1.2067492f;
     small = small * t2 + 3.0899424f;
     small = small * t2 + 3.5156229f;
-    small = (small * t2 + 1.f) * fast_exp(-x);
+    small = small * t2 + 1.f;
     const float xb = std::max(x, 3.75f), u = 3.75f / xb;
     float big = 0.00392377f;
     big = big * u - 0.01647633f;
@@ -68,15 +75,8 @@ inline float bessel_i0_scaled(float x) {
     big = big * u + 0.00225319f;
     big = big * u + 0.01328592f;
     big = (big * u + 0.39894228f) / std::sqrt(xb);
-    return x < 3.75f ? small : big;
-}
-
-// M_p (fiber::longitudinal) in float: I0(a) e^-a e^{(cos(theta_i + theta_o) - 1) / v} / (v (1 - e^{-2/v})),
-// with 1 - cos x = sin^2 x / (1 + cos x) near the lobe's peak so that a small v loses no precision.
-inline float longitudinal_fast(float si, float ci, float so, float co, float inv_v, float log_norm) {
-    const float cx = ci * co - si * so, sx = si * co + ci * so;
-    const float one_minus = cx > 0.f ? sx * sx / (1.f + cx) : 1.f - cx;
-    return bessel_i0_scaled(ci * co * inv_v) * fast_exp(log_norm - one_minus * inv_v);
+    const bool is_small = x < 3.75f;
+    return (is_small ? small : big) * fast_exp(log_norm - one_minus * inv_v - (is_small ? x : 0.f));
 }
 
 inline Vec3 load(const DirRows& d, size_t i) {
@@ -171,25 +171,32 @@ void FiberModel::build() {
 void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, float* out,
                                 int lobes) const {
     constexpr size_t kChunk = 64;
-    alignas(64) float m[4][kChunk], ft[kChunk], fp[kChunk];
-    float on[4];
-    for (int p = 0; p < 4; ++p) on[p] = (lobes >> p) & 1 ? 1.f : 0.f;
+    alignas(64) float si[kChunk], ci[kChunk], so[kChunk], co[kChunk], m[4][kChunk], ft[kChunk], fp[kChunk];
     const int nt = size_.n_theta, np = size_.n_phi;
     const float theta_scale = float(nt - 1), phi_scale = float((np - 1) / kPi);
     for (size_t c0 = begin; c0 < end; c0 += kChunk) {
         const size_t n = std::min(kChunk, end - c0);
-        // closed-form part: angles, the four longitudinal lobes, table coordinates
+        // closed-form part, one simple loop per quantity so that each vectorises: the angles and
+        // table coordinates, then the four longitudinal lobes
         for (size_t k = 0; k < n; ++k) {
             const size_t i = c0 + k;
             const FiberAngles a = fiber_angles(load(t, i), load(l, i), load(e, i));
-            for (int p = 0; p < 3; ++p) {
-                const float sp = a.so * lobes_.cos_tilt[p] + a.co * lobes_.sin_tilt[p];
-                const float cp = std::fabs(a.co * lobes_.cos_tilt[p] - a.so * lobes_.sin_tilt[p]);
-                m[p][k] = on[p] * longitudinal_fast(a.si, a.ci, sp, cp, inv_v_[p], log_norm_[p]);
-            }
-            m[3][k] = on[3] * longitudinal_fast(a.si, a.ci, a.so, a.co, inv_v_[3], log_norm_[3]);
+            si[k] = a.si;
+            ci[k] = a.ci;
+            so[k] = a.so;
+            co[k] = a.co;
             ft[k] = a.co * theta_scale;
             fp[k] = a.phi * phi_scale;
+        }
+        for (int p = 0; p < 4; ++p) {
+            // the residual (p = 3) sees the eye untilted
+            const float st = p < 3 ? lobes_.sin_tilt[p] : 0.f, ct = p < 3 ? lobes_.cos_tilt[p] : 1.f;
+            const float inv_v = inv_v_[p], log_norm = log_norm_[p], on = (lobes >> p) & 1 ? 1.f : 0.f;
+            float* mp = m[p];
+            for (size_t k = 0; k < n; ++k) {
+                const float sp = so[k] * ct + co[k] * st, cp = std::fabs(co[k] * ct - so[k] * st);
+                mp[k] = on * longitudinal_fast(si[k], ci[k], sp, cp, inv_v, log_norm);
+            }
         }
         // the tables: bilinear in (cos theta_o, phi) for R, TT, TRT, linear in cos theta_o for the rest
         for (size_t k = 0; k < n; ++k) {
