@@ -76,7 +76,7 @@ Out<float> evaluate_py(const FiberModel& m, In<float> tangents, In<float> lights
     std::vector<float> out(b.n * 3);
     {
         nb::gil_scoped_release release;
-        m.evaluate_parallel(b.t, b.l, b.e, b.n, out.data(), lobes);
+        m.evaluate_parallel(b.t, b.l, b.e, b.n, RgbRows::of_rows(out.data()), lobes);
     }
     return to_numpy(std::move(out), {b.n, size_t(3)});
 }
@@ -95,7 +95,8 @@ Out<float> evaluate_integrated_py(const FiberModel& m, In<float> tangents, In<fl
                 const size_t k = lo * d.stride;
                 return DirRows{d.x + k, d.y + k, d.z + k, d.stride};
             };
-            m.evaluate_integrated(shift(t), shift(l), shift(e), hi - lo, out.data() + lo * 3, samples, lobes);
+            m.evaluate_integrated(shift(t), shift(l), shift(e), hi - lo, RgbRows::of_rows(out.data()).offset(lo), samples,
+                                  lobes);
         }, 64);
     }
     return to_numpy(std::move(out), {b.n, size_t(3)});

@@ -168,7 +168,7 @@ void FiberModel::build() {
     }, 1);
 }
 
-void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, float* out,
+void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out,
                                 int lobes) const {
     constexpr size_t kChunk = 64;
     alignas(64) float si[kChunk], ci[kChunk], so[kChunk], co[kChunk], m[4][kChunk], ft[kChunk], fp[kChunk];
@@ -213,33 +213,36 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
                 for (int c = 0; c < 3; ++c)
                     rgb[c] += m[p][k] * (w00 * q[c] + w01 * q[4 + c] + w10 * q1[c] + w11 * q1[4 + c]);
             }
-            float* o = out + (c0 + k) * 3;
-            o[0] = rgb[0];
-            o[1] = rgb[1];
-            o[2] = rgb[2];
+            const size_t o = (c0 + k) * out.stride;
+            out.r[o] = rgb[0];
+            out.g[o] = rgb[1];
+            out.b[o] = rgb[2];
         }
     }
 }
 
-void FiberModel::evaluate(DirRows t, DirRows l, DirRows e, size_t n, float* out, int lobes) const {
+void FiberModel::evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes) const {
     FlushDenormals ftz;
     evaluate_chunk(t, l, e, 0, n, out, lobes);
 }
 
-void FiberModel::evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, float* out, int lobes) const {
+void FiberModel::evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes) const {
     parallel_for_dynamic(n, 16384, [&](size_t b, size_t end, unsigned) {
         FlushDenormals ftz;
         evaluate_chunk(t, l, e, b, end, out, lobes);
     });
 }
 
-void FiberModel::evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, float* out, int samples,
+void FiberModel::evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int samples,
                                      int lobes) const {
     for (size_t i = 0; i < n; ++i) {
         const FiberAngles a = fiber_angles(load(t, i), load(l, i), load(e, i));
         double s[3];
         fiber::fiber_integrated(lobes_, a.si, a.so, a.phi, samples, lobes, s);
-        for (int c = 0; c < 3; ++c) out[i * 3 + c] = float(s[c]);
+        const size_t o = i * out.stride;
+        out.r[o] = float(s[0]);
+        out.g[o] = float(s[1]);
+        out.b[o] = float(s[2]);
     }
 }
 

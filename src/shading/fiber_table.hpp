@@ -26,6 +26,15 @@ struct DirRows {
     static DirRows of_rows(const float* rows, size_t stride = 3) { return {rows, rows + 1, rows + 2, stride}; }
 };
 
+// Where S goes: entry i at (r[i * stride], g[i * stride], b[i * stride]): rows of a float[N, 3] array
+// (of_rows), or separate channel arrays (stride 1).
+struct RgbRows {
+    float *r = nullptr, *g = nullptr, *b = nullptr;
+    size_t stride = 3;
+    static RgbRows of_rows(float* rows) { return {rows, rows + 1, rows + 2, 3}; }
+    RgbRows offset(size_t i) const { return {r + i * stride, g + i * stride, b + i * stride, stride}; }
+};
+
 // The table's resolution. 0 picks it from the azimuthal roughness (fiber_table.cpp).
 struct FiberTableSize {
     int n_theta = 0;    // cos theta_o samples in [0, 1]
@@ -42,20 +51,20 @@ public:
     const FiberTableSize& size() const { return size_; }
     size_t table_bytes() const { return (azimuthal_.size() + residual_.size()) * sizeof(float); }
 
-    // S (RGB) into out[3 * i] for i < n, for unit tangents t, directions to the light l and to the
+    // S (RGB) into out for entries i < n, for unit tangents t, directions to the light l and to the
     // eye e (normalised here; any frame, the same for all three). Sums the lobes in the mask
     // (fiber::kLobeR | ...). Finite for every input; runs in the calling thread.
-    void evaluate(DirRows t, DirRows l, DirRows e, size_t n, float* out, int lobes = fiber::kLobesAll) const;
+    void evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll) const;
     // The same over all the core's workers (common/parallel.hpp), for batches outside a parallel loop.
-    void evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, float* out, int lobes = fiber::kLobesAll) const;
+    void evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll) const;
 
     // The same S by direct integration over h (fiber::fiber_integrated), for measuring the table.
-    void evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, float* out, int samples,
+    void evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int samples,
                              int lobes = fiber::kLobesAll) const;
 
 private:
     void build();
-    void evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, float* out, int lobes) const;
+    void evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out, int lobes) const;
 
     FiberParams params_;
     FiberLobes lobes_;
