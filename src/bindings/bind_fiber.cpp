@@ -136,6 +136,21 @@ void bind_params(nb::module_& m) {
         .def_rw("radial_roughness", &FiberParams::radial_roughness, "azimuthal roughness beta_n")
         .def_rw("alpha", &FiberParams::alpha, "cuticle tilt in degrees (R shifts towards the root)")
         .def_rw("eta", &FiberParams::eta, "index of refraction")
+        .def("__repr__", [](const FiberParams& p) {
+            static const char* names[] = {"MELANIN", "COLOR", "SIGMA_A"};
+            auto rgb = [](const float* v) {
+                return "(" + std::to_string(v[0]) + ", " + std::to_string(v[1]) + ", " + std::to_string(v[2]) + ")";
+            };
+            const int a = int(p.absorption);
+            std::string source = a == 0   ? "melanin=" + std::to_string(p.melanin) + ", melanin_redness=" +
+                                                std::to_string(p.melanin_redness) + ", tint=" + rgb(p.tint)
+                                 : a == 1 ? "color=" + rgb(p.color)
+                                          : "sigma_a=" + rgb(p.sigma_a);
+            return std::string("FiberParams(absorption=") + (a >= 0 && a <= 2 ? names[a] : "?") + ", " + source +
+                   ", roughness=" + std::to_string(p.roughness) + ", radial_roughness=" +
+                   std::to_string(p.radial_roughness) + ", alpha=" + std::to_string(p.alpha) +
+                   ", eta=" + std::to_string(p.eta) + ")";
+        })
         .def("resolved_sigma_a", [](const FiberParams& p) { return to_rgb(resolve_fiber(p).sigma_a); },
              "The absorption the model uses, per unit radius, RGB.");
     m.def("fiber_sigma_a_from_melanin", [](float melanin, float redness) {
