@@ -332,3 +332,13 @@ def test_direct_integration_against_numpy_transcription(params):
             one = m.evaluate_integrated(X, light[k].astype(np.float32), eye[k].astype(np.float32), samples=2048,
                                         lobes=lobes)[0]
             assert one == pytest.approx(want, rel=2e-3, abs=1e-5 * max(1.0, scale))
+
+
+def test_big_batch_split_over_workers_matches_small_batches():
+    """The binding splits batches over the core's workers in chunks of 16384: the same values as slices."""
+    rng = np.random.default_rng(8)
+    m = _core.FiberModel(_core.FiberParams(melanin=0.4))
+    t, light, eye = random_units(rng, 40000), random_units(rng, 40000), random_units(rng, 40000)
+    whole = m.evaluate(t, light, eye)
+    parts = np.concatenate([m.evaluate(t[i:i + 1000], light[i:i + 1000], eye[i:i + 1000]) for i in range(0, 40000, 1000)])
+    np.testing.assert_array_equal(whole, parts)
