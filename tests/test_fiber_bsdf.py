@@ -342,3 +342,13 @@ def test_big_batch_split_over_workers_matches_small_batches():
     whole = m.evaluate(t, light, eye)
     parts = np.concatenate([m.evaluate(t[i:i + 1000], light[i:i + 1000], eye[i:i + 1000]) for i in range(0, 40000, 1000)])
     np.testing.assert_array_equal(whole, parts)
+
+
+@pytest.mark.parametrize("name", ["brown (defaults)", "blond", "clear", "rough, tilted"])
+def test_albedo_is_the_furnace(name):
+    """FiberModel.albedo (the lobes' h-averaged attenuations) is the integral of S over light directions."""
+    m = _core.FiberModel(_core.FiberParams(**HAIRTYPES[name]))
+    for theta_o in (0.0, 0.7, 1.4):
+        eye = direction(theta_o, 0.4).astype(np.float32)
+        for lobes in (15, 2, 8):
+            assert m.albedo(X, eye, lobes=lobes)[0] == pytest.approx(furnace(m, eye, lobes=lobes), rel=2e-3, abs=1e-6)

@@ -102,6 +102,20 @@ Out<float> evaluate_integrated_py(const FiberModel& m, In<float> tangents, In<fl
     return to_numpy(std::move(out), {b.n, size_t(3)});
 }
 
+Out<float> albedo_py(const FiberModel& m, In<float> tangents, In<float> eyes, int lobes) {
+    check_lobes(lobes);
+    Batch b;
+    b.t = rows_of(tangents, "tangents", b.n);
+    b.e = rows_of(eyes, "eyes", b.n);
+    if (b.n == 0) b.n = 1;
+    std::vector<float> out(b.n * 3);
+    {
+        nb::gil_scoped_release release;
+        m.albedo(b.t, b.e, b.n, RgbRows::of_rows(out.data()), lobes);
+    }
+    return to_numpy(std::move(out), {b.n, size_t(3)});
+}
+
 FiberModel* make_model(const FiberParams& p, int n_theta, int n_phi, int h_samples) {
     FiberTableSize size{n_theta, n_phi, h_samples};
     nb::gil_scoped_release release;
@@ -181,6 +195,9 @@ void bind_model(nb::module_& m) {
              "(each float32[N, 3], or float32[3] for one direction shared by all), from the tables: the\n"
              "radiance of a fully covering fibre is S x the light's irradiance normal to its direction.\n"
              "lobes: mask of R=1, TT=2, TRT=4, residual=8. GIL released; all cores.")
+        .def("albedo", &albedo_py, nb::arg("tangents"), nb::arg("eyes"), nb::arg("lobes") = int(fiber::kLobesAll),
+             "The integral of S over all light directions (float32[N, 3]): the fibre's albedo towards the\n"
+             "eye, the response to a uniform dome of radiance 1 (1 for a clear fibre).")
         .def("evaluate_integrated", &evaluate_integrated_py, nb::arg("tangents"), nb::arg("lights"),
              nb::arg("eyes"), nb::arg("samples") = 4096, nb::arg("lobes") = int(fiber::kLobesAll),
              "The same S by direct numerical integration over h (midpoint rule, `samples` points, double):\n"

@@ -122,6 +122,7 @@ void FiberModel::build() {
     const int nt = size_.n_theta, np = size_.n_phi, nh = size_.h_samples;
     azimuthal_.assign(size_t(3) * nt * np * 4, 0.f);
     residual_.assign(size_t(nt) * 4, 0.f);
+    albedo_.assign(size_t(nt) * 16, 0.f);
     const double s = lobes_.s, dphi = kPi / (np - 1), step = kPi / nh;
     // the logistic is below 1e-8 of its peak beyond 20 s: bins that far from Phi_p get nothing
     const double window = 20.0 * s;
@@ -129,13 +130,15 @@ void FiberModel::build() {
         std::vector<double> acc(size_t(3) * np * 3);
         for (size_t it = b; it < e; ++it) {
             std::fill(acc.begin(), acc.end(), 0.0);
-            double res[3] = {0, 0, 0};
+            double res[3] = {0, 0, 0}, alb[4][3] = {};
             const double cos_o = double(it) / (nt - 1), sin_o = std::sqrt(std::max(0.0, 1.0 - cos_o * cos_o));
             for (int k = 0; k < nh; ++k) {
                 const double gamma_o = -0.5 * kPi + (k + 0.5) * step;
                 const double w = 0.5 * std::cos(gamma_o) * step;
                 const fiber::FiberPath path = fiber::fiber_path(lobes_, sin_o, cos_o, gamma_o);
                 for (int c = 0; c < 3; ++c) res[c] += w * path.a[3][c] / (2.0 * kPi);
+                for (int p = 0; p < 4; ++p)
+                    for (int c = 0; c < 3; ++c) alb[p][c] += w * path.a[p][c];
                 for (int p = 0; p < 3; ++p) {
                     const double wa[3] = {w * path.a[p][0], w * path.a[p][1], w * path.a[p][2]};
                     const double phi_p = fiber::wrap_pi(path.phi[p]);
@@ -164,6 +167,8 @@ void FiberModel::build() {
                     for (int c = 0; c < 3; ++c)
                         azimuthal_[((size_t(p) * nt + it) * np + j) * 4 + c] = float(acc[(size_t(p) * np + j) * 3 + c]);
             for (int c = 0; c < 3; ++c) residual_[it * 4 + c] = float(res[c]);
+            for (int p = 0; p < 4; ++p)
+                for (int c = 0; c < 3; ++c) albedo_[(it * 4 + p) * 4 + c] = float(alb[p][c]);
         }
     }, 1);
 }
@@ -231,6 +236,26 @@ void FiberModel::evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, Rg
         FlushDenormals ftz;
         evaluate_chunk(t, l, e, b, end, out, lobes);
     });
+}
+
+void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes) const {
+    const int nt = size_.n_theta;
+    for (size_t i = 0; i < n; ++i) {
+        const Vec3 tv = normalize_or(load(t, i), Vec3{1.f, 0.f, 0.f}), ev = normalize_or(load(e, i), Vec3{0.f, 0.f, 1.f});
+        const float so = clamp_unit(dot(ev, tv)), f = std::sqrt(std::max(0.f, 1.f - so * so)) * float(nt - 1);
+        const int i0 = std::min(std::max(int(f), 0), nt - 2);
+        const float u = std::min(std::max(f - float(i0), 0.f), 1.f);
+        float rgb[3] = {0.f, 0.f, 0.f};
+        for (int p = 0; p < 4; ++p) {
+            if (!((lobes >> p) & 1)) continue;
+            const float* a = albedo_.data() + (size_t(i0) * 4 + p) * 4;
+            for (int c = 0; c < 3; ++c) rgb[c] += (1.f - u) * a[c] + u * a[16 + c];
+        }
+        const size_t o = i * out.stride;
+        out.r[o] = rgb[0];
+        out.g[o] = rgb[1];
+        out.b[o] = rgb[2];
+    }
 }
 
 void FiberModel::evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int samples,

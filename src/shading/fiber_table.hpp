@@ -49,7 +49,7 @@ public:
     const FiberParams& params() const { return params_; }
     const FiberLobes& lobes() const { return lobes_; }
     const FiberTableSize& size() const { return size_; }
-    size_t table_bytes() const { return (azimuthal_.size() + residual_.size()) * sizeof(float); }
+    size_t table_bytes() const { return (azimuthal_.size() + residual_.size() + albedo_.size()) * sizeof(float); }
 
     // S (RGB) into out for entries i < n, for unit tangents t, directions to the light l and to the
     // eye e (normalised here; any frame, the same for all three). Sums the lobes in the mask
@@ -57,6 +57,11 @@ public:
     void evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll) const;
     // The same over all the core's workers (common/parallel.hpp), for batches outside a parallel loop.
     void evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll) const;
+
+    // The integral of S over all light directions, RGB: the fibre's albedo towards the eye, sum over
+    // the lobes in the mask of Abar_p(cos theta_o) (M_p integrates to 1, N_p to 1 over phi): the
+    // response to a uniform dome of radiance 1, and 1 for a clear fibre. Linear in cos theta_o.
+    void albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll) const;
 
     // The same S by direct integration over h (fiber::fiber_integrated), for measuring the table.
     void evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int samples,
@@ -72,6 +77,7 @@ private:
     float inv_v_[4], log_norm_[4];
     std::vector<float> azimuthal_;  // [lobe 0..2][n_theta][n_phi][r, g, b, 0]
     std::vector<float> residual_;   // [n_theta][r, g, b, 0]: Abar_3 / (2 pi)
+    std::vector<float> albedo_;     // [n_theta][lobe 0..3][r, g, b, 0]: Abar_p
 };
 
 }  // namespace hairusd
