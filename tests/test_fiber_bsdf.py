@@ -23,6 +23,9 @@ CLEAR = dict(absorption=_core.FiberAbsorption.SIGMA_A, sigma_a=(0.0, 0.0, 0.0))
 # the tables' bound against direct integration over h, as a share of the largest S over the
 # directions (measured 1.5e-3 for the default, 2.9e-3 the worst of the hairtypes below)
 TABLE_BOUND = 4e-3
+# the same for per-entry absorption through the tables' absorption axis (measured 5.2e-3 over 1500
+# random colours, the worst with the eye 3 degrees from the tangent)
+PER_ENTRY_BOUND = 6e-3
 
 
 def direction(theta, phi):
@@ -352,3 +355,25 @@ def test_albedo_is_the_furnace(name):
         eye = direction(theta_o, 0.4).astype(np.float32)
         for lobes in (15, 2, 8):
             assert m.albedo(X, eye, lobes=lobes)[0] == pytest.approx(furnace(m, eye, lobes=lobes), rel=2e-3, abs=1e-6)
+
+
+@pytest.mark.parametrize("name", ["brown (defaults)", "smooth", "rough, tilted"])
+def test_per_entry_absorption_against_direct_integration(name):
+    """Each entry's own sigma_a (a colour ramp's colours) through the absorption axis of the hairtype's tables."""
+    rng = np.random.default_rng(12)
+    m = _core.FiberModel(_core.FiberParams(**HAIRTYPES[name]))
+    n = 400
+    t, light, eye = random_units(rng, n), random_units(rng, n), random_units(rng, n)
+    colours = rng.uniform(0.02, 1.0, size=(n, 3))
+    sigma = np.array([_core.fiber_sigma_a_from_color(tuple(c), m.params.radial_roughness) for c in colours], np.float32)
+    sigma[:20] = 0.0  # clear
+    sigma[20:40] = 25.0  # beyond any colour: R only
+    ref = m.evaluate_integrated(t, light, eye, samples=4096, sigma_a=sigma)
+    err = np.abs(m.evaluate(t, light, eye, sigma_a=sigma) - ref)
+    assert err.max() <= PER_ENTRY_BOUND * ref.max()
+    own = np.array(m.sigma_a, np.float32)
+    np.testing.assert_allclose(m.evaluate(t, light, eye, sigma_a=own), m.evaluate(t, light, eye),
+                               rtol=0, atol=PER_ENTRY_BOUND * ref.max())
+    np.testing.assert_allclose(m.albedo(t, eye, sigma_a=sigma)[:20], np.ones((20, 3)), atol=2e-3)
+    with pytest.raises(ValueError, match="sigma_a"):
+        m.evaluate(t, light, eye, sigma_a=sigma[:10].copy())

@@ -1,10 +1,12 @@
 // Bindings for the physically based fibre model (src/shading/fiber_params, fiber_bsdf, fiber_table):
 // the per-hairtype parameter record, the model with its tables, and batch evaluation.
 #include <nanobind/stl/array.h>
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 
 #include <algorithm>
 #include <array>
+#include <optional>
 #include <string>
 
 #include "bindings/ndarray_util.hpp"
@@ -66,26 +68,38 @@ Batch batch_of(const In<float>& tangents, const In<float>& lights, const In<floa
     return b;
 }
 
+// Per-entry absorption: float32[N, 3] (N the batch's entries) or float32[3]; absent: the hairtype's.
+SigmaRows sigma_of(const std::optional<In<float>>& a, size_t n) {
+    if (!a) return {};
+    size_t rows = n;
+    const DirRows d = rows_of(*a, "sigma_a", rows);
+    require(rows == n || d.stride == 0, "FiberModel.evaluate: sigma_a needs one row per entry");
+    return {d.x, d.y, d.z, d.stride};
+}
+
 void check_lobes(int lobes) {
     require(lobes >= 0 && lobes <= fiber::kLobesAll, "FiberModel.evaluate: lobes is a mask of R=1, TT=2, TRT=4, residual=8");
 }
 
-Out<float> evaluate_py(const FiberModel& m, In<float> tangents, In<float> lights, In<float> eyes, int lobes) {
+Out<float> evaluate_py(const FiberModel& m, In<float> tangents, In<float> lights, In<float> eyes, int lobes,
+                       std::optional<In<float>> sigma_a) {
     check_lobes(lobes);
     const Batch b = batch_of(tangents, lights, eyes);
+    const SigmaRows sigma = sigma_of(sigma_a, b.n);
     std::vector<float> out(b.n * 3);
     {
         nb::gil_scoped_release release;
-        m.evaluate_parallel(b.t, b.l, b.e, b.n, RgbRows::of_rows(out.data()), lobes);
+        m.evaluate_parallel(b.t, b.l, b.e, b.n, RgbRows::of_rows(out.data()), lobes, sigma);
     }
     return to_numpy(std::move(out), {b.n, size_t(3)});
 }
 
 Out<float> evaluate_integrated_py(const FiberModel& m, In<float> tangents, In<float> lights, In<float> eyes,
-                                  int samples, int lobes) {
+                                  int samples, int lobes, std::optional<In<float>> sigma_a) {
     check_lobes(lobes);
     require(samples >= 1 && samples <= (1 << 22), "FiberModel.evaluate_integrated: samples must be in [1, 2^22]");
     const Batch b = batch_of(tangents, lights, eyes);
+    const SigmaRows sigma = sigma_of(sigma_a, b.n);
     std::vector<float> out(b.n * 3);
     {
         nb::gil_scoped_release release;
@@ -95,29 +109,36 @@ Out<float> evaluate_integrated_py(const FiberModel& m, In<float> tangents, In<fl
                 const size_t k = lo * d.stride;
                 return DirRows{d.x + k, d.y + k, d.z + k, d.stride};
             };
+            SigmaRows sig = sigma;
+            if (sig.r) {
+                const size_t k = lo * sig.stride;
+                sig = SigmaRows{sig.r + k, sig.g + k, sig.b + k, sig.stride};
+            }
             m.evaluate_integrated(shift(t), shift(l), shift(e), hi - lo, RgbRows::of_rows(out.data()).offset(lo), samples,
-                                  lobes);
+                                  lobes, sig);
         }, 64);
     }
     return to_numpy(std::move(out), {b.n, size_t(3)});
 }
 
-Out<float> albedo_py(const FiberModel& m, In<float> tangents, In<float> eyes, int lobes) {
+Out<float> albedo_py(const FiberModel& m, In<float> tangents, In<float> eyes, int lobes,
+                     std::optional<In<float>> sigma_a) {
     check_lobes(lobes);
     Batch b;
     b.t = rows_of(tangents, "tangents", b.n);
     b.e = rows_of(eyes, "eyes", b.n);
     if (b.n == 0) b.n = 1;
+    const SigmaRows sigma = sigma_of(sigma_a, b.n);
     std::vector<float> out(b.n * 3);
     {
         nb::gil_scoped_release release;
-        m.albedo(b.t, b.e, b.n, RgbRows::of_rows(out.data()), lobes);
+        m.albedo(b.t, b.e, b.n, RgbRows::of_rows(out.data()), lobes, sigma);
     }
     return to_numpy(std::move(out), {b.n, size_t(3)});
 }
 
-FiberModel* make_model(const FiberParams& p, int n_theta, int n_phi, int h_samples) {
-    FiberTableSize size{n_theta, n_phi, h_samples};
+FiberModel* make_model(const FiberParams& p, int n_theta, int n_phi, int n_sigma, int h_samples) {
+    FiberTableSize size{n_theta, n_phi, n_sigma, h_samples};
     nb::gil_scoped_release release;
     return new FiberModel(p, size);
 }
@@ -185,21 +206,24 @@ void bind_params(nb::module_& m) {
 void bind_model(nb::module_& m) {
     nb::class_<FiberModel>(m, "FiberModel",
                            "The fibre model of one hairtype (Chiang et al. 2016's far field, h-integrated) with its\n"
-                           "tables, built on construction (GIL released). n_theta, n_phi, h_samples: the tables'\n"
+                           "tables, built on construction (GIL released). n_theta, n_phi, n_sigma, h_samples: the tables'\n"
                            "resolution, 0 for the default (picked from the radial roughness).")
         .def(nb::new_(&make_model), nb::arg("params") = FiberParams(), nb::arg("n_theta") = 0, nb::arg("n_phi") = 0,
-             nb::arg("h_samples") = 0)
+             nb::arg("n_sigma") = 0, nb::arg("h_samples") = 0)
         .def("evaluate", &evaluate_py, nb::arg("tangents"), nb::arg("lights"), nb::arg("eyes"),
-             nb::arg("lobes") = int(fiber::kLobesAll),
+             nb::arg("lobes") = int(fiber::kLobesAll), nb::arg("sigma_a").none() = nb::none(),
              "S (float32[N, 3], RGB, per steradian) for unit tangents, directions to the light and to the eye\n"
              "(each float32[N, 3], or float32[3] for one direction shared by all), from the tables: the\n"
              "radiance of a fully covering fibre is S x the light's irradiance normal to its direction.\n"
-             "lobes: mask of R=1, TT=2, TRT=4, residual=8. GIL released; all cores.")
+             "lobes: mask of R=1, TT=2, TRT=4, residual=8. sigma_a: each entry's absorption (float32[N, 3] or\n"
+             "[3], e.g. fiber_sigma_a_from_color of a colour ramp), else the hairtype's. GIL released; all cores.")
         .def("albedo", &albedo_py, nb::arg("tangents"), nb::arg("eyes"), nb::arg("lobes") = int(fiber::kLobesAll),
+             nb::arg("sigma_a").none() = nb::none(),
              "The integral of S over all light directions (float32[N, 3]): the fibre's albedo towards the\n"
              "eye, the response to a uniform dome of radiance 1 (1 for a clear fibre).")
         .def("evaluate_integrated", &evaluate_integrated_py, nb::arg("tangents"), nb::arg("lights"),
              nb::arg("eyes"), nb::arg("samples") = 4096, nb::arg("lobes") = int(fiber::kLobesAll),
+             nb::arg("sigma_a").none() = nb::none(),
              "The same S by direct numerical integration over h (midpoint rule, `samples` points, double):\n"
              "the reference the tables are measured against. Slow.")
         .def_prop_ro("params", [](const FiberModel& f) { return f.params(); })
@@ -211,8 +235,8 @@ void bind_model(nb::module_& m) {
         .def_prop_ro("s", [](const FiberModel& f) { return f.lobes().s; }, "azimuthal logistic scale")
         .def_prop_ro("table_size", [](const FiberModel& f) {
             const FiberTableSize& s = f.size();
-            return std::array<int, 3>{s.n_theta, s.n_phi, s.h_samples};
-        }, "(n_theta, n_phi, h_samples)")
+            return std::array<int, 4>{s.n_theta, s.n_phi, s.n_sigma, s.h_samples};
+        }, "(n_theta, n_phi, n_sigma, h_samples)")
         .def_prop_ro("table_bytes", &FiberModel::table_bytes);
 }
 

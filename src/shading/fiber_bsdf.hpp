@@ -63,34 +63,38 @@ inline void tilt_eye(const FiberLobes& l, int p, double sin_o, double cos_o, dou
     cos_p = std::fabs(cos_o * l.cos_tilt[p] - sin_o * l.sin_tilt[p]);
 }
 
-// The attenuations A_0..A_3 (per colour channel) and the exit azimuths Phi_0..Phi_2 of a ray that
-// enters at offset h = sin(gamma_o), seen from an eye at (sin_o, cos_o).
-struct FiberPath {
-    double a[4][3];
+// What a ray entering at offset h = sin(gamma_o) meets, seen from an eye at (sin_o, cos_o): the
+// Fresnel reflectance f at entry, the length of one crossing of the fibre per unit radius
+// (2 cos gamma_t / cos theta_t: the transmittance of a crossing is exp(-sigma_a length)) and the
+// exit azimuths Phi_0..Phi_2.
+struct FiberGeometry {
+    double f, length;
     double phi[3];
 };
 
-inline FiberPath fiber_path(const FiberLobes& l, double sin_o, double cos_o, double gamma_o) {
-    const double eta = l.eta, h = std::sin(gamma_o), cos_gamma_o = std::cos(gamma_o);
+inline FiberGeometry fiber_geometry(double eta, double sin_o, double cos_o, double gamma_o) {
+    const double h = std::sin(gamma_o), cos_gamma_o = std::cos(gamma_o);
     const double sin_t = sin_o / eta, cos_t = std::sqrt(std::fmax(0.0, 1.0 - sin_t * sin_t));
     // h / eta' with eta' = sqrt(eta^2 - sin_o^2) / cos_o: finite at cos_o = 0 (eye along the fibre)
     const double sin_gamma_t = h * cos_o / std::sqrt(eta * eta - sin_o * sin_o);
     const double cos_gamma_t = std::sqrt(std::fmax(0.0, 1.0 - sin_gamma_t * sin_gamma_t));
     const double gamma_t = std::asin(sin_gamma_t);
-    const double f = fresnel_dielectric(cos_o * cos_gamma_o, eta);
-    FiberPath out;
-    for (int c = 0; c < 3; ++c) {
-        const double t = std::exp(-double(l.sigma_a[c]) * (2.0 * cos_gamma_t / cos_t));
-        out.a[0][c] = f;
-        out.a[1][c] = (1.0 - f) * (1.0 - f) * t;
-        out.a[2][c] = out.a[1][c] * t * f;
-        // the geometric series of p >= 3; 0 / 0 at grazing incidence on a clear fibre (f = t = 1),
-        // where A_2 = 0 and the series is 0
-        const double rest = 1.0 - t * f;
-        out.a[3][c] = rest > 0.0 ? out.a[2][c] * t * f / rest : 0.0;
-    }
-    for (int p = 0; p < 3; ++p) out.phi[p] = 2.0 * p * gamma_t - 2.0 * gamma_o + p * kPi;
-    return out;
+    FiberGeometry g;
+    g.f = fresnel_dielectric(cos_o * cos_gamma_o, eta);
+    g.length = 2.0 * cos_gamma_t / cos_t;
+    for (int p = 0; p < 3; ++p) g.phi[p] = 2.0 * p * gamma_t - 2.0 * gamma_o + p * kPi;
+    return g;
+}
+
+// The attenuations A_0..A_3 for Fresnel reflectance f and the transmittance t of one crossing.
+inline void fiber_attenuation(double f, double t, double a[4]) {
+    a[0] = f;
+    a[1] = (1.0 - f) * (1.0 - f) * t;
+    a[2] = a[1] * t * f;
+    // the geometric series of p >= 3; 0 / 0 at grazing incidence on a clear fibre (f = t = 1),
+    // where A_2 = 0 and the series is 0
+    const double rest = 1.0 - t * f;
+    a[3] = rest > 0.0 ? a[2] * t * f / rest : 0.0;
 }
 
 // The logistic of scale s trimmed to [-pi, pi], at x in [-pi, pi].
@@ -106,9 +110,10 @@ inline double wrap_pi(double x) { return x - 2.0 * kPi * std::floor((x + kPi) / 
 // Which lobes an evaluation sums: a bit mask.
 enum : int { kLobeR = 1, kLobeTT = 2, kLobeTRT = 4, kLobeResidual = 8, kLobesAll = 15 };
 
-// S for one (theta_i, theta_o, phi), RGB into out: f averaged over h by the midpoint rule over
-// gamma_o in (-pi/2, pi/2) with `samples` points (dh = cos gamma_o d gamma_o), in double.
-void fiber_integrated(const FiberLobes& l, double sin_i, double sin_o, double phi, int samples, int lobes,
-                      double out[3]);
+// S for one (theta_i, theta_o, phi) and absorption sigma_a (RGB), RGB into out: f averaged over h
+// by the midpoint rule over gamma_o in (-pi/2, pi/2) with `samples` points (dh = cos gamma_o
+// d gamma_o), in double.
+void fiber_integrated(const FiberLobes& l, const float sigma_a[3], double sin_i, double sin_o, double phi,
+                      int samples, int lobes, double out[3]);
 
 }  // namespace hairusd::fiber

@@ -22,13 +22,16 @@ constexpr float kPhiPerS = 3.f, kThetaPerS = 1.5f;
 constexpr int kMinTheta = 32, kMaxTheta = 128;
 constexpr int kMinPhi = 32, kMaxPhi = 512;
 constexpr int kMinH = 128, kMaxH = 4096;
+constexpr int kSigmaSamples = 24;
 
 FiberTableSize pick_size(FiberTableSize size, float s) {
     if (size.n_theta <= 0) size.n_theta = std::clamp(int(std::ceil(kThetaPerS / s)), kMinTheta, kMaxTheta);
     if (size.n_phi <= 0) size.n_phi = std::clamp(int(std::ceil(kPhiPerS * kPi / s)) + 1, kMinPhi, kMaxPhi);
+    if (size.n_sigma <= 0) size.n_sigma = kSigmaSamples;
     if (size.h_samples <= 0) size.h_samples = std::clamp(int(std::ceil(6.0 * kPi / s)), kMinH, kMaxH);
     size.n_theta = std::clamp(size.n_theta, 2, 4096);
     size.n_phi = std::clamp(size.n_phi, 2, 65536);
+    size.n_sigma = std::clamp(size.n_sigma, 2, 1024);
     size.h_samples = std::clamp(size.h_samples, 1, 1 << 20);
     return size;
 }
@@ -119,33 +122,48 @@ FiberModel::FiberModel(const FiberParams& params, FiberTableSize size)
 }
 
 void FiberModel::build() {
-    const int nt = size_.n_theta, np = size_.n_phi, nh = size_.h_samples;
-    azimuthal_.assign(size_t(3) * nt * np * 4, 0.f);
-    residual_.assign(size_t(nt) * 4, 0.f);
-    albedo_.assign(size_t(nt) * 16, 0.f);
+    const int nt = size_.n_theta, np = size_.n_phi, ns = size_.n_sigma, nh = size_.h_samples;
+    const int nc = ns + 3;  // the absorption axis, then the hairtype's own three channels
+    azimuthal_.assign(size_t(3) * nt * np * ns, 0.f);
+    residual_.assign(size_t(nt) * ns, 0.f);
+    albedo_.assign(size_t(nt) * 4 * ns, 0.f);
+    own_azimuthal_.assign(size_t(3) * nt * np * 4, 0.f);
+    own_residual_.assign(size_t(nt) * 4, 0.f);
+    own_albedo_.assign(size_t(nt) * 16, 0.f);
     const double s = lobes_.s, dphi = kPi / (np - 1), step = kPi / nh;
+    // the absorption axis: x = exp(-sigma_a) uniform in [0, 1]; a crossing transmits x^length with
+    // length >= 2 sqrt(1 - 1 / eta^2) > 1, so A_1..A_3 are smooth powers of x (zero slope at x = 0)
+    std::vector<double> xs(nc);
+    for (int is = 0; is < ns; ++is) xs[is] = double(is) / (ns - 1);
+    for (int c = 0; c < 3; ++c) xs[ns + c] = std::exp(-double(lobes_.sigma_a[c]));
     // the logistic is below 1e-8 of its peak beyond 20 s: bins that far from Phi_p get nothing
     const double window = 20.0 * s;
     parallel_for(size_t(nt), [&](size_t b, size_t e, unsigned) {
-        std::vector<double> acc(size_t(3) * np * 3);
+        std::vector<double> acc(size_t(3) * np * nc), res(nc), alb(size_t(4) * nc), wa(size_t(4) * nc);
         for (size_t it = b; it < e; ++it) {
             std::fill(acc.begin(), acc.end(), 0.0);
-            double res[3] = {0, 0, 0}, alb[4][3] = {};
+            std::fill(res.begin(), res.end(), 0.0);
+            std::fill(alb.begin(), alb.end(), 0.0);
             const double cos_o = double(it) / (nt - 1), sin_o = std::sqrt(std::max(0.0, 1.0 - cos_o * cos_o));
             for (int k = 0; k < nh; ++k) {
                 const double gamma_o = -0.5 * kPi + (k + 0.5) * step;
                 const double w = 0.5 * std::cos(gamma_o) * step;
-                const fiber::FiberPath path = fiber::fiber_path(lobes_, sin_o, cos_o, gamma_o);
-                for (int c = 0; c < 3; ++c) res[c] += w * path.a[3][c] / (2.0 * kPi);
-                for (int p = 0; p < 4; ++p)
-                    for (int c = 0; c < 3; ++c) alb[p][c] += w * path.a[p][c];
+                const fiber::FiberGeometry g = fiber::fiber_geometry(lobes_.eta, sin_o, cos_o, gamma_o);
+                for (int is = 0; is < nc; ++is) {
+                    double a[4];
+                    fiber::fiber_attenuation(g.f, std::pow(xs[is], g.length), a);
+                    for (int p = 0; p < 4; ++p) wa[size_t(p) * nc + is] = w * a[p];
+                }
+                for (int is = 0; is < nc; ++is) res[is] += wa[size_t(3) * nc + is] / (2.0 * kPi);
+                for (size_t q = 0; q < alb.size(); ++q) alb[q] += wa[q];
                 for (int p = 0; p < 3; ++p) {
-                    const double wa[3] = {w * path.a[p][0], w * path.a[p][1], w * path.a[p][2]};
-                    const double phi_p = fiber::wrap_pi(path.phi[p]);
-                    double* row = acc.data() + size_t(p) * np * 3;
+                    const double phi_p = fiber::wrap_pi(g.phi[p]);
+                    const double* wp = wa.data() + size_t(p) * nc;
+                    double* row = acc.data() + size_t(p) * np * nc;
                     auto add = [&](int j, double x) {
                         const double n = fiber::trimmed_logistic(x, s);
-                        for (int c = 0; c < 3; ++c) row[size_t(j) * 3 + c] += wa[c] * n;
+                        double* cell = row + size_t(j) * nc;
+                        for (int is = 0; is < nc; ++is) cell[is] += wp[is] * n;
                     };
                     if (window >= kPi) {  // every bin, each once
                         for (int j = 0; j < np; ++j) add(j, fiber::wrap_pi(j * dphi - phi_p));
@@ -163,22 +181,31 @@ void FiberModel::build() {
                 }
             }
             for (int p = 0; p < 3; ++p)
-                for (int j = 0; j < np; ++j)
-                    for (int c = 0; c < 3; ++c)
-                        azimuthal_[((size_t(p) * nt + it) * np + j) * 4 + c] = float(acc[(size_t(p) * np + j) * 3 + c]);
-            for (int c = 0; c < 3; ++c) residual_[it * 4 + c] = float(res[c]);
-            for (int p = 0; p < 4; ++p)
-                for (int c = 0; c < 3; ++c) albedo_[(it * 4 + p) * 4 + c] = float(alb[p][c]);
+                for (int j = 0; j < np; ++j) {
+                    const double* cell = acc.data() + (size_t(p) * np + j) * nc;
+                    const size_t row = (size_t(p) * nt + it) * np + j;
+                    for (int is = 0; is < ns; ++is) azimuthal_[row * ns + is] = float(cell[is]);
+                    for (int c = 0; c < 3; ++c) own_azimuthal_[row * 4 + c] = float(cell[ns + c]);
+                }
+            for (int is = 0; is < ns; ++is) residual_[it * ns + is] = float(res[is]);
+            for (int c = 0; c < 3; ++c) own_residual_[it * 4 + c] = float(res[ns + c]);
+            for (int p = 0; p < 4; ++p) {
+                for (int is = 0; is < ns; ++is) albedo_[(it * 4 + p) * ns + is] = float(alb[size_t(p) * nc + is]);
+                for (int c = 0; c < 3; ++c) own_albedo_[(it * 4 + p) * 4 + c] = float(alb[size_t(p) * nc + ns + c]);
+            }
         }
     }, 1);
 }
 
 void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out,
-                                int lobes) const {
+                                int lobes, SigmaRows sigma) const {
     constexpr size_t kChunk = 64;
     alignas(64) float si[kChunk], ci[kChunk], so[kChunk], co[kChunk], m[4][kChunk], ft[kChunk], fp[kChunk];
-    const int nt = size_.n_theta, np = size_.n_phi;
+    alignas(64) float fs[3][kChunk];
+    const int nt = size_.n_theta, np = size_.n_phi, ns = size_.n_sigma;
     const float theta_scale = float(nt - 1), phi_scale = float((np - 1) / kPi);
+    const float sigma_scale = float(ns - 1);
+    const float* channel[3] = {sigma.r, sigma.g, sigma.b};
     for (size_t c0 = begin; c0 < end; c0 += kChunk) {
         const size_t n = std::min(kChunk, end - c0);
         // closed-form part, one simple loop per quantity so that each vectorises: the angles and
@@ -193,6 +220,11 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
             ft[k] = a.co * theta_scale;
             fp[k] = a.phi * phi_scale;
         }
+        for (int c = 0; c < 3 && sigma.r; ++c)
+            for (size_t k = 0; k < n; ++k) {
+                const float x = channel[c][(c0 + k) * sigma.stride];  // NaN and negatives: no absorption
+                fs[c][k] = fast_exp(-(x > 0.f ? x : 0.f)) * sigma_scale;
+            }
         for (int p = 0; p < 4; ++p) {
             // the residual (p = 3) sees the eye untilted
             const float st = p < 3 ? lobes_.sin_tilt[p] : 0.f, ct = p < 3 ? lobes_.cos_tilt[p] : 1.f;
@@ -203,20 +235,48 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
                 mp[k] = on * longitudinal_fast(si[k], ci[k], sp, cp, inv_v, log_norm);
             }
         }
-        // the tables: bilinear in (cos theta_o, phi) for R, TT, TRT, linear in cos theta_o for the rest
+        if (!sigma.r) {  // the hairtype's own absorption: its RGB tables, bilinear in (cos theta_o, phi)
+            for (size_t k = 0; k < n; ++k) {
+                const int i0 = std::min(std::max(int(ft[k]), 0), nt - 2), j0 = std::min(std::max(int(fp[k]), 0), np - 2);
+                const float u = std::min(std::max(ft[k] - float(i0), 0.f), 1.f);
+                const float w = std::min(std::max(fp[k] - float(j0), 0.f), 1.f);
+                const float w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
+                float rgb[3];
+                const float* r0 = own_residual_.data() + size_t(i0) * 4;
+                for (int c = 0; c < 3; ++c) rgb[c] = m[3][k] * ((1.f - u) * r0[c] + u * r0[4 + c]);
+                for (int p = 0; p < 3; ++p) {
+                    const float* q = own_azimuthal_.data() + ((size_t(p) * nt + i0) * np + j0) * 4;
+                    const float* q1 = q + size_t(np) * 4;
+                    for (int c = 0; c < 3; ++c)
+                        rgb[c] += m[p][k] * (w00 * q[c] + w01 * q[4 + c] + w10 * q1[c] + w11 * q1[4 + c]);
+                }
+                const size_t o = (c0 + k) * out.stride;
+                out.r[o] = rgb[0];
+                out.g[o] = rgb[1];
+                out.b[o] = rgb[2];
+            }
+            continue;
+        }
+        // per-entry absorption: trilinear in (cos theta_o, phi, e^{-sigma_a}) for R, TT, TRT,
+        // bilinear in (cos theta_o, e^{-sigma_a}) for the rest, each channel at its own absorption
         for (size_t k = 0; k < n; ++k) {
             const int i0 = std::min(std::max(int(ft[k]), 0), nt - 2), j0 = std::min(std::max(int(fp[k]), 0), np - 2);
             const float u = std::min(std::max(ft[k] - float(i0), 0.f), 1.f);
             const float w = std::min(std::max(fp[k] - float(j0), 0.f), 1.f);
             const float w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
             float rgb[3];
-            const float* r0 = residual_.data() + size_t(i0) * 4;
-            for (int c = 0; c < 3; ++c) rgb[c] = m[3][k] * ((1.f - u) * r0[c] + u * r0[4 + c]);
-            for (int p = 0; p < 3; ++p) {
-                const float* q = azimuthal_.data() + ((size_t(p) * nt + i0) * np + j0) * 4;
-                const float* q1 = q + size_t(np) * 4;
-                for (int c = 0; c < 3; ++c)
-                    rgb[c] += m[p][k] * (w00 * q[c] + w01 * q[4 + c] + w10 * q1[c] + w11 * q1[4 + c]);
+            for (int c = 0; c < 3; ++c) {
+                const int s0 = std::min(int(fs[c][k]), ns - 2);
+                const float v = std::min(fs[c][k] - float(s0), 1.f), v0 = 1.f - v;
+                auto at = [&](const float* q) { return v0 * q[s0] + v * q[s0 + 1]; };
+                const float* r0 = residual_.data() + size_t(i0) * ns;
+                float sum = m[3][k] * ((1.f - u) * at(r0) + u * at(r0 + ns));
+                for (int p = 0; p < 3; ++p) {
+                    const float* q = azimuthal_.data() + ((size_t(p) * nt + i0) * np + j0) * ns;
+                    const float* q1 = q + size_t(np) * ns;
+                    sum += m[p][k] * (w00 * at(q) + w01 * at(q + ns) + w10 * at(q1) + w11 * at(q1 + ns));
+                }
+                rgb[c] = sum;
             }
             const size_t o = (c0 + k) * out.stride;
             out.r[o] = rgb[0];
@@ -226,29 +286,45 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
     }
 }
 
-void FiberModel::evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes) const {
+void FiberModel::evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma) const {
     FlushDenormals ftz;
-    evaluate_chunk(t, l, e, 0, n, out, lobes);
+    evaluate_chunk(t, l, e, 0, n, out, lobes, sigma);
 }
 
-void FiberModel::evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes) const {
+void FiberModel::evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes,
+                                   SigmaRows sigma) const {
     parallel_for_dynamic(n, 16384, [&](size_t b, size_t end, unsigned) {
         FlushDenormals ftz;
-        evaluate_chunk(t, l, e, b, end, out, lobes);
+        evaluate_chunk(t, l, e, b, end, out, lobes, sigma);
     });
 }
 
-void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes) const {
-    const int nt = size_.n_theta;
+void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma) const {
+    const int nt = size_.n_theta, ns = size_.n_sigma;
+    const float sigma_scale = float(ns - 1);
+    const bool own = !sigma.r;
+    const float* channel[3] = {sigma.r, sigma.g, sigma.b};
     for (size_t i = 0; i < n; ++i) {
         const Vec3 tv = normalize_or(load(t, i), Vec3{1.f, 0.f, 0.f}), ev = normalize_or(load(e, i), Vec3{0.f, 0.f, 1.f});
         const float so = clamp_unit(dot(ev, tv)), f = std::sqrt(std::max(0.f, 1.f - so * so)) * float(nt - 1);
         const int i0 = std::min(std::max(int(f), 0), nt - 2);
         const float u = std::min(std::max(f - float(i0), 0.f), 1.f);
         float rgb[3] = {0.f, 0.f, 0.f};
-        for (int p = 0; p < 4; ++p) {
+        for (int c = 0; c < 3 && !own; ++c) {
+            const float x = channel[c][i * sigma.stride];
+            const float fsig = fast_exp(-(x > 0.f ? x : 0.f)) * sigma_scale;
+            const int s0 = std::min(int(fsig), ns - 2);
+            const float v = std::min(fsig - float(s0), 1.f);
+            for (int p = 0; p < 4; ++p) {
+                if (!((lobes >> p) & 1)) continue;
+                const float* a0 = albedo_.data() + (size_t(i0) * 4 + p) * ns;
+                const float* a1 = a0 + size_t(4) * ns;
+                rgb[c] += (1.f - u) * ((1.f - v) * a0[s0] + v * a0[s0 + 1]) + u * ((1.f - v) * a1[s0] + v * a1[s0 + 1]);
+            }
+        }
+        for (int p = 0; p < 4 && own; ++p) {
             if (!((lobes >> p) & 1)) continue;
-            const float* a = albedo_.data() + (size_t(i0) * 4 + p) * 4;
+            const float* a = own_albedo_.data() + (size_t(i0) * 4 + p) * 4;
             for (int c = 0; c < 3; ++c) rgb[c] += (1.f - u) * a[c] + u * a[16 + c];
         }
         const size_t o = i * out.stride;
@@ -259,11 +335,14 @@ void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes) 
 }
 
 void FiberModel::evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int samples,
-                                     int lobes) const {
+                                     int lobes, SigmaRows sigma) const {
+    sigma = own_or(sigma);
     for (size_t i = 0; i < n; ++i) {
         const FiberAngles a = fiber_angles(load(t, i), load(l, i), load(e, i));
+        const size_t k = i * sigma.stride;
+        const float sig[3] = {std::max(sigma.r[k], 0.f), std::max(sigma.g[k], 0.f), std::max(sigma.b[k], 0.f)};
         double s[3];
-        fiber::fiber_integrated(lobes_, a.si, a.so, a.phi, samples, lobes, s);
+        fiber::fiber_integrated(lobes_, sig, a.si, a.so, a.phi, samples, lobes, s);
         const size_t o = i * out.stride;
         out.r[o] = float(s[0]);
         out.g[o] = float(s[1]);

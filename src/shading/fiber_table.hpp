@@ -1,10 +1,14 @@
 // The fibre model per hairtype, for per-vertex shading: the h-integrated response
-//   S(theta_i, theta_o, phi) = sum_{p<3} M_p(theta_i, theta_o') Nbar_p(phi, cos theta_o)
-//                              + M_3(theta_i, theta_o) Abar_3(cos theta_o) / (2 pi)
+//   S(theta_i, theta_o, phi) = sum_{p<3} M_p(theta_i, theta_o') Nbar_p(phi, cos theta_o; sigma_a)
+//                              + M_3(theta_i, theta_o) Abar_3(cos theta_o; sigma_a) / (2 pi)
 // (shading/fiber_bsdf.hpp defines the terms), where Nbar_p = (1/2) int A_p N_p dh is tabulated once
-// per hairtype over phi in [0, pi] (it is even in phi) and cos theta_o in [0, 1], RGB, and M_p is
-// evaluated in closed form (d'Eon's lobe with Abramowitz & Stegun's I0). An evaluation is a table
-// lookup and four closed-form lobes: no integration per shading sample.
+// per hairtype (its azimuthal roughness and IOR) over phi in [0, pi] (it is even in phi), cos theta_o
+// in [0, 1] and exp(-sigma_a) in [0, 1], one channel: each colour channel looks up its own
+// absorption, so a vertex may carry its own sigma_a (a colour ramp's colour through Chiang's
+// inversion) and share the hairtype's tables; for the hairtype's own sigma_a the same terms are also
+// kept per RGB channel (no interpolation in absorption, half the lookups). M_p is evaluated in closed
+// form (d'Eon's lobe with Abramowitz & Stegun's I0). An evaluation is table lookups and four
+// closed-form lobes: no integration per shading sample.
 //
 // Units: S is per steradian; the radiance a fully covering fibre sends to the eye from a light of
 // radiance L over a small solid angle w is S L w (a distant light of irradiance E: S E), no cosine.
@@ -35,10 +39,19 @@ struct RgbRows {
     RgbRows offset(size_t i) const { return {r + i * stride, g + i * stride, b + i * stride, stride}; }
 };
 
+// Per-entry absorption, entry i at (r[i * stride], g[i * stride], b[i * stride]); r == nullptr: the
+// hairtype's own.
+struct SigmaRows {
+    const float *r = nullptr, *g = nullptr, *b = nullptr;
+    size_t stride = 3;
+    static SigmaRows of_rows(const float* rows, size_t stride = 3) { return {rows, rows + 1, rows + 2, stride}; }
+};
+
 // The table's resolution. 0 picks it from the azimuthal roughness (fiber_table.cpp).
 struct FiberTableSize {
     int n_theta = 0;    // cos theta_o samples in [0, 1]
     int n_phi = 0;      // phi samples in [0, pi]
+    int n_sigma = 0;    // exp(-sigma_a) samples in [0, 1]
     int h_samples = 0;  // midpoint-rule samples over gamma_o when building
 };
 
@@ -49,35 +62,48 @@ public:
     const FiberParams& params() const { return params_; }
     const FiberLobes& lobes() const { return lobes_; }
     const FiberTableSize& size() const { return size_; }
-    size_t table_bytes() const { return (azimuthal_.size() + residual_.size() + albedo_.size()) * sizeof(float); }
+    size_t table_bytes() const {
+        return (azimuthal_.size() + residual_.size() + albedo_.size() + own_azimuthal_.size() + own_residual_.size() +
+                own_albedo_.size()) * sizeof(float);
+    }
 
     // S (RGB) into out for entries i < n, for unit tangents t, directions to the light l and to the
     // eye e (normalised here; any frame, the same for all three). Sums the lobes in the mask
     // (fiber::kLobeR | ...). Finite for every input; runs in the calling thread.
-    void evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll) const;
+    void evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll,
+                  SigmaRows sigma = {}) const;
     // The same over all the core's workers (common/parallel.hpp), for batches outside a parallel loop.
-    void evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll) const;
+    void evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll,
+                           SigmaRows sigma = {}) const;
 
     // The integral of S over all light directions, RGB: the fibre's albedo towards the eye, sum over
     // the lobes in the mask of Abar_p(cos theta_o) (M_p integrates to 1, N_p to 1 over phi): the
     // response to a uniform dome of radiance 1, and 1 for a clear fibre. Linear in cos theta_o.
-    void albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll) const;
+    void albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll, SigmaRows sigma = {}) const;
 
     // The same S by direct integration over h (fiber::fiber_integrated), for measuring the table.
     void evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int samples,
-                             int lobes = fiber::kLobesAll) const;
+                             int lobes = fiber::kLobesAll, SigmaRows sigma = {}) const;
 
 private:
     void build();
-    void evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out, int lobes) const;
+    void evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out, int lobes,
+                        SigmaRows sigma) const;
+    SigmaRows own_or(SigmaRows sigma) const {
+        return sigma.r ? sigma : SigmaRows{lobes_.sigma_a, lobes_.sigma_a + 1, lobes_.sigma_a + 2, 0};
+    }
 
     FiberParams params_;
     FiberLobes lobes_;
     FiberTableSize size_;
     float inv_v_[4], log_norm_[4];
-    std::vector<float> azimuthal_;  // [lobe 0..2][n_theta][n_phi][r, g, b, 0]
-    std::vector<float> residual_;   // [n_theta][r, g, b, 0]: Abar_3 / (2 pi)
-    std::vector<float> albedo_;     // [n_theta][lobe 0..3][r, g, b, 0]: Abar_p
+    std::vector<float> azimuthal_;  // [lobe 0..2][n_theta][n_phi][n_sigma]
+    std::vector<float> residual_;   // [n_theta][n_sigma]: Abar_3 / (2 pi)
+    std::vector<float> albedo_;     // [n_theta][lobe 0..3][n_sigma]: Abar_p
+    // the same for the hairtype's own sigma_a, exact (no interpolation in absorption), RGB
+    std::vector<float> own_azimuthal_;  // [lobe 0..2][n_theta][n_phi][r, g, b, 0]
+    std::vector<float> own_residual_;   // [n_theta][r, g, b, 0]
+    std::vector<float> own_albedo_;     // [n_theta][lobe 0..3][r, g, b, 0]
 };
 
 }  // namespace hairusd
