@@ -1,0 +1,353 @@
+// Building the per-hairtype tables of the fibre model and evaluating S from them (fiber_table.hpp).
+#include "shading/fiber_table.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/parallel.hpp"
+#include "shading/kajiya_kay.hpp"
+
+namespace hairusd {
+
+namespace {
+
+using fiber::kPi;
+
+// The default resolution, from the azimuthal logistic's scale s (measured against direct integration
+// over h, see tests/test_fiber_bsdf.py): Nbar_p is as sharp in phi as the logistic smoothed over
+// the caustics of TRT, and the caustics move with theta_o, so both steps shrink with s: 3 phi samples
+// per s (to 512), cos theta_o steps of s / 1.5 (32 to 128). The midpoint rule over gamma_o moves
+// Phi_p by at most 6 steps per sample, kept under s (the rule's error then decays as e^{-2 pi^2}).
+constexpr float kPhiPerS = 3.f, kThetaPerS = 1.5f;
+constexpr int kMinTheta = 32, kMaxTheta = 128;
+constexpr int kMinPhi = 32, kMaxPhi = 512;
+constexpr int kMinH = 128, kMaxH = 4096;
+constexpr int kSigmaSamples = 24;
+
+FiberTableSize pick_size(FiberTableSize size, float s) {
+    if (size.n_theta <= 0) size.n_theta = std::clamp(int(std::ceil(kThetaPerS / s)), kMinTheta, kMaxTheta);
+    if (size.n_phi <= 0) size.n_phi = std::clamp(int(std::ceil(kPhiPerS * kPi / s)) + 1, kMinPhi, kMaxPhi);
+    if (size.n_sigma <= 0) size.n_sigma = kSigmaSamples;
+    if (size.h_samples <= 0) size.h_samples = std::clamp(int(std::ceil(6.0 * kPi / s)), kMinH, kMaxH);
+    size.n_theta = std::clamp(size.n_theta, 2, 4096);
+    size.n_phi = std::clamp(size.n_phi, 2, 65536);
+    size.n_sigma = std::clamp(size.n_sigma, 2, 1024);
+    size.h_samples = std::clamp(size.h_samples, 1, 1 << 20);
+    return size;
+}
+
+// acos on [-1, 1] (Abramowitz & Stegun 4.4.46, |error| <= 2e-8 rad), branch-free.
+inline float fast_acos(float x) {
+    const float ax = std::fabs(x);
+    float p = -0.0012624911f;
+    p = p * ax + 0.0066700901f;
+    p = p * ax - 0.0170881256f;
+    p = p * ax + 0.0308918810f;
+    p = p * ax - 0.0501743046f;
+    p = p * ax + 0.0889789874f;
+    p = p * ax - 0.2145988016f;
+    p = p * ax + 1.5707963050f;
+    const float r = std::sqrt(std::max(0.f, 1.f - ax)) * p;
+    return x < 0.f ? float(kPi) - r : r;
+}
+
+// M_p (fiber::longitudinal) in float: I0(a) e^-a e^{(cos(theta_i + theta_o) - 1) / v} / (v (1 - e^{-2/v}))
+// with a = cos theta_i cos theta_o / v; I0 from Abramowitz & Stegun 9.8.1 (a < 3.75: the polynomial
+// times e^-a, which joins the other exponential) and 9.8.2 (I0(a) e^-a sqrt(a)), relative error < 2e-7;
+// 1 - cos x = sin^2 x / (1 + cos x) near the lobe's peak, so that a small v loses no precision.
+// Branch-free.
+inline float longitudinal_fast(float si, float ci, float so, float co, float inv_v, float log_norm) {
+    const float cx = ci * co - si * so, sx = si * co + ci * so;
+    const float one_minus = cx > 0.f ? sx * sx / (1.f + cx) : 1.f - cx;
+    const float x = ci * co * inv_v;
+    const float t = x * (1.f / 3.75f), t2 = t * t;
+    float small = 0.0045813f;
+    small = small * t2 + 0.0360768f;
+    small = small * t2 + 0.2659732f;
+    small = small * t2 + 1.2067492f;
+    small = small * t2 + 3.0899424f;
+    small = small * t2 + 3.5156229f;
+    small = small * t2 + 1.f;
+    const float xb = std::max(x, 3.75f), u = 3.75f / xb;
+    float big = 0.00392377f;
+    big = big * u - 0.01647633f;
+    big = big * u + 0.02635537f;
+    big = big * u - 0.02057706f;
+    big = big * u + 0.00916281f;
+    big = big * u - 0.00157565f;
+    big = big * u + 0.00225319f;
+    big = big * u + 0.01328592f;
+    big = (big * u + 0.39894228f) / std::sqrt(xb);
+    const bool is_small = x < 3.75f;
+    return (is_small ? small : big) * fast_exp(log_norm - one_minus * inv_v - (is_small ? x : 0.f));
+}
+
+inline Vec3 load(const DirRows& d, size_t i) {
+    const size_t k = i * d.stride;
+    return {d.x[k], d.y[k], d.z[k]};
+}
+
+// The angles of one (tangent, light, eye): sines and cosines of theta_i and theta_o and phi.
+struct FiberAngles {
+    float si, ci, so, co, phi;
+};
+
+inline FiberAngles fiber_angles(Vec3 t, Vec3 l, Vec3 e) {
+    t = normalize_or(t, Vec3{1.f, 0.f, 0.f});
+    l = normalize_or(l, Vec3{0.f, 0.f, 1.f});
+    e = normalize_or(e, Vec3{0.f, 0.f, 1.f});
+    FiberAngles a;
+    a.si = clamp_unit(dot(l, t));
+    a.so = clamp_unit(dot(e, t));
+    a.ci = std::sqrt(std::max(0.f, 1.f - a.si * a.si));
+    a.co = std::sqrt(std::max(0.f, 1.f - a.so * a.so));
+    // the projections on the normal plane have lengths ci and co; phi is arbitrary (0) when either
+    // direction lies along the tangent
+    const float den = a.ci * a.co;
+    const float cos_phi = clamp_unit((dot(l, e) - a.si * a.so) / std::max(den, 1e-12f));
+    a.phi = fast_acos(den > 1e-12f ? cos_phi : 1.f);
+    return a;
+}
+
+}  // namespace
+
+FiberModel::FiberModel(const FiberParams& params, FiberTableSize size)
+    : params_(params), lobes_(resolve_fiber(params)), size_(pick_size(size, lobes_.s)) {
+    for (int p = 0; p < 4; ++p) {
+        const double v = lobes_.v[p];
+        inv_v_[p] = float(1.0 / v);
+        log_norm_[p] = float(-std::log(v) - std::log1p(-std::exp(-2.0 / v)));
+    }
+    build();
+}
+
+void FiberModel::build() {
+    const int nt = size_.n_theta, np = size_.n_phi, ns = size_.n_sigma, nh = size_.h_samples;
+    const int nc = ns + 3;  // the absorption axis, then the hairtype's own three channels
+    azimuthal_.assign(size_t(3) * nt * np * ns, 0.f);
+    residual_.assign(size_t(nt) * ns, 0.f);
+    albedo_.assign(size_t(nt) * 4 * ns, 0.f);
+    own_azimuthal_.assign(size_t(3) * nt * np * 4, 0.f);
+    own_residual_.assign(size_t(nt) * 4, 0.f);
+    own_albedo_.assign(size_t(nt) * 16, 0.f);
+    const double s = lobes_.s, dphi = kPi / (np - 1), step = kPi / nh;
+    // the absorption axis: x = exp(-sigma_a) uniform in [0, 1]; a crossing transmits x^length with
+    // length >= 2 sqrt(1 - 1 / eta^2) > 1, so A_1..A_3 are smooth powers of x (zero slope at x = 0)
+    std::vector<double> xs(nc);
+    for (int is = 0; is < ns; ++is) xs[is] = double(is) / (ns - 1);
+    for (int c = 0; c < 3; ++c) xs[ns + c] = std::exp(-double(lobes_.sigma_a[c]));
+    // the logistic is below 1e-8 of its peak beyond 20 s: bins that far from Phi_p get nothing
+    const double window = 20.0 * s;
+    parallel_for(size_t(nt), [&](size_t b, size_t e, unsigned) {
+        std::vector<double> acc(size_t(3) * np * nc), res(nc), alb(size_t(4) * nc), wa(size_t(4) * nc);
+        for (size_t it = b; it < e; ++it) {
+            std::fill(acc.begin(), acc.end(), 0.0);
+            std::fill(res.begin(), res.end(), 0.0);
+            std::fill(alb.begin(), alb.end(), 0.0);
+            const double cos_o = double(it) / (nt - 1), sin_o = std::sqrt(std::max(0.0, 1.0 - cos_o * cos_o));
+            for (int k = 0; k < nh; ++k) {
+                const double gamma_o = -0.5 * kPi + (k + 0.5) * step;
+                const double w = 0.5 * std::cos(gamma_o) * step;
+                const fiber::FiberGeometry g = fiber::fiber_geometry(lobes_.eta, sin_o, cos_o, gamma_o);
+                for (int is = 0; is < nc; ++is) {
+                    double a[4];
+                    fiber::fiber_attenuation(g.f, std::pow(xs[is], g.length), a);
+                    for (int p = 0; p < 4; ++p) wa[size_t(p) * nc + is] = w * a[p];
+                }
+                for (int is = 0; is < nc; ++is) res[is] += wa[size_t(3) * nc + is] / (2.0 * kPi);
+                for (size_t q = 0; q < alb.size(); ++q) alb[q] += wa[q];
+                for (int p = 0; p < 3; ++p) {
+                    const double phi_p = fiber::wrap_pi(g.phi[p]);
+                    const double* wp = wa.data() + size_t(p) * nc;
+                    double* row = acc.data() + size_t(p) * np * nc;
+                    auto add = [&](int j, double x) {
+                        const double n = fiber::trimmed_logistic(x, s);
+                        double* cell = row + size_t(j) * nc;
+                        for (int is = 0; is < nc; ++is) cell[is] += wp[is] * n;
+                    };
+                    if (window >= kPi) {  // every bin, each once
+                        for (int j = 0; j < np; ++j) add(j, fiber::wrap_pi(j * dphi - phi_p));
+                        continue;
+                    }
+                    // the bins within the window around Phi_p or its images 2 pi away (disjoint ranges)
+                    for (int m = -1; m <= 1; ++m) {
+                        const double center = phi_p + 2.0 * kPi * m;
+                        const double lo = std::max(0.0, center - window), hi = std::min(kPi, center + window);
+                        if (lo > hi) continue;
+                        const int j0 = std::max(0, int(std::ceil(lo / dphi - 1e-9)));
+                        const int j1 = std::min(np - 1, int(std::floor(hi / dphi + 1e-9)));
+                        for (int j = j0; j <= j1; ++j) add(j, j * dphi - center);
+                    }
+                }
+            }
+            for (int p = 0; p < 3; ++p)
+                for (int j = 0; j < np; ++j) {
+                    const double* cell = acc.data() + (size_t(p) * np + j) * nc;
+                    const size_t row = (size_t(p) * nt + it) * np + j;
+                    for (int is = 0; is < ns; ++is) azimuthal_[row * ns + is] = float(cell[is]);
+                    for (int c = 0; c < 3; ++c) own_azimuthal_[row * 4 + c] = float(cell[ns + c]);
+                }
+            for (int is = 0; is < ns; ++is) residual_[it * ns + is] = float(res[is]);
+            for (int c = 0; c < 3; ++c) own_residual_[it * 4 + c] = float(res[ns + c]);
+            for (int p = 0; p < 4; ++p) {
+                for (int is = 0; is < ns; ++is) albedo_[(it * 4 + p) * ns + is] = float(alb[size_t(p) * nc + is]);
+                for (int c = 0; c < 3; ++c) own_albedo_[(it * 4 + p) * 4 + c] = float(alb[size_t(p) * nc + ns + c]);
+            }
+        }
+    }, 1);
+}
+
+void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out,
+                                int lobes, SigmaRows sigma) const {
+    constexpr size_t kChunk = 64;
+    alignas(64) float si[kChunk], ci[kChunk], so[kChunk], co[kChunk], m[4][kChunk], ft[kChunk], fp[kChunk];
+    alignas(64) float fs[3][kChunk];
+    const int nt = size_.n_theta, np = size_.n_phi, ns = size_.n_sigma;
+    const float theta_scale = float(nt - 1), phi_scale = float((np - 1) / kPi);
+    const float sigma_scale = float(ns - 1);
+    const float* channel[3] = {sigma.r, sigma.g, sigma.b};
+    for (size_t c0 = begin; c0 < end; c0 += kChunk) {
+        const size_t n = std::min(kChunk, end - c0);
+        // closed-form part, one simple loop per quantity so that each vectorises: the angles and
+        // table coordinates, then the four longitudinal lobes
+        for (size_t k = 0; k < n; ++k) {
+            const size_t i = c0 + k;
+            const FiberAngles a = fiber_angles(load(t, i), load(l, i), load(e, i));
+            si[k] = a.si;
+            ci[k] = a.ci;
+            so[k] = a.so;
+            co[k] = a.co;
+            ft[k] = a.co * theta_scale;
+            fp[k] = a.phi * phi_scale;
+        }
+        for (int c = 0; c < 3 && sigma.r; ++c)
+            for (size_t k = 0; k < n; ++k) {
+                const float x = channel[c][(c0 + k) * sigma.stride];  // NaN and negatives: no absorption
+                fs[c][k] = fast_exp(-(x > 0.f ? x : 0.f)) * sigma_scale;
+            }
+        for (int p = 0; p < 4; ++p) {
+            // the residual (p = 3) sees the eye untilted
+            const float st = p < 3 ? lobes_.sin_tilt[p] : 0.f, ct = p < 3 ? lobes_.cos_tilt[p] : 1.f;
+            const float inv_v = inv_v_[p], log_norm = log_norm_[p], on = (lobes >> p) & 1 ? 1.f : 0.f;
+            float* mp = m[p];
+            for (size_t k = 0; k < n; ++k) {
+                const float sp = so[k] * ct + co[k] * st, cp = std::fabs(co[k] * ct - so[k] * st);
+                mp[k] = on * longitudinal_fast(si[k], ci[k], sp, cp, inv_v, log_norm);
+            }
+        }
+        if (!sigma.r) {  // the hairtype's own absorption: its RGB tables, bilinear in (cos theta_o, phi)
+            for (size_t k = 0; k < n; ++k) {
+                const int i0 = std::min(std::max(int(ft[k]), 0), nt - 2), j0 = std::min(std::max(int(fp[k]), 0), np - 2);
+                const float u = std::min(std::max(ft[k] - float(i0), 0.f), 1.f);
+                const float w = std::min(std::max(fp[k] - float(j0), 0.f), 1.f);
+                const float w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
+                float rgb[3];
+                const float* r0 = own_residual_.data() + size_t(i0) * 4;
+                for (int c = 0; c < 3; ++c) rgb[c] = m[3][k] * ((1.f - u) * r0[c] + u * r0[4 + c]);
+                for (int p = 0; p < 3; ++p) {
+                    const float* q = own_azimuthal_.data() + ((size_t(p) * nt + i0) * np + j0) * 4;
+                    const float* q1 = q + size_t(np) * 4;
+                    for (int c = 0; c < 3; ++c)
+                        rgb[c] += m[p][k] * (w00 * q[c] + w01 * q[4 + c] + w10 * q1[c] + w11 * q1[4 + c]);
+                }
+                const size_t o = (c0 + k) * out.stride;
+                out.r[o] = rgb[0];
+                out.g[o] = rgb[1];
+                out.b[o] = rgb[2];
+            }
+            continue;
+        }
+        // per-entry absorption: trilinear in (cos theta_o, phi, e^{-sigma_a}) for R, TT, TRT,
+        // bilinear in (cos theta_o, e^{-sigma_a}) for the rest, each channel at its own absorption
+        for (size_t k = 0; k < n; ++k) {
+            const int i0 = std::min(std::max(int(ft[k]), 0), nt - 2), j0 = std::min(std::max(int(fp[k]), 0), np - 2);
+            const float u = std::min(std::max(ft[k] - float(i0), 0.f), 1.f);
+            const float w = std::min(std::max(fp[k] - float(j0), 0.f), 1.f);
+            const float w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
+            float rgb[3];
+            for (int c = 0; c < 3; ++c) {
+                const int s0 = std::min(int(fs[c][k]), ns - 2);
+                const float v = std::min(fs[c][k] - float(s0), 1.f), v0 = 1.f - v;
+                auto at = [&](const float* q) { return v0 * q[s0] + v * q[s0 + 1]; };
+                const float* r0 = residual_.data() + size_t(i0) * ns;
+                float sum = m[3][k] * ((1.f - u) * at(r0) + u * at(r0 + ns));
+                for (int p = 0; p < 3; ++p) {
+                    const float* q = azimuthal_.data() + ((size_t(p) * nt + i0) * np + j0) * ns;
+                    const float* q1 = q + size_t(np) * ns;
+                    sum += m[p][k] * (w00 * at(q) + w01 * at(q + ns) + w10 * at(q1) + w11 * at(q1 + ns));
+                }
+                rgb[c] = sum;
+            }
+            const size_t o = (c0 + k) * out.stride;
+            out.r[o] = rgb[0];
+            out.g[o] = rgb[1];
+            out.b[o] = rgb[2];
+        }
+    }
+}
+
+void FiberModel::evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma) const {
+    FlushDenormals ftz;
+    evaluate_chunk(t, l, e, 0, n, out, lobes, sigma);
+}
+
+void FiberModel::evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes,
+                                   SigmaRows sigma) const {
+    parallel_for_dynamic(n, 16384, [&](size_t b, size_t end, unsigned) {
+        FlushDenormals ftz;
+        evaluate_chunk(t, l, e, b, end, out, lobes, sigma);
+    });
+}
+
+void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma) const {
+    const int nt = size_.n_theta, ns = size_.n_sigma;
+    const float sigma_scale = float(ns - 1);
+    const bool own = !sigma.r;
+    const float* channel[3] = {sigma.r, sigma.g, sigma.b};
+    for (size_t i = 0; i < n; ++i) {
+        const Vec3 tv = normalize_or(load(t, i), Vec3{1.f, 0.f, 0.f}), ev = normalize_or(load(e, i), Vec3{0.f, 0.f, 1.f});
+        const float so = clamp_unit(dot(ev, tv)), f = std::sqrt(std::max(0.f, 1.f - so * so)) * float(nt - 1);
+        const int i0 = std::min(std::max(int(f), 0), nt - 2);
+        const float u = std::min(std::max(f - float(i0), 0.f), 1.f);
+        float rgb[3] = {0.f, 0.f, 0.f};
+        for (int c = 0; c < 3 && !own; ++c) {
+            const float x = channel[c][i * sigma.stride];
+            const float fsig = fast_exp(-(x > 0.f ? x : 0.f)) * sigma_scale;
+            const int s0 = std::min(int(fsig), ns - 2);
+            const float v = std::min(fsig - float(s0), 1.f);
+            for (int p = 0; p < 4; ++p) {
+                if (!((lobes >> p) & 1)) continue;
+                const float* a0 = albedo_.data() + (size_t(i0) * 4 + p) * ns;
+                const float* a1 = a0 + size_t(4) * ns;
+                rgb[c] += (1.f - u) * ((1.f - v) * a0[s0] + v * a0[s0 + 1]) + u * ((1.f - v) * a1[s0] + v * a1[s0 + 1]);
+            }
+        }
+        for (int p = 0; p < 4 && own; ++p) {
+            if (!((lobes >> p) & 1)) continue;
+            const float* a = own_albedo_.data() + (size_t(i0) * 4 + p) * 4;
+            for (int c = 0; c < 3; ++c) rgb[c] += (1.f - u) * a[c] + u * a[16 + c];
+        }
+        const size_t o = i * out.stride;
+        out.r[o] = rgb[0];
+        out.g[o] = rgb[1];
+        out.b[o] = rgb[2];
+    }
+}
+
+void FiberModel::evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int samples,
+                                     int lobes, SigmaRows sigma) const {
+    sigma = own_or(sigma);
+    for (size_t i = 0; i < n; ++i) {
+        const FiberAngles a = fiber_angles(load(t, i), load(l, i), load(e, i));
+        const size_t k = i * sigma.stride;
+        const float sig[3] = {std::max(sigma.r[k], 0.f), std::max(sigma.g[k], 0.f), std::max(sigma.b[k], 0.f)};
+        double s[3];
+        fiber::fiber_integrated(lobes_, sig, a.si, a.so, a.phi, samples, lobes, s);
+        const size_t o = i * out.stride;
+        out.r[o] = float(s[0]);
+        out.g[o] = float(s[1]);
+        out.b[o] = float(s[2]);
+    }
+}
+
+}  // namespace hairusd
