@@ -28,6 +28,14 @@ class Diagnostics:
     strict: bool = False
     echo: bool = True
     lines: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # said once each: facts about the input, not faults
+
+    def note(self, message: str) -> None:
+        if message in self.notes:
+            return
+        self.notes.append(message)
+        if self.echo:
+            print(f"hairusd: note: {message}", file=sys.stderr)
 
     def warn(self, message: str) -> None:
         line = f"warning: {message}"

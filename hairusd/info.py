@@ -42,6 +42,32 @@ def _hair_summary(hair: HairPrim) -> dict:
     }
 
 
+def _animation(stage) -> dict:
+    """The stage's time range and the prims that change over it: BasisCurves and meshes whose
+    attributes hold more than one time sample, or whose transform may vary in time."""
+    from pxr import UsdGeom
+
+    time_range = ([stage.GetStartTimeCode(), stage.GetEndTimeCode(), stage.GetTimeCodesPerSecond()]
+                  if stage.HasAuthoredTimeCodeRange() else None)
+    animated = []
+    for prim in stage.Traverse():
+        if not (prim.IsA(UsdGeom.BasisCurves) or prim.IsA(UsdGeom.Mesh)):
+            continue
+        names = sorted(a.GetName() for a in prim.GetAttributes() if a.GetNumTimeSamples() > 1)
+        moving = UsdGeom.Xformable(prim).TransformMightBeTimeVarying() or any(
+            UsdGeom.Xformable(p).TransformMightBeTimeVarying() for p in _ancestors(prim) if p.IsA(UsdGeom.Xformable))
+        if names or moving:
+            animated.append({"path": str(prim.GetPath()), "attributes": names, "transform": bool(moving)})
+    return {"time_range": time_range, "animated": animated}
+
+
+def _ancestors(prim):
+    parent = prim.GetParent()
+    while parent and not parent.IsPseudoRoot():
+        yield parent
+        parent = parent.GetParent()
+
+
 def collect_info(stage_path, time=None, diagnostics=None) -> dict:
     scene = build_scene(stage_path, time=time, diagnostics=diagnostics)
     hair = [_hair_summary(h) for h in scene.hair_prims()]
@@ -54,6 +80,7 @@ def collect_info(stage_path, time=None, diagnostics=None) -> dict:
         "totals": {"prims": len(hair), "curves": sum(h["curves"] for h in hair),
                    "points": sum(h["points"] for h in hair)},
         "not_rendered": [{"path": p, "purpose": purpose, "curves": n} for p, purpose, n in scene.unrendered_curves()],
+        **_animation(scene.stage),
         "meshes": [{"path": m.path, "triangles": int(len(m.triangles)), "closed": m.closed}
                    for m in scene.meshes()],
         "cameras": [{"path": c.path, "projection": c.projection, "focal_length": c.focal_length,
@@ -66,6 +93,7 @@ def collect_info(stage_path, time=None, diagnostics=None) -> dict:
                              "products": [p.product_name for p in r.products]}
                             for r in scene.render_settings()],
         "warnings": list(scene.diagnostics.lines),
+        "notes": list(scene.diagnostics.notes),
     }
 
 
@@ -74,6 +102,14 @@ def format_info(info: dict) -> str:
            + (f", time {info['time']:g})" if info["time"] is not None else ")")]
     t = info["totals"]
     out.append(f"hair: {t['prims']} prims, {t['curves']} curves, {t['points']} points")
+    tr = info["time_range"]
+    out.append(f"time: frames {tr[0]:g}..{tr[1]:g} at {tr[2]:g} per second" if tr else "time: no time range")
+    if info["animated"]:
+        for a in info["animated"]:
+            what = ", ".join(a["attributes"] + (["transform"] if a["transform"] else []))
+            out.append(f"  animated: {a['path']} ({what})")
+    elif tr:
+        out.append("  nothing animated: every frame is the same")
     for skipped in info["not_rendered"]:
         out.append(f"  not rendered: {skipped['path']}: {skipped['curves']} curves of purpose {skipped['purpose']} "
                    "(only default and render purposes are drawn and baked)")

@@ -155,7 +155,8 @@ def test_info_on_the_test_data(info_runs, stage_path, capsys):
     assert cli.main(["info", str(stage_path)]) == 0
     text = capsys.readouterr()
     assert text.out.startswith("stage ") and f"{info['totals']['curves']} curves" in text.out
-    assert text.err.splitlines() == [f"hairusd: {w}" for w in info["warnings"]]
+    assert text.err.splitlines() == [f"hairusd: note: {n}" for n in info["notes"]] + \
+        [f"hairusd: {w}" for w in info["warnings"]]
 
     stage = Usd.Stage.Open(str(stage_path))
     time = Usd.TimeCode.Default() if info["time"] is None else Usd.TimeCode(info["time"])
@@ -357,3 +358,52 @@ def test_console_script_keeps_numpy_to_one_blas_thread(tmp_path):
                        env=env)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "1"
+
+
+def _samples_only_stage(path: Path) -> Path:
+    """As a Maya groom exports: counts, points and widths with one time sample each, no time range."""
+    stage = Usd.Stage.CreateNew(str(path))
+    c = UsdGeom.BasisCurves.Define(stage, "/groom")
+    c.CreateTypeAttr("linear")
+    c.CreateCurveVertexCountsAttr().Set(Vt.IntArray([2, 2]), 5.0)
+    c.CreatePointsAttr().Set(Vt.Vec3fArray([(0, 0, 0), (0, 1, 0), (0.5, 0, 0), (0.5, 1, 0)]), 5.0)
+    c.CreateWidthsAttr().Set(Vt.FloatArray([0.05] * 4), 5.0)
+    c.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+    stage.GetRootLayer().Save()
+    return path
+
+
+def test_a_stage_of_samples_without_a_time_range_is_read_at_its_first_sample(tmp_path, capsys):
+    path = _samples_only_stage(tmp_path / "maya.usda")
+    stats = tmp_path / "s.json"
+    rc, _, err = run_here(["render", path, "-o", tmp_path / "m.exr", "--resolution", 64, 48, "--json-stats", stats],
+                          capsys)
+    assert rc == 0, err
+    assert json.loads(stats.read_text())["hairs_rendered"] == 2
+    notes = [ln for ln in err.splitlines() if "no start time code" in ln]
+    assert len(notes) == 1 and "time 5" in notes[0] and "skipped" not in err
+    info = json.loads(run_here(["info", path, "--json"], capsys)[1])
+    assert info["time"] == 5.0 and info["totals"]["curves"] == 2 and info["time_range"] is None
+    assert info["animated"] == []  # one sample is no animation
+
+
+def test_info_says_the_time_range_and_what_moves(tmp_path, capsys):
+    stage = Usd.Stage.CreateNew(str(tmp_path / "anim.usda"))
+    stage.SetStartTimeCode(1)
+    stage.SetEndTimeCode(3)
+    c = UsdGeom.BasisCurves.Define(stage, "/rig/hair")
+    c.CreateTypeAttr("linear")
+    c.CreateCurveVertexCountsAttr(Vt.IntArray([2]))
+    for t in (1, 3):
+        c.CreatePointsAttr().Set(Vt.Vec3fArray([(0, 0, 0), (0, 1, t)]), t)
+    UsdGeom.Xformable(stage.GetPrimAtPath("/rig")).AddTranslateOp().Set((0, 0, 0))  # one value: static
+    still = UsdGeom.BasisCurves.Define(stage, "/still")
+    still.CreateTypeAttr("linear")
+    still.CreateCurveVertexCountsAttr(Vt.IntArray([2]))
+    still.CreatePointsAttr(Vt.Vec3fArray([(0, 0, 0), (0, 1, 0)]))
+    stage.GetRootLayer().Save()
+    rc, out, _ = run_here(["info", tmp_path / "anim.usda"], capsys)
+    assert rc == 0 and "time: frames 1..3 at 24 per second" in out
+    assert "animated: /rig/hair (points)" in out and "/still (" not in out
+    data = json.loads(run_here(["info", tmp_path / "anim.usda", "--json"], capsys)[1])
+    assert data["animated"] == [{"path": "/rig/hair", "attributes": ["points"], "transform": False}]

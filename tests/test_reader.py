@@ -767,7 +767,10 @@ def test_missing_and_unreadable_files_are_input_errors(tmp_path):
         build_scene(str(tmp_path))
 
 
-def test_time_sampled_only_curves_on_a_stage_without_a_time_range_are_not_dropped_silently(tmp_path):
+def test_time_sampled_only_curves_on_a_stage_without_a_time_range_are_read_at_the_first_sample(tmp_path):
+    # USD value resolution reads no time samples at the default time: where the stage authored samples
+    # but no time range (a Maya groom's single samples), the reader reads the earliest sample, as
+    # peers do, and says so once in a note
     stage, path = new_stage(tmp_path)
     c = UsdGeom.BasisCurves.Define(stage, "/hair")
     c.CreateTypeAttr("linear")
@@ -776,10 +779,12 @@ def test_time_sampled_only_curves_on_a_stage_without_a_time_range_are_not_droppe
     c.CreateWidthsAttr(Vt.FloatArray([0.1]))
     stage.GetRootLayer().Save()
     scene, hair, diag = read(path)
-    assert scene.time.IsDefault() and not hair  # USD value resolution: Default reads no time samples
-    assert len(diag.lines) == 1 and "/hair" in diag.lines[0] and "time samples" in diag.lines[0]
+    assert scene.time == Usd.TimeCode(5) and list(hair) == ["/hair"] and not diag.lines
+    assert len(diag.notes) == 1 and "first sample, time 5" in diag.notes[0]
     _, hair, diag = read(path, time=5)
-    assert list(hair) == ["/hair"] and not diag.lines
+    assert list(hair) == ["/hair"] and not diag.lines and not diag.notes
+    _, hair, diag = read(path, time=Usd.TimeCode.Default())  # asked for the default time: nothing there
+    assert not hair and len(diag.lines) == 1 and "/hair" in diag.lines[0] and "time samples" in diag.lines[0]
 
 
 def test_mesh_with_negative_face_counts_is_skipped_not_a_crash(tmp_path):

@@ -26,7 +26,7 @@ def build_scene(stage: Usd.Stage | str | os.PathLike, time: float | Usd.TimeCode
     if not isinstance(stage, Usd.Stage):
         stage = open_stage(stage)
     if time is None:
-        time = default_time(stage)
+        time = default_time(stage, diagnostics)
     elif not isinstance(time, Usd.TimeCode):
         time = Usd.TimeCode(float(time))
     kwargs = {"purposes": tuple(purposes)} if purposes else {}

@@ -123,11 +123,27 @@ def _reading(method):
     return read
 
 
-def default_time(stage: Usd.Stage) -> Usd.TimeCode:
-    """The stage's start frame when it has a time range, else the default time."""
+def first_time_sample(stage: Usd.Stage) -> float | None:
+    """The earliest time sample of any layer the stage uses, None when no layer holds one."""
+    times = [t for layer in stage.GetUsedLayers() for t in layer.ListAllTimeSamples()[:1]]
+    return min(times) if times else None
+
+
+def default_time(stage: Usd.Stage, diagnostics=None) -> Usd.TimeCode:
+    """The time a command reads when none is given: the stage's start frame where it has a time range;
+    else, where its layers hold time samples (a DCC export that authored samples but no range, as Maya
+    writes a single-sample groom), the earliest of them, which gives every time-sampled attribute its
+    first sample, as peers read such stages (said in one note); else the default time."""
     if stage.HasAuthoredTimeCodeRange():
         return Usd.TimeCode(stage.GetStartTimeCode())
-    return Usd.TimeCode.Default()
+    first = first_time_sample(stage)
+    if first is None:
+        return Usd.TimeCode.Default()
+    if diagnostics is not None:
+        name = stage.GetRootLayer().realPath or stage.GetRootLayer().identifier
+        diagnostics.note(f"{name}: time samples but no start time code: read at its first sample, time {first:g} "
+                         "(--frame F reads another)")
+    return Usd.TimeCode(first)
 
 
 def _np(value, dtype) -> np.ndarray | None:
