@@ -619,3 +619,34 @@ def test_cli_clips_hair_behind_the_camera(tmp_path):
     on, _ = _cli_stats(tmp_path, SAMPLES / "hardcases.usda")
     off, _ = _cli_stats(tmp_path, SAMPLES / "hardcases.usda", "--no-clip")
     assert on["hairs_clipped"] >= 1 and off["hairs_clipped"] == 0
+
+
+def test_a_baked_groom_without_a_mesh_is_not_culled_and_says_why(tmp_path):
+    """Culling assumes the body the hair grows from hides the hair facing away; a lawn of hair with no
+    mesh under it has none, and its bake's normals point down through the empty underside for half of
+    it: culling would punch holes, so it culls nothing there and says so."""
+    from pxr import Gf, Usd, UsdGeom, Vt
+
+    path = tmp_path / "lawn.usda"
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    rng = np.random.default_rng(11)
+    roots = np.c_[rng.uniform(-5, 5, 1500), np.zeros(1500), rng.uniform(-5, 5, 1500)]
+    pts = np.stack([roots + [0, 0.4 * k, 0] for k in range(4)], axis=1).reshape(-1, 3).astype(np.float32)
+    c = UsdGeom.BasisCurves.Define(stage, "/lawn")
+    c.CreateTypeAttr("linear")
+    c.CreateCurveVertexCountsAttr(Vt.IntArray([4] * 1500))
+    c.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts))
+    c.CreateWidthsAttr(Vt.FloatArray([0.03]))
+    c.SetWidthsInterpolation(UsdGeom.Tokens.constant)
+    cam = UsdGeom.Camera.Define(stage, "/cam")
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 9, 9))
+    cam.AddRotateXOp().Set(-45.0)
+    stage.GetRootLayer().Save()
+    bake = subprocess.run(["hairusd", "bake", str(path), "--resolution", "24"], capture_output=True, text=True)
+    assert bake.returncode == 0, bake.stderr
+    on, err = _cli_stats(tmp_path, path)
+    off, _ = _cli_stats(tmp_path, path, "--no-cull")
+    assert on["hairs_culled"] == 0 and on["hairs_cull_faded"] == 0 and on["filters"]["cull"] is False
+    assert sum(1 for ln in err.splitlines() if "not culled: the stage has no mesh" in ln) == 1
+    assert on["hairs_rendered"] == off["hairs_rendered"] > 0

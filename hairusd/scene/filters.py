@@ -186,12 +186,23 @@ class CullFilter(_HairFilter):
         self.unbaked: list[str] = []
         self.baked = 0
         self.no_normal = 0
+        self.no_occluder: list[str] = []
+        # culling drops hair facing away from the eye on the assumption that the body it grows from
+        # hides it: with no mesh in the stage nothing does (a groom without skin, a lawn seen from
+        # above shows its hair facing down), so nothing is culled
+        self.has_occluder = bool(source.meshes())
 
     def filter_hair(self, hair: HairPrim) -> HairPrim:
         if hair.curve_count == 0:
             return hair
         if not hair.baked:
             self.unbaked.append(hair.path)
+            return hair
+        if not self.has_occluder:
+            if not self.no_occluder:
+                self.diagnostics.note(f"{hair.path}: not culled: the stage has no mesh to hide the hair that "
+                                      "faces away (culling assumes a body behind it)")
+            self.no_occluder.append(hair.path)
             return hair
         self.baked += 1
         if self.angles is not None:
@@ -211,7 +222,8 @@ class CullFilter(_HairFilter):
 
     def own_stats(self) -> dict:
         return {"hairs_culled": self.counts["dropped"], "hairs_cull_faded": self.counts["faded"],
-                "cull_unbaked_prims": list(self.unbaked), "cull_baked_prims": self.baked}
+                "cull_unbaked_prims": list(self.unbaked), "cull_baked_prims": self.baked,
+                "cull_no_occluder_prims": list(self.no_occluder)}
 
 
 class LodFilter(_HairFilter):
@@ -282,6 +294,7 @@ def filter_stats(index) -> dict:
         stats = {}
     out = {"hairs_clipped": 0, "hairs_culled": 0, "hairs_cull_faded": 0, "hairs_lod_dropped": 0,
            "hairs_lod_faded": 0, "lod_mean_fraction": 1.0, "cull_unbaked_prims": [], "cull_baked_prims": 0,
+           "cull_no_occluder_prims": [],
            "time_s": {}}
     out.update(stats)
     return out
