@@ -166,8 +166,8 @@ def _check_scale(hair: HairPrim, widths: np.ndarray | None, out: _Out) -> None:
                  f"wider than the prim itself ({size:.3g} across): widths are diameters in scene units", "widths")
 
 
-def check_curves(prim: Usd.Prim, time: Usd.TimeCode, out: _Out) -> None:
-    curves = UsdGeom.BasisCurves(prim)
+def _check_kind(curves: UsdGeom.BasisCurves, time: Usd.TimeCode, out: _Out) -> tuple[str, str, str, bool]:
+    """(type, basis, wrap, known): each read with USD's fallback, each unknown one an error."""
     curve_type = curves.GetTypeAttr().Get(time)
     basis = curves.GetBasisAttr().Get(time)
     wrap = curves.GetWrapAttr().Get(time)
@@ -195,17 +195,22 @@ def check_curves(prim: Usd.Prim, time: Usd.TimeCode, out: _Out) -> None:
     if known and curve_type == "cubic" and basis == "catmullRom" and wrap == "nonperiodic":
         out.warn("NonperiodicCatmullRomBlender", "nonperiodic catmullRom: Blender reads it as pinned (the strand "
                  "then reaches its first and last points); author pinned for interchange", "wrap")
+    return curve_type, basis, wrap, known
 
+
+def _check_topology(curves: UsdGeom.BasisCurves, time: Usd.TimeCode, out: _Out):
+    """(points (N, 3) float32, counts int64, all points finite), or None where the counts and points
+    cannot be used (missing, negative, or not summing to the points)."""
     points = _array(curves.GetPointsAttr().Get(time))
     counts = _array(curves.GetCurveVertexCountsAttr().Get(time))
     npts = 0 if points is None else int(points.shape[0]) if points.ndim else 0
     if counts is None or counts.size == 0:
         if npts:
             out.error("MissingCurveVertexCounts", f"{npts} points but no curveVertexCounts", "curveVertexCounts")
-        return
+        return None
     if npts == 0:
         out.error("MissingPoints", f"{counts.size} curves but no points", "points")
-        return
+        return None
     points = points.reshape(-1, 3).astype(np.float32, copy=False)
     counts = counts.astype(np.int64)
     all_finite = _all_finite(points)
@@ -214,121 +219,121 @@ def check_curves(prim: Usd.Prim, time: Usd.TimeCode, out: _Out) -> None:
         out.error("NonFinitePoints", f"{bad.size} of {npts} points are NaN or inf (first: point {bad[0]})", "points")
     if counts.min() < 0:
         out.error("NegativeCounts", f"{int((counts < 0).sum())} negative curveVertexCounts", "curveVertexCounts")
-        return
+        return None
     total = int(counts.sum())
     if total != npts:
         out.error("CountsMismatch", f"curveVertexCounts sum to {total} but there are {npts} points",
                   "curveVertexCounts")
-        return
-    if not known:
-        return
-    hair = HairPrim(path=str(prim.GetPath()), source="", points=points, counts=counts.astype(np.int32),
-                    curve_type=curve_type, basis=basis, wrap=wrap, to_world=np.eye(4))
-    t, b, w = hair.codes
-    segs = _core.segment_counts(np.ascontiguousarray(hair.counts), t, b, w)
-    short = (segs == 0) & (counts > 0)
-    if short.any():
-        out.warn("ShortCurves", f"{int(short.sum())} curve(s) too short for {curve_type} {basis} {wrap} "
-                 f"(no segment; first: curve {int(np.flatnonzero(short)[0])})", "curveVertexCounts")
-    sizes = PrimvarSizes.of(hair)
-    fits = (f"constant 1, uniform {sizes.uniform}, varying {sizes.varying}"
+        return None
+    return points, counts, all_finite
+
+
+def _sizes_text(sizes: PrimvarSizes) -> str:
+    return (f"constant 1, uniform {sizes.uniform}, varying {sizes.varying}"
             + (f" (or {sizes.varying_pinned_alt})" if sizes.varying_pinned_alt is not None else "")
             + f", vertex {sizes.vertex}")
 
-    def check_sizes(label: str, values, interpolation: str, authored: bool, fallback: str,
-                    element_size: int = 1) -> str | None:
-        """Size and interpolation checks of one primvar-like value; its resolved interpolation."""
-        n = _length(values)
-        if n is None:  # a scalar value: constant by nature
-            if interpolation not in ("constant",) and authored:
-                out.error("PrimvarSize", f"a single (non-array) value marked {interpolation}", label)
-            return "constant"
-        if element_size > 1:
-            if n % element_size:
-                out.error("PrimvarElementSize", f"{n} values are not a multiple of elementSize {element_size}", label)
-                return None
-            n //= element_size
-        interp_in = interpolation
-        if interpolation == "faceVarying":
-            out.warn("FaceVarying", "faceVarying is undefined for curves; read as vertex", label)
-            interp_in = "vertex"
-        if interp_in not in ("constant", "uniform", "varying", "vertex"):
-            out.error("PrimvarSize", f"unknown interpolation '{interpolation}'", label)
-            return None
-        pv = Primvar(label, np.zeros(n, np.float32), interp_in, authored)
-        resolved, reinterpreted = resolve_interpolation(pv, sizes)
-        if resolved is None:
-            marked = f"marked {interpolation}" if authored else "no interpolation metadata"
-            out.error("PrimvarSize", f"{n} values fit no interpolation ({marked}; expected {fits})", label)
-            return None
-        if not authored and (resolved != fallback or label in _SCHEMA_PRIMVARS):
-            # where the reading depends on the reader: data that does not fit the fallback, and the
-            # HairAPI primvars, whose schema fallbacks vanish in a process without the hairusd plugin
-            why = (f"USD's fallback is {fallback}, which does not fit; hairusd reads it as {resolved} from its "
-                   f"{n} value(s)" if resolved != fallback else
-                   f"without the hairusd schema plugin a reader falls back to constant, not {fallback}")
-            out.warn("MissingInterpolation", f"no interpolation metadata: {why}; author it", label)
-        elif reinterpreted:
-            out.warn("InterpolationMismatch", f"marked {interpolation} but its {n} values fit {resolved}; "
-                     f"read as {resolved}", label)
-        return resolved
 
-    pv_api = UsdGeom.PrimvarsAPI(prim)
-    handled = set()
-
-    def attr_or_primvar(primvar_name: str, attr_name: str):
-        """(label, values, interpolation, authored) of the one in effect: primvars:X wins over X."""
-        pv = pv_api.GetPrimvar(primvar_name[len("primvars:"):])
-        attr = prim.GetAttribute(attr_name)
-        handled.add(primvar_name)
-        pv_has = bool(pv) and pv.HasAuthoredValue()
-        attr_has = bool(attr) and attr.HasAuthoredValue()
-        if pv_has and attr_has:
-            out.warn("WidthsShadowed" if attr_name == tokens.WIDTHS else "NormalsShadowed",
-                     f"both {primvar_name} and {attr_name} are authored; {primvar_name} wins", attr_name)
-        if pv_has:
-            return primvar_name, pv.ComputeFlattened(time), pv.GetInterpolation(), pv.HasAuthoredInterpolation()
-        if attr_has:
-            authored = attr.HasMetadata("interpolation")
-            interp = str(attr.GetMetadata("interpolation")) if authored else "vertex"
-            return attr_name, attr.Get(time), interp, authored
+def _check_sizes(out: _Out, sizes: PrimvarSizes, label: str, values, interpolation: str, authored: bool,
+                 fallback: str, element_size: int = 1) -> str | None:
+    """Size and interpolation checks of one primvar-like value; its resolved interpolation."""
+    n = _length(values)
+    if n is None:  # a scalar value: constant by nature
+        if interpolation not in ("constant",) and authored:
+            out.error("PrimvarSize", f"a single (non-array) value marked {interpolation}", label)
+        return "constant"
+    if element_size > 1:
+        if n % element_size:
+            out.error("PrimvarElementSize", f"{n} values are not a multiple of elementSize {element_size}", label)
+            return None
+        n //= element_size
+    interp_in = interpolation
+    if interpolation == "faceVarying":
+        out.warn("FaceVarying", "faceVarying is undefined for curves; read as vertex", label)
+        interp_in = "vertex"
+    if interp_in not in ("constant", "uniform", "varying", "vertex"):
+        out.error("PrimvarSize", f"unknown interpolation '{interpolation}'", label)
         return None
+    pv = Primvar(label, np.zeros(n, np.float32), interp_in, authored)
+    resolved, reinterpreted = resolve_interpolation(pv, sizes)
+    if resolved is None:
+        marked = f"marked {interpolation}" if authored else "no interpolation metadata"
+        out.error("PrimvarSize", f"{n} values fit no interpolation ({marked}; expected {_sizes_text(sizes)})", label)
+        return None
+    if not authored and (resolved != fallback or label in _SCHEMA_PRIMVARS):
+        # where the reading depends on the reader: data that does not fit the fallback, and the
+        # HairAPI primvars, whose schema fallbacks vanish in a process without the hairusd plugin
+        why = (f"USD's fallback is {fallback}, which does not fit; hairusd reads it as {resolved} from its "
+               f"{n} value(s)" if resolved != fallback else
+               f"without the hairusd schema plugin a reader falls back to constant, not {fallback}")
+        out.warn("MissingInterpolation", f"no interpolation metadata: {why}; author it", label)
+    elif reinterpreted:
+        out.warn("InterpolationMismatch", f"marked {interpolation} but its {n} values fit {resolved}; "
+                 f"read as {resolved}", label)
+    return resolved
 
-    widths_values = widths_resolved = None
-    found = attr_or_primvar(tokens.PRIMVARS_WIDTHS, tokens.WIDTHS)
-    if found:
-        label, values, interp, authored = found
-        resolved = check_sizes(label, values, interp, authored, "vertex")
-        wv = np.asarray(values, np.float32).reshape(-1) if values is not None else np.zeros(0, np.float32)
-        widths_finite = _all_finite(wv)
-        if not widths_finite:
-            out.error("NonFiniteWidths", f"{int((~np.isfinite(wv)).sum())} widths are NaN or inf", label)
-        if wv.size and (not widths_finite or wv.min() <= 0):  # one reduction in the common case
-            neg = int((wv < 0).sum())
-            if neg:
-                out.error("NegativeWidths", f"{neg} negative widths (first: {wv[wv < 0][0]:g})", label)
-            zero = int((wv == 0).sum())
-            if zero:
-                out.warn("ZeroWidths", f"{zero} zero widths: invisible there (fine for a tapered tip)", label)
-        if resolved == "uniform":
-            out.warn("UniformWidthsBlender", "uniform widths: Blender 5 reads them wrongly (one per point from "
-                     "the per-curve array); author vertex widths for interchange", label)
-        if resolved is not None and widths_finite:
-            widths_values, widths_resolved = wv, resolved
-    else:
+
+def _attr_or_primvar(prim: Usd.Prim, time: Usd.TimeCode, out: _Out, handled: set, primvar_name: str,
+                     attr_name: str):
+    """(label, values, interpolation, authored) of the one in effect: primvars:X wins over X."""
+    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(primvar_name[len("primvars:"):])
+    attr = prim.GetAttribute(attr_name)
+    handled.add(primvar_name)
+    pv_has = bool(pv) and pv.HasAuthoredValue()
+    attr_has = bool(attr) and attr.HasAuthoredValue()
+    if pv_has and attr_has:
+        out.warn("WidthsShadowed" if attr_name == tokens.WIDTHS else "NormalsShadowed",
+                 f"both {primvar_name} and {attr_name} are authored; {primvar_name} wins", attr_name)
+    if pv_has:
+        return primvar_name, pv.ComputeFlattened(time), pv.GetInterpolation(), pv.HasAuthoredInterpolation()
+    if attr_has:
+        authored = attr.HasMetadata("interpolation")
+        interp = str(attr.GetMetadata("interpolation")) if authored else "vertex"
+        return attr_name, attr.Get(time), interp, authored
+    return None
+
+
+def _check_widths(found, sizes: PrimvarSizes, out: _Out):
+    """(widths (N,) float32, their interpolation) where usable, else (None, None); the widths' checks."""
+    if not found:
         out.warn("MissingWidths", f"no widths: hairusd draws and bakes it {DEFAULT_WIDTH_SEGMENT_FRACTION:g} x its "
                  "median segment length wide; other renderers use their own default", "widths")
-    _check_scale(hair, widths_values, out)
-    found = attr_or_primvar(tokens.PRIMVARS_NORMALS, tokens.NORMALS)
-    if found:
-        label, values, interp, authored = found
-        check_sizes(label, values, interp, authored, "vertex")
-        nv = np.asarray(values, np.float32).reshape(-1, 3) if values is not None else np.zeros((0, 3), np.float32)
-        if not _all_finite(nv):
-            out.error("NonFiniteNormals", f"{int((~np.isfinite(nv).all(axis=1)).sum())} normals are NaN or inf", label)
+        return None, None
+    label, values, interp, authored = found
+    resolved = _check_sizes(out, sizes, label, values, interp, authored, "vertex")
+    wv = np.asarray(values, np.float32).reshape(-1) if values is not None else np.zeros(0, np.float32)
+    widths_finite = _all_finite(wv)
+    if not widths_finite:
+        out.error("NonFiniteWidths", f"{int((~np.isfinite(wv)).sum())} widths are NaN or inf", label)
+    if wv.size and (not widths_finite or wv.min() <= 0):  # one reduction in the common case
+        neg = int((wv < 0).sum())
+        if neg:
+            out.error("NegativeWidths", f"{neg} negative widths (first: {wv[wv < 0][0]:g})", label)
+        zero = int((wv == 0).sum())
+        if zero:
+            out.warn("ZeroWidths", f"{zero} zero widths: invisible there (fine for a tapered tip)", label)
+    if resolved == "uniform":
+        out.warn("UniformWidthsBlender", "uniform widths: Blender 5 reads them wrongly (one per point from "
+                 "the per-curve array); author vertex widths for interchange", label)
+    if resolved is not None and widths_finite:
+        return wv, resolved
+    return None, None
 
+
+def _check_normals(found, sizes: PrimvarSizes, out: _Out) -> None:
+    if not found:
+        return
+    label, values, interp, authored = found
+    _check_sizes(out, sizes, label, values, interp, authored, "vertex")
+    nv = np.asarray(values, np.float32).reshape(-1, 3) if values is not None else np.zeros((0, 3), np.float32)
+    if not _all_finite(nv):
+        out.error("NonFiniteNormals", f"{int((~np.isfinite(nv).all(axis=1)).sum())} normals are NaN or inf", label)
+
+
+def _check_other_primvars(prim: Usd.Prim, time: Usd.TimeCode, sizes: PrimvarSizes, handled: set, out: _Out):
+    """Every other authored primvar: indices, sizes, self-shadow layout, NaN/inf; the hairtype ids."""
     hairtype = None
-    for pv in pv_api.GetAuthoredPrimvars():
+    for pv in UsdGeom.PrimvarsAPI(prim).GetAuthoredPrimvars():
         name = str(pv.GetName())
         if name in handled or not pv.HasAuthoredValue():
             continue
@@ -345,9 +350,9 @@ def check_curves(prim: Usd.Prim, time: Usd.TimeCode, out: _Out) -> None:
         else:
             values = raw
         fallback = _SCHEMA_PRIMVARS.get(name, "constant")
-        resolved = check_sizes(name, values, str(pv.GetInterpolation()) if pv.HasAuthoredInterpolation()
-                               else fallback, pv.HasAuthoredInterpolation(), fallback,
-                               max(1, int(pv.GetElementSize())))
+        resolved = _check_sizes(out, sizes, name, values, str(pv.GetInterpolation()) if pv.HasAuthoredInterpolation()
+                                else fallback, pv.HasAuthoredInterpolation(), fallback,
+                                max(1, int(pv.GetElementSize())))
         if name in _SELF_SHADOW and resolved not in (None, "vertex", "constant"):
             out.error("SelfShadowNotVertex", f"self-shadow data must be vertex ({sizes.vertex} values), "
                       f"not {resolved}", name)
@@ -357,7 +362,11 @@ def check_curves(prim: Usd.Prim, time: Usd.TimeCode, out: _Out) -> None:
             arr = np.asarray(values)
             if not _all_finite(arr):
                 out.warn("NonFinitePrimvar", f"{int((~np.isfinite(arr)).sum())} NaN/inf values", name)
+    return hairtype
 
+
+def _check_hairtypes(prim: Usd.Prim, hairtype, out: _Out) -> None:
+    """The hairTypes targets exist and are HairTypes; the hairtype ids index them."""
     rel = prim.GetRelationship(tokens.HAIR_TYPES_REL)
     targets = list(rel.GetForwardedTargets()) if rel else []
     for target in targets:
@@ -374,39 +383,76 @@ def check_curves(prim: Usd.Prim, time: Usd.TimeCode, out: _Out) -> None:
             out.warn("HairtypeOutOfRange", f"{int(bad.sum())} hairtype ids outside 0..{len(targets) - 1}; those "
                      "hairs use displayColor", tokens.HAIRTYPE)
 
+
+def _check_extent(curves: UsdGeom.BasisCurves, time: Usd.TimeCode, points, counts, widths, all_finite: bool,
+                  out: _Out) -> None:
+    """The authored extent holds every point padded by its half width, and is not much larger than
+    UsdGeom.Curves.ComputeExtent's (where every point is finite). widths: (values, interpolation), or
+    (None, None)."""
+    widths_values, widths_resolved = widths
     extent_attr = curves.GetExtentAttr()
     extent = extent_attr.Get(time) if extent_attr and extent_attr.HasAuthoredValue() else None
     if extent is None or len(extent) != 2:
         out.warn("MissingExtent", "no extent authored: readers must compute the bounds from every point "
                  "(and bounding-box culling may skip the prim)", "extent")
-    elif all_finite:
-        authored = np.asarray(extent, np.float64)
-        # the tightest correct bound: every point padded by its own half width (what Blender writes);
-        # UsdGeom.Curves.ComputeExtent pads every point by the largest half width (what a loose-extent
-        # warning measures against)
-        half = np.float32(0.0)
-        if widths_values is not None and widths_values.size:
-            if widths_resolved == "vertex":
-                half = (0.5 * np.abs(widths_values))[:, None]
-            elif widths_resolved == "uniform":
-                half = (0.5 * np.repeat(np.abs(widths_values), counts))[:, None]
-            else:
-                half = np.float32(0.5 * float(np.abs(widths_values).max()))
-        tight = np.stack([(points - half).min(axis=0), (points + half).max(axis=0)]).astype(np.float64)
-        usd = np.asarray(UsdGeom.Curves.ComputeExtent(
-            Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(points)),
-            Vt.FloatArray.FromNumpy(np.ascontiguousarray(widths_values, np.float32))
-            if widths_values is not None else Vt.FloatArray()), np.float64)
-        size = float(np.linalg.norm(tight[1] - tight[0]))
-        tol = 1e-5 * size + 1e-6 * max(1.0, float(np.abs(tight).max()))
-        if not np.isfinite(authored).all() or (authored[0] > tight[0] + tol).any() or \
-                (authored[1] < tight[1] - tol).any():
-            out.error("StaleExtent", f"authored extent {_box(authored)} does not contain the points and widths "
-                      f"{_box(tight)}: recompute it (UsdGeom.Curves.ComputeExtent)", "extent")
-        elif ((usd[0] - authored[0]) > 0.01 * size + tol).any() or \
-                ((authored[1] - usd[1]) > 0.01 * size + tol).any():
-            out.warn("LooseExtent", f"authored extent {_box(authored)} is over 1% larger than the points and "
-                     f"widths {_box(usd)}", "extent")
+        return
+    if not all_finite:
+        return
+    authored = np.asarray(extent, np.float64)
+    # the tightest correct bound: every point padded by its own half width (what Blender writes);
+    # UsdGeom.Curves.ComputeExtent pads every point by the largest half width (what a loose-extent
+    # warning measures against)
+    half = np.float32(0.0)
+    if widths_values is not None and widths_values.size:
+        if widths_resolved == "vertex":
+            half = (0.5 * np.abs(widths_values))[:, None]
+        elif widths_resolved == "uniform":
+            half = (0.5 * np.repeat(np.abs(widths_values), counts))[:, None]
+        else:
+            half = np.float32(0.5 * float(np.abs(widths_values).max()))
+    tight = np.stack([(points - half).min(axis=0), (points + half).max(axis=0)]).astype(np.float64)
+    usd = np.asarray(UsdGeom.Curves.ComputeExtent(
+        Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(points)),
+        Vt.FloatArray.FromNumpy(np.ascontiguousarray(widths_values, np.float32))
+        if widths_values is not None else Vt.FloatArray()), np.float64)
+    size = float(np.linalg.norm(tight[1] - tight[0]))
+    tol = 1e-5 * size + 1e-6 * max(1.0, float(np.abs(tight).max()))
+    if not np.isfinite(authored).all() or (authored[0] > tight[0] + tol).any() or \
+            (authored[1] < tight[1] - tol).any():
+        out.error("StaleExtent", f"authored extent {_box(authored)} does not contain the points and widths "
+                  f"{_box(tight)}: recompute it (UsdGeom.Curves.ComputeExtent)", "extent")
+    elif ((usd[0] - authored[0]) > 0.01 * size + tol).any() or \
+            ((authored[1] - usd[1]) > 0.01 * size + tol).any():
+        out.warn("LooseExtent", f"authored extent {_box(authored)} is over 1% larger than the points and "
+                 f"widths {_box(usd)}", "extent")
+
+
+def check_curves(prim: Usd.Prim, time: Usd.TimeCode, out: _Out) -> None:
+    """Every check of one BasisCurves prim, stage by stage: kind, topology, short curves, widths,
+    normals, the other primvars, hairtypes, extent."""
+    curves = UsdGeom.BasisCurves(prim)
+    curve_type, basis, wrap, known = _check_kind(curves, time, out)
+    topology = _check_topology(curves, time, out)
+    if topology is None or not known:
+        return
+    points, counts, all_finite = topology
+    hair = HairPrim(path=str(prim.GetPath()), source="", points=points, counts=counts.astype(np.int32),
+                    curve_type=curve_type, basis=basis, wrap=wrap, to_world=np.eye(4))
+    t, b, w = hair.codes
+    segs = _core.segment_counts(np.ascontiguousarray(hair.counts), t, b, w)
+    short = (segs == 0) & (counts > 0)
+    if short.any():
+        out.warn("ShortCurves", f"{int(short.sum())} curve(s) too short for {curve_type} {basis} {wrap} "
+                 f"(no segment; first: curve {int(np.flatnonzero(short)[0])})", "curveVertexCounts")
+    sizes = PrimvarSizes.of(hair)
+    handled: set = set()
+    widths = _check_widths(_attr_or_primvar(prim, time, out, handled, tokens.PRIMVARS_WIDTHS, tokens.WIDTHS),
+                           sizes, out)
+    _check_scale(hair, widths[0], out)
+    _check_normals(_attr_or_primvar(prim, time, out, handled, tokens.PRIMVARS_NORMALS, tokens.NORMALS), sizes, out)
+    hairtype = _check_other_primvars(prim, time, sizes, handled, out)
+    _check_hairtypes(prim, hairtype, out)
+    _check_extent(curves, time, points, counts, widths, all_finite, out)
 
 
 def _task(prim: Usd.Prim, time_range=None):

@@ -56,11 +56,25 @@ struct ActiveRows {
     std::vector<int32_t> ai;     // active index
 };
 
+// The upstream plane's two rows of T and B that a row reads, and the four rows it writes: the next
+// plane's T and blocked fraction, and the reported tau and upstream blocked fraction.
+struct UpstreamRows {
+    const float *t0, *t1, *b0, *b1;
+};
+struct SweptRows {
+    float *ot, *obk, *rt, *rb;
+};
+struct RowWeights {
+    float w00, w10, w01, w11;
+};
+
 // One row of a plane: propagate T and B from the upstream plane and keep the
 // reported tau and upstream blocked fraction of the row.
-void sweep_row(const float* t0, const float* t1, const float* b0, const float* b1, float* ot, float* obk,
-               float* rt, float* rb, const float* sg, const float* bl, int64_t n, float w00, float w10,
-               float w01, float w11, float Lf, float halfL) {
+void sweep_row(const UpstreamRows& up, const SweptRows& out, const float* sg, const float* bl, int64_t n,
+               const RowWeights& w, float Lf, float halfL) {
+    const float *t0 = up.t0, *t1 = up.t1, *b0 = up.b0, *b1 = up.b1;
+    float *ot = out.ot, *obk = out.obk, *rt = out.rt, *rb = out.rb;
+    const float w00 = w.w00, w10 = w.w10, w01 = w.w01, w11 = w.w11;
 #pragma GCC ivdep
     for (int64_t t = 0; t < n; ++t) {
         const float upT = w00 * t0[t] + w10 * t0[t + 1] + w01 * t1[t] + w11 * t1[t + 1];
@@ -106,7 +120,7 @@ void sweep(const float* __restrict sig, const float* __restrict blk, const Layou
             const int64_t row = k * L.n1 + tc;
             const float* __restrict sg = sig + row * L.n0;
             const float* __restrict bl = blk + row * L.n0;
-            sweep_row(t0, t1, b0, b1, ot, obk, rt, rb, sg, bl, L.n0, w00, w10, w01, w11, Lf, halfL);
+            sweep_row({t0, t1, b0, b1}, {ot, obk, rt, rb}, sg, bl, L.n0, {w00, w10, w01, w11}, Lf, halfL);
             for (int64_t e = rows.start[size_t(row)], e1 = rows.start[size_t(row) + 1]; e < e1; ++e) {
                 const int32_t t = rows.tb[size_t(e)], ai = rows.ai[size_t(e)];
                 codes[ai] = uint16_t(tau_code(rt[t]) | (rb[t] < 0.5f ? 0u : kBlockedBit));
