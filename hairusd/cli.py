@@ -153,12 +153,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--self-shadow", choices=("auto", "bake", "skin", "none"), default="auto",
                    help="self-shadowing: the stage's voxel bake, the skin normal at each root with depth along "
                         "the hair (no bake needed), or none (default auto: the bake where the stage has one)")
-    g = p.add_argument_group("scene filters (on by default)")
+    g = p.add_argument_group("scene filters (clip and LOD on by default, culling with --cull)")
     g.add_argument("--no-clip", action="store_true", help="tessellate hairs outside the view too")
-    g.add_argument("--no-cull", action="store_true", help="no hair culling by the baked self-shadow normal")
+    cull = g.add_mutually_exclusive_group()
+    cull.add_argument("--cull", action="store_true",
+                      help="cull hair whose baked self-shadow normal faces away from the eye (the seed's culling; "
+                           "off by default: the exact occlusion test already drops what the meshes hide, and "
+                           "culling can remove hair that shows through gaps)")
+    cull.add_argument("--no-cull", action="store_true", help="no culling (the default)")
     g.add_argument("--no-lod", action="store_true", help="every hair at full count, whatever its screen size")
     g.add_argument("--cull-angles", type=float, nargs=2, metavar=("LO", "HI"),
-                   help="culling fades from LO to HI degrees between normal and view (default: per hairtype)")
+                   help="culling (implies --cull) fades from LO to HI degrees between normal and view (default: "
+                        "per hairtype)")
     g.add_argument("--lod-density", type=positive_float, metavar="D",
                    help="LOD keeps about D hairs through each pixel where they are denser (default 16)")
     g.add_argument("--min-width", type=non_negative_float, default=0.0, metavar="PX",

@@ -104,7 +104,7 @@ def _readable(path: Path) -> bool:
 
 def test_a_range_on_a_local_cluster_renders_each_frame_once_each_worker_opening_the_stage_once(tmp_path):
     stats = tmp_path / "range.json"
-    proc = _run_cli(["render", HAIRBALL, "--frames", "1:5", "-o", tmp_path / "ball.$F4.exr", *SMALL,
+    proc = _run_cli(["render", HAIRBALL, "--frames", "1:5", "-o", tmp_path / "ball.$F4.exr", *SMALL, "--cull",
                      "--json-stats", stats])
     assert proc.returncode == 0, proc.stderr
     for frame in range(1, 6):

@@ -527,7 +527,7 @@ def test_filters_off_change_nothing_and_clipping_changes_no_pixel(furball):
 def test_culling_and_lod_drop_hairs_and_keep_the_look(furball):
     base, view = furball
     full, _ = _render(base, view, FilterSettings.off())
-    culled, st = _render(base, view, FilterSettings(clip=False, lod=False, cull_angles=(90.0, 125.0)))
+    culled, st = _render(base, view, FilterSettings(clip=False, lod=False, cull=True, cull_angles=(90.0, 125.0)))
     assert st["hairs_culled"] > 5000 and st["hairs_cull_faded"] > 1000
     assert np.abs(culled.rgba - full.rgba).mean() < 0.004
     lod, st = _render(base, view, FilterSettings(clip=False, cull=False))
@@ -545,9 +545,9 @@ def test_no_popping_over_a_camera_orbit_with_culling(furball):
     base, view = furball
     views = [_orbit(view, a) for a in np.linspace(0.0, 22.0, 12)]
     _, off = _animation(base, views, FilterSettings.off())
-    _, on = _animation(base, views, FilterSettings(clip=False, lod=False))  # hairtype angles: 60 -> 90
+    _, on = _animation(base, views, FilterSettings(clip=False, lod=False, cull=True))  # hairtype angles: 60 -> 90
     assert on <= off + ORBIT_BOUND, (on, off)
-    _, hard = _animation(base, views, FilterSettings(clip=False, lod=False, cull_angles=(60.0, 60.0)))
+    _, hard = _animation(base, views, FilterSettings(clip=False, lod=False, cull=True, cull_angles=(60.0, 60.0)))
     assert hard > off + ORBIT_BOUND, "a hard cut at the fade angle pops: the bound would catch it"
 
 
@@ -584,7 +584,9 @@ def _cli_stats(tmp_path, stage, *flags):
 
 
 def test_cli_switches_and_the_stats_they_change(tmp_path, baked_furball):
-    on, _ = _cli_stats(tmp_path, baked_furball)
+    default, _ = _cli_stats(tmp_path, baked_furball)
+    assert default["hairs_culled"] == default["hairs_cull_faded"] == 0 and default["filters"]["cull"] is False
+    on, _ = _cli_stats(tmp_path, baked_furball, "--cull")
     off, _ = _cli_stats(tmp_path, baked_furball, "--no-clip", "--no-cull", "--no-lod")
     # every hair reaches the renderer; those wholly behind the body are occluded, not drawn
     assert off["hairs_total"] == 30000 and off["hairs_occluded"] > 0
@@ -598,7 +600,7 @@ def test_cli_switches_and_the_stats_they_change(tmp_path, baked_furball):
     assert {"filter_clip", "filter_cull", "filter_lod"} <= set(on["time_s"])
     no_cull, _ = _cli_stats(tmp_path, baked_furball, "--no-cull")
     assert no_cull["hairs_culled"] == 0 and no_cull["hairs_lod_dropped"] > on["hairs_lod_dropped"]
-    no_lod, _ = _cli_stats(tmp_path, baked_furball, "--no-lod")
+    no_lod, _ = _cli_stats(tmp_path, baked_furball, "--no-lod", "--cull")
     assert no_lod["hairs_lod_dropped"] == 0 and no_lod["hairs_culled"] == on["hairs_culled"]
     wide, _ = _cli_stats(tmp_path, baked_furball, "--no-lod", "--cull-angles", "120", "150")
     assert 0 < wide["hairs_culled"] < on["hairs_culled"] and wide["filters"]["cull_angles"] == [120, 150]
@@ -608,7 +610,7 @@ def test_cli_switches_and_the_stats_they_change(tmp_path, baked_furball):
 
 
 def test_cli_unbaked_stage_renders_unculled_with_one_notice(tmp_path):
-    stats, err = _cli_stats(tmp_path, SAMPLES / "furball.usda", "--frames", "1:2", "--sequential")
+    stats, err = _cli_stats(tmp_path, SAMPLES / "furball.usda", "--frames", "1:2", "--sequential", "--cull")
     notes = [line for line in err.splitlines() if "note:" in line]
     assert len(notes) == 1 and "/furball/Fur" in notes[0] and "bake" in notes[0]
     assert all(s["hairs_culled"] == 0 and s["filters"]["cull"] is False for s in stats)
@@ -645,7 +647,7 @@ def test_a_baked_groom_without_a_mesh_is_not_culled_and_says_why(tmp_path):
     stage.GetRootLayer().Save()
     bake = subprocess.run(["hairusd", "bake", str(path), "--resolution", "24"], capture_output=True, text=True)
     assert bake.returncode == 0, bake.stderr
-    on, err = _cli_stats(tmp_path, path)
+    on, err = _cli_stats(tmp_path, path, "--cull")
     off, _ = _cli_stats(tmp_path, path, "--no-cull")
     assert on["hairs_culled"] == 0 and on["hairs_cull_faded"] == 0 and on["filters"]["cull"] is False
     assert sum(1 for ln in err.splitlines() if "not culled: the stage has no mesh" in ln) == 1

@@ -141,18 +141,20 @@ def test_cli_and_the_api_render_the_same_frame(tmp_path, capsys):
                 "hairs_occluded", "segments", "fragments"):
         assert stats[key] == result.stats[key], key
     assert stats["hairs_lod_dropped"] > 0  # the filters ran in both
-    assert {"read", "filter_clip", "filter_cull", "filter_lod", "tessellate", "raster"} <= set(result.stats["times"])
+    assert {"read", "filter_clip", "filter_lod", "tessellate", "raster"} <= set(result.stats["times"])
 
 
 def test_once_per_run_messages_are_given_once_across_frames():
     # the unculled-unbaked note and the --self-shadow bake warning, at the first frame only
     from hairusd.render.delegate import RenderOptions
     from hairusd.render.frame import RunMessages, render_frame
+    from hairusd.scene.filters import FilterSettings
 
     diag, messages = Diagnostics(echo=False), RunMessages(echo=False)
     for frame in (1.0, 2.0):
         done = render_frame(str(SAMPLES / "hairball.usda"), frame, resolution=(32, 24), diagnostics=diag,
-                            options=RenderOptions(self_shadow="bake"), messages=messages)
+                            options=RenderOptions(self_shadow="bake"), messages=messages,
+                            filters=FilterSettings(cull=True))
         assert done.result.rgba.shape == (24, 32, 4)
     assert len(messages.notes) == 1 and "rendered unculled" in messages.notes[0]
     assert sum("--self-shadow bake" in line for line in diag.lines) == 1

@@ -3,8 +3,8 @@
 Each frame is rendered by ``render.frame.render_frame``, the path the Python API's ``render`` takes
 too; this module turns the command line into its arguments and writes the images and the stats.
 The scene filters (clip, cull, LOD: hairusd.scene.filters) wrap the scene index once the view is known;
-``--no-clip``, ``--no-cull`` and ``--no-lod`` switch them off, and ``--json-stats`` reports what each
-one dropped.
+``--no-clip`` and ``--no-lod`` switch clipping and LOD off, ``--cull`` switches culling on, and
+``--json-stats`` reports what each one dropped.
 """
 from __future__ import annotations
 
@@ -44,7 +44,8 @@ def filter_settings(args) -> FilterSettings:
     density = getattr(args, "lod_density", None)
     if density is not None and not density > 0:
         raise InputError(f"--lod-density {density:g}: must be positive")
-    settings = FilterSettings(clip=not getattr(args, "no_clip", False), cull=not getattr(args, "no_cull", False),
+    cull = (bool(getattr(args, "cull", False)) or angles is not None) and not getattr(args, "no_cull", False)
+    settings = FilterSettings(clip=not getattr(args, "no_clip", False), cull=cull,
                               lod=not getattr(args, "no_lod", False), cull_angles=angles)
     if density is not None:
         settings.lod_hairs_per_pixel = float(density)

@@ -43,7 +43,9 @@ class FilterSettings:
 
     clip: bool = True
     clip_margin_px: float = 2.0
-    cull: bool = True
+    # culling by the baked normal is opt-in: the core's exact occlusion test already drops the hair the
+    # meshes hide, so what culling adds is hair that may show (through gaps, below a head)
+    cull: bool = False
     cull_angles: tuple[float, float] | None = None  # overrides every hairtype's (fade, cull)
     cull_mean_normal: bool = True  # False: the root's normal
     lod: bool = True
