@@ -228,7 +228,9 @@ def run_bake_frames(stage_path: str, frames: list[float], resolution: int | None
 
 def static_stage_note(stage) -> str | None:
     """A note when no layer of the stage holds a time sample: every frame of a range is the same."""
-    if any(layer.ListAllTimeSamples() for layer in stage.GetUsedLayers()):
+    from hairusd.stage.reader import first_time_sample
+
+    if first_time_sample(stage) is not None:
         return None
     return (f"{stage.GetRootLayer().identifier}: the stage holds no animation (no time samples): "
             "every frame is the same")
