@@ -423,13 +423,14 @@ def test_point_hair_areas_in_one_pass_equals_point_weights(stage):
     # bake_scene's one-pass core weights and the numpy formula they replace give the same float32 values
     from helpers import REPO
 
-    from hairusd.bake.selfshadow import _to_world, _width_scale, point_weights
+    from hairusd.bake.selfshadow import _to_world, point_weights
     from hairusd.scene.primvars import point_widths
+    from hairusd.scene.validate import transform_width_scale
     from hairusd.scene.pipeline import build_scene
 
     for h in build_scene(str(REPO / "sample_stages" / f"{stage}.usda")).hair_prims():
         w = np.ascontiguousarray(_to_world(h), np.float32)
         fast = _core.point_hair_areas(w, h.counts, np.ascontiguousarray(point_widths(h), np.float32),
-                                      float(_width_scale(h)))
+                                      float(transform_width_scale(h)))
         slow = point_weights(h, _core.point_length_shares(w, h.counts), 1e-3)
         assert fast.dtype == slow.dtype == np.float32 and fast.tobytes() == slow.tobytes()

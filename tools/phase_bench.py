@@ -7,7 +7,7 @@ few percent: the stage is read and filtered once, then the phase runs N times; t
 two builds, install each into its own folder (pip install --target) and run this script with
 PYTHONPATH pointing at each in turn, interleaved (this machine's speed drifts between runs).
 
-    python tools/phase_bench.py STAGE [--phase tessellate|raster|write] [--repeat N] [--resolution W H]
+    python tools/phase_bench.py STAGE [--phase tessellate|raster|write|bake] [--repeat N] [--resolution W H]
                                 [--save FRAME.npz] [--option NAME=VALUE ...]
 
 --save writes the frame (rgba, depth, hair id, transmittance) after the last run, for bit-identity
@@ -45,10 +45,28 @@ def write_frame(path: str, frame) -> None:
         images.write_png(os.path.splitext(path)[0] + ".png", frame.rgba)
 
 
+def bake_phase(scene, args, diag) -> None:
+    """bake_scene (gather + kernel) N times on the read scene: the bake's A/B (and, under callgrind,
+    (N=3 - N=1) / 2 is one bake's instructions)."""
+    from hairusd.bake.selfshadow import bake_scene
+
+    scene.hair_prims()
+    walls, cpus = [], []
+    for _ in range(max(1, args.repeat)):
+        t, c = time.perf_counter(), time.process_time()
+        bake_scene(scene, args.bake_resolution, 64, diag)
+        walls.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
+    print(f"bake wall min {min(walls):.3f} med {statistics.median(walls):.3f} | cpu min {min(cpus):.3f} "
+          f"med {statistics.median(cpus):.3f}")
+    os._exit(0)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("stage")
-    ap.add_argument("--phase", choices=("tessellate", "raster", "write"), default="tessellate")
+    ap.add_argument("--phase", choices=("tessellate", "raster", "write", "bake"), default="tessellate")
+    ap.add_argument("--bake-resolution", type=int, default=96, help="voxels on the longest axis (--phase bake)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--resolution", type=int, nargs=2, default=(1920, 1080))
     ap.add_argument("--save", metavar="FRAME.npz")
@@ -57,6 +75,8 @@ def main() -> None:
     args = ap.parse_args()
     diag = Diagnostics(echo=False)
     scene = build_scene(args.stage, diagnostics=diag)
+    if args.phase == "bake":
+        bake_phase(scene, args, diag)
     view = resolve_view(scene.cameras(), scene.render_settings(), diag, None, None, tuple(args.resolution))
     options = RenderOptions()
     for item in args.option:

@@ -93,15 +93,12 @@ def _bake_widths(hair: HairPrim) -> np.ndarray:
     return np.where(widths > limit, median, widths).astype(np.float32)
 
 
-_width_scale = transform_width_scale
-
-
 def point_weights(hair: HairPrim, lengths: np.ndarray, fallback_width: float) -> np.ndarray:
     """Hair area per control point: its share of the adjacent segment lengths x its width."""
     widths = point_widths(hair)
     if widths is None:
         return (lengths * np.float32(fallback_width)).astype(np.float32)
-    return (lengths * np.maximum(widths, 0.0) * _width_scale(hair)).astype(np.float32)
+    return (lengths * np.maximum(widths, 0.0) * transform_width_scale(hair)).astype(np.float32)
 
 
 def _skin_triangles(meshes: list[MeshPrim], origin: np.ndarray | None = None) -> np.ndarray:
@@ -139,7 +136,7 @@ def bake_scene(scene, resolution: int | None = None, directions: int = 64,
     worlds = [np.ascontiguousarray(w, np.float32) for w in worlds]
     # lengths x widths x scale in one core pass (the same float32 values as point_weights)
     weights = [_core.point_hair_areas(w, h.counts, np.ascontiguousarray(_bake_widths(h), np.float32),
-                                      float(_width_scale(h))) for h, w in zip(hair, worlds)]
+                                      float(transform_width_scale(h))) for h, w in zip(hair, worlds)]
     weights = weights[0] if len(weights) == 1 else np.concatenate(weights)
     n_points = n_points_total
     res = int(resolution or default_resolution(n_finite))

@@ -169,11 +169,19 @@ def run_render_jobs(run_command, stage_path: str, jobs: list[FrameJob], *, sched
     return summary
 
 
+def _task_failure(frame: float, exc: Exception) -> dict:
+    """A frame whose task raised: bad input (a frame's bake, say) is code 2 with its one line; a worker
+    that died too often, or an internal fault, code 1."""
+    if isinstance(exc, InputError):
+        return {"frame": frame, "code": 2, "error": str(exc)}
+    return {"frame": frame, "code": 1, "error": f"{type(exc).__name__}: {exc}"}
+
+
 def _collect_frame(summary: RangeSummary, job: FrameJob, future, warnings: Counter) -> None:
     try:
         result = future.result()
-    except Exception as exc:  # the task itself failed: its worker died too often, or an internal fault
-        summary.failed.append({"frame": job.frame, "code": 1, "error": f"{type(exc).__name__}: {exc}"})
+    except Exception as exc:  # the task itself failed (or the bake task it depends on)
+        summary.failed.append(_task_failure(job.frame, exc))
         return
     worker = result["worker"]
     summary.workers[worker] = summary.workers.get(worker, 0) + 1
@@ -210,10 +218,8 @@ def run_bake_frames(stage_path: str, frames: list[float], resolution: int | None
                 frame = futures[future]
                 try:
                     result = future.result()
-                except InputError as exc:
-                    summary.failed.append({"frame": frame, "code": 2, "error": str(exc)})
-                except Exception as exc:  # its worker died too often, or an internal fault
-                    summary.failed.append({"frame": frame, "code": 1, "error": f"{type(exc).__name__}: {exc}"})
+                except Exception as exc:
+                    summary.failed.append(_task_failure(frame, exc))
                 else:
                     done.append(result)
                     summary.workers[result["worker"]] = summary.workers.get(result["worker"], 0) + 1

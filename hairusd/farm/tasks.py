@@ -132,6 +132,5 @@ def bake_frame(stage_path: str, frame: float | None, resolution: int | None, dir
     # prim's whole record (its points and primvars are the client's to read, if it needs them)
     prims = [PrimBake(hair=SimpleNamespace(path=b.hair.path), normal=np.asarray(b.normal), depth=np.asarray(b.depth))
              for b in result.prims]
-    del scene, result.prims
     return {"frame": frame, "prims": prims, "scale": result.scale, "stats": result.stats,
             "warnings": list(diag.lines), "worker": worker_name(), "stage_opens": stage_opens(stage_path)}

@@ -299,7 +299,7 @@ class HairRenderDelegate:
         batch.id_base = id_base
         batch.set_shading(_core.HairShading(**PRIM_SHADING, base_color=PLAIN_HAIR_COLOR))
         if tables is None:
-            ht = hairtype_tables(hair, getattr(self, "diagnostics", None))
+            ht = hairtype_tables(hair, self.diagnostics)
         else:
             ht = tables.result() if hasattr(tables, "result") else tables
         if ht is not None:
@@ -329,10 +329,11 @@ class HairRenderDelegate:
         options = _core.TessellateOptions(tolerance_px=opt.tolerance_px, max_piece_px=opt.max_piece_px,
                                           min_width_px=min_w, adaptive=opt.adaptive,
                                           fixed_subdivisions=opt.fixed_subdivisions)
-        batch.width_scale = float(transform_width_scale(hair))  # the transform's scale, as the bake applies it
+        width_scale = float(transform_width_scale(hair))  # the transform's scale, as the bake applies it
+        batch.width_scale = width_scale
         st = _core.tessellate(self.ribbons, batch, self.view.core_params(), core_lights(self.lights), options,
                               shadow_volume=self.shadow_volume, occluder=occluder)
-        self._note_thin(hair, to_camera)
+        self._note_thin(hair, to_camera, width_scale)
         self.stats["hairs_rendered"] += st.curves_drawn
         self.stats["hairs_occluded"] += st.curves_occluded
         self.stats["hairs_occluded_early"] += st.curves_occluded_early
@@ -340,7 +341,7 @@ class HairRenderDelegate:
         self.stats["samples"] += st.samples
         self.times["tessellate"] += time.perf_counter() - t0
 
-    def _note_thin(self, hair: HairPrim, to_camera: np.ndarray) -> None:
+    def _note_thin(self, hair: HairPrim, to_camera: np.ndarray, width_scale: float) -> None:
         """Estimate the prim's median on-screen hair width (its median width at its centre's depth) and
         remember prims far below a pixel, for the --min-width hint (execute)."""
         if self.options.min_width_px > 0 or hair.widths is None or hair.widths.values.size == 0:
@@ -354,7 +355,7 @@ class HairRenderDelegate:
         depth = 1.0 if self.view.ortho else -float(centre[2])
         if depth <= 0:
             return
-        px = float(np.median(widths)) * float(transform_width_scale(hair)) * self.view.sx / depth
+        px = float(np.median(widths)) * width_scale * self.view.sx / depth
         if px < THIN_HAIR_PX:
             self._thin.append((hair.curve_count, px, hair.path))
 

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hairusd import _core
+from hairusd.scene.filters import width_multiplier
 
 EXTRA_HINT = "the shadow oracle needs Mitsuba 3: pip install 'hairusd[reference]'"
 VARIANT = "llvm_ad_rgb"
@@ -139,12 +140,6 @@ def _transform_scale(m: np.ndarray) -> float:
     return float(abs(np.linalg.det(m[:3, :3])) ** (1.0 / 3.0))
 
 
-def _curve_width_multiplier(hair) -> np.ndarray | None:
-    from hairusd.scene.filters import width_multiplier
-
-    return width_multiplier(hair)
-
-
 def evaluate_world(hair, curve: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World-space positions (M, 3), unit tangents (M, 3) and radii (M,) of a prim's curves at samples
     (curve, u): the radius is half the drawn width (authored x hairtype/filter width scale)."""
@@ -163,7 +158,7 @@ def evaluate_world(hair, curve: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, 
         width, _ = _core.evaluate(np.ascontiguousarray(hair.widths.values.reshape(-1), np.float32),
                                   hair.widths.interp_code, hair.counts, t, b, w, curve, u)
         radius = 0.5 * width.reshape(-1).astype(np.float64) * _transform_scale(m)
-        mult = _curve_width_multiplier(hair)
+        mult = width_multiplier(hair)
         if mult is not None:
             radius *= mult[curve]
     return world, tangent, radius

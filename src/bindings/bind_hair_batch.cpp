@@ -30,8 +30,9 @@ std::string got_text(const nb::ndarray<>& a) {
 // a ValueError naming the argument and the shape expected unless `ok`
 template <class A>
 void require_shape(bool ok, const char* where, const char* name, const std::string& expected, const A& a) {
-    require(ok, std::string(where) + ": " + name + " must be float32 " + expected + ", got shape " +
-                    got_text(nb::ndarray<>(a)));
+    if (ok) return;  // the message is built only for a bad shape
+    require(false, std::string(where) + ": " + name + " must be float32 " + expected + ", got shape " +
+                       got_text(nb::ndarray<>(a)));
 }
 
 // an array of `rows` x `width` values: flat, or `rows` first

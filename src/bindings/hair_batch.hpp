@@ -35,7 +35,6 @@ public:
     HairInput input() const;
     const HairInput& raw() const { return in_; }  // as set (for the filters: topology, points, widths)
     HairInput& raw() { return in_; }
-    bool has_shading() const { return has_shading_; }
 
 private:
     const float* keep(const char* name, const std::optional<In<float>>& a);  // null for None / empty

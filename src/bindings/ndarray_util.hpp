@@ -55,11 +55,11 @@ inline void require(bool ok, const char* what) {
 
 // The number of points of (N, 3) `points` split into curves by `counts`, checked: they must agree.
 inline size_t checked_point_total(const In<float>& points, const In<int32_t>& counts, const char* what) {
-    require(points.size() % 3 == 0, std::string(what) + ": points must be float32[N, 3]");
+    if (points.size() % 3 != 0) require(false, std::string(what) + ": points must be float32[N, 3]");
     int64_t total = 0;
     for (size_t c = 0; c < counts.size(); ++c) total += std::max(0, counts.data()[c]);
-    require(total == int64_t(points.size() / 3),
-            std::string(what) + ": curve vertex counts do not sum to the number of points");
+    if (total != int64_t(points.size() / 3))
+        require(false, std::string(what) + ": curve vertex counts do not sum to the number of points");
     return size_t(total);
 }
 

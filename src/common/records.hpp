@@ -1,6 +1,6 @@
 // The records the core's stages share across folders: the view (common/view.hpp), the lights in
 // camera space, and what each stage counts (scene filters, tessellation, skin shadow). The raster's
-// counts stay with the raster (raster/composite.hpp). The bindings expose these as typed classes.
+// counts stay with the raster (raster/raster_options.hpp). The bindings expose these as typed classes.
 #pragma once
 #include <cstdint>
 
