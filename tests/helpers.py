@@ -23,6 +23,13 @@ def testdata():
     return TESTDATA
 
 
+def one_line(text: str) -> str:
+    """The one non-blank line of a command's output (failing the test if there are more)."""
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    assert len(lines) == 1, text
+    return lines[0]
+
+
 def run_here(args, capsys):
     """Run the CLI in this process: (exit code, stdout, stderr)."""
     from hairusd import cli

@@ -21,7 +21,7 @@ import hairusd  # noqa: F401
 from hairusd import cli
 from pxr import Usd, UsdGeom, Vt
 
-from helpers import TESTDATA_STAGES, hairusd_script
+from helpers import TESTDATA_STAGES, hairusd_script, one_line, run_here
 
 
 def _script() -> list[str]:
@@ -34,21 +34,6 @@ def run(args, cwd, timeout=120) -> subprocess.CompletedProcess:
                           timeout=timeout, env=env)
 
 
-def run_here(args, capsys) -> tuple[int, str, str]:
-    """The same entry point in this process (cheaper than a subprocess where the script adds nothing)."""
-    capsys.readouterr()
-    try:
-        rc = cli.main([str(a) for a in args])
-    except SystemExit as exc:  # argparse usage errors
-        rc = exc.code
-    out = capsys.readouterr()
-    return rc, out.out, out.err
-
-
-def one_line(text: str) -> str:
-    lines = [ln for ln in text.splitlines() if ln.strip()]
-    assert len(lines) == 1, text
-    return lines[0]
 
 
 # -- help and usage -------------------------------------------------------------------------------

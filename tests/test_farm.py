@@ -274,11 +274,13 @@ def test_a_worker_killed_mid_frame_means_a_retried_frame_never_a_partial_file(tm
         assert all(r["code"] == 0 for r in results.values()), [r["stderr"] for r in results.values()]
         for key in victim_keys:  # the killed worker's frame was rendered by another worker
             assert results[key]["worker"] != victim
-    remove_stale_temporaries(jobs)
-    for job in jobs:
+    for job in jobs:  # whole before any cleanup: the writers rename complete files into place
         assert outputs_complete(job.outputs)
-    leftovers = [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]
-    assert leftovers == []
+    # what the lost worker may have left is its temporaries alone, which the sweep that
+    # run_render_jobs runs after every range removes
+    before = {p.name for p in tmp_path.iterdir() if p.name.startswith(".")}
+    assert remove_stale_temporaries(jobs) == len(before)
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
 
 
 def test_render_with_bake_renders_each_frame_with_that_frames_bake_and_leaves_the_stage(tmp_path):

@@ -27,7 +27,7 @@ import hairusd  # noqa: F401  registers the schema before any stage is created
 from hairusd import preview
 from hairusd.errors import Diagnostics, InputError
 
-from helpers import REPO, hairusd_script
+from helpers import REPO, hairusd_script, one_line
 from hairusd.preview.colors import clip_segments, segment_starts, sphere_penetration
 from hairusd.preview.data import gather_hair
 from hairusd.preview.viewer import angles_from_light, light_from_angles
@@ -179,10 +179,6 @@ def hairusd_cli(*args, cwd) -> subprocess.CompletedProcess:
                           timeout=300, env=env)
 
 
-def one_line(text: str) -> str:
-    lines = [ln for ln in text.splitlines() if ln.strip()]
-    assert len(lines) == 1, text
-    return lines[0]
 
 
 # -- hair is where the hair is ----------------------------------------------------------------------
