@@ -1,0 +1,31 @@
+// The direction to a light and its falloff at a shading point, for every light kind the core knows
+// (common/records.hpp): shared by the hair shading models and anything else that shades towards a
+// LightParams. Inline: it sits inside the shading loops, which the compiler vectorises.
+#pragma once
+#include <algorithm>
+
+#include "common/records.hpp"
+#include "common/vec3.hpp"
+
+namespace hairusd {
+
+// the direction to the light at a vertex and the light's falloff there (distant: 1)
+template <bool Positional>
+inline void light_at(const LightParams& Lp, float px, float py, float pz, float& lx, float& ly, float& lz,
+                     float& falloff) {
+    if (!Positional) {
+        lx = Lp.direction.x, ly = Lp.direction.y, lz = Lp.direction.z;
+        falloff = 1.f;
+        return;
+    }
+    const Vec3 toL{Lp.position.x - px, Lp.position.y - py, Lp.position.z - pz};
+    const float d2 = std::max(dot(toL, toL), 1e-12f);
+    const Vec3 L = normalize_or(toL, Vec3{0.f, 0.f, 1.f});
+    lx = L.x, ly = L.y, lz = L.z;
+    falloff = Lp.area / d2;
+    const bool facing = Lp.kind == LightKind::Rect || Lp.kind == LightKind::Disk;  // one-sided emitters
+    const float cos_axis = std::max(0.f, -(lx * Lp.direction.x + ly * Lp.direction.y + lz * Lp.direction.z));
+    falloff *= facing ? cos_axis : 1.f;
+}
+
+}  // namespace hairusd
