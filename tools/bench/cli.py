@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import bench
-from bench import accuracy, bake, filters, preview, read, render, report
+from bench import accuracy, bake, filters, modes, preview, read, render, report
 from bench.harness import QUIET, snapshot_hairusd
 
 # name: (run(args) -> record, add_arguments(parser), help)
@@ -22,8 +22,9 @@ COMMANDS = {
     "tolerance": (accuracy.run_tolerance, accuracy.add_arguments, accuracy.HELP["tolerance"]),
     "cull-lod": (accuracy.run_cull_lod, accuracy.add_arguments, accuracy.HELP["cull-lod"]),
     "selfshadow": (accuracy.run_selfshadow, accuracy.add_arguments, accuracy.HELP["selfshadow"]),
+    "modes": (modes.run, modes.add_arguments, modes.HELP),
 }
-SNAPSHOTTED = ("read", "render", "bake", "report", "tolerance", "cull-lod", "selfshadow")
+SNAPSHOTTED = ("read", "render", "bake", "report", "tolerance", "cull-lod", "selfshadow", "modes")
 
 
 def build_parser() -> argparse.ArgumentParser:
