@@ -363,6 +363,10 @@ def main(argv=None) -> int:
     ap.add_argument("--images", type=Path, help="write each case's images here as PNG (Cycles, then each shading)")
     args = ap.parse_args(argv)
     python = bpy_python()
+    try:
+        import flip_evaluator  # noqa: F401
+    except ImportError:
+        print("shading_vs_cycles: no flip-evaluator here (pip install '.[bench]'): FLIP is left out", file=sys.stderr)
     params_base = fiber_defaults()
     results = []
     print("| groom | colour | light | shading | FLIP | light / Cycles | alpha / Cycles | hairusd s | Cycles s |")
@@ -386,12 +390,13 @@ def main(argv=None) -> int:
                         row = dict(groom=groom, color=color, light=light, shading=shading, hairusd_s=t_ours,
                                    cycles_s=t_cycles, **compare(img, ref))
                         results.append(row)
+                        flip_text = "–" if row["flip"] is None else f"{row['flip']:.3f}"
+                        print(f"| {groom} | {color} | {light} | {shading} | {flip_text} | {row['light_ratio']:.2f}x | "
+                              f"{row['alpha']:.3f} | {t_ours:.2f} | {t_cycles:.0f} |", flush=True)
                         if args.images:
                             save_png(args.images / f"{groom}_{color}_{light}_{shading}.png", img)
                     if args.images:
                         save_png(args.images / f"{groom}_{color}_{light}_cycles.png", ref)
-                        print(f"| {groom} | {color} | {light} | {shading} | {row['flip']:.3f} | {row['light_ratio']:.2f}x | "
-                              f"{row['alpha']:.3f} | {t_ours:.2f} | {t_cycles:.0f} |", flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     return 0
