@@ -113,6 +113,8 @@ class HairPrim:
     # set by the render-time scene filters (clip, cull, LOD); None = every hair at full weight
     curve_weight: np.ndarray | None = None  # (C,) float32 opacity weight in [0, 1], 0 = dropped
     curve_width_scale: np.ndarray | None = None  # (C,) float32 width multiplier
+    # set by scene.materials: the bound material (a HairMaterial), None where none is bound
+    material: object | None = None
 
     @property
     def codes(self) -> tuple[int, int, int]:

@@ -136,11 +136,12 @@ def hairtype_tables(hair: HairPrim, diagnostics=None) -> HairtypeTables | None:
     Built from the prim's hairtypes (no per-point work: the core interpolates along each strand). A
     sample with a texture map takes the map's value at each hair's root uv (render.maps: all hairs of
     the hairtype in one core call per map). Curves without a (valid) hairtype keep their displayColor /
-    displayOpacity. None when the prim has no hairtypes.
+    displayOpacity. A bound material's colour replaces them all (material_color). None when the prim
+    has neither hairtypes nor an understood material.
     """
     types = list(hair.hair_types)
     if hair.hairtype is None or not types or not any(types):
-        return None
+        return material_color(hair, None)
     S = max(len(ht.color) if ht else 1 for ht in types)
     So = max(len(ht.opacity) if ht else 1 for ht in types)
     n = len(types) + 1  # last row: curves without a (valid) hairtype
@@ -180,6 +181,34 @@ def hairtype_tables(hair: HairPrim, diagnostics=None) -> HairtypeTables | None:
         if own_opacity:
             tables.curve_opacity[plain] = _root_values(hair.display_opacity, hair, 1)[plain]
     _apply_maps(hair, types, row, tables.curve_color, tables.curve_opacity, diagnostics)
+    return material_color(hair, tables)
+
+
+def material_color(hair: HairPrim, tables: HairtypeTables | None) -> HairtypeTables | None:
+    """The prim's bound material's colour (scene.materials: ``hair.material.curve_color``, (1 or C, S, 3)
+    root -> tip) in place of every curve's hairtype, map and display colour; the tables pass through
+    unchanged where no understood material is bound. A prim without hairtypes gets one row of the
+    schema's HairType fallbacks (its own shading) and its display opacity (per curve: the root's)."""
+    color = hair.material.curve_color if hair.material is not None else None
+    if color is None:
+        return tables
+    if tables is None:
+        fallback = HAIR_TYPE
+        shading = np.array([[fallback.diffuse, fallback.specular, fallback.specular_exponent,
+                             *fallback.specular_color, fallback.shadow_density, fallback.width_scale]], np.float32)
+        opacity = np.ones((1, 1), np.float32)
+        op = hair.display_opacity
+        tables = HairtypeTables(np.zeros(hair.curve_count, np.int32), shading, color[:1], opacity)
+        if op is not None and op.interpolation == "constant":
+            opacity[0, 0] = float(op.values.reshape(-1)[0])
+        elif op is not None:
+            tables.curve_opacity = np.ascontiguousarray(_root_values(op, hair, 1))
+    rows = len(tables.shading)
+    if color.shape[0] == 1:  # one colour (or one ramp) for every curve: in the rows
+        tables.color = np.ascontiguousarray(np.broadcast_to(color, (rows,) + color.shape[1:]), np.float32)
+        tables.curve_color = None
+    else:
+        tables.curve_color = np.ascontiguousarray(color, np.float32)
     return tables
 
 

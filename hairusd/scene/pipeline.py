@@ -1,6 +1,6 @@
 """The one place where the scene filter chain is assembled (docs/design.md §2).
 
-stage scene index -> validation -> (render-time filters: clip, cull, LOD) ->
+stage scene index -> validation -> materials -> (render-time filters: clip, cull, LOD) ->
 delegate. Each filter wraps the previous index and rewrites one aspect of it,
 like Hydra's scene-index filters; everything it does not rewrite passes through.
 """
@@ -11,6 +11,7 @@ import os
 from pxr import Usd
 
 from hairusd.errors import Diagnostics
+from hairusd.scene.materials import MaterialFilter
 from hairusd.scene.validate import ValidationFilter
 from hairusd.stage.reader import StageSceneIndex, default_time, open_stage
 
@@ -32,6 +33,7 @@ def build_scene(stage: Usd.Stage | str | os.PathLike, time: float | Usd.TimeCode
     kwargs = {"purposes": tuple(purposes)} if purposes else {}
     index = StageSceneIndex(stage, time, diagnostics, **kwargs)
     index = ValidationFilter(index, diagnostics)
+    index = MaterialFilter(index, diagnostics)  # each hair prim's bound material (scene.materials)
     for make_filter in filters:
         index = make_filter(index, diagnostics)
     return index
