@@ -6,6 +6,7 @@ import json
 import numpy as np
 
 from hairusd.prims import HairPrim
+from hairusd.scene.materials import ABSORPTION_NAMES, FIBER_FIELDS
 from hairusd.scene.pipeline import build_scene
 from hairusd.scene.validate import DEFAULT_WIDTH_NAME
 
@@ -39,7 +40,23 @@ def _hair_summary(hair: HairPrim) -> dict:
         "hairtypes": [ht.path if ht else None for ht in hair.hair_types],
         "nonfinite_points": hair.nonfinite_points,
         "instance": hair.instance,
+        "material": _material_summary(hair),
     }
+
+
+def _material_summary(hair: HairPrim) -> dict | None:
+    """The bound material (scene.materials) and what was understood of it, None where none is bound."""
+    m = hair.material
+    if m is None:
+        return None
+    out = {"path": m.material, "shader": m.shader or None, "shader_id": m.shader_id or None,
+           "understood": m.is_understood, "reads": list(m.understood)}
+    if m.is_understood:
+        params = {f: getattr(m, f) for f in FIBER_FIELDS}
+        params["absorption"] = ABSORPTION_NAMES[m.absorption]
+        out["fiber"] = {k: list(v) if isinstance(v, tuple) else v for k, v in params.items()}
+        out["color_varies"] = {"per_curve": m.curve_color.shape[0] > 1, "along_strand": m.curve_color.shape[1] > 1}
+    return out
 
 
 def _animation(stage) -> dict:
@@ -125,6 +142,8 @@ def format_info(info: dict) -> str:
             out.append(f"    primvars: {', '.join(h['primvars'])}")
         if h["hairtypes"]:
             out.append(f"    hairtypes: {', '.join(p or '(missing)' for p in h['hairtypes'])}")
+        if h["material"]:
+            out.append(_material_line(h["material"]))
     for m in info["meshes"]:
         out.append(f"mesh {m['path']}: {m['triangles']} triangles{' (closed)' if m['closed'] else ''}")
     for c in info["cameras"]:
@@ -139,6 +158,18 @@ def format_info(info: dict) -> str:
     if info["warnings"]:
         out.append(f"{len(info['warnings'])} warning(s) (printed above)")
     return "\n".join(out)
+
+
+def _material_line(m: dict) -> str:
+    shader = f"{m['shader']} ({m['shader_id']})" if m["shader"] else "no surface shader"
+    if not m["understood"]:
+        why = f": {'; '.join(m['reads'])}" if m["reads"] else ""
+        return f"    material {m['path']}: {shader} not understood{why} (hairtype shading)"
+    f = m["fiber"]
+    source = {"melanin": f"melanin {f['melanin']:.3g}, redness {f['melanin_redness']:.3g}",
+              "color": "colour (" + ", ".join(f"{c:.3g}" for c in f["color"]) + ")",
+              "sigma_a": "sigma_a (" + ", ".join(f"{c:.3g}" for c in f["sigma_a"]) + ")"}[f["absorption"]]
+    return f"    material {m['path']}: {shader}; fibre absorption from {source}; read: {'; '.join(m['reads'])}"
 
 
 def info_json(info: dict) -> str:

@@ -43,7 +43,7 @@ FLOAT = Sdf.ValueTypeNames.Float
 TOKEN = Sdf.ValueTypeNames.Token
 
 # the authored values the tests read back (tests/test_materials.py imports this module)
-RAMP_ROOT, RAMP_TIP = (0.05, 0.02, 0.01), (0.85, 0.62, 0.3)
+RAMP_ROOT, RAMP_TIP = (0.08, 0.12, 0.45), (0.85, 0.62, 0.3)  # distinct hues: the test tells root from tip
 CUSTOM_LEFT, CUSTOM_RIGHT = (0.7, 0.1, 0.1), (0.1, 0.6, 0.2)  # the custom ramp's keys at shade 0 and 1
 TIP_LEFT, TIP_RIGHT = (0.1, 0.2, 0.8), (0.9, 0.5, 0.1)  # tipColor across the groom
 PREVIEW = (0.2, 0.45, 0.7)
