@@ -140,7 +140,10 @@ def test_info_on_the_test_data(info_runs, stage_path, capsys):
     assert cli.main(["info", str(stage_path)]) == 0
     text = capsys.readouterr()
     assert text.out.startswith("stage ") and f"{info['totals']['curves']} curves" in text.out
-    assert text.err.splitlines() == [f"hairusd: note: {n}" for n in info["notes"]] + \
+    # (notes and warnings interleave as the pipeline's stages say them: compare each kind in order)
+    lines = text.err.splitlines()
+    assert [line for line in lines if line.startswith("hairusd: note: ")] == [f"hairusd: note: {n}" for n in info["notes"]]
+    assert [line for line in lines if not line.startswith("hairusd: note: ")] == \
         [f"hairusd: {w}" for w in info["warnings"]]
 
     stage = Usd.Stage.Open(str(stage_path))

@@ -189,8 +189,7 @@ class _Network:
         if src[0] == "interface":
             v = src[1].Get(self.time)
             return default if v is None else _const(v)
-        shader, output = src
-        return self.node(shader, default)
+        return self.node(src[0], default)
 
     def node(self, shader: UsdShade.Shader, default: np.ndarray) -> np.ndarray:
         """A pattern node's output value."""
@@ -294,8 +293,7 @@ def _ramp_rgb(net: _Network, shader: UsdShade.Shader, default: np.ndarray) -> np
 def _user_data(components: int):
     def read(net: _Network, shader: UsdShade.Shader, default: np.ndarray) -> np.ndarray:
         name = shader.GetInput("attribute").Get(net.time) if shader.GetInput("attribute") else None
-        fallback = net.value(shader, "default", default.reshape(-1)[:components] if default.size >= components
-                             else [0.0] * components)
+        fallback = net.value(shader, "default", [0.0] * components)  # Arnold's own default: black / 0
         if not name:
             raise BadNetwork(f"{shader.GetPath()}: user data without an attribute name")
         return net.primvar(str(name), fallback)
