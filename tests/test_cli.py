@@ -142,7 +142,8 @@ def test_info_on_the_test_data(info_runs, stage_path, capsys):
     assert text.out.startswith("stage ") and f"{info['totals']['curves']} curves" in text.out
     # (notes and warnings interleave as the pipeline's stages say them: compare each kind in order)
     lines = text.err.splitlines()
-    assert [line for line in lines if line.startswith("hairusd: note: ")] == [f"hairusd: note: {n}" for n in info["notes"]]
+    notes = [line for line in lines if line.startswith("hairusd: note: ")]
+    assert notes == [f"hairusd: note: {n}" for n in info["notes"]]
     assert [line for line in lines if not line.startswith("hairusd: note: ")] == \
         [f"hairusd: {w}" for w in info["warnings"]]
 
