@@ -38,6 +38,8 @@ def _hair_summary(hair: HairPrim) -> dict:
         "baked": hair.baked,
         "self_shadow_scale": hair.self_shadow_scale,
         "hairtypes": [ht.path if ht else None for ht in hair.hair_types],
+        "hairtype_controls": {ht.path: ht.controls.changed() for ht in hair.hair_types
+                              if ht and ht.controls is not None and not ht.controls.is_physical()},
         "nonfinite_points": hair.nonfinite_points,
         "instance": hair.instance,
         "material": _material_summary(hair),
@@ -52,6 +54,7 @@ def _material_summary(hair: HairPrim) -> dict | None:
     out = {"path": m.material, "shader": m.shader or None, "shader_id": m.shader_id or None,
            "understood": m.is_understood, "reads": list(m.understood)}
     if m.is_understood:
+        out["lobe_controls"] = m.lobes.changed()
         params = {f: getattr(m, f) for f in FIBER_FIELDS}
         params["absorption"] = ABSORPTION_NAMES[m.absorption]
         out["fiber"] = {k: list(v) if isinstance(v, tuple) else v for k, v in params.items()}
@@ -142,6 +145,8 @@ def format_info(info: dict) -> str:
             out.append(f"    primvars: {', '.join(h['primvars'])}")
         if h["hairtypes"]:
             out.append(f"    hairtypes: {', '.join(p or '(missing)' for p in h['hairtypes'])}")
+        for path, changed in h["hairtype_controls"].items():
+            out.append(f"    hairtype {path}: artist controls {', '.join(changed)}")
         if h["material"]:
             out.append(_material_line(h["material"]))
     for m in info["meshes"]:

@@ -49,6 +49,8 @@ class HairType:
     width_scale: float
     cull_fade_angle: float
     cull_angle: float
+    # the artist controls over the fibre model (scene.lobes.ArtistControls: HairLobesAPI), set by the reader
+    controls: object | None = None
 
     @classmethod
     def from_values(cls, path: str, values: dict, color_maps, opacity_maps) -> "HairType":

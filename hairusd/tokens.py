@@ -31,6 +31,21 @@ HT_WIDTH_SCALE = "hairusd:widthScale"
 HT_CULL_FADE_ANGLE = "hairusd:cullFadeAngle"
 HT_CULL_ANGLE = "hairusd:cullAngle"
 
+# HairLobesAPI (schemas/schema.usda): the artist controls of a HairType, per lobe and for glints
+HAIR_LOBES_API = "HairLobesAPI"
+LOBES = ("R", "TT", "TRT")
+LOBE_CONTROLS = ("color", "colorMap", "intensity", "shift", "width")
+
+
+def lobe_attribute(lobe: str, control: str) -> str:
+    """hairusd:lobe:<lobe>:<control>, e.g. hairusd:lobe:TRT:shift."""
+    return f"hairusd:lobe:{lobe}:{control}"
+
+
+GLINT_INTENSITY = "hairusd:glint:intensity"
+GLINT_WIDTH = "hairusd:glint:width"
+GLINT_VARIATION = "hairusd:glint:variation"
+
 # UsdGeom
 WIDTHS = "widths"
 PRIMVARS_WIDTHS = "primvars:widths"

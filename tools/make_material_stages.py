@@ -9,13 +9,14 @@ left edge to 1 at the right) and ``primvars:tipColor`` (uniform colour, a blend 
 the same span) for the nodes that read primvars. Every other stage adds one material network and its
 binding:
 
-- ``arnold_standard_hair.usda``: Arnold standard_hair (melanin, redness, anisotropic roughness, ior, shift),
+- ``arnold_standard_hair.usda``: Arnold standard_hair (melanin, redness, anisotropic roughness, ior, shift,
+  a TRT tint),
   bound to ``/World/Groom`` (inherited by both prims);
 - ``arnold_ramp.usda``: Arnold standard_surface whose base_color is a ``ramp_rgb``: type v (root -> tip) on
   Left, type custom fed by ``user_data_float`` (shade) on Right;
 - ``arnold_user_data.usda``: standard_surface base_color from ``user_data_rgb`` (tipColor);
-- ``mtlx_chiang_melanin.usda`` / ``mtlx_chiang_color.usda``: MaterialX ``ND_chiang_hair_bsdf`` under an
-  ``ND_surface``, roughness from ``ND_chiang_hair_roughness``, absorption from
+- ``mtlx_chiang_melanin.usda`` / ``mtlx_chiang_color.usda``: MaterialX ``ND_chiang_hair_bsdf`` (a TT tint)
+  under an ``ND_surface``, roughness from ``ND_chiang_hair_roughness``, absorption from
   ``ND_deon_hair_absorption_from_melanin`` / ``ND_chiang_hair_absorption_from_color``;
 - ``preview_surface.usda``: UsdPreviewSurface diffuseColor, constant on Left, from a
   ``UsdPrimvarReader_float3`` (tipColor) on Right;
@@ -48,8 +49,9 @@ CUSTOM_LEFT, CUSTOM_RIGHT = (0.7, 0.1, 0.1), (0.1, 0.6, 0.2)  # the custom ramp'
 TIP_LEFT, TIP_RIGHT = (0.1, 0.2, 0.8), (0.9, 0.5, 0.1)  # tipColor across the groom
 PREVIEW = (0.2, 0.45, 0.7)
 HAIR = dict(melanin=0.35, melanin_redness=0.7, roughness=0.25, roughness_azimuthal=0.4, ior=1.6, shift=4.0,
-            base_color=(1.0, 0.9, 0.8))
+            base_color=(1.0, 0.9, 0.8), specular2_tint=(1.0, 0.8, 0.6))  # (the TRT lobe's colour)
 CHIANG = dict(longitudinal=0.2, azimuthal=0.35, cuticle_angle=0.52, ior=1.5)
+CHIANG_TINT_TT = (0.9, 0.7, 0.5)  # the TT lobe's colour
 MELANIN = dict(melanin_concentration=0.3, melanin_redness=0.5)
 ABSORB_COLOR = (0.55, 0.25, 0.1)
 RED, GREEN, BLUE, YELLOW = (0.8, 0.1, 0.1), (0.1, 0.7, 0.1), (0.1, 0.2, 0.9), (0.9, 0.8, 0.1)
@@ -187,7 +189,7 @@ def _chiang(stage, root: str, absorption: UsdShade.Shader) -> UsdShade.Material:
     rough = _shader(stage, f"{root}/Roughness", "ND_chiang_hair_roughness", longitudinal=CHIANG["longitudinal"],
                     azimuthal=CHIANG["azimuthal"])
     bsdf = _shader(stage, f"{root}/Bsdf", "ND_chiang_hair_bsdf", cuticle_angle=CHIANG["cuticle_angle"],
-                   ior=CHIANG["ior"])
+                   ior=CHIANG["ior"], tint_TT=CHIANG_TINT_TT)
     for lobe in ("R", "TT", "TRT"):
         _connect(bsdf, f"roughness_{lobe}", Sdf.ValueTypeNames.Float2, rough, f"roughness_{lobe}")
     _connect(bsdf, "absorption_coefficient", Sdf.ValueTypeNames.Vector3f, absorption, "absorption")

@@ -28,6 +28,7 @@ from pxr import Usd, UsdShade
 from hairusd import _core
 from hairusd.errors import InputError
 from hairusd.prims import HairPrim
+from hairusd.scene.lobes import ArtistControls
 from hairusd.scene.shader_networks import BadNetwork, Network, NotUnderstood, as_rgb, base_id, surface
 from hairusd.stage.reader import _source_of  # the file of a prim's strongest opinion, for messages
 
@@ -63,6 +64,7 @@ class HairMaterial:
     shader: str = ""  # its surface shader prim
     shader_id: str = ""
     understood: list[str] = field(default_factory=list)  # what was read, in words (hairusd info)
+    lobes: ArtistControls = field(default_factory=ArtistControls)  # per-lobe tints the shader carries
     curve_color: np.ndarray | None = None
 
     @property

@@ -13,7 +13,8 @@ values as arrays (N, S, k), cycles and missing nodes raised as ``BadNetwork``, n
   radial roughness is the bsdf's), or as authored; under an ``ND_surface`` or alone;
 - Arnold ``standard_hair``: melanin and melanin_redness (the core's, Cycles', parametrisation), base x
   base_color as a dye whose absorption adds, roughness (roughness_azimuthal where roughness_anisotropic),
-  ior, shift (the cuticle tilt, degrees);
+  ior, shift (the cuticle tilt, degrees); specular_tint, transmission_tint and specular2_tint as the R, TT
+  and TRT lobes' colours (scene.lobes), as chiang_hair_bsdf's tint_R, tint_TT and tint_TRT are;
 - the base colour (base x base_color) of Arnold's ``standard_surface`` and MaterialX's
   ``ND_standard_surface_surfaceshader``, and ``UsdPreviewSurface``'s diffuseColor: absorption from colour;
 - pattern nodes feeding them: Arnold ``ramp_rgb`` (type v: root -> tip; u: its mean across the fibre;
@@ -322,6 +323,7 @@ def _standard_hair(net: Network, shader: UsdShade.Shader, m) -> np.ndarray:
     radial = net.value(shader, "roughness_azimuthal", 0.2) if aniso and aniso.Get(net.time) else rough
     _set_lobes(m, _mean(rough), _mean(radial), _mean(net.value(shader, "shift", 3.0)),
                _mean(net.value(shader, "ior", 1.55)))
+    _lobe_tints(net, shader, m, {"R": "specular_tint", "TT": "transmission_tint", "TRT": "specular2_tint"})
     if not np.any(melanin > 0):  # no melanin: the base colour is the hair's colour
         return _color_mode(m, dye, "base colour")
     m.absorption = _core.FiberAbsorption.MELANIN
@@ -416,11 +418,18 @@ def _chiang_hair(net: Network, shader: UsdShade.Shader, m) -> np.ndarray:
     beta, beta_n = _chiang_roughness(net, shader, m)
     angle = _mean(net.value(shader, "cuticle_angle", 0.5))
     _set_lobes(m, beta, beta_n, (angle - 0.5) * 180.0, _mean(net.value(shader, "ior", 1.55)))
-    tints = [t for t in ("tint_R", "tint_TT", "tint_TRT")
-             if not np.allclose(net.value(shader, t, (1.0, 1.0, 1.0)), 1.0)]
-    if tints:
-        m.understood.append(f"{'/'.join(tints)} not represented")
+    _lobe_tints(net, shader, m, {"R": "tint_R", "TT": "tint_TT", "TRT": "tint_TRT"})
     return _chiang_absorption(net, shader, m)
+
+
+def _lobe_tints(net: Network, shader: UsdShade.Shader, m, inputs: dict) -> None:
+    """A shader's per-lobe tints as the record's lobe colours (scene.lobes; their mean where they vary)."""
+    for lobe, name in inputs.items():
+        tint = net.value(shader, name, (1.0, 1.0, 1.0))
+        if np.allclose(tint, 1.0):
+            continue
+        m.lobes.lobes[lobe].color = as_rgb(np.clip(tint.reshape(-1, 3).mean(axis=0), 0.0, None))
+        m.understood.append(f"{name} {_describe(tint)}: the {lobe} lobe's colour")
 
 
 def _mtlx_surface(net: Network, shader: UsdShade.Shader, m) -> np.ndarray:

@@ -33,6 +33,7 @@ from hairusd.prims import (
     RenderProductRecord,
     RenderSettingsRecord,
 )
+from hairusd.scene.lobes import read_artist_controls
 from hairusd.stage.layer_guard import guard_text_layers
 from hairusd.usd_diagnostics import discard, drain, one_line
 
@@ -527,8 +528,10 @@ def read_hair_type(prim: Usd.Prim, time, diagnostics: Diagnostics) -> HairType:
                                 "color", prim, diagnostics)
     values["opacity"] = _in_range(np.asarray(values["opacity"], np.float32).reshape(-1), 1.0, 1.0, "opacity",
                                   prim, diagnostics)
-    return HairType.from_values(str(prim.GetPath()), values, lambda n: maps(tokens.HT_COLOR_MAPS, n),
-                                lambda n: maps(tokens.HT_OPACITY_MAPS, n))
+    record = HairType.from_values(str(prim.GetPath()), values, lambda n: maps(tokens.HT_COLOR_MAPS, n),
+                                  lambda n: maps(tokens.HT_OPACITY_MAPS, n))
+    record.controls = read_artist_controls(prim, time, diagnostics)  # HairLobesAPI (scene.lobes)
+    return record
 
 
 def _in_range(values: np.ndarray, hi: float, nan: float, label: str, prim: Usd.Prim, diagnostics) -> np.ndarray:
