@@ -309,3 +309,114 @@ def test_info_says_which_material_and_what_was_understood():
     text = format_info(collect_info(stage("unknown_shader"), diagnostics=Diagnostics(echo=False)))
     assert "material /Looks/Toon: /Looks/Toon/Surface (arnold:toon) not understood" in text
     assert collect_info(stage("groom"), diagnostics=Diagnostics(echo=False))["hair"][0]["material"] is None
+
+
+def test_instances_get_their_prototypes_material(tmp_path):
+    """A PointInstancer's prototype bound to a material, and a native instance bound on its instance root:
+    every instance reads the material (once per prototype and material)."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
+
+    path = tmp_path / "instances.usda"
+    st = Usd.Stage.CreateNew(str(path))
+    st.GetRootLayer().subLayerPaths.append(stage("groom"))
+    mat = UsdShade.Material.Define(st, "/Looks/Blue")
+    surf = UsdShade.Shader.Define(st, "/Looks/Blue/Surface")
+    surf.CreateIdAttr("UsdPreviewSurface")
+    surf.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*AUTHORED.BLUE))
+    mat.CreateSurfaceOutput().ConnectToSource(surf.ConnectableAPI(), "surface")
+    inst = UsdGeom.PointInstancer.Define(st, "/World/Instancer")
+    proto = st.DefinePrim("/World/Instancer/Protos/Tuft")
+    proto.GetReferences().AddInternalReference("/World/Groom/Left")
+    inst.CreatePrototypesRel().SetTargets([proto.GetPath()])
+    inst.CreateProtoIndicesAttr([0, 0])
+    inst.CreatePositionsAttr([Gf.Vec3f(0, 0, -3), Gf.Vec3f(1, 0, -3)])
+    UsdShade.MaterialBindingAPI.Apply(proto).Bind(mat)
+    native = st.DefinePrim("/World/Native")
+    native.GetReferences().AddInternalReference("/World/Groom")
+    native.SetInstanceable(True)
+    UsdShade.MaterialBindingAPI.Apply(native).Bind(mat)
+    st.GetRootLayer().Save()
+    hair = build_scene(str(path), diagnostics=Diagnostics(echo=False)).hair_prims()
+    bound = {h.path: h.material for h in hair if h.material is not None}
+    assert sorted(bound) == ["/World/Instancer[0]/World/Instancer/Protos/Tuft",
+                             "/World/Instancer[1]/World/Instancer/Protos/Tuft",
+                             "/World/Native/Left", "/World/Native/Right"]
+    assert all(m.color == pytest.approx(AUTHORED.BLUE) for m in bound.values())
+    assert bound["/World/Instancer[0]/World/Instancer/Protos/Tuft"] is \
+        bound["/World/Instancer[1]/World/Instancer/Protos/Tuft"]
+    assert {h.path for h in hair if h.material is None} == {"/World/Groom/Left", "/World/Groom/Right"}
+
+
+def test_node_graphs_and_interface_inputs_are_followed(tmp_path):
+    """A MaterialX network as a NodeGraph (its output feeding the ND_surface's bsdf) whose melanin comes
+    from the Material's interface input: read through both."""
+    from pxr import Sdf, Usd, UsdShade
+
+    path = tmp_path / "graph.usda"
+    st = Usd.Stage.CreateNew(str(path))
+    st.GetRootLayer().subLayerPaths.append(stage("groom"))
+    mat = UsdShade.Material.Define(st, "/Looks/Graph")
+    melanin = mat.CreateInput("melanin", Sdf.ValueTypeNames.Float)
+    melanin.Set(0.6)
+    graph = UsdShade.NodeGraph.Define(st, "/Looks/Graph/Hair")
+    inner = graph.CreateInput("melanin", Sdf.ValueTypeNames.Float)
+    inner.ConnectToSource(melanin)
+    absorb = UsdShade.Shader.Define(st, "/Looks/Graph/Hair/Melanin")
+    absorb.CreateIdAttr("ND_deon_hair_absorption_from_melanin")
+    absorb.CreateInput("melanin_concentration", Sdf.ValueTypeNames.Float).ConnectToSource(inner)
+    bsdf = UsdShade.Shader.Define(st, "/Looks/Graph/Hair/Bsdf")
+    bsdf.CreateIdAttr("ND_chiang_hair_bsdf")
+    bsdf.CreateInput("absorption_coefficient", Sdf.ValueTypeNames.Vector3f).ConnectToSource(
+        absorb.ConnectableAPI(), "absorption")
+    graph.CreateOutput("bsdf", Sdf.ValueTypeNames.Token).ConnectToSource(bsdf.ConnectableAPI(), "out")
+    surface = UsdShade.Shader.Define(st, "/Looks/Graph/Surface")
+    surface.CreateIdAttr("ND_surface")
+    surface.CreateInput("bsdf", Sdf.ValueTypeNames.Token).ConnectToSource(graph.GetOutput("bsdf"))
+    mat.CreateSurfaceOutput("mtlx").ConnectToSource(surface.ConnectableAPI(), "out")
+    UsdShade.MaterialBindingAPI.Apply(st.OverridePrim("/World/Groom")).Bind(mat)
+    st.GetRootLayer().Save()
+    m = next(h.material for h in build_scene(str(path), diagnostics=Diagnostics(echo=False)).hair_prims())
+    assert m.is_understood and m.shader == "/Looks/Graph/Hair/Bsdf"
+    assert m.melanin == pytest.approx(0.6) and m.melanin_redness == pytest.approx(0.5)  # the helper's default
+
+
+def test_a_primvar_reader_of_vertex_colour_draws_it_along_the_strand(tmp_path):
+    """UsdPreviewSurface reading a vertex primvar (here displayColor itself) colours each strand root -> tip
+    as the display colour alone does: the same image within the resampling's error."""
+    from pxr import Sdf, Usd, UsdGeom, UsdShade, Vt
+
+    def write(path, bind):
+        st = Usd.Stage.CreateNew(str(path))
+        st.GetRootLayer().subLayerPaths.append(stage("groom"))
+        for name in ("Left", "Right"):
+            prim = st.OverridePrim(f"/World/Groom/{name}")
+            t = np.tile(np.linspace(0.0, 1.0, AUTHORED.POINTS), AUTHORED.HAIRS)[:, None]
+            col = (1 - t) * np.array(AUTHORED.BLUE) + t * np.array(AUTHORED.YELLOW)
+            UsdGeom.PrimvarsAPI(prim).CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray,
+                                                    UsdGeom.Tokens.vertex).Set(
+                Vt.Vec3fArray.FromNumpy(col.astype(np.float32)))
+        if bind:
+            surf = UsdShade.Shader.Define(st, "/Looks/Shown/Surface")
+            surf.CreateIdAttr("UsdPreviewSurface")
+            reader = UsdShade.Shader.Define(st, "/Looks/Shown/Reader")
+            reader.CreateIdAttr("UsdPrimvarReader_float3")
+            reader.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("displayColor")
+            surf.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(
+                reader.ConnectableAPI(), "result")
+            mat = UsdShade.Material.Define(st, "/Looks/Shown")
+            mat.CreateSurfaceOutput().ConnectToSource(surf.ConnectableAPI(), "surface")
+            UsdShade.MaterialBindingAPI.Apply(st.OverridePrim("/World/Groom")).Bind(mat)
+        st.GetRootLayer().Save()
+        return str(path)
+
+    shown = write(tmp_path / "shown.usda", True)
+    m = build_scene(shown, diagnostics=Diagnostics(echo=False)).hair_prims()[0].material
+    assert m.curve_color.shape == (AUTHORED.HAIRS, 16, 3)
+    np.testing.assert_allclose(m.curve_color[:, 0], np.broadcast_to(AUTHORED.BLUE, (AUTHORED.HAIRS, 3)), atol=1e-6)
+    np.testing.assert_allclose(m.curve_color[:, -1], np.broadcast_to(AUTHORED.YELLOW, (AUTHORED.HAIRS, 3)), atol=1e-6)
+    a = render(shown, resolution=RES, diagnostics=Diagnostics(echo=False))[0].rgba
+    b = render(write(tmp_path / "plain.usda", False), resolution=RES, diagnostics=Diagnostics(echo=False))[0].rgba
+    H = RES[1]
+    for rows in (slice(0, H // 3), slice(H // 3, 2 * H // 3), slice(2 * H // 3, None)):
+        assert angle(mean_color(a, rows=rows), mean_color(b, rows=rows)) < ANGLE_DEG
+    assert np.abs(a - b).max() < 0.02  # linear curves: the 16 samples are linear between the points too

@@ -99,20 +99,17 @@ def usd_prim(stage: Usd.Stage, hair: HairPrim) -> Usd.Prim | None:
     return None
 
 
-def _surface_sources(material: UsdShade.Material) -> list[UsdShade.Shader]:
+def _surface_sources(material: UsdShade.Material, net: Network) -> list[UsdShade.Shader]:
+    """The shaders behind the material's surface outputs, in RENDER_CONTEXTS order, each once."""
     out, seen = [], set()
     for context in RENDER_CONTEXTS:
         output = material.GetSurfaceOutput(context)
         if not output or not output.GetAttr().IsValid():
             continue
-        sources, invalid = output.GetConnectedSources()
-        if invalid:
-            raise BadNetwork(f"{output.GetAttr().GetPath()} connects to {invalid[0]}, which does not exist")
-        for src in sources[:1]:
-            prim = src.source.GetPrim()
-            if prim.IsA(UsdShade.Shader) and str(prim.GetPath()) not in seen:
-                seen.add(str(prim.GetPath()))
-                out.append(UsdShade.Shader(prim))
+        shader = net.terminal(output)
+        if shader is not None and str(shader.GetPath()) not in seen:
+            seen.add(str(shader.GetPath()))
+            out.append(shader)
     return out
 
 
@@ -135,7 +132,7 @@ def read_material(prim: Usd.Prim, material: UsdShade.Material, hair: HairPrim, t
     keeps = "the hair bound to it keeps its hairtype's shading"
     rec = HairMaterial(material=mat_path)
     try:
-        shaders = _surface_sources(material)
+        shaders = _surface_sources(material, Network(prim, hair, time))
         if not shaders:
             diagnostics.note(f"{where} has no surface shader; {keeps}")
             return rec

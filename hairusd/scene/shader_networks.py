@@ -111,24 +111,39 @@ class Network:
             return None
         return self._source(inp)
 
-    def _source(self, inp: UsdShade.Input):
+    def _source(self, inp):
+        """Where an input (or a NodeGraph's output) takes its value: (shader, output name), ("interface",
+        input) for an unconnected interface input, or None. Follows NodeGraph and Material interface
+        inputs and NodeGraph outputs to the shader behind them."""
         sources, invalid = inp.GetConnectedSources()
         if invalid:
             raise BadNetwork(f"{inp.GetAttr().GetPath()} connects to {invalid[0]}, which does not exist")
         if not sources:
             return None
         src = sources[0]
-        if src.sourceType == UsdShade.AttributeType.Input:  # a NodeGraph's or Material's interface input
-            outer = src.source.GetInput(src.sourceName)
+        prim = src.source.GetPrim()
+        through_graph = src.sourceType == UsdShade.AttributeType.Output and not prim.IsA(UsdShade.Shader) \
+            and prim.IsA(UsdShade.NodeGraph)
+        if src.sourceType == UsdShade.AttributeType.Input or through_graph:
+            outer = src.source.GetInput(src.sourceName) if not through_graph else \
+                UsdShade.NodeGraph(prim).GetOutput(src.sourceName)
             key = str(outer.GetAttr().GetPath())
             if key in self._stack:
                 raise BadNetwork(f"connection cycle through {key}")
             self._stack.append(key)
             try:
-                return self._source(outer) or ("interface", outer)
+                found = self._source(outer)
             finally:
                 self._stack.pop()
-        return UsdShade.Shader(src.source.GetPrim()), str(src.sourceName)
+            if found is None and through_graph:
+                raise BadNetwork(f"{key} is connected to nothing")
+            return found or ("interface", outer)
+        return UsdShade.Shader(prim), str(src.sourceName)
+
+    def terminal(self, output: UsdShade.Output) -> UsdShade.Shader | None:
+        """The shader a Material's terminal output connects to (through NodeGraph outputs), or None."""
+        found = self._source(output)
+        return found[0] if found is not None and found[0] != "interface" else None
 
     def _input(self, inp: UsdShade.Input, default: np.ndarray) -> np.ndarray:
         src = self._source(inp)
@@ -158,7 +173,8 @@ class Network:
             self._stack.pop()
 
     def primvar(self, name: str, default: np.ndarray) -> np.ndarray:
-        """A primvar of the hair prim, one row per curve (N = C), or ``default`` where there is none."""
+        """A primvar of the hair prim: (1, 1, k) constant, (C, 1, k) uniform (varying: each curve's root),
+        (C, S, k) vertex, root -> tip; ``default`` where there is none."""
         pv_name = name if name.startswith("primvars:") else f"primvars:{name}"
         pv = UsdGeom.PrimvarsAPI(self.prim).FindPrimvarWithInheritance(pv_name)
         values = pv.ComputeFlattened(self.time) if pv else None
@@ -175,9 +191,26 @@ class Network:
         if interp in need and need[interp] is not None and len(vals) != need[interp]:
             raise BadNetwork(f"{self.hair.path}: primvar {pv_name} ({interp}) has {len(vals)} values for "
                              f"{need[interp]} {'curves' if interp == 'uniform' else 'points'}")
-        rows = per_curve(Primvar(pv_name, vals, interp), self.hair)
         self.said.append(f"primvar {name} ({interp})")
+        if interp == "constant":
+            return vals[:1].reshape(1, 1, k)
+        if interp == "vertex":  # along each strand, as the display colour is drawn
+            return self._along_strands(vals, k)
+        rows = per_curve(Primvar(pv_name, vals, interp), self.hair)  # uniform; varying: each root's
         return np.asarray(rows, np.float64).reshape(-1, 1, k)
+
+    def _along_strands(self, vals: np.ndarray, k: int) -> np.ndarray:
+        """Vertex data (N, k) at STRAND_SAMPLES equidistant parameters root -> tip of every curve, through
+        its basis (in the core): (C, S, k)."""
+        t, b, w = self.hair.codes
+        counts = np.ascontiguousarray(self.hair.counts, np.int32)
+        segs = _core.segment_counts(counts, t, b, w).astype(np.float32)
+        C, S = len(counts), STRAND_SAMPLES
+        curve = np.repeat(np.arange(C, dtype=np.int32), S)
+        u = np.tile(np.linspace(0.0, 1.0, S, dtype=np.float32), C) * np.repeat(segs, S)
+        out, _ = _core.evaluate(np.ascontiguousarray(vals, np.float32), 3, counts, t, b, w, curve,
+                                np.ascontiguousarray(u, np.float32))
+        return np.asarray(out, np.float64).reshape(C, S, k)
 
 
 # -- pattern nodes: (network, shader, default) -> (N, S, k) ----------------------------------------------
