@@ -382,7 +382,7 @@ def test_node_graphs_and_interface_inputs_are_followed(tmp_path):
 
 def test_a_primvar_reader_of_vertex_colour_draws_it_along_the_strand(tmp_path):
     """UsdPreviewSurface reading a vertex primvar (here displayColor itself) colours each strand root -> tip
-    as the display colour alone does: the same image within the resampling's error."""
+    as the display colour alone does: the same image, to float rounding."""
     from pxr import Sdf, Usd, UsdGeom, UsdShade, Vt
 
     def write(path, bind):
@@ -416,7 +416,5 @@ def test_a_primvar_reader_of_vertex_colour_draws_it_along_the_strand(tmp_path):
     np.testing.assert_allclose(m.curve_color[:, -1], np.broadcast_to(AUTHORED.YELLOW, (AUTHORED.HAIRS, 3)), atol=1e-6)
     a = render(shown, resolution=RES, diagnostics=Diagnostics(echo=False))[0].rgba
     b = render(write(tmp_path / "plain.usda", False), resolution=RES, diagnostics=Diagnostics(echo=False))[0].rgba
-    H = RES[1]
-    for rows in (slice(0, H // 3), slice(H // 3, 2 * H // 3), slice(2 * H // 3, None)):
-        assert angle(mean_color(a, rows=rows), mean_color(b, rows=rows)) < ANGLE_DEG
-    assert np.abs(a - b).max() < 0.02  # linear curves: the 16 samples are linear between the points too
+    # linear curves: the 16 samples are linear between the points too (measured 1.8e-7, float rounding)
+    assert np.abs(a - b).max() < 1e-5
