@@ -94,6 +94,8 @@ _hair_api = _schema(tokens.HAIR_API, applied_api=True)
 FALLBACKS_FROM = "registry" if _hair_api.definition is not None else "generatedSchema.usda"
 # the optical depth a normalised self-shadow depth of 1 stands for, where a bake authors none
 SELF_SHADOW_SCALE = float(_hair_api.value(tokens.SELF_SHADOW_SCALE))
+# HairLobesAPI's fallbacks (the artist controls of a HairType: hairusd.lobes), the physical model's
+HAIR_LOBES = _schema(tokens.HAIR_LOBES_API, applied_api=True)
 # HairAPI's primvars and the interpolation the schema gives them
 HAIR_API_INTERPOLATION = {name: str(_hair_api.metadata(name, "interpolation"))
                           for name in (tokens.HAIRTYPE, tokens.SELF_SHADOW_NORMAL, tokens.SELF_SHADOW_DEPTH)}

@@ -49,7 +49,7 @@ class HairType:
     width_scale: float
     cull_fade_angle: float
     cull_angle: float
-    # the artist controls over the fibre model (scene.lobes.ArtistControls: HairLobesAPI), set by the reader
+    # the artist controls over the fibre model (hairusd.lobes.ArtistControls: HairLobesAPI), set by the reader
     controls: object | None = None
 
     @classmethod

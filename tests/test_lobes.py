@@ -1,4 +1,4 @@
-"""The artist controls over the fibre model (hairusd/scene/lobes.py, HairLobesAPI): their fallbacks are the
+"""The artist controls over the fibre model (hairusd/lobes.py, HairLobesAPI; render/lobe_maps.py): their fallbacks are the
 physical model's, each one moves exactly the term it names (the rest unchanged: bound 0), they are read
 from HairType prims and from the shaders' per-lobe tints, and a colour map is looked up at the root uv.
 """
@@ -15,7 +15,8 @@ import hairusd  # noqa: F401  (registers the schema first)
 from hairusd import tokens
 from hairusd.errors import Diagnostics
 from hairusd.info import collect_info, format_info
-from hairusd.scene.lobes import ArtistControls, glint_azimuth, lobe_colors, lobe_terms, read_artist_controls
+from hairusd.lobes import ArtistControls, glint_azimuth, lobe_terms, read_artist_controls
+from hairusd.render.lobe_maps import lobe_colors
 from hairusd.scene.pipeline import build_scene
 
 from helpers import REPO

@@ -28,9 +28,8 @@ from pxr import Usd, UsdShade
 from hairusd import _core
 from hairusd.errors import InputError
 from hairusd.prims import HairPrim
-from hairusd.scene.lobes import ArtistControls
+from hairusd.lobes import ArtistControls
 from hairusd.scene.shader_networks import BadNetwork, Network, NotUnderstood, as_rgb, base_id, surface
-from hairusd.stage.reader import _source_of  # the file of a prim's strongest opinion, for messages
 
 FIBER = _core.FiberParams()  # the record's defaults (defined once, in the core)
 RENDER_CONTEXTS = ("mtlx", "arnold", "")  # surface outputs tried in this order ("": universal)
@@ -113,6 +112,14 @@ def _surface_sources(material: UsdShade.Material, net: Network) -> list[UsdShade
     return out
 
 
+def _defining_file(prim: Usd.Prim) -> str:
+    """The file of the prim's strongest opinion: where its network is authored (for messages)."""
+    for spec in prim.GetPrimStack():
+        if spec.layer.realPath or spec.layer.identifier:
+            return spec.layer.realPath or spec.layer.identifier
+    return prim.GetStage().GetRootLayer().identifier
+
+
 def bound_material(stage: Usd.Stage, hair: HairPrim) -> tuple[Usd.Prim | None, UsdShade.Material | None]:
     """(USD prim, the material USD binds to it for the render purpose, else for all purposes)."""
     prim = usd_prim(stage, hair)
@@ -128,7 +135,7 @@ def read_material(prim: Usd.Prim, material: UsdShade.Material, hair: HairPrim, t
     shader; where its network is broken, one warning naming the file and the shader prim (each said once
     per material: Diagnostics keeps notes once, MaterialFilter warnings). Both records have no colour."""
     mat_path = str(material.GetPath())
-    where = f"{_source_of(material.GetPrim())}: material {mat_path}"
+    where = f"{_defining_file(material.GetPrim())}: material {mat_path}"
     keeps = "the hair bound to it keeps its hairtype's shading"
     rec = HairMaterial(material=mat_path)
     try:

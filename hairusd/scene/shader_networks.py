@@ -14,7 +14,7 @@ values as arrays (N, S, k), cycles and missing nodes raised as ``BadNetwork``, n
 - Arnold ``standard_hair``: melanin and melanin_redness (the core's, Cycles', parametrisation), base x
   base_color as a dye whose absorption adds, roughness (roughness_azimuthal where roughness_anisotropic),
   ior, shift (the cuticle tilt, degrees); specular_tint, transmission_tint and specular2_tint as the R, TT
-  and TRT lobes' colours (scene.lobes), as chiang_hair_bsdf's tint_R, tint_TT and tint_TRT are;
+  and TRT lobes' colours (hairusd.lobes), as chiang_hair_bsdf's tint_R, tint_TT and tint_TRT are;
 - the base colour (base x base_color) of Arnold's ``standard_surface`` and MaterialX's
   ``ND_standard_surface_surfaceshader``, and ``UsdPreviewSurface``'s diffuseColor: absorption from colour;
 - pattern nodes feeding them: Arnold ``ramp_rgb`` (type v: root -> tip; u: its mean across the fibre;
@@ -456,7 +456,7 @@ def _chiang_hair(net: Network, shader: UsdShade.Shader, m) -> np.ndarray:
 
 
 def _lobe_tints(net: Network, shader: UsdShade.Shader, m, inputs: dict) -> None:
-    """A shader's per-lobe tints as the record's lobe colours (scene.lobes; their mean where they vary)."""
+    """A shader's per-lobe tints as the record's lobe colours (hairusd.lobes; their mean where they vary)."""
     for lobe, name in inputs.items():
         tint = net.value(shader, name, (1.0, 1.0, 1.0))
         if np.allclose(tint, 1.0):

@@ -33,7 +33,7 @@ from hairusd.prims import (
     RenderProductRecord,
     RenderSettingsRecord,
 )
-from hairusd.scene.lobes import read_artist_controls
+from hairusd.lobes import read_artist_controls
 from hairusd.stage.layer_guard import guard_text_layers
 from hairusd.usd_diagnostics import discard, drain, one_line
 
@@ -530,7 +530,7 @@ def read_hair_type(prim: Usd.Prim, time, diagnostics: Diagnostics) -> HairType:
                                   prim, diagnostics)
     record = HairType.from_values(str(prim.GetPath()), values, lambda n: maps(tokens.HT_COLOR_MAPS, n),
                                   lambda n: maps(tokens.HT_OPACITY_MAPS, n))
-    record.controls = read_artist_controls(prim, time, diagnostics)  # HairLobesAPI (scene.lobes)
+    record.controls = read_artist_controls(prim, time, diagnostics)  # HairLobesAPI (hairusd.lobes)
     return record
 
 

@@ -4,16 +4,17 @@ hairtype, per lobe (R, TT, TRT) a colour, an intensity, a shift and a width, plu
 Authored on HairType prims through the ``HairLobesAPI`` schema (schemas/schema.usda, its fallbacks the
 physical model's); materials set the lobe colours their shaders carry (``scene.shader_networks``: MaterialX
 tint_R / tint_TT / tint_TRT, Arnold specular_tint / transmission_tint / specular2_tint). This module reads
-them (``read_artist_controls``), looks a lobe's colour map up at each hair's root uv as the hairtype's
-colour maps are (``lobe_colors``), and defines what they mean for the fibre model (``lobe_terms``): what
-the fibre shading (src/shading, the fibre model's per-lobe terms S_p = M_p N_p A_p) applies.
+them (``read_artist_controls``: the stage reader gives every HairType record its ``controls``) and defines
+what they mean for the fibre model (``lobe_terms``): what the fibre shading (src/shading, the fibre
+model's per-lobe terms S_p = M_p N_p A_p) applies. ``render.lobe_maps`` looks a lobe's colour map up at
+each hair's root uv, as the hairtype's colour maps are.
 
 The mapping, for lobe p with colour c_p, intensity i_p, shift s_p (degrees) and width w_p:
 - S_p -> c_p i_p S_p (colour and intensity scale the lobe alone);
 - the lobe's longitudinal variance v_p -> w_p^2 v_p (its width, the standard deviation, times w_p);
 - the eye's longitudinal tilt of the lobe (the model's 2 alpha, -alpha, -4 alpha for R, TT, TRT) ->
   that + 2 s_p: the highlight, at half the tilt, moves by s_p degrees towards the root;
-- glints: N_TRT(phi) -> N_TRT(phi) + g N_TRT(phi_g) [G(phi - phi_g) + G(phi + phi_g)] / 2, with G a
+- glints: N_TRT(phi) -> N_TRT(phi) + g max(N_TRT) [G(phi - phi_g) + G(phi + phi_g)] / 2, with G a
   Gaussian of standard deviation ``glint width`` normalised to 1 at its centre and phi_g the TRT caustic
   azimuth of a smooth fibre (``glint_azimuth``; Marschner et al. 2003: h_c^2 = (4 - eta^2) / 3), varied
   per strand by up to ``glint variation`` x phi_g (a stable per-hair random number in [-1/2, 1/2]).
@@ -27,14 +28,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from pxr import Usd
 
-from hairusd import tokens
-from hairusd.defaults import _schema  # the schema's fallbacks: registry, else the generated schema layer
-
-_FALLBACKS = _schema(tokens.HAIR_LOBES_API, applied_api=True)
+from hairusd import defaults, tokens
 
 
 def _fallback(name: str):
-    return _FALLBACKS.value(name)
+    return defaults.HAIR_LOBES.value(name)
 
 
 @dataclass
@@ -112,22 +110,6 @@ def read_artist_controls(prim: Usd.Prim, time, diagnostics=None) -> ArtistContro
     controls.glint_width = float(get(tokens.GLINT_WIDTH, controls.glint_width))
     controls.glint_variation = float(get(tokens.GLINT_VARIATION, controls.glint_variation))
     return controls
-
-
-def lobe_colors(controls: ArtistControls, root_uv: np.ndarray | None, diagnostics=None) -> dict:
-    """Each lobe's colour per curve: (1, 3) where constant, (C, 3) where its map is looked up at the
-    hairs' root uv (root_uv (C, 2): the hairs of one hairtype), as the hairtype's colour maps are."""
-    from hairusd.render import maps
-
-    out = {}
-    for name, lobe in controls.lobes.items():
-        constant = np.asarray(lobe.color, np.float32).reshape(1, 3)
-        tex = maps.load_texture(lobe.color_map, diagnostics) if lobe.color_map and root_uv is not None else None
-        if tex is None:
-            out[name] = constant
-            continue
-        out[name] = maps.color_lookup(tex, root_uv, maps.mip_level(tex, root_uv), constant[0]).astype(np.float32)
-    return out
 
 
 def glint_azimuth(eta: float) -> float:
