@@ -418,3 +418,46 @@ def test_a_primvar_reader_of_vertex_colour_draws_it_along_the_strand(tmp_path):
     b = render(write(tmp_path / "plain.usda", False), resolution=RES, diagnostics=Diagnostics(echo=False))[0].rgba
     # linear curves: the 16 samples are linear between the points too (measured 1.8e-7, float rounding)
     assert np.abs(a - b).max() < 1e-5
+
+
+def test_ramp_interpolations():
+    """Arnold ramp interpolation per key: 0 constant (the key's colour up to the next key), 1 linear,
+    others Catmull-Rom through the neighbouring keys (through the keys themselves)."""
+    from hairusd.scene.shader_networks import _ramp_curve
+
+    pos, cols = [0.0, 0.5, 1.0], [(0.0, 0.0, 0.0), (1.0, 0.5, 0.25), (0.0, 1.0, 0.0)]
+    t = np.array([0.0, 0.25, 0.5, 0.75, 1.0]).reshape(-1, 1)
+    step = _ramp_curve(pos, cols, [0, 0, 0], t)
+    np.testing.assert_array_equal(step[:, 0], [0.0, 0.0, 1.0, 1.0, 0.0])
+    lin = _ramp_curve(pos, cols, [1, 1, 1], t)
+    np.testing.assert_allclose(lin[1], [0.5, 0.25, 0.125])
+    smooth = _ramp_curve(pos, cols, [2, 2, 2], t)
+    np.testing.assert_allclose(smooth[[0, 2, 4]], np.array(cols), atol=1e-12)
+    # uniform Catmull-Rom with clamped ends at the first interval's middle: 0.5 (2 P1 + (P2 - P0) / 2 + ...)
+    p0, p1, p2, p3 = (np.array(c) for c in (cols[0], cols[0], cols[1], cols[2]))
+    f = 0.5
+    want = 0.5 * (2 * p1 + (-p0 + p2) * f + (2 * p0 - 5 * p1 + 4 * p2 - p3) * f ** 2 + (-p0 + 3 * p1 - 3 * p2 + p3) * f ** 3)
+    np.testing.assert_allclose(smooth[1], want, atol=1e-12)
+    # unsorted keys are sorted with their colours
+    np.testing.assert_allclose(_ramp_curve(pos[::-1], cols[::-1], [1, 1, 1], t), lin)
+
+
+def test_a_ramp_key_fed_by_a_node_is_not_understood(tmp_path):
+    from pxr import Sdf, Usd, UsdShade
+
+    path = tmp_path / "keyed.usda"
+    st = Usd.Stage.CreateNew(str(path))
+    st.GetRootLayer().subLayerPaths.append(stage("groom"))
+    surf = AUTHORED._shader(st, "/Looks/Keyed/Surface", "arnold:standard_surface")
+    ramp = AUTHORED._ramp(st, "/Looks/Keyed/Ramp", "v", [(0.0, AUTHORED.RED), (1.0, AUTHORED.GREEN)])
+    data = AUTHORED._shader(st, "/Looks/Keyed/Data", "arnold:user_data_rgb", attribute="tipColor")
+    ramp.GetPrim().CreateAttribute("inputs:color:i0", Sdf.ValueTypeNames.Color3f).AddConnection(
+        data.GetPath().AppendProperty("outputs:out"))
+    AUTHORED._connect(surf, "base_color", Sdf.ValueTypeNames.Color3f, ramp, "out")
+    UsdShade.MaterialBindingAPI.Apply(st.OverridePrim("/World/Groom")).Bind(
+        AUTHORED._material(st, "/Looks/Keyed", surf, "arnold"))
+    st.GetRootLayer().Save()
+    diag = Diagnostics(echo=False)
+    hair = build_scene(str(path), diagnostics=diag).hair_prims()
+    assert not hair[0].material.is_understood
+    assert len(diag.notes) == 1 and "inputs:color:i0: a ramp key fed by a node" in diag.notes[0]

@@ -235,15 +235,16 @@ def _ramp_curve(positions, colors, interps, t: np.ndarray) -> np.ndarray:
 
 
 def _array_input(shader: UsdShade.Shader, name: str, time) -> list:
+    """A ramp's key array as authored; a connection to the array or to one of its elements (arnold-usd's
+    ``inputs:color:i0``) is not read."""
     inp = shader.GetInput(name)
     if not inp:
         return []
-    for attr in inp.GetAttr().GetConnections() if inp.GetAttr().HasAuthoredConnections() else []:
-        raise NotUnderstood(f"{shader.GetPath()}.inputs:{name} connected ({attr})")
-    elements = [p for p in shader.GetPrim().GetPropertyNames() if p.startswith(f"inputs:{name}:i")]
-    for e in elements:
-        if shader.GetPrim().GetAttribute(e).HasAuthoredConnections():
-            raise NotUnderstood(f"{shader.GetPath()}.{e}: a ramp key fed by a node")
+    if inp.GetAttr().HasAuthoredConnections():
+        raise NotUnderstood(f"{shader.GetPath()}.inputs:{name}: a ramp's keys fed by a node")
+    for element in shader.GetPrim().GetPropertyNames():
+        if element.startswith(f"inputs:{name}:i") and shader.GetPrim().GetAttribute(element).HasAuthoredConnections():
+            raise NotUnderstood(f"{shader.GetPath()}.{element}: a ramp key fed by a node")
     v = inp.Get(time)
     return list(v) if v is not None else []
 
