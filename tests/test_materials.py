@@ -461,3 +461,32 @@ def test_a_ramp_key_fed_by_a_node_is_not_understood(tmp_path):
     hair = build_scene(str(path), diagnostics=diag).hair_prims()
     assert not hair[0].material.is_understood
     assert len(diag.notes) == 1 and "inputs:color:i0: a ramp key fed by a node" in diag.notes[0]
+
+
+def test_a_bound_prim_without_hairtypes_keeps_its_display_opacity_along_the_strand(tmp_path):
+    """The material replaces the colour only: vertex displayOpacity still fades each strand root -> tip
+    (the image equals the unbound prim's with the material's colour as its displayColor)."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
+
+    def write(path, bind):
+        st = Usd.Stage.CreateNew(str(path))
+        st.GetRootLayer().subLayerPaths.append(stage("groom"))
+        t = np.tile(np.linspace(0.0, 1.0, AUTHORED.POINTS), AUTHORED.HAIRS)
+        for name in ("Left", "Right"):
+            pv = UsdGeom.PrimvarsAPI(st.OverridePrim(f"/World/Groom/{name}"))
+            pv.CreatePrimvar("displayOpacity", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex).Set(
+                Vt.FloatArray((1.0 - 0.8 * t).tolist()))
+            if not bind:
+                pv.CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.constant).Set(
+                    Vt.Vec3fArray([Gf.Vec3f(*AUTHORED.GREEN)]))
+        if bind:
+            UsdShade.MaterialBindingAPI.Apply(st.OverridePrim("/World/Groom")).Bind(
+                AUTHORED._flat(st, "/Looks/Green", AUTHORED.GREEN))
+        st.GetRootLayer().Save()
+        return str(path)
+
+    a = render(write(tmp_path / "bound.usda", True), resolution=RES, diagnostics=Diagnostics(echo=False))[0].rgba
+    b = render(write(tmp_path / "plain.usda", False), resolution=RES, diagnostics=Diagnostics(echo=False))[0].rgba
+    H = RES[1]
+    assert a[: H // 3, ..., 3].mean() < 0.6 * a[2 * H // 3:, ..., 3].mean()  # the tips fade
+    assert np.abs(a - b).max() < 1e-5

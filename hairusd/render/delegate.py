@@ -17,7 +17,8 @@ from hairusd.defaults import HAIR_TYPE, PLAIN_HAIR_COLOR, SELF_SHADOW_SCALE
 from hairusd.prims import HairPrim, LightPrim, MeshPrim
 from hairusd.render.skin_shadow import skin_self_shadow
 from hairusd.render.view import View
-from hairusd.scene.primvars import per_curve
+from hairusd.scene.primvars import per_curve, strand_samples
+from hairusd.scene.shader_networks import STRAND_SAMPLES
 from hairusd.scene.validate import object_bounds, sample_rows, transform_width_scale
 
 LIGHT_CODES = {"distant": 0, "sphere": 1, "rect": 2, "disk": 3, "dome": 4, "cylinder": 1}
@@ -188,7 +189,8 @@ def material_color(hair: HairPrim, tables: HairtypeTables | None) -> HairtypeTab
     """The prim's bound material's colour (scene.materials: ``hair.material.curve_color``, (1 or C, S, 3)
     root -> tip) in place of every curve's hairtype, map and display colour; the tables pass through
     unchanged where no understood material is bound. A prim without hairtypes gets one row of the
-    schema's HairType fallbacks (its own shading) and its display opacity (per curve: the root's)."""
+    schema's HairType fallbacks (its own shading) and its display opacity (vertex opacity sampled root ->
+    tip, uniform and varying per curve: the root's)."""
     color = hair.material.curve_color if hair.material is not None else None
     if color is None:
         return tables
@@ -201,6 +203,8 @@ def material_color(hair: HairPrim, tables: HairtypeTables | None) -> HairtypeTab
         tables = HairtypeTables(np.zeros(hair.curve_count, np.int32), shading, color[:1], opacity)
         if op is not None and op.interpolation == "constant":
             opacity[0, 0] = float(op.values.reshape(-1)[0])
+        elif op is not None and op.interpolation == "vertex":  # root -> tip, as the display opacity is drawn
+            tables.curve_opacity = strand_samples(op.values, hair, STRAND_SAMPLES)[..., 0]
         elif op is not None:
             tables.curve_opacity = np.ascontiguousarray(_root_values(op, hair, 1))
     rows = len(tables.shading)

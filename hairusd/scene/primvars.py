@@ -4,7 +4,8 @@ Sits after ``scene.validate``, which resolves each primvar's interpolation (cons
 varying, vertex) and shapes its values (n,) or (n, k). Every caller that needs a primvar at a
 granularity other than its own goes through here: the validator (root uv and hairtype per curve, the
 bake per point), the delegate (display colour and opacity at each root), the bake and the skin
-shadow (widths per point) and ``hairusd convert`` (widths as vertex data).
+shadow (widths per point), ``hairusd convert`` (widths as vertex data) and the materials (vertex data
+read by a shading node, root -> tip samples per strand).
 """
 from __future__ import annotations
 
@@ -62,6 +63,20 @@ def per_point(pv: Primvar, hair: HairPrim) -> np.ndarray:
     out, _ = _core.evaluate(np.ascontiguousarray(vals, np.float32), 2, hair.counts, t, b, w, curve,
                             np.ascontiguousarray(u, np.float32))
     return out.astype(np.float32)
+
+
+def strand_samples(values: np.ndarray, hair: HairPrim, samples: int) -> np.ndarray:
+    """Vertex data (N, k) at ``samples`` equidistant parameters root -> tip of every curve, through its
+    basis (in the core): (C, samples, k), the layout of the hairtype tables' per-curve samples."""
+    t, b, w = hair.codes
+    vals = np.ascontiguousarray(np.asarray(values, np.float32).reshape(hair.point_count, -1))
+    counts = np.ascontiguousarray(hair.counts, np.int32)
+    segs = _core.segment_counts(counts, t, b, w).astype(np.float32)
+    C = len(counts)
+    curve = np.repeat(np.arange(C, dtype=np.int32), samples)
+    u = np.tile(np.linspace(0.0, 1.0, samples, dtype=np.float32), C) * np.repeat(segs, samples)
+    out, _ = _core.evaluate(vals, 3, counts, t, b, w, curve, np.ascontiguousarray(u, np.float32))
+    return np.asarray(out, np.float32).reshape(C, samples, vals.shape[1])
 
 
 def point_widths(hair: HairPrim) -> np.ndarray | None:

@@ -32,7 +32,7 @@ from pxr import Usd, UsdGeom, UsdShade
 
 from hairusd import _core
 from hairusd.prims import HairPrim, Primvar
-from hairusd.scene.primvars import per_curve
+from hairusd.scene.primvars import per_curve, strand_samples
 
 STRAND_SAMPLES = 16  # root -> tip samples of a colour that varies along the strand (a ramp of type v)
 
@@ -195,22 +195,9 @@ class Network:
         if interp == "constant":
             return vals[:1].reshape(1, 1, k)
         if interp == "vertex":  # along each strand, as the display colour is drawn
-            return self._along_strands(vals, k)
+            return strand_samples(vals, self.hair, STRAND_SAMPLES).astype(np.float64)
         rows = per_curve(Primvar(pv_name, vals, interp), self.hair)  # uniform; varying: each root's
         return np.asarray(rows, np.float64).reshape(-1, 1, k)
-
-    def _along_strands(self, vals: np.ndarray, k: int) -> np.ndarray:
-        """Vertex data (N, k) at STRAND_SAMPLES equidistant parameters root -> tip of every curve, through
-        its basis (in the core): (C, S, k)."""
-        t, b, w = self.hair.codes
-        counts = np.ascontiguousarray(self.hair.counts, np.int32)
-        segs = _core.segment_counts(counts, t, b, w).astype(np.float32)
-        C, S = len(counts), STRAND_SAMPLES
-        curve = np.repeat(np.arange(C, dtype=np.int32), S)
-        u = np.tile(np.linspace(0.0, 1.0, S, dtype=np.float32), C) * np.repeat(segs, S)
-        out, _ = _core.evaluate(np.ascontiguousarray(vals, np.float32), 3, counts, t, b, w, curve,
-                                np.ascontiguousarray(u, np.float32))
-        return np.asarray(out, np.float64).reshape(C, S, k)
 
 
 # -- pattern nodes: (network, shader, default) -> (N, S, k) ----------------------------------------------
