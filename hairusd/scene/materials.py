@@ -196,8 +196,12 @@ class MaterialFilter:
         if self._hair is None:
             self._hair = []
             read: dict[tuple[str, str], HairMaterial] = {}
+            bindings: dict[str, tuple] = {}  # a PointInstancer's instances share their prototype's prim
             for hair in self._source.hair_prims():
-                prim, bound = bound_material(self.stage, hair)
+                where = hair.prototype_key if "[" in hair.path else hair.path
+                if where not in bindings:
+                    bindings[where] = bound_material(self.stage, hair)
+                prim, bound = bindings[where]
                 if bound is None:
                     self._hair.append(hair)
                     continue
