@@ -49,6 +49,8 @@ class HairType:
     width_scale: float
     cull_fade_angle: float
     cull_angle: float
+    # the artist controls over the fibre model (hairusd.lobes.ArtistControls: HairLobesAPI), set by the reader
+    controls: object | None = None
 
     @classmethod
     def from_values(cls, path: str, values: dict, color_maps, opacity_maps) -> "HairType":
@@ -113,6 +115,8 @@ class HairPrim:
     # set by the render-time scene filters (clip, cull, LOD); None = every hair at full weight
     curve_weight: np.ndarray | None = None  # (C,) float32 opacity weight in [0, 1], 0 = dropped
     curve_width_scale: np.ndarray | None = None  # (C,) float32 width multiplier
+    # set by scene.materials: the bound material (a HairMaterial), None where none is bound
+    material: object | None = None
 
     @property
     def codes(self) -> tuple[int, int, int]:
