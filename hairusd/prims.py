@@ -165,13 +165,16 @@ class LightPrim:
     color: tuple[float, float, float]
     intensity: float
     exposure: float
-    radius: float = 0.5
-    width: float = 1.0
-    height: float = 1.0
-    angle: float = 0.53
-    normalize: bool = False
-    shadow: bool = True
-    texture: str = ""
+    radius: float = 0.5  # sphere, disk, cylinder
+    width: float = 1.0  # rect
+    height: float = 1.0  # rect
+    length: float = 1.0  # cylinder, along its X axis
+    angle: float = 0.53  # distant: angular diameter in degrees
+    normalize: bool = False  # divide the emission by the world-space surface area
+    treat_as_point: bool = False  # sphere: draw as a point of the same power
+    shadow: bool = True  # inputs:shadow:enable
+    texture: str = ""  # dome: resolved inputs:texture:file ("" without one)
+    texture_format: str = "automatic"  # dome: inputs:texture:format
 
     @property
     def radiance(self) -> np.ndarray:

@@ -67,10 +67,11 @@ def core_view(view):
 
 
 def core_lights(lights):
-    """_core.Light records from dicts (kind, direction, position, radiance, area)."""
+    """_core.Light records from dicts (kind, direction, position, radiance, area; group 0 and shadow on
+    unless given)."""
     from hairusd import _core
 
-    return [li if isinstance(li, _core.Light) else _core.Light(**li) for li in lights]
+    return [li if isinstance(li, _core.Light) else _core.Light(**{"group": 0, "shadow": True, **li}) for li in lights]
 
 
 def hair_batch(points, counts, type_=0, basis=0, wrap=0, to_camera=None, shading=(0.8, 0.3, 60.0, 1, 1, 1, 1),

@@ -12,6 +12,9 @@ the same on every run) and regenerable by this script:
   ``textures/tabby_stripes.tx`` (a tiled, MIP-mapped texture made by OpenImageIO's make_texture).
 - ``longhair.usda``  (+ ``longhair_geo.usdc``): long clumped hair falling from the scalp of a head
   ellipsoid, plus a guide-purpose curves prim that readers must skip.
+- ``lights.usda``: the hairball's geometry (hairball_geo.usdc) under one light of every UsdLux kind:
+  distant (colour temperature), sphere (normalized, exposure), rect (shadows off), disk, cylinder and a
+  dome with a latlong texture (``textures/sky_latlong.hdr``, rotated by the light's transform).
 - ``hardcases.usda``: every hard case of docs/design.md §7 as its own prim, named for its case; the
   deliberately invalid prims live under ``/hardcases/Bad``.
 
@@ -44,7 +47,7 @@ from hairusd import tokens
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, Vt
 
 DEFAULT_OUT = Path(__file__).resolve().parent.parent / "sample_stages"
-STAGES = ("hairball", "furball", "longhair", "hardcases")
+STAGES = ("hairball", "furball", "longhair", "hardcases", "lights")
 BENCH_STAGES = ("hairball", "furball")
 BENCH_POINTS = 16
 METERS_PER_UNIT = 0.01  # centimetres: focal length and aperture (tenths of a unit) read as mm
@@ -58,6 +61,7 @@ STRIPES_EXR = "tabby_stripes.exr"
 STRIPES_TEX = "tabby_stripes.tx"
 DATETIME = "2004:08:08 00:00:00"  # fixed image DateTime (SIGGRAPH 2004): no timestamps in outputs
 SEEDS = {"hairball": 2004, "furball": 2001, "longhair": 1998, "hardcases": 7}
+SKY_HDR = "sky_latlong.hdr"  # the lights stage's dome texture (Radiance RGBE: kept in the wheel, unlike .exr)
 
 _F32 = np.float32
 _TAU = 2.0 * math.pi
@@ -962,8 +966,101 @@ def build_wind(out: Path, n_hairs: int, velocities: bool = True) -> Path:
     return path
 
 
+
+# ----------------------------------------------------------------------------------------------
+# lights: one light of every UsdLux kind on the hairball
+
+
+def write_sky(out: Path) -> Path:
+    """textures/sky_latlong.hdr (64x32 latlong, row 0 at +Y): a blue-to-haze sky, a dark ground and a
+    small bright sun 35 degrees up, so that the dome's median cut has a peak to find."""
+    import OpenImageIO as oiio
+
+    w, h = 64, 32
+    theta = np.pi * (np.arange(h) + 0.5) / h
+    phi = _TAU * (np.arange(w) + 0.5) / w - 0.5 * np.pi
+    st, ct = np.sin(theta)[:, None], np.cos(theta)[:, None]
+    d = np.stack([st * np.cos(phi)[None, :], np.broadcast_to(ct, (h, w)), st * np.sin(phi)[None, :]], axis=2)
+    up = np.clip(d[..., 1], 0.0, 1.0)[..., None]
+    sky = np.array([0.55, 0.7, 1.0]) * (0.4 + 0.6 * up) + np.array([0.35, 0.3, 0.25]) * (1.0 - up) ** 4
+    img = np.where(d[..., 1:2] > 0.0, sky, np.array([0.12, 0.1, 0.08]))
+    sun = _unit(0.6, math.sin(math.radians(35.0)), 0.5)
+    img = img + np.array([60.0, 55.0, 45.0]) * (d @ sun > math.cos(math.radians(6.0)))[..., None]
+    spec = oiio.ImageSpec(w, h, 3, oiio.FLOAT)
+    buf = oiio.ImageBuf(spec)
+    buf.set_pixels(oiio.ROI(), np.ascontiguousarray(img, _F32))
+    path = out / TEXTURE_DIR / SKY_HDR
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not buf.write(str(path)):
+        raise RuntimeError(f"cannot write {path}: {buf.geterror()}")
+    return path
+
+
+def _aimed(light, position, target=(0.0, 0.0, 0.0)):
+    light.AddTranslateOp().Set(Gf.Vec3d(*[float(x) for x in position]))
+    pitch, yaw = _aim(position, target)
+    light.AddRotateXYZOp().Set(Gf.Vec3f(pitch, yaw, 0.0))
+    return light
+
+
+def _every_light(stage, root: str):
+    UsdGeom.Scope.Define(stage, f"{root}/Lights")
+    key = UsdLux.DistantLight.Define(stage, f"{root}/Lights/Key")
+    key.CreateIntensityAttr(0.8)
+    key.CreateAngleAttr(1.0)
+    key.CreateEnableColorTemperatureAttr(True)
+    key.CreateColorTemperatureAttr(5500.0)
+    pitch, yaw = _aim((0, 0, 0), (0.5, -0.6, -0.62))
+    key.AddRotateXYZOp().Set(Gf.Vec3f(pitch, yaw, 0.0))
+    bulb = UsdLux.SphereLight.Define(stage, f"{root}/Lights/Bulb")
+    bulb.CreateRadiusAttr(1.5)
+    bulb.CreateNormalizeAttr(True)
+    bulb.CreateIntensityAttr(60.0)
+    bulb.CreateExposureAttr(1.0)
+    bulb.CreateColorAttr(Gf.Vec3f(1.0, 0.85, 0.6))
+    bulb.AddTranslateOp().Set(Gf.Vec3d(10.0, 8.0, 6.0))
+    panel = _aimed(UsdLux.RectLight.Define(stage, f"{root}/Lights/Panel"), (-12.0, 4.0, 10.0))
+    panel.CreateWidthAttr(8.0)
+    panel.CreateHeightAttr(4.0)
+    panel.CreateIntensityAttr(1.5)
+    panel.CreateColorAttr(Gf.Vec3f(0.8, 0.9, 1.0))
+    UsdLux.ShadowAPI.Apply(panel.GetPrim()).CreateShadowEnableAttr(False)
+    spot = _aimed(UsdLux.DiskLight.Define(stage, f"{root}/Lights/Spot"), (0.0, 14.0, -6.0))
+    spot.CreateRadiusAttr(2.0)
+    spot.CreateIntensityAttr(3.0)
+    tube = UsdLux.CylinderLight.Define(stage, f"{root}/Lights/Tube")
+    tube.CreateLengthAttr(10.0)
+    tube.CreateRadiusAttr(0.3)
+    tube.CreateIntensityAttr(4.0)
+    tube.CreateColorAttr(Gf.Vec3f(1.0, 0.5, 0.8))
+    tube.AddTranslateOp().Set(Gf.Vec3d(0.0, -10.0, 4.0))
+    sky = UsdLux.DomeLight.Define(stage, f"{root}/Lights/Sky")
+    sky.CreateTextureFileAttr(Sdf.AssetPath(f"./{TEXTURE_DIR}/{SKY_HDR}"))
+    sky.CreateTextureFormatAttr(UsdLux.Tokens.latlong)
+    sky.CreateIntensityAttr(0.2)
+    sky.AddRotateYOp().Set(30.0)
+
+
+def build_lights(out: Path) -> list[Path]:
+    geo_path, path = out / "hairball_geo.usdc", out / "lights.usda"
+    if not geo_path.exists():
+        build_hairball(out)
+    sky = write_sky(out)
+    with _NewStage(path) as stage:
+        root = "/hairball"
+        _stage_metadata(stage, "hairball", "The hairball (geometry in hairball_geo.usdc) under one light of every "
+                        "UsdLux kind: distant, sphere, rect (shadows off), disk, cylinder, textured dome. "
+                        "Units cm, Y up.")
+        _sublayer(stage, geo_path)
+        _camera(stage, f"{root}/Camera", eye=(22.0, 14.0, 36.0), target=(0.0, 0.0, 0.0), focus=44.0)
+        _every_light(stage, root)
+        _render_settings(stage, f"{root}/Camera", "lights.exr")
+        _apply_hair_api(stage, "/hairball/Hair", _hairball_types(stage, root))
+    return [path, sky]
+
+
 BUILDERS = {"hairball": build_hairball, "furball": build_furball, "longhair": build_longhair,
-            "hardcases": build_hardcases}
+            "hardcases": build_hardcases, "lights": build_lights}
 
 
 def main(argv=None) -> int:

@@ -2,7 +2,7 @@
 
 ``sync`` turns scene prims into what the core draws: hair prims into shaded
 screen-space ribbons (one C++ call per prim, all curves at once), meshes into
-projected, Lambert-shaded triangles, lights into camera-space parameters.
+projected, Lambert-shaded triangles, lights into camera-space light samples (render/lights.py).
 ``execute`` runs the raster/composite pass and returns the image buffers.
 """
 from __future__ import annotations
@@ -15,12 +15,12 @@ import numpy as np
 from hairusd import _core
 from hairusd.defaults import HAIR_TYPE, PLAIN_HAIR_COLOR, SELF_SHADOW_SCALE
 from hairusd.prims import HairPrim, LightPrim, MeshPrim
+from hairusd.render.lights import DOME, camera_space_lights, core_lights, direction_and_falloff
 from hairusd.render.skin_shadow import skin_self_shadow
 from hairusd.render.view import View
 from hairusd.scene.primvars import per_curve
 from hairusd.scene.validate import object_bounds, sample_rows, transform_width_scale
 
-LIGHT_CODES = {"distant": 0, "sphere": 1, "rect": 2, "disk": 3, "dome": 4, "cylinder": 1}
 # a prim's own shading, for curves without a hairtype: the schema's HairType fallbacks (the core takes
 # them from here: it has no defaults of its own)
 PRIM_SHADING = dict(diffuse=HAIR_TYPE.diffuse, specular=HAIR_TYPE.specular, exponent=HAIR_TYPE.specular_exponent,
@@ -56,36 +56,6 @@ class FrameResult:
     hair_id: np.ndarray
     transmittance: np.ndarray
     stats: dict = field(default_factory=dict)
-
-
-def camera_space_lights(lights: list[LightPrim], view: View) -> list[dict]:
-    w2c = view.world_to_camera
-    out = []
-    for light in lights:
-        if light.kind not in LIGHT_CODES:
-            continue
-        l2c = light.to_world @ w2c
-        axis = l2c[2, :3]  # the light's +Z: towards a distant light, against a rect/disk's emission
-        axis = axis / (np.linalg.norm(axis) or 1.0)
-        area = 1.0
-        if not light.normalize:
-            if light.kind in ("sphere", "cylinder"):
-                area = np.pi * light.radius ** 2
-            elif light.kind == "rect":
-                area = light.width * light.height
-            elif light.kind == "disk":
-                area = np.pi * light.radius ** 2
-        direction = axis if light.kind == "distant" else -axis  # rect/disk emit along -Z
-        out.append(dict(kind=LIGHT_CODES[light.kind], direction=[float(v) for v in direction],
-                        position=[float(v) for v in l2c[3, :3]],
-                        radiance=[float(v) for v in light.radiance], area=float(area), path=light.path))
-    return out
-
-
-def core_lights(lights: list[dict]) -> list[_core.Light]:
-    """camera_space_lights' records as the core's typed lights."""
-    return [_core.Light(kind=li["kind"], direction=li["direction"], position=li["position"], radiance=li["radiance"],
-                        area=li["area"]) for li in lights]
 
 
 def _resample(samples: int, to: int) -> np.ndarray:
@@ -274,14 +244,14 @@ class HairRenderDelegate:
         self._thin = []  # (curves, median width in pixels, prim path) of prims far below a pixel wide
 
     def sync_lights(self, lights: list[LightPrim], diagnostics=None) -> None:
-        self.lights = camera_space_lights(lights, self.view)
+        self.lights = camera_space_lights(lights, self.view.world_to_camera)
         if not self.lights:
             # a stage without lights would render black: a key over the camera's shoulder and a fill
             key = np.array([0.35, 0.6, 1.0]) / np.linalg.norm([0.35, 0.6, 1.0])
             self.lights = [dict(kind=0, direction=key.tolist(), position=[0.0, 0.0, 0.0], radiance=[1.0] * 3,
-                                area=1.0, path="(default key)"),
-                           dict(kind=4, direction=[0.0, 0.0, 1.0], position=[0.0, 0.0, 0.0], radiance=[0.15] * 3,
-                                area=1.0, path="(default fill)")]
+                                area=1.0, group=0, shadow=True, path="(default key)"),
+                           dict(kind=DOME, direction=[0.0, 0.0, 1.0], position=[0.0, 0.0, 0.0], radiance=[0.15] * 3,
+                                area=1.0, group=1, shadow=True, path="(default fill)")]
             if diagnostics is not None:
                 diagnostics.warn("the stage has no lights: using a default key light and fill")
 
@@ -384,19 +354,12 @@ class HairRenderDelegate:
             centre = (a + b + c) / 3.0
             base = np.asarray(mesh.display_color, np.float64)
             shade = np.zeros((len(tri), 3))
-            for li in self.lights:  # a handful of lights: vectorised over triangles
+            for li in self.lights:  # a few light samples: vectorised over triangles (meshes are unshadowed)
                 rad = np.asarray(li["radiance"])
-                if li["kind"] == 4:
+                if li["kind"] == DOME:
                     shade += rad * base
                     continue
-                if li["kind"] == 0:
-                    L = np.broadcast_to(np.asarray(li["direction"]), centre.shape)
-                    fall = np.ones(len(tri))
-                else:
-                    toL = np.asarray(li["position"]) - centre
-                    d2 = np.maximum((toL ** 2).sum(axis=1), 1e-12)
-                    L = toL / np.sqrt(d2)[:, None]
-                    fall = li["area"] / d2
+                L, fall = direction_and_falloff(li, centre)
                 ndl = np.abs((n * L).sum(axis=1))  # two-sided
                 shade += rad * base * (0.8 * ndl * fall)[:, None]  # diffuse albedo weight as hair's
             tris.append(t_proj.astype(np.float32))

@@ -30,7 +30,8 @@ import dataclasses
 
 import numpy as np
 
-from hairusd.render.delegate import LIGHT_CODES, FrameResult, HairRenderDelegate, RenderOptions
+from hairusd.render.delegate import FrameResult, HairRenderDelegate, RenderOptions
+from hairusd.render.lights import LIGHT_CODES
 from hairusd.render.view import View
 from hairusd.prims import HairPrim, LightPrim
 
@@ -83,7 +84,7 @@ def reference_lights(scene, view: View) -> list[LightPrim]:
     delegate = HairRenderDelegate(view)
     delegate.sync_lights([], scene.diagnostics)  # says once that the stage has no lights
     cam_to_world = np.linalg.inv(view.world_to_camera)
-    kinds = {code: kind for kind, code in LIGHT_CODES.items() if kind != "cylinder"}
+    kinds = {code: kind for kind, code in LIGHT_CODES.items()}
     out = []
     for li in delegate.lights:
         z = np.asarray(li["direction"], np.float64) @ cam_to_world[:3, :3]

@@ -486,7 +486,9 @@ class StageSceneIndex:
 
     @_reading
     def lights(self) -> list[LightPrim]:
-        return [read_light(p, self.time, self._xform_cache.GetLocalToWorldTransform(p)) for p in self._prims["light"]]
+        out = [read_light(p, self.time, self._xform_cache.GetLocalToWorldTransform(p), self.diagnostics)
+               for p in self._prims["light"]]
+        return [li for li in out if li is not None]
 
     @_reading
     def render_settings(self) -> list[RenderSettingsRecord]:
@@ -616,8 +618,43 @@ def read_camera(prim: Usd.Prim, time) -> CameraPrim:
     )
 
 
-def read_light(prim: Usd.Prim, time, to_world) -> LightPrim:
+_LIGHT_SIZES = {"sphere": ("inputs:radius",), "disk": ("inputs:radius",), "cylinder": ("inputs:radius", "inputs:length"),
+                "rect": ("inputs:width", "inputs:height"), "distant": ("inputs:angle",)}
+_DOME_FORMATS = ("automatic", "latlong")  # what render/lights.py samples; "automatic" reads as latlong
+
+
+def _light_texture(prim: Usd.Prim, time, diagnostics) -> tuple[str, str]:
+    """A dome's (texture path, format), or ("", format) with one warning when it cannot be used: the
+    light then falls back to a constant dome of its colour x intensity."""
+    attr = prim.GetAttribute("inputs:texture:file")
+    asset = attr.Get(time) if attr else None
+    fmt_attr = prim.GetAttribute("inputs:texture:format")
+    fmt = str((fmt_attr.Get(time) if fmt_attr else None) or "automatic")
+    if not asset or not asset.path:
+        return "", fmt
+    where = f"{_source_of(prim)}: {prim.GetPath()}"
+    path = asset.resolvedPath or ""
+    if not path or not os.path.isfile(path):
+        diagnostics.warn(f"{where}: dome texture '{asset.path}' not found; using a constant dome")
+        return "", fmt
+    if fmt not in _DOME_FORMATS:
+        diagnostics.warn(f"{where}: dome texture format '{fmt}' is not supported (latlong only); using a constant dome")
+        return "", fmt
+    import OpenImageIO as oiio
+
+    image = oiio.ImageInput.open(path)
+    if image is None:
+        oiio.geterror()  # taken: the warning below says it
+        diagnostics.warn(f"{where}: dome texture '{asset.path}' cannot be read as an image; using a constant dome")
+        return "", fmt
+    image.close()
+    return path, fmt
+
+
+def read_light(prim: Usd.Prim, time, to_world, diagnostics) -> LightPrim | None:
+    """One UsdLux light, or None (after one line naming file and prim) when its attributes cannot be drawn."""
     light = UsdLux.LightAPI(prim)
+    kind = _LIGHT_KINDS.get(prim.GetTypeName(), "other")
 
     def get(name, fallback):
         attr = prim.GetAttribute(name)
@@ -627,19 +664,29 @@ def read_light(prim: Usd.Prim, time, to_world) -> LightPrim:
     color = np.array(light.GetColorAttr().Get(time) or (1.0, 1.0, 1.0), np.float64)
     if light.GetEnableColorTemperatureAttr().Get(time):
         color = color * np.array(UsdLux.BlackbodyTemperatureAsRgb(light.GetColorTemperatureAttr().Get(time)))
-    shadow = prim.GetAttribute("inputs:shadow:enable")
-    texture = get("inputs:texture:file", None)
-    return LightPrim(
-        path=str(prim.GetPath()), kind=_LIGHT_KINDS.get(prim.GetTypeName(), "other"),
-        to_world=_matrix(to_world), color=tuple(float(c) for c in color),
+    record = LightPrim(
+        path=str(prim.GetPath()), kind=kind, to_world=_matrix(to_world), color=tuple(float(c) for c in color),
         intensity=float(light.GetIntensityAttr().Get(time) or 0.0),
         exposure=float(light.GetExposureAttr().Get(time) or 0.0),
         radius=float(get("inputs:radius", 0.5)), width=float(get("inputs:width", 1.0)),
-        height=float(get("inputs:height", 1.0)), angle=float(get("inputs:angle", 0.53)),
-        normalize=bool(light.GetNormalizeAttr().Get(time) or False),
-        shadow=bool(shadow.Get(time)) if shadow and shadow.HasAuthoredValue() else True,
-        texture=(texture.resolvedPath or texture.path) if texture else "",
+        height=float(get("inputs:height", 1.0)), length=float(get("inputs:length", 1.0)),
+        angle=float(get("inputs:angle", 0.53)), normalize=bool(light.GetNormalizeAttr().Get(time) or False),
+        treat_as_point=bool(get("treatAsPoint", False)), shadow=bool(get("inputs:shadow:enable", True)),
     )
+    where = f"{_source_of(prim)}: {prim.GetPath()}"
+    sizes = {name: float(get(name, 0.0)) for name in _LIGHT_SIZES.get(kind, ())}
+    bad = [f"{name} {v:g}" for name, v in sizes.items() if not (np.isfinite(v) and v >= 0.0)]
+    if not (np.isfinite(record.radiance).all() and np.isfinite(record.to_world).all()):
+        bad.append("colour, intensity, exposure or transform not finite")
+    if bad:
+        diagnostics.bad_prim(_source_of(prim), str(prim.GetPath()), f"{kind} light with {', '.join(bad)}")
+        return None
+    cone = get("inputs:shaping:cone:angle", 90.0)
+    if kind in ("sphere", "rect", "disk", "cylinder") and (float(cone) < 90.0 or float(get("inputs:shaping:focus", 0.0))):
+        diagnostics.note(f"{where}: shaping:cone / shaping:focus are not drawn: the light emits unshaped")
+    if kind == "dome":
+        record.texture, record.texture_format = _light_texture(prim, time, diagnostics)
+    return record
 
 
 def _vec(value, n, fallback):

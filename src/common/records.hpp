@@ -9,14 +9,18 @@
 
 namespace hairusd {
 
-enum class LightKind : int { Distant = 0, Sphere = 1, Rect = 2, Disk = 3, Dome = 4 };
+// One light sample (hairusd/render/lights.py turns each authored UsdLux light into a few): distant,
+// a point of a sphere/rect/disk/cylinder light's surface, or the dome's ambient term.
+enum class LightKind : int { Distant = 0, Sphere = 1, Rect = 2, Disk = 3, Dome = 4, Cylinder = 5 };
 
 struct LightParams {
     LightKind kind = LightKind::Distant;
-    Vec3 direction;  // distant: unit vector towards the light; rect/disk: emission axis
+    Vec3 direction;  // distant: unit vector towards the light; rect/disk: emission axis; cylinder: its axis
     Vec3 position;   // camera space
-    Vec3 radiance;   // colour * intensity * 2^exposure
-    float area = 1.f;  // sphere/rect/disk emitting area (for the solid angle)
+    Vec3 radiance;   // colour * intensity * 2^exposure (per unit area when normalized)
+    float area = 1.f;  // the sample's share of the emitter's projected area (for the solid angle)
+    int group = 0;   // which authored light the sample belongs to (0: the key light)
+    bool shadow = true;  // false: the light's inputs:shadow:enable is off (never attenuated)
 };
 
 // Tessellation (tessellate/ribbons.hpp), summed over the curves of one call.

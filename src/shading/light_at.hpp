@@ -3,6 +3,7 @@
 // LightParams. Inline: it sits inside the shading loops, which the compiler vectorises.
 #pragma once
 #include <algorithm>
+#include <cmath>
 
 #include "common/records.hpp"
 #include "common/vec3.hpp"
@@ -22,10 +23,14 @@ inline void light_at(const LightParams& Lp, float px, float py, float pz, float&
     const float d2 = std::max(dot(toL, toL), 1e-12f);
     const Vec3 L = normalize_or(toL, Vec3{0.f, 0.f, 1.f});
     lx = L.x, ly = L.y, lz = L.z;
-    falloff = Lp.area / d2;
-    const bool facing = Lp.kind == LightKind::Rect || Lp.kind == LightKind::Disk;  // one-sided emitters
-    const float cos_axis = std::max(0.f, -(lx * Lp.direction.x + ly * Lp.direction.y + lz * Lp.direction.z));
-    falloff *= facing ? cos_axis : 1.f;
+    // the emitter's projected area towards the point: rect/disk one-sided, cos to the -axis; cylinder
+    // (lateral surface) sin to its axis; sphere isotropic. The kind is the same for the whole loop.
+    const bool facing = Lp.kind == LightKind::Rect || Lp.kind == LightKind::Disk;
+    const bool tube = Lp.kind == LightKind::Cylinder;
+    const float c = lx * Lp.direction.x + ly * Lp.direction.y + lz * Lp.direction.z;
+    const float tube_sin = std::sqrt(std::max(0.f, 1.f - c * c));
+    const float projected = facing ? std::max(0.f, -c) : tube ? tube_sin : 1.f;
+    falloff = Lp.area / d2 * projected;
 }
 
 }  // namespace hairusd

@@ -152,7 +152,7 @@ void VertexBatch::shade(const Context& ctx) {
     bool key_done = false;
     for (const LightParams& Lp : *ctx.lights) {
         if (Lp.kind == LightKind::Dome) {  // ambient, occluded by the depth below the hair's surface
-            if (vol) {  // reference: the mean transmittance over the sphere
+            if (vol && Lp.shadow) {  // reference: the mean transmittance over the sphere
                 const std::vector<Vec3>& dirs = *ctx.dome_dirs;
                 for (size_t i = 0; i < n; ++i) {
                     float occ = 0.f;
@@ -161,12 +161,13 @@ void VertexBatch::shade(const Context& ctx) {
                     att[i] = occ / float(dirs.size());
                 }
             }
-            shade_dome(Lp.radiance, mode, in, n, att, r, g, b);
+            shade_dome(Lp.radiance, Lp.shadow ? mode : Attenuation::None, in, n, att, r, g, b);
             continue;
         }
         const bool is_key = !key_done;
         key_done = true;
-        if (vol) {  // reference: the optical depth through the strands towards the light
+        const Attenuation lmode = Lp.shadow ? mode : Attenuation::None;  // inputs:shadow:enable off: unshadowed
+        if (lmode == Attenuation::Given) {  // reference: the optical depth through the strands towards the light
             for (size_t i = 0; i < n; ++i) {
                 float lx, ly, lz, fall;
                 if (Lp.kind == LightKind::Distant) light_at<false>(Lp, in.px[i], in.py[i], in.pz[i], lx, ly, lz, fall);
@@ -174,8 +175,8 @@ void VertexBatch::shade(const Context& ctx) {
                 att[i] = std::exp(-density[i] * vol->optical_depth({in.px[i], in.py[i], in.pz[i]}, {lx, ly, lz}, ctx.volume_skip));
             }
         }
-        if (Lp.kind == LightKind::Distant) shade_light<false>(Lp, mode, in, n, att, r, g, b);
-        else shade_light<true>(Lp, mode, in, n, att, r, g, b);
+        if (Lp.kind == LightKind::Distant) shade_light<false>(Lp, lmode, in, n, att, r, g, b);
+        else shade_light<true>(Lp, lmode, in, n, att, r, g, b);
         if (is_key) std::copy(att, att + n, key);
     }
 }
