@@ -1047,15 +1047,16 @@ def build_lights(out: Path) -> list[Path]:
         build_hairball(out)
     sky = write_sky(out)
     with _NewStage(path) as stage:
-        root = "/hairball"
-        _stage_metadata(stage, "hairball", "The hairball (geometry in hairball_geo.usdc) under one light of every "
-                        "UsdLux kind: distant, sphere, rect (shadows off), disk, cylinder, textured dome. "
+        root = "/lights"
+        _stage_metadata(stage, "lights", "The hairball (referenced from hairball_geo.usdc) under one light of "
+                        "every UsdLux kind: distant, sphere, rect (shadows off), disk, cylinder, textured dome. "
                         "Units cm, Y up.")
-        _sublayer(stage, geo_path)
+        ball = UsdGeom.Xform.Define(stage, f"{root}/Hairball").GetPrim()
+        ball.GetReferences().AddReference("./" + geo_path.name, "/hairball")
         _camera(stage, f"{root}/Camera", eye=(22.0, 14.0, 36.0), target=(0.0, 0.0, 0.0), focus=44.0)
         _every_light(stage, root)
         _render_settings(stage, f"{root}/Camera", "lights.exr")
-        _apply_hair_api(stage, "/hairball/Hair", _hairball_types(stage, root))
+        _apply_hair_api(stage, f"{root}/Hairball/Hair", _hairball_types(stage, root))
     return [path, sky]
 
 
