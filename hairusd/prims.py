@@ -175,6 +175,9 @@ class LightPrim:
     shadow: bool = True  # inputs:shadow:enable
     texture: str = ""  # dome: resolved inputs:texture:file ("" without one)
     texture_format: str = "automatic"  # dome: inputs:texture:format
+    cone_angle: float | None = None  # ShapingAPI shaping:cone:angle in degrees where authored (None: unshaped)
+    cone_softness: float = 0.0  # shaping:cone:softness, clamped to [0, 1]
+    focus: float = 0.0  # shaping:focus (rect/disk), >= 0
 
     @property
     def radiance(self) -> np.ndarray:

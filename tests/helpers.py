@@ -66,12 +66,14 @@ def core_view(view):
     return _core.View(**view) if isinstance(view, dict) else view
 
 
+UNSHAPED = dict(group=0, shadow=True, cone_lo=-3.0, cone_scale=1.0, focus=0.0)  # a light sample's defaults
+
+
 def core_lights(lights):
-    """_core.Light records from dicts (kind, direction, position, radiance, area; group 0 and shadow on
-    unless given)."""
+    """_core.Light records from dicts (kind, direction, position, radiance, area; UNSHAPED's unless given)."""
     from hairusd import _core
 
-    return [li if isinstance(li, _core.Light) else _core.Light(**{"group": 0, "shadow": True, **li}) for li in lights]
+    return [li if isinstance(li, _core.Light) else _core.Light(**{**UNSHAPED, **li}) for li in lights]
 
 
 def hair_batch(points, counts, type_=0, basis=0, wrap=0, to_camera=None, shading=(0.8, 0.3, 60.0, 1, 1, 1, 1),

@@ -118,6 +118,27 @@ def test_exposure_doubles_and_colour_scales():
     assert irradiance(light("rect", exposure=-2.0), p)[0] == pytest.approx(irradiance(light("rect"), p)[0] / 4)
 
 
+def test_shaping_cone_cuts_and_softens_and_focus_narrows():
+    # a sphere at the origin shaped along its -Z: points 10 units away at angles off the axis
+    def at(deg):
+        a = math.radians(deg)
+        return [10.0 * math.sin(a), 0.0, -10.0 * math.cos(a)]
+
+    free = irradiance(light("sphere"), at(0.0))[0]
+    hard = light("sphere", cone_angle=30.0)
+    assert irradiance(hard, at(25.0))[0] == pytest.approx(free, rel=0.02)  # inside: unaltered (samples spread)
+    assert irradiance(hard, at(40.0))[0] == 0.0 and irradiance(hard, at(150.0))[0] == 0.0
+    soft = light("sphere", cone_angle=40.0, cone_softness=0.5)  # 1 inside 20 degrees, 0 beyond 40
+    e = [irradiance(soft, at(a))[0] for a in (10.0, 25.0, 30.0, 35.0, 45.0)]
+    assert e[0] == pytest.approx(free, rel=0.02) and e[-1] == 0.0 and e[0] > e[1] > e[2] > e[3] > 0.0
+    assert irradiance(light("sphere", cone_angle=90.0), at(100.0))[0] == 0.0  # an authored cone cuts a sphere
+    assert irradiance(light("sphere"), at(100.0))[0] == pytest.approx(free, rel=0.02)  # unshaped: everywhere
+    # focus: a rect's emission times |cos|^focus off its axis, far away (the samples' spread drops out)
+    far = [60.0 * math.sin(0.6), 0.0, -60.0 * math.cos(0.6)]
+    assert irradiance(light("rect", focus=4.0), far)[0] == pytest.approx(
+        irradiance(light("rect"), far)[0] * math.cos(0.6) ** 4, rel=2e-3)
+
+
 def test_distant_is_one_direction_towards_its_plus_z():
     m = np.eye(4)
     m[:3, :3] = [[1, 0, 0], [0, 0, 1], [0, -1, 0]]  # local +Z becomes world -Y
@@ -256,7 +277,9 @@ def test_the_cores_light_at_is_the_mirror_for_every_kind():
     point = np.array([0.4, -0.3, -6.0])
     t = np.array([0.6, 0.8, 0.0])
     for prim in (light("sphere", at=(1, 2, -2)), light("rect", at=(0, 1, -2), width=3.0), light("disk", at=(2, 0, -3)),
-                 light("cylinder", at=(-1, 1, -5), length=4.0), light("distant")):
+                 light("cylinder", at=(-1, 1, -5), length=4.0), light("distant"),
+                 light("sphere", at=(1, 2, -2), cone_angle=45.0, cone_softness=0.7),
+                 light("disk", at=(2, 0, -3), radius=2.0, focus=3.0, cone_angle=40.0, cone_softness=0.3)):
         samples = L.light_samples(prim, 0, np.eye(4))
         want = 0.0
         for s in samples:
@@ -301,6 +324,10 @@ def test_reader_takes_colour_temperature_exposure_shadow_and_the_shapes(tmp_path
         c = UsdLux.CylinderLight.Define(stage, "/L/Tube")
         c.CreateLengthAttr(4.0)
         UsdLux.ShadowAPI.Apply(c.GetPrim()).CreateShadowEnableAttr(False)
+        shaping = UsdLux.ShapingAPI.Apply(UsdLux.DiskLight.Define(stage, "/L/Spot").GetPrim())
+        shaping.CreateShapingConeAngleAttr(35.0)
+        shaping.CreateShapingConeSoftnessAttr(1.5)
+        shaping.CreateShapingFocusAttr(2.0)
         d = UsdLux.DomeLight.Define(stage, "/L/Sky")
         d.CreateTextureFormatAttr("latlong")
 
@@ -311,7 +338,9 @@ def test_reader_takes_colour_temperature_exposure_shadow_and_the_shapes(tmp_path
     np.testing.assert_allclose(bulb.color, want, rtol=1e-6)
     np.testing.assert_allclose(bulb.radiance, 2.0 * want, rtol=1e-6)
     assert bulb.treat_as_point and bulb.shadow
-    assert tube.length == 4.0 and not tube.shadow
+    assert tube.length == 4.0 and not tube.shadow and tube.cone_angle is None and tube.focus == 0.0
+    spot = got["/L/Spot"]
+    assert (spot.cone_angle, spot.cone_softness, spot.focus) == (35.0, 1.0, 2.0)  # softness clamped to 1
     assert got["/L/Sky"].texture == "" and got["/L/Sky"].texture_format == "latlong"
     assert diag.lines == []
 

@@ -13,7 +13,8 @@ the same on every run) and regenerable by this script:
 - ``longhair.usda``  (+ ``longhair_geo.usdc``): long clumped hair falling from the scalp of a head
   ellipsoid, plus a guide-purpose curves prim that readers must skip.
 - ``lights.usda``: the hairball's geometry (hairball_geo.usdc) under one light of every UsdLux kind:
-  distant (colour temperature), sphere (normalized, exposure), rect (shadows off), disk, cylinder and a
+  distant (colour temperature), sphere (normalized, exposure), rect (shadows off), disk (a shaping cone
+  and focus), cylinder and a
   dome with a latlong texture (``textures/sky_latlong.hdr``, rotated by the light's transform).
 - ``hardcases.usda``: every hard case of docs/design.md §7 as its own prim, named for its case; the
   deliberately invalid prims live under ``/hardcases/Bad``.
@@ -1028,6 +1029,10 @@ def _every_light(stage, root: str):
     spot = _aimed(UsdLux.DiskLight.Define(stage, f"{root}/Lights/Spot"), (0.0, 14.0, -6.0))
     spot.CreateRadiusAttr(2.0)
     spot.CreateIntensityAttr(3.0)
+    shaping = UsdLux.ShapingAPI.Apply(spot.GetPrim())
+    shaping.CreateShapingConeAngleAttr(25.0)
+    shaping.CreateShapingConeSoftnessAttr(0.4)
+    shaping.CreateShapingFocusAttr(1.0)
     tube = UsdLux.CylinderLight.Define(stage, f"{root}/Lights/Tube")
     tube.CreateLengthAttr(10.0)
     tube.CreateRadiusAttr(0.3)

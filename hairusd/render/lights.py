@@ -16,6 +16,8 @@ per group). The quantities follow UsdLux (OpenUSD's usdLux schema and its refere
   emitting along the light's -Z with the cosine at the emitter;
 - cylinder: AREA_SAMPLES points along its X axis, projected area 2 r l sin(angle to the axis) (the
   lateral surface; the caps are not counted);
+- shaping (ShapingAPI, sphere/rect/disk): the cone where its angle is authored, softened by
+  cone:softness, and rect/disk focus as |cos|^focus (the core's light_at; see ``shaping``);
 - distant: one direction, the light's +Z, L read as the illuminance it gives a surface facing it (the
   renderer's convention since its first light; angle does not scale it). One direction is enough for the
   ``angle`` (0.53 degrees by default): every shading lobe and shadow-map texel is far wider than the cone;
@@ -33,6 +35,7 @@ normal (tests/test_lights.py).
 from __future__ import annotations
 
 import functools
+import math
 import os
 
 import numpy as np
@@ -47,6 +50,7 @@ AREA_SAMPLES = 8  # per sphere / rect / disk / cylinder light
 DOME_SAMPLES = 16  # shadowed directions of a textured dome (a power of two: median cut halves regions)
 DOME_MAP_WIDTH = 256  # a dome texture is box-filtered down to at most this many columns before the cut
 SPHERE_SHELL = 0.5  # a sphere light's samples lie on a shell of this fraction of its radius
+CONE_HARD = 1e-6  # the cosine range of a hard cone edge (softness 0)
 
 
 def _unit(v) -> np.ndarray:
@@ -60,10 +64,23 @@ def _scales(m: np.ndarray) -> np.ndarray:
     return np.linalg.norm(m[:3, :3], axis=1)
 
 
+def shaping(light: LightPrim) -> tuple[float, float, float]:
+    """(cone_lo, cone_scale, focus) of the core's shaping: the cone is a smoothstep in the cosine c of
+    the angle off the emission axis, from cos(angle) (0) to cos(angle x (1 - softness)) (1): UsdLux's
+    smoothstep in the angle itself, taken in its cosine (the same ends, the same hard cut at softness
+    0); focus multiplies by |c|^focus. Unshaped: (-3, 1, 0), i.e. 1 everywhere."""
+    if light.cone_angle is None:
+        return -3.0, 1.0, float(light.focus)
+    lo = math.cos(math.radians(light.cone_angle))
+    hi = math.cos(math.radians(light.cone_angle * (1.0 - light.cone_softness)))
+    return lo, 1.0 / max(hi - lo, CONE_HARD), float(light.focus)
+
+
 def _sample(kind: int, direction, position, radiance, area: float, group: int, light: LightPrim) -> dict:
+    cone_lo, cone_scale, focus = shaping(light) if kind in (SPHERE, RECT, DISK) else (-3.0, 1.0, 0.0)
     return dict(kind=kind, direction=[float(v) for v in direction], position=[float(v) for v in position],
                 radiance=[float(v) for v in radiance], area=float(area), group=int(group), shadow=bool(light.shadow),
-                path=light.path)
+                cone_lo=cone_lo, cone_scale=cone_scale, focus=focus, path=light.path)
 
 
 def _rect_points(width: float, height: float) -> np.ndarray:
@@ -107,8 +124,8 @@ def emitter_samples(light: LightPrim) -> tuple[int, np.ndarray, np.ndarray, floa
         r = light.radius * float(np.cbrt(abs(sx * sy * sz)))  # a non-uniform scale reads as its mean
         area = 0.25 if light.normalize else np.pi * r * r  # projected pi r^2 over the surface 4 pi r^2
         if light.treat_as_point:
-            return SPHERE, np.zeros((1, 3)), np.array([0.0, 0.0, 1.0]), area
-        return SPHERE, _sphere_points(light.radius), np.array([0.0, 0.0, 1.0]), area / n
+            return SPHERE, np.zeros((1, 3)), np.array([0.0, 0.0, -1.0]), area
+        return SPHERE, _sphere_points(light.radius), np.array([0.0, 0.0, -1.0]), area / n
     if light.kind == "rect":
         area = 1.0 if light.normalize else light.width * light.height * sx * sy
         return RECT, _rect_points(light.width, light.height), np.array([0.0, 0.0, -1.0]), area / n
@@ -258,7 +275,9 @@ def camera_space_lights(lights: list[LightPrim], to_camera: np.ndarray) -> list[
 def core_lights(lights: list[dict]) -> list[_core.Light]:
     """camera_space_lights' records as the core's typed lights."""
     return [_core.Light(kind=li["kind"], direction=li["direction"], position=li["position"], radiance=li["radiance"],
-                        area=li["area"], group=li.get("group", 0), shadow=li.get("shadow", True)) for li in lights]
+                        area=li["area"], group=li.get("group", 0), shadow=li.get("shadow", True),
+                        cone_lo=li.get("cone_lo", -3.0), cone_scale=li.get("cone_scale", 1.0),
+                        focus=li.get("focus", 0.0)) for li in lights]
 
 
 def direction_and_falloff(sample: dict, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -271,8 +290,12 @@ def direction_and_falloff(sample: dict, points: np.ndarray) -> tuple[np.ndarray,
     d2 = np.maximum((to_light ** 2).sum(axis=1), 1e-12)
     L = to_light / np.sqrt(d2)[:, None]
     fall = sample["area"] / d2
+    c = -(L @ axis)  # the cosine off the emission axis
     if sample["kind"] in (RECT, DISK):
-        fall = fall * np.maximum(0.0, -(L @ axis))
+        fall = fall * np.maximum(0.0, c)
     elif sample["kind"] == CYLINDER:
-        fall = fall * np.sqrt(np.maximum(0.0, 1.0 - (L @ axis) ** 2))
-    return L, fall
+        fall = fall * np.sqrt(np.maximum(0.0, 1.0 - c * c))
+    t = np.clip((c - sample.get("cone_lo", -3.0)) * sample.get("cone_scale", 1.0), 0.0, 1.0)
+    focus = sample.get("focus", 0.0)
+    shaped = t * t * (3.0 - 2.0 * t) * (np.maximum(np.abs(c), 1e-30) ** focus if focus > 0 else 1.0)
+    return L, fall * shaped

@@ -651,6 +651,32 @@ def _light_texture(prim: Usd.Prim, time, diagnostics) -> tuple[str, str]:
     return path, fmt
 
 
+def _read_shaping(prim: Usd.Prim, time, record: LightPrim, where: str, diagnostics) -> None:
+    """ShapingAPI's cone (where its angle is authored) and focus into the record; what is not drawn is
+    noted once (cylinder shaping, sphere focus, a focus tint)."""
+    angle = prim.GetAttribute("inputs:shaping:cone:angle")
+    softness, focus = prim.GetAttribute("inputs:shaping:cone:softness"), prim.GetAttribute("inputs:shaping:focus")
+    tint = prim.GetAttribute("inputs:shaping:focusTint")
+    cone = float(angle.Get(time)) if angle and angle.HasAuthoredValue() and angle.Get(time) is not None else None
+    soft = float(softness.Get(time) or 0.0) if softness else 0.0
+    f = float(focus.Get(time) or 0.0) if focus else 0.0
+    if record.kind not in ("sphere", "rect", "disk", "cylinder"):
+        return
+    undrawn = []
+    if record.kind == "cylinder" and (cone is not None or f > 0.0):
+        undrawn.append("a cylinder's shaping")
+    if record.kind == "sphere" and f > 0.0:
+        undrawn.append("a sphere's shaping:focus")
+    if f > 0.0 and tint and tint.HasAuthoredValue() and any(tint.Get(time) or ()):
+        undrawn.append("shaping:focusTint")
+    if undrawn:
+        diagnostics.note(f"{where}: {', '.join(undrawn)} not drawn")
+    if record.kind != "cylinder" and cone is not None and np.isfinite(cone) and np.isfinite(soft):
+        record.cone_angle, record.cone_softness = min(max(cone, 0.0), 180.0), min(max(soft, 0.0), 1.0)
+    if record.kind in ("rect", "disk") and np.isfinite(f):
+        record.focus = max(f, 0.0)
+
+
 def read_light(prim: Usd.Prim, time, to_world, diagnostics) -> LightPrim | None:
     """One UsdLux light, or None (after one line naming file and prim) when its attributes cannot be drawn."""
     light = UsdLux.LightAPI(prim)
@@ -681,9 +707,7 @@ def read_light(prim: Usd.Prim, time, to_world, diagnostics) -> LightPrim | None:
     if bad:
         diagnostics.bad_prim(_source_of(prim), str(prim.GetPath()), f"{kind} light with {', '.join(bad)}")
         return None
-    cone = get("inputs:shaping:cone:angle", 90.0)
-    if kind in ("sphere", "rect", "disk", "cylinder") and (float(cone) < 90.0 or float(get("inputs:shaping:focus", 0.0))):
-        diagnostics.note(f"{where}: shaping:cone / shaping:focus are not drawn: the light emits unshaped")
+    _read_shaping(prim, time, record, where, diagnostics)
     if kind == "dome":
         record.texture, record.texture_format = _light_texture(prim, time, diagnostics)
     return record

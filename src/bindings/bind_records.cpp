@@ -44,19 +44,25 @@ void bind_light(nb::module_& m) {
     nb::class_<LightParams>(m, "Light", "One light sample in camera space: kind 0 distant, 1 sphere, 2 rect, 3 disk, "
                                         "4 dome, 5 cylinder; group: the authored light it belongs to (0: the key).")
         .def("__init__", [](LightParams* l, int kind, std::array<float, 3> direction, std::array<float, 3> position,
-                            std::array<float, 3> radiance, float area, int group, bool shadow) {
+                            std::array<float, 3> radiance, float area, int group, bool shadow, float cone_lo,
+                            float cone_scale, float focus) {
             require(kind >= 0 && kind <= 5, "Light: kind must be 0 (distant) .. 5 (cylinder), not " + std::to_string(kind));
             require(group >= 0, "Light: group must be >= 0, not " + std::to_string(group));
-            new (l) LightParams{LightKind(kind), vec3(direction), vec3(position), vec3(radiance), area, group, shadow};
+            require(focus >= 0.f && cone_scale > 0.f, "Light: focus must be >= 0 and cone_scale > 0");
+            new (l) LightParams{LightKind(kind), vec3(direction), vec3(position), vec3(radiance), area, group, shadow,
+                                cone_lo, cone_scale, focus};
         }, nb::arg("kind"), nb::arg("direction"), nb::arg("position"), nb::arg("radiance"), nb::arg("area"),
-           nb::arg("group"), nb::arg("shadow"))
+           nb::arg("group"), nb::arg("shadow"), nb::arg("cone_lo"), nb::arg("cone_scale"), nb::arg("focus"))
         .def_prop_ro("kind", [](const LightParams& l) { return int(l.kind); })
         .def_prop_ro("direction", [](const LightParams& l) { return arr3(l.direction); })
         .def_prop_ro("position", [](const LightParams& l) { return arr3(l.position); })
         .def_prop_ro("radiance", [](const LightParams& l) { return arr3(l.radiance); })
         .def_ro("area", &LightParams::area)
         .def_ro("group", &LightParams::group)
-        .def_ro("shadow", &LightParams::shadow);
+        .def_ro("shadow", &LightParams::shadow)
+        .def_ro("cone_lo", &LightParams::cone_lo)
+        .def_ro("cone_scale", &LightParams::cone_scale)
+        .def_ro("focus", &LightParams::focus);
 }
 
 void bind_options(nb::module_& m) {

@@ -21,6 +21,10 @@ struct LightParams {
     float area = 1.f;  // the sample's share of the emitter's projected area (for the solid angle)
     int group = 0;   // which authored light the sample belongs to (0: the key light)
     bool shadow = true;  // false: the light's inputs:shadow:enable is off (never attenuated)
+    // shaping (UsdLux ShapingAPI) of sphere/rect/disk samples, in the cosine c between the emission
+    // axis (direction) and the emission towards the point: the cone's smoothstep of
+    // (c - cone_lo) * cone_scale (unshaped: -3, 1, i.e. 1 everywhere), times |c|^focus for rect/disk
+    float cone_lo = -3.f, cone_scale = 1.f, focus = 0.f;
 };
 
 // Tessellation (tessellate/ribbons.hpp), summed over the curves of one call.
