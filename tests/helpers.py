@@ -66,14 +66,13 @@ def core_view(view):
     return _core.View(**view) if isinstance(view, dict) else view
 
 
-UNSHAPED = dict(group=0, shadow=True, cone_lo=-3.0, cone_scale=1.0, focus=0.0)  # a light sample's defaults
-
-
 def core_lights(lights):
-    """_core.Light records from dicts (kind, direction, position, radiance, area; UNSHAPED's unless given)."""
+    """_core.Light records from dicts (kind, direction, position, radiance, area; the rest lights.py's
+    SAMPLE_DEFAULTS unless given)."""
     from hairusd import _core
+    from hairusd.render.lights import SAMPLE_DEFAULTS
 
-    return [li if isinstance(li, _core.Light) else _core.Light(**{**UNSHAPED, **li}) for li in lights]
+    return [li if isinstance(li, _core.Light) else _core.Light(**{**SAMPLE_DEFAULTS, **li}) for li in lights]
 
 
 def hair_batch(points, counts, type_=0, basis=0, wrap=0, to_camera=None, shading=(0.8, 0.3, 60.0, 1, 1, 1, 1),

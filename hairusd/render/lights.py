@@ -51,6 +51,10 @@ DOME_SAMPLES = 16  # shadowed directions of a textured dome (a power of two: med
 DOME_MAP_WIDTH = 256  # a dome texture is box-filtered down to at most this many columns before the cut
 SPHERE_SHELL = 0.5  # a sphere light's samples lie on a shell of this fraction of its radius
 CONE_HARD = 1e-6  # the cosine range of a hard cone edge (softness 0)
+# an unshaped sample's shaping (the core's smoothstep of (c + 3) x 1 is 1 for every cosine c) and the
+# rest of a sample's fields where a caller's record leaves them out
+UNSHAPED = dict(cone_lo=-3.0, cone_scale=1.0, focus=0.0)
+SAMPLE_DEFAULTS = dict(group=0, shadow=True, **UNSHAPED)
 
 
 def _unit(v) -> np.ndarray:
@@ -70,14 +74,14 @@ def shaping(light: LightPrim) -> tuple[float, float, float]:
     smoothstep in the angle itself, taken in its cosine (the same ends, the same hard cut at softness
     0); focus multiplies by |c|^focus. Unshaped: (-3, 1, 0), i.e. 1 everywhere."""
     if light.cone_angle is None:
-        return -3.0, 1.0, float(light.focus)
+        return UNSHAPED["cone_lo"], UNSHAPED["cone_scale"], float(light.focus)
     lo = math.cos(math.radians(light.cone_angle))
     hi = math.cos(math.radians(light.cone_angle * (1.0 - light.cone_softness)))
     return lo, 1.0 / max(hi - lo, CONE_HARD), float(light.focus)
 
 
 def _sample(kind: int, direction, position, radiance, area: float, group: int, light: LightPrim) -> dict:
-    cone_lo, cone_scale, focus = shaping(light) if kind in (SPHERE, RECT, DISK) else (-3.0, 1.0, 0.0)
+    cone_lo, cone_scale, focus = shaping(light) if kind in (SPHERE, RECT, DISK) else tuple(UNSHAPED.values())
     return dict(kind=kind, direction=[float(v) for v in direction], position=[float(v) for v in position],
                 radiance=[float(v) for v in radiance], area=float(area), group=int(group), shadow=bool(light.shadow),
                 cone_lo=cone_lo, cone_scale=cone_scale, focus=focus, path=light.path)
@@ -274,10 +278,8 @@ def camera_space_lights(lights: list[LightPrim], to_camera: np.ndarray) -> list[
 
 def core_lights(lights: list[dict]) -> list[_core.Light]:
     """camera_space_lights' records as the core's typed lights."""
-    return [_core.Light(kind=li["kind"], direction=li["direction"], position=li["position"], radiance=li["radiance"],
-                        area=li["area"], group=li.get("group", 0), shadow=li.get("shadow", True),
-                        cone_lo=li.get("cone_lo", -3.0), cone_scale=li.get("cone_scale", 1.0),
-                        focus=li.get("focus", 0.0)) for li in lights]
+    fields = ("kind", "direction", "position", "radiance", "area", *SAMPLE_DEFAULTS)
+    return [_core.Light(**{k: v for k, v in {**SAMPLE_DEFAULTS, **li}.items() if k in fields}) for li in lights]
 
 
 def direction_and_falloff(sample: dict, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -295,7 +297,8 @@ def direction_and_falloff(sample: dict, points: np.ndarray) -> tuple[np.ndarray,
         fall = fall * np.maximum(0.0, c)
     elif sample["kind"] == CYLINDER:
         fall = fall * np.sqrt(np.maximum(0.0, 1.0 - c * c))
-    t = np.clip((c - sample.get("cone_lo", -3.0)) * sample.get("cone_scale", 1.0), 0.0, 1.0)
-    focus = sample.get("focus", 0.0)
+    shape = {**UNSHAPED, **sample}
+    t = np.clip((c - shape["cone_lo"]) * shape["cone_scale"], 0.0, 1.0)
+    focus = shape["focus"]
     shaped = t * t * (3.0 - 2.0 * t) * (np.maximum(np.abs(c), 1e-30) ** focus if focus > 0 else 1.0)
     return L, fall * shaped
