@@ -169,13 +169,19 @@ class LightPrim:
     color: tuple[float, float, float]
     intensity: float
     exposure: float
-    radius: float = 0.5
-    width: float = 1.0
-    height: float = 1.0
-    angle: float = 0.53
-    normalize: bool = False
-    shadow: bool = True
-    texture: str = ""
+    radius: float = 0.5  # sphere, disk, cylinder
+    width: float = 1.0  # rect
+    height: float = 1.0  # rect
+    length: float = 1.0  # cylinder, along its X axis
+    angle: float = 0.53  # distant: angular diameter in degrees
+    normalize: bool = False  # divide the emission by the world-space surface area
+    treat_as_point: bool = False  # sphere: draw as a point of the same power
+    shadow: bool = True  # inputs:shadow:enable
+    texture: str = ""  # dome: resolved inputs:texture:file ("" without one)
+    texture_format: str = "automatic"  # dome: inputs:texture:format
+    cone_angle: float | None = None  # ShapingAPI shaping:cone:angle in degrees where authored (None: unshaped)
+    cone_softness: float = 0.0  # shaping:cone:softness, clamped to [0, 1]
+    focus: float = 0.0  # shaping:focus (rect/disk), >= 0
 
     @property
     def radiance(self) -> np.ndarray:

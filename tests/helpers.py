@@ -67,10 +67,12 @@ def core_view(view):
 
 
 def core_lights(lights):
-    """_core.Light records from dicts (kind, direction, position, radiance, area)."""
+    """_core.Light records from dicts (kind, direction, position, radiance, area; the rest lights.py's
+    SAMPLE_DEFAULTS unless given)."""
     from hairusd import _core
+    from hairusd.render.lights import SAMPLE_DEFAULTS
 
-    return [li if isinstance(li, _core.Light) else _core.Light(**li) for li in lights]
+    return [li if isinstance(li, _core.Light) else _core.Light(**{**SAMPLE_DEFAULTS, **li}) for li in lights]
 
 
 def hair_batch(points, counts, type_=0, basis=0, wrap=0, to_camera=None, shading=(0.8, 0.3, 60.0, 1, 1, 1, 1),
