@@ -42,7 +42,8 @@ void bind_view(nb::module_& m) {
 
 void bind_light(nb::module_& m) {
     nb::class_<LightParams>(m, "Light", "One light sample in camera space: kind 0 distant, 1 sphere, 2 rect, 3 disk, "
-                                        "4 dome, 5 cylinder; group: the authored light it belongs to (0: the key).")
+                                        "4 dome, 5 cylinder; group: the authored light it belongs to (0: the key); the shaping fields\n"
+                                        "default to an unshaped light (records.hpp).")
         .def("__init__", [](LightParams* l, int kind, std::array<float, 3> direction, std::array<float, 3> position,
                             std::array<float, 3> radiance, float area, int group, bool shadow, float cone_lo,
                             float cone_scale, float focus) {
@@ -52,7 +53,9 @@ void bind_light(nb::module_& m) {
             new (l) LightParams{LightKind(kind), vec3(direction), vec3(position), vec3(radiance), area, group, shadow,
                                 cone_lo, cone_scale, focus};
         }, nb::arg("kind"), nb::arg("direction"), nb::arg("position"), nb::arg("radiance"), nb::arg("area"),
-           nb::arg("group"), nb::arg("shadow"), nb::arg("cone_lo"), nb::arg("cone_scale"), nb::arg("focus"))
+           nb::arg("group") = LightParams{}.group, nb::arg("shadow") = LightParams{}.shadow,
+           nb::arg("cone_lo") = LightParams{}.cone_lo, nb::arg("cone_scale") = LightParams{}.cone_scale,
+           nb::arg("focus") = LightParams{}.focus)
         .def_prop_ro("kind", [](const LightParams& l) { return int(l.kind); })
         .def_prop_ro("direction", [](const LightParams& l) { return arr3(l.direction); })
         .def_prop_ro("position", [](const LightParams& l) { return arr3(l.position); })
