@@ -146,6 +146,12 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--frames", type=_frames, metavar="A:B[xSTEP]",
                    help="render frames A..B (every STEP-th), one image each, as Dask tasks: name them with "
                         "-o out.####.exr, out.%%04d.exr or out.$F4.exr (else .#### is added)")
+    blur = p.add_mutually_exclusive_group()
+    blur.add_argument("--shutter", type=float, nargs=2, metavar=("OPEN", "CLOSE"),
+                      help="motion blur over OPEN..CLOSE, in time codes relative to the frame (default: the "
+                           "camera's shutter:open and shutter:close; 0 0 renders the frame's instant)")
+    blur.add_argument("--no-motion-blur", action="store_true",
+                      help="render the frame's instant, whatever the camera's shutter")
     p.add_argument("--float", action="store_true", help="32-bit float EXR instead of half")
     p.add_argument("--json-stats", metavar="FILE",
                    help="write the render's figures (hairs drawn and dropped, segments, timings) as JSON to FILE")

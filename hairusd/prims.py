@@ -113,6 +113,12 @@ class HairPrim:
     # set by the render-time scene filters (clip, cull, LOD); None = every hair at full weight
     curve_weight: np.ndarray | None = None  # (C,) float32 opacity weight in [0, 1], 0 = dropped
     curve_width_scale: np.ndarray | None = None  # (C,) float32 width multiplier
+    # motion: the reader sets ``animated`` where the points may move (time samples, velocities) or the
+    # transform may vary; render.motion fills the keys for a frame's shutter where the prim moves in it
+    animated: bool = False
+    motion_times: np.ndarray | None = None  # (M,) float32 shutter fractions, increasing, 0 open .. 1 close
+    motion_points: np.ndarray | None = None  # (M, N, 3) float32 object space, at those times
+    motion_to_world: np.ndarray | None = None  # (M, 4, 4) float64
 
     @property
     def codes(self) -> tuple[int, int, int]:
@@ -155,6 +161,8 @@ class CameraPrim:
     horizontal_aperture_offset: float = 0.0
     vertical_aperture_offset: float = 0.0
     clipping_range: tuple[float, float] = (1.0, 1.0e6)
+    shutter_open: float = 0.0  # time codes relative to the frame (USD's fallbacks: 0, 0 = no motion blur)
+    shutter_close: float = 0.0
 
 
 @dataclass
@@ -201,3 +209,4 @@ class RenderSettingsRecord:
     included_purposes: list[str]
     products: list[RenderProductRecord]
     is_stage_default: bool = False
+    disable_motion_blur: bool = False

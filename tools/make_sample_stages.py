@@ -24,7 +24,9 @@ scene, the HairTypes and the HairAPI opinions.
     python tools/make_sample_stages.py [--out DIR] [--only NAME ...]
     python tools/make_sample_stages.py --only furball --hairs 1000000   # bench_furball_1000000.usdc
 
-``--hairs N`` writes a single-file benchmark stage ``bench_<name>_<N>.usdc`` (N hairs x 16 points)
+``--motion --out DIR`` writes the motion-blur stages ``motion_points``, ``motion_xform`` and
+``motion_velocities`` (.usdc: the hairball's strands deforming, under a moving transform, with velocities
+and accelerations; tools/motion_blur_error.py renders them). ``--hairs N`` writes a single-file benchmark stage ``bench_<name>_<N>.usdc`` (N hairs x 16 points)
 for furball and/or hairball instead of the sample stages.
 """
 from __future__ import annotations
@@ -962,6 +964,75 @@ def build_wind(out: Path, n_hairs: int, velocities: bool = True) -> Path:
     return path
 
 
+# ----------------------------------------------------------------------------------------------
+# motion-blur stages: the hairball's strands moving fast within the shutter, three ways
+
+MOTION_KINDS = ("points", "xform", "velocities")
+MOTION_SHUTTER = (-0.25, 0.25)  # the cameras' shutter: 180 degrees, centred on the frame
+MOTION_FRAME = 1.0  # the frame the error table renders
+MOTION_SPIN = 0.33  # radians per frame about +y (velocities), the transform's rotation (xform)
+MOTION_RESOLUTION = (320, 240)
+
+
+def _swing(pts: np.ndarray, frame: float) -> np.ndarray:
+    """The points stage's deformation: each strand swings along x, more towards the tip, in a wave
+    that travels across the ball."""
+    n, p = pts.shape[:2]
+    along = (np.arange(p) / (p - 1))[None, :, None] ** 2
+    phase = 0.4 * pts[:, :1, 1:2]
+    sway = 4.0 * np.sin(1.3 * frame + phase)  # about 5 units per frame at the tips
+    return (pts + along * sway * np.array([1.0, 0.0, 0.3])).astype(_F32)
+
+
+def build_motion(out: Path, kind: str, n_hairs: int = 1500, n_points: int = 12) -> Path:
+    """motion_<kind>.usdc: the hairball's strands (n_hairs x n_points, catmullRom) moving fast at frame 1,
+    camera shutter -0.25..0.25: ``points`` deforming (time samples every half frame, 0..2), ``xform`` a
+    moving transform (translate and rotate sampled each frame) over static points, ``velocities`` one
+    points sample with velocities and accelerations of a spin about +y."""
+    rng = np.random.default_rng(SEEDS["hairball"])
+    pts, widths, uv = hairball_hair(rng, n_hairs, n_points)
+    pts = pts.reshape(n_hairs, n_points, 3)
+    path = out / f"motion_{kind}.usdc"
+    with _NewStage(path) as stage:
+        root = "/hairball"
+        _stage_metadata(stage, "hairball", f"Motion-blur test stage ({kind}): {n_hairs} hairball strands moving "
+                        f"fast at frame {MOTION_FRAME:g}, camera shutter {MOTION_SHUTTER[0]:g}..{MOTION_SHUTTER[1]:g}.")
+        stage.SetStartTimeCode(0.0)
+        stage.SetEndTimeCode(2.0)
+        stage.SetTimeCodesPerSecond(24.0)
+        stage.SetFramesPerSecond(24.0)
+        _ellipsoid_mesh(stage, f"{root}/Ball", (HAIRBALL_RADIUS,) * 3, n_lon=32, n_lat=16, color=(0.3, 0.22, 0.16))
+        hair = UsdGeom.Xform.Define(stage, f"{root}/Groom")
+        c = _curves(stage, f"{root}/Groom/Hair", pts.reshape(-1, 3), np.full(n_hairs, n_points), widths.reshape(-1),
+                    basis="catmullRom", wrap="pinned", color=(0.42, 0.27, 0.15), extent=False)
+        if kind == "points":
+            c.GetPointsAttr().Clear()
+            for frame in np.arange(0.0, 2.01, 0.5):
+                c.GetPointsAttr().Set(_v3(_swing(pts, float(frame)).reshape(-1, 3)), float(frame))
+        elif kind == "xform":
+            move, turn = hair.AddTranslateOp(), hair.AddRotateYOp()
+            for frame in (0.0, 1.0, 2.0):
+                move.Set(Gf.Vec3d(4.0 * (frame - MOTION_FRAME), 0.0, 0.0), frame)
+                turn.Set(math.degrees(MOTION_SPIN) * (frame - MOTION_FRAME), frame)
+        else:  # a spin about +y: v = w x p, a = w x (w x p), per second
+            w = np.array([0.0, MOTION_SPIN * 24.0, 0.0])
+            p = pts.reshape(-1, 3).astype(np.float64)
+            v = np.cross(w, p)
+            # at the frame, as the points: UsdGeom extrapolates from a points sample with the velocities
+            # of the same time
+            c.GetPointsAttr().Clear()
+            c.GetPointsAttr().Set(_v3(pts.reshape(-1, 3)), MOTION_FRAME)
+            c.GetVelocitiesAttr().Set(_v3(v.astype(_F32)), MOTION_FRAME)
+            c.GetAccelerationsAttr().Set(_v3(np.cross(w, v).astype(_F32)), MOTION_FRAME)
+        _camera(stage, f"{root}/Camera", eye=(22.0, 14.0, 36.0), target=(0.0, 0.0, 0.0), focus=44.0)
+        cam = UsdGeom.Camera(stage.GetPrimAtPath(f"{root}/Camera"))
+        cam.CreateShutterOpenAttr(MOTION_SHUTTER[0])
+        cam.CreateShutterCloseAttr(MOTION_SHUTTER[1])
+        _lights(stage, root, key_dir=(0.5, -0.6, -0.62))
+        _render_settings(stage, f"{root}/Camera", f"motion_{kind}.exr", resolution=MOTION_RESOLUTION)
+    return path
+
+
 BUILDERS = {"hairball": build_hairball, "furball": build_furball, "longhair": build_longhair,
             "hardcases": build_hardcases}
 
@@ -978,10 +1049,18 @@ def main(argv=None) -> int:
     ap.add_argument("--wind", type=int, metavar="N",
                     help="write the animated stage furball_wind_<N>.usdc (N furball hairs in wind, frames 1-24, "
                     "with velocities) instead of the sample stages")
+    ap.add_argument("--motion", action="store_true",
+                    help="write the motion-blur stages motion_points/_xform/_velocities.usdc (the hairball's strands "
+                    "deforming, under a moving transform, with velocities) into --out instead of the sample stages")
     ap.add_argument("-q", "--quiet", action="store_true", help="print nothing")
     args = ap.parse_args(argv)
     out = args.out.resolve()
     say = (lambda *a: None) if args.quiet else print
+    if args.motion:
+        for kind in MOTION_KINDS:
+            path = build_motion(out, kind)
+            say(f"{path}: {path.stat().st_size / 2**20:.1f} MiB")
+        return 0
     if args.wind is not None:
         if args.wind < 1:
             ap.error("--wind N needs N >= 1")

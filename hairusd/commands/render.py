@@ -24,6 +24,7 @@ from hairusd.io import atomic
 from hairusd.io.images import render_outputs, write_images
 from hairusd.render.delegate import RenderOptions
 from hairusd.render.frame import RunMessages, render_frame
+from hairusd.render.motion import check_shutter
 from hairusd.sample import default_stage_path
 from hairusd.scene.filters import FilterSettings
 from hairusd.stage.reader import open_stage
@@ -61,6 +62,10 @@ def render_options(args) -> RenderOptions:
         if not tolerance > 0.0:
             raise InputError(f"--tolerance {tolerance:g}: must be a positive number of pixels")
         options.tolerance_px = float(tolerance)
+    shutter = getattr(args, "shutter", None)
+    if shutter is not None:
+        options.shutter = check_shutter(*shutter)
+    options.motion_blur = not getattr(args, "no_motion_blur", False)
     return options
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from hairusd.errors import Diagnostics, InputError
 from hairusd.render.delegate import FrameResult, HairRenderDelegate, RenderOptions
 from hairusd.render.delegate import hairtype_tables as build_hairtype_tables
+from hairusd.render.motion import attach_motion
 from hairusd.render.reference import REFERENCE_SPP, reference_options, render_reference
 from hairusd.render.view import View, resolve_view
 from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
@@ -193,6 +194,7 @@ def render_frame(stage, time_code=None, *, camera=None, settings=None, resolutio
     if not hair:
         diagnostics.warn(f"{scene.stage_path}: no renderable hair; the image shows meshes only")
     scene = apply_filters(scene, diagnostics, view, filters, options)
+    attach_motion(scene, view, options, diagnostics)  # motion blur: each prim's motion over the shutter
     # the hairtype tables do not need the filters: they are built on a thread while the filters'
     # core calls run without the GIL, and render_scene takes them
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:

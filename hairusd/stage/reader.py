@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from pxr import Sdf, Tf, Usd, UsdGeom, UsdLux, UsdRender
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdLux, UsdRender
 
 import hairusd  # noqa: F401  (registers the schema before any stage opens)
 from hairusd import defaults, tokens
@@ -144,6 +144,84 @@ def default_time(stage: Usd.Stage, diagnostics=None) -> Usd.TimeCode:
         diagnostics.note(f"{name}: time samples but no start time code: read at its first sample, time {first:g} "
                          "(--frame F reads another)")
     return Usd.TimeCode(first)
+
+
+def _xform_chain(prim: Usd.Prim) -> list[UsdGeom.Xformable]:
+    """The prim and the ancestors whose transforms compose its to_world (up to a resetXformStack)."""
+    chain = []
+    while prim and not prim.IsPseudoRoot():
+        xf = UsdGeom.Xformable(prim)
+        if xf:
+            chain.append(xf)
+            if xf.GetResetXformStack():
+                break
+        prim = prim.GetParent()
+    return chain
+
+
+def _may_move(prim: Usd.Prim, curves: UsdGeom.BasisCurves) -> bool:
+    """Whether the prim's points or transform may change over time (cheap: metadata, no values)."""
+    if curves.GetPointsAttr().ValueMightBeTimeVarying() or curves.GetVelocitiesAttr().HasAuthoredValue():
+        return True
+    return any(xf.TransformMightBeTimeVarying() for xf in _xform_chain(prim))
+
+
+def _matching(attr: Usd.Attribute, time, count: int) -> bool:
+    """USD's rule for velocities and accelerations: used only where their count matches the points'."""
+    if not attr or not attr.HasAuthoredValue():
+        return False
+    value = attr.Get(time)
+    return value is not None and len(value) == count
+
+
+def curve_motion_keys(stage: Usd.Stage, hair: HairPrim, time: Usd.TimeCode, shutter: tuple[float, float],
+                      diagnostics: Diagnostics):
+    """(shutter fractions (M,), points (M, N, 3), to_world (M, 4, 4)) of a hair prim over the shutter
+    (open, close; time codes relative to ``time``), or None where it does not move within it.
+
+    The keys are the shutter's open and close, and the authored samples inside: the points' time samples
+    (UsdGeom's interpolation between them), or with velocities (units per second, through the stage's
+    timeCodesPerSecond) the points extrapolated from their sample, three more keys inside where
+    accelerations bend the path (both used only where their count matches the points', USD's rule, by
+    UsdGeom.PointBased.ComputePointsAtTimes); and the transform's time samples. A prim whose topology
+    changes within the shutter gets no motion, with one warning.
+    """
+    prim = stage.GetPrimAtPath(hair.path)
+    curves = UsdGeom.BasisCurves(prim)
+    if not curves:
+        return None
+    frame = time.GetValue()
+    lo, hi = frame + shutter[0], frame + shutter[1]
+    inside = Gf.Interval(lo, hi, False, False)
+    n = hair.point_count
+    times = {lo, hi}
+    points_attr = curves.GetPointsAttr()
+    velocities = _matching(curves.GetVelocitiesAttr(), time, n)
+    if velocities and _matching(curves.GetAccelerationsAttr(), time, n):
+        times.update(lo + (hi - lo) * k / 4.0 for k in (1, 2, 3))  # a quadratic path, in four pieces
+    elif not velocities and points_attr.ValueMightBeTimeVarying():
+        times.update(points_attr.GetTimeSamplesInInterval(inside))
+    for xf in _xform_chain(prim):
+        if xf.TransformMightBeTimeVarying():
+            times.update(xf.GetTimeSamplesInInterval(inside))
+    times = sorted(times)
+    counts_attr = curves.GetCurveVertexCountsAttr()
+    keys = [Usd.TimeCode(t) for t in times]
+    at = UsdGeom.PointBased(prim).ComputePointsAtTimes(keys, time)
+    topology = counts_attr.ValueMightBeTimeVarying() and any(
+        not np.array_equal(np.asarray(counts_attr.Get(k), np.int32), hair.counts) for k in keys)
+    if topology or not at or any(p is None or len(p) != n for p in at):
+        diagnostics.warn(f"{hair.source}: {hair.path}: its topology (curve or point counts) changes within the "
+                         f"shutter {shutter[0]:g}..{shutter[1]:g}: rendered without motion blur")
+        return None
+    points = np.stack([np.asarray(p, np.float32).reshape(n, 3) for p in at])
+    to_world = np.stack([_matrix(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(k)) for k in keys])
+    if all(np.array_equal(points[0], p) for p in points[1:]) and all(
+            np.array_equal(to_world[0], m) for m in to_world[1:]):
+        return None
+    fractions = ((np.asarray(times) - lo) / (hi - lo)).astype(np.float32)
+    fractions[0], fractions[-1] = 0.0, 1.0
+    return fractions, np.ascontiguousarray(points), to_world
 
 
 def _np(value, dtype) -> np.ndarray | None:
@@ -305,6 +383,7 @@ class StageSceneIndex:
             prototype_key=prototype_key or (str(prim.GetPrimInPrototype().GetPath())
                                             if prim.IsInstanceProxy() else path),
         )
+        hair.animated = _may_move(prim, curves)
         hair.primvar_names = sorted(str(p.GetPrimvarName()) for p in pv_api.GetAuthoredPrimvars())
         hair.widths = self._primvar_or_attr(pv_api, prim, tokens.PRIMVARS_WIDTHS, tokens.WIDTHS, np.float32)
         hair.normals = self._primvar_or_attr(pv_api, prim, tokens.PRIMVARS_NORMALS, tokens.NORMALS, np.float32)
@@ -613,6 +692,8 @@ def read_camera(prim: Usd.Prim, time) -> CameraPrim:
         horizontal_aperture_offset=float(cam.horizontalApertureOffset),
         vertical_aperture_offset=float(cam.verticalApertureOffset),
         clipping_range=(float(clip.min), float(clip.max)),
+        shutter_open=float(UsdGeom.Camera(prim).GetShutterOpenAttr().Get(time) or 0.0),
+        shutter_close=float(UsdGeom.Camera(prim).GetShutterCloseAttr().Get(time) or 0.0),
     )
 
 
@@ -684,4 +765,11 @@ def read_render_settings(prim: Usd.Prim, time, is_default: bool) -> RenderSettin
         data_window_ndc=_vec(settings.GetDataWindowNDCAttr().Get(time), 4, (0.0, 0.0, 1.0, 1.0)),
         included_purposes=[str(p) for p in (settings.GetIncludedPurposesAttr().Get(time) or ["default", "render"])],
         products=products, is_stage_default=is_default,
+        disable_motion_blur=_disable_motion_blur(prim, time),
     )
+
+
+def _disable_motion_blur(prim: Usd.Prim, time) -> bool:
+    """The render settings' disableMotionBlur (UsdRender.SettingsBase), where authored."""
+    attr = prim.GetAttribute("disableMotionBlur")
+    return bool(attr.Get(time)) if attr and attr.HasAuthoredValue() else False

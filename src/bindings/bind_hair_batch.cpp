@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <string>
 
 namespace nb = nanobind;
@@ -189,6 +190,36 @@ void HairBatch::set_curve_weights(const std::optional<In<float>>& weight, const 
     keep("curve_width_scale", width_scale);
 }
 
+void HairBatch::set_motion(const std::optional<In<float>>& times, const std::optional<In<float>>& points,
+                           const std::optional<In<double>>& to_camera, int max_copies, float step_px) {
+    const char* where = "HairBatch.set_motion";
+    in_.motion = HairMotion{};
+    if (!times || times->size() == 0) {
+        arrays_.erase("motion_times");
+        arrays_.erase("motion_points");
+        arrays_.erase("motion_to_camera");
+        return;
+    }
+    const size_t M = times->size();
+    require(M >= 2, std::string(where) + ": times needs at least 2 keys (shutter open and close)");
+    const float* t = times->data();
+    for (size_t k = 0; k < M; ++k) {
+        if (std::isfinite(t[k]) && t[k] >= 0.f && t[k] <= 1.f && (k == 0 || t[k] > t[k - 1])) continue;
+        require(false, std::string(where) + ": times must increase within [0, 1] (key " + std::to_string(k) + ")");
+    }
+    require(points.has_value() && points->size() == M * points_ * 3 && (points->ndim() != 3 || points->shape(0) == M),
+            std::string(where) + ": points must be float32 " + shape_text({M, points_, 3}) + ", got " +
+                (points ? got_text(nb::ndarray<>(*points)) : std::string("None")));
+    require(to_camera.has_value() && to_camera->size() == M * 16,
+            std::string(where) + ": to_camera must be float64 " + shape_text({M, 4, 4}));
+    require(max_copies >= 1 && std::isfinite(step_px) && step_px > 0.f,
+            std::string(where) + ": max_copies must be >= 1 and step_px positive");
+    arrays_["motion_times"] = nb::ndarray<>(*times);
+    arrays_["motion_points"] = nb::ndarray<>(*points);
+    arrays_["motion_to_camera"] = nb::ndarray<>(*to_camera);
+    in_.motion = HairMotion{int(M), t, points->data(), points_, to_camera->data(), max_copies, step_px};
+}
+
 HairInput HairBatch::input() const {
     require(has_shading_, "HairBatch: set_shading before tessellating (the prim's shading has no default in the core)");
     HairInput in = in_;
@@ -255,6 +286,11 @@ void bind_hair_batch(nb::module_& m) {
         .def("set_curve_weights", &HairBatch::set_curve_weights, nb::arg("weight").none(),
              nb::arg("width_scale").none(),
              "The scene filters' per-curve opacity weight (C,) and width multiplier (C,).")
+        .def("set_motion", &HairBatch::set_motion, nb::arg("times").none(), nb::arg("points").none(),
+             nb::arg("to_camera").none(), nb::arg("max_copies"), nb::arg("step_px"),
+             "Motion blur: the points (M, N, 3) and object->camera matrices (M, 4, 4) at M >= 2 shutter fractions "
+             "times (M,), increasing in [0, 1]; each curve drawn as up to max_copies copies, one per step_px of its "
+             "screen-space motion. None clears it.")
         .def_prop_rw("width_scale", [](const HairBatch& b) { return b.raw().width_scale; },
                      [](HairBatch& b, float v) { b.raw().width_scale = v; }, "The prim's width multiplier.")
         .def_prop_rw("fallback_width", [](const HairBatch& b) { return b.raw().fallback_width; },

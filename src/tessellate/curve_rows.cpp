@@ -25,9 +25,9 @@ RowLayout::RowLayout(const HairInput& in, const Offsets& vertex_offset, const Pr
     }
 }
 
-void CurveRows::load(int32_t c, int nseg) {
+template <class PointAt>
+void CurveRows::fill(int32_t c, int nseg, PointAt point_at) {
     const int K = L_.K, kWidth = L_.kWidth, kShadow = L_.kShadow;
-    const double* M = in_.to_camera;
     c_ = c;
     nseg_ = nseg;
     n_ = in_.counts[c];
@@ -37,16 +37,38 @@ void CurveRows::load(int32_t c, int nseg) {
     rows_.resize(size_t(n + segment_rows_extra(L_.topo)) * K);
     for (int i = 0; i < n; ++i) {
         float* row = rows_.data() + size_t(lead + i) * K;
-        const CamPoint q = to_cam(M, in_.points + (off + i) * 3);
+        const CamPoint q = point_at(off + i);
         row[0] = float(q.x), row[1] = float(q.y), row[2] = float(q.z);
         if (kWidth >= 0) row[kWidth] = in_.widths.values[off + i];
         if (kShadow >= 0) {
-            const Vec3 nc = to_cam_dir(M, in_.ss_normal + (off + i) * 3);
+            const Vec3 nc = to_cam_dir(M_, in_.ss_normal + (off + i) * 3);
             row[kShadow] = nc.x, row[kShadow + 1] = nc.y, row[kShadow + 2] = nc.z;
             row[kShadow + 3] = in_.ss_depth[off + i];
         }
     }
     complete_segment_rows(L_.topo, rows_.data(), n, K);
+}
+
+void CurveRows::load(int32_t c, int nseg) {
+    const double* M = in_.to_camera;
+    M_ = M;
+    fill(c, nseg, [&](size_t i) { return to_cam(M, in_.points + i * 3); });
+}
+
+void CurveRows::load_at(int32_t c, int nseg, const ShutterTime& t) {
+    const HairMotion& m = in_.motion;
+    const double* A = m.to_camera + 16 * t.key;
+    const double* B = A + 16;
+    const double f = t.f;
+    for (int k = 0; k < 16; ++k) blended_[k] = A[k] + f * (B[k] - A[k]);
+    M_ = blended_;
+    const float* pa = m.points + size_t(t.key) * m.point_count * 3;
+    const float* pb = pa + m.point_count * 3;
+    // a + f (b - a): exactly a where the point does not move
+    fill(c, nseg, [&](size_t i) {
+        const CamPoint a = to_cam(A, pa + i * 3), b = to_cam(B, pb + i * 3);
+        return CamPoint{a.x + f * (b.x - a.x), a.y + f * (b.y - a.y), a.z + f * (b.z - a.z)};
+    });
 }
 
 }  // namespace hairusd

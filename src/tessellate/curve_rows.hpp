@@ -3,14 +3,15 @@
 // transform), the width where it is vertex data, and the self-shadow normal (camera space) and
 // depth; one set of basis weights per sample serves them all. Every later stage (early occlusion,
 // split and merge, strips) reads a curve through these rows and the samples evaluated from them.
-// (Motion blur: rows filled at a shutter time give that time's samples; the stages after are
-// unchanged.)
+// Motion blur: rows loaded at a shutter time (load_at, between two of the prim's motion keys) give
+// that time's samples; the stages after are unchanged.
 #pragma once
 #include <cstdint>
 #include <vector>
 
 #include "curves/curves.hpp"
 #include "tessellate/hair_input.hpp"
+#include "tessellate/motion.hpp"
 
 namespace hairusd {
 
@@ -52,8 +53,13 @@ class CurveRows {
 public:
     CurveRows(const HairInput& in, const RowLayout& layout, const Offsets& vertex_offset, const PrimvarSampler& widths)
         : in_(in), L_(layout), off_(vertex_offset), W_(widths) {}
-    // Fills the rows of curve c (nseg > 0 segments).
+    // Fills the rows of curve c (nseg > 0 segments) from the frame's points.
     void load(int32_t c, int nseg);
+    // Fills them at shutter time t of the input's motion: each point's camera-space position blended
+    // between the two keys' (each key through its own transform); directions through the blended matrix.
+    void load_at(int32_t c, int nseg, const ShutterTime& t);
+    // the object->camera matrix the rows were loaded with (for directions: authored normals)
+    const double* to_camera() const { return M_; }
     int32_t curve() const { return c_; }
     int segments() const { return nseg_; }
     const float* data() const { return rows_.data(); }
@@ -71,6 +77,8 @@ public:
     }
 
 private:
+    template <class PointAt>
+    void fill(int32_t c, int nseg, PointAt point_at);
     const HairInput& in_;
     const RowLayout& L_;
     const Offsets& off_;
@@ -78,6 +86,8 @@ private:
     std::vector<float> rows_;
     int32_t c_ = 0;
     int nseg_ = 0, n_ = 0;
+    const double* M_ = in_.to_camera;
+    double blended_[16];
 };
 
 inline void CurveRows::eval_at(int s, float t, Sample& out) const {

@@ -22,6 +22,21 @@ struct HairShading {
     Vec3 base_color;          // where the curve has neither a colour primvar nor strand colours
 };
 
+// Motion blur: the prim's points and transform at M >= 2 times within the shutter. Each curve is
+// drawn as copies at stratified shutter times (as many as its screen-space motion needs, one per
+// step_px of its largest control point's path, at most max_copies), each with 1/copies of the
+// opacity; the copies composite as independent layers. keys == 0: no motion (the frame's points).
+struct HairMotion {
+    int keys = 0;
+    const float* times = nullptr;       // (M,) shutter fractions, increasing, 0 = open .. 1 = close
+    const float* points = nullptr;      // (M, N, 3) object space
+    size_t point_count = 0;             // N
+    const double* to_camera = nullptr;  // (M, 16) object->camera at each key
+    int max_copies = 1;                 // the copies of a curve, at most (1: drawn at the shutter's centre)
+    float step_px = 1.f;                // a copy per this many pixels of screen-space motion
+    bool active() const { return keys >= 2; }
+};
+
 struct HairInput {
     Topology topo;
     const float* points = nullptr;  // object space (N, 3)
@@ -58,6 +73,7 @@ struct HairInput {
     float width_scale = 1.f;     // the prim's width multiplier
     float fallback_width = 0.f;  // world width when none is authored (0: min_width_px applies)
     int32_t id_base = 0;         // hair ids are id_base + curve index
+    HairMotion motion;           // motion blur (keys == 0: none)
 
     bool baked() const { return ss_normal && ss_depth; }
 };

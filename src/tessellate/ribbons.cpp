@@ -8,6 +8,7 @@
 #include "tessellate/curve_rows.hpp"
 #include "tessellate/material.hpp"
 #include "tessellate/merge.hpp"
+#include "tessellate/motion.hpp"
 #include "tessellate/occlusion.hpp"
 #include "tessellate/shade_step.hpp"
 #include "tessellate/split.hpp"
@@ -32,31 +33,60 @@ struct CurveWork {
         : rows(k.strips.in, k.layout, k.vertex_offset, k.strips.primvars.widths) {}
 };
 
-// Curve c through every stage into R (its vertices' shading inputs into the shader).
-void tessellate_curve(const CallSetup& k, int32_t c, CurveWork& w, RibbonPart& R, RibbonShader& shader,
-                      TessellateStats& S) {
+// What became of one copy of a curve.
+enum class CopyFate { OccludedEarly, Occluded, Drawn, Nothing };
+
+// One copy of curve c, its rows loaded, through the stages after the rows into R.
+CopyFate draw_copy(const CallSetup& k, CurveWork& w, const CurveMaterial& material, RibbonPart& R,
+                   RibbonShader& shader, TessellateStats& S) {
     const HairInput& in = k.strips.in;
     const TessellateOptions& opt = k.strips.opt;
     const ViewParams& view = k.strips.view;
+    const PrimvarSampler& W = k.strips.primvars.widths;
+    if (in.occluder && early_occluded(in, w.rows, W, material.width_scale, opt.min_width_px, view))
+        return CopyFate::OccludedEarly;
+    plan_segments(in, opt, w.rows, material.vertex.optical, view, w.plan);
+    plan_samples(opt, w.rows, w.plan, w.samples);
+    if (hull_occluded(in, w.plan.hull, W, w.samples, material.width_scale, opt.min_width_px, view))
+        return CopyFate::Occluded;
+    const bool drew = build_strips(k.strips, w.rows, material, w.samples, R, shader, S);
+    shader.flush_if_full(R);
+    return drew ? CopyFate::Drawn : CopyFate::Nothing;
+}
+
+// Curve c through every stage into R (its vertices' shading inputs into the shader): once from the
+// frame's points, or under motion blur as copies at shutter times, each with its share of the opacity.
+// The curve counts once: drawn where any copy drew, else occluded where every copy was (early where
+// every copy was so early).
+void tessellate_curve(const CallSetup& k, int32_t c, CurveWork& w, RibbonPart& R, RibbonShader& shader,
+                      TessellateStats& S) {
+    const HairInput& in = k.strips.in;
     const int nseg = segment_count(in.topo, in.counts[c]);
     if (nseg <= 0) return;
     CurveMaterial material;
     if (!curve_material(in, c, material)) return;
-    w.rows.load(c, nseg);
-    const PrimvarSampler& W = k.strips.primvars.widths;
-    if (in.occluder && early_occluded(in, w.rows, W, material.width_scale, opt.min_width_px, view)) {
-        ++S.curves_occluded;
-        ++S.curves_occluded_early;
-        return;
+    CopyFate fate;
+    if (!in.motion.active()) {
+        w.rows.load(c, nseg);
+        fate = draw_copy(k, w, material, R, shader, S);
+    } else {
+        const int copies = motion_copies(in.motion, size_t(k.vertex_offset[c]), in.counts[c], k.strips.view);
+        material.weight = std::min(material.weight, 1.f) / float(copies);
+        int early = 0, occluded = 0;
+        bool drew = false;
+        for (int j = 0; j < copies; ++j) {
+            w.rows.load_at(c, nseg, shutter_time(in.motion, copy_time(in.id_base + c, j, copies)));
+            const CopyFate f = draw_copy(k, w, material, R, shader, S);
+            drew = drew || f == CopyFate::Drawn;
+            early += f == CopyFate::OccludedEarly;
+            occluded += f == CopyFate::OccludedEarly || f == CopyFate::Occluded;
+        }
+        fate = drew ? CopyFate::Drawn : early == copies ? CopyFate::OccludedEarly
+                                      : occluded == copies ? CopyFate::Occluded : CopyFate::Nothing;
     }
-    plan_segments(in, opt, w.rows, material.vertex.optical, view, w.plan);
-    plan_samples(opt, w.rows, w.plan, w.samples);
-    if (hull_occluded(in, w.plan.hull, W, w.samples, material.width_scale, opt.min_width_px, view)) {
-        ++S.curves_occluded;
-        return;
-    }
-    if (build_strips(k.strips, w.rows, material, w.samples, R, shader, S)) ++S.curves_drawn;
-    shader.flush_if_full(R);
+    if (fate == CopyFate::Drawn) ++S.curves_drawn;
+    if (fate == CopyFate::OccludedEarly || fate == CopyFate::Occluded) ++S.curves_occluded;
+    if (fate == CopyFate::OccludedEarly) ++S.curves_occluded_early;
 }
 
 }  // namespace

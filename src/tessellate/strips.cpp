@@ -32,7 +32,7 @@ public:
     StripWriter(const StripSetup& setup, const CurveRows& rows, const CurveMaterial& m, RibbonPart& R,
                 RibbonShader& shader, TessellateStats& S)
         : in_(setup.in), opt_(setup.opt), pv_(setup.primvars), view_(setup.view), m_(m), R_(R), shader_(shader),
-          S_(S), c_(rows.curve()), nseg_(rows.segments()) {}
+          S_(S), c_(rows.curve()), nseg_(rows.segments()), to_camera_(rows.to_camera()) {}
 
     // one sample at (u, camera-space position, d/du, width, self-shadow row values); an invalid
     // one ends the strip
@@ -52,6 +52,7 @@ private:
     TessellateStats& S_;
     const int32_t c_;
     const int nseg_;
+    const double* to_camera_;  // the rows' (at their shutter time under motion blur)
     bool drew_ = false;
     Vec3 prev_t_{0, 1, 0};
 };
@@ -110,7 +111,7 @@ void StripWriter::add_vertex(const Sample& smp) {
     if (pv_.normals.valid()) {  // authored normals orient the ribbon: width axis = T x N
         pv_.normals.eval(c_, u, tmp);
         const Vec3 E = eye();
-        const Vec3 axis = normalize_or(cross(T, normalize_or(to_cam_dir(in_.to_camera, tmp), E)), Vec3{0, 0, 0});
+        const Vec3 axis = normalize_or(cross(T, normalize_or(to_cam_dir(to_camera_, tmp), E)), Vec3{0, 0, 0});
         const float ae = dot(axis, E);
         if (length(axis) > 0.f) radius *= std::sqrt(std::max(0.f, 1.f - ae * ae));
     }

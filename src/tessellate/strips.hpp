@@ -4,7 +4,9 @@
 // colour, the tangent and the self-shadow normal. A sample that fails to project ends the strip; a
 // segment crossing the near plane is cut on it (a vertex at the plane, evaluated from the rows), not
 // dropped. Strips of fewer than two vertices draw nothing. The samples come in evaluated (their
-// positions, widths and shadow values): samples at another shutter time make that time's strips.
+// positions, widths and shadow values): samples at another shutter time make that time's strips (a
+// motion-blur copy: its share of the opacity is in the material's weight, its authored normals go
+// through the rows' matrix).
 #pragma once
 #include <vector>
 
