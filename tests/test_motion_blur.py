@@ -92,6 +92,9 @@ def _stage(path, motion="points", shutter=None, static_xs=(), moving_xs=(0.0,), 
 
 
 def _render(path, diagnostics=None, **options):
+    """Render frame 1 without the scene filters; with no copy budget unless given (a budget spreads a
+    lone hair's copies, which these tests count, further apart)."""
+    options.setdefault("motion_budget", 0.0)
     result, view, _ = render(path, 1.0, options=RenderOptions(**options), filters=FilterSettings.off(),
                              diagnostics=diagnostics or Diagnostics(echo=False))
     return result, view
@@ -128,7 +131,7 @@ def test_a_translating_hair_streaks_shutter_times_speed(tmp_path, shutter):
 def test_the_shutter_option_overrides_the_camera(tmp_path):
     path = _stage(tmp_path / "h.usda", shutter=(-0.25, 0.25))
     _, view = _render(path, motion_blur=False)
-    blurred, _ = _render(path, shutter=(0.0, 1.0))
+    blurred, _ = _render(path, shutter=(0.0, 1.0, 0.0))
     assert abs(len(_columns(blurred.rgba)) - SPEED * _px_per_unit(view)) <= 2.5
 
 
@@ -179,6 +182,20 @@ def test_hair_moving_less_than_a_pixel_is_drawn_once(tmp_path):
     assert fast.stats["segments"] == 16 * sharp.stats["segments"]  # capped at 16 copies
 
 
+def test_the_copy_budget_bounds_a_prims_copies_and_spreads_them_over_the_shutter(tmp_path):
+    xs = tuple(0.5 * i for i in range(8))  # 8 hairs at the same speed
+    path = _stage(tmp_path / "h.usda", shutter=(-0.5, 0.5), moving_xs=xs)
+    sharp, view = _render(path, motion_blur=False)
+    budget = RenderOptions().motion_budget
+    bounded, _ = _render(path, motion_budget=budget)
+    free, _ = _render(path)
+    assert bounded.stats["segments"] <= budget * sharp.stats["segments"] < free.stats["segments"]
+    # two copies per hair at 1/2 the opacity, a half-shutter apart: the same total alpha, spread as wide
+    span = lambda r: np.ptp(_columns(r.rgba))  # noqa: E731
+    assert span(bounded) >= span(free) - 0.5 * SPEED * _px_per_unit(view) - 1
+    assert bounded.rgba[..., 3].sum() == pytest.approx(free.rgba[..., 3].sum(), rel=0.03)
+
+
 def test_a_topology_change_within_the_shutter_renders_sharp_with_one_warning(tmp_path):
     path = _stage(tmp_path / "h.usda", shutter=(-0.5, 0.5), topology_change=True)
     diag = Diagnostics(echo=False)
@@ -202,7 +219,7 @@ def test_the_render_command_takes_shutter_and_no_motion_blur(tmp_path, capsys):
 
     a = oiio.ImageBuf(str(tmp_path / "blurred.exr")).get_pixels(oiio.FLOAT)
     b = oiio.ImageBuf(str(tmp_path / "sharp.exr")).get_pixels(oiio.FLOAT)
-    assert len(_columns(a[..., :4])) > 3 * len(_columns(b[..., :4]))
+    assert np.ptp(_columns(b[..., :4])) <= 1 and np.ptp(_columns(a[..., :4])) >= 5  # copies apart
 
 
 def test_the_core_checks_the_motion_keys():
@@ -210,16 +227,16 @@ def test_the_core_checks_the_motion_keys():
     batch = _core.HairBatch(points, np.array([2], np.int32), 0, 0, 0, np.eye(4))
     keys = np.stack([points, points + 1])
     m = np.stack([np.eye(4)] * 2)
-    batch.set_motion(np.array([0.0, 1.0], np.float32), keys, m, 16, 1.0)
+    batch.set_motion(np.array([0.0, 1.0], np.float32), keys, m, 16, 1.0, 0.0)
     with pytest.raises(ValueError, match="at least 2 keys"):
-        batch.set_motion(np.array([0.0], np.float32), keys[:1], m[:1], 16, 1.0)
+        batch.set_motion(np.array([0.0], np.float32), keys[:1], m[:1], 16, 1.0, 0.0)
     with pytest.raises(ValueError, match="increase"):
-        batch.set_motion(np.array([1.0, 0.0], np.float32), keys, m, 16, 1.0)
+        batch.set_motion(np.array([1.0, 0.0], np.float32), keys, m, 16, 1.0, 0.0)
     with pytest.raises(ValueError, match=r"points must be float32 \(2, 2, 3\)"):
-        batch.set_motion(np.array([0.0, 1.0], np.float32), keys[:, :1], m, 16, 1.0)
+        batch.set_motion(np.array([0.0, 1.0], np.float32), keys[:, :1], m, 16, 1.0, 0.0)
     with pytest.raises(ValueError, match="max_copies"):
-        batch.set_motion(np.array([0.0, 1.0], np.float32), keys, m, 0, 1.0)
-    batch.set_motion(None, None, None, 16, 1.0)  # cleared
+        batch.set_motion(np.array([0.0, 1.0], np.float32), keys, m, 0, 1.0, 0.0)
+    batch.set_motion(None, None, None, 16, 1.0, 0.0)  # cleared
 
 
 def test_a_shutter_that_closes_before_it_opens_is_refused(tmp_path):

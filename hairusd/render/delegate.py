@@ -46,11 +46,13 @@ class RenderOptions:
     self_shadow: str = "auto"
     # motion blur (render/motion.py): the shutter (open, close in time codes relative to the frame;
     # None: the camera's), switched off by motion_blur False; each moving curve drawn as copies, one per
-    # motion_step_px of its screen-space motion, at most motion_max_copies
+    # motion_step_px of its screen-space motion, at most motion_max_copies, the step widened where a
+    # prim's copies would number more than motion_budget per hair (0: no limit), which bounds the cost
     shutter: tuple[float, float] | None = None
     motion_blur: bool = True
     motion_max_copies: int = 16
     motion_step_px: float = 1.0
+    motion_budget: float = 2.0
 
 
 SELF_SHADOW_METHODS = ("auto", "bake", "skin", "none")
@@ -341,7 +343,7 @@ class HairRenderDelegate:
         if hair.motion_times is not None:  # render.motion.attach_motion's keys over the shutter
             key_to_camera = np.ascontiguousarray(hair.motion_to_world @ self.view.world_to_camera)
             batch.set_motion(hair.motion_times, hair.motion_points, key_to_camera, int(opt.motion_max_copies),
-                             float(opt.motion_step_px))
+                             float(opt.motion_step_px), float(opt.motion_budget))
             self.stats["hairs_moving"] = self.stats.get("hairs_moving", 0) + hair.curve_count
         st = _core.tessellate(self.ribbons, batch, self.view.core_params(), core_lights(self.lights), options,
                               shadow_volume=self.shadow_volume, occluder=occluder)

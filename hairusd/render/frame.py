@@ -194,12 +194,14 @@ def render_frame(stage, time_code=None, *, camera=None, settings=None, resolutio
     if not hair:
         diagnostics.warn(f"{scene.stage_path}: no renderable hair; the image shows meshes only")
     scene = apply_filters(scene, diagnostics, view, filters, options)
-    attach_motion(scene, view, options, diagnostics)  # motion blur: each prim's motion over the shutter
     # the hairtype tables do not need the filters: they are built on a thread while the filters'
     # core calls run without the GIL, and render_scene takes them
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         tables = prefetch_hairtype_tables(hair, pool, diagnostics)
         scene.hair_prims()
+        t_motion = time.perf_counter()
+        shutter = attach_motion(scene, view, options, diagnostics)  # motion blur: each prim's motion over it
+        t_motion = time.perf_counter() - t_motion
         fstats = filter_stats(scene)
         _unbaked_messages(scene, fstats, options, reference, diagnostics, messages)
         with progress(len(hair)) if progress is not None else contextlib.nullcontext() as bar:
@@ -207,6 +209,8 @@ def render_frame(stage, time_code=None, *, camera=None, settings=None, resolutio
             result = draw(scene, view, options, progress=bar, spp=spp, hairtype_tables=tables)
     times = result.stats["times"]
     times["read"] = t_read
+    if shutter[1] > shutter[0]:  # reading the moving prims' keys
+        times["motion"] = t_motion
     for name, secs in fstats["time_s"].items():
         times[f"filter_{name}"] = secs
     return RenderedFrame(result, view, scene, fstats, options, filters, spp)

@@ -191,7 +191,8 @@ void HairBatch::set_curve_weights(const std::optional<In<float>>& weight, const 
 }
 
 void HairBatch::set_motion(const std::optional<In<float>>& times, const std::optional<In<float>>& points,
-                           const std::optional<In<double>>& to_camera, int max_copies, float step_px) {
+                           const std::optional<In<double>>& to_camera, int max_copies, float step_px,
+                           float budget) {
     const char* where = "HairBatch.set_motion";
     in_.motion = HairMotion{};
     if (!times || times->size() == 0) {
@@ -212,12 +213,12 @@ void HairBatch::set_motion(const std::optional<In<float>>& times, const std::opt
                 (points ? got_text(nb::ndarray<>(*points)) : std::string("None")));
     require(to_camera.has_value() && to_camera->size() == M * 16,
             std::string(where) + ": to_camera must be float64 " + shape_text({M, 4, 4}));
-    require(max_copies >= 1 && std::isfinite(step_px) && step_px > 0.f,
-            std::string(where) + ": max_copies must be >= 1 and step_px positive");
+    require(max_copies >= 1 && std::isfinite(step_px) && step_px > 0.f && (budget == 0.f || budget >= 1.f),
+            std::string(where) + ": max_copies must be >= 1, step_px positive and budget 0 (no limit) or >= 1");
     arrays_["motion_times"] = nb::ndarray<>(*times);
     arrays_["motion_points"] = nb::ndarray<>(*points);
     arrays_["motion_to_camera"] = nb::ndarray<>(*to_camera);
-    in_.motion = HairMotion{int(M), t, points->data(), points_, to_camera->data(), max_copies, step_px};
+    in_.motion = HairMotion{int(M), t, points->data(), points_, to_camera->data(), max_copies, step_px, budget};
 }
 
 HairInput HairBatch::input() const {
@@ -287,10 +288,11 @@ void bind_hair_batch(nb::module_& m) {
              nb::arg("width_scale").none(),
              "The scene filters' per-curve opacity weight (C,) and width multiplier (C,).")
         .def("set_motion", &HairBatch::set_motion, nb::arg("times").none(), nb::arg("points").none(),
-             nb::arg("to_camera").none(), nb::arg("max_copies"), nb::arg("step_px"),
+             nb::arg("to_camera").none(), nb::arg("max_copies"), nb::arg("step_px"), nb::arg("budget"),
              "Motion blur: the points (M, N, 3) and object->camera matrices (M, 4, 4) at M >= 2 shutter fractions "
              "times (M,), increasing in [0, 1]; each curve drawn as up to max_copies copies, one per step_px of its "
-             "screen-space motion. None clears it.")
+             "screen-space motion, the step widened where the prim's copies would exceed budget per drawn curve "
+             "(0: no limit). None clears it.")
         .def_prop_rw("width_scale", [](const HairBatch& b) { return b.raw().width_scale; },
                      [](HairBatch& b, float v) { b.raw().width_scale = v; }, "The prim's width multiplier.")
         .def_prop_rw("fallback_width", [](const HairBatch& b) { return b.raw().fallback_width; },

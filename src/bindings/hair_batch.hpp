@@ -33,7 +33,7 @@ public:
     // motion blur: M >= 2 keys (times (M,) increasing in [0, 1], points (M, N, 3), to_camera (M, 4, 4));
     // None clears it
     void set_motion(const std::optional<In<float>>& times, const std::optional<In<float>>& points,
-                    const std::optional<In<double>>& to_camera, int max_copies, float step_px);
+                    const std::optional<In<double>>& to_camera, int max_copies, float step_px, float budget);
 
     // The input the tessellation takes: per-curve rows win over the hairtype tables.
     HairInput input() const;

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "common/parallel.hpp"
 #include "tessellate/projection.hpp"
 
 namespace hairusd {
@@ -18,8 +19,7 @@ ShutterTime shutter_time(const HairMotion& m, float tau) {
     return {j, span > 0.f ? std::clamp((tau - t[j]) / span, 0.f, 1.f) : 0.f};
 }
 
-int motion_copies(const HairMotion& m, size_t off, int n, const ViewParams& view) {
-    if (m.max_copies <= 1) return 1;
+float curve_motion_px(const HairMotion& m, size_t off, int n, const ViewParams& view) {
     double longest = 0.0;
     for (int i = 0; i < n; ++i) {
         double path = 0.0, lx = 0.0, ly = 0.0;
@@ -33,9 +33,47 @@ int motion_copies(const HairMotion& m, size_t off, int n, const ViewParams& view
         }
         longest = std::max(longest, path);
     }
-    const double step = m.step_px > 0.f ? double(m.step_px) : 1.0;
-    const double copies = std::ceil(longest / step);
-    return copies >= double(m.max_copies) ? m.max_copies : std::max(1, int(copies));
+    return float(longest);
+}
+
+std::vector<float> curve_motions(const HairInput& in, const Offsets& vertex_offset, const ViewParams& view) {
+    std::vector<float> out(in.curves, 0.f);
+    if (in.motion.max_copies <= 1) return out;  // every curve is drawn once whatever its motion
+    parallel_for_dynamic(in.curves, 2048, [&](size_t b, size_t e, unsigned) {
+        for (size_t c = b; c < e; ++c) {
+            if (in.curve_weight && !(in.curve_weight[c] > 0.f)) continue;
+            out[c] = curve_motion_px(in.motion, size_t(vertex_offset[c]), in.counts[c], view);
+        }
+    });
+    return out;
+}
+
+int copies_for(float motion_px, float step, int max_copies) {
+    const double copies = std::ceil(double(motion_px) / double(step));
+    return copies >= double(max_copies) ? max_copies : std::max(1, int(copies));
+}
+
+float copy_step(const HairMotion& m, const std::vector<float>& motion_px, const HairInput& in) {
+    const float step = m.step_px;
+    if (!(m.budget > 0.f) || m.max_copies <= 1) return step;
+    size_t drawn = 0;
+    for (size_t c = 0; c < in.curves; ++c) drawn += !in.curve_weight || in.curve_weight[c] > 0.f;
+    const double allowed = double(m.budget) * double(drawn);
+    auto total = [&](float s) {
+        double n = 0.0;
+        for (size_t c = 0; c < in.curves; ++c)
+            if (!in.curve_weight || in.curve_weight[c] > 0.f) n += copies_for(motion_px[c], s, m.max_copies);
+        return n;
+    };
+    if (total(step) <= allowed) return step;
+    // the copies fall as the step widens: the narrowest step within the budget, by bisection (a
+    // step past the longest motion draws every curve once, within any budget of at least 1)
+    float lo = step, hi = std::max(step, *std::max_element(motion_px.begin(), motion_px.end()));
+    for (int it = 0; it < 24 && hi > lo * 1.001f; ++it) {
+        const float mid = 0.5f * (lo + hi);
+        (total(mid) <= allowed ? hi : lo) = mid;
+    }
+    return hi;
 }
 
 float copy_time(int32_t id, int k, int copies) {

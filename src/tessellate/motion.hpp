@@ -1,13 +1,16 @@
-// Tessellation: motion blur's time sampling (HairMotion, hair_input.hpp). How many copies a curve is
-// drawn as (from its screen-space motion over the shutter, so that hair moving less than a step costs
-// nothing extra), at which shutter time each copy is drawn, and where a shutter time falls between the
-// prim's keys. The curve's rows are then loaded at that time (CurveRows::load_at) and every later
-// stage runs unchanged on each copy.
+// Tessellation: motion blur's time sampling (HairMotion, hair_input.hpp). How far each curve moves on
+// screen over the shutter, how many copies it is drawn as (one per step of that motion, so that hair
+// moving less than a step costs nothing extra; the step widened where the prim's copies would exceed
+// its budget), at which shutter time each copy is drawn, and where a shutter time falls between the
+// prim's keys. The curve's rows are then loaded at that time (CurveRows::load_at) and every later stage
+// runs unchanged on each copy.
 #pragma once
 #include <cstddef>
 #include <cstdint>
+#include <vector>
 
 #include "common/view.hpp"
+#include "curves/curves.hpp"
 #include "tessellate/hair_input.hpp"
 
 namespace hairusd {
@@ -21,10 +24,21 @@ struct ShutterTime {
 // The keys around shutter fraction tau (clamped to the keys' span).
 ShutterTime shutter_time(const HairMotion& m, float tau);
 
-// The copies a curve of n points from point offset `off` is drawn as: one per step_px of the longest
-// screen-space path of its control points through the keys, at least 1, at most max_copies. A point
-// that does not project at some key (behind the camera) counts the path between the keys it projects at.
-int motion_copies(const HairMotion& m, size_t off, int n, const ViewParams& view);
+// The longest screen-space path (pixels) of a curve's control points (n from point offset `off`)
+// through the keys. A point that does not project at some key (behind the camera) counts the path
+// between the keys it projects at.
+float curve_motion_px(const HairMotion& m, size_t off, int n, const ViewParams& view);
+
+// The screen motion of every curve of `in` (0 for curves the scene filters dropped), on the workers.
+std::vector<float> curve_motions(const HairInput& in, const Offsets& vertex_offset, const ViewParams& view);
+
+// The pixels of motion per copy for a prim whose curves move `motion_px`: m.step_px, or the smallest
+// wider step at which the copies of the drawn curves number at most m.budget per curve (budget 0: no
+// limit). Where the budget binds, every moving curve still gets copies in proportion to its motion.
+float copy_step(const HairMotion& m, const std::vector<float>& motion_px, const HairInput& in);
+
+// The copies of a curve that moves motion_px: one per `step` pixels, at least 1, at most max_copies.
+int copies_for(float motion_px, float step, int max_copies);
 
 // The shutter fraction of copy k of `copies` of hair `id`: the shutter's centre for one copy; else
 // (k + xi) / copies with one offset xi in [0, 1) per hair (a hash of its id), evenly spaced over the
