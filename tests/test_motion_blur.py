@@ -8,6 +8,8 @@ depth 20 moving along +x (time-sampled points, velocities, or a time-sampled tra
 """
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -24,7 +26,7 @@ from helpers import run_here
 RES = (160, 120)
 DEPTH = 20.0
 SPEED = 2.0  # scene units per frame along +x
-TCPS = 24.0
+TCPS = 30.0  # not USD's default 24: velocities are per second, through the stage's rate
 WIDTH = 0.05
 
 
@@ -213,8 +215,11 @@ def test_the_render_command_takes_shutter_and_no_motion_blur(tmp_path, capsys):
     rc, _, err = run_here(["render", path, "--shutter", "0", "1", "--no-motion-blur"], capsys)
     assert rc == 2 and "not allowed with" in err
     for name, extra in (("blurred", []), ("sharp", ["--no-motion-blur"])):
-        rc, _, err = run_here(["render", path, "--frame", "1", "-o", tmp_path / f"{name}.exr", *extra], capsys)
+        rc, _, err = run_here(["render", path, "--frame", "1", "-o", tmp_path / f"{name}.exr", "--json-stats",
+                               tmp_path / f"{name}.json", *extra], capsys)
         assert rc == 0, err
+    assert json.loads((tmp_path / "blurred.json").read_text())["hairs_moving"] == 1
+    assert json.loads((tmp_path / "sharp.json").read_text())["hairs_moving"] == 0
     import OpenImageIO as oiio
 
     a = oiio.ImageBuf(str(tmp_path / "blurred.exr")).get_pixels(oiio.FLOAT)

@@ -129,6 +129,7 @@ def _frame_stats(stage_path: str, out: str, written: list[str], frame, rendered,
         "hairs_culled": fstats["hairs_culled"], "hairs_lod_dropped": fstats["hairs_lod_dropped"],
         "hairs_rendered": result.stats["hairs_rendered"],
         "hairs_occluded": result.stats.get("hairs_occluded", 0),
+        "hairs_moving": result.stats.get("hairs_moving", 0),  # motion-blurred (prims moving within the shutter)
         "hairs_cull_faded": fstats["hairs_cull_faded"], "hairs_lod_faded": fstats["hairs_lod_faded"],
         "lod_mean_fraction": fstats["lod_mean_fraction"],
         "self_shadow": {"requested": "reference (through the strands)" if reference else options.self_shadow,
