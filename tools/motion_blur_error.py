@@ -13,10 +13,11 @@ render reads the motion as the blurred one does). Printed per stage and setting:
 error of premultiplied RGBA against the reference, the render's wall time (the fastest of two), and the
 ribbon segments drawn. Settings: the frame's instant (no motion blur); copy caps 1 (each hair once,
 at the shutter's centre), 2, 4, 8 and 16 with a copy per pixel of screen motion and no budget; a copy
-per 2 pixels; the default (a copy per pixel, at most 16, and at most 2 copies per hair over the prim:
-the step widens where the budget binds); a budget of 4; and every moving hair at 16 or at 64 copies
-whatever its motion (64: about the reference's times, so that what is left is the copies compositing
-as independent layers, each over the others, where the reference averages images).
+per 2 pixels; the default (a copy per pixel, at most 16, the prim's copies, weighted by their hairs'
+screen length, costing at most 2 times drawing each hair once: the step widens where the budget
+binds); a budget of 4; and every moving hair at 16 or at 64 copies whatever its motion (64: about
+the reference's times, so that what is left is the copies compositing as independent layers, each
+over the others, where the reference averages images).
 """
 from __future__ import annotations
 
@@ -45,8 +46,8 @@ SETTINGS = [  # (label, RenderOptions changes)
     *[(f"cap {k}, no budget", dict(motion_max_copies=k, motion_budget=0.0)) for k in (2, 4, 8, 16)],
     ("cap 16, 2 px/copy, no budget", dict(motion_step_px=2.0, motion_budget=0.0)),
     (f"default: cap {DEFAULT.motion_max_copies}, {DEFAULT.motion_step_px:g} px/copy, budget "
-     f"{DEFAULT.motion_budget:g}/hair", {}),
-    ("budget 4/hair", dict(motion_budget=4.0)),
+     f"{DEFAULT.motion_budget:g}x", {}),
+    ("budget 4x", dict(motion_budget=4.0)),
     ("16 copies always", dict(motion_step_px=1e-6, motion_budget=0.0)),
     # the reference's own times, nearly: what is left is that copies composite as independent layers
     ("64 copies always", dict(motion_max_copies=64, motion_step_px=1e-6, motion_budget=0.0)),

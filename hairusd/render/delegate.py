@@ -47,7 +47,8 @@ class RenderOptions:
     # motion blur (render/motion.py): the shutter (open, close in time codes relative to the frame;
     # None: the camera's), switched off by motion_blur False; each moving curve drawn as copies, one per
     # motion_step_px of its screen-space motion, at most motion_max_copies, the step widened where a
-    # prim's copies would number more than motion_budget per hair (0: no limit), which bounds the cost
+    # prim's copies (weighted by their hairs' screen length) would cost more than motion_budget times
+    # drawing each hair once (0: no limit), which bounds the cost
     shutter: tuple[float, float] | None = None
     motion_blur: bool = True
     motion_max_copies: int = 16

@@ -291,8 +291,8 @@ void bind_hair_batch(nb::module_& m) {
              nb::arg("to_camera").none(), nb::arg("max_copies"), nb::arg("step_px"), nb::arg("budget"),
              "Motion blur: the points (M, N, 3) and object->camera matrices (M, 4, 4) at M >= 2 shutter fractions "
              "times (M,), increasing in [0, 1]; each curve drawn as up to max_copies copies, one per step_px of its "
-             "screen-space motion, the step widened where the prim's copies would exceed budget per drawn curve "
-             "(0: no limit). None clears it.")
+             "screen-space motion, the step widened where the prim's copies (weighted by their curves' screen length) "
+             "would cost more than budget times drawing each curve once (0: no limit). None clears it.")
         .def_prop_rw("width_scale", [](const HairBatch& b) { return b.raw().width_scale; },
                      [](HairBatch& b, float v) { b.raw().width_scale = v; }, "The prim's width multiplier.")
         .def_prop_rw("fallback_width", [](const HairBatch& b) { return b.raw().fallback_width; },

@@ -30,8 +30,8 @@ public:
     void set_hairtypes(In<int32_t> row, In<float> shading, const std::optional<In<float>>& color,
                        const std::optional<In<float>>& opacity);
     void set_curve_weights(const std::optional<In<float>>& weight, const std::optional<In<float>>& width_scale);
-    // motion blur: M >= 2 keys (times (M,) increasing in [0, 1], points (M, N, 3), to_camera (M, 4, 4));
-    // None clears it
+    // motion blur: M >= 2 keys (times (M,) increasing in [0, 1], points (M, N, 3), to_camera (M, 4, 4)),
+    // the copies' cap, pixels of motion per copy and budget (HairMotion); None clears it
     void set_motion(const std::optional<In<float>>& times, const std::optional<In<float>>& points,
                     const std::optional<In<double>>& to_camera, int max_copies, float step_px, float budget);
 

@@ -25,8 +25,9 @@ struct HairShading {
 // Motion blur: the prim's points and transform at M >= 2 times within the shutter. Each curve is
 // drawn as copies at stratified shutter times, as many as its screen-space motion needs (one per
 // step_px of its largest control point's path, at most max_copies; the step widened where the prim's
-// copies would number more than budget per drawn curve), each with 1/copies of the opacity; the
-// copies composite as independent layers. keys == 0: no motion (the frame's points).
+// copies, weighted by their curves' screen length, would cost more than budget times drawing every
+// curve once), each with 1/copies of the opacity; the copies composite as independent layers.
+// keys == 0: no motion (the frame's points).
 struct HairMotion {
     int keys = 0;
     const float* times = nullptr;       // (M,) shutter fractions, increasing, 0 = open .. 1 = close
@@ -35,7 +36,7 @@ struct HairMotion {
     const double* to_camera = nullptr;  // (M, 16) object->camera at each key
     int max_copies = 1;                 // the copies of a curve, at most (1: drawn at the shutter's centre)
     float step_px = 1.f;                // a copy per this many pixels of screen-space motion, at least
-    float budget = 0.f;                 // copies per drawn curve of the prim, at most (0: no limit)
+    float budget = 0.f;                 // the copies' cost over drawing each curve once, at most (0: no limit)
     bool active() const { return keys >= 2; }
 };
 

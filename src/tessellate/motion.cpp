@@ -19,8 +19,9 @@ ShutterTime shutter_time(const HairMotion& m, float tau) {
     return {j, span > 0.f ? std::clamp((tau - t[j]) / span, 0.f, 1.f) : 0.f};
 }
 
-float curve_motion_px(const HairMotion& m, size_t off, int n, const ViewParams& view) {
-    double longest = 0.0;
+CurveMotion curve_motion(const HairMotion& m, size_t off, int n, const ViewParams& view) {
+    double longest = 0.0, length = 0.0, fx = 0.0, fy = 0.0;
+    bool first_have = false;
     for (int i = 0; i < n; ++i) {
         double path = 0.0, lx = 0.0, ly = 0.0;
         bool have = false;
@@ -28,21 +29,25 @@ float curve_motion_px(const HairMotion& m, size_t off, int n, const ViewParams& 
             const float* p = m.points + (size_t(k) * m.point_count + off + size_t(i)) * 3;
             double px, py, depth, scale;
             if (!project(view, to_cam(m.to_camera + 16 * k, p), px, py, depth, scale)) continue;
+            if (k == 0) {  // the curve's length on screen at the first key
+                if (first_have) length += std::hypot(px - fx, py - fy);
+                fx = px, fy = py, first_have = true;
+            }
             if (have) path += std::hypot(px - lx, py - ly);
             lx = px, ly = py, have = true;
         }
         longest = std::max(longest, path);
     }
-    return float(longest);
+    return {float(longest), float(length + 1.0)};
 }
 
-std::vector<float> curve_motions(const HairInput& in, const Offsets& vertex_offset, const ViewParams& view) {
-    std::vector<float> out(in.curves, 0.f);
+std::vector<CurveMotion> curve_motions(const HairInput& in, const Offsets& vertex_offset, const ViewParams& view) {
+    std::vector<CurveMotion> out(in.curves);
     if (in.motion.max_copies <= 1) return out;  // every curve is drawn once whatever its motion
     parallel_for_dynamic(in.curves, 2048, [&](size_t b, size_t e, unsigned) {
         for (size_t c = b; c < e; ++c) {
-            if (in.curve_weight && !(in.curve_weight[c] > 0.f)) continue;
-            out[c] = curve_motion_px(in.motion, size_t(vertex_offset[c]), in.counts[c], view);
+            if (in.curve_weight && !(in.curve_weight[c] > 0.f)) continue;  // dropped: weight 0
+            out[c] = curve_motion(in.motion, size_t(vertex_offset[c]), in.counts[c], view);
         }
     });
     return out;
@@ -53,25 +58,25 @@ int copies_for(float motion_px, float step, int max_copies) {
     return copies >= double(max_copies) ? max_copies : std::max(1, int(copies));
 }
 
-float copy_step(const HairMotion& m, const std::vector<float>& motion_px, const HairInput& in) {
+float copy_step(const HairMotion& m, const std::vector<CurveMotion>& motion) {
     const float step = m.step_px;
     if (!(m.budget > 0.f) || m.max_copies <= 1) return step;
-    size_t drawn = 0;
-    for (size_t c = 0; c < in.curves; ++c) drawn += !in.curve_weight || in.curve_weight[c] > 0.f;
-    const double allowed = double(m.budget) * double(drawn);
-    auto total = [&](float s) {
+    double once = 0.0;  // every drawn curve once
+    float fastest = step;
+    for (const CurveMotion& c : motion) once += c.weight, fastest = std::max(fastest, c.px);
+    const double allowed = double(m.budget) * once;
+    auto cost = [&](float s) {
         double n = 0.0;
-        for (size_t c = 0; c < in.curves; ++c)
-            if (!in.curve_weight || in.curve_weight[c] > 0.f) n += copies_for(motion_px[c], s, m.max_copies);
+        for (const CurveMotion& c : motion) n += c.weight * copies_for(c.px, s, m.max_copies);
         return n;
     };
-    if (total(step) <= allowed) return step;
-    // the copies fall as the step widens: the narrowest step within the budget, by bisection (a
-    // step past the longest motion draws every curve once, within any budget of at least 1)
-    float lo = step, hi = std::max(step, *std::max_element(motion_px.begin(), motion_px.end()));
+    if (cost(step) <= allowed) return step;
+    // the cost falls as the step widens: the narrowest step within the budget, by bisection (a step
+    // of the fastest curve's motion draws every curve once, within any budget of at least 1)
+    float lo = step, hi = fastest;
     for (int it = 0; it < 24 && hi > lo * 1.001f; ++it) {
         const float mid = 0.5f * (lo + hi);
-        (total(mid) <= allowed ? hi : lo) = mid;
+        (cost(mid) <= allowed ? hi : lo) = mid;
     }
     return hi;
 }

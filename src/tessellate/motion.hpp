@@ -1,7 +1,7 @@
 // Tessellation: motion blur's time sampling (HairMotion, hair_input.hpp). How far each curve moves on
 // screen over the shutter, how many copies it is drawn as (one per step of that motion, so that hair
-// moving less than a step costs nothing extra; the step widened where the prim's copies would exceed
-// its budget), at which shutter time each copy is drawn, and where a shutter time falls between the
+// moving less than a step costs nothing extra; the step widened where the prim's copies would cost
+// more than its budget), at which shutter time each copy is drawn, and where a shutter time falls between the
 // prim's keys. The curve's rows are then loaded at that time (CurveRows::load_at) and every later stage
 // runs unchanged on each copy.
 #pragma once
@@ -24,18 +24,24 @@ struct ShutterTime {
 // The keys around shutter fraction tau (clamped to the keys' span).
 ShutterTime shutter_time(const HairMotion& m, float tau);
 
-// The longest screen-space path (pixels) of a curve's control points (n from point offset `off`)
-// through the keys. A point that does not project at some key (behind the camera) counts the path
-// between the keys it projects at.
-float curve_motion_px(const HairMotion& m, size_t off, int n, const ViewParams& view);
+// How a curve moves on screen over the shutter: the longest path (pixels) of its control points
+// through the keys, and its length on screen at the first key (pixels, plus one: what a copy of it
+// costs to draw, roughly). A point that does not project at some key (behind the camera) counts the
+// path between the keys it projects at.
+struct CurveMotion {
+    float px = 0.f;
+    float weight = 0.f;
+};
+CurveMotion curve_motion(const HairMotion& m, size_t off, int n, const ViewParams& view);
 
-// The screen motion of every curve of `in` (0 for curves the scene filters dropped), on the workers.
-std::vector<float> curve_motions(const HairInput& in, const Offsets& vertex_offset, const ViewParams& view);
+// The motion of every curve of `in` (none for curves the scene filters dropped), on the workers.
+std::vector<CurveMotion> curve_motions(const HairInput& in, const Offsets& vertex_offset, const ViewParams& view);
 
-// The pixels of motion per copy for a prim whose curves move `motion_px`: m.step_px, or the smallest
-// wider step at which the copies of the drawn curves number at most m.budget per curve (budget 0: no
-// limit). Where the budget binds, every moving curve still gets copies in proportion to its motion.
-float copy_step(const HairMotion& m, const std::vector<float>& motion_px, const HairInput& in);
+// The pixels of motion per copy for a prim whose curves move as `motion`: m.step_px, or the smallest
+// wider step at which the drawn curves' copies, each weighted by its curve's screen length, cost at
+// most m.budget times drawing every curve once (budget 0: no limit). Where the budget binds, every
+// moving curve still gets copies in proportion to its motion.
+float copy_step(const HairMotion& m, const std::vector<CurveMotion>& motion);
 
 // The copies of a curve that moves motion_px: one per `step` pixels, at least 1, at most max_copies.
 int copies_for(float motion_px, float step, int max_copies);

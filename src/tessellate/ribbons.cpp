@@ -22,7 +22,7 @@ struct CallSetup {
     StripSetup strips;  // the input, the options, the primvars and the view
     const Offsets& vertex_offset;
     const RowLayout& layout;
-    const float* motion_px;  // under motion blur: each curve's screen motion (curve_motions), else null
+    const CurveMotion* motion;  // under motion blur: each curve's screen motion (curve_motions), else null
     float copy_step;         // and the pixels of it per copy (copy_step)
 };
 
@@ -72,7 +72,7 @@ void tessellate_curve(const CallSetup& k, int32_t c, CurveWork& w, RibbonPart& R
         w.rows.load(c, nseg);
         fate = draw_copy(k, w, material, R, shader, S);
     } else {
-        const int copies = copies_for(k.motion_px[c], k.copy_step, in.motion.max_copies);
+        const int copies = copies_for(k.motion[c].px, k.copy_step, in.motion.max_copies);
         material.weight = std::min(material.weight, 1.f) / float(copies);
         int early = 0, occluded = 0;
         bool drew = false;
@@ -100,13 +100,13 @@ void tessellate_and_shade(const HairInput& in, const TessellateOptions& opt, con
     const HairPrimvars primvars(in);
     const RowLayout layout(in, vertex_offset, primvars.widths);
     const ShadeSetup shade(in, view, lights);
-    std::vector<float> motion_px;  // motion blur: how far each curve moves on screen, and the copies' step
+    std::vector<CurveMotion> motion;  // motion blur: how each curve moves on screen, and the copies' step
     float step = 0.f;
     if (in.motion.active()) {
-        motion_px = curve_motions(in, vertex_offset, view);
-        step = copy_step(in.motion, motion_px, in);
+        motion = curve_motions(in, vertex_offset, view);
+        step = copy_step(in.motion, motion);
     }
-    const CallSetup setup{StripSetup{in, opt, primvars, view}, vertex_offset, layout, motion_px.data(), step};
+    const CallSetup setup{StripSetup{in, opt, primvars, view}, vertex_offset, layout, motion.data(), step};
 
     // curves in chunks that the workers take in turn; each chunk writes its own part
     const size_t wanted = std::max<size_t>(1, std::min<size_t>(in.curves / 512, size_t(worker_count()) * 16));
