@@ -29,7 +29,7 @@ def frame_shutter(scene, view, options) -> tuple[float, float]:
     camera = next((c for c in scene.cameras() if c.path == view.camera_path), None)
     if camera is None:  # the default framing camera has no shutter
         return (0.0, 0.0)
-    return check_shutter(camera.shutter_open, camera.shutter_close, camera.path)
+    return check_shutter(camera.shutter_open, camera.shutter_close, f"{scene.stage_path}: {camera.path}")
 
 
 def check_shutter(open_: float, close: float, where: str = "--shutter") -> tuple[float, float]:

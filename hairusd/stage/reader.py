@@ -186,6 +186,15 @@ def curve_motion_keys(stage: Usd.Stage, hair: HairPrim, time: Usd.TimeCode, shut
     UsdGeom.PointBased.ComputePointsAtTimes); and the transform's time samples. A prim whose topology
     changes within the shutter gets no motion, with one warning.
     """
+    try:
+        return _motion_keys(stage, hair, time, shutter, diagnostics)
+    except Tf.ErrorException as exc:  # a value usd-core cannot decode (a corrupt crate file, ...)
+        raise InputError(f"{hair.source}: {hair.path}: cannot read its motion: {usd_error_text(exc)}") from None
+    finally:
+        drain(diagnostics)
+
+
+def _motion_keys(stage: Usd.Stage, hair: HairPrim, time: Usd.TimeCode, shutter, diagnostics: Diagnostics):
     prim = stage.GetPrimAtPath(hair.path)
     curves = UsdGeom.BasisCurves(prim)
     if not curves:
@@ -204,7 +213,13 @@ def curve_motion_keys(stage: Usd.Stage, hair: HairPrim, time: Usd.TimeCode, shut
     for xf in _xform_chain(prim):
         if xf.TransformMightBeTimeVarying():
             times.update(xf.GetTimeSamplesInInterval(inside))
-    times = sorted(times)
+    ordered = sorted(times)
+    fraction = lambda t: np.float32((t - lo) / (hi - lo))  # noqa: E731  (as the core takes them)
+    times = [ordered[0]]
+    for t in ordered[1:-1]:  # the keys inside, each a distinct shutter fraction
+        if fraction(times[-1]) < fraction(t) < np.float32(1.0):
+            times.append(t)
+    times.append(ordered[-1])
     counts_attr = curves.GetCurveVertexCountsAttr()
     keys = [Usd.TimeCode(t) for t in times]
     at = UsdGeom.PointBased(prim).ComputePointsAtTimes(keys, time)
