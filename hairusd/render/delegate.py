@@ -15,6 +15,7 @@ import numpy as np
 from hairusd import _core
 from hairusd.defaults import HAIR_TYPE, PLAIN_HAIR_COLOR, SELF_SHADOW_SCALE
 from hairusd.prims import HairPrim, LightPrim, MeshPrim
+from hairusd.render.motion import set_batch_motion
 from hairusd.render.skin_shadow import skin_self_shadow
 from hairusd.render.view import View
 from hairusd.scene.primvars import per_curve
@@ -341,10 +342,7 @@ class HairRenderDelegate:
                                           fixed_subdivisions=opt.fixed_subdivisions)
         width_scale = float(transform_width_scale(hair))  # the transform's scale, as the bake applies it
         batch.width_scale = width_scale
-        if hair.motion_times is not None:  # render.motion.attach_motion's keys over the shutter
-            key_to_camera = np.ascontiguousarray(hair.motion_to_world @ self.view.world_to_camera)
-            batch.set_motion(hair.motion_times, hair.motion_points, key_to_camera, int(opt.motion_max_copies),
-                             float(opt.motion_step_px), float(opt.motion_budget))
+        if set_batch_motion(batch, hair, self.view.world_to_camera, opt):  # motion blur
             self.stats["hairs_moving"] = self.stats.get("hairs_moving", 0) + hair.curve_count
         st = _core.tessellate(self.ribbons, batch, self.view.core_params(), core_lights(self.lights), options,
                               shadow_volume=self.shadow_volume, occluder=occluder)

@@ -200,7 +200,9 @@ def render_frame(stage, time_code=None, *, camera=None, settings=None, resolutio
         tables = prefetch_hairtype_tables(hair, pool, diagnostics)
         scene.hair_prims()
         t_motion = time.perf_counter()
-        shutter = attach_motion(scene, view, options, diagnostics)  # motion blur: each prim's motion over it
+        # motion blur: each prim's motion over the shutter (the reference, whose curves are cut anew,
+        # renders the frame's instant)
+        shutter = (0.0, 0.0) if reference else attach_motion(scene, view, options, diagnostics)
         t_motion = time.perf_counter() - t_motion
         fstats = filter_stats(scene)
         _unbaked_messages(scene, fstats, options, reference, diagnostics, messages)

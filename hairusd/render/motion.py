@@ -8,9 +8,13 @@ render settings' ``disableMotionBlur``. A zero shutter (USD's fallback, 0 and 0)
 without motion: the frame renders at its instant, as without motion blur. Otherwise each prim that
 moves within the shutter gets its motion keys from the stage reader (stage.reader.curve_motion_keys:
 velocities and accelerations where authored, else the points' and the transform's time samples), and
-the delegate hands them to the core, which draws each curve as copies at stratified shutter times.
+the delegate hands them to the core (set_batch_motion, for any view: the camera's, a light's), which
+draws each curve as copies at stratified shutter times.
+The reference render (``--reference``) renders the frame's instant.
 """
 from __future__ import annotations
+
+import numpy as np
 
 from hairusd.errors import Diagnostics, InputError
 from hairusd.stage.reader import curve_motion_keys
@@ -56,3 +60,16 @@ def attach_motion(scene, view, options, diagnostics: Diagnostics) -> tuple[float
         if keys is not None:
             hair.motion_times, hair.motion_points, hair.motion_to_world = keys
     return shutter
+
+
+def set_batch_motion(batch, hair, world_to_view, options) -> bool:
+    """Hand a prim's motion keys to its core HairBatch for a view (world_to_view: the camera's, or a
+    shadow map's light's, so that every tessellation of the batch blurs the same way), with the options'
+    copy cap, step and budget. False (nothing set) where the prim has no motion, or its points are no
+    longer those the keys were read for."""
+    if hair.motion_times is None or hair.motion_points.shape[1] != hair.point_count:
+        return False
+    key_to_view = np.ascontiguousarray(hair.motion_to_world @ world_to_view)
+    batch.set_motion(hair.motion_times, hair.motion_points, key_to_view, int(options.motion_max_copies),
+                     float(options.motion_step_px), float(options.motion_budget))
+    return True
