@@ -24,6 +24,7 @@ from hairusd.io import atomic
 from hairusd.io.images import render_outputs, write_images
 from hairusd.render.delegate import RenderOptions
 from hairusd.render.frame import RunMessages, render_frame
+from hairusd.render.motion import check_shutter
 from hairusd.sample import default_stage_path
 from hairusd.scene.filters import FilterSettings
 from hairusd.stage.reader import open_stage
@@ -61,6 +62,10 @@ def render_options(args) -> RenderOptions:
         if not tolerance > 0.0:
             raise InputError(f"--tolerance {tolerance:g}: must be a positive number of pixels")
         options.tolerance_px = float(tolerance)
+    shutter = getattr(args, "shutter", None)
+    if shutter is not None:
+        options.shutter = check_shutter(*shutter)
+    options.motion_blur = not getattr(args, "no_motion_blur", False)
     return options
 
 
@@ -124,6 +129,7 @@ def _frame_stats(stage_path: str, out: str, written: list[str], frame, rendered,
         "hairs_culled": fstats["hairs_culled"], "hairs_lod_dropped": fstats["hairs_lod_dropped"],
         "hairs_rendered": result.stats["hairs_rendered"],
         "hairs_occluded": result.stats.get("hairs_occluded", 0),
+        "hairs_moving": result.stats.get("hairs_moving", 0),  # motion-blurred (prims moving within the shutter)
         "hairs_cull_faded": fstats["hairs_cull_faded"], "hairs_lod_faded": fstats["hairs_lod_faded"],
         "lod_mean_fraction": fstats["lod_mean_fraction"],
         "self_shadow": {"requested": "reference (through the strands)" if reference else options.self_shadow,

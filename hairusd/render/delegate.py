@@ -16,6 +16,7 @@ from hairusd import _core
 from hairusd.defaults import HAIR_TYPE, PLAIN_HAIR_COLOR, SELF_SHADOW_SCALE
 from hairusd.prims import HairPrim, LightPrim, MeshPrim
 from hairusd.render.lights import DOME, camera_space_lights, core_lights, direction_and_falloff
+from hairusd.render.motion import set_batch_motion
 from hairusd.render.skin_shadow import skin_self_shadow
 from hairusd.render.view import View
 from hairusd.scene.primvars import per_curve, strand_samples
@@ -45,6 +46,16 @@ class RenderOptions:
     # sphere-model self-shadowing: "bake" (the stage's voxel bake), "skin" (skin normal at the root,
     # depth along the hair: render/skin_shadow.py), "none", or "auto" (the bake where a prim has one)
     self_shadow: str = "auto"
+    # motion blur (render/motion.py): the shutter (open, close in time codes relative to the frame;
+    # None: the camera's), switched off by motion_blur False; each moving curve drawn as copies, one per
+    # motion_step_px of its screen-space motion, at most motion_max_copies, the step widened where a
+    # prim's copies (weighted by their hairs' screen length) would cost more than motion_budget times
+    # drawing each hair once (0: no limit), which bounds the cost
+    shutter: tuple[float, float] | None = None
+    motion_blur: bool = True
+    motion_max_copies: int = 16
+    motion_step_px: float = 1.0
+    motion_budget: float = 2.0
 
 
 SELF_SHADOW_METHODS = ("auto", "bake", "skin", "none")
@@ -334,6 +345,8 @@ class HairRenderDelegate:
                                           fixed_subdivisions=opt.fixed_subdivisions)
         width_scale = float(transform_width_scale(hair))  # the transform's scale, as the bake applies it
         batch.width_scale = width_scale
+        if set_batch_motion(batch, hair, self.view.world_to_camera, opt):  # motion blur
+            self.stats["hairs_moving"] = self.stats.get("hairs_moving", 0) + hair.curve_count
         st = _core.tessellate(self.ribbons, batch, self.view.core_params(), core_lights(self.lights), options,
                               shadow_volume=self.shadow_volume, occluder=occluder)
         self._note_thin(hair, to_camera, width_scale)

@@ -18,6 +18,7 @@ import numpy as np
 from hairusd.errors import Diagnostics, InputError
 from hairusd.render.delegate import FrameResult, HairRenderDelegate, RenderOptions
 from hairusd.render.delegate import hairtype_tables as build_hairtype_tables
+from hairusd.render.motion import attach_motion
 from hairusd.render.reference import REFERENCE_SPP, reference_options, render_reference
 from hairusd.render.view import View, resolve_view
 from hairusd.scene.filters import FilterSettings, apply_filters, filter_stats
@@ -198,6 +199,11 @@ def render_frame(stage, time_code=None, *, camera=None, settings=None, resolutio
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         tables = prefetch_hairtype_tables(hair, pool, diagnostics)
         scene.hair_prims()
+        t_motion = time.perf_counter()
+        # motion blur: each prim's motion over the shutter (the reference, whose curves are cut anew,
+        # renders the frame's instant)
+        shutter = (0.0, 0.0) if reference else attach_motion(scene, view, options, diagnostics)
+        t_motion = time.perf_counter() - t_motion
         fstats = filter_stats(scene)
         _unbaked_messages(scene, fstats, options, reference, diagnostics, messages)
         with progress(len(hair)) if progress is not None else contextlib.nullcontext() as bar:
@@ -205,6 +211,8 @@ def render_frame(stage, time_code=None, *, camera=None, settings=None, resolutio
             result = draw(scene, view, options, progress=bar, spp=spp, hairtype_tables=tables)
     times = result.stats["times"]
     times["read"] = t_read
+    if shutter[1] > shutter[0]:  # reading the moving prims' keys
+        times["motion"] = t_motion
     for name, secs in fstats["time_s"].items():
         times[f"filter_{name}"] = secs
     return RenderedFrame(result, view, scene, fstats, options, filters, spp)
