@@ -17,7 +17,7 @@ find_package(nanobind CONFIG REQUIRED)
 # The core: one folder per concern; only src/bindings includes nanobind.
 file(GLOB CORE_SOURCES CONFIGURE_DEPENDS
   src/curves/*.cpp src/bake/*.cpp src/tessellate/*.cpp src/shading/*.cpp
-  src/raster/*.cpp src/common/*.cpp src/filters/*.cpp src/image/*.cpp)
+  src/raster/*.cpp src/common/*.cpp src/filters/*.cpp src/image/*.cpp src/shadow/*.cpp)
 add_library(hairusd_core_lib STATIC ${CORE_SOURCES})
 target_include_directories(hairusd_core_lib PUBLIC src)
 set_target_properties(hairusd_core_lib PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -18,6 +18,7 @@
 #include "raster/mesh_layer.hpp"
 #include "shading/kajiya_kay.hpp"
 #include "shading/shadow_volume.hpp"
+#include "shadow/deep_shadow_map.hpp"
 #include "tessellate/ribbons.hpp"
 
 namespace nb = nanobind;
@@ -28,8 +29,14 @@ namespace {
 
 TessellateStats tessellate_py(Ribbons& out, const HairBatch& hair, const ViewParams& view,
                               const std::vector<LightParams>& lights, const TessellateOptions& options,
-                              const ShadowVolume* shadow_volume, const MeshLayer* occluder) {
+                              const ShadowVolume* shadow_volume, const MeshLayer* occluder,
+                              const std::vector<const DeepShadowMap*>& shadow_maps, const std::vector<int>& light_map) {
     HairInput in = hair.input();
+    require(light_map.empty() || light_map.size() == lights.size(), "tessellate: light_map needs one entry per light");
+    for (int m : light_map)
+        require(m >= -1 && m < int(shadow_maps.size()) && (m < 0 || shadow_maps[size_t(m)]),
+                "tessellate: a light_map entry is not -1 or the index of one of shadow_maps");
+    if (!light_map.empty()) in.shadow_maps = &shadow_maps, in.light_map = &light_map;
     if (shadow_volume && !shadow_volume->empty()) in.shadow_volume = shadow_volume;
     if (occluder) require(occluder->width == view.width && occluder->height == view.height,
                           "tessellate: occluder size differs from the view");
@@ -214,6 +221,8 @@ void bind_render(nb::module_& m) {
         }, "Copies of the vertex arrays (for tests and debugging).");
     m.def("tessellate", &tessellate_py, nb::arg("out"), nb::arg("hair"), nb::arg("view"), nb::arg("lights"),
           nb::arg("options"), nb::arg("shadow_volume").none() = nb::none(), nb::arg("occluder").none() = nb::none(),
+          nb::arg("shadow_maps") = std::vector<const DeepShadowMap*>(), nb::arg("light_map") = std::vector<int>(),
           "Tessellate one prim's curves (HairBatch) into camera-facing ribbons, shaded per vertex, appended to "
-          "`out`; returns the TessellateStats.");
+          "`out`; returns the TessellateStats. shadow_maps / light_map (one entry per light, -1: none): each "
+          "light's deep shadow map (--self-shadow dsm).");
 }

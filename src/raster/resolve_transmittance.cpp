@@ -7,12 +7,14 @@
 #include "common/parallel.hpp"
 #include "raster/binning.hpp"
 #include "raster/tile_raster.hpp"
+#include "shadow/compress.hpp"
 
 namespace hairusd {
 
-TransmittanceResolve::TransmittanceResolve(int width, int height, const MeshLayer* mesh, const RasterOptions& opt)
+TransmittanceResolve::TransmittanceResolve(int width, int height, const MeshLayer* mesh, const RasterOptions& opt,
+                                           float compress_eps)
     : width_(width), height_(height), mesh_(mesh), early_(opt.early_termination),
-      threshold_(opt.opaque_threshold), workers_(worker_count()) {
+      threshold_(opt.opaque_threshold), eps_(compress_eps), workers_(worker_count()) {
     for (size_t w = 0; w < workers_.size(); ++w) {
         workers_[w].owner_ = this;
         workers_[w].index_ = uint16_t(w);
@@ -37,6 +39,14 @@ int64_t TransmittanceResolve::Worker::resolve_pixel(int px, int py, Fragment* fi
     if (o.mesh_ && std::isfinite(o.mesh_->depth[pix])) {  // every fragment is in front of the mesh
         depth_.push_back(o.mesh_->depth[pix]);
         transmittance_.push_back(0.f);
+    }
+    if (o.eps_ > 0.f && depth_.size() > at) {  // the pixel's nodes, compressed in place
+        raw_depth_.assign(depth_.begin() + std::ptrdiff_t(at), depth_.end());
+        raw_transmittance_.assign(transmittance_.begin() + std::ptrdiff_t(at), transmittance_.end());
+        depth_.resize(at);
+        transmittance_.resize(at);
+        compress_transmittance(raw_depth_.data(), raw_transmittance_.data(), raw_depth_.size(), o.eps_, depth_,
+                               transmittance_);
     }
     owner_->owner_of_[pix] = index_;
     owner_->offset_[pix] = int64_t(at);
@@ -64,12 +74,13 @@ void TransmittanceResolve::collect(DeepTransmittance& out) const {
 }
 
 void raster_transmittance(const Ribbons& ribbons, int width, int height, const MeshLayer* mesh,
-                          const RasterOptions& opt, DeepTransmittance& out, RasterStats& stats) {
+                          const RasterOptions& opt, DeepTransmittance& out, RasterStats& stats,
+                          float compress_eps) {
     const TileGrid grid(width, height, opt.tile);
     Bins bins;
     bin_segments(ribbons, grid, opt, bins);
     if (bins.per_tile) stats.bin_entries += int64_t(bins.entries.size());
-    TransmittanceResolve resolve(width, height, mesh, opt);
+    TransmittanceResolve resolve(width, height, mesh, opt, compress_eps);
     raster_tiles(bins, grid, mesh, opt, resolve, stats);
     resolve.collect(out);
 }

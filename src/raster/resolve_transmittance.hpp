@@ -4,6 +4,9 @@
 // ending where the pixel turns opaque (early termination) and, over an opaque mesh, with the mesh's
 // depth and transmittance 0. This is the function a deep shadow map stores per map pixel before
 // compression; rendered from the camera, 1 minus its last transmittance is the image's hair alpha.
+// With a compression bound eps > 0, each pixel's nodes are compressed as soon as the pixel is resolved
+// (shadow/compress.hpp): the nodes are then the vertices of a piecewise-linear function within eps of
+// the step function, and a pixel's raw fragments never outlive it.
 #pragma once
 #include <cstdint>
 #include <vector>
@@ -43,10 +46,12 @@ public:
         TransmittanceResolve* owner_ = nullptr;
         uint16_t index_ = 0;
         std::vector<float> depth_, transmittance_;
+        std::vector<float> raw_depth_, raw_transmittance_;  // one pixel's nodes before compression
     };
 
-    // For a width x height raster over mesh (may be null; else that size).
-    TransmittanceResolve(int width, int height, const MeshLayer* mesh, const RasterOptions& opt);
+    // For a width x height raster over mesh (may be null; else that size); compress_eps > 0 compresses.
+    TransmittanceResolve(int width, int height, const MeshLayer* mesh, const RasterOptions& opt,
+                         float compress_eps = 0.f);
     Worker& worker(unsigned w) { return workers_[w]; }
     // The nodes of every pixel, in pixel order (after raster_tiles).
     void collect(DeepTransmittance& out) const;
@@ -56,6 +61,7 @@ private:
     const MeshLayer* mesh_;
     bool early_;
     float threshold_;
+    float eps_;
     std::vector<Worker> workers_;
     // per pixel: the worker that resolved it, and where its nodes start in that worker's arrays and
     // how many there are
@@ -65,8 +71,10 @@ private:
 };
 
 // The ribbons' transmittance functions over a width x height raster, through the same stages as
-// raster_hair (binning, tiles, span walk, cuts, per-pixel sort); adds to stats.
+// raster_hair (binning, tiles, span walk, cuts, per-pixel sort), compressed when compress_eps > 0;
+// adds to stats.
 void raster_transmittance(const Ribbons& ribbons, int width, int height, const MeshLayer* mesh,
-                          const RasterOptions& opt, DeepTransmittance& out, RasterStats& stats);
+                          const RasterOptions& opt, DeepTransmittance& out, RasterStats& stats,
+                          float compress_eps = 0.f);
 
 }  // namespace hairusd

@@ -148,9 +148,17 @@ void VertexBatch::shade(const Context& ctx) {
     std::fill(b, b + n, 0.f);
     std::fill(key, key + n, 1.f);
     const ShadowVolume* vol = ctx.volume;
-    const Attenuation mode = vol ? Attenuation::Given : ctx.baked ? Attenuation::Sphere : Attenuation::None;
+    const Attenuation ctx_mode = vol ? Attenuation::Given : ctx.baked ? Attenuation::Sphere : Attenuation::None;
     bool key_done = false;
     for (const LightParams& Lp : *ctx.lights) {
+        // deep shadow maps: the light's transmittance at each vertex from its map, given to the terms
+        const size_t li = size_t(&Lp - ctx.lights->data());
+        const int mi = ctx.light_map && li < ctx.light_map->size() ? (*ctx.light_map)[li] : -1;
+        const DeepShadowMap* map = mi >= 0 && size_t(mi) < ctx.shadow_maps->size() ? (*ctx.shadow_maps)[size_t(mi)] : nullptr;
+        if (map)
+            for (size_t i = 0; i < n; ++i)
+                att[i] = map->light_fraction({in.px[i], in.py[i], in.pz[i]}, {in.tx[i], in.ty[i], in.tz[i]}, Receiver::Fibre);
+        const Attenuation mode = map ? Attenuation::Given : ctx_mode;
         if (Lp.kind == LightKind::Dome) {  // ambient, occluded by the depth below the hair's surface
             if (vol) {  // reference: the mean transmittance over the sphere
                 const std::vector<Vec3>& dirs = *ctx.dome_dirs;

@@ -14,6 +14,7 @@
 #include "common/records.hpp"
 #include "shading/kajiya_kay.hpp"
 #include "shading/shadow_volume.hpp"
+#include "shadow/deep_shadow_map.hpp"
 
 namespace hairusd {
 
@@ -46,6 +47,10 @@ public:
         const ShadowVolume* volume = nullptr;  // reference: attenuate through this volume instead
         float volume_skip = 0.f;  // world units of the shading point's own strand not counted
         const std::vector<Vec3>* dome_dirs = nullptr;  // reference: the dome's occlusion directions
+        // deep shadow maps (--self-shadow dsm): light l is attenuated by (*shadow_maps)[(*light_map)[l]]
+        // instead (an index of -1, or past the end: as without maps)
+        const std::vector<const DeepShadowMap*>* shadow_maps = nullptr;
+        const std::vector<int>* light_map = nullptr;
     };
     // Shades every entry into r, g, b and the transmittance towards the first non-dome light (1
     // without one).

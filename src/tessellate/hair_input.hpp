@@ -4,6 +4,7 @@
 #pragma once
 #include <cstddef>
 #include <cstdint>
+#include <vector>
 
 #include "common/vec3.hpp"
 #include "curves/curves.hpp"
@@ -12,6 +13,7 @@ namespace hairusd {
 
 struct MeshLayer;
 class ShadowVolume;
+class DeepShadowMap;
 
 // The prim's own shading, for curves without per-curve or hairtype shading rows.
 struct HairShading {
@@ -43,6 +45,9 @@ struct HairInput {
     const ShadowVolume* shadow_volume = nullptr;
     // occlusion culling: a hair wholly behind this opaque layer is dropped before it is shaded
     const MeshLayer* occluder = nullptr;
+    // deep shadow maps (--self-shadow dsm): light l's attenuation from shadow_maps[light_map[l]]
+    const std::vector<const DeepShadowMap*>* shadow_maps = nullptr;
+    const std::vector<int>* light_map = nullptr;
     const float* curve_width_scale = nullptr;  // (C,)
     int color_samples = 0;
     const float* strand_opacity = nullptr;  // (C, So)

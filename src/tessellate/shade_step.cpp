@@ -26,6 +26,8 @@ ShadeSetup::ShadeSetup(const HairInput& in, const ViewParams& view, const std::v
     ctx_.volume = in.shadow_volume;
     ctx_.volume_skip = skip;
     ctx_.dome_dirs = &dome_dirs_;
+    ctx_.shadow_maps = in.shadow_maps;
+    ctx_.light_map = in.light_map;
 }
 
 void RibbonShader::flush(RibbonPart& R) {

@@ -1,0 +1,196 @@
+// Bindings for the deep shadow maps (src/shadow) and the mesh shading that reads them
+// (shading/mesh_shading.hpp): the map class (faces rendered from light-view ribbons, batch lookup),
+// the compression on its own for its tests, and the per-triangle and per-pixel mesh shading.
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+
+#include <cmath>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "bindings/ndarray_util.hpp"
+#include "common/ribbon_buffer.hpp"
+#include "raster/mesh_layer.hpp"
+#include "shading/mesh_shading.hpp"
+#include "shadow/compress.hpp"
+#include "shadow/deep_shadow_map.hpp"
+
+namespace nb = nanobind;
+using namespace hairusd;
+using namespace hairusd::bind;
+
+namespace {
+
+Receiver receiver_of(const std::string& name) {
+    if (name == "fibre") return Receiver::Fibre;
+    if (name == "surface") return Receiver::Surface;
+    if (name == "point") return Receiver::Point;
+    throw std::invalid_argument("light_fraction: receiver must be 'fibre', 'surface' or 'point', not '" + name + "'");
+}
+
+void require_rows(const In<float>& a, size_t n, const char* what) {
+    require(a.ndim() == 2 && a.shape(0) == n && a.shape(1) == 3,
+            std::string("light_fraction: ") + what + " must have shape (" + std::to_string(n) + ", 3)");
+}
+
+RasterStats add_face_py(DeepShadowMap& map, const Ribbons& ribbons, const ViewParams& view, In<double> to_light,
+                        const MeshLayer* mesh, const RasterOptions& opt) {
+    require(to_light.size() == 16, "add_face: to_light must be a 4x4 matrix (camera -> light view, row vectors)");
+    require(double(view.width) * double(view.height) <= 1.0e9, "add_face: the map's resolution is too large");
+    require(!mesh || (mesh->width == view.width && mesh->height == view.height),
+            "add_face: mesh_layer's size differs from the light's view");
+    ShadowMapFace face;
+    face.view = view;
+    for (int k = 0; k < 16; ++k) face.to_light[k] = to_light.data()[k];
+    RasterStats st;
+    {
+        nb::gil_scoped_release release;
+        render_shadow_face(ribbons, mesh, opt, map.eps, face, st);
+    }
+    map.add_face(std::move(face));
+    return st;
+}
+
+Out<float> light_fraction_py(const DeepShadowMap& map, In<float> points, std::optional<In<float>> directions,
+                             const std::string& receiver) {
+    require(points.ndim() == 2 && points.shape(1) == 3, "light_fraction: points must have shape (N, 3)");
+    const size_t n = points.shape(0);
+    if (directions) require_rows(*directions, n, "directions");
+    const Receiver r = receiver_of(receiver);
+    std::vector<float> out(n);
+    {
+        nb::gil_scoped_release release;
+        map.light_fractions(points.data(), directions ? directions->data() : nullptr, n, r, out.data());
+    }
+    return to_numpy(std::move(out), {n});
+}
+
+nb::tuple face_nodes_py(const DeepShadowMap& map, size_t index) {
+    require(index < map.faces().size(), "face_nodes: no such face");
+    DeepTransmittance d = map.faces()[index].nodes;
+    const size_t n = d.start.size(), k = d.depth.size();
+    return nb::make_tuple(to_numpy(std::move(d.start), {n}), to_numpy(std::move(d.depth), {k}),
+                          to_numpy(std::move(d.transmittance), {k}));
+}
+
+nb::tuple compress_py(In<float> depth, In<float> t, float eps) {
+    require(depth.ndim() == 1 && t.ndim() == 1 && depth.size() == t.size(),
+            "compress_transmittance: depth and transmittance must be (N,) alike");
+    for (size_t i = 1; i < depth.size(); ++i)
+        require(depth.data()[i] >= depth.data()[i - 1], "compress_transmittance: depths must not decrease");
+    std::vector<float> od, ot;
+    compress_transmittance(depth.data(), t.data(), depth.size(), eps, od, ot);
+    const size_t k = od.size();
+    return nb::make_tuple(to_numpy(std::move(od), {k}), to_numpy(std::move(ot), {k}));
+}
+
+Out<float> eval_py(In<float> depth, In<float> t, In<float> z, bool step) {
+    require(depth.ndim() == 1 && depth.size() == t.size(), "eval: depth and transmittance must be (N,) alike");
+    const size_t n = z.size();
+    std::vector<float> out(n);
+    for (size_t i = 0; i < n; ++i)
+        out[i] = step ? eval_step(depth.data(), t.data(), depth.size(), z.data()[i])
+                      : eval_piecewise_linear(depth.data(), t.data(), depth.size(), z.data()[i]);
+    return to_numpy(std::move(out), {n});
+}
+
+size_t checked_mesh(const In<double>& cam, const In<double>& base, const char* fn) {
+    require(cam.ndim() == 2 && cam.shape(1) == 9, std::string(fn) + ": cam must have shape (T, 9) (camera-space corners)");
+    const size_t n = cam.shape(0);
+    require(base.ndim() == 2 && base.shape(0) == n && base.shape(1) == 3,
+            std::string(fn) + ": base must have shape (" + std::to_string(n) + ", 3), a colour per triangle");
+    return n;
+}
+
+Out<float> shade_triangles_py(In<double> cam, In<double> base, In<double> lights) {
+    const size_t n = checked_mesh(cam, base, "shade_mesh_triangles");
+    require(lights.ndim() == 2 && lights.shape(1) == 11,
+            "shade_mesh_triangles: lights must have shape (L, 11): kind, direction, position, radiance, area");
+    std::vector<MeshLight> ls;
+    for (size_t l = 0; l < lights.shape(0); ++l) {
+        const double* r = lights.data() + 11 * l;
+        MeshLight m{int(r[0]), {r[1], r[2], r[3]}, {r[4], r[5], r[6]}, {r[7], r[8], r[9]}, r[10]};
+        ls.push_back(m);
+    }
+    std::vector<float> out(3 * n);
+    {
+        nb::gil_scoped_release release;
+        shade_mesh_triangles(cam.data(), base.data(), n, ls, out.data());
+    }
+    return to_numpy(std::move(out), {n, size_t(3)});
+}
+
+void shade_pixels_py(MeshLayer& layer, In<float> triangles, In<double> cam, In<double> base, const ViewParams& view,
+                     const std::vector<LightParams>& lights, const std::vector<const DeepShadowMap*>& maps,
+                     const std::vector<int>& light_map) {
+    const size_t n = checked_mesh(cam, base, "shade_mesh_pixels");
+    require(triangles.ndim() == 2 && triangles.shape(0) == n && triangles.shape(1) == 9,
+            "shade_mesh_pixels: triangles must have shape (T, 9) (x, y in pixels and depth per corner), as cam");
+    require(layer.width == view.width && layer.height == view.height, "shade_mesh_pixels: the layer's size differs from the view");
+    require(light_map.size() == lights.size(), "shade_mesh_pixels: light_map needs one entry per light");
+    for (int m : light_map)
+        require(m >= -1 && m < int(maps.size()) && (m < 0 || maps[size_t(m)]),
+                "shade_mesh_pixels: a light_map entry is not -1 or the index of one of maps");
+    nb::gil_scoped_release release;
+    // the triangle drawn at each pixel: the same triangles z-buffered again, their index as colour
+    std::vector<float> index_color(3 * n);
+    for (size_t i = 0; i < n; ++i) index_color[3 * i] = float(i);
+    MeshLayer ids;
+    raster_meshes(triangles.data(), index_color.data(), n, layer.width, layer.height, ids);
+    const size_t pixels = size_t(layer.width) * size_t(layer.height);
+    std::vector<int32_t> tri(pixels);
+    for (size_t p = 0; p < pixels; ++p) tri[p] = std::isfinite(ids.depth[p]) ? int32_t(ids.rgb[3 * p]) : -1;
+    shade_mesh_pixels(layer, tri.data(), cam.data(), base.data(), n, view, lights, maps, light_map);
+}
+
+}  // namespace
+
+void bind_shadow(nb::module_& m) {
+    const ShadowBias bias;
+    nb::class_<DeepShadowMap>(m, "DeepShadowMap",
+                              "A light's deep shadow map: faces (the light's views) with a compressed transmittance "
+                              "function per map pixel, looked up with percentage-closer filtering and a depth bias.")
+        .def("__init__", [](DeepShadowMap* map, float eps, float bias_constant, float bias_texels, float max_slope,
+                            bool average) {
+            require(eps >= 0.f && eps < 1.f, "DeepShadowMap: eps must be in [0, 1)");
+            require(bias_constant >= 0.f && bias_texels >= 0.f && max_slope >= 0.f, "DeepShadowMap: biases must be >= 0");
+            new (map) DeepShadowMap();
+            map->eps = eps;
+            map->bias = ShadowBias{bias_constant, bias_texels, max_slope};
+            map->combine = average ? DeepShadowMap::Combine::Average : DeepShadowMap::Combine::Cover;
+        }, nb::arg("eps"), nb::arg("bias_constant") = bias.constant, nb::arg("bias_texels") = bias.texels,
+           nb::arg("max_slope") = bias.max_slope, nb::arg("average") = false,
+           "eps: the compression's bound on transmittance; bias: constant (camera-space units) + texels x map pixel "
+           "x the receiver's depth slope (at most max_slope); average: the mean over the faces (a dome's "
+           "directions) instead of the face the point falls in (one view, or a cube map's six)")
+        .def("add_face", &add_face_py, nb::arg("ribbons"), nb::arg("view"), nb::arg("to_light"),
+             nb::arg("mesh_layer").none() = nb::none(), nb::arg("options") = RasterOptions(),
+             "Render ribbons tessellated in the light's view (facing the light) over its mesh layer into a new "
+             "face; to_light: camera space -> the view's space (4x4, row vectors). Returns the RasterStats.")
+        .def("light_fraction", &light_fraction_py, nb::arg("points"), nb::arg("directions").none() = nb::none(),
+             nb::arg("receiver") = "fibre",
+             "The light fraction at camera-space points (N, 3); directions (N, 3): the receivers' tangents "
+             "(receiver 'fibre') or normals ('surface') for the slope bias; without them, 'point'.")
+        .def("face_nodes", &face_nodes_py, nb::arg("index"),
+             "Face index's (start (pixels + 1,), depth, transmittance): each pixel's compressed vertices.")
+        .def_prop_ro("face_count", [](const DeepShadowMap& d) { return d.faces().size(); })
+        .def_prop_ro("node_count", &DeepShadowMap::node_count, "compressed vertices over all faces")
+        .def_prop_ro("bytes", &DeepShadowMap::bytes, "the map's memory in bytes")
+        .def_prop_ro("eps", [](const DeepShadowMap& d) { return d.eps; });
+    m.def("compress_transmittance", &compress_py, nb::arg("depth"), nb::arg("transmittance"), nb::arg("eps"),
+          "One pixel's step function (transmittance behind each depth, 1 in front) compressed to the vertices "
+          "(depth, transmittance) of a piecewise-linear function within eps of it (Lokovic & Veach 2000).");
+    m.def("eval_transmittance", &eval_py, nb::arg("depth"), nb::arg("transmittance"), nb::arg("z"),
+          nb::arg("step") = false,
+          "A pixel's function at depths z: step (the raw nodes) or piecewise linear (compressed vertices).");
+    m.def("shade_mesh_triangles", &shade_triangles_py, nb::arg("cam"), nb::arg("base"), nb::arg("lights"),
+          "Lambert per triangle at its centre, unshadowed: cam (T, 9) camera-space corners, base (T, 3), lights "
+          "(L, 11) kind, direction, position, radiance, area (float64); returns (T, 3) float32 colours.");
+    m.def("shade_mesh_pixels", &shade_pixels_py, nb::arg("layer"), nb::arg("triangles"), nb::arg("cam"),
+          nb::arg("base"), nb::arg("view"), nb::arg("lights"), nb::arg("maps"), nb::arg("light_map"),
+          "Reshade a mesh layer's pixels in place: Lambert at each pixel times each light's light fraction from "
+          "maps[light_map[l]] (-1: none); triangles (T, 9) as the layer was drawn from, cam (T, 9), base (T, 3).");
+}

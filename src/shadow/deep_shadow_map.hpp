@@ -1,0 +1,76 @@
+// Deep shadow maps (Lokovic & Veach 2000), the map itself: per light, one or more faces, each the
+// light's view of the hair and meshes (ViewParams and the camera -> light-view transform) with, per
+// map pixel, the compressed transmittance function (shadow/compress.hpp) that the raster's
+// transmittance resolve produced (raster/resolve_transmittance.hpp). Built by
+// hairusd/render/shadow_maps.py (light views, tessellation facing the light, raster); looked up by the
+// vertex shading (shading/vertex_shading.cpp) and the mesh shading (shading/mesh_shading.cpp) at
+// camera-space points: percentage-closer filtering over the function (bilinear over the 2 x 2 map
+// pixels around the point, each evaluated at the point's depth minus a bias).
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "common/vec3.hpp"
+#include "common/view.hpp"
+#include "raster/resolve_transmittance.hpp"
+
+namespace hairusd {
+
+// One view of the light: its projection, camera space -> its view space (row vectors, rigid), and
+// per pixel the vertices of the compressed function (nodes.start, depth, transmittance).
+struct ShadowMapFace {
+    ViewParams view;
+    double to_light[16];
+    DeepTransmittance nodes;
+};
+
+// The depth bias of a lookup, so that a fibre or a surface does not shadow itself: the lookup
+// depth is the point's minus constant + texels x (one map pixel's size at the point) x the
+// receiver's depth slope across the map (capped at max_slope), so that the filter's neighbouring
+// pixels do not see the receiver itself in front of the point.
+struct ShadowBias {
+    float constant = 0.f;  // camera-space units (the builder: a few hair radii)
+    float texels = 1.5f;   // the filter's reach in map pixels (bilinear: up to 1) and a margin
+    float max_slope = 4.f;
+};
+
+// What a lookup's receiver is: a fibre (direction = its tangent), a surface (direction = its normal),
+// or a point with no extent (no slope term).
+enum class Receiver : int { Fibre = 0, Surface = 1, Point = 2 };
+
+class DeepShadowMap {
+public:
+    // Cover: the face the point projects into (one face, or six of a cube map), 1 outside them all;
+    // Average: the mean over the faces (the dome's directions).
+    enum class Combine : int { Cover = 0, Average = 1 };
+
+    Combine combine = Combine::Cover;
+    ShadowBias bias;
+    float eps = 0.f;  // the compression's bound on transmittance
+
+    void add_face(ShadowMapFace&& face) { faces_.push_back(std::move(face)); }
+    const std::vector<ShadowMapFace>& faces() const { return faces_; }
+
+    // The light fraction at camera-space point p (direction: the receiver's tangent or normal, camera
+    // space, for the bias; ignored for Receiver::Point).
+    float light_fraction(Vec3 p, Vec3 direction, Receiver receiver) const;
+    // Per point of (n, 3) arrays, on the workers; directions may be null (Receiver::Point).
+    void light_fractions(const float* points, const float* directions, size_t n, Receiver receiver,
+                         float* out) const;
+
+    int64_t node_count() const;
+    int64_t bytes() const;  // the map's memory: per pixel an offset, per vertex a depth and a value
+
+private:
+    // the face's lookup; false where p is outside the face's view
+    bool face_fraction(const ShadowMapFace& f, Vec3 p, Vec3 direction, Receiver receiver, float& out) const;
+    std::vector<ShadowMapFace> faces_;
+};
+
+// Rasterises ribbons (tessellated in the face's view, facing the light) over the face's mesh layer
+// (may be null) into the face's compressed functions; adds to stats.
+void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt, float eps,
+                        ShadowMapFace& face, RasterStats& stats);
+
+}  // namespace hairusd
