@@ -150,9 +150,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json-stats", metavar="FILE",
                    help="write the render's figures (hairs drawn and dropped, segments, timings) as JSON to FILE")
     p.add_argument("--strict", action="store_true", help="a bad prim is an error, not a warning")
-    p.add_argument("--self-shadow", choices=("auto", "bake", "skin", "none"), default="auto",
+    p.add_argument("--self-shadow", choices=("auto", "bake", "skin", "dsm", "none"), default="auto",
                    help="self-shadowing: the stage's voxel bake, the skin normal at each root with depth along "
-                        "the hair (no bake needed), or none (default auto: the bake where the stage has one)")
+                        "the hair (no bake needed), dsm (deep shadow maps per light through all the hair and "
+                        "onto the meshes), or none (default auto: the bake where the stage has one)")
     g = p.add_argument_group("scene filters (clip and LOD on by default, culling with --cull)")
     g.add_argument("--no-clip", action="store_true", help="tessellate hairs outside the view too")
     cull = g.add_mutually_exclusive_group()

@@ -41,12 +41,13 @@ class RenderOptions:
     binning: bool = True
     occlusion_culling: bool = True  # hair wholly behind opaque meshes is never shaded (exact)
     tile: int = 32
-    # sphere-model self-shadowing: "bake" (the stage's voxel bake), "skin" (skin normal at the root,
-    # depth along the hair: render/skin_shadow.py), "none", or "auto" (the bake where a prim has one)
+    # self-shadowing: the sphere model from "bake" (the stage's voxel bake) or "skin" (skin normal at the
+    # root, depth along the hair: render/skin_shadow.py), "dsm" (deep shadow maps through all the hair
+    # and onto the meshes: render/shadow_maps.py), "none", or "auto" (the bake where a prim has one)
     self_shadow: str = "auto"
 
 
-SELF_SHADOW_METHODS = ("auto", "bake", "skin", "none")
+SELF_SHADOW_METHODS = ("auto", "bake", "skin", "dsm", "none")
 
 
 @dataclass
@@ -246,8 +247,30 @@ def _apply_maps(hair: HairPrim, types, row, col_c, op_c, diagnostics=None) -> No
                 out[sel] = res
 
 
+def hair_batch(hair: HairPrim, to_view: np.ndarray, tables: HairtypeTables | None) -> _core.HairBatch:
+    """The core batch of a prim's curves seen through to_view (object -> the view's space, 4x4): points,
+    shading, hairtype tables or display colour/opacity, widths, the scene filters' weights, normals."""
+    batch = _core.HairBatch(hair.points, hair.counts, *hair.codes, to_view)
+    batch.set_shading(_core.HairShading(**PRIM_SHADING, base_color=PLAIN_HAIR_COLOR))
+    if tables is not None:
+        tables.apply_to(batch)
+    else:  # displayColor / displayOpacity (without a colour: the shading's base colour)
+        if hair.display_color is not None:
+            batch.set_color(hair.display_color.values, hair.display_color.interp_code)
+        if hair.display_opacity is not None:
+            batch.set_opacity(hair.display_opacity.values, hair.display_opacity.interp_code)
+    if hair.widths is not None:
+        batch.set_widths(hair.widths.values, hair.widths.interp_code)
+    weight, scale = hair.curve_weight, hair.curve_width_scale  # the scene filters'
+    batch.set_curve_weights(None if weight is None else np.ascontiguousarray(weight, np.float32),
+                            None if scale is None else np.ascontiguousarray(scale, np.float32))
+    if hair.normals is not None:
+        batch.set_normals(hair.normals.values, hair.normals.interp_code)
+    return batch
+
+
 def self_shadow_method(requested: str, hair: HairPrim) -> str:
-    """What a prim gets for RenderOptions.self_shadow: "bake", "skin" or "none" ("bake" and "auto"
+    """What a prim gets for RenderOptions.self_shadow: "bake", "skin", "dsm" or "none" ("bake" and "auto"
     fall back to "none" on a prim without a bake)."""
     if requested not in SELF_SHADOW_METHODS:
         raise ValueError(f"self_shadow must be one of {', '.join(SELF_SHADOW_METHODS)}, not {requested!r}")
@@ -268,8 +291,11 @@ class HairRenderDelegate:
         self.lights: list[dict] = []
         self.skin: list[MeshPrim] = []  # the meshes, for the skin-normal self-shadow method
         self.stats = {"hairs_total": 0, "hairs_rendered": 0, "hairs_occluded": 0, "hairs_occluded_early": 0, "segments": 0, "samples": 0,
-                      "self_shadow": {"bake": 0, "skin": 0, "none": 0}}  # prims by the method they got
+                      "self_shadow": {"bake": 0, "skin": 0, "dsm": 0, "none": 0}}  # prims by the method they got
         self.times = {"tessellate": 0.0, "meshes": 0.0, "raster": 0.0}
+        self.shadow_maps = None  # render/shadow_maps.ShadowMaps once sync_shadow_maps built them (dsm)
+        self._built_tables: dict = {}  # prim path -> hairtype tables built here (dsm needs them twice)
+        self._mesh_tris = None  # (projected (T, 9) float32, camera-space corners (T, 9), base (T, 3)), for dsm
         self.diagnostics = None  # set by the caller (render_scene) to report through
         self._thin = []  # (curves, median width in pixels, prim path) of prims far below a pixel wide
 
@@ -295,27 +321,9 @@ class HairRenderDelegate:
             self.times["tessellate"] += time.perf_counter() - t0  # the scene filters dropped every hair
             return
         to_camera = np.ascontiguousarray(hair.to_world @ self.view.world_to_camera)
-        batch = _core.HairBatch(hair.points, hair.counts, *hair.codes, to_camera)
+        ht = self._tables(hair, tables)
+        batch = hair_batch(hair, to_camera, ht)
         batch.id_base = id_base
-        batch.set_shading(_core.HairShading(**PRIM_SHADING, base_color=PLAIN_HAIR_COLOR))
-        if tables is None:
-            ht = hairtype_tables(hair, self.diagnostics)
-        else:
-            ht = tables.result() if hasattr(tables, "result") else tables
-        if ht is not None:
-            ht.apply_to(batch)
-        else:  # displayColor / displayOpacity (without a colour: the shading's base colour)
-            if hair.display_color is not None:
-                batch.set_color(hair.display_color.values, hair.display_color.interp_code)
-            if hair.display_opacity is not None:
-                batch.set_opacity(hair.display_opacity.values, hair.display_opacity.interp_code)
-        if hair.widths is not None:
-            batch.set_widths(hair.widths.values, hair.widths.interp_code)
-        weight, scale = hair.curve_weight, hair.curve_width_scale  # the scene filters'
-        batch.set_curve_weights(None if weight is None else np.ascontiguousarray(weight, np.float32),
-                                None if scale is None else np.ascontiguousarray(scale, np.float32))
-        if hair.normals is not None:
-            batch.set_normals(hair.normals.values, hair.normals.interp_code)
         method = self_shadow_method(opt.self_shadow, hair)
         self.stats["self_shadow"][method] += 1
         if method == "bake":
@@ -331,8 +339,10 @@ class HairRenderDelegate:
                                           fixed_subdivisions=opt.fixed_subdivisions)
         width_scale = float(transform_width_scale(hair))  # the transform's scale, as the bake applies it
         batch.width_scale = width_scale
+        maps = self.shadow_maps if method == "dsm" else None
         st = _core.tessellate(self.ribbons, batch, self.view.core_params(), core_lights(self.lights), options,
-                              shadow_volume=self.shadow_volume, occluder=occluder)
+                              shadow_volume=self.shadow_volume, occluder=occluder,
+                              shadow_maps=maps.maps if maps else [], light_map=maps.light_map if maps else [])
         self._note_thin(hair, to_camera, width_scale)
         self.stats["hairs_rendered"] += st.curves_drawn
         self.stats["hairs_occluded"] += st.curves_occluded
@@ -340,6 +350,49 @@ class HairRenderDelegate:
         self.stats["segments"] += st.segments
         self.stats["samples"] += st.samples
         self.times["tessellate"] += time.perf_counter() - t0
+
+    def _tables(self, hair: HairPrim, tables):
+        """The prim's hairtype tables: given, a future of them, or built here (once per prim and frame)."""
+        if tables is None:
+            tables = self._built_tables.get(hair.path)
+        if tables is None:
+            tables = hairtype_tables(hair, self.diagnostics)
+            self._built_tables[hair.path] = tables
+        return tables.result() if hasattr(tables, "result") else tables
+
+    def sync_shadow_maps(self, hair_prims: list[HairPrim], tables: dict | None = None) -> None:
+        """--self-shadow dsm: every light's deep shadow map of the hair and the meshes (after sync_meshes,
+        before sync_hair), then the meshes reshaded per pixel with the maps' light fractions."""
+        if self.options.self_shadow != "dsm":
+            return
+        from hairusd.render import shadow_maps as sm
+
+        t0 = time.perf_counter()
+        opt = self.options
+        casting, hair_cam = [], []
+        for hair in hair_prims:
+            if hair.curve_count == 0 or (hair.curve_weight is not None and not hair.curve_weight.any()):
+                continue
+            to_camera = np.ascontiguousarray(hair.to_world @ self.view.world_to_camera)
+            ht = self._tables(hair, (tables or {}).get(hair.path))
+            scale = float(transform_width_scale(hair))
+
+            def make(to_view, hair=hair, ht=ht, scale=scale):
+                batch = hair_batch(hair, to_view, ht)
+                batch.width_scale = scale
+                return batch
+
+            min_w = 0.0 if hair.widths is not None else max(opt.min_width_px, opt.fallback_width_px)
+            casting.append((hair, to_camera, make, min_w))
+            hair_cam.append((hair, to_camera))
+        cam = self._mesh_tris[1] if self._mesh_tris else np.zeros((0, 9))
+        casters = sm.Casters(casting, cam, sm.casters_bound(hair_cam, cam), sm.median_hair_width(hair_prims))
+        self.shadow_maps = sm.build_shadow_maps(self.lights, casters, opt)
+        if self._mesh_tris and self.mesh_layer is not None:
+            proj, cam, base = self._mesh_tris
+            _core.shade_mesh_pixels(self.mesh_layer, proj, cam, base, self.view.core_params(),
+                                    core_lights(self.lights), self.shadow_maps.maps, self.shadow_maps.light_map)
+        self.times["shadow_maps"] = time.perf_counter() - t0
 
     def _note_thin(self, hair: HairPrim, to_camera: np.ndarray, width_scale: float) -> None:
         """Estimate the prim's median on-screen hair width (its median width at its centre's depth) and
@@ -368,43 +421,28 @@ class HairRenderDelegate:
                               "it renders faint; --min-width 1 draws it a pixel wide, fainter in proportion")
 
     def sync_meshes(self, meshes: list[MeshPrim]) -> None:
-        """Project and Lambert-shade all mesh triangles (vectorised over triangles)."""
+        """Project and Lambert-shade all mesh triangles (shading/mesh_shading: per triangle at its centre;
+        with deep shadow maps, sync_shadow_maps reshades the layer per pixel)."""
         t0 = time.perf_counter()
         self.skin = list(meshes)
-        tris, cols = [], []
+        tris, cams, bases = [], [], []
         for mesh in meshes:
             world = mesh.points.astype(np.float64) @ mesh.to_world[:3, :3] + mesh.to_world[3, :3]
             proj = self.view.project(world)
             cam = world @ self.view.world_to_camera[:3, :3] + self.view.world_to_camera[3, :3]
             tri = mesh.triangles
-            t_proj = proj[tri].reshape(-1, 9)
-            a, b, c = cam[tri[:, 0]], cam[tri[:, 1]], cam[tri[:, 2]]
-            n = np.cross(b - a, c - a)
-            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
-            centre = (a + b + c) / 3.0
-            base = np.asarray(mesh.display_color, np.float64)
-            shade = np.zeros((len(tri), 3))
-            for li in self.lights:  # a handful of lights: vectorised over triangles
-                rad = np.asarray(li["radiance"])
-                if li["kind"] == 4:
-                    shade += rad * base
-                    continue
-                if li["kind"] == 0:
-                    L = np.broadcast_to(np.asarray(li["direction"]), centre.shape)
-                    fall = np.ones(len(tri))
-                else:
-                    toL = np.asarray(li["position"]) - centre
-                    d2 = np.maximum((toL ** 2).sum(axis=1), 1e-12)
-                    L = toL / np.sqrt(d2)[:, None]
-                    fall = li["area"] / d2
-                ndl = np.abs((n * L).sum(axis=1))  # two-sided
-                shade += rad * base * (0.8 * ndl * fall)[:, None]  # diffuse albedo weight as hair's
-            tris.append(t_proj.astype(np.float32))
-            cols.append(shade.astype(np.float32))
+            tris.append(proj[tri].reshape(-1, 9).astype(np.float32))
+            cams.append(cam[tri].reshape(-1, 9))
+            bases.append(np.broadcast_to(np.asarray(mesh.display_color, np.float64), (len(tri), 3)))
         if tris:
-            self.mesh_layer = _core.MeshLayer(np.ascontiguousarray(np.concatenate(tris)),
-                                              np.ascontiguousarray(np.concatenate(cols)),
-                                              self.view.width, self.view.height)
+            proj = np.ascontiguousarray(np.concatenate(tris))
+            cam = np.ascontiguousarray(np.concatenate(cams))
+            base = np.ascontiguousarray(np.concatenate(bases))
+            lights = np.array([[li["kind"], *li["direction"], *li["position"], *li["radiance"], li["area"]]
+                               for li in self.lights], np.float64).reshape(-1, 11)
+            cols = _core.shade_mesh_triangles(cam, base, lights)
+            self.mesh_layer = _core.MeshLayer(proj, cols, self.view.width, self.view.height)
+            self._mesh_tris = (proj, cam, base)
         self.times["meshes"] += time.perf_counter() - t0
 
     def execute(self) -> FrameResult:
@@ -417,4 +455,6 @@ class HairRenderDelegate:
         self.times["raster"] += time.perf_counter() - t0
         stats = dict(self.stats, fragments=fb.stats.fragments, composited=fb.stats.composited,
                      max_depth_complexity=fb.stats.max_depth_complexity)
+        if self.shadow_maps is not None:
+            stats["shadow_maps"] = self.shadow_maps.stats
         return FrameResult(fb.rgba, fb.depth, fb.hair_id, fb.transmittance, stats)

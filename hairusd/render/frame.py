@@ -83,6 +83,7 @@ def render_scene(scene, view: View, options: RenderOptions | None = None, progre
     delegate.sync_lights(scene.lights(), scene.diagnostics)
     delegate.sync_meshes(scene.meshes())
     hair = scene.hair_prims()
+    delegate.sync_shadow_maps(hair, hairtype_tables)  # --self-shadow dsm: the lights' deep shadow maps
     id_base = 0
     for prim in hair:
         delegate.sync_hair(prim, id_base, (hairtype_tables or {}).get(prim.path))
