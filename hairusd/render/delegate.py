@@ -387,7 +387,8 @@ class HairRenderDelegate:
             hair_cam.append((hair, to_camera))
         cam = self._mesh_tris[1] if self._mesh_tris else np.zeros((0, 9))
         casters = sm.Casters(casting, cam, sm.casters_bound(hair_cam, cam), sm.median_hair_width(hair_prims))
-        self.shadow_maps = sm.build_shadow_maps(self.lights, casters, opt)
+        side = sm.DSM_CAMERA_FACTOR * max(self.view.width, self.view.height)
+        self.shadow_maps = sm.build_shadow_maps(self.lights, casters, opt, max_resolution=side)
         if self._mesh_tris and self.mesh_layer is not None:
             proj, cam, base = self._mesh_tris
             _core.shade_mesh_pixels(self.mesh_layer, proj, cam, base, self.view.core_params(),

@@ -16,7 +16,8 @@ The light views, all in camera space:
   dome shades as ambient light: the mean visibility over the directions, unweighted).
 
 A map pixel is ``DSM_TEXELS_PER_WIDTH`` x the hair's median width as the light sees it at the bound's
-centre, capped at ``DSM_MAX_RESOLUTION`` a side; when the frame's maps exceed ``DSM_MEMORY_CAP`` bytes
+centre, capped at ``DSM_MAX_RESOLUTION`` a side (in a render also at ``DSM_CAMERA_FACTOR`` x the image's
+longer side: finer maps than the image resolves cost time for nothing one can see); when the frame's maps exceed ``DSM_MEMORY_CAP`` bytes
 the largest map is rebuilt at half its resolution until they fit (or reach the smallest size).
 """
 from __future__ import annotations
@@ -30,8 +31,9 @@ from hairusd import _core
 from hairusd.scene.validate import object_bounds, sample_rows, transform_width_scale
 
 DSM_EPS = 0.01  # the compression's bound on transmittance
-DSM_TEXELS_PER_WIDTH = 1.0  # a map pixel is this many hair widths
-DSM_MAX_RESOLUTION = 2048  # a map's side (a cube map's face: half)
+DSM_TEXELS_PER_WIDTH = 0.5  # a map pixel is this many hair widths
+DSM_MAX_RESOLUTION = 4096  # a map's side (a cube map's face: half)
+DSM_CAMERA_FACTOR = 2  # in a render, a map's side is also at most this many times the image's longer side
 DSM_MIN_RESOLUTION = 32
 DSM_DOME_DIRECTIONS = 6
 DSM_DOME_RESOLUTION = 256
@@ -238,8 +240,9 @@ def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_opt
 
 
 def build_shadow_maps(lights: list[dict], casters: Casters, tessellate_options, raster_options=None,
-                      memory_cap: int = DSM_MEMORY_CAP) -> ShadowMaps:
-    """Every light's map (lights: delegate.camera_space_lights' records), within memory_cap bytes."""
+                      memory_cap: int = DSM_MEMORY_CAP, max_resolution: int = DSM_MAX_RESOLUTION) -> ShadowMaps:
+    """Every light's map (lights: delegate.camera_space_lights' records), within memory_cap bytes and
+    max_resolution a side."""
     t0 = time.perf_counter()
     raster_options = raster_options or _core.RasterOptions(opaque_threshold=0.25 * DSM_EPS)
     out = ShadowMaps(light_map=[-1] * len(lights))
@@ -247,9 +250,9 @@ def build_shadow_maps(lights: list[dict], casters: Casters, tessellate_options, 
         out.stats = dict(maps=0, bytes=0, time_s=time.perf_counter() - t0, memory_cap=memory_cap)
         return out
     extent = float(np.linalg.norm(casters.corners.max(axis=0) - casters.corners.min(axis=0)))
-    width = casters.median_width if casters.median_width > 0 else extent / DSM_MAX_RESOLUTION
+    width = casters.median_width if casters.median_width > 0 else extent / max_resolution
     texel = DSM_TEXELS_PER_WIDTH * width
-    caps = [DSM_MAX_RESOLUTION] * len(lights)
+    caps = [max(DSM_MIN_RESOLUTION, min(int(max_resolution), DSM_MAX_RESOLUTION))] * len(lights)
     built: list = [None] * len(lights)
     while True:
         for i, light in enumerate(lights):

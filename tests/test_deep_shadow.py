@@ -1,0 +1,253 @@
+"""Deep shadow maps (--self-shadow dsm: src/shadow, render/shadow_maps.py, shading/mesh_shading) against
+closed forms: the compression's bound, a slab of random straight hairs (exp(-sigma path) and the exact
+uncovered fraction), a sheet of hair shadowing a second sheet, a hair curtain's shadow on a plane
+(the mesh receives), shadowed never brighter than unshadowed, no self-shadowing of an isolated hair,
+the memory cap, the mesh colours per triangle, and the CLI."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hairusd import _core
+from hairusd.render import shadow_maps as sm
+from hairusd.render.delegate import RenderOptions
+
+from helpers import hair_batch, run_here, tess_options
+
+UP = np.array([0.0, 0.0, 1.0])  # the tests' light direction: from +Z, camera space
+
+
+def straight_hairs(y, z, width, x0=-1.0, x1=1.0, points=4):
+    """Straight linear hairs along x at (y, z) each: (points (N, 3), counts, widths (N,))."""
+    xs = np.linspace(x0, x1, points)
+    p = np.array([[x, yy, zz] for yy, zz in zip(y, z) for x in xs], np.float32)
+    return p, np.full(len(y), points, np.int32), np.float32([width])  # a constant width
+
+
+def maps_for(hairs, lights, triangles=np.zeros((0, 9)), **kw):
+    """build_shadow_maps over (points, counts, widths) batches (camera space = object space)."""
+    casting = []
+    pts = []
+    for points, counts, widths in hairs:
+        def make(to_view, points=points, counts=counts, widths=widths):
+            return hair_batch(points, counts, to_camera=to_view, widths=widths)
+        casting.append((None, np.eye(4), make, 0.0))
+        pts.append(points)
+    allp = np.concatenate(pts + [triangles.reshape(-1, 3)]).astype(np.float64)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    width = float(np.median(np.concatenate([h[2] for h in hairs])))
+    casters = sm.Casters(casting, np.asarray(triangles, np.float64), corners, width)
+    return sm.build_shadow_maps(lights, casters, RenderOptions(), **kw)
+
+
+def distant(direction=UP):
+    d = np.asarray(direction, np.float64)
+    return dict(kind=0, direction=list(d / np.linalg.norm(d)), position=[0.0] * 3, radiance=[1.0] * 3, area=1.0)
+
+
+@pytest.mark.parametrize("eps", [0.001, 0.01, 0.05])
+def test_compression_stays_within_eps_and_drops_nodes(eps):
+    rng = np.random.default_rng(1)
+    for trial in range(20):
+        n = int(rng.integers(1, 300))
+        z = np.sort(rng.uniform(0.0, 10.0, n)).astype(np.float32)
+        if trial % 3 == 0:
+            z[n // 2:] = z[n // 2]  # fragments at one depth
+        t = np.cumprod(1.0 - rng.uniform(0.0, 0.08, n)).astype(np.float32)
+        if trial % 4 == 0:
+            t[-1] = 0.0  # an opaque mesh behind
+        d, v = _core.compress_transmittance(z, t, eps)
+        zz = np.sort(np.concatenate([np.linspace(-1.0, 11.0, 4001), z, np.nextafter(z, -np.inf)])).astype(np.float32)
+        err = np.abs(_core.eval_transmittance(d, v, zz) - _core.eval_transmittance(z, t, zz, step=True))
+        assert err.max() <= eps * (1 + 1e-4) + 1e-6
+        assert len(d) <= 2 * n + 1
+    # a long smooth decay compresses to a few vertices
+    z = np.linspace(0, 1, 1000, dtype=np.float32)
+    d, _ = _core.compress_transmittance(z, np.exp(-3 * z).astype(np.float32), 0.01)
+    assert len(d) < 40
+
+
+def test_random_slab_follows_exp_of_density_times_width():
+    """Opaque straight hairs at random heights in a slab, lit from above: at depth h the light fraction
+    is the fraction of y not covered by the hairs above (exactly), about exp(-sigma h) with
+    sigma = hairs x width / (slab width x thickness)."""
+    rng = np.random.default_rng(7)
+    n, w, Ly, H = 600, 0.01, 2.0, 1.0
+    y = rng.uniform(-Ly / 2, Ly / 2, n)
+    z = rng.uniform(0.0, H, n)
+    hairs = straight_hairs(y, z, w)
+    maps = maps_for([hairs], [distant()])
+    dsm = maps.maps[0]
+    sigma = n * w / (Ly * H)
+    ys = np.linspace(-0.8, 0.8, 4001)
+    for depth in (0.25, 0.5, 0.75, 1.0, 1.2):
+        zq = H - depth
+        pts = np.stack([np.full_like(ys, 0.3), ys, np.full_like(ys, zq)], axis=1).astype(np.float32)
+        got = dsm.light_fraction(pts, None, "point")
+        above = y[z > zq + sm.DSM_BIAS_RADII * w / 2]  # the lookup's stated bias: hairs that close do not count
+        covered = (np.abs(ys[:, None] - above[None, :]) < w / 2).any(axis=1)
+        exact = 1.0 - covered.mean()
+        assert abs(got.mean() - exact) < 0.02, (depth, got.mean(), exact)
+        assert abs(got.mean() - np.exp(-sigma * min(depth, H))) < 0.06
+        assert got.min() >= 0.0 and got.max() <= 1.0
+
+
+def test_a_sheet_shadows_the_sheet_below_but_not_itself():
+    w, spacing = 0.01, 0.02  # coverage 0.5
+    y = np.arange(-0.5, 0.5, spacing) + 0.0031
+    upper = straight_hairs(y, np.full(len(y), 1.0), w)
+    y_low = np.arange(-0.5, 0.5, 0.37 * spacing)  # at every phase of the upper sheet's spacing
+    lower = straight_hairs(y_low, np.full(len(y_low), 0.5), w, points=9)
+    for light in (distant(), distant([0.3, 0.2, 1.0])):
+        dsm = maps_for([upper, lower], [light]).maps[0]
+        for sheet, want in ((upper, 1.0), (lower, 0.5)):
+            points, counts, _ = sheet
+            keep = (np.abs(points[:, 1]) < 0.3) & (np.abs(points[:, 0]) < 0.8)
+            tangents = np.tile([1.0, 0.0, 0.0], (keep.sum(), 1)).astype(np.float32)
+            got = dsm.light_fraction(np.ascontiguousarray(points[keep]), tangents, "fibre")
+            assert abs(got.mean() - want) < 0.05, (light["direction"], want, got.mean())
+
+
+def test_a_hair_curtain_shadows_a_plane():
+    """A plane at z = 0, a curtain of hairs (coverage 0.4) over its middle at z = 0.5: on the plane the
+    light fraction is 0.6 under the curtain, 1 beside it; the per-pixel mesh shading scales the
+    unshadowed colour by it."""
+    w, spacing = 0.008, 0.02
+    y = np.arange(-0.3, 0.3, spacing) + 0.001
+    curtain = straight_hairs(y, np.full(len(y), 0.5), w, x0=-0.3, x1=0.3)
+    plane = np.array([[-1, -1, 0, 1, -1, 0, 1, 1, 0], [-1, -1, 0, 1, 1, 0, -1, 1, 0]], np.float64)
+    dsm = maps_for([curtain], [distant()], triangles=plane).maps[0]
+    normal = np.tile([0.0, 0.0, 1.0], (2000, 1)).astype(np.float32)
+    g = np.random.default_rng(3)
+    under = np.c_[g.uniform(-0.25, 0.25, (2000, 2)), np.zeros(2000)].astype(np.float32)
+    beside = np.c_[g.uniform(0.4, 0.9, (2000, 2)), np.zeros(2000)].astype(np.float32)
+    assert abs(dsm.light_fraction(under, normal, "surface").mean() - 0.6) < 0.04
+    assert dsm.light_fraction(beside, normal, "surface").min() > 0.99
+    # the mesh shading per pixel: a camera looking down on the plane (camera at z = 3, ortho)
+    side = 64
+    view = _core.View(width=side, height=side, sx=side / 2.0, sy=side / 2.0, cx=side / 2.0, cy=side / 2.0,
+                      ortho=True, near=0.0, far=100.0)
+    to_cam = np.eye(4)
+    to_cam[3, 2] = -3.0
+    cam = plane.reshape(-1, 3) @ to_cam[:3, :3] + to_cam[3, :3]
+    proj = np.c_[view.cx + view.sx * cam[:, 0], view.cy - view.sy * cam[:, 1], -cam[:, 2]].reshape(-1, 9)
+    base = np.full((2, 3), 0.5)
+    lights = np.array([[0, 0, 0, 1, 0, 0, 0, 1, 1, 1, 1]], np.float64)
+    cols = _core.shade_mesh_triangles(np.ascontiguousarray(cam.reshape(-1, 9)), base, lights)
+    proj32 = np.ascontiguousarray(proj, np.float32)
+    layer = _core.MeshLayer(proj32, cols, side, side)
+    lit = _core.rasterize(_core.Ribbons(), side, side, mesh_layer=layer).rgba[..., 0].copy()
+    # the maps were built in the plane's own space: move them to the camera's by building them there
+    cam_curtain = (curtain[0] @ to_cam[:3, :3].astype(np.float32) + to_cam[3, :3].astype(np.float32), *curtain[1:])
+    maps = maps_for([cam_curtain], [distant()], triangles=np.ascontiguousarray(cam.reshape(-1, 9)))
+    _core.shade_mesh_pixels(layer, proj32, np.ascontiguousarray(cam.reshape(-1, 9)), base, view,
+                            [_core.Light(kind=0, direction=[0, 0, 1], position=[0, 0, 0], radiance=[1, 1, 1], area=1)],
+                            maps.maps, maps.light_map)
+    shaded = _core.rasterize(_core.Ribbons(), side, side, mesh_layer=layer).rgba[..., 0]
+    np.testing.assert_allclose(lit, 0.4, rtol=1e-6)  # 0.8 x |n.L| x 0.5
+    middle, edge = shaded[24:40, 24:40], shaded[2:8, 2:8]
+    assert abs(middle.mean() / 0.4 - 0.6) < 0.05
+    np.testing.assert_allclose(edge, 0.4, rtol=1e-5)
+    assert (shaded <= lit + 1e-6).all()
+
+
+def test_a_shadowed_vertex_is_never_brighter():
+    rng = np.random.default_rng(5)
+    n = 300
+    hairs = straight_hairs(rng.uniform(-0.5, 0.5, n), rng.uniform(0.0, 0.5, n), 0.01)
+    lights = [distant([0.2, 0.1, 1.0]), dict(kind=1, direction=[0, 0, 1], position=[0.5, 0.5, 3.0],
+                                              radiance=[2.0] * 3, area=1.0), dict(kind=4, direction=[0, 0, 1],
+                                              position=[0, 0, 0], radiance=[0.2] * 3, area=1.0)]
+    maps = maps_for([hairs], lights)
+    assert maps.light_map == [0, 1, 2] and maps.maps[2].face_count == sm.DSM_DOME_DIRECTIONS
+    view = _core.View(width=200, height=200, sx=100.0, sy=100.0, cx=100.0, cy=100.0, ortho=False, near=0.1, far=100)
+    to_cam = np.eye(4)
+    to_cam[3, 2] = -3.0  # the camera above, looking down
+    core_lights = [_core.Light(**{k: v for k, v in li.items()}) for li in lights]
+    out = {}
+    for name, kw in (("none", {}), ("dsm", dict(shadow_maps=maps.maps, light_map=maps.light_map))):
+        ribbons = _core.Ribbons()
+        batch = hair_batch(hairs[0], hairs[1], to_camera=to_cam, widths=hairs[2])
+        _core.tessellate(ribbons, batch, view, core_lights, tess_options(), **kw)
+        out[name] = ribbons.arrays()["rgb"]
+    # the maps are in the hairs' space; the camera moved them by to_cam: build them there too
+    cam_hairs = (hairs[0] + np.float32([0, 0, -3]), hairs[1], hairs[2])
+    maps = maps_for([cam_hairs], lights)
+    ribbons = _core.Ribbons()
+    _core.tessellate(ribbons, hair_batch(hairs[0], hairs[1], to_camera=to_cam, widths=hairs[2]), view, core_lights,
+                     tess_options(), shadow_maps=maps.maps, light_map=maps.light_map)
+    out["dsm"] = ribbons.arrays()["rgb"]
+    assert out["dsm"].shape == out["none"].shape
+    assert (out["dsm"] <= out["none"] * (1 + 1e-5) + 1e-7).all()
+    assert out["dsm"].mean() < 0.9 * out["none"].mean()
+
+
+@pytest.mark.parametrize("tilt", [0.0, 30.0, 60.0])
+def test_an_isolated_hair_does_not_shadow_itself(tilt):
+    """One hair lit from the side (and tilted up to 60 degrees towards the light): every point of it
+    sees the light."""
+    a = np.radians(tilt)
+    points = np.array([[np.cos(a) * s, 0.0, np.sin(a) * s] for s in np.linspace(-1, 1, 12)], np.float32)
+    hair = (points, np.array([12], np.int32), np.float32([0.01]))
+    dsm = maps_for([hair], [distant()]).maps[0]
+    tangent = np.tile([np.cos(a), 0.0, np.sin(a)], (12, 1)).astype(np.float32)
+    got = dsm.light_fraction(points, tangent, "fibre")
+    assert got.min() > 0.98, got
+
+
+def test_the_memory_cap_lowers_the_resolution_and_is_reported():
+    rng = np.random.default_rng(2)
+    hairs = straight_hairs(rng.uniform(-0.5, 0.5, 200), rng.uniform(0.0, 0.5, 200), 0.002)
+    full = maps_for([hairs], [distant()])
+    capped = maps_for([hairs], [distant()], memory_cap=full.stats["bytes"] // 3)
+    assert capped.stats["bytes"] <= full.stats["bytes"] // 3 == capped.stats["memory_cap"]
+    assert capped.stats["per_light"][0]["resolution"][0] < full.stats["per_light"][0]["resolution"][0]
+
+
+def test_mesh_colours_per_triangle_match_the_numpy_formula():
+    """shade_mesh_triangles is the numpy Lambert it replaced in delegate.sync_meshes, to the bit."""
+    rng = np.random.default_rng(4)
+    tris = rng.normal(size=(50, 3, 3))
+    base = np.broadcast_to(np.array([0.7, 0.5, 0.4]), (50, 3))
+    lights = [dict(kind=0, direction=list(np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])),
+                   position=[0, 0, 0], radiance=[1.0, 0.9, 0.8], area=1.0),
+              dict(kind=1, direction=[0, 0, 1], position=[2.0, 1.0, 3.0], radiance=[3.0] * 3, area=0.7),
+              dict(kind=4, direction=[0, 0, 1], position=[0, 0, 0], radiance=[0.1] * 3, area=1.0)]
+    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+    n = np.cross(b - a, c - a)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    centre = (a + b + c) / 3.0
+    want = np.zeros((50, 3))
+    for li in lights:
+        rad = np.asarray(li["radiance"])
+        if li["kind"] == 4:
+            want += rad * base
+            continue
+        if li["kind"] == 0:
+            L, fall = np.broadcast_to(np.asarray(li["direction"]), centre.shape), np.ones(50)
+        else:
+            toL = np.asarray(li["position"]) - centre
+            d2 = np.maximum((toL ** 2).sum(axis=1), 1e-12)
+            L, fall = toL / np.sqrt(d2)[:, None], li["area"] / d2
+        want += rad * base * (0.8 * np.abs((n * L).sum(axis=1)) * fall)[:, None]
+    rows = np.array([[li["kind"], *li["direction"], *li["position"], *li["radiance"], li["area"]] for li in lights])
+    got = _core.shade_mesh_triangles(np.ascontiguousarray(tris.reshape(-1, 9)), np.ascontiguousarray(base), rows)
+    np.testing.assert_array_equal(got, want.astype(np.float32))
+
+
+def test_cli_renders_with_dsm_and_reports_the_maps(tmp_path, capsys):
+    out, stats = tmp_path / "dsm.png", tmp_path / "s.json"
+    rc, _, err = run_here(["render", "--self-shadow", "dsm", "--resolution", "80", "60", "-o", out,
+                           "--json-stats", stats], capsys)
+    assert rc == 0, err
+    s = json.loads(stats.read_text())
+    assert s["self_shadow"]["requested"] == "dsm" and s["self_shadow"]["prims"]["dsm"] >= 1
+    maps = s["shadow_maps"]
+    assert maps["maps"] >= 1 and 0 < maps["bytes"] <= maps["memory_cap"]
+    assert all(max(m["resolution"]) <= sm.DSM_CAMERA_FACTOR * 80 for m in maps["per_light"])
+    rc, _, _ = run_here(["render", "--self-shadow", "none", "--resolution", "80", "60", "-o", tmp_path / "n.png"],
+                        capsys)
+    assert rc == 0
