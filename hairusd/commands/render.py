@@ -45,7 +45,9 @@ def filter_settings(args) -> FilterSettings:
     if density is not None and not density > 0:
         raise InputError(f"--lod-density {density:g}: must be positive")
     cull = (bool(getattr(args, "cull", False)) or angles is not None) and not getattr(args, "no_cull", False)
-    settings = FilterSettings(clip=not getattr(args, "no_clip", False), cull=cull,
+    # deep shadow maps need the hair outside the view too: it casts shadows into it
+    clip = not getattr(args, "no_clip", False) and getattr(args, "self_shadow", None) != "dsm"
+    settings = FilterSettings(clip=clip, cull=cull,
                               lod=not getattr(args, "no_lod", False), cull_angles=angles)
     if density is not None:
         settings.lod_hairs_per_pixel = float(density)
