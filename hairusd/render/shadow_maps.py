@@ -36,7 +36,7 @@ DSM_MAX_RESOLUTION = 4096  # a map's side (a cube map's face: half)
 DSM_CAMERA_FACTOR = 2  # in a render, a map's side is also at most this many times the image's longer side
 DSM_MIN_RESOLUTION = 32
 DSM_DOME_DIRECTIONS = 6
-DSM_DOME_RESOLUTION = 256
+DSM_DOME_RESOLUTION = 128  # the dome is ambient and smooth: coarse maps, small enough to stay in the cache
 DSM_MEMORY_CAP = 1 << 30  # bytes, all maps of a frame together
 # the lookup's depth bias: this many hair radii, plus DSM_BIAS_TEXELS map pixels x the receiver's depth
 # slope across the map (at most DSM_MAX_SLOPE), so that a fibre or the skin does not shadow itself

@@ -70,10 +70,12 @@ Out<float> light_fraction_py(const DeepShadowMap& map, In<float> points, std::op
 
 nb::tuple face_nodes_py(const DeepShadowMap& map, size_t index) {
     require(index < map.faces().size(), "face_nodes: no such face");
-    DeepTransmittance d = map.faces()[index].nodes;
-    const size_t n = d.start.size(), k = d.depth.size();
-    return nb::make_tuple(to_numpy(std::move(d.start), {n}), to_numpy(std::move(d.depth), {k}),
-                          to_numpy(std::move(d.transmittance), {k}));
+    const ShadowMapFace& f = map.faces()[index];
+    std::vector<int64_t> start(f.start.begin(), f.start.end());
+    std::vector<float> depth(f.nodes.size()), t(f.nodes.size());
+    for (size_t i = 0; i < f.nodes.size(); ++i) depth[i] = f.nodes[i].depth, t[i] = f.nodes[i].transmittance;
+    const size_t n = start.size(), k = depth.size();
+    return nb::make_tuple(to_numpy(std::move(start), {n}), to_numpy(std::move(depth), {k}), to_numpy(std::move(t), {k}));
 }
 
 nb::tuple compress_py(In<float> depth, In<float> t, float eps) {

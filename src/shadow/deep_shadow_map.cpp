@@ -3,9 +3,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <stdexcept>
 
 #include "common/parallel.hpp"
-#include "shadow/compress.hpp"
 
 namespace hairusd {
 namespace {
@@ -19,12 +20,24 @@ Vec3 to_face_dir(const double* M, Vec3 v) {
             float(v.x * M[2] + v.y * M[6] + v.z * M[10])};
 }
 
-// The function of map pixel (x, y) at depth z; 1 off the map.
-float texel_at(const DeepTransmittance& d, int x, int y, float z) {
-    if (x < 0 || y < 0 || x >= d.width || y >= d.height) return 1.f;
-    const size_t p = size_t(y) * size_t(d.width) + size_t(x);
-    const int64_t b = d.start[p], e = d.start[p + 1];
-    return eval_piecewise_linear(d.depth.data() + b, d.transmittance.data() + b, size_t(e - b), z);
+// The function of map pixel (x, y) at depth z (as eval_piecewise_linear); 1 off the map.
+float texel_at(const ShadowMapFace& f, int x, int y, float z) {
+    if (x < 0 || y < 0 || x >= f.view.width || y >= f.view.height) return 1.f;
+    const size_t p = size_t(y) * size_t(f.view.width) + size_t(x);
+    const ShadowNode* n = f.nodes.data() + f.start[p];
+    const size_t count = f.start[p + 1] - f.start[p];
+    if (count == 0 || !(z >= n[0].depth)) return 1.f;
+    // the first vertex behind z: a scan over the few vertices of most pixels, a binary search over many
+    size_t k = 1;
+    if (count <= 16) {
+        while (k < count && n[k].depth <= z) ++k;
+    } else {
+        k = size_t(std::upper_bound(n + 1, n + count, z, [](float v, const ShadowNode& a) { return v < a.depth; }) - n);
+    }
+    if (k == count) return n[count - 1].transmittance;
+    const ShadowNode a = n[k - 1], b = n[k];
+    const float dz = b.depth - a.depth;
+    return dz > 0.f ? a.transmittance + (z - a.depth) / dz * (b.transmittance - a.transmittance) : b.transmittance;
 }
 
 }  // namespace
@@ -56,9 +69,8 @@ bool DeepShadowMap::face_fraction(const ShadowMapFace& f, Vec3 p, Vec3 dir, Rece
     const float u = px - 0.5f, w = py - 0.5f;
     const int x0 = int(std::floor(u)), y0 = int(std::floor(w));
     const float fx = u - float(x0), fy = w - float(y0);
-    const DeepTransmittance& d = f.nodes;
-    const float t00 = texel_at(d, x0, y0, z), t10 = texel_at(d, x0 + 1, y0, z);
-    const float t01 = texel_at(d, x0, y0 + 1, z), t11 = texel_at(d, x0 + 1, y0 + 1, z);
+    const float t00 = texel_at(f, x0, y0, z), t10 = texel_at(f, x0 + 1, y0, z);
+    const float t01 = texel_at(f, x0, y0 + 1, z), t11 = texel_at(f, x0 + 1, y0 + 1, z);
     const float t = (1.f - fy) * ((1.f - fx) * t00 + fx * t10) + fy * ((1.f - fx) * t01 + fx * t11);
     out = std::clamp(t, 0.f, 1.f);
     return true;
@@ -95,20 +107,30 @@ void DeepShadowMap::light_fractions(const float* points, const float* directions
 
 int64_t DeepShadowMap::node_count() const {
     int64_t n = 0;
-    for (const ShadowMapFace& f : faces_) n += int64_t(f.nodes.depth.size());
+    for (const ShadowMapFace& f : faces_) n += int64_t(f.nodes.size());
     return n;
 }
 
 int64_t DeepShadowMap::bytes() const {
     int64_t b = 0;
     for (const ShadowMapFace& f : faces_)
-        b += int64_t(f.nodes.start.size() * sizeof(int64_t) + f.nodes.depth.size() * 2 * sizeof(float));
+        b += int64_t(f.start.size() * sizeof(uint32_t) + f.nodes.size() * sizeof(ShadowNode));
     return b;
 }
 
 void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt, float eps,
                         ShadowMapFace& face, RasterStats& stats) {
-    raster_transmittance(ribbons, face.view.width, face.view.height, mesh, opt, face.nodes, stats, eps);
+    DeepTransmittance d;
+    raster_transmittance(ribbons, face.view.width, face.view.height, mesh, opt, d, stats, eps);
+    if (d.depth.size() >= size_t(UINT32_MAX)) throw std::length_error("a deep shadow map face has too many vertices");
+    face.start.resize(d.start.size());
+    face.nodes.resize(d.depth.size());
+    parallel_for(d.start.size(), [&](size_t b, size_t e, unsigned) {
+        for (size_t i = b; i < e; ++i) face.start[i] = uint32_t(d.start[i]);
+    });
+    parallel_for(d.depth.size(), [&](size_t b, size_t e, unsigned) {
+        for (size_t i = b; i < e; ++i) face.nodes[i] = ShadowNode{d.depth[i], d.transmittance[i]};
+    });
 }
 
 }  // namespace hairusd

@@ -17,12 +17,19 @@
 
 namespace hairusd {
 
+// One vertex of a map pixel's compressed function.
+struct ShadowNode {
+    float depth, transmittance;
+};
+
 // One view of the light: its projection, camera space -> its view space (row vectors, rigid), and
-// per pixel the vertices of the compressed function (nodes.start, depth, transmittance).
+// per pixel the vertices of the compressed function: pixel y * width + x has nodes[start[p],
+// start[p + 1]) (depth and value side by side, offsets in 32 bits: a lookup touches few cache lines).
 struct ShadowMapFace {
     ViewParams view;
     double to_light[16];
-    DeepTransmittance nodes;
+    std::vector<uint32_t> start;
+    std::vector<ShadowNode> nodes;
 };
 
 // The depth bias of a lookup, so that a fibre or a surface does not shadow itself: the lookup
