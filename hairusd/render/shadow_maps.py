@@ -33,9 +33,9 @@ from hairusd.scene.validate import object_bounds, sample_rows, transform_width_s
 DSM_EPS = 0.01  # the compression's bound on transmittance
 DSM_TEXELS_PER_WIDTH = 0.5  # a map pixel is this many hair widths
 DSM_MAX_RESOLUTION = 4096  # a map's side (a cube map's face: half)
-DSM_CAMERA_FACTOR = 2  # in a render, a map's side is also at most this many times the image's longer side
+DSM_CAMERA_FACTOR = 1  # in a render, a map's side is also at most this many times the image's longer side
 DSM_MIN_RESOLUTION = 32
-DSM_DOME_DIRECTIONS = 6
+DSM_DOME_DIRECTIONS = 4  # a few directions: the dome shades as smooth ambient light
 DSM_DOME_RESOLUTION = 128  # the dome is ambient and smooth: coarse maps, small enough to stay in the cache
 DSM_MEMORY_CAP = 1 << 30  # bytes, all maps of a frame together
 # the lookup's depth bias: this many hair radii, plus DSM_BIAS_TEXELS map pixels x the receiver's depth
