@@ -251,3 +251,19 @@ def test_cli_renders_with_dsm_and_reports_the_maps(tmp_path, capsys):
     rc, _, _ = run_here(["render", "--self-shadow", "none", "--resolution", "80", "60", "-o", tmp_path / "n.png"],
                         capsys)
     assert rc == 0
+
+
+def test_a_light_inside_the_hair_gets_a_cube_map():
+    """A point light between two sheets of hair (coverage 0.5 each, above and below it): a cube map;
+    beyond either sheet half the light arrives, between the light and the sheets all of it."""
+    w, spacing = 0.01, 0.02
+    y = np.arange(-1.0, 1.0, spacing) + 0.0031
+    sheets = [straight_hairs(y, np.full(len(y), z), w, points=9) for z in (0.5, -0.5)]
+    light = dict(kind=1, direction=[0, 0, 1], position=[0.0, 0.0, 0.0], radiance=[1.0] * 3, area=1.0)
+    dsm = maps_for(sheets, [light]).maps[0]
+    assert dsm.face_count == 6
+    g = np.random.default_rng(6)
+    for z, want in ((0.9, 0.5), (-0.9, 0.5), (0.3, 1.0), (-0.3, 1.0)):
+        pts = np.c_[g.uniform(-0.3, 0.3, (3000, 2)), np.full(3000, z)].astype(np.float32)
+        got = dsm.light_fraction(pts, None, "point")
+        assert abs(got.mean() - want) < 0.05, (z, got.mean())
