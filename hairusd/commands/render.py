@@ -46,7 +46,9 @@ def filter_settings(args) -> FilterSettings:
     if density is not None and not density > 0:
         raise InputError(f"--lod-density {density:g}: must be positive")
     cull = (bool(getattr(args, "cull", False)) or angles is not None) and not getattr(args, "no_cull", False)
-    settings = FilterSettings(clip=not getattr(args, "no_clip", False), cull=cull,
+    # deep shadow maps need the hair outside the view too: it casts shadows into it
+    clip = not getattr(args, "no_clip", False) and getattr(args, "self_shadow", None) != "dsm"
+    settings = FilterSettings(clip=clip, cull=cull,
                               lod=not getattr(args, "no_lod", False), cull_angles=angles)
     if density is not None:
         settings.lod_hairs_per_pixel = float(density)
@@ -140,6 +142,7 @@ def _frame_stats(stage_path: str, out: str, written: list[str], frame, rendered,
         "segments": result.stats["segments"], "fragments": result.stats["fragments"],
         "fragments_composited": result.stats["composited"],
         "max_depth_complexity": result.stats["max_depth_complexity"],
+        "shadow_maps": result.stats.get("shadow_maps"),  # --self-shadow dsm: maps, memory and cap, time
         "time_s": {k: round(v, 4) for k, v in times.items()}, "peak_rss_mb": round(_peak_rss_mb(), 1),
         "warnings": list(diag.lines), "notes": list(notes),
     }
