@@ -284,7 +284,8 @@ def core_lights(lights: list[dict]) -> list[_core.Light]:
 
 def direction_and_falloff(sample: dict, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) unit directions from ``points`` to a non-dome sample and (N,) its falloff there, as the
-XX
+    core's light_at computes them (src/shading/light_at.hpp), in numpy: the closed forms the tests check
+    the core against."""
     axis = np.asarray(sample["direction"], np.float64)
     if sample["kind"] == DISTANT:
         return np.broadcast_to(axis, points.shape), np.ones(len(points))

@@ -160,7 +160,7 @@ void VertexBatch::shade(const Context& ctx) {
                 att[i] = map->light_fraction({in.px[i], in.py[i], in.pz[i]}, {in.tx[i], in.ty[i], in.tz[i]}, Receiver::Fibre);
         const Attenuation mode = map ? Attenuation::Given : ctx_mode;
         if (Lp.kind == LightKind::Dome) {  // ambient, occluded by the depth below the hair's surface
-            if (vol && Lp.shadow) {  // reference: the mean transmittance over the sphere
+            if (vol && !map && Lp.shadow) {  // reference: the mean transmittance over the sphere
                 const std::vector<Vec3>& dirs = *ctx.dome_dirs;
                 for (size_t i = 0; i < n; ++i) {
                     float occ = 0.f;
@@ -175,7 +175,7 @@ void VertexBatch::shade(const Context& ctx) {
         const bool is_key = !key_done;
         key_done = true;
         const Attenuation lmode = Lp.shadow ? mode : Attenuation::None;  // inputs:shadow:enable off: unshadowed
-        if (lmode == Attenuation::Given) {  // reference: the optical depth through the strands towards the light
+        if (vol && !map && lmode == Attenuation::Given) {  // reference: the optical depth through the strands
             for (size_t i = 0; i < n; ++i) {
                 float lx, ly, lz, fall;
                 if (Lp.kind == LightKind::Distant) light_at<false>(Lp, in.px[i], in.py[i], in.pz[i], lx, ly, lz, fall);
