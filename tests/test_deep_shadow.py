@@ -31,8 +31,8 @@ def maps_for(hairs, lights, triangles=np.zeros((0, 9)), **kw):
     casting = []
     pts = []
     for points, counts, widths in hairs:
-        def make(to_view, points=points, counts=counts, widths=widths):
-            return hair_batch(points, counts, to_camera=to_view, widths=widths)
+        def make(camera_to_view, points=points, counts=counts, widths=widths):  # object space = camera space
+            return hair_batch(points, counts, to_camera=camera_to_view, widths=widths)
         casting.append((None, np.eye(4), make, 0.0))
         pts.append(points)
     allp = np.concatenate(pts + [triangles.reshape(-1, 3)]).astype(np.float64)

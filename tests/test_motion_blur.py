@@ -248,3 +248,20 @@ def test_a_shutter_that_closes_before_it_opens_is_refused(tmp_path):
     path = _stage(tmp_path / "h.usda", shutter=(0.5, -0.5))
     with pytest.raises(InputError, match="/Cam: shutter open 0.5, close -0.5"):
         _render(path)
+
+
+def test_deep_shadow_maps_see_the_hair_over_the_same_shutter(tmp_path):
+    """--self-shadow dsm: a light's map draws the moving hair's copies too (more segments than the
+    frame's instant), so that its shadow blurs with it; a static stage's maps are the instant's."""
+    path = _stage(tmp_path / "h.usda", shutter=(-0.25, 0.25))
+    sharp, _ = _render(path, motion_blur=False, self_shadow="dsm")
+    blurred, _ = _render(path, self_shadow="dsm")
+
+    def map_segments(result):
+        return [entry["segments"] for entry in result.stats["shadow_maps"]["per_light"]]
+
+    assert all(b > s for b, s in zip(map_segments(blurred), map_segments(sharp)))
+    still = _stage(tmp_path / "s.usda", motion="none", shutter=(-0.25, 0.25))
+    a, _ = _render(still, self_shadow="dsm")
+    b, _ = _render(still, motion_blur=False, self_shadow="dsm")
+    assert map_segments(a) == map_segments(b)

@@ -70,8 +70,8 @@ def dsm_maps(scene, directions: np.ndarray) -> list:
     for hair in prims:
         tables = hairtype_tables(hair)
 
-        def make(to_view, hair=hair, tables=tables):
-            batch = hair_batch(hair, to_view, tables)
+        def make(world_to_view, hair=hair, tables=tables):  # the "camera" here is world space
+            batch = hair_batch(hair, np.ascontiguousarray(hair.to_world @ world_to_view), tables)
             batch.width_scale = float(transform_width_scale(hair))
             return batch
 

@@ -393,9 +393,11 @@ class HairRenderDelegate:
             ht = self._tables(hair, (tables or {}).get(hair.path))
             scale = float(transform_width_scale(hair))
 
-            def make(to_view, hair=hair, ht=ht, scale=scale):
-                batch = hair_batch(hair, to_view, ht)
+            def make(camera_to_view, hair=hair, ht=ht, scale=scale, to_camera=to_camera):
+                batch = hair_batch(hair, np.ascontiguousarray(to_camera @ camera_to_view), ht)
                 batch.width_scale = scale
+                # motion blur: the map sees the hair over the same shutter as the camera
+                set_batch_motion(batch, hair, self.view.world_to_camera @ camera_to_view, opt)
                 return batch
 
             min_w = 0.0 if hair.widths is not None else max(opt.min_width_px, opt.fallback_width_px)

@@ -166,7 +166,7 @@ class Casters:
     a function making its core batch for another view), the meshes' triangles (T, 9), the bound's corners
     and the hair's median width."""
 
-    hair: list  # (HairPrim, to_camera 4x4, make_batch(to_view) -> _core.HairBatch, min_width_px)
+    hair: list  # (HairPrim, to_camera 4x4, make_batch(camera_to_view 4x4) -> _core.HairBatch, min_width_px)
     triangles: np.ndarray
     corners: np.ndarray
     median_width: float
@@ -222,7 +222,7 @@ def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_opt
                 layer = _core.MeshLayer(tris, np.zeros((len(tris), 3), np.float32), v.width, v.height)
         ribbons = _core.Ribbons()
         for hair, to_camera, make_batch, min_width in casters.hair:
-            batch = make_batch(np.ascontiguousarray(to_camera @ face.to_light))
+            batch = make_batch(np.ascontiguousarray(face.to_light))
             options = _core.TessellateOptions(tolerance_px=tessellate_options.tolerance_px,
                                               max_piece_px=tessellate_options.max_piece_px, min_width_px=min_width,
                                               adaptive=tessellate_options.adaptive,
