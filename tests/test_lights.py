@@ -58,6 +58,28 @@ def test_sphere_irradiance_is_its_power_law(d_over_r, tol):
         assert e == pytest.approx(3.0 / (4.0 * 100.0 ** 2), rel=1e-3)
 
 
+@pytest.mark.parametrize("kind, size", [("sphere", dict(radius=0.5)), ("rect", dict(width=1.0, height=0.5)),
+                                        ("disk", dict(radius=0.5)), ("cylinder", dict(radius=0.1, length=1.0))])
+def test_an_area_light_small_from_what_it_lights_is_one_sample_of_the_same_power(kind, size):
+    """Far from the lit box (its samples' spread under POINT_LIKE_ANGLE there): one sample at its centre,
+    the same irradiance (within the point limit's error); near it: AREA_SAMPLES."""
+    m = np.eye(4)
+    if kind in ("rect", "disk"):
+        m[2, 2] = -1.0  # emit along +Z, towards the box
+        m[1, 1] = -1.0
+    prim = light(kind, at=(0.0, 0.0, -100.0), m=m, intensity=2.0, **size)
+    box = (np.array([-1.0, -1.0, -1.0]), np.array([1.0, 1.0, 1.0]))
+    far = L.light_samples(prim, 0, np.eye(4), box)
+    full = L.light_samples(prim, 0, np.eye(4))
+    assert len(far) == 1 and len(full) == L.AREA_SAMPLES
+    p = np.array([[0.0, 0.0, 0.0], [0.5, -0.3, 0.8]])
+    e_far = sum(s["radiance"][0] * L.direction_and_falloff(s, p)[1] for s in far)
+    e_full = sum(s["radiance"][0] * L.direction_and_falloff(s, p)[1] for s in full)
+    np.testing.assert_allclose(e_far, e_full, rtol=1e-3)
+    near = light(kind, at=(0.0, 0.0, -3.0), m=m, intensity=2.0, **size)
+    assert len(L.light_samples(near, 0, np.eye(4), box)) == L.AREA_SAMPLES
+
+
 def test_treat_as_point_is_one_sample_of_the_spheres_power():
     s = L.light_samples(light("sphere", radius=0.5, treat_as_point=True), 0, np.eye(4))
     assert len(s) == 1 and s[0]["position"] == [0.0, 0.0, 0.0]

@@ -283,6 +283,25 @@ def hair_batch(hair: HairPrim, to_view: np.ndarray, tables: HairtypeTables | Non
     return batch
 
 
+def world_bound(hair_prims: list[HairPrim], meshes: list[MeshPrim]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The world box (lo, hi) of the hair (each prim's object box, estimated from a strided sample of its
+    points, through its transform's corners) and the meshes; None when there is nothing."""
+    corners = []
+    for hair in hair_prims:
+        box = object_bounds(hair)
+        if box is not None:
+            corners.append(np.array([[x, y, z] for x in (box[0][0], box[1][0]) for y in (box[0][1], box[1][1])
+                                     for z in (box[0][2], box[1][2])]) @ hair.to_world[:3, :3] + hair.to_world[3, :3])
+    for mesh in meshes:
+        p = mesh.points.astype(np.float64)
+        corners.append(p @ mesh.to_world[:3, :3] + mesh.to_world[3, :3])
+    if not corners:
+        return None
+    allc = np.concatenate(corners)
+    allc = allc[np.isfinite(allc).all(axis=1)]
+    return (allc.min(axis=0), allc.max(axis=0)) if len(allc) else None
+
+
 def self_shadow_method(requested: str, hair: HairPrim) -> str:
     """What a prim gets for RenderOptions.self_shadow: "bake", "skin", "dsm" or "none" ("bake" and "auto"
     fall back to "none" on a prim without a bake)."""
@@ -313,8 +332,10 @@ class HairRenderDelegate:
         self.diagnostics = None  # set by the caller (render_scene) to report through
         self._thin = []  # (curves, median width in pixels, prim path) of prims far below a pixel wide
 
-    def sync_lights(self, lights: list[LightPrim], diagnostics=None) -> None:
-        self.lights = camera_space_lights(lights, self.view.world_to_camera)
+    def sync_lights(self, lights: list[LightPrim], diagnostics=None, bound=None) -> None:
+        """The lights' camera-space samples (render/lights.py); ``bound``: the world box (lo, hi) of what
+        they light (world_bound), from which small area lights are one sample."""
+        self.lights = camera_space_lights(lights, self.view.world_to_camera, bound)
         if not self.lights:
             # a stage without lights would render black: a key over the camera's shoulder and a fill
             key = np.array([0.35, 0.6, 1.0]) / np.linalg.norm([0.35, 0.6, 1.0])

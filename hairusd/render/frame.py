@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hairusd.errors import Diagnostics, InputError
-from hairusd.render.delegate import FrameResult, HairRenderDelegate, RenderOptions
+from hairusd.render.delegate import FrameResult, HairRenderDelegate, RenderOptions, world_bound
 from hairusd.render.delegate import hairtype_tables as build_hairtype_tables
 from hairusd.render.motion import attach_motion
 from hairusd.render.reference import REFERENCE_SPP, reference_options, render_reference
@@ -81,9 +81,9 @@ def render_scene(scene, view: View, options: RenderOptions | None = None, progre
         view = supersampled(view, factor)
     delegate = HairRenderDelegate(view, options, shadow_volume)
     delegate.diagnostics = scene.diagnostics
-    delegate.sync_lights(scene.lights(), scene.diagnostics)
-    delegate.sync_meshes(scene.meshes())
-    hair = scene.hair_prims()
+    hair, meshes = scene.hair_prims(), scene.meshes()
+    delegate.sync_lights(scene.lights(), scene.diagnostics, bound=world_bound(hair, meshes))
+    delegate.sync_meshes(meshes)
     delegate.sync_shadow_maps(hair, hairtype_tables)  # --self-shadow dsm: the lights' deep shadow maps
     id_base = 0
     for prim in hair:

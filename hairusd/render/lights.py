@@ -16,6 +16,8 @@ per group). The quantities follow UsdLux (OpenUSD's usdLux schema and its refere
   emitting along the light's -Z with the cosine at the emitter;
 - cylinder: AREA_SAMPLES points along its X axis, projected area 2 r l sin(angle to the axis) (the
   lateral surface; the caps are not counted);
+- an area light small from what it lights (its samples' spread under POINT_LIKE_ANGLE seen from the nearest
+  point of the hair and meshes' world box) is one sample at its centre with all of its power;
 - shaping (ShapingAPI, sphere/rect/disk): the cone where its angle is authored, softened by
   cone:softness, and rect/disk focus as |cos|^focus (the core's light_at; see ``shaping``);
 - distant: one direction, the light's +Z, L read as the illuminance it gives a surface facing it (the
@@ -47,6 +49,10 @@ from hairusd.prims import LightPrim
 LIGHT_CODES = {"distant": 0, "sphere": 1, "rect": 2, "disk": 3, "dome": 4, "cylinder": 5}
 DISTANT, SPHERE, RECT, DISK, DOME, CYLINDER = range(6)
 AREA_SAMPLES = 8  # per sphere / rect / disk / cylinder light
+# an area light whose extent seen from the nearest point of what it lights subtends less than this (radians,
+# half-angle) is one sample at its centre with all of its power: far below the fibre lobes' widths (several
+# degrees at the least rough fibre) and the shadow maps' texels, so that the samples would add nothing
+POINT_LIKE_ANGLE = 0.05
 DOME_SAMPLES = 16  # shadowed directions of a textured dome (a power of two: median cut halves regions)
 DOME_MAP_WIDTH = 256  # a dome texture is box-filtered down to at most this many columns before the cut
 SPHERE_SHELL = 0.5  # a sphere light's samples lie on a shell of this fraction of its radius
@@ -144,14 +150,30 @@ def emitter_samples(light: LightPrim) -> tuple[int, np.ndarray, np.ndarray, floa
     raise ValueError(f"{light.path}: {light.kind} is not an area light")
 
 
-def light_samples(light: LightPrim, group: int, to_camera: np.ndarray) -> list[dict]:
-    """One authored light's samples in the space ``to_camera`` (4x4, row vectors) maps world to."""
+def point_like(world_pts: np.ndarray, bound: tuple[np.ndarray, np.ndarray] | None) -> bool:
+    """True when samples at world_pts (K, 3) span less than POINT_LIKE_ANGLE seen from the nearest point of
+    the world box ``bound`` (lo, hi) outside them; False without a bound or from inside it."""
+    if bound is None or len(world_pts) < 2:
+        return False
+    centre = world_pts.mean(axis=0)
+    extent = float(np.linalg.norm(world_pts - centre, axis=1).max())
+    nearest = np.clip(centre, bound[0], bound[1])
+    distance = float(np.linalg.norm(centre - nearest))
+    return distance > 0.0 and extent < POINT_LIKE_ANGLE * distance
+
+
+def light_samples(light: LightPrim, group: int, to_camera: np.ndarray,
+                  bound: tuple[np.ndarray, np.ndarray] | None = None) -> list[dict]:
+    """One authored light's samples in the space ``to_camera`` (4x4, row vectors) maps world to; an area
+    light that is point-like from the world box ``bound`` (what it lights) is one sample."""
     l2c = light.to_world @ to_camera
     if light.kind == "distant":
         return [_sample(DISTANT, _unit(l2c[2, :3]), l2c[3, :3], light.radiance, 1.0, group, light)]
     if light.kind == "dome":
         return dome_samples(light, group, l2c)
     kind, pts, axis, area = emitter_samples(light)
+    if point_like(pts @ light.to_world[:3, :3] + light.to_world[3, :3], bound):
+        pts, area = pts.mean(axis=0, keepdims=True), area * len(pts)
     world_pts = pts @ l2c[:3, :3] + l2c[3, :3]
     direction = _unit(axis @ l2c[:3, :3])
     return [_sample(kind, direction, p, light.radiance, area, group, light) for p in world_pts]
@@ -265,14 +287,16 @@ def dome_samples(light: LightPrim, group: int, l2c: np.ndarray) -> list[dict]:
 
 # ---- all lights, for the core and the meshes ----------------------------------------------------
 
-def camera_space_lights(lights: list[LightPrim], to_camera: np.ndarray) -> list[dict]:
+def camera_space_lights(lights: list[LightPrim], to_camera: np.ndarray,
+                        bound: tuple[np.ndarray, np.ndarray] | None = None) -> list[dict]:
     """Every drawable light's samples in camera space, grouped: the non-dome lights first in authored
-    order (group 0 is the key), then the domes."""
+    order (group 0 is the key), then the domes; ``bound``: the world box of what they light (area lights
+    point-like from it are one sample)."""
     drawn = [li for li in lights if li.kind in LIGHT_CODES]
     ordered = [li for li in drawn if li.kind != "dome"] + [li for li in drawn if li.kind == "dome"]
     out = []
     for group, light in enumerate(ordered):
-        out += light_samples(light, group, to_camera)
+        out += light_samples(light, group, to_camera, bound)
     return out
 
 
