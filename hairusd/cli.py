@@ -150,6 +150,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json-stats", metavar="FILE",
                    help="write the render's figures (hairs drawn and dropped, segments, timings) as JSON to FILE")
     p.add_argument("--strict", action="store_true", help="a bad prim is an error, not a warning")
+    p.add_argument("--shading", choices=("fiber", "kajiya-kay"), default=None,
+                   help="hair shading: the physically based fibre model with multiple scattering (default fiber), "
+                        "or the seed's Kajiya-Kay")
     p.add_argument("--self-shadow", choices=("auto", "bake", "skin", "none"), default="auto",
                    help="self-shadowing: the stage's voxel bake, the skin normal at each root with depth along "
                         "the hair (no bake needed), or none (default auto: the bake where the stage has one)")

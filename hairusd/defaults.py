@@ -7,13 +7,15 @@ opacity, shading and cull angles; HairAPI's self-shadow scale and its primvars' 
 from USD's schema registry; where the registry does not know the schema (it was built before
 ``import hairusd``, and ``hairusd.schema`` has warned), from the generated schema layer the plugin
 registers, the same file. One default is no schema attribute: the colour of hair that has neither a
-hairtype nor a displayColor (``PLAIN_HAIR_COLOR``).
+hairtype nor a displayColor (``PLAIN_HAIR_COLOR``). HairType's fibre-model attributes have no schema
+fallback: theirs are a default-constructed ``_core.FiberParams`` (``FIBER_DEFAULTS``), defined in the
+core (shading/fiber_params.hpp).
 """
 from __future__ import annotations
 
 from pxr import Sdf, Usd
 
-from hairusd import tokens
+from hairusd import _core, tokens
 from hairusd.prims import HairType
 from hairusd.schema import SCHEMA_DIR, register_schema
 
@@ -31,6 +33,22 @@ HAIR_TYPE_ATTRIBUTES = {
     "width_scale": tokens.HT_WIDTH_SCALE, "cull_fade_angle": tokens.HT_CULL_FADE_ANGLE,
     "cull_angle": tokens.HT_CULL_ANGLE,
 }
+
+
+# HairType fibre-model attribute -> its _core.FiberParams field (absorption: a token, see
+# FIBER_ABSORPTION); unauthored ones take FIBER_DEFAULTS' value
+FIBER_ATTRIBUTES = {
+    "absorption": tokens.HT_FIBER_ABSORPTION, "melanin": tokens.HT_FIBER_MELANIN,
+    "melanin_redness": tokens.HT_FIBER_MELANIN_REDNESS, "tint": tokens.HT_FIBER_TINT,
+    "sigma_a": tokens.HT_FIBER_SIGMA_A, "roughness": tokens.HT_FIBER_ROUGHNESS,
+    "radial_roughness": tokens.HT_FIBER_RADIAL_ROUGHNESS, "alpha": tokens.HT_FIBER_CUTICLE_TILT,
+    "eta": tokens.HT_FIBER_IOR,
+}
+# hairusd:fiber:absorption's tokens -> the core's absorption source
+FIBER_ABSORPTION = {"color": _core.FiberAbsorption.COLOR, "melanin": _core.FiberAbsorption.MELANIN,
+                    "sigmaA": _core.FiberAbsorption.SIGMA_A}
+# the fibre parameters' fallbacks (read-only use: fiber_params copies them)
+FIBER_DEFAULTS = _core.FiberParams()
 
 
 class _SchemaFallbacks:

@@ -49,6 +49,9 @@ class HairType:
     width_scale: float
     cull_fade_angle: float
     cull_angle: float
+    # the fibre model's attributes as authored, by _core.FiberParams field name ("absorption": the
+    # token); what is not authored takes the FiberParams fallback (render.delegate.fiber_params)
+    fiber: dict = field(default_factory=dict)
 
     @classmethod
     def from_values(cls, path: str, values: dict, color_maps, opacity_maps) -> "HairType":

@@ -30,6 +30,16 @@ HT_SHADOW_DENSITY = "hairusd:shadowDensity"
 HT_WIDTH_SCALE = "hairusd:widthScale"
 HT_CULL_FADE_ANGLE = "hairusd:cullFadeAngle"
 HT_CULL_ANGLE = "hairusd:cullAngle"
+# HairType's fibre model (the default shading; fallbacks: a default-constructed _core.FiberParams)
+HT_FIBER_ABSORPTION = "hairusd:fiber:absorption"  # token: color, melanin or sigmaA
+HT_FIBER_MELANIN = "hairusd:fiber:melanin"
+HT_FIBER_MELANIN_REDNESS = "hairusd:fiber:melaninRedness"
+HT_FIBER_TINT = "hairusd:fiber:tint"
+HT_FIBER_SIGMA_A = "hairusd:fiber:sigmaA"
+HT_FIBER_ROUGHNESS = "hairusd:fiber:roughness"
+HT_FIBER_RADIAL_ROUGHNESS = "hairusd:fiber:radialRoughness"
+HT_FIBER_CUTICLE_TILT = "hairusd:fiber:cuticleTilt"
+HT_FIBER_IOR = "hairusd:fiber:ior"
 
 # UsdGeom
 WIDTHS = "widths"

@@ -10,6 +10,10 @@ off), and each sample stage is baked and the baked stage rendered again. The fin
 is the SHA-256 of its pixels per channel (read back from the EXR); of a bake, of every authored
 self-shadow primvar array. Optionally (``--big N``) a furball of N hairs is made, baked and rendered at
 1920x1080 too. Bit-identical outputs are the contract: nothing is compared within a tolerance.
+
+``--extra-args "ARGS"`` adds ARGS to every render command (not to the bakes), e.g. ``--extra-args
+"--shading kajiya-kay"`` to check the Kajiya-Kay shading against fingerprints written before the fibre
+model became the default.
 """
 from __future__ import annotations
 
@@ -18,6 +22,7 @@ import contextlib
 import hashlib
 import io
 import json
+import shlex
 import shutil
 import sys
 import tempfile
@@ -82,12 +87,16 @@ def bake_digest(stage_path: Path) -> dict[str, str]:
     return out
 
 
+# added to every render command (--extra-args)
+EXTRA_RENDER_ARGS: list[str] = []
+
+
 def render_digests(stage: Path, work: Path, tag: str, sets: dict[str, list[str]],
                    resolution=RESOLUTION) -> dict[str, object]:
     out: dict[str, object] = {}
     for name, opts in sets.items():
         exr = work / f"{tag}_{name}.exr"
-        rc = cli(["render", stage, "-o", exr, "--resolution", *resolution, *opts])
+        rc = cli(["render", stage, "-o", exr, "--resolution", *resolution, *opts, *EXTRA_RENDER_ARGS])
         out[f"{tag}:{name}"] = image_digest(exr) if rc == 0 and exr.exists() else f"exit {rc}"
     return out
 
@@ -141,7 +150,10 @@ def main() -> int:
     ap.add_argument("mode", choices=("write", "check"))
     ap.add_argument("file", type=Path)
     ap.add_argument("--big", type=int, default=0, metavar="N", help="also a furball of N hairs at 1080p")
+    ap.add_argument("--extra-args", default="", metavar="ARGS",
+                    help="arguments added to every render command, one shell-quoted string")
     args = ap.parse_args()
+    EXTRA_RENDER_ARGS[:] = shlex.split(args.extra_args)
     current = collect(args.big)
     if args.mode == "write":
         args.file.write_text(json.dumps(current, indent=1, sort_keys=True) + "\n")

@@ -56,6 +56,9 @@ def render_options(args) -> RenderOptions:
     """The render options the command line asks for."""
     options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)),
                             self_shadow=getattr(args, "self_shadow", None) or "auto")
+    shading = getattr(args, "shading", None)
+    if shading is not None:  # (else RenderOptions' default)
+        options.shading = shading
     tolerance = getattr(args, "tolerance", None)
     if tolerance is not None:
         if not tolerance > 0.0:
@@ -126,6 +129,7 @@ def _frame_stats(stage_path: str, out: str, written: list[str], frame, rendered,
         "hairs_occluded": result.stats.get("hairs_occluded", 0),
         "hairs_cull_faded": fstats["hairs_cull_faded"], "hairs_lod_faded": fstats["hairs_lod_faded"],
         "lod_mean_fraction": fstats["lod_mean_fraction"],
+        "shading": options.shading,
         "self_shadow": {"requested": "reference (through the strands)" if reference else options.self_shadow,
                         "prims": dict(result.stats["self_shadow"])},
         "filters": {"clip": settings.clip, "cull": settings.cull and fstats["cull_baked_prims"] > 0,

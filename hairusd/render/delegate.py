@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hairusd import _core
-from hairusd.defaults import HAIR_TYPE, PLAIN_HAIR_COLOR, SELF_SHADOW_SCALE
+from hairusd.defaults import FIBER_ABSORPTION, FIBER_DEFAULTS, HAIR_TYPE, PLAIN_HAIR_COLOR, SELF_SHADOW_SCALE
 from hairusd.prims import HairPrim, LightPrim, MeshPrim
 from hairusd.render.skin_shadow import skin_self_shadow
 from hairusd.render.view import View
@@ -44,9 +44,13 @@ class RenderOptions:
     # sphere-model self-shadowing: "bake" (the stage's voxel bake), "skin" (skin normal at the root,
     # depth along the hair: render/skin_shadow.py), "none", or "auto" (the bake where a prim has one)
     self_shadow: str = "auto"
+    # the hair shading model: "fiber" (Chiang et al. 2016 with dual scattering, shading/fiber_shading.hpp)
+    # or "kajiya-kay" (the seed's)
+    shading: str = "fiber"
 
 
 SELF_SHADOW_METHODS = ("auto", "bake", "skin", "none")
+SHADING_MODELS = ("fiber", "kajiya-kay")
 
 
 @dataclass
@@ -128,6 +132,79 @@ class HairtypeTables:
         color = self.curve_color if self.curve_color is not None else self.color[self.row]
         opacity = self.curve_opacity if self.curve_opacity is not None else self.opacity[self.row]
         return color, opacity, self.shading[self.row]
+
+
+_FIBER_SCALARS = ("melanin", "melanin_redness", "roughness", "radial_roughness", "alpha", "eta")
+_FIBER_RGB = ("tint", "sigma_a")
+
+
+def fiber_params(authored: dict, color) -> _core.FiberParams:
+    """A hairtype's fibre parameters: its authored fibre attributes (HairType.fiber, by FiberParams
+    field) over FIBER_DEFAULTS. The absorption is the authored token's, else melanin where melanin or
+    its redness is authored, sigma_a where sigma_a is, else the colour ``color`` (RGB, clamped to
+    [0, 1]) through Chiang's inversion. ValueError (naming the field) for a value out of range or an
+    unknown absorption token."""
+    d = FIBER_DEFAULTS
+    values = {k: float(authored.get(k, getattr(d, k))) for k in _FIBER_SCALARS}
+    values.update({k: tuple(float(v) for v in authored.get(k, getattr(d, k))) for k in _FIBER_RGB})
+    token = authored.get("absorption")
+    if token is None:
+        token = ("melanin" if "melanin" in authored or "melanin_redness" in authored
+                 else "sigmaA" if "sigma_a" in authored else "color")
+    if token not in FIBER_ABSORPTION:
+        raise ValueError(f"hairusd:fiber:absorption must be one of {', '.join(FIBER_ABSORPTION)}, not {token!r}")
+    rgb = np.clip(np.nan_to_num(np.asarray(color, np.float64).reshape(3), nan=0.0), 0.0, 1.0)
+    return _core.FiberParams(absorption=FIBER_ABSORPTION[token], color=tuple(float(c) for c in rgb), **values)
+
+
+_FIBER_MODELS: dict[tuple, _core.FiberModel] = {}  # the models built so far, by their parameters
+_FIBER_MODELS_KEPT = 64
+
+
+def fiber_model(params: _core.FiberParams) -> _core.FiberModel:
+    """The FiberModel (tables) of these parameters, built once per process and parameter set."""
+    key = (params.absorption, params.melanin, params.melanin_redness, tuple(params.tint), tuple(params.color),
+           tuple(params.sigma_a), params.roughness, params.radial_roughness, params.alpha, params.eta)
+    model = _FIBER_MODELS.get(key)
+    if model is None:
+        if len(_FIBER_MODELS) >= _FIBER_MODELS_KEPT:
+            _FIBER_MODELS.pop(next(iter(_FIBER_MODELS)))
+        model = _FIBER_MODELS[key] = _core.FiberModel(params)
+    return model
+
+
+def fiber_rows(hair: HairPrim, tables: HairtypeTables | None, diagnostics=None) -> tuple[list, list[bool]]:
+    """The prim's fibre models for HairBatch.set_fiber: one per hairtype row (one for the prim without
+    hairtypes), and per row whether each vertex's colour gives the absorption. A row whose colour is
+    one constant for every curve bakes that colour into its model's own tables (exact); a colour ramp,
+    texture map or per-curve colour gives each vertex its own absorption (the tables' interpolation in
+    exp(-sigma_a)). A hairtype whose fibre attributes are out of range warns and takes the fallbacks."""
+    def row(authored: dict, colors: np.ndarray, per_curve: bool, where: str):
+        colors = np.asarray(colors, np.float32).reshape(-1, 3)
+        constant = not per_curve and bool(np.all(colors == colors[0]))
+        try:
+            params = fiber_params(authored, colors[0])
+        except ValueError as e:
+            if diagnostics is not None:
+                diagnostics.warn(f"{hair.source}: {where}: fibre parameters: {e}; the fallbacks are used")
+            params = fiber_params({}, colors[0])
+        return fiber_model(params), params.absorption == _core.FiberAbsorption.COLOR and not constant
+
+    if tables is None:
+        dc = hair.display_color
+        colors = PLAIN_HAIR_COLOR if dc is None else dc.values
+        per_curve = dc is not None and dc.interpolation != "constant"
+        model, from_color = row({}, colors, per_curve, hair.path)
+        return [model], [from_color]
+    types = list(hair.hair_types)
+    models, flags = [], []
+    for i in range(len(tables.color)):
+        ht = types[i] if i < len(types) else None
+        model, from_color = row(ht.fiber if ht is not None else {}, tables.color[i], tables.curve_color is not None,
+                                ht.path if ht is not None else hair.path)
+        models.append(model)
+        flags.append(from_color)
+    return models, flags
 
 
 def hairtype_tables(hair: HairPrim, diagnostics=None) -> HairtypeTables | None:
@@ -246,6 +323,13 @@ def _apply_maps(hair: HairPrim, types, row, col_c, op_c, diagnostics=None) -> No
                 out[sel] = res
 
 
+def shading_model(requested: str) -> str:
+    """RenderOptions.shading checked: one of SHADING_MODELS."""
+    if requested not in SHADING_MODELS:
+        raise ValueError(f"shading must be one of {', '.join(SHADING_MODELS)}, not {requested!r}")
+    return requested
+
+
 def self_shadow_method(requested: str, hair: HairPrim) -> str:
     """What a prim gets for RenderOptions.self_shadow: "bake", "skin" or "none" ("bake" and "auto"
     fall back to "none" on a prim without a bake)."""
@@ -302,6 +386,8 @@ class HairRenderDelegate:
             ht = hairtype_tables(hair, self.diagnostics)
         else:
             ht = tables.result() if hasattr(tables, "result") else tables
+        if shading_model(opt.shading) == "fiber":
+            batch.set_fiber(*fiber_rows(hair, ht, self.diagnostics))
         if ht is not None:
             ht.apply_to(batch)
         else:  # displayColor / displayOpacity (without a colour: the shading's base colour)

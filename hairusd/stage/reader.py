@@ -527,8 +527,13 @@ def read_hair_type(prim: Usd.Prim, time, diagnostics: Diagnostics) -> HairType:
                                 "color", prim, diagnostics)
     values["opacity"] = _in_range(np.asarray(values["opacity"], np.float32).reshape(-1), 1.0, 1.0, "opacity",
                                   prim, diagnostics)
-    return HairType.from_values(str(prim.GetPath()), values, lambda n: maps(tokens.HT_COLOR_MAPS, n),
-                                lambda n: maps(tokens.HT_OPACITY_MAPS, n))
+    record = HairType.from_values(str(prim.GetPath()), values, lambda n: maps(tokens.HT_COLOR_MAPS, n),
+                                  lambda n: maps(tokens.HT_OPACITY_MAPS, n))
+    for field, name in defaults.FIBER_ATTRIBUTES.items():  # only what is authored: no schema fallback
+        value = get(name, None)
+        if value is not None:
+            record.fiber[field] = str(value) if field == "absorption" else value
+    return record
 
 
 def _in_range(values: np.ndarray, hi: float, nan: float, label: str, prim: Usd.Prim, diagnostics) -> np.ndarray:

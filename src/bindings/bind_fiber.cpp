@@ -1,8 +1,10 @@
 // Bindings for the physically based fibre model (src/shading/fiber_params, fiber_bsdf, fiber_table):
-// the per-hairtype parameter record, the model with its tables, and batch evaluation.
+// the per-hairtype parameter record, the model with its tables, and batch evaluation; and the fibre
+// shading of a batch of vertices (shading/fiber_shading.hpp), for its tests.
 #include <nanobind/stl/array.h>
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
 
 #include <algorithm>
 #include <array>
@@ -11,6 +13,7 @@
 
 #include "bindings/ndarray_util.hpp"
 #include "common/parallel.hpp"
+#include "shading/fiber_shading.hpp"
 #include "shading/fiber_table.hpp"
 
 namespace nb = nanobind;
@@ -137,6 +140,57 @@ Out<float> albedo_py(const FiberModel& m, In<float> tangents, In<float> eyes, in
     return to_numpy(std::move(out), {b.n, size_t(3)});
 }
 
+nb::tuple scatter_fractions_py(const FiberModel& m, In<float> tangents, In<float> directions,
+                               std::optional<In<float>> sigma_a) {
+    Batch b;
+    b.t = rows_of(tangents, "tangents", b.n);
+    b.e = rows_of(directions, "directions", b.n);
+    if (b.n == 0) b.n = 1;
+    const SigmaRows sigma = sigma_of(sigma_a, b.n);
+    std::vector<float> fwd(b.n * 3), back(b.n * 3);
+    {
+        nb::gil_scoped_release release;
+        m.scatter_fractions(b.t, b.e, b.n, RgbRows::of_rows(fwd.data()), RgbRows::of_rows(back.data()), sigma);
+    }
+    return nb::make_tuple(to_numpy(std::move(fwd), {b.n, size_t(3)}), to_numpy(std::move(back), {b.n, size_t(3)}));
+}
+
+// rows i of a float32 (N, 3) array as a Vec3
+Vec3 row3(const In<float>& a, size_t i) { return {a.data()[3 * i], a.data()[3 * i + 1], a.data()[3 * i + 2]}; }
+
+nb::tuple shade_vertices_py(const FiberModel& model, In<float> positions, In<float> tangents, In<float> colors,
+                            const std::vector<LightParams>& lights, bool ortho, bool from_color,
+                            std::optional<In<float>> normals, std::optional<In<float>> depths, float optical) {
+    const size_t n = positions.size() / 3;
+    require(positions.size() == 3 * n && tangents.size() == 3 * n && colors.size() == 3 * n,
+            "fiber_shade_vertices: positions, tangents and colors must be float32 (N, 3) alike");
+    require(normals.has_value() == depths.has_value(), "fiber_shade_vertices: normals and depths go together");
+    require(!normals || (normals->size() == 3 * n && depths->size() == n),
+            "fiber_shade_vertices: normals must be float32 (N, 3) and depths (N,)");
+    std::vector<float> rgb(n * 3), key(n);
+    {
+        nb::gil_scoped_release release;
+        VertexBatch::Context ctx;
+        ctx.lights = &lights;
+        ctx.ortho = ortho;
+        ctx.shadow.baked = normals.has_value();
+        VertexMaterial m{};
+        m.optical = optical;
+        m.fiber = &model;
+        m.fiber_color = from_color;
+        FiberBatch batch;
+        for (size_t i = 0; i < n; ++i)
+            batch.push(row3(positions, i), row3(tangents, i), normals ? row3(*normals, i) : Vec3{0.f, 0.f, 1.f},
+                       depths ? depths->data()[i] : 0.f, row3(colors, i), m);
+        batch.shade(ctx);
+        for (size_t i = 0; i < n; ++i) {
+            rgb[3 * i] = batch.r()[i], rgb[3 * i + 1] = batch.g()[i], rgb[3 * i + 2] = batch.b()[i];
+            key[i] = batch.key_transmittance()[i];
+        }
+    }
+    return nb::make_tuple(to_numpy(std::move(rgb), {n, size_t(3)}), to_numpy(std::move(key), {n}));
+}
+
 FiberModel* make_model(const FiberParams& p, int n_theta, int n_phi, int n_sigma, int h_samples) {
     FiberTableSize size{n_theta, n_phi, n_sigma, h_samples};
     nb::gil_scoped_release release;
@@ -226,6 +280,11 @@ void bind_model(nb::module_& m) {
              nb::arg("sigma_a").none() = nb::none(),
              "The same S by direct numerical integration over h (midpoint rule, `samples` points, double):\n"
              "the reference the tables are measured against. Slow.")
+        .def("scatter_fractions", &scatter_fractions_py, nb::arg("tangents"), nb::arg("directions"),
+             nb::arg("sigma_a").none() = nb::none(),
+             "(forward, back), each float32[N, 3]: the albedo for light along `directions` split into its\n"
+             "forward and backward azimuthal halves (the dual scattering's a_f and a_b); forward + back is\n"
+             "albedo(tangents, directions).")
         .def_prop_ro("params", [](const FiberModel& f) { return f.params(); })
         .def_prop_ro("sigma_a", [](const FiberModel& f) { return to_rgb(f.lobes().sigma_a); })
         .def_prop_ro("v", [](const FiberModel& f) {
@@ -245,4 +304,11 @@ void bind_model(nb::module_& m) {
 void bind_fiber(nb::module_& m) {
     bind_params(m);
     bind_model(m);
+    m.def("fiber_shade_vertices", &shade_vertices_py, nb::arg("model"), nb::arg("positions"), nb::arg("tangents"),
+          nb::arg("colors"), nb::arg("lights"), nb::arg("ortho") = false, nb::arg("from_color") = false,
+          nb::arg("normals").none() = nb::none(), nb::arg("depths").none() = nb::none(), nb::arg("optical") = 1.f,
+          "The fibre shading of a batch of vertices as the tessellator shades them (shading/fiber_shading.hpp):\n"
+          "camera-space positions, unit tangents and colours (float32 (N, 3)), lights; from_color: the colour\n"
+          "gives the absorption; normals (N, 3) and depths (N,): the sphere self-shadow model with optical-depth\n"
+          "scale `optical` (none: unshadowed). Returns (rgb (N, 3), key-light transmittance (N,)).");
 }

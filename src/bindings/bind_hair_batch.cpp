@@ -1,6 +1,8 @@
 // Bindings for the hair batch (bindings/hair_batch.hpp) and the prim's shading record.
 #include "bindings/hair_batch.hpp"
 
+#include <nanobind/stl/vector.h>
+
 #include <nanobind/stl/array.h>
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
@@ -8,6 +10,8 @@
 #include <algorithm>
 #include <array>
 #include <string>
+
+#include "shading/fiber_table.hpp"
 
 namespace nb = nanobind;
 using namespace hairusd;
@@ -173,6 +177,7 @@ void HairBatch::set_hairtypes(In<int32_t> row, In<float> shading, const std::opt
         require(false, std::string(where) + ": row " + std::to_string(r[c]) + " of curve " + std::to_string(c) +
                            " is outside the tables' " + std::to_string(rows) + " rows");
     }
+    table_rows_ = rows;
     arrays_["hairtype_row"] = nb::ndarray<>(row);
     in_.hairtype_row = r;
     in_.hairtype_shading = keep("hairtype_shading", shading);
@@ -189,8 +194,29 @@ void HairBatch::set_curve_weights(const std::optional<In<float>>& weight, const 
     keep("curve_width_scale", width_scale);
 }
 
+void HairBatch::set_fiber(const nb::list& models, const std::vector<bool>& from_color) {
+    const char* where = "HairBatch.set_fiber";
+    require(from_color.size() == models.size(), std::string(where) + ": from_color needs one flag per model (" +
+                                                    std::to_string(models.size()) + "), got " +
+                                                    std::to_string(from_color.size()));
+    std::vector<const FiberModel*> ptrs;
+    for (nb::handle h : models) {
+        require(nb::isinstance<FiberModel>(h), std::string(where) + ": models must be FiberModel objects");
+        ptrs.push_back(nb::cast<const FiberModel*>(h));
+    }
+    fiber_models_ = std::move(ptrs);
+    fiber_from_color_.assign(from_color.begin(), from_color.end());
+    fiber_keep_ = models;
+    in_.fiber_models = fiber_models_.empty() ? nullptr : fiber_models_.data();
+    in_.fiber_from_color = fiber_from_color_.empty() ? nullptr : fiber_from_color_.data();
+    in_.fiber_rows = fiber_models_.size();
+}
+
 HairInput HairBatch::input() const {
     require(has_shading_, "HairBatch: set_shading before tessellating (the prim's shading has no default in the core)");
+    require(!in_.fiber_models || in_.fiber_rows == 1 || !in_.hairtype_row || in_.fiber_rows >= table_rows_,
+            "HairBatch: set_fiber gave " + std::to_string(in_.fiber_rows) + " fibre models for " +
+                std::to_string(table_rows_) + " hairtype rows (one per row, or one for all)");
     HairInput in = in_;
     if (in.curve_shading) in.hairtype_shading = nullptr;
     if (in.strand_color) in.hairtype_color = nullptr;
@@ -255,6 +281,9 @@ void bind_hair_batch(nb::module_& m) {
         .def("set_curve_weights", &HairBatch::set_curve_weights, nb::arg("weight").none(),
              nb::arg("width_scale").none(),
              "The scene filters' per-curve opacity weight (C,) and width multiplier (C,).")
+        .def("set_fiber", &HairBatch::set_fiber, nb::arg("models"), nb::arg("from_color"),
+             "Shade with the fibre model: one FiberModel per hairtype row (or one for every curve) and per row\n"
+             "whether the vertex colour gives the absorption (Chiang's inversion); [] and []: Kajiya-Kay.")
         .def_prop_rw("width_scale", [](const HairBatch& b) { return b.raw().width_scale; },
                      [](HairBatch& b, float v) { b.raw().width_scale = v; }, "The prim's width multiplier.")
         .def_prop_rw("fallback_width", [](const HairBatch& b) { return b.raw().fallback_width; },

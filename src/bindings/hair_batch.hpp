@@ -9,6 +9,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "bindings/ndarray_util.hpp"
 #include "tessellate/hair_input.hpp"
@@ -30,6 +31,9 @@ public:
     void set_hairtypes(In<int32_t> row, In<float> shading, const std::optional<In<float>>& color,
                        const std::optional<In<float>>& opacity);
     void set_curve_weights(const std::optional<In<float>>& weight, const std::optional<In<float>>& width_scale);
+    // the fibre model's tables, one FiberModel per hairtype row (or one for every curve), and per row
+    // whether the vertex colour gives the absorption; an empty list: Kajiya-Kay
+    void set_fiber(const nanobind::list& models, const std::vector<bool>& from_color);
 
     // The input the tessellation takes: per-curve rows win over the hairtype tables.
     HairInput input() const;
@@ -43,6 +47,10 @@ private:
     size_t points_ = 0;
     bool has_shading_ = false;
     int strand_color_samples_ = 0, strand_opacity_samples_ = 0, table_color_samples_ = 0, table_opacity_samples_ = 0;
+    size_t table_rows_ = 0;  // the hairtype tables' rows (set_hairtypes)
+    std::vector<const FiberModel*> fiber_models_;
+    std::vector<uint8_t> fiber_from_color_;
+    nanobind::list fiber_keep_;  // the FiberModel objects fiber_models_ points into
     std::map<std::string, nanobind::ndarray<>> arrays_;  // what in_ points into
 };
 

@@ -107,6 +107,21 @@ inline double trimmed_logistic(double x, double s) {
 // x wrapped to [-pi, pi].
 inline double wrap_pi(double x) { return x - 2.0 * kPi * std::floor((x + kPi) / (2.0 * kPi)); }
 
+// acos on [-1, 1] (Abramowitz & Stegun 4.4.46, |error| <= 2e-8 rad), branch-free.
+inline float fast_acos(float x) {
+    const float ax = std::fabs(x);
+    float p = -0.0012624911f;
+    p = p * ax + 0.0066700901f;
+    p = p * ax - 0.0170881256f;
+    p = p * ax + 0.0308918810f;
+    p = p * ax - 0.0501743046f;
+    p = p * ax + 0.0889789874f;
+    p = p * ax - 0.2145988016f;
+    p = p * ax + 1.5707963050f;
+    const float r = std::sqrt(std::fmax(0.f, 1.f - ax)) * p;
+    return x < 0.f ? float(kPi) - r : r;
+}
+
 // Which lobes an evaluation sums: a bit mask.
 enum : int { kLobeR = 1, kLobeTT = 2, kLobeTRT = 4, kLobeResidual = 8, kLobesAll = 15 };
 

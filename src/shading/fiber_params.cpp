@@ -33,10 +33,13 @@ void fiber_sigma_a_from_melanin(float melanin, float redness, float out[3]) {
     for (int c = 0; c < 3; ++c) out[c] = eu * kEumelanin[c] + pheo * kPheomelanin[c];
 }
 
-void fiber_sigma_a_from_color(const float color[3], float radial_roughness, float out[3]) {
+float fiber_color_scale(float radial_roughness) {
     const float b = radial_roughness;
-    const float scale = 5.969f - 0.215f * b + 2.532f * b * b - 10.73f * pow_n(b, 3) + 5.574f * pow_n(b, 4) +
-                        0.245f * pow_n(b, 5);
+    return 5.969f - 0.215f * b + 2.532f * b * b - 10.73f * pow_n(b, 3) + 5.574f * pow_n(b, 4) + 0.245f * pow_n(b, 5);
+}
+
+void fiber_sigma_a_from_color(const float color[3], float radial_roughness, float out[3]) {
+    const float scale = fiber_color_scale(radial_roughness);
     for (int c = 0; c < 3; ++c) {
         const float x = std::log(std::min(std::max(color[c], 1e-4f), 1.f)) / scale;
         out[c] = x * x;

@@ -54,6 +54,8 @@ void fiber_sigma_a_from_melanin(float melanin, float redness, float out[3]);
 // sigma_a from a colour: (ln c / (5.969 - 0.215 b + 2.532 b^2 - 10.73 b^3 + 5.574 b^4 + 0.245 b^5))^2,
 // b the radial roughness (Chiang 2016 eq. 9); c is clamped to [1e-4, 1].
 void fiber_sigma_a_from_color(const float color[3], float radial_roughness, float out[3]);
+// The inversion's divisor for radial roughness b: sigma_a = (ln c / fiber_color_scale(b))^2.
+float fiber_color_scale(float radial_roughness);
 
 // Validates the parameters (std::invalid_argument naming the field that is out of range) and
 // derives the lobes' constants: v_0 = (0.726 b + 0.812 b^2 + 3.7 b^20)^2, v_TT = v_0 / 4,

@@ -11,6 +11,7 @@ namespace hairusd {
 
 namespace {
 
+using fiber::fast_acos;
 using fiber::kPi;
 
 // The default resolution, from the azimuthal logistic's scale s (measured against direct integration
@@ -34,21 +35,6 @@ FiberTableSize pick_size(FiberTableSize size, float s) {
     size.n_sigma = std::clamp(size.n_sigma, 2, 1024);
     size.h_samples = std::clamp(size.h_samples, 1, 1 << 20);
     return size;
-}
-
-// acos on [-1, 1] (Abramowitz & Stegun 4.4.46, |error| <= 2e-8 rad), branch-free.
-inline float fast_acos(float x) {
-    const float ax = std::fabs(x);
-    float p = -0.0012624911f;
-    p = p * ax + 0.0066700901f;
-    p = p * ax - 0.0170881256f;
-    p = p * ax + 0.0308918810f;
-    p = p * ax - 0.0501743046f;
-    p = p * ax + 0.0889789874f;
-    p = p * ax - 0.2145988016f;
-    p = p * ax + 1.5707963050f;
-    const float r = std::sqrt(std::max(0.f, 1.f - ax)) * p;
-    return x < 0.f ? float(kPi) - r : r;
 }
 
 // M_p (fiber::longitudinal) in float: I0(a) e^-a e^{(cos(theta_i + theta_o) - 1) / v} / (v (1 - e^{-2/v}))
@@ -130,6 +116,8 @@ void FiberModel::build() {
     own_azimuthal_.assign(size_t(3) * nt * np * 4, 0.f);
     own_residual_.assign(size_t(nt) * 4, 0.f);
     own_albedo_.assign(size_t(nt) * 16, 0.f);
+    fraction_.assign(size_t(nt) * 2 * ns, 0.f);
+    own_fraction_.assign(size_t(nt) * 8, 0.f);
     const double s = lobes_.s, dphi = kPi / (np - 1), step = kPi / nh;
     // the absorption axis: x = exp(-sigma_a) uniform in [0, 1]; a crossing transmits x^length with
     // length >= 2 sqrt(1 - 1 / eta^2) > 1, so A_1..A_3 are smooth powers of x (zero slope at x = 0)
@@ -192,6 +180,32 @@ void FiberModel::build() {
             for (int p = 0; p < 4; ++p) {
                 for (int is = 0; is < ns; ++is) albedo_[(it * 4 + p) * ns + is] = float(alb[size_t(p) * nc + is]);
                 for (int c = 0; c < 3; ++c) own_albedo_[(it * 4 + p) * 4 + c] = float(alb[size_t(p) * nc + ns + c]);
+            }
+            // forward / back: each lobe's albedo split as its tabulated azimuthal profile splits at
+            // pi / 2 (trapezoid weights), the residual evenly
+            for (int is = 0; is < nc; ++is) {
+                double fwd = 0.5 * alb[size_t(3) * nc + is], bwd = fwd;
+                for (int p = 0; p < 3; ++p) {
+                    double f = 0.0, b = 0.0;
+                    for (int j = 0; j < np; ++j) {
+                        const double wj = (j == 0 || j == np - 1) ? 0.5 : 1.0, phi = j * dphi;
+                        const double v = wj * acc[(size_t(p) * np + j) * nc + is];
+                        const double side = std::fabs(phi - 0.5 * kPi) < 1e-9 ? 0.5 : phi > 0.5 * kPi ? 1.0 : 0.0;
+                        f += side * v;
+                        b += (1.0 - side) * v;
+                    }
+                    const double a = alb[size_t(p) * nc + is], sum = f + b;
+                    const double share = sum > 0.0 ? f / sum : 0.5;
+                    fwd += a * share;
+                    bwd += a * (1.0 - share);
+                }
+                if (is < ns) {
+                    fraction_[(it * 2 + 0) * ns + is] = float(fwd);
+                    fraction_[(it * 2 + 1) * ns + is] = float(bwd);
+                } else {
+                    own_fraction_[(it * 2 + 0) * 4 + (is - ns)] = float(fwd);
+                    own_fraction_[(it * 2 + 1) * 4 + (is - ns)] = float(bwd);
+                }
             }
         }
     }, 1);
@@ -331,6 +345,40 @@ void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, 
         out.r[o] = rgb[0];
         out.g[o] = rgb[1];
         out.b[o] = rgb[2];
+    }
+}
+
+void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forward, RgbRows back,
+                                   SigmaRows sigma) const {
+    const int nt = size_.n_theta, ns = size_.n_sigma;
+    const float sigma_scale = float(ns - 1);
+    const bool own = !sigma.r;
+    const float* channel[3] = {sigma.r, sigma.g, sigma.b};
+    for (size_t i = 0; i < n; ++i) {
+        const Vec3 tv = normalize_or(load(t, i), Vec3{1.f, 0.f, 0.f}), dv = normalize_or(load(d, i), Vec3{0.f, 0.f, 1.f});
+        const float sd = clamp_unit(dot(dv, tv)), f = std::sqrt(std::max(0.f, 1.f - sd * sd)) * float(nt - 1);
+        const int i0 = std::min(std::max(int(f), 0), nt - 2);
+        const float u = std::min(std::max(f - float(i0), 0.f), 1.f);
+        float out[2][3];
+        for (int k = 0; k < 2; ++k) {
+            if (own) {
+                const float* a = own_fraction_.data() + (size_t(i0) * 2 + k) * 4;
+                for (int c = 0; c < 3; ++c) out[k][c] = (1.f - u) * a[c] + u * a[8 + c];
+                continue;
+            }
+            for (int c = 0; c < 3; ++c) {
+                const float x = channel[c][i * sigma.stride];
+                const float fsig = fast_exp(-(x > 0.f ? x : 0.f)) * sigma_scale;
+                const int s0 = std::min(int(fsig), ns - 2);
+                const float v = std::min(fsig - float(s0), 1.f);
+                const float* a0 = fraction_.data() + (size_t(i0) * 2 + k) * ns;
+                const float* a1 = a0 + size_t(2) * ns;
+                out[k][c] = (1.f - u) * ((1.f - v) * a0[s0] + v * a0[s0 + 1]) + u * ((1.f - v) * a1[s0] + v * a1[s0 + 1]);
+            }
+        }
+        const size_t of = i * forward.stride, ob = i * back.stride;
+        forward.r[of] = out[0][0], forward.g[of] = out[0][1], forward.b[of] = out[0][2];
+        back.r[ob] = out[1][0], back.g[ob] = out[1][1], back.b[ob] = out[1][2];
     }
 }
 

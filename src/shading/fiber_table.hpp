@@ -64,7 +64,7 @@ public:
     const FiberTableSize& size() const { return size_; }
     size_t table_bytes() const {
         return (azimuthal_.size() + residual_.size() + albedo_.size() + own_azimuthal_.size() + own_residual_.size() +
-                own_albedo_.size()) * sizeof(float);
+                own_albedo_.size() + fraction_.size() + own_fraction_.size()) * sizeof(float);
     }
 
     // S (RGB) into out for entries i < n, for unit tangents t, directions to the light l and to the
@@ -80,6 +80,12 @@ public:
     // the lobes in the mask of Abar_p(cos theta_o) (M_p integrates to 1, N_p to 1 over phi): the
     // response to a uniform dome of radiance 1, and 1 for a clear fibre. Linear in cos theta_o.
     void albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll, SigmaRows sigma = {}) const;
+
+    // The albedo split by where the light goes, RGB: forward (|phi| > pi / 2 from the incoming
+    // direction's side, the TT-dominated half) and back (the rest, R and TRT mostly), for light along
+    // d (its longitudinal angle; the residual p >= 3 is split evenly); forward + back = albedo(t, d).
+    // The dual-scattering approximation's a_f and a_b (shading/fiber_shading.hpp).
+    void scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forward, RgbRows back, SigmaRows sigma = {}) const;
 
     // The same S by direct integration over h (fiber::fiber_integrated), for measuring the table.
     void evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int samples,
@@ -104,6 +110,10 @@ private:
     std::vector<float> own_azimuthal_;  // [lobe 0..2][n_theta][n_phi][r, g, b, 0]
     std::vector<float> own_residual_;   // [n_theta][r, g, b, 0]
     std::vector<float> own_albedo_;     // [n_theta][lobe 0..3][r, g, b, 0]
+    // the albedo's forward and back parts (all lobes): [n_theta][forward, back][n_sigma], and the
+    // hairtype's own [n_theta][forward, back][r, g, b, 0]
+    std::vector<float> fraction_;
+    std::vector<float> own_fraction_;
 };
 
 }  // namespace hairusd

@@ -12,17 +12,14 @@
 namespace hairusd {
 namespace {
 
-enum class Attenuation { None, Sphere, Given };
-
 struct Inputs {
-    const float *px, *py, *pz, *tx, *ty, *tz, *nx, *ny, *nz, *depth, *cr, *cg, *cb;
-    const float *kd, *ks, *exponent, *sr, *sg, *sb, *optical, *te, *se;
+    const float *px, *py, *pz, *tx, *ty, *tz, *cr, *cg, *cb;
+    const float *kd, *ks, *exponent, *sr, *sg, *sb, *te, *se;
 };
 
-// One light's Kajiya-Kay diffuse and specular, added to r, g, b. att: the attenuation towards the
-// light, computed here by the sphere model, 1 (None), or given (the reference's volume).
+// One light's Kajiya-Kay diffuse and specular, added to r, g, b, attenuated by att (shadow_terms.hpp).
 template <bool Positional>
-void shade_light(const LightParams Lp, Attenuation mode, const Inputs& in, size_t n, float* __restrict att,
+void shade_light(const LightParams Lp, const Inputs& in, size_t n, const float* __restrict att,
                  float* __restrict r, float* __restrict g, float* __restrict b) {
     const float* __restrict px = in.px;
     const float* __restrict py = in.py;
@@ -30,20 +27,6 @@ void shade_light(const LightParams Lp, Attenuation mode, const Inputs& in, size_
     const float* __restrict tx = in.tx;
     const float* __restrict ty = in.ty;
     const float* __restrict tz = in.tz;
-    if (mode == Attenuation::Sphere) {  // penetration from depth d along the self-shadow normal
-        const float* __restrict nx = in.nx;
-        const float* __restrict ny = in.ny;
-        const float* __restrict nz = in.nz;
-        const float* __restrict depth = in.depth;
-        const float* __restrict optical = in.optical;
-        for (size_t i = 0; i < n; ++i) {
-            float lx, ly, lz, fall;
-            light_at<Positional>(Lp, px[i], py[i], pz[i], lx, ly, lz, fall);
-            att[i] = fast_exp(-optical[i] * sphere_penetration({nx[i], ny[i], nz[i]}, {lx, ly, lz}, depth[i]));
-        }
-    } else if (mode == Attenuation::None) {
-        for (size_t i = 0; i < n; ++i) att[i] = 1.f;
-    }
     const float* __restrict te = in.te;
     const float* __restrict se = in.se;
     const float* __restrict kd = in.kd;
@@ -86,19 +69,13 @@ void view_terms(const Inputs& in, size_t n, bool ortho, float* __restrict te, fl
     }
 }
 
-// The dome: ambient diffuse, attenuated by exp(-optical * depth) (Sphere), 1, or att (Given).
-void shade_dome(Vec3 rad, Attenuation mode, const Inputs& in, size_t n, float* __restrict att, float* __restrict r,
+// The dome: ambient diffuse, attenuated by its occlusion att (shadow_terms.hpp).
+void shade_dome(Vec3 rad, const Inputs& in, size_t n, const float* __restrict att, float* __restrict r,
                 float* __restrict g, float* __restrict b) {
-    const float* __restrict depth = in.depth;
-    const float* __restrict optical = in.optical;
     const float* __restrict kd = in.kd;
     const float* __restrict cr = in.cr;
     const float* __restrict cg = in.cg;
     const float* __restrict cb = in.cb;
-    if (mode == Attenuation::Sphere)
-        for (size_t i = 0; i < n; ++i) att[i] = fast_exp(-optical[i] * depth[i]);
-    else if (mode == Attenuation::None)
-        for (size_t i = 0; i < n; ++i) att[i] = 1.f;
     for (size_t i = 0; i < n; ++i) {
         const float w = kd[i] * att[i];
         r[i] += rad.x * cr[i] * w;
@@ -137,45 +114,28 @@ void VertexBatch::shade(const Context& ctx) {
     const FlushDenormals ftz;
     const size_t n = size();
     for (std::vector<float>* a : {&te_, &se_, &att_, &r_, &g_, &b_, &key_}) a->resize(n);
-    const Inputs in{field(PX), field(PY), field(PZ), field(TX), field(TY), field(TZ), field(NX), field(NY),
-                    field(NZ), field(DEPTH), field(CR), field(CG), field(CB), field(KD), field(KS), field(EXPONENT),
-                    field(SR), field(SG), field(SB), field(OPTICAL), te_.data(), se_.data()};
-    const float* density = field(DENSITY);
+    const Inputs in{field(PX), field(PY), field(PZ), field(TX), field(TY), field(TZ), field(CR), field(CG), field(CB),
+                    field(KD), field(KS), field(EXPONENT), field(SR), field(SG), field(SB), te_.data(), se_.data()};
+    const ShadowInputs sh{field(PX), field(PY), field(PZ), field(NX), field(NY), field(NZ), field(DEPTH),
+                          field(OPTICAL), field(DENSITY)};
     float *att = att_.data(), *r = r_.data(), *g = g_.data(), *b = b_.data(), *key = key_.data();
     view_terms(in, n, ctx.ortho, te_.data(), se_.data());
     std::fill(r, r + n, 0.f);
     std::fill(g, g + n, 0.f);
     std::fill(b, b + n, 0.f);
     std::fill(key, key + n, 1.f);
-    const ShadowVolume* vol = ctx.volume;
-    const Attenuation mode = vol ? Attenuation::Given : ctx.baked ? Attenuation::Sphere : Attenuation::None;
     bool key_done = false;
     for (const LightParams& Lp : *ctx.lights) {
         if (Lp.kind == LightKind::Dome) {  // ambient, occluded by the depth below the hair's surface
-            if (vol) {  // reference: the mean transmittance over the sphere
-                const std::vector<Vec3>& dirs = *ctx.dome_dirs;
-                for (size_t i = 0; i < n; ++i) {
-                    float occ = 0.f;
-                    for (const Vec3& d : dirs)
-                        occ += std::exp(-density[i] * vol->optical_depth({in.px[i], in.py[i], in.pz[i]}, d, ctx.volume_skip));
-                    att[i] = occ / float(dirs.size());
-                }
-            }
-            shade_dome(Lp.radiance, mode, in, n, att, r, g, b);
+            dome_attenuation(ctx.shadow, sh, n, att);
+            shade_dome(Lp.radiance, in, n, att, r, g, b);
             continue;
         }
         const bool is_key = !key_done;
         key_done = true;
-        if (vol) {  // reference: the optical depth through the strands towards the light
-            for (size_t i = 0; i < n; ++i) {
-                float lx, ly, lz, fall;
-                if (Lp.kind == LightKind::Distant) light_at<false>(Lp, in.px[i], in.py[i], in.pz[i], lx, ly, lz, fall);
-                else light_at<true>(Lp, in.px[i], in.py[i], in.pz[i], lx, ly, lz, fall);
-                att[i] = std::exp(-density[i] * vol->optical_depth({in.px[i], in.py[i], in.pz[i]}, {lx, ly, lz}, ctx.volume_skip));
-            }
-        }
-        if (Lp.kind == LightKind::Distant) shade_light<false>(Lp, mode, in, n, att, r, g, b);
-        else shade_light<true>(Lp, mode, in, n, att, r, g, b);
+        light_attenuation(ctx.shadow, Lp, sh, n, att);
+        if (Lp.kind == LightKind::Distant) shade_light<false>(Lp, in, n, att, r, g, b);
+        else shade_light<true>(Lp, in, n, att, r, g, b);
         if (is_key) std::copy(att, att + n, key);
     }
 }

@@ -1,6 +1,7 @@
-// Shading of ribbon vertices in batches: Kajiya-Kay diffuse and specular for every light,
-// attenuated by the sphere self-shadow model (or, for --reference, by a shadow volume of the
-// actual strands); the dome light is ambient, occluded by the baked depth.
+// Shading of ribbon vertices in batches: Kajiya-Kay diffuse and specular for every light (the
+// seed's model, `--shading kajiya-kay`), attenuated by the shadow terms (shading/shadow_terms.hpp:
+// the sphere self-shadow model, or for --reference a shadow volume of the actual strands); the dome
+// light is ambient, occluded by the baked depth.
 //
 // The tessellator's strips (tessellate/strips.cpp) evaluate each vertex's position, tangent, colour
 // and self-shadow normal/depth, and its shading step (tessellate/shade_step.hpp) pushes them here; a
@@ -13,9 +14,11 @@
 
 #include "common/records.hpp"
 #include "shading/kajiya_kay.hpp"
-#include "shading/shadow_volume.hpp"
+#include "shading/shadow_terms.hpp"
 
 namespace hairusd {
+
+class FiberModel;
 
 // One hair's material, as the vertices of its curve share it.
 struct VertexMaterial {
@@ -23,6 +26,10 @@ struct VertexMaterial {
     Vec3 specular_color;
     float optical;  // the sphere model's optical-depth scale (self_shadow_scale * density)
     float density;  // extinction scale of the reference's shadow volume
+    // the fibre model (shading/fiber_shading.hpp): the hairtype's tables, and whether the vertex
+    // colour gives the absorption (Chiang's inversion) rather than the model's own
+    const FiberModel* fiber = nullptr;
+    bool fiber_color = false;
 };
 
 // Structure of arrays: one entry per vertex; outputs r, g, b (radiance) and key-light transmittance.
@@ -42,10 +49,7 @@ public:
     struct Context {
         const std::vector<LightParams>* lights = nullptr;
         bool ortho = false;
-        bool baked = false;  // attenuate by the sphere model (normal, depth)
-        const ShadowVolume* volume = nullptr;  // reference: attenuate through this volume instead
-        float volume_skip = 0.f;  // world units of the shading point's own strand not counted
-        const std::vector<Vec3>* dome_dirs = nullptr;  // reference: the dome's occlusion directions
+        ShadowContext shadow;
     };
     // Shades every entry into r, g, b and the transmittance towards the first non-dome light (1
     // without one).

@@ -12,6 +12,7 @@ namespace hairusd {
 
 struct MeshLayer;
 class ShadowVolume;
+class FiberModel;
 
 // The prim's own shading, for curves without per-curve or hairtype shading rows.
 struct HairShading {
@@ -55,6 +56,12 @@ struct HairInput {
     const float* hairtype_color = nullptr;     // (R, S, 3), S = color_samples
     const float* hairtype_opacity = nullptr;   // (R, So), So = opacity_samples
     HairShading shading;
+    // the fibre model (shading/fiber_shading.hpp): one model per hairtype row (one for the prim
+    // without hairtype tables); null: Kajiya-Kay. fiber_from_color[row]: the vertex colour gives the
+    // absorption (Chiang's inversion) instead of the model's own
+    const FiberModel* const* fiber_models = nullptr;
+    const uint8_t* fiber_from_color = nullptr;
+    size_t fiber_rows = 0;
     float width_scale = 1.f;     // the prim's width multiplier
     float fallback_width = 0.f;  // world width when none is authored (0: min_width_px applies)
     int32_t id_base = 0;         // hair ids are id_base + curve index

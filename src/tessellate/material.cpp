@@ -27,6 +27,11 @@ bool curve_material(const HairInput& in, int32_t c, CurveMaterial& out) {
     }
     wscale *= in.curve_width_scale ? in.curve_width_scale[c] : 1.f;
     out.vertex = VertexMaterial{kd, ks, exponent, spec_col, in.shading.self_shadow_scale * density, density};
+    if (in.fiber_models) {  // the hairtype row's fibre model (the prim's one without hairtype tables)
+        const size_t frow = in.hairtype_row && in.fiber_rows > 1 ? trow : 0;
+        out.vertex.fiber = in.fiber_models[frow];
+        out.vertex.fiber_color = in.fiber_from_color[frow] != 0;
+    }
     out.width_scale = wscale;
     out.weight = curve_weight;
     return true;

@@ -22,22 +22,38 @@ ShadeSetup::ShadeSetup(const HairInput& in, const ViewParams& view, const std::v
     }
     ctx_.lights = &lights;
     ctx_.ortho = view.ortho;
-    ctx_.baked = in.baked();
-    ctx_.volume = in.shadow_volume;
-    ctx_.volume_skip = skip;
-    ctx_.dome_dirs = &dome_dirs_;
+    ctx_.shadow.baked = in.baked();
+    ctx_.shadow.volume = in.shadow_volume;
+    ctx_.shadow.volume_skip = skip;
+    ctx_.shadow.dome_dirs = &dome_dirs_;
+    fiber_ = in.fiber_models != nullptr;
 }
 
-void RibbonShader::flush(RibbonPart& R) {
-    if (batch_.size() == 0) return;
-    batch_.shade(ctx_);
-    RibbonVertex* V = R.v.data() + (R.v.size() - batch_.size());
-    const float *r = batch_.r(), *g = batch_.g(), *bl = batch_.b(), *key = batch_.key_transmittance();
-    for (size_t i = 0; i < batch_.size(); ++i) {
+namespace {
+
+// the shaded batch's colour and key-light transmittance into the last batch.size() vertices of R
+template <class Batch>
+void write_back(Batch& batch, RibbonPart& R) {
+    RibbonVertex* V = R.v.data() + (R.v.size() - batch.size());
+    const float *r = batch.r(), *g = batch.g(), *bl = batch.b(), *key = batch.key_transmittance();
+    for (size_t i = 0; i < batch.size(); ++i) {
         V[i].rgb[0] = r[i], V[i].rgb[1] = g[i], V[i].rgb[2] = bl[i];
         V[i].transmittance = key[i];
     }
-    batch_.clear();
+    batch.clear();
+}
+
+}  // namespace
+
+void RibbonShader::flush(RibbonPart& R) {
+    if (pending() == 0) return;
+    if (fiber_) {
+        fiber_batch_.shade(ctx_);
+        write_back(fiber_batch_, R);
+    } else {
+        batch_.shade(ctx_);
+        write_back(batch_, R);
+    }
 }
 
 }  // namespace hairusd

@@ -1,0 +1,105 @@
+// Shading of ribbon vertices in batches with the physically based fibre model (Chiang et al. 2016,
+// h-integrated per hairtype: shading/fiber_table.hpp), the default `--shading fiber`. Same seam as
+// the Kajiya-Kay batch (shading/vertex_shading.hpp): the tessellator's shading step
+// (tessellate/shade_step.hpp) pushes each vertex's position, tangent, self-shadow normal and depth,
+// colour and material, and shade() writes radiance and key-light transmittance.
+//
+// Per vertex and light (L, E unit, camera space; T root -> tip):
+//   radiance += light radiance x falloff x [att x (S(T, L, E) + nb x S_b(0))
+//                                           + T_s x (S_g(sigma_f^2) + nb x S_b(sigma_f^2))]
+// with att = exp(-tau) the shadow transmittance of shading/shadow_terms.hpp and tau its optical depth.
+// No cosine, no kd / ks, no colour multiply: the colour is in the absorption (sigma_a from the vertex
+// colour through Chiang's inversion, or the hairtype's melanin / sigma_a).
+//
+// Multiple scattering: Zinke et al. 2008's dual scattering, with these approximations.
+//  - Global (forward) scattering: tau is read as the mean number of fibres crossed towards the light,
+//    the count Poisson-distributed, so the mean forward transmittance over n >= 1 crossings is
+//    E[a_f^n] - P(n = 0) = exp(-tau (1 - a_f)) - exp(-tau) (Zinke's a_f^n averaged), times the
+//    density factor d_f; n = 0 is the single-scattering term, att. a_f (and a_b) are the fibre's
+//    albedo split into its forward and backward azimuthal halves (FiberModel::scatter_fractions)
+//    at the light's longitudinal angle.
+//  - Spread: the forward-scattered light's longitudinal variance grows as sigma_f^2 = v_TT tau (Zinke's
+//    beta_f^2 n with beta_f^2 the TT lobe's variance); its azimuth is taken as uniform (Zinke's N_G
+//    averaged over the circle), so S_g = A(T, E) g(theta_i + theta_o; v_TT + sigma_f^2) / (2 pi), A the
+//    fibre's albedo towards the eye and g a normalised Gaussian.
+//  - Local back-scatter from the neighbouring fibres: Zinke's A_b = a_b a_f^2 / (1 - a_f^2) +
+//    a_b^3 a_f^2 / (1 - a_f^2)^3 (first and third order), spread over the longitudinal Gaussian of
+//    variance v_TRT (+ sigma_f^2 for the scattered part) without Zinke's shift, azimuth uniform:
+//    S_b = d_b A_b g(theta_i + theta_o; v_TRT + v) / (2 pi). nb is 1 where the hair has a shadow
+//    model (it lies among other fibres) and 0 without one: an isolated fibre has no neighbours, and
+//    then S alone bounds the energy (the white furnace).
+//  - Dome: its uniform part is A(T, E) x radiance x (occlusion + d_f (exp(-tau (1 - A)) - exp(-tau)))
+//    with tau the dome's optical depth: light from every direction that reached the vertex through
+//    fibres, all of the albedo scattering it on; never more than A x radiance.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "common/records.hpp"
+#include "shading/fiber_table.hpp"
+#include "shading/vertex_shading.hpp"
+
+namespace hairusd {
+
+// Zinke et al. 2008's density factors of forward and back scattering (their suggested 0.7).
+constexpr float kFiberForwardDensity = 0.7f;
+constexpr float kFiberBackDensity = 0.7f;
+
+// Structure of arrays: one entry per vertex; outputs r, g, b (radiance) and key-light transmittance.
+class FiberBatch {
+public:
+    // pos: camera space; T: unit tangent root -> tip; n, depth: the self-shadow normal and depth (read
+    // when the context is baked); color: the vertex colour (the absorption where m.fiber_color);
+    // m.fiber must be set
+    void push(Vec3 pos, Vec3 T, Vec3 n, float depth, Vec3 color, const VertexMaterial& m);
+    void pop() {
+        --n_;
+        model_.pop_back();
+    }
+    void clear() {
+        n_ = 0;
+        model_.clear();
+    }
+    size_t size() const { return n_; }
+    const float* r() const { return r_.data(); }
+    const float* g() const { return g_.data(); }
+    const float* b() const { return b_.data(); }
+    const float* key_transmittance() const { return key_.data(); }
+
+    // Shades every entry into r, g, b and the transmittance towards the first non-dome light (1
+    // without one).
+    void shade(const VertexBatch::Context& ctx);
+
+private:
+    enum Field { PX, PY, PZ, TX, TY, TZ, NX, NY, NZ, DEPTH, CR, CG, CB, OPTICAL, DENSITY, kFields };
+    // scratch arrays of shade(), one per name
+    enum Scratch { EX, EY, EZ, LX, LY, LZ, FALL, ATT, TAU, SR, SG, SB, AR, AG, AB, FR, FG, FB, BR, BG, BB, QR, QG,
+                   QB, kScratch };
+    size_t stride() const { return cap_ + 16; }  // (see VertexBatch: no power-of-two stride)
+    float* field(int f) { return in_.data() + size_t(f) * stride(); }
+    float* scratch(int f) { return tmp_.data() + size_t(f) * (n_ + 16); }
+    void grow();
+    // runs of consecutive vertices with the same model and absorption source
+    struct Run {
+        size_t begin, end;
+        const FiberModel* model;
+        bool from_color;
+    };
+    std::vector<Run> runs() const;
+    void absorption_from_color(const std::vector<Run>& runs);
+    void light_directions(const LightParams& Lp);
+    void shade_light(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp);
+    void shade_dome(const VertexBatch::Context& ctx, const LightParams& Lp);
+
+    std::vector<float> in_;
+    struct Model {
+        const FiberModel* model;
+        bool from_color;
+    };
+    std::vector<Model> model_;
+    size_t n_ = 0, cap_ = 0;
+    std::vector<float> tmp_, r_, g_, b_, key_;
+};
+
+}  // namespace hairusd

@@ -1,0 +1,95 @@
+// The shadow transmittance towards a light (see shadow_terms.hpp). The loops run over the batch's
+// arrays and vectorise (fast_exp); the reference volume's march is one call per vertex.
+#include "shading/shadow_terms.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/fastmath.hpp"
+#include "shading/kajiya_kay.hpp"
+#include "shading/light_at.hpp"
+#include "shading/shadow_volume.hpp"
+
+namespace hairusd {
+namespace {
+
+// the sphere model: penetration from depth d along the self-shadow normal
+template <bool Positional>
+void sphere_attenuation(const LightParams& Lp, const ShadowInputs& in, size_t n, float* __restrict att,
+                        float* __restrict tau) {
+    const float* __restrict px = in.px;
+    const float* __restrict py = in.py;
+    const float* __restrict pz = in.pz;
+    const float* __restrict nx = in.nx;
+    const float* __restrict ny = in.ny;
+    const float* __restrict nz = in.nz;
+    const float* __restrict depth = in.depth;
+    const float* __restrict optical = in.optical;
+    for (size_t i = 0; i < n; ++i) {
+        float lx, ly, lz, fall;
+        light_at<Positional>(Lp, px[i], py[i], pz[i], lx, ly, lz, fall);
+        const float od = optical[i] * sphere_penetration({nx[i], ny[i], nz[i]}, {lx, ly, lz}, depth[i]);
+        att[i] = fast_exp(-od);
+        if (tau) tau[i] = od;
+    }
+}
+
+template <bool Positional>
+void volume_attenuation(const ShadowContext& ctx, const LightParams& Lp, const ShadowInputs& in, size_t n,
+                        float* att, float* tau) {
+    for (size_t i = 0; i < n; ++i) {
+        float lx, ly, lz, fall;
+        light_at<Positional>(Lp, in.px[i], in.py[i], in.pz[i], lx, ly, lz, fall);
+        const float od = in.density[i] * ctx.volume->optical_depth({in.px[i], in.py[i], in.pz[i]}, {lx, ly, lz},
+                                                                   ctx.volume_skip);
+        att[i] = std::exp(-od);
+        if (tau) tau[i] = od;
+    }
+}
+
+void unshadowed(size_t n, float* att, float* tau) {
+    for (size_t i = 0; i < n; ++i) att[i] = 1.f;
+    if (tau)
+        for (size_t i = 0; i < n; ++i) tau[i] = 0.f;
+}
+
+}  // namespace
+
+void light_attenuation(const ShadowContext& ctx, const LightParams& Lp, const ShadowInputs& in, size_t n,
+                       float* att, float* tau) {
+    const bool positional = Lp.kind != LightKind::Distant;
+    if (ctx.volume) {
+        if (positional) volume_attenuation<true>(ctx, Lp, in, n, att, tau);
+        else volume_attenuation<false>(ctx, Lp, in, n, att, tau);
+    } else if (ctx.baked) {
+        if (positional) sphere_attenuation<true>(Lp, in, n, att, tau);
+        else sphere_attenuation<false>(Lp, in, n, att, tau);
+    } else {
+        unshadowed(n, att, tau);
+    }
+}
+
+void dome_attenuation(const ShadowContext& ctx, const ShadowInputs& in, size_t n, float* __restrict att,
+                      float* __restrict tau) {
+    if (ctx.volume) {  // reference: the mean transmittance over the sphere
+        const std::vector<Vec3>& dirs = *ctx.dome_dirs;
+        for (size_t i = 0; i < n; ++i) {
+            float occ = 0.f;
+            for (const Vec3& d : dirs)
+                occ += std::exp(-in.density[i] * ctx.volume->optical_depth({in.px[i], in.py[i], in.pz[i]}, d,
+                                                                         ctx.volume_skip));
+            att[i] = occ / float(dirs.size());
+            if (tau) tau[i] = -std::log(std::max(att[i], 1e-30f));
+        }
+    } else if (ctx.baked) {  // occluded by the depth below the hair's surface
+        const float* __restrict depth = in.depth;
+        const float* __restrict optical = in.optical;
+        for (size_t i = 0; i < n; ++i) att[i] = fast_exp(-optical[i] * depth[i]);
+        if (tau)
+            for (size_t i = 0; i < n; ++i) tau[i] = optical[i] * depth[i];
+    } else {
+        unshadowed(n, att, tau);
+    }
+}
+
+}  // namespace hairusd

@@ -1,0 +1,45 @@
+// The shadow transmittance towards a light at a batch of shading points: the one place that decides
+// how much of a light reaches a hair vertex, for every shading model (Kajiya-Kay in
+// shading/vertex_shading.hpp, the fibre model in shading/fiber_shading.hpp). Today's methods: none
+// (1), the sphere model from the baked or skin-derived self-shadow normal and depth, or, for
+// --reference, the optical depth through a shadow volume of the actual strands. Another method (deep
+// shadow maps) is another branch of these two functions.
+//
+// Besides the transmittance the functions give the optical depth tau behind it (att = exp(-tau)),
+// which the fibre model's multiple scattering reads as the mean number of fibres crossed.
+#pragma once
+#include <cstddef>
+#include <vector>
+
+#include "common/records.hpp"
+#include "common/vec3.hpp"
+
+namespace hairusd {
+
+class ShadowVolume;
+
+// How a call's vertices are shadowed, shared by its workers.
+struct ShadowContext {
+    bool baked = false;                    // the sphere model from (normal, depth)
+    const ShadowVolume* volume = nullptr;  // reference: through this volume instead
+    float volume_skip = 0.f;               // world units of the shading point's own strand not counted
+    const std::vector<Vec3>* dome_dirs = nullptr;  // reference: the dome's occlusion directions
+};
+
+// A batch's per-vertex inputs to the shadow terms, arrays of n entries: camera-space position, the
+// unit self-shadow normal and depth in [0, 1] (read when baked), the sphere model's optical-depth
+// scale and the reference volume's extinction scale.
+struct ShadowInputs {
+    const float *px, *py, *pz, *nx, *ny, *nz, *depth, *optical, *density;
+};
+
+// The transmittance towards the (non-dome) light Lp into att[0..n), and its optical depth into tau
+// (when not null).
+void light_attenuation(const ShadowContext& ctx, const LightParams& Lp, const ShadowInputs& in, size_t n,
+                       float* att, float* tau = nullptr);
+
+// The dome's occlusion (the mean transmittance over the sphere; the sphere model: exp(-optical x
+// depth)) into att, and its optical depth into tau (when not null).
+void dome_attenuation(const ShadowContext& ctx, const ShadowInputs& in, size_t n, float* att, float* tau = nullptr);
+
+}  // namespace hairusd

@@ -1,0 +1,258 @@
+"""The fibre model as the tessellator's vertex shading (src/shading/fiber_shading.*, issue 15): the batch
+shader against the scalar FiberModel, its energy bound (white furnace), the T <-> -T symmetry, finite
+output, colour -> absorption, the dual-scattering terms, the hairtype's fibre attributes, and the
+Kajiya-Kay path (``--shading kajiya-kay``) still what it was."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hairusd import _core
+from hairusd.defaults import FIBER_DEFAULTS
+from hairusd.render.delegate import RenderOptions, fiber_params, fiber_rows, hairtype_tables
+
+CLEAR = dict(absorption=_core.FiberAbsorption.SIGMA_A, sigma_a=(0.0, 0.0, 0.0))
+
+
+def random_units(rng, n):
+    v = rng.normal(size=(n, 3))
+    return (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32)
+
+
+def distant(direction, radiance=(1.0, 1.0, 1.0)):
+    d = np.asarray(direction, np.float64)
+    d = d / np.linalg.norm(d)
+    return _core.Light(kind=0, direction=tuple(d), position=(0.0, 0.0, 0.0), radiance=radiance, area=1.0)
+
+
+def dome(radiance=(1.0, 1.0, 1.0)):
+    return _core.Light(kind=4, direction=(0.0, 0.0, 1.0), position=(0.0, 0.0, 0.0), radiance=radiance, area=1.0)
+
+
+def vertices(rng, n):
+    """n camera-space positions in front of the camera, unit tangents and colours."""
+    pos = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-6, -2, n)]).astype(np.float32)
+    return pos, random_units(rng, n), rng.uniform(0.02, 1.0, (n, 3)).astype(np.float32)
+
+
+def eyes_of(pos):
+    return (-pos / np.linalg.norm(pos, axis=1, keepdims=True)).astype(np.float32)
+
+
+# --- the batch against the scalar model ---
+
+@pytest.mark.parametrize("params", [dict(), dict(melanin=0.2, melanin_redness=0.3, alpha=-3.0),
+                                    dict(absorption=_core.FiberAbsorption.COLOR, color=(0.6, 0.4, 0.2))])
+def test_batch_equals_the_model_unshadowed(params):
+    """Unshadowed (no neighbours, no multiple scattering) the batch is S x radiance per light plus the
+    albedo x radiance of the dome: FiberModel.evaluate and .albedo at each vertex's own eye direction."""
+    rng = np.random.default_rng(1)
+    m = _core.FiberModel(_core.FiberParams(**params))
+    pos, t, col = vertices(rng, 3000)
+    key, rim = (0.3, 0.6, 1.0), (-0.5, 0.2, -1.0)
+    lights = [distant(key, (2.0, 1.5, 1.0)), distant(rim, (0.5, 0.5, 0.7)), dome((0.2, 0.3, 0.4))]
+    rgb, trans = _core.fiber_shade_vertices(m, pos, t, col, lights)
+    e = eyes_of(pos)
+    want = (m.evaluate(t, np.array(key, np.float32) / np.linalg.norm(key), e) * (2.0, 1.5, 1.0)
+            + m.evaluate(t, np.array(rim, np.float32) / np.linalg.norm(rim), e) * (0.5, 0.5, 0.7)
+            + m.albedo(t, e) * (0.2, 0.3, 0.4))
+    # (the eye direction is normalised in float here and in the core: last-bit differences, which the
+    # sharp R lobe turns into up to 7e-5 of S)
+    np.testing.assert_allclose(rgb, want, rtol=2e-4, atol=1e-7)
+    np.testing.assert_array_equal(trans, np.ones(3000, np.float32))
+
+
+def test_batch_from_color_equals_the_model_with_inverted_colour():
+    """A vertex's colour through Chiang's inversion is its absorption: the same as FiberModel.evaluate
+    with sigma_a = fiber_sigma_a_from_color(colour), and within the tables' absorption-axis bound
+    (tests/test_fiber_bsdf.py PER_ENTRY_BOUND) of direct integration over h."""
+    rng = np.random.default_rng(2)
+    m = _core.FiberModel(_core.FiberParams(absorption=_core.FiberAbsorption.COLOR, color=(0.3, 0.3, 0.3)))
+    pos, t, col = vertices(rng, 400)
+    light = np.array([0.2, 0.9, 0.4], np.float32) / np.linalg.norm([0.2, 0.9, 0.4])
+    rgb, _ = _core.fiber_shade_vertices(m, pos, t, col, [distant(light)], from_color=True)
+    sigma = np.array([_core.fiber_sigma_a_from_color(tuple(c), m.params.radial_roughness) for c in col], np.float32)
+    e = eyes_of(pos)
+    np.testing.assert_allclose(rgb, m.evaluate(t, light, e, sigma_a=sigma), rtol=1e-3, atol=1e-6)
+    exact = m.evaluate_integrated(t, light, e, samples=4096, sigma_a=sigma)
+    assert np.abs(rgb - exact).max() <= 6e-3 * exact.max()
+
+
+def test_orthographic_eye_is_plus_z():
+    rng = np.random.default_rng(3)
+    m = _core.FiberModel()
+    pos, t, col = vertices(rng, 200)
+    light = np.array([0.0, 1.0, 0.0], np.float32)
+    rgb, _ = _core.fiber_shade_vertices(m, pos, t, col, [distant(light)], ortho=True)
+    np.testing.assert_allclose(rgb, m.evaluate(t, light, np.array([0, 0, 1], np.float32)), rtol=1e-6, atol=1e-8)
+
+
+# --- energy ---
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.1, 1.0), st.floats(0.1, 1.0), st.floats(-10, 10), st.booleans())
+def test_white_furnace(seed, beta_m, beta_n, alpha, shadowed):
+    """A white fibre under a dome of radiance 1 never returns more than it receives: unshadowed it
+    returns all of it (its albedo, 1); among other fibres (the sphere model at any depth) the
+    occlusion and the multiple-scattering fill together stay within 1."""
+    rng = np.random.default_rng(seed)
+    m = _core.FiberModel(_core.FiberParams(roughness=beta_m, radial_roughness=beta_n, alpha=alpha, **CLEAR))
+    pos, t, col = vertices(rng, 500)
+    kw = dict(normals=random_units(rng, 500), depths=rng.uniform(0, 1, 500).astype(np.float32),
+              optical=float(rng.uniform(0.1, 20))) if shadowed else {}
+    rgb, _ = _core.fiber_shade_vertices(m, pos, t, col, [dome()], **kw)
+    assert np.all(np.isfinite(rgb)) and rgb.max() <= 1.0 + 2e-3
+    if not shadowed:
+        np.testing.assert_allclose(rgb, 1.0, atol=2e-3)
+    else:
+        assert rgb.min() >= 0.0
+
+
+def test_multiple_scattering_brightens_shadowed_light_hair_more_than_dark():
+    """Under a key light deep in the hair (sphere model), light hair keeps far more of its single-
+    scattered light through forward scattering than dark hair: the dual-scattering terms."""
+    rng = np.random.default_rng(4)
+    pos, t, col = vertices(rng, 2000)
+    light = np.array([0.0, 1.0, 0.3], np.float32)
+    normals = np.tile(-light / np.linalg.norm(light), (2000, 1)).astype(np.float32)  # the light behind
+    depths = np.full(2000, 0.5, np.float32)
+    gain = {}
+    for name, melanin in (("blond", 0.15), ("black", 0.95)):
+        m = _core.FiberModel(_core.FiberParams(melanin=melanin))
+        lit, key = _core.fiber_shade_vertices(m, pos, t, col, [distant(light)], normals=normals, depths=depths,
+                                              optical=3.0)
+        single = m.evaluate(t, light / np.linalg.norm(light), eyes_of(pos)) * key[:, None]
+        assert np.all(lit >= single - 1e-6)
+        gain[name] = lit.sum() / single.sum()
+    assert gain["blond"] > 3.0 * gain["black"] and gain["black"] > 1.0
+
+
+def test_scatter_fractions_split_the_albedo():
+    rng = np.random.default_rng(5)
+    for params in (dict(), dict(melanin=0.1), CLEAR):
+        m = _core.FiberModel(_core.FiberParams(**params))
+        t, d = random_units(rng, 300), random_units(rng, 300)
+        fwd, back = m.scatter_fractions(t, d)
+        np.testing.assert_allclose(fwd + back, m.albedo(t, d), rtol=1e-5, atol=1e-7)
+        assert np.all(fwd >= 0) and np.all(back >= 0)
+        if params is CLEAR:  # a clear fibre sends most light forward (TT)
+            assert np.median(fwd[:, 0] / (fwd[:, 0] + back[:, 0])) > 0.6
+        sigma = np.tile(np.array(m.sigma_a, np.float32), (300, 1))
+        f2, b2 = m.scatter_fractions(t, d, sigma_a=sigma)
+        np.testing.assert_allclose(f2, fwd, atol=6e-3)
+        np.testing.assert_allclose(b2, back, atol=6e-3)
+
+
+# --- symmetry and robustness ---
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(-12, 12), st.booleans())
+def test_tangent_flip(seed, alpha, shadowed):
+    """T -> -T: the same fibre with the cuticle the other way, S(-T; alpha) = S(T; -alpha), and with the
+    multiple-scattering terms too; without tilt, S(-T) = S(T)."""
+    rng = np.random.default_rng(seed)
+    pos, t, col = vertices(rng, 300)
+    lights = [distant(random_units(rng, 1)[0]), dome((0.3, 0.3, 0.3))]
+    kw = dict(normals=random_units(rng, 300), depths=rng.uniform(0, 1, 300).astype(np.float32),
+              optical=2.0) if shadowed else {}
+    base = dict(melanin=0.4, roughness=0.3)
+    fwd = _core.FiberModel(_core.FiberParams(alpha=alpha, **base))
+    back = _core.FiberModel(_core.FiberParams(alpha=-alpha, **base))
+    a, _ = _core.fiber_shade_vertices(fwd, pos, -t, col, lights, **kw)
+    b, _ = _core.fiber_shade_vertices(back, pos, t, col, lights, **kw)
+    np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-8)
+    flat = _core.FiberModel(_core.FiberParams(alpha=0.0, **base))
+    a, _ = _core.fiber_shade_vertices(flat, pos, -t, col, lights, **kw)
+    b, _ = _core.fiber_shade_vertices(flat, pos, t, col, lights, **kw)
+    np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-8)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["random", "tangent", "zero", "eye"]), st.booleans())
+def test_finite_for_every_unit_vector(seed, light_kind, from_color):
+    rng = np.random.default_rng(seed)
+    pos, t, col = vertices(rng, 64)
+    col[:8] = 0.0  # black: the inversion's clamp
+    col[8:16] = 5.0  # beyond white
+    t[16:24] = 0.0  # no tangent
+    pos[24:32] = 0.0  # at the eye
+    light = {"random": random_units(rng, 1)[0], "tangent": t[40], "zero": np.zeros(3, np.float32),
+             "eye": eyes_of(pos[40:41])[0]}[light_kind]
+    sphere = _core.Light(kind=1, direction=(0.0, 0.0, -1.0), position=tuple(float(v) for v in pos[50]),
+                         radiance=(1.0, 1.0, 1.0), area=0.5)
+    m = _core.FiberModel(_core.FiberParams(absorption=_core.FiberAbsorption.COLOR))
+    rgb, key = _core.fiber_shade_vertices(m, pos, t, col, [distant(light) if light_kind != "zero" else
+                                                          _core.Light(kind=0, direction=(0.0, 0.0, 0.0),
+                                                                      position=(0.0, 0.0, 0.0),
+                                                                      radiance=(1.0, 1.0, 1.0), area=1.0),
+                                                          sphere, dome()],
+                                          from_color=from_color, normals=random_units(rng, 64),
+                                          depths=rng.uniform(0, 1, 64).astype(np.float32))
+    assert np.all(np.isfinite(rgb)) and np.all(rgb >= 0) and np.all((key >= 0) & (key <= 1))
+
+
+# --- parameters from the hairtype ---
+
+def test_fiber_params_fallbacks_and_absorption_source():
+    p = fiber_params({}, (0.5, 0.3, 0.2))
+    assert p.absorption == _core.FiberAbsorption.COLOR and p.color == pytest.approx((0.5, 0.3, 0.2))
+    assert p.roughness == FIBER_DEFAULTS.roughness and p.eta == FIBER_DEFAULTS.eta
+    assert fiber_params({"melanin": 0.3}, (1, 1, 1)).absorption == _core.FiberAbsorption.MELANIN
+    assert fiber_params({"sigma_a": (1, 2, 3)}, (1, 1, 1)).absorption == _core.FiberAbsorption.SIGMA_A
+    assert fiber_params({"absorption": "color", "melanin": 0.3}, (1, 1, 1)).absorption == _core.FiberAbsorption.COLOR
+    assert fiber_params({}, (4.0, -1.0, 0.5)).color == pytest.approx((1.0, 0.0, 0.5))  # clamped to a colour
+    with pytest.raises(ValueError, match="roughness"):
+        fiber_params({"roughness": 0.0}, (1, 1, 1))
+    with pytest.raises(ValueError, match="absorption"):
+        fiber_params({"absorption": "ink"}, (1, 1, 1))
+
+
+def test_render_options_default_to_the_fibre_model():
+    assert RenderOptions().shading == "fiber"
+
+
+def test_hairtype_fiber_attributes_read_and_rendered(tmp_path):
+    """hairusd:fiber:* on a HairType reach its row's model; a constant colour is baked into the model,
+    a colour ramp gives each vertex its absorption; an out-of-range value warns naming the prim."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+
+    from hairusd.errors import Diagnostics
+    from hairusd.scene.pipeline import build_scene
+
+    path = tmp_path / "fiber.usda"
+    stage = Usd.Stage.CreateNew(str(path))
+    curves = UsdGeom.BasisCurves.Define(stage, "/Hair")
+    curves.CreateTypeAttr("linear")
+    curves.CreateCurveVertexCountsAttr([2, 2, 2])
+    curves.CreatePointsAttr([Gf.Vec3f(i, 0, 0) for i in range(3) for _ in (0, 1)])
+    curves.CreateWidthsAttr([0.1] * 6)
+    types = []
+    for name, attrs in (("Melanin", {"hairusd:fiber:melanin": 0.3, "hairusd:fiber:roughness": 0.4}),
+                        ("Ramp", {}), ("Bad", {"hairusd:fiber:ior": 7.0})):
+        prim = stage.DefinePrim(f"/Types/{name}", "HairType")
+        for attr, value in attrs.items():
+            prim.CreateAttribute(attr, Sdf.ValueTypeNames.Float).Set(value)
+        colors = [Gf.Vec3f(0.8, 0.6, 0.4), Gf.Vec3f(0.2, 0.1, 0.05)] if name == "Ramp" else [Gf.Vec3f(0.5, 0.4, 0.3)]
+        prim.CreateAttribute("hairusd:color", Sdf.ValueTypeNames.Color3fArray).Set(Vt.Vec3fArray(colors))
+        types.append(prim.GetPath())
+    api = curves.GetPrim()
+    api.ApplyAPI("HairAPI")
+    api.CreateRelationship("hairusd:hairTypes").SetTargets(types)
+    UsdGeom.PrimvarsAPI(api).CreatePrimvar("hairtype", Sdf.ValueTypeNames.IntArray, "uniform").Set([0, 1, 2])
+    stage.Save()
+    hair = build_scene(str(path), diagnostics=Diagnostics(echo=False)).hair_prims()[0]
+    assert hair.hair_types[0].fiber == {"melanin": pytest.approx(0.3), "roughness": pytest.approx(0.4)}
+    tables = hairtype_tables(hair)
+
+    notes = Diagnostics(echo=False)
+    models, flags = fiber_rows(hair, tables, notes)
+    assert len(models) == len(tables.color) == 4
+    assert models[0].params.absorption == _core.FiberAbsorption.MELANIN and models[0].params.roughness == pytest.approx(0.4)
+    assert flags == [False, True, False, False]
+    assert models[2].params.eta == FIBER_DEFAULTS.eta
+    warned = [w for w in notes.lines if "fibre" in w]
+    assert len(warned) == 1 and "/Types/Bad" in warned[0] and "eta" in warned[0]
