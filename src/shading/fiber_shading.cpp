@@ -24,12 +24,6 @@ inline float fast_asin(float x) { return 1.57079633f - fiber::fast_acos(x); }
 // the normalised Gaussian of variance v at x
 inline float gauss(float x, float v) { return fast_exp(-0.5f * x * x / v) * (1.f / std::sqrt(6.28318531f * v)); }
 
-// Zinke's local back-scatter A_b from the forward and back fractions: first and third order
-inline float back_scatter(float af, float ab) {
-    const float f2 = std::min(af * af, 0.99f), q = 1.f / (1.f - f2);
-    return ab * f2 * q + ab * ab * ab * f2 * q * q * q;
-}
-
 template <bool Positional>
 void directions(const LightParams& Lp, const float* __restrict px, const float* __restrict py,
                 const float* __restrict pz, size_t n, float* __restrict lx, float* __restrict ly, float* __restrict lz,
@@ -93,6 +87,24 @@ void FiberBatch::absorption_from_color(const std::vector<Run>& runs) {
     }
 }
 
+void FiberBatch::mass_color(const std::vector<Run>& runs) {
+    const float* col[3] = {field(CR), field(CG), field(CB)};
+    float* mass[3] = {scratch(MR), scratch(MG), scratch(MB)};
+    for (const Run& run : runs) {
+        const float k = fiber_color_scale(run.model->params().radial_roughness);
+        for (int c = 0; c < 3; ++c) {
+            float* __restrict o = mass[c];
+            if (run.from_color) {  // the colour the inversion started from
+                const float* __restrict v = col[c];
+                for (size_t i = run.begin; i < run.end; ++i) o[i] = std::min(std::max(v[i], 1e-4f), 1.f);
+            } else {  // Chiang's relation forwards: c = exp(-k sqrt(sigma_a))
+                const float own = std::exp(-k * std::sqrt(std::max(run.model->lobes().sigma_a[c], 0.f)));
+                for (size_t i = run.begin; i < run.end; ++i) o[i] = own;
+            }
+        }
+    }
+}
+
 void FiberBatch::light_directions(const LightParams& Lp) {
     if (Lp.kind == LightKind::Distant)
         directions<false>(Lp, field(PX), field(PY), field(PZ), n_, scratch(LX), scratch(LY), scratch(LZ), scratch(FALL));
@@ -133,27 +145,28 @@ void FiberBatch::shade_light(const VertexBatch::Context& ctx, const std::vector<
     const float* alb[3] = {scratch(AR), scratch(AG), scratch(AB)};
     const float* fwd[3] = {scratch(FR), scratch(FG), scratch(FB)};
     const float* bwd[3] = {scratch(BR), scratch(BG), scratch(BB)};
+    const float* mass[3] = {scratch(MR), scratch(MG), scratch(MB)};
     float* out[3] = {r_.data(), g_.data(), b_.data()};
     const float rad[3] = {Lp.radiance.x, Lp.radiance.y, Lp.radiance.z};
     for (const Run& run : runs) {
-        const float v_f = run.model->lobes().v[1], v_b = run.model->lobes().v[2];
+        const float v_f = run.model->lobes().v[1];
         for (int c = 0; c < 3; ++c) {
             const float* __restrict S = q[c];
             const float* __restrict A = alb[c];
             const float* __restrict af = fwd[c];
             const float* __restrict ab = bwd[c];
+            const float* __restrict cm = mass[c];
             float* __restrict o = out[c];
             const float L = rad[c];
             for (size_t i = run.begin; i < run.end; ++i) {
                 const float si = clamp_unit(tx[i] * lx[i] + ty[i] * ly[i] + tz[i] * lz[i]);
                 const float so = clamp_unit(tx[i] * ex[i] + ty[i] * ey[i] + tz[i] * ez[i]);
                 const float x = fast_asin(si) + fast_asin(so);  // off the mirror cone theta_i = -theta_o
-                const float spread = v_f * tau[i];               // sigma_f^2
-                const float scattered = kFiberForwardDensity * std::max(0.f, fast_exp(-tau[i] * (1.f - af[i])) - att[i]);
-                const float Ab = nb * kFiberBackDensity * back_scatter(af[i], ab[i]) * kInv2Pi;
-                const float direct = S[i] + Ab * gauss(x, v_b);
-                const float global = A[i] * kInv2Pi * gauss(x, v_f + spread) + Ab * gauss(x, v_b + spread);
-                o[i] += L * fall[i] * (att[i] * direct + scattered * global);
+                const float a = af[i] + ab[i] * cm[i];           // the per-crossing transmittance
+                const float scattered = kFiberForwardDensity * std::max(0.f, fast_exp(-tau[i] * (1.f - a)) - att[i]);
+                const float back = nb * kFiberBackDensity * A[i] * cm[i] * kInv2Pi;  // S_b
+                const float global = A[i] * kInv2Pi * gauss(x, v_f + v_f * tau[i]) + back;
+                o[i] += L * fall[i] * (att[i] * (S[i] + back) + scattered * global);
             }
         }
     }
@@ -162,19 +175,22 @@ void FiberBatch::shade_light(const VertexBatch::Context& ctx, const std::vector<
 void FiberBatch::shade_dome(const VertexBatch::Context& ctx, const LightParams& Lp) {
     const ShadowInputs sh{field(PX), field(PY), field(PZ), field(NX), field(NY), field(NZ), field(DEPTH),
                           field(OPTICAL), field(DENSITY)};
-    dome_attenuation(ctx.shadow, sh, n_, scratch(ATT), scratch(TAU));
+    dome_attenuation(ctx.shadow, sh, n_, scratch(ATT));
     const float* __restrict att = scratch(ATT);
-    const float* __restrict tau = scratch(TAU);
     const float* alb[3] = {scratch(AR), scratch(AG), scratch(AB)};
+    const float* mass[3] = {scratch(MR), scratch(MG), scratch(MB)};
     float* out[3] = {r_.data(), g_.data(), b_.data()};
     const float rad[3] = {Lp.radiance.x, Lp.radiance.y, Lp.radiance.z};
+    const float nb = (ctx.shadow.baked || ctx.shadow.volume) ? 1.f : 0.f;  // among other fibres
+    const float open = ctx.shadow.baked && !ctx.shadow.volume ? 0.5f : 1.f;  // the sphere model's far half
     for (int c = 0; c < 3; ++c) {
         const float* __restrict A = alb[c];
+        const float* __restrict cm = mass[c];
         float* __restrict o = out[c];
         const float L = rad[c];
         for (size_t i = 0; i < n_; ++i) {
-            const float fill = kFiberForwardDensity * std::max(0.f, fast_exp(-tau[i] * (1.f - A[i])) - att[i]);
-            o[i] += L * A[i] * (att[i] + fill);
+            const float sky = open * att[i];
+            o[i] += L * A[i] * (sky + nb * (1.f - sky) * cm[i]);
         }
     }
 }
@@ -203,7 +219,9 @@ void FiberBatch::shade(const VertexBatch::Context& ctx) {
     }
     const std::vector<Run> rs = runs();
     absorption_from_color(rs);
-    for (const Run& run : rs) {  // the albedo towards the eye: the dome's and the scattered light's response
+    mass_color(rs);
+    // the albedo towards the eye: the dome's and the scattered light's response
+    for (const Run& run : rs) {
         const size_t b = run.begin;
         const SigmaRows sigma = run.from_color ? SigmaRows{scratch(SR) + b, scratch(SG) + b, scratch(SB) + b, 1}
                                                : SigmaRows{};

@@ -5,32 +5,40 @@
 // colour and material, and shade() writes radiance and key-light transmittance.
 //
 // Per vertex and light (L, E unit, camera space; T root -> tip):
-//   radiance += light radiance x falloff x [att x (S(T, L, E) + nb x S_b(0))
-//                                           + T_s x (S_g(sigma_f^2) + nb x S_b(sigma_f^2))]
+//   radiance += light radiance x falloff x [att x (S(T, L, E) + nb S_b) + T_s x (S_g(sigma_f^2) + nb S_b)]
 // with att = exp(-tau) the shadow transmittance of shading/shadow_terms.hpp and tau its optical depth.
 // No cosine, no kd / ks, no colour multiply: the colour is in the absorption (sigma_a from the vertex
 // colour through Chiang's inversion, or the hairtype's melanin / sigma_a).
 //
 // Multiple scattering: Zinke et al. 2008's dual scattering, with these approximations.
 //  - Global (forward) scattering: tau is read as the mean number of fibres crossed towards the light,
-//    the count Poisson-distributed, so the mean forward transmittance over n >= 1 crossings is
-//    E[a_f^n] - P(n = 0) = exp(-tau (1 - a_f)) - exp(-tau) (Zinke's a_f^n averaged), times the
-//    density factor d_f; n = 0 is the single-scattering term, att. a_f (and a_b) are the fibre's
-//    albedo split into its forward and backward azimuthal halves (FiberModel::scatter_fractions)
-//    at the light's longitudinal angle.
+//    the count Poisson-distributed, so the mean transmittance over n >= 1 crossings is
+//    T_s = d_f (E[a^n] - P(n = 0)) = d_f (exp(-tau (1 - a)) - exp(-tau)) (Zinke's a_f^n averaged, d_f
+//    his density factor); n = 0 is the single-scattering term, att.
+//  - The per-crossing transmittance a: Zinke's a_f (the fibre's albedo in its forward azimuthal half,
+//    FiberModel::scatter_fractions at the light's longitudinal angle) plus the back-scattered part a_b
+//    that the surrounding mass returns into the forward path, a_b x c, with c = exp(-k(beta_n)
+//    sqrt(sigma_a)) the colour of a dense mass of these fibres (Chiang 2016's relation, which the colour
+//    inversion inverts: for colour-driven absorption, the vertex colour itself). Zinke count the
+//    back-scattered light as lost; for the nearly clear fibres that the inversion gives light colours
+//    (sigma_a ~ 0.01) that loses the colour, which builds up over many bounces. With a = a_f + a_b c a
+//    white mass is lossless (a = 1).
 //  - Spread: the forward-scattered light's longitudinal variance grows as sigma_f^2 = v_TT tau (Zinke's
-//    beta_f^2 n with beta_f^2 the TT lobe's variance); its azimuth is taken as uniform (Zinke's N_G
-//    averaged over the circle), so S_g = A(T, E) g(theta_i + theta_o; v_TT + sigma_f^2) / (2 pi), A the
-//    fibre's albedo towards the eye and g a normalised Gaussian.
-//  - Local back-scatter from the neighbouring fibres: Zinke's A_b = a_b a_f^2 / (1 - a_f^2) +
-//    a_b^3 a_f^2 / (1 - a_f^2)^3 (first and third order), spread over the longitudinal Gaussian of
-//    variance v_TRT (+ sigma_f^2 for the scattered part) without Zinke's shift, azimuth uniform:
-//    S_b = d_b A_b g(theta_i + theta_o; v_TRT + v) / (2 pi). nb is 1 where the hair has a shadow
-//    model (it lies among other fibres) and 0 without one: an isolated fibre has no neighbours, and
-//    then S alone bounds the energy (the white furnace).
-//  - Dome: its uniform part is A(T, E) x radiance x (occlusion + d_f (exp(-tau (1 - A)) - exp(-tau)))
-//    with tau the dome's optical depth: light from every direction that reached the vertex through
-//    fibres, all of the albedo scattering it on; never more than A x radiance.
+//    beta_f^2 n, beta_f^2 the TT lobe's variance); its azimuth is taken as uniform (Zinke's N_G averaged
+//    over the circle): S_g = A(T, E) g(theta_i + theta_o; v_TT + sigma_f^2) / (2 pi), A the fibre's
+//    albedo towards the eye and g a normalised Gaussian.
+//  - Local back-scatter: the hair behind the vertex returns the light that passed it as a diffuse
+//    radiance c E / pi (the mass's colour is its reflectance), which the fibre, seeing it over half the
+//    sphere, scatters as S_b = d_b A c / (2 pi) per unit irradiance (in place of Zinke's two-term A_b
+//    series, which diverges as a_f -> 1), d_b Zinke's back-scatter density factor. nb is 1 where the
+//    hair has a shadow model (it lies among other fibres) and 0 without one: an isolated fibre has no
+//    neighbours, and then S alone bounds the energy (the white furnace), so unshadowed hair shows the
+//    single fibre's paler colour.
+//  - Dome: its uniform part is A(T, E) x radiance x (o + nb (1 - o) c): the fibre scatters the open
+//    sky's radiance and, from the directions the hair hides, the mass's. o is the dome's occlusion,
+//    halved for the sphere model (today's exp(-optical x depth) counts the hair between the vertex
+//    and the surface, while the mass on the far side hides the other half of the sky; the reference
+//    volume's mean over the sphere counts both). Never more than A x radiance.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -74,8 +82,10 @@ public:
 private:
     enum Field { PX, PY, PZ, TX, TY, TZ, NX, NY, NZ, DEPTH, CR, CG, CB, OPTICAL, DENSITY, kFields };
     // scratch arrays of shade(), one per name
+    // (E: eye; L: light; S: sigma_a; A: albedo towards the eye; F, B: forward and back fractions towards
+    // the light; Q: S; M: the mass colour c)
     enum Scratch { EX, EY, EZ, LX, LY, LZ, FALL, ATT, TAU, SR, SG, SB, AR, AG, AB, FR, FG, FB, BR, BG, BB, QR, QG,
-                   QB, kScratch };
+                   QB, MR, MG, MB, kScratch };
     size_t stride() const { return cap_ + 16; }  // (see VertexBatch: no power-of-two stride)
     float* field(int f) { return in_.data() + size_t(f) * stride(); }
     float* scratch(int f) { return tmp_.data() + size_t(f) * (n_ + 16); }
@@ -88,6 +98,7 @@ private:
     };
     std::vector<Run> runs() const;
     void absorption_from_color(const std::vector<Run>& runs);
+    void mass_color(const std::vector<Run>& runs);
     void light_directions(const LightParams& Lp);
     void shade_light(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp);
     void shade_dome(const VertexBatch::Context& ctx, const LightParams& Lp);
