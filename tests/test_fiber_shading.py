@@ -45,11 +45,19 @@ def eyes_of(pos):
 
 # --- the batch against the scalar model ---
 
+def mass_colour(model, sigma=None):
+    """c = exp(-k sqrt(sigma_a)), the colour of a dense mass of the model's fibres (Chiang's relation;
+    k from fiber_sigma_a_from_color, which inverts it)."""
+    k = abs(math.log(0.5)) / math.sqrt(_core.fiber_sigma_a_from_color((0.5, 0.5, 0.5), model.params.radial_roughness)[0])
+    return np.exp(-k * np.sqrt(np.asarray(model.sigma_a if sigma is None else sigma, np.float64)))
+
+
 @pytest.mark.parametrize("params", [dict(), dict(melanin=0.2, melanin_redness=0.3, alpha=-3.0),
                                     dict(absorption=_core.FiberAbsorption.COLOR, color=(0.6, 0.4, 0.2))])
 def test_batch_equals_the_model_unshadowed(params):
-    """Unshadowed (no neighbours, no multiple scattering) the batch is S x radiance per light plus the
-    albedo x radiance of the dome: FiberModel.evaluate and .albedo at each vertex's own eye direction."""
+    """Unshadowed (att = 1, no light through fibres) the batch is, per light, radiance x (S + the mass's
+    back-scatter d_b A c / 2 pi), and for the dome radiance x A (o + (1 - o) c) with o = 1/2 (the far
+    half of the sky hidden by the mass): FiberModel.evaluate and .albedo at each vertex's eye direction."""
     rng = np.random.default_rng(1)
     m = _core.FiberModel(_core.FiberParams(**params))
     pos, t, col = vertices(rng, 3000)
@@ -57,9 +65,11 @@ def test_batch_equals_the_model_unshadowed(params):
     lights = [distant(key, (2.0, 1.5, 1.0)), distant(rim, (0.5, 0.5, 0.7)), dome((0.2, 0.3, 0.4))]
     rgb, trans = _core.fiber_shade_vertices(m, pos, t, col, lights)
     e = eyes_of(pos)
-    want = (m.evaluate(t, np.array(key, np.float32) / np.linalg.norm(key), e) * (2.0, 1.5, 1.0)
-            + m.evaluate(t, np.array(rim, np.float32) / np.linalg.norm(rim), e) * (0.5, 0.5, 0.7)
-            + m.albedo(t, e) * (0.2, 0.3, 0.4))
+    albedo, c = m.albedo(t, e), mass_colour(m)
+    back = 0.7 * albedo * c / (2 * np.pi)
+    want = ((m.evaluate(t, np.array(key, np.float32) / np.linalg.norm(key), e) + back) * (2.0, 1.5, 1.0)
+            + (m.evaluate(t, np.array(rim, np.float32) / np.linalg.norm(rim), e) + back) * (0.5, 0.5, 0.7)
+            + albedo * (0.5 + 0.5 * c) * (0.2, 0.3, 0.4))
     # (the eye direction is normalised in float here and in the core: last-bit differences, which the
     # sharp R lobe turns into up to 7e-5 of S)
     np.testing.assert_allclose(rgb, want, rtol=2e-4, atol=1e-7)
@@ -77,9 +87,11 @@ def test_batch_from_color_equals_the_model_with_inverted_colour():
     rgb, _ = _core.fiber_shade_vertices(m, pos, t, col, [distant(light)], from_color=True)
     sigma = np.array([_core.fiber_sigma_a_from_color(tuple(c), m.params.radial_roughness) for c in col], np.float32)
     e = eyes_of(pos)
-    np.testing.assert_allclose(rgb, m.evaluate(t, light, e, sigma_a=sigma), rtol=1e-3, atol=1e-6)
+    back = 0.7 * m.albedo(t, e, sigma_a=sigma) * col / (2 * np.pi)  # the mass's colour is the vertex colour
+    single = rgb - back
+    np.testing.assert_allclose(single, m.evaluate(t, light, e, sigma_a=sigma), rtol=1e-3, atol=1e-6)
     exact = m.evaluate_integrated(t, light, e, samples=4096, sigma_a=sigma)
-    assert np.abs(rgb - exact).max() <= 6e-3 * exact.max()
+    assert np.abs(single - exact).max() <= 6e-3 * exact.max()
 
 
 def test_orthographic_eye_is_plus_z():
@@ -88,7 +100,9 @@ def test_orthographic_eye_is_plus_z():
     pos, t, col = vertices(rng, 200)
     light = np.array([0.0, 1.0, 0.0], np.float32)
     rgb, _ = _core.fiber_shade_vertices(m, pos, t, col, [distant(light)], ortho=True)
-    np.testing.assert_allclose(rgb, m.evaluate(t, light, np.array([0, 0, 1], np.float32)), rtol=1e-6, atol=1e-8)
+    eye = np.array([0, 0, 1], np.float32)
+    want = m.evaluate(t, light, eye) + 0.7 * m.albedo(t, eye) * mass_colour(m) / (2 * np.pi)
+    np.testing.assert_allclose(rgb, want, rtol=1e-5, atol=1e-8)
 
 
 # --- energy ---
@@ -96,9 +110,8 @@ def test_orthographic_eye_is_plus_z():
 @settings(max_examples=15, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.floats(0.1, 1.0), st.floats(0.1, 1.0), st.floats(-10, 10), st.booleans())
 def test_white_furnace(seed, beta_m, beta_n, alpha, shadowed):
-    """A white fibre under a dome of radiance 1 never returns more than it receives: unshadowed it
-    returns all of it (its albedo, 1); among other fibres (the sphere model at any depth) the
-    occlusion and the multiple-scattering fill together stay within 1."""
+    """A white fibre under a dome of radiance 1 never returns more than it receives, shadowed or not:
+    it returns its albedo (1), the occluded sky replaced by the white mass's own radiance."""
     rng = np.random.default_rng(seed)
     m = _core.FiberModel(_core.FiberParams(roughness=beta_m, radial_roughness=beta_n, alpha=alpha, **CLEAR))
     pos, t, col = vertices(rng, 500)
@@ -106,10 +119,20 @@ def test_white_furnace(seed, beta_m, beta_n, alpha, shadowed):
               optical=float(rng.uniform(0.1, 20))) if shadowed else {}
     rgb, _ = _core.fiber_shade_vertices(m, pos, t, col, [dome()], **kw)
     assert np.all(np.isfinite(rgb)) and rgb.max() <= 1.0 + 2e-3
-    if not shadowed:
-        np.testing.assert_allclose(rgb, 1.0, atol=2e-3)
-    else:
-        assert rgb.min() >= 0.0
+    np.testing.assert_allclose(rgb, 1.0, atol=2e-3)
+
+
+def test_dark_mass_under_a_dome_returns_less_where_occluded():
+    """A coloured fibre's dome term falls from its open-sky value towards A c as the hair hides the sky."""
+    rng = np.random.default_rng(7)
+    m = _core.FiberModel(_core.FiberParams(melanin=0.5))
+    pos, t, col = vertices(rng, 500)
+    normals = random_units(rng, 500)
+    shade = [_core.fiber_shade_vertices(m, pos, t, col, [dome()], normals=normals,
+                                        depths=np.full(500, d, np.float32), optical=4.0)[0].mean(0) for d in (0, 0.5, 1)]
+    assert np.all(shade[0] > shade[1]) and np.all(shade[1] > shade[2])
+    albedo = m.albedo(t, eyes_of(pos)).mean(0)
+    assert np.all(shade[2] >= albedo * mass_colour(m) - 1e-6) and np.all(shade[0] <= albedo + 1e-6)
 
 
 def test_multiple_scattering_brightens_shadowed_light_hair_more_than_dark():
@@ -256,3 +279,79 @@ def test_hairtype_fiber_attributes_read_and_rendered(tmp_path):
     assert models[2].params.eta == FIBER_DEFAULTS.eta
     warned = [w for w in notes.lines if "fibre" in w]
     assert len(warned) == 1 and "/Types/Bad" in warned[0] and "eta" in warned[0]
+
+
+def test_colour_round_trip_under_a_dome():
+    """A hairtype colour, inverted to sigma_a, renders as about that colour in the body of the hair under a
+    white dome (sphere model, depth 0.6 at optical scale 5: the mass closure of the multiple scattering)."""
+    rng = np.random.default_rng(6)
+    n = 4000
+    pos, t, _ = vertices(rng, n)
+    m = _core.FiberModel(_core.FiberParams(absorption=_core.FiberAbsorption.COLOR))
+    for colour in ((0.5, 0.33, 0.17), (0.85, 0.7, 0.5), (0.25, 0.18, 0.12), (0.06, 0.04, 0.03)):
+        col = np.tile(np.float32(colour), (n, 1))
+        rgb, _ = _core.fiber_shade_vertices(m, pos, t, col, [dome()], from_color=True, normals=random_units(rng, n),
+                                            depths=np.full(n, 0.6, np.float32), optical=5.0)
+        np.testing.assert_allclose(rgb.mean(0), colour, rtol=0.12)
+
+
+# --- through the tessellator ---
+
+W = H = 96
+ORTHO = dict(width=W, height=H, sx=1.0, sy=1.0, cx=W / 2, cy=H / 2, ortho=True, near=0.0, far=1e6)
+
+
+def _strip_rgb(batch, light):
+    from helpers import core_view, tess_options
+
+    rb = _core.Ribbons()
+    _core.tessellate_curve_strips(rb, batch, core_view(ORTHO), [light], tess_options(), 0,
+                                  np.array([0.0, 0.5, 1.0], np.float32))
+    return rb.arrays()["rgb"]
+
+
+def test_tessellated_vertices_take_their_hairtype_rows_model_and_kajiya_kay_without():
+    """set_fiber hands the tessellator one model per hairtype row: a strip's vertices are S (and the mass's
+    back-scatter) of their row's model (eye +Z, orthographic); set_fiber([], []) is Kajiya-Kay again,
+    unchanged."""
+    from helpers import hair_batch
+
+    pts = np.array([[-30, 0, -10], [30, 0, -10], [-30, 10, -10], [30, 10, -10]], np.float32)
+    kw = dict(widths=np.float32([6.0]), hairtype_row=np.array([1, 0], np.int32),
+              hairtype_shading=np.tile(np.float32([0.8, 0.3, 60, 1, 1, 1, 1, 1]), (2, 1)),
+              hairtype_color=np.float32([[[0.5, 0.3, 0.2]], [[0.9, 0.8, 0.6]]]))
+    batch = hair_batch(pts, [2, 2], 0, **kw)
+    light_dir = np.array([0.0, 0.6, 0.8], np.float32)
+    light = _core.Light(kind=0, direction=tuple(light_dir), position=(0.0, 0.0, 0.0), radiance=(1.0, 1.0, 1.0),
+                        area=1.0)
+    kk = _strip_rgb(batch, light)
+    models = [_core.FiberModel(_core.FiberParams(melanin=0.9)), _core.FiberModel(_core.FiberParams(melanin=0.1))]
+    batch.set_fiber(models, [False, False])
+    got = _strip_rgb(batch, light)  # curve 0 takes row 1
+    t, eye = np.float32([1, 0, 0]), np.float32([0, 0, 1])
+    want = (models[1].evaluate(t, light_dir, eye) + 0.7 * models[1].albedo(t, eye) * mass_colour(models[1]) / (2 * np.pi))[0]
+    np.testing.assert_allclose(got, np.tile(want, (3, 1)), rtol=1e-5)
+    assert not np.allclose(got, kk)
+    batch.set_fiber([], [])
+    np.testing.assert_array_equal(_strip_rgb(batch, light), kk)
+    batch.set_fiber(models[:1] * 3, [False] * 3)  # one per row, or one for all: 3 is neither
+    with pytest.raises(ValueError, match="3 fibre models for 2 hairtype rows"):
+        _strip_rgb(batch, light)
+    with pytest.raises(ValueError, match="one flag per model"):
+        batch.set_fiber(models, [False])
+
+
+def test_fiber_attributes_are_hairtype_schema_attributes_without_fallbacks():
+    """The fibre attributes are HairType's, named by FiberParams field; their fallbacks are the core's
+    (FIBER_DEFAULTS), not the schema's, so that they are defined once."""
+    from pxr import Usd
+
+    from hairusd.defaults import FIBER_ABSORPTION, FIBER_ATTRIBUTES
+
+    definition = Usd.SchemaRegistry().FindConcretePrimDefinition("HairType")
+    names = set(definition.GetPropertyNames())
+    for field, attr in FIBER_ATTRIBUTES.items():
+        assert attr in names and definition.GetAttributeFallbackValue(attr) is None
+        assert hasattr(FIBER_DEFAULTS, field)
+    tokens = definition.GetPropertyMetadata(FIBER_ATTRIBUTES["absorption"], "allowedTokens")
+    assert sorted(tokens) == sorted(FIBER_ABSORPTION)

@@ -214,7 +214,7 @@ void HairBatch::set_fiber(const nb::list& models, const std::vector<bool>& from_
 
 HairInput HairBatch::input() const {
     require(has_shading_, "HairBatch: set_shading before tessellating (the prim's shading has no default in the core)");
-    require(!in_.fiber_models || in_.fiber_rows == 1 || !in_.hairtype_row || in_.fiber_rows >= table_rows_,
+    require(!in_.fiber_models || in_.fiber_rows == 1 || !in_.hairtype_row || in_.fiber_rows == table_rows_,
             "HairBatch: set_fiber gave " + std::to_string(in_.fiber_rows) + " fibre models for " +
                 std::to_string(table_rows_) + " hairtype rows (one per row, or one for all)");
     HairInput in = in_;

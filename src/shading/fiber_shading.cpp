@@ -128,7 +128,6 @@ void FiberBatch::shade_light(const VertexBatch::Context& ctx, const std::vector<
         run.model->scatter_fractions(t, l, len, rgb3(scratch(FR), scratch(FG), scratch(FB), b),
                                      rgb3(scratch(BR), scratch(BG), scratch(BB), b), sigma);
     }
-    const float nb = (ctx.shadow.baked || ctx.shadow.volume) ? 1.f : 0.f;  // among other fibres
     const float* __restrict tx = field(TX);
     const float* __restrict ty = field(TY);
     const float* __restrict tz = field(TZ);
@@ -148,26 +147,29 @@ void FiberBatch::shade_light(const VertexBatch::Context& ctx, const std::vector<
     const float* mass[3] = {scratch(MR), scratch(MG), scratch(MB)};
     float* out[3] = {r_.data(), g_.data(), b_.data()};
     const float rad[3] = {Lp.radiance.x, Lp.radiance.y, Lp.radiance.z};
+    float* __restrict spread = scratch(G);
     for (const Run& run : runs) {
         const float v_f = run.model->lobes().v[1];
-        for (int c = 0; c < 3; ++c) {
-            const float* __restrict S = q[c];
-            const float* __restrict A = alb[c];
-            const float* __restrict af = fwd[c];
-            const float* __restrict ab = bwd[c];
-            const float* __restrict cm = mass[c];
-            float* __restrict o = out[c];
-            const float L = rad[c];
-            for (size_t i = run.begin; i < run.end; ++i) {
-                const float si = clamp_unit(tx[i] * lx[i] + ty[i] * ly[i] + tz[i] * lz[i]);
-                const float so = clamp_unit(tx[i] * ex[i] + ty[i] * ey[i] + tz[i] * ez[i]);
-                const float x = fast_asin(si) + fast_asin(so);  // off the mirror cone theta_i = -theta_o
-                const float a = af[i] + ab[i] * cm[i];           // the per-crossing transmittance
-                const float scattered = kFiberForwardDensity * std::max(0.f, fast_exp(-tau[i] * (1.f - a)) - att[i]);
-                const float back = nb * kFiberBackDensity * A[i] * cm[i] * kInv2Pi;  // S_b
-                const float global = A[i] * kInv2Pi * gauss(x, v_f + v_f * tau[i]) + back;
-                o[i] += L * fall[i] * (att[i] * (S[i] + back) + scattered * global);
-            }
+        for (size_t i = run.begin; i < run.end; ++i) {  // g(theta_i + theta_o; v_TT (1 + tau)) / (2 pi)
+            const float si = clamp_unit(tx[i] * lx[i] + ty[i] * ly[i] + tz[i] * lz[i]);
+            const float so = clamp_unit(tx[i] * ex[i] + ty[i] * ey[i] + tz[i] * ez[i]);
+            const float x = fast_asin(si) + fast_asin(so);  // off the mirror cone theta_i = -theta_o
+            spread[i] = kInv2Pi * gauss(x, v_f * (1.f + tau[i]));
+        }
+    }
+    for (int c = 0; c < 3; ++c) {
+        const float* __restrict S = q[c];
+        const float* __restrict A = alb[c];
+        const float* __restrict af = fwd[c];
+        const float* __restrict ab = bwd[c];
+        const float* __restrict cm = mass[c];
+        float* __restrict o = out[c];
+        const float L = rad[c];
+        for (size_t i = 0; i < n_; ++i) {
+            const float a = af[i] + ab[i] * cm[i];  // the per-crossing transmittance
+            const float scattered = kFiberForwardDensity * std::max(0.f, fast_exp(-tau[i] * (1.f - a)) - att[i]);
+            const float back = kFiberBackDensity * A[i] * cm[i] * kInv2Pi;  // S_b
+            o[i] += L * fall[i] * (att[i] * (S[i] + back) + scattered * (A[i] * spread[i] + back));
         }
     }
 }
@@ -181,8 +183,7 @@ void FiberBatch::shade_dome(const VertexBatch::Context& ctx, const LightParams& 
     const float* mass[3] = {scratch(MR), scratch(MG), scratch(MB)};
     float* out[3] = {r_.data(), g_.data(), b_.data()};
     const float rad[3] = {Lp.radiance.x, Lp.radiance.y, Lp.radiance.z};
-    const float nb = (ctx.shadow.baked || ctx.shadow.volume) ? 1.f : 0.f;  // among other fibres
-    const float open = ctx.shadow.baked && !ctx.shadow.volume ? 0.5f : 1.f;  // the sphere model's far half
+    const float open = ctx.shadow.volume ? 1.f : kFiberOpenSky;  // the reference's occlusion counts both halves
     for (int c = 0; c < 3; ++c) {
         const float* __restrict A = alb[c];
         const float* __restrict cm = mass[c];
@@ -190,7 +191,7 @@ void FiberBatch::shade_dome(const VertexBatch::Context& ctx, const LightParams& 
         const float L = rad[c];
         for (size_t i = 0; i < n_; ++i) {
             const float sky = open * att[i];
-            o[i] += L * A[i] * (sky + nb * (1.f - sky) * cm[i]);
+            o[i] += L * A[i] * (sky + (1.f - sky) * cm[i]);
         }
     }
 }

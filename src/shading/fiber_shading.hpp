@@ -5,7 +5,7 @@
 // colour and material, and shade() writes radiance and key-light transmittance.
 //
 // Per vertex and light (L, E unit, camera space; T root -> tip):
-//   radiance += light radiance x falloff x [att x (S(T, L, E) + nb S_b) + T_s x (S_g(sigma_f^2) + nb S_b)]
+//   radiance += light radiance x falloff x [att x (S(T, L, E) + S_b) + T_s x (S_g(sigma_f^2) + S_b)]
 // with att = exp(-tau) the shadow transmittance of shading/shadow_terms.hpp and tau its optical depth.
 // No cosine, no kd / ks, no colour multiply: the colour is in the absorption (sigma_a from the vertex
 // colour through Chiang's inversion, or the hairtype's melanin / sigma_a).
@@ -30,15 +30,15 @@
 //  - Local back-scatter: the hair behind the vertex returns the light that passed it as a diffuse
 //    radiance c E / pi (the mass's colour is its reflectance), which the fibre, seeing it over half the
 //    sphere, scatters as S_b = d_b A c / (2 pi) per unit irradiance (in place of Zinke's two-term A_b
-//    series, which diverges as a_f -> 1), d_b Zinke's back-scatter density factor. nb is 1 where the
-//    hair has a shadow model (it lies among other fibres) and 0 without one: an isolated fibre has no
-//    neighbours, and then S alone bounds the energy (the white furnace), so unshadowed hair shows the
-//    single fibre's paler colour.
-//  - Dome: its uniform part is A(T, E) x radiance x (o + nb (1 - o) c): the fibre scatters the open
-//    sky's radiance and, from the directions the hair hides, the mass's. o is the dome's occlusion,
-//    halved for the sphere model (today's exp(-optical x depth) counts the hair between the vertex
-//    and the surface, while the mass on the far side hides the other half of the sky; the reference
-//    volume's mean over the sphere counts both). Never more than A x radiance.
+//    series, which diverges as a_f -> 1), d_b Zinke's back-scatter density factor.
+//  - Dome: its uniform part is A(T, E) x radiance x (o + (1 - o) c): the fibre scatters the open sky's
+//    radiance and, from the directions the hair hides, the mass's. o is the dome's occlusion times
+//    kFiberOpenSky for the sphere model and without a shadow model (their occlusion counts the hair
+//    between the vertex and the surface, while the mass on the far side hides the other half of the
+//    sky; the reference volume's mean over the sphere counts both). Never more than A x radiance: a
+//    white fibre (c = 1) in a white furnace returns its albedo, at most 1.
+//  Every vertex is taken to lie in a mass of hair (also without a shadow model, where only the
+//  shadowing is off): hair renders its hairtype's colour, not a lone fibre's paler one.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -53,6 +53,9 @@ namespace hairusd {
 // Zinke et al. 2008's density factors of forward and back scattering (their suggested 0.7).
 constexpr float kFiberForwardDensity = 0.7f;
 constexpr float kFiberBackDensity = 0.7f;
+// The share of the sky a vertex sees past the hair mass on its far side, where the shadow model counts
+// only the hair towards the surface (the sphere model's dome occlusion; no shadow model).
+constexpr float kFiberOpenSky = 0.5f;
 
 // Structure of arrays: one entry per vertex; outputs r, g, b (radiance) and key-light transmittance.
 class FiberBatch {
@@ -83,9 +86,9 @@ private:
     enum Field { PX, PY, PZ, TX, TY, TZ, NX, NY, NZ, DEPTH, CR, CG, CB, OPTICAL, DENSITY, kFields };
     // scratch arrays of shade(), one per name
     // (E: eye; L: light; S: sigma_a; A: albedo towards the eye; F, B: forward and back fractions towards
-    // the light; Q: S; M: the mass colour c)
+    // the light; Q: S; M: the mass colour c; G: the scattered light's longitudinal spread g / (2 pi))
     enum Scratch { EX, EY, EZ, LX, LY, LZ, FALL, ATT, TAU, SR, SG, SB, AR, AG, AB, FR, FG, FB, BR, BG, BB, QR, QG,
-                   QB, MR, MG, MB, kScratch };
+                   QB, MR, MG, MB, G, kScratch };
     size_t stride() const { return cap_ + 16; }  // (see VertexBatch: no power-of-two stride)
     float* field(int f) { return in_.data() + size_t(f) * stride(); }
     float* scratch(int f) { return tmp_.data() + size_t(f) * (n_ + 16); }
