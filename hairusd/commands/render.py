@@ -182,6 +182,7 @@ def run(args) -> int:
             "hairusd:settings": view.settings_path or "", "hairusd:frame": "default" if frame is None else frame,
             "hairusd:time_s": json.dumps({k: round(v, 4) for k, v in times.items()}),
             "hairusd:tolerance_px": rendered.options.tolerance_px, "hairusd:spp": rendered.spp,
+            "hairusd:shading": rendered.options.shading,
         }
         origin = (view.data_window[0], view.data_window[1]) if view.data_window else (0, 0)
         written = write_images(exr_path, png_path, result.rgba, result.depth, result.hair_id, result.transmittance,
