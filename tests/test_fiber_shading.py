@@ -56,8 +56,8 @@ def mass_colour(model, sigma=None):
                                     dict(absorption=_core.FiberAbsorption.COLOR, color=(0.6, 0.4, 0.2))])
 def test_batch_equals_the_model_unshadowed(params):
     """Unshadowed (att = 1, no light through fibres) the batch is, per light, radiance x (S + the mass's
-    back-scatter d_b A c / 2 pi), and for the dome radiance x A (o + (1 - o) c) with o = 1/2 (the far
-    half of the sky hidden by the mass): FiberModel.evaluate and .albedo at each vertex's eye direction."""
+    back-scatter d_b A c / 2 pi), and for the dome radiance x A (nothing hides the sky): FiberModel.evaluate
+    and .albedo at each vertex's eye direction."""
     rng = np.random.default_rng(1)
     m = _core.FiberModel(_core.FiberParams(**params))
     pos, t, col = vertices(rng, 3000)
@@ -69,7 +69,7 @@ def test_batch_equals_the_model_unshadowed(params):
     back = 0.7 * albedo * c / (2 * np.pi)
     want = ((m.evaluate(t, np.array(key, np.float32) / np.linalg.norm(key), e) + back) * (2.0, 1.5, 1.0)
             + (m.evaluate(t, np.array(rim, np.float32) / np.linalg.norm(rim), e) + back) * (0.5, 0.5, 0.7)
-            + albedo * (0.5 + 0.5 * c) * (0.2, 0.3, 0.4))
+            + albedo * (0.2, 0.3, 0.4))
     # (the eye direction is normalised in float here and in the core: last-bit differences, which the
     # sharp R lobe turns into up to 7e-5 of S)
     np.testing.assert_allclose(rgb, want, rtol=2e-4, atol=1e-7)

@@ -192,11 +192,16 @@ def test_reference_passes_sum_to_the_unshadowed_render_where_nothing_shadows(tmp
     from hairusd.render.reference import reference_options
     from hairusd.scene.filters import FilterSettings
 
+    from hairusd.render.delegate import RenderOptions
+
     stage = _stage(tmp_path / "hair.usda", lights, second_sheet=False, width=0.05)
     diag = Diagnostics(echo=False)
-    ref, _, _ = render(stage, resolution=(48, 36), diagnostics=diag, reference=True)
+    # Kajiya-Kay: the fibre model reads the passes' encoded fractions as the sphere model, whose dome
+    # term hides the far half of the sky, which an unshadowed render does not
+    kk = RenderOptions(shading="kajiya-kay")
+    ref, _, _ = render(stage, resolution=(48, 36), diagnostics=diag, reference=True, options=kk)
     same, _, _ = render(stage, resolution=(48, 36), diagnostics=diag, filters=FilterSettings.off(), spp=16,
-                        options=reference_options())
+                        options=reference_options(kk))
     assert ref.stats["reference_passes"] == (3 if lights else 2)
     assert ref.rgba[..., 3].sum() > 5
     np.testing.assert_allclose(ref.rgba, same.rgba, rtol=1e-4, atol=1e-4)
@@ -208,11 +213,15 @@ def test_reference_shadows_the_back_sheet_and_never_brightens(tmp_path):
     from hairusd.render.reference import reference_options
     from hairusd.scene.filters import FilterSettings
 
+    from hairusd.render.delegate import RenderOptions
+
     stage = _stage(tmp_path / "sheets.usda", True, second_sheet=True)
     diag = Diagnostics(echo=False)
-    ref, _, _ = render(stage, resolution=(48, 36), diagnostics=diag, reference=True)
+    # Kajiya-Kay: the shadows alone (the fibre model's multiple scattering may brighten a shadowed vertex)
+    kk = RenderOptions(shading="kajiya-kay")
+    ref, _, _ = render(stage, resolution=(48, 36), diagnostics=diag, reference=True, options=kk)
     same, _, _ = render(stage, resolution=(48, 36), diagnostics=diag, filters=FilterSettings.off(), spp=16,
-                        options=reference_options())
+                        options=reference_options(kk))
     assert (ref.rgba[..., :3] <= same.rgba[..., :3] + 2e-3).all()
     assert ref.rgba[..., :3].sum() < 0.95 * same.rgba[..., :3].sum()
     covered = ref.rgba[..., 3] > 0.2

@@ -235,7 +235,8 @@ def test_cli_self_shadow_methods(tmp_path, capsys):
     fixed = {}
     for method in ("none", "skin"):
         img, _, _ = render(str(stage), resolution=(64, 48), diagnostics=Diagnostics(echo=False),
-                           options=RenderOptions(self_shadow=method, adaptive=False, fixed_subdivisions=4))
+                           options=RenderOptions(self_shadow=method, adaptive=False, fixed_subdivisions=4,
+                                                 shading="kajiya-kay"))  # the shadows alone
         fixed[method] = img.rgba
     rgb_none, rgb_skin = fixed["none"][..., :3], fixed["skin"][..., :3]
     np.testing.assert_allclose(fixed["skin"][..., 3], fixed["none"][..., 3], atol=2e-3)
@@ -357,12 +358,14 @@ def test_skin_method_against_the_reference_and_the_bake_on_radial_fur(tmp_path, 
     rc, _, err = run_here(["bake", path], capsys)
     assert rc == 0, err
     res = (64, 64)
-    ref, _, _ = render(str(path), resolution=res, reference=True, diagnostics=Diagnostics(echo=False))
+    kk = dict(shading="kajiya-kay")  # the shadows alone, with the seed's shading
+    ref, _, _ = render(str(path), resolution=res, reference=True, diagnostics=Diagnostics(echo=False),
+                       options=RenderOptions(**kk))
     hair = ref.rgba[..., 3] > 0.5
     assert hair.mean() > 0.3
     got = {}
     for method in ("none", "skin", "bake"):
-        img, _, _ = render(str(path), resolution=res, options=RenderOptions(self_shadow=method),
+        img, _, _ = render(str(path), resolution=res, options=RenderOptions(self_shadow=method, **kk),
                            filters=FilterSettings.off(), diagnostics=Diagnostics(echo=False))
         got[method] = (float(np.abs(img.rgba.astype(np.float64) - ref.rgba).mean()),
                        float(img.transmittance[hair].mean()),

@@ -183,7 +183,9 @@ void FiberBatch::shade_dome(const VertexBatch::Context& ctx, const LightParams& 
     const float* mass[3] = {scratch(MR), scratch(MG), scratch(MB)};
     float* out[3] = {r_.data(), g_.data(), b_.data()};
     const float rad[3] = {Lp.radiance.x, Lp.radiance.y, Lp.radiance.z};
-    const float open = ctx.shadow.volume ? 1.f : kFiberOpenSky;  // the reference's occlusion counts both halves
+    // the sphere model counts the hair towards the surface only; the reference's occlusion counts both
+    // halves, and without a shadow model nothing hides the sky
+    const float open = ctx.shadow.baked && !ctx.shadow.volume ? kFiberOpenSky : 1.f;
     for (int c = 0; c < 3; ++c) {
         const float* __restrict A = alb[c];
         const float* __restrict cm = mass[c];

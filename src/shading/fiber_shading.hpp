@@ -32,13 +32,13 @@
 //    sphere, scatters as S_b = d_b A c / (2 pi) per unit irradiance (in place of Zinke's two-term A_b
 //    series, which diverges as a_f -> 1), d_b Zinke's back-scatter density factor.
 //  - Dome: its uniform part is A(T, E) x radiance x (o + (1 - o) c): the fibre scatters the open sky's
-//    radiance and, from the directions the hair hides, the mass's. o is the dome's occlusion times
-//    kFiberOpenSky for the sphere model and without a shadow model (their occlusion counts the hair
-//    between the vertex and the surface, while the mass on the far side hides the other half of the
-//    sky; the reference volume's mean over the sphere counts both). Never more than A x radiance: a
-//    white fibre (c = 1) in a white furnace returns its albedo, at most 1.
-//  Every vertex is taken to lie in a mass of hair (also without a shadow model, where only the
-//  shadowing is off): hair renders its hairtype's colour, not a lone fibre's paler one.
+//    radiance and, from the directions the hair hides, the mass's. o is the dome's occlusion, times
+//    kFiberOpenSky for the sphere model (its occlusion counts the hair between the vertex and the
+//    surface, while the mass on the far side hides the other half of the sky; the reference volume's
+//    mean over the sphere counts both; without a shadow model nothing hides the sky, o = 1). Never more
+//    than A x radiance: a white fibre (c = 1) in a white furnace returns its albedo, at most 1.
+//  Every vertex is taken to lie in a mass of hair for the back-scatter, also without a shadow model
+//  (where only the shadowing is off): hair renders its hairtype's colour, not a lone fibre's paler one.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -54,7 +54,7 @@ namespace hairusd {
 constexpr float kFiberForwardDensity = 0.7f;
 constexpr float kFiberBackDensity = 0.7f;
 // The share of the sky a vertex sees past the hair mass on its far side, where the shadow model counts
-// only the hair towards the surface (the sphere model's dome occlusion; no shadow model).
+// only the hair towards the surface (the sphere model's dome occlusion).
 constexpr float kFiberOpenSky = 0.5f;
 
 // Structure of arrays: one entry per vertex; outputs r, g, b (radiance) and key-light transmittance.
