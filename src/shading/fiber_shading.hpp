@@ -31,12 +31,13 @@
 //    radiance c E / pi (the mass's colour is its reflectance), which the fibre, seeing it over half the
 //    sphere, scatters as S_b = d_b A c / (2 pi) per unit irradiance (in place of Zinke's two-term A_b
 //    series, which diverges as a_f -> 1), d_b Zinke's back-scatter density factor.
-//  - Dome: its uniform part is A(T, E) x radiance x (o + (1 - o) c): the fibre scatters the open sky's
-//    radiance and, from the directions the hair hides, the mass's. o is the dome's occlusion, times
-//    kFiberOpenSky for the sphere model (its occlusion counts the hair between the vertex and the
-//    surface, while the mass on the far side hides the other half of the sky; the reference volume's
-//    mean over the sphere counts both; without a shadow model nothing hides the sky, o = 1). Never more
-//    than A x radiance: a white fibre (c = 1) in a white furnace returns its albedo, at most 1.
+//  - Dome: its uniform part is A(T, E) x radiance x (v + (1 - v) c): the fibre scatters the open sky's
+//    radiance and, from the directions the hair hides, the mass's. Every lobe gathers its light from
+//    the specular cone theta_i = -theta_o (M_p, the residual's too), so v is the sky's visibility
+//    through the sphere model along four directions on that cone (for fur seen end-on the cone points
+//    down the fibre into the mass); for the reference volume, the dome's mean occlusion over the
+//    sphere; without a shadow model 1. Never more than A x radiance: a white fibre (c = 1) in a white
+//    furnace returns its albedo, at most 1.
 //  Every vertex is taken to lie in a mass of hair for the back-scatter, also without a shadow model
 //  (where only the shadowing is off): hair renders its hairtype's colour, not a lone fibre's paler one.
 #pragma once
@@ -53,9 +54,6 @@ namespace hairusd {
 // Zinke et al. 2008's density factors of forward and back scattering (their suggested 0.7).
 constexpr float kFiberForwardDensity = 0.7f;
 constexpr float kFiberBackDensity = 0.7f;
-// The share of the sky a vertex sees past the hair mass on its far side, where the shadow model counts
-// only the hair towards the surface (the sphere model's dome occlusion).
-constexpr float kFiberOpenSky = 0.5f;
 
 // Structure of arrays: one entry per vertex; outputs r, g, b (radiance) and key-light transmittance.
 class FiberBatch {
@@ -86,9 +84,10 @@ private:
     enum Field { PX, PY, PZ, TX, TY, TZ, NX, NY, NZ, DEPTH, CR, CG, CB, OPTICAL, DENSITY, kFields };
     // scratch arrays of shade(), one per name
     // (E: eye; L: light; S: sigma_a; A: albedo towards the eye; F, B: forward and back fractions towards
-    // the light; Q: S; M: the mass colour c; G: the scattered light's longitudinal spread g / (2 pi))
+    // the light; Q: S; M: the mass colour c; G: the scattered light's longitudinal spread g / (2 pi);
+    // V: the dome's visibility on the specular cone)
     enum Scratch { EX, EY, EZ, LX, LY, LZ, FALL, ATT, TAU, SR, SG, SB, AR, AG, AB, FR, FG, FB, BR, BG, BB, QR, QG,
-                   QB, MR, MG, MB, G, kScratch };
+                   QB, MR, MG, MB, G, V, kScratch };
     size_t stride() const { return cap_ + 16; }  // (see VertexBatch: no power-of-two stride)
     float* field(int f) { return in_.data() + size_t(f) * stride(); }
     float* scratch(int f) { return tmp_.data() + size_t(f) * (n_ + 16); }
@@ -105,6 +104,7 @@ private:
     void light_directions(const LightParams& Lp);
     void shade_light(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp);
     void shade_dome(const VertexBatch::Context& ctx, const LightParams& Lp);
+    void cone_visibility(const VertexBatch::Context& ctx);
 
     std::vector<float> in_;
     struct Model {
