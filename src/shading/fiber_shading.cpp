@@ -175,39 +175,11 @@ void FiberBatch::shade_light(const VertexBatch::Context& ctx, const std::vector<
 }
 
 void FiberBatch::cone_visibility(const VertexBatch::Context& ctx) {
-    float* __restrict vis = scratch(V);
-    if (!ctx.shadow.baked || ctx.shadow.volume) {  // the dome's own occlusion (1 unshadowed)
-        std::copy_n(scratch(ATT), n_, vis);
-        return;
-    }
-    const float* __restrict tx = field(TX);
-    const float* __restrict ty = field(TY);
-    const float* __restrict tz = field(TZ);
-    const float* __restrict ex = scratch(EX);
-    const float* __restrict ey = scratch(EY);
-    const float* __restrict ez = scratch(EZ);
-    const float* __restrict nx = field(NX);
-    const float* __restrict ny = field(NY);
-    const float* __restrict nz = field(NZ);
-    const float* __restrict depth = field(DEPTH);
-    const float* __restrict optical = field(OPTICAL);
-    for (size_t i = 0; i < n_; ++i) {
-        // the cone theta_i = -theta_o: -(E.T) T + cos theta_o (cos phi u + sin phi w), u along E's part
-        // normal to T, w = T x u; four directions, phi = 0, pi / 2, pi, 3 pi / 2
-        const Vec3 T{tx[i], ty[i], tz[i]}, E{ex[i], ey[i], ez[i]}, n{nx[i], ny[i], nz[i]};
-        const float so = clamp_unit(dot(E, T));
-        const Vec3 En = E - T * so;
-        const float co = length(En);
-        const Vec3 u = normalize_or(En, normalize_or(cross(T, Vec3{0.f, 0.f, 1.f}), Vec3{1.f, 0.f, 0.f}));
-        const Vec3 w = cross(T, u), along = T * -so;
-        float sum = 0.f;
-        for (int k = 0; k < 4; ++k) {
-            const float cu = k == 0 ? 1.f : k == 2 ? -1.f : 0.f, cw = k == 1 ? 1.f : k == 3 ? -1.f : 0.f;
-            const Vec3 L = along + (u * cu + w * cw) * co;
-            sum += fast_exp(-optical[i] * sphere_penetration(n, L, depth[i]));
-        }
-        vis[i] = 0.25f * sum;
-    }
+    const ShadowInputs sh{field(PX), field(PY), field(PZ), field(NX), field(NY), field(NZ), field(DEPTH),
+                          field(OPTICAL), field(DENSITY)};
+    const float* t[3] = {field(TX), field(TY), field(TZ)};
+    const float* e[3] = {scratch(EX), scratch(EY), scratch(EZ)};
+    cone_attenuation(ctx.shadow, sh, t, e, n_, scratch(ATT), scratch(V));
 }
 
 void FiberBatch::shade_dome(const VertexBatch::Context& ctx, const LightParams& Lp) {

@@ -92,4 +92,39 @@ void dome_attenuation(const ShadowContext& ctx, const ShadowInputs& in, size_t n
     }
 }
 
+void cone_attenuation(const ShadowContext& ctx, const ShadowInputs& in, const float* const t[3],
+                      const float* const e[3], size_t n, const float* dome_att, float* __restrict vis) {
+    if (!ctx.baked || ctx.volume) {
+        std::copy_n(dome_att, n, vis);
+        return;
+    }
+    const float* __restrict tx = t[0];
+    const float* __restrict ty = t[1];
+    const float* __restrict tz = t[2];
+    const float* __restrict ex = e[0];
+    const float* __restrict ey = e[1];
+    const float* __restrict ez = e[2];
+    const float* __restrict nx = in.nx;
+    const float* __restrict ny = in.ny;
+    const float* __restrict nz = in.nz;
+    const float* __restrict depth = in.depth;
+    const float* __restrict optical = in.optical;
+    for (size_t i = 0; i < n; ++i) {
+        // the cone: -(E.T) T + cos theta_o (cos phi u + sin phi w), u along E's part normal to T, w = T x u;
+        // phi = 0, pi / 2, pi, 3 pi / 2
+        const Vec3 T{tx[i], ty[i], tz[i]}, E{ex[i], ey[i], ez[i]}, nrm{nx[i], ny[i], nz[i]};
+        const float so = clamp_unit(dot(E, T));
+        const Vec3 En = E - T * so;
+        const float co = length(En);
+        const Vec3 u = normalize_or(En, normalize_or(cross(T, Vec3{0.f, 0.f, 1.f}), Vec3{1.f, 0.f, 0.f}));
+        const Vec3 w = cross(T, u), along = T * -so;
+        float sum = 0.f;
+        for (int k = 0; k < 4; ++k) {
+            const float cu = k == 0 ? 1.f : k == 2 ? -1.f : 0.f, cw = k == 1 ? 1.f : k == 3 ? -1.f : 0.f;
+            sum += fast_exp(-optical[i] * sphere_penetration(nrm, along + (u * cu + w * cw) * co, depth[i]));
+        }
+        vis[i] = 0.25f * sum;
+    }
+}
+
 }  // namespace hairusd

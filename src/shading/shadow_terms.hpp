@@ -3,7 +3,7 @@
 // shading/vertex_shading.hpp, the fibre model in shading/fiber_shading.hpp). Today's methods: none
 // (1), the sphere model from the baked or skin-derived self-shadow normal and depth, or, for
 // --reference, the optical depth through a shadow volume of the actual strands. Another method (deep
-// shadow maps) is another branch of these two functions.
+// shadow maps) is another branch of these functions.
 //
 // Besides the transmittance the functions give the optical depth tau behind it (att = exp(-tau)),
 // which the fibre model's multiple scattering reads as the mean number of fibres crossed.
@@ -41,5 +41,12 @@ void light_attenuation(const ShadowContext& ctx, const LightParams& Lp, const Sh
 // The dome's occlusion (the mean transmittance over the sphere; the sphere model: exp(-optical x
 // depth)) into att, and its optical depth into tau (when not null).
 void dome_attenuation(const ShadowContext& ctx, const ShadowInputs& in, size_t n, float* att, float* tau = nullptr);
+
+// The dome's visibility on the specular cone theta_i = -theta_o of each vertex's unit tangent t and eye
+// direction e (rows of stride 1): the sphere model's transmittance averaged over four directions on the
+// cone, into vis; where the model is not the sphere model (the reference volume, none), the dome's
+// occlusion dome_att (dome_attenuation's) instead. For the fibre model's dome term.
+void cone_attenuation(const ShadowContext& ctx, const ShadowInputs& in, const float* const t[3],
+                      const float* const e[3], size_t n, const float* dome_att, float* vis);
 
 }  // namespace hairusd
