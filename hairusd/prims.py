@@ -51,6 +51,9 @@ class HairType:
     cull_angle: float
     # the artist controls over the fibre model (hairusd.lobes.ArtistControls: HairLobesAPI), set by the reader
     controls: object | None = None
+    # the fibre model's attributes as authored, by _core.FiberParams field name ("absorption": the
+    # token); what is not authored takes the FiberParams fallback (render.delegate.fiber_params)
+    fiber: dict = field(default_factory=dict)
 
     @classmethod
     def from_values(cls, path: str, values: dict, color_maps, opacity_maps) -> "HairType":

@@ -18,9 +18,10 @@ import hairusd  # noqa: F401  (registers the schema first)
 from hairusd import _core
 from hairusd.errors import Diagnostics, InputError
 from hairusd.info import collect_info, format_info
+from hairusd.render.delegate import RenderOptions
 from hairusd.render.frame import render
-from hairusd.scene.materials import HairMaterial, prim_fiber_params
 from hairusd.scene.pipeline import build_scene
+from hairusd.scene.materials import HairMaterial, prim_fiber_params
 
 from helpers import REPO, TESTDATA
 
@@ -59,8 +60,28 @@ def hair_of(name: str, diagnostics=None) -> dict:
 
 
 def rendered(name: str, diagnostics=None) -> np.ndarray:
-    result, _, _ = render(stage(name), resolution=RES, diagnostics=diagnostics or Diagnostics(echo=False))
+    """The stage under Kajiya-Kay, whose diffuse term shows a colour as it is (the fibre model shows the
+    absorption the colour stands for, with its white sheen: test_the_fibre_shading_takes_the_materials_record)."""
+    result, _, _ = render(stage(name), resolution=RES, diagnostics=diagnostics or Diagnostics(echo=False),
+                          options=RenderOptions(shading="kajiya-kay"))
     return result.rgba
+
+
+@pytest.mark.parametrize("name", ["arnold_standard_hair", "mtlx_chiang_melanin", "mtlx_chiang_color"])
+def test_the_fibre_shading_takes_the_materials_record(name):
+    """Under the default fibre shading each row's model is built from the bound material's FiberParams."""
+    from hairusd.render.delegate import fiber_model, fiber_rows, hairtype_tables, material_color
+    from hairusd.scene.materials import prim_fiber_params
+
+    scene = build_scene(stage(name), diagnostics=Diagnostics(echo=False))
+    for hair in scene.hair_prims():
+        if hair.material is None or not hair.material.is_understood:
+            continue
+        tables = material_color(hair, hairtype_tables(hair))
+        models, _ = fiber_rows(hair, tables)
+        want = prim_fiber_params(hair, len(models))
+        for model, params in zip(models, want):
+            assert model is fiber_model(params)
 
 
 def mean_color(rgba: np.ndarray, cols=slice(None), rows=slice(None)) -> np.ndarray:

@@ -59,6 +59,9 @@ def render_options(args) -> RenderOptions:
     """The render options the command line asks for."""
     options = RenderOptions(min_width_px=max(0.0, float(getattr(args, "min_width", 0.0) or 0.0)),
                             self_shadow=getattr(args, "self_shadow", None) or "auto")
+    shading = getattr(args, "shading", None)
+    if shading is not None:  # (else RenderOptions' default)
+        options.shading = shading
     tolerance = getattr(args, "tolerance", None)
     if tolerance is not None:
         if not tolerance > 0.0:
@@ -134,6 +137,7 @@ def _frame_stats(stage_path: str, out: str, written: list[str], frame, rendered,
         "hairs_moving": result.stats.get("hairs_moving", 0),  # motion-blurred (prims moving within the shutter)
         "hairs_cull_faded": fstats["hairs_cull_faded"], "hairs_lod_faded": fstats["hairs_lod_faded"],
         "lod_mean_fraction": fstats["lod_mean_fraction"],
+        "shading": options.shading,
         "self_shadow": {"requested": "reference (through the strands)" if reference else options.self_shadow,
                         "prims": dict(result.stats["self_shadow"])},
         "filters": {"clip": settings.clip, "cull": settings.cull and fstats["cull_baked_prims"] > 0,
@@ -187,6 +191,7 @@ def run(args) -> int:
             "hairusd:settings": view.settings_path or "", "hairusd:frame": "default" if frame is None else frame,
             "hairusd:time_s": json.dumps({k: round(v, 4) for k, v in times.items()}),
             "hairusd:tolerance_px": rendered.options.tolerance_px, "hairusd:spp": rendered.spp,
+            "hairusd:shading": rendered.options.shading,
         }
         origin = (view.data_window[0], view.data_window[1]) if view.data_window else (0, 0)
         written = write_images(exr_path, png_path, result.rgba, result.depth, result.hair_id, result.transmittance,

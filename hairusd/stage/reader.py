@@ -627,6 +627,10 @@ def read_hair_type(prim: Usd.Prim, time, diagnostics: Diagnostics) -> HairType:
     record = HairType.from_values(str(prim.GetPath()), values, lambda n: maps(tokens.HT_COLOR_MAPS, n),
                                   lambda n: maps(tokens.HT_OPACITY_MAPS, n))
     record.controls = read_artist_controls(prim, time, diagnostics)  # HairLobesAPI (hairusd.lobes)
+    for field, name in defaults.FIBER_ATTRIBUTES.items():  # only what is authored: no schema fallback
+        value = get(name, None)
+        if value is not None:
+            record.fiber[field] = str(value) if field == "absorption" else value
     return record
 
 

@@ -9,6 +9,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "bindings/ndarray_util.hpp"
 #include "tessellate/hair_input.hpp"
@@ -34,6 +35,9 @@ public:
     // the copies' cap, pixels of motion per copy and budget (HairMotion); None clears it
     void set_motion(const std::optional<In<float>>& times, const std::optional<In<float>>& points,
                     const std::optional<In<double>>& to_camera, int max_copies, float step_px, float budget);
+    // the fibre model's tables, one FiberModel per hairtype row (or one for every curve), and per row
+    // whether the vertex colour gives the absorption; an empty list: Kajiya-Kay
+    void set_fiber(const nanobind::list& models, const std::vector<bool>& from_color);
 
     // The input the tessellation takes: per-curve rows win over the hairtype tables.
     HairInput input() const;
@@ -47,6 +51,10 @@ private:
     size_t points_ = 0;
     bool has_shading_ = false;
     int strand_color_samples_ = 0, strand_opacity_samples_ = 0, table_color_samples_ = 0, table_opacity_samples_ = 0;
+    size_t table_rows_ = 0;  // the hairtype tables' rows (set_hairtypes)
+    std::vector<const FiberModel*> fiber_models_;
+    std::vector<uint8_t> fiber_from_color_;
+    nanobind::list fiber_keep_;  // the FiberModel objects fiber_models_ points into
     std::map<std::string, nanobind::ndarray<>> arrays_;  // what in_ points into
 };
 

@@ -1,0 +1,119 @@
+// Shading of ribbon vertices in batches with the physically based fibre model (Chiang et al. 2016,
+// h-integrated per hairtype: shading/fiber_table.hpp), the default `--shading fiber`. Same seam as
+// the Kajiya-Kay batch (shading/vertex_shading.hpp): the tessellator's shading step
+// (tessellate/shade_step.hpp) pushes each vertex's position, tangent, self-shadow normal and depth,
+// colour and material, and shade() writes radiance and key-light transmittance.
+//
+// Per vertex and light (L, E unit, camera space; T root -> tip):
+//   radiance += light radiance x falloff x [att x (S(T, L, E) + S_b) + T_s x (S_g(sigma_f^2) + S_b)]
+// with att = exp(-tau) the shadow transmittance of shading/shadow_terms.hpp and tau its optical depth.
+// No cosine, no kd / ks, no colour multiply: the colour is in the absorption (sigma_a from the vertex
+// colour through Chiang's inversion, or the hairtype's melanin / sigma_a).
+//
+// Multiple scattering: Zinke et al. 2008's dual scattering, with these approximations.
+//  - Global (forward) scattering: tau is read as the mean number of fibres crossed towards the light,
+//    the count Poisson-distributed, so the mean transmittance over n >= 1 crossings is
+//    T_s = d_f (E[a^n] - P(n = 0)) = d_f (exp(-tau (1 - a)) - exp(-tau)) (Zinke's a_f^n averaged, d_f
+//    his density factor); n = 0 is the single-scattering term, att.
+//  - The per-crossing transmittance a: Zinke's a_f (the fibre's albedo in its forward azimuthal half,
+//    FiberModel::scatter_fractions at the light's longitudinal angle) plus the back-scattered part a_b
+//    that the surrounding mass returns into the forward path, a_b x c, with c = exp(-k(beta_n)
+//    sqrt(sigma_a)) the colour of a dense mass of these fibres (Chiang 2016's relation, which the colour
+//    inversion inverts: for colour-driven absorption, the vertex colour itself). Zinke count the
+//    back-scattered light as lost; for the nearly clear fibres that the inversion gives light colours
+//    (sigma_a ~ 0.01) that loses the colour, which builds up over many bounces. With a = a_f + a_b c a
+//    white mass is lossless (a = 1).
+//  - Spread: the forward-scattered light's longitudinal variance grows as sigma_f^2 = v_TT tau (Zinke's
+//    beta_f^2 n, beta_f^2 the TT lobe's variance); its azimuth is taken as uniform (Zinke's N_G averaged
+//    over the circle): S_g = A(T, E) g(theta_i + theta_o; v_TT + sigma_f^2) / (2 pi), A the fibre's
+//    albedo towards the eye and g a normalised Gaussian.
+//  - Local back-scatter: the hair behind the vertex returns the light that passed it as a diffuse
+//    radiance c E / pi (the mass's colour is its reflectance), which the fibre, seeing it over half the
+//    sphere, scatters as S_b = d_b A c / (2 pi) per unit irradiance (in place of Zinke's two-term A_b
+//    series, which diverges as a_f -> 1), d_b Zinke's back-scatter density factor.
+//  - Dome: its uniform part is A(T, E) x radiance x (v + (1 - v) c): the fibre scatters the open sky's
+//    radiance and, from the directions the hair hides, the mass's. Every lobe gathers its light from
+//    the specular cone theta_i = -theta_o (M_p, the residual's too), so v is the sky's visibility
+//    through the sphere model along four directions on that cone (for fur seen end-on the cone points
+//    down the fibre into the mass); for the reference volume, the dome's mean occlusion over the
+//    sphere; without a shadow model 1. Never more than A x radiance: a white fibre (c = 1) in a white
+//    furnace returns its albedo, at most 1.
+//  Every vertex is taken to lie in a mass of hair for the back-scatter, also without a shadow model
+//  (where only the shadowing is off): hair renders its hairtype's colour, not a lone fibre's paler one.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "common/records.hpp"
+#include "shading/fiber_table.hpp"
+#include "shading/vertex_shading.hpp"
+
+namespace hairusd {
+
+// Zinke et al. 2008's density factors of forward and back scattering (their suggested 0.7).
+constexpr float kFiberForwardDensity = 0.7f;
+constexpr float kFiberBackDensity = 0.7f;
+
+// Structure of arrays: one entry per vertex; outputs r, g, b (radiance) and key-light transmittance.
+class FiberBatch {
+public:
+    // pos: camera space; T: unit tangent root -> tip; n, depth: the self-shadow normal and depth (read
+    // when the context is baked); color: the vertex colour (the absorption where m.fiber_color);
+    // m.fiber must be set
+    void push(Vec3 pos, Vec3 T, Vec3 n, float depth, Vec3 color, const VertexMaterial& m);
+    void pop() {
+        --n_;
+        model_.pop_back();
+    }
+    void clear() {
+        n_ = 0;
+        model_.clear();
+    }
+    size_t size() const { return n_; }
+    const float* r() const { return r_.data(); }
+    const float* g() const { return g_.data(); }
+    const float* b() const { return b_.data(); }
+    const float* key_transmittance() const { return key_.data(); }
+
+    // Shades every entry into r, g, b and the transmittance towards the first non-dome light (1
+    // without one).
+    void shade(const VertexBatch::Context& ctx);
+
+private:
+    enum Field { PX, PY, PZ, TX, TY, TZ, NX, NY, NZ, DEPTH, CR, CG, CB, OPTICAL, DENSITY, kFields };
+    // scratch arrays of shade(), one per name
+    // (E: eye; L: light; S: sigma_a; A: albedo towards the eye; F, B: forward and back fractions towards
+    // the light; Q: S; M: the mass colour c; G: the scattered light's longitudinal spread g / (2 pi);
+    // V: the dome's visibility on the specular cone)
+    enum Scratch { EX, EY, EZ, LX, LY, LZ, FALL, ATT, TAU, SR, SG, SB, AR, AG, AB, FR, FG, FB, BR, BG, BB, QR, QG,
+                   QB, MR, MG, MB, G, V, kScratch };
+    size_t stride() const { return cap_ + 16; }  // (see VertexBatch: no power-of-two stride)
+    float* field(int f) { return in_.data() + size_t(f) * stride(); }
+    float* scratch(int f) { return tmp_.data() + size_t(f) * (n_ + 16); }
+    void grow();
+    // runs of consecutive vertices with the same model and absorption source
+    struct Run {
+        size_t begin, end;
+        const FiberModel* model;
+        bool from_color;
+    };
+    std::vector<Run> runs() const;
+    void absorption_from_color(const std::vector<Run>& runs);
+    void mass_color(const std::vector<Run>& runs);
+    void light_directions(const LightParams& Lp);
+    void shade_light(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp);
+    void shade_dome(const VertexBatch::Context& ctx, const LightParams& Lp);
+    void cone_visibility(const VertexBatch::Context& ctx);
+
+    std::vector<float> in_;
+    struct Model {
+        const FiberModel* model;
+        bool from_color;
+    };
+    std::vector<Model> model_;
+    size_t n_ = 0, cap_ = 0;
+    std::vector<float> tmp_, r_, g_, b_, key_;
+};
+
+}  // namespace hairusd

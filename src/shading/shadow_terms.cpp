@@ -1,0 +1,159 @@
+// The shadow transmittance towards a light (see shadow_terms.hpp). The loops run over the batch's
+// arrays and vectorise (fast_exp); the reference volume's march is one call per vertex.
+#include "shading/shadow_terms.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/fastmath.hpp"
+#include "shading/kajiya_kay.hpp"
+#include "shading/light_at.hpp"
+#include "shading/shadow_volume.hpp"
+#include "shadow/deep_shadow_map.hpp"
+
+namespace hairusd {
+namespace {
+
+// the sphere model: penetration from depth d along the self-shadow normal
+template <bool Positional>
+void sphere_attenuation(const LightParams& Lp, const ShadowInputs& in, size_t n, float* __restrict att,
+                        float* __restrict tau) {
+    const float* __restrict px = in.px;
+    const float* __restrict py = in.py;
+    const float* __restrict pz = in.pz;
+    const float* __restrict nx = in.nx;
+    const float* __restrict ny = in.ny;
+    const float* __restrict nz = in.nz;
+    const float* __restrict depth = in.depth;
+    const float* __restrict optical = in.optical;
+    for (size_t i = 0; i < n; ++i) {
+        float lx, ly, lz, fall;
+        light_at<Positional>(Lp, px[i], py[i], pz[i], lx, ly, lz, fall);
+        const float od = optical[i] * sphere_penetration({nx[i], ny[i], nz[i]}, {lx, ly, lz}, depth[i]);
+        att[i] = fast_exp(-od);
+        if (tau) tau[i] = od;
+    }
+}
+
+template <bool Positional>
+void volume_attenuation(const ShadowContext& ctx, const LightParams& Lp, const ShadowInputs& in, size_t n,
+                        float* att, float* tau) {
+    for (size_t i = 0; i < n; ++i) {
+        float lx, ly, lz, fall;
+        light_at<Positional>(Lp, in.px[i], in.py[i], in.pz[i], lx, ly, lz, fall);
+        const float od = in.density[i] * ctx.volume->optical_depth({in.px[i], in.py[i], in.pz[i]}, {lx, ly, lz},
+                                                                   ctx.volume_skip);
+        att[i] = std::exp(-od);
+        if (tau) tau[i] = od;
+    }
+}
+
+void unshadowed(size_t n, float* att, float* tau) {
+    for (size_t i = 0; i < n; ++i) att[i] = 1.f;
+    if (tau)
+        for (size_t i = 0; i < n; ++i) tau[i] = 0.f;
+}
+
+// The transmittance from a light's deep shadow map at each vertex (a fibre receiver: its tangent sets
+// the bias), and its optical depth.
+void map_attenuation(const DeepShadowMap& map, const ShadowInputs& in, size_t n, float* __restrict att,
+                     float* __restrict tau) {
+    for (size_t i = 0; i < n; ++i)
+        att[i] = map.light_fraction({in.px[i], in.py[i], in.pz[i]}, {in.tx[i], in.ty[i], in.tz[i]}, Receiver::Fibre);
+    if (tau)
+        for (size_t i = 0; i < n; ++i) tau[i] = -std::log(std::max(att[i], 1e-30f));
+}
+
+}  // namespace
+
+const DeepShadowMap* ShadowContext::map_of(const LightParams& Lp) const {
+    if (!lights || !light_map || !shadow_maps || lights->empty()) return nullptr;
+    const ptrdiff_t l = &Lp - lights->data();
+    if (l < 0 || size_t(l) >= light_map->size()) return nullptr;
+    const int m = (*light_map)[size_t(l)];
+    return m >= 0 && size_t(m) < shadow_maps->size() ? (*shadow_maps)[size_t(m)] : nullptr;
+}
+
+void light_attenuation(const ShadowContext& ctx, const LightParams& Lp, const ShadowInputs& in, size_t n,
+                       float* att, float* tau) {
+    const bool positional = Lp.kind != LightKind::Distant;
+    const DeepShadowMap* map = Lp.shadow ? ctx.map_of(Lp) : nullptr;
+    if (!Lp.shadow) {
+        unshadowed(n, att, tau);
+    } else if (map) {
+        map_attenuation(*map, in, n, att, tau);
+    } else if (ctx.volume) {
+        if (positional) volume_attenuation<true>(ctx, Lp, in, n, att, tau);
+        else volume_attenuation<false>(ctx, Lp, in, n, att, tau);
+    } else if (ctx.baked) {
+        if (positional) sphere_attenuation<true>(Lp, in, n, att, tau);
+        else sphere_attenuation<false>(Lp, in, n, att, tau);
+    } else {
+        unshadowed(n, att, tau);
+    }
+}
+
+void dome_attenuation(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in, size_t n,
+                      float* __restrict att, float* __restrict tau) {
+    const DeepShadowMap* map = dome.shadow ? ctx.map_of(dome) : nullptr;
+    if (!dome.shadow) {
+        unshadowed(n, att, tau);
+    } else if (map) {  // the map's mean over the dome's directions
+        map_attenuation(*map, in, n, att, tau);
+    } else if (ctx.volume) {  // reference: the mean transmittance over the sphere
+        const std::vector<Vec3>& dirs = *ctx.dome_dirs;
+        for (size_t i = 0; i < n; ++i) {
+            float occ = 0.f;
+            for (const Vec3& d : dirs)
+                occ += std::exp(-in.density[i] * ctx.volume->optical_depth({in.px[i], in.py[i], in.pz[i]}, d,
+                                                                         ctx.volume_skip));
+            att[i] = occ / float(dirs.size());
+            if (tau) tau[i] = -std::log(std::max(att[i], 1e-30f));
+        }
+    } else if (ctx.baked) {  // occluded by the depth below the hair's surface
+        const float* __restrict depth = in.depth;
+        const float* __restrict optical = in.optical;
+        for (size_t i = 0; i < n; ++i) att[i] = fast_exp(-optical[i] * depth[i]);
+        if (tau)
+            for (size_t i = 0; i < n; ++i) tau[i] = optical[i] * depth[i];
+    } else {
+        unshadowed(n, att, tau);
+    }
+}
+
+void cone_attenuation(const ShadowContext& ctx, const ShadowInputs& in, const float* const t[3],
+                      const float* const e[3], size_t n, const float* dome_att, float* __restrict vis) {
+    if (!ctx.baked || ctx.volume) {
+        std::copy_n(dome_att, n, vis);
+        return;
+    }
+    const float* __restrict tx = t[0];
+    const float* __restrict ty = t[1];
+    const float* __restrict tz = t[2];
+    const float* __restrict ex = e[0];
+    const float* __restrict ey = e[1];
+    const float* __restrict ez = e[2];
+    const float* __restrict nx = in.nx;
+    const float* __restrict ny = in.ny;
+    const float* __restrict nz = in.nz;
+    const float* __restrict depth = in.depth;
+    const float* __restrict optical = in.optical;
+    for (size_t i = 0; i < n; ++i) {
+        // the cone: -(E.T) T + cos theta_o (cos phi u + sin phi w), u along E's part normal to T, w = T x u;
+        // phi = 0, pi / 2, pi, 3 pi / 2
+        const Vec3 T{tx[i], ty[i], tz[i]}, E{ex[i], ey[i], ez[i]}, nrm{nx[i], ny[i], nz[i]};
+        const float so = clamp_unit(dot(E, T));
+        const Vec3 En = E - T * so;
+        const float co = length(En);
+        const Vec3 u = normalize_or(En, normalize_or(cross(T, Vec3{0.f, 0.f, 1.f}), Vec3{1.f, 0.f, 0.f}));
+        const Vec3 w = cross(T, u), along = T * -so;
+        float sum = 0.f;
+        for (int k = 0; k < 4; ++k) {
+            const float cu = k == 0 ? 1.f : k == 2 ? -1.f : 0.f, cw = k == 1 ? 1.f : k == 3 ? -1.f : 0.f;
+            sum += fast_exp(-optical[i] * sphere_penetration(nrm, along + (u * cu + w * cw) * co, depth[i]));
+        }
+        vis[i] = 0.25f * sum;
+    }
+}
+
+}  // namespace hairusd
