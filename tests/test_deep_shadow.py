@@ -270,3 +270,42 @@ def test_a_light_inside_the_hair_gets_a_cube_map():
         pts = np.c_[g.uniform(-0.3, 0.3, (3000, 2)), np.full(3000, z)].astype(np.float32)
         got = dsm.light_fraction(pts, None, "point")
         assert abs(got.mean() - want) < 0.05, (z, got.mean())
+
+
+@pytest.mark.parametrize("light", ["distant", "cube", "dome"])
+def test_chunked_lookups_equal_the_per_point_lookup(light):
+    """The hair's shading looks points up in chunks (the map reads of a chunk overlapping); the meshes one
+    by one: the same light fraction, bit for bit, for points on, off and between the faces."""
+    g = np.random.default_rng(8)
+    y = np.sort(g.uniform(-1.0, 1.0, 80))
+    sheets = [straight_hairs(y, g.uniform(-0.6, 0.6, len(y)), 0.01, points=9)]
+    lights = {"distant": distant([0.3, 0.2, 1.0]),
+              "cube": dict(kind=1, direction=[0, 0, 1], position=[0.0, 0.0, 0.0], radiance=[1.0] * 3, area=1.0),
+              "dome": dict(kind=4, direction=[0, 0, 1], position=[0.0] * 3, radiance=[1.0] * 3, area=1.0)}
+    dsm = maps_for(sheets, [lights[light]]).maps[0]
+    n = 5000  # not a whole number of chunks
+    pts = g.uniform(-1.6, 1.6, (n, 3)).astype(np.float32)
+    dirs = g.normal(size=(n, 3)).astype(np.float32)
+    for receiver, d in (("fibre", dirs), ("surface", dirs), ("point", None)):
+        chunked = dsm.light_fraction(pts, d, receiver)
+        single = dsm.light_fraction(pts, d, receiver, one_at_a_time=True)
+        assert np.array_equal(chunked, single), receiver
+        assert chunked.min() < 0.9  # some points are shadowed: the comparison is not all ones
+
+
+def test_an_area_lights_samples_share_one_map_from_their_centre():
+    """A sphere light's samples (one group) take one map, viewed from their mean position; a distant light
+    and a second sphere light have their own."""
+    def sphere(pos, group):
+        return dict(kind=1, direction=[0, 0, -1], position=list(pos), radiance=[1.0] * 3, area=1.0, group=group)
+
+    samples = [sphere([0.1 * np.cos(a), 0.1 * np.sin(a), 3.0], 1) for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)]
+    lights = [dict(distant(), group=0)] + samples + [sphere([2.0, 0.0, 3.0], 2)]
+    mapped, map_of = sm.map_lights(lights)
+    assert len(mapped) == 3 and map_of == [0] + [1] * 8 + [2]
+    assert np.allclose(mapped[1]["position"], [0.0, 0.0, 3.0], atol=1e-9)
+    assert samples[0]["position"][0] == pytest.approx(0.1)  # the records themselves are left as they were
+    y = np.arange(-1.0, 1.0, 0.02) + 0.0031
+    maps = maps_for([straight_hairs(y, np.full(len(y), 0.5), 0.01, points=9)], lights)
+    assert len(maps.maps) == 3 and maps.light_map == map_of
+    assert [st["samples"] for st in maps.stats["per_light"]] == [1, 8, 1]

@@ -11,7 +11,8 @@ The light views, all in camera space:
 
 - distant: orthographic along the light, fitted to the casters' bound as the light sees it;
 - sphere, disk, rect, cylinder: a perspective view from the light's position towards the bound, or a
-  cube map (six 90-degree views) when the light is inside or close to the bound;
+  cube map (six 90-degree views) when the light is inside or close to the bound; the samples of one such
+  light (render/lights.py spreads it over several) share one map from their mean position;
 - dome: ``DSM_DOME_DIRECTIONS`` orthographic views over the sphere at low resolution, averaged (the
   dome shades as ambient light: the mean visibility over the directions, unweighted).
 
@@ -239,6 +240,31 @@ def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_opt
     return dsm, st
 
 
+def map_lights(lights: list[dict]) -> tuple[list[dict], list[int]]:
+    """The lights that get a map, and which of them each light takes: the samples of one area light (the
+    sphere, rect, disk and cylinder samples of one ``group``) share one map from their mean position
+    (a map's cost is its view of all the hair; the filter softens the shadow), every other light has its own."""
+    mapped: list[dict] = []
+    map_of: list[int] = []
+    by_group: dict[int, int] = {}
+    members: dict[int, list[dict]] = {}
+    for light in lights:
+        group = light.get("group")
+        if light["kind"] in (_DISTANT, _DOME) or group is None:
+            map_of.append(len(mapped))
+            mapped.append(light)
+            continue
+        if group not in by_group:
+            by_group[group] = len(mapped)
+            mapped.append(dict(light))
+            members[group] = []
+        members[group].append(light)
+        map_of.append(by_group[group])
+    for group, samples in members.items():
+        mapped[by_group[group]]["position"] = [float(v) for v in np.mean([m["position"] for m in samples], axis=0)]
+    return mapped, map_of
+
+
 def build_shadow_maps(lights: list[dict], casters: Casters, tessellate_options, raster_options=None,
                       memory_cap: int = DSM_MEMORY_CAP, max_resolution: int = DSM_MAX_RESOLUTION) -> ShadowMaps:
     """Every light's map (lights: delegate.camera_space_lights' records), within memory_cap bytes and
@@ -252,10 +278,11 @@ def build_shadow_maps(lights: list[dict], casters: Casters, tessellate_options, 
     extent = float(np.linalg.norm(casters.corners.max(axis=0) - casters.corners.min(axis=0)))
     width = casters.median_width if casters.median_width > 0 else extent / max_resolution
     texel = DSM_TEXELS_PER_WIDTH * width
-    caps = [max(DSM_MIN_RESOLUTION, min(int(max_resolution), DSM_MAX_RESOLUTION))] * len(lights)
-    built: list = [None] * len(lights)
+    mapped, map_of = map_lights(lights)
+    caps = [max(DSM_MIN_RESOLUTION, min(int(max_resolution), DSM_MAX_RESOLUTION))] * len(mapped)
+    built: list = [None] * len(mapped)
     while True:
-        for i, light in enumerate(lights):
+        for i, light in enumerate(mapped):
             if built[i] is None:
                 faces, average = light_faces(light, casters.corners, texel, caps[i])
                 built[i] = build_map(faces, average, casters, tessellate_options, raster_options)
@@ -268,9 +295,10 @@ def build_shadow_maps(lights: list[dict], casters: Casters, tessellate_options, 
         caps[big] = max(DSM_MIN_RESOLUTION, caps[big] // 2)
         built[big] = None
     for i, (dsm, st) in enumerate(built):
-        out.light_map[i] = len(out.maps)
         out.maps.append(dsm)
-        st["light"] = lights[i].get("path")
+        st["light"] = mapped[i].get("path")
+        st["samples"] = map_of.count(i)
+    out.light_map = list(map_of)
     out.stats = dict(maps=len(out.maps), bytes=int(sum(m.bytes for m in out.maps)), memory_cap=memory_cap,
                      eps=DSM_EPS, time_s=time.perf_counter() - t0, per_light=[st for _, st in built])
     return out

@@ -55,7 +55,7 @@ RasterStats add_face_py(DeepShadowMap& map, const Ribbons& ribbons, const ViewPa
 }
 
 Out<float> light_fraction_py(const DeepShadowMap& map, In<float> points, std::optional<In<float>> directions,
-                             const std::string& receiver) {
+                             const std::string& receiver, bool one_at_a_time) {
     require(points.ndim() == 2 && points.shape(1) == 3, "light_fraction: points must have shape (N, 3)");
     const size_t n = points.shape(0);
     if (directions) require_rows(*directions, n, "directions");
@@ -63,7 +63,16 @@ Out<float> light_fraction_py(const DeepShadowMap& map, In<float> points, std::op
     std::vector<float> out(n);
     {
         nb::gil_scoped_release release;
-        map.light_fractions(points.data(), directions ? directions->data() : nullptr, n, r, out.data());
+        const float* d = directions ? directions->data() : nullptr;
+        if (one_at_a_time) {  // the per-point lookup (the meshes' per-pixel path)
+            const float* p = points.data();
+            for (size_t i = 0; i < n; ++i)
+                out[i] = map.light_fraction({p[3 * i], p[3 * i + 1], p[3 * i + 2]},
+                                            d ? Vec3{d[3 * i], d[3 * i + 1], d[3 * i + 2]} : Vec3{},
+                                            d ? r : Receiver::Point);
+        } else {
+            map.light_fractions(points.data(), d, n, r, out.data());
+        }
     }
     return to_numpy(std::move(out), {n});
 }
@@ -165,9 +174,11 @@ void bind_shadow(nb::module_& m) {
              "Render ribbons tessellated in the light's view (facing the light) over its mesh layer into a new "
              "face; to_light: camera space -> the view's space (4x4, row vectors). Returns the RasterStats.")
         .def("light_fraction", &light_fraction_py, nb::arg("points"), nb::arg("directions").none() = nb::none(),
-             nb::arg("receiver") = "fibre",
+             nb::arg("receiver") = "fibre", nb::arg("one_at_a_time") = false,
              "The light fraction at camera-space points (N, 3); directions (N, 3): the receivers' tangents "
-             "(receiver 'fibre') or normals ('surface') for the slope bias; without them, 'point'.")
+             "(receiver 'fibre') or normals ('surface') for the slope bias; without them, 'point'. The points "
+             "go through the lookup in chunks (as the hair's shading looks them up), or with one_at_a_time "
+             "one by one (as the meshes' per-pixel shading does); the two agree exactly.")
         .def("face_nodes", &face_nodes_py, nb::arg("index"),
              "Face index's (start (pixels + 1,), depth, transmittance): each pixel's compressed vertices.")
         .def_prop_ro("face_count", [](const DeepShadowMap& d) { return d.faces().size(); })

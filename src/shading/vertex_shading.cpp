@@ -155,9 +155,7 @@ void VertexBatch::shade(const Context& ctx) {
         const size_t li = size_t(&Lp - ctx.lights->data());
         const int mi = ctx.light_map && li < ctx.light_map->size() ? (*ctx.light_map)[li] : -1;
         const DeepShadowMap* map = mi >= 0 && size_t(mi) < ctx.shadow_maps->size() ? (*ctx.shadow_maps)[size_t(mi)] : nullptr;
-        if (map)
-            for (size_t i = 0; i < n; ++i)
-                att[i] = map->light_fraction({in.px[i], in.py[i], in.pz[i]}, {in.tx[i], in.ty[i], in.tz[i]}, Receiver::Fibre);
+        if (map) map->light_fraction_batch(in.px, in.py, in.pz, in.tx, in.ty, in.tz, n, att, Receiver::Fibre);
         const Attenuation mode = map ? Attenuation::Given : ctx_mode;
         if (Lp.kind == LightKind::Dome) {  // ambient, occluded by the depth below the hair's surface
             if (vol && !map && Lp.shadow) {  // reference: the mean transmittance over the sphere

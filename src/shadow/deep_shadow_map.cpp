@@ -20,12 +20,8 @@ Vec3 to_face_dir(const double* M, Vec3 v) {
             float(v.x * M[2] + v.y * M[6] + v.z * M[10])};
 }
 
-// The function of map pixel (x, y) at depth z (as eval_piecewise_linear); 1 off the map.
-float texel_at(const ShadowMapFace& f, int x, int y, float z) {
-    if (x < 0 || y < 0 || x >= f.view.width || y >= f.view.height) return 1.f;
-    const size_t p = size_t(y) * size_t(f.view.width) + size_t(x);
-    const ShadowNode* n = f.nodes.data() + f.start[p];
-    const size_t count = f.start[p + 1] - f.start[p];
+// The function over a pixel's vertices n[0, count) at depth z (as eval_piecewise_linear).
+float eval_nodes(const ShadowNode* n, size_t count, float z) {
     if (count == 0 || !(z >= n[0].depth)) return 1.f;
     // the first vertex behind z: a scan over the few vertices of most pixels, a binary search over many
     size_t k = 1;
@@ -40,9 +36,52 @@ float texel_at(const ShadowMapFace& f, int x, int y, float z) {
     return dz > 0.f ? a.transmittance + (z - a.depth) / dz * (b.transmittance - a.transmittance) : b.transmittance;
 }
 
-}  // namespace
+// One point's lookup in one face, between its stages: the lookup depth, the filter's 2 x 2 pixels
+// (x0, y0) .. (x0 + 1, y0 + 1) with weights fx, fy, and (after locate) each pixel's vertex range.
+struct Lookup {
+    float z, fx, fy;
+    int x0, y0;
+    uint32_t begin[4], count[4];  // pixels (x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1)
+};
 
-bool DeepShadowMap::face_fraction(const ShadowMapFace& f, Vec3 p, Vec3 dir, Receiver receiver, float& out) const {
+inline void prefetch(const void* p) {
+#if defined(__GNUC__) || defined(__clang__)
+    __builtin_prefetch(p);
+#else
+    (void)p;
+#endif
+}
+
+// Stage 2 of a lookup: the vertex ranges of the 2 x 2 pixels (empty off the map).
+void locate(const ShadowMapFace& f, Lookup& L) {
+    for (int j = 0; j < 4; ++j) {
+        const int x = L.x0 + (j & 1), y = L.y0 + (j >> 1);
+        if (x < 0 || y < 0 || x >= f.view.width || y >= f.view.height) {
+            L.begin[j] = L.count[j] = 0;
+            continue;
+        }
+        const size_t p = size_t(y) * size_t(f.view.width) + size_t(x);
+        L.begin[j] = f.start[p];
+        L.count[j] = f.start[p + 1] - f.start[p];
+    }
+}
+
+// Stage 3: bilinear percentage-closer filtering over the 2 x 2 pixels' functions at the lookup depth.
+float filtered(const ShadowMapFace& f, const Lookup& L) {
+    const ShadowNode* nodes = f.nodes.data();
+    float t[4];
+    for (int j = 0; j < 4; ++j) t[j] = eval_nodes(nodes + L.begin[j], L.count[j], L.z);
+    const float fx = L.fx, fy = L.fy;
+    const float v = (1.f - fy) * ((1.f - fx) * t[0] + fx * t[1]) + fy * ((1.f - fx) * t[2] + fx * t[3]);
+    return std::clamp(v, 0.f, 1.f);
+}
+
+// Points in chunks of this many go through each lookup stage together, so that the memory reads of a
+// chunk's points overlap (prefetched one stage ahead) instead of waiting one after another.
+constexpr size_t kChunk = 64;
+
+// Stage 1: where p falls in the face and the lookup depth; false where p is outside the face's view.
+bool setup(const ShadowMapFace& f, const ShadowBias& bias, Vec3 p, Vec3 dir, Receiver receiver, Lookup& L) {
     const ViewParams& v = f.view;
     const Vec3 q = to_face(f.to_light, p);
     const float depth = -q.z;
@@ -64,17 +103,75 @@ bool DeepShadowMap::face_fraction(const ShadowMapFace& f, Vec3 p, Vec3 dir, Rece
         slope = num < bias.max_slope * den ? num / std::max(den, 1e-20f) : bias.max_slope;
     }
     const float texel = float((v.ortho ? 1.0 : double(depth)) / v.sx);
-    const float z = depth - bias.constant - bias.texels * texel * slope;
-    // bilinear percentage-closer filtering over the 2 x 2 pixels whose centres surround the point
+    L.z = depth - bias.constant - bias.texels * texel * slope;
+    // the 2 x 2 pixels whose centres surround the point
     const float u = px - 0.5f, w = py - 0.5f;
-    const int x0 = int(std::floor(u)), y0 = int(std::floor(w));
-    const float fx = u - float(x0), fy = w - float(y0);
-    const float t00 = texel_at(f, x0, y0, z), t10 = texel_at(f, x0 + 1, y0, z);
-    const float t01 = texel_at(f, x0, y0 + 1, z), t11 = texel_at(f, x0 + 1, y0 + 1, z);
-    const float t = (1.f - fy) * ((1.f - fx) * t00 + fx * t10) + fy * ((1.f - fx) * t01 + fx * t11);
-    out = std::clamp(t, 0.f, 1.f);
+    L.x0 = int(std::floor(u)), L.y0 = int(std::floor(w));
+    L.fx = u - float(L.x0), L.fy = w - float(L.y0);
     return true;
 }
+
+// One face's lookup; false where p is outside the face's view.
+bool face_fraction(const ShadowMapFace& f, const ShadowBias& bias, Vec3 p, Vec3 dir, Receiver receiver, float& out) {
+    Lookup L;
+    if (!setup(f, bias, p, dir, receiver, L)) return false;
+    locate(f, L);
+    out = filtered(f, L);
+    return true;
+}
+
+// Up to kChunk points (coordinate c of point i at P[c][i * stride]; D[0] null: no directions) through
+// the lookup's stages together, face by face, combined as light_fraction combines them.
+void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const float* const D[3], size_t stride,
+                    size_t n, Receiver receiver, float* out) {
+    const std::vector<ShadowMapFace>& faces = map.faces();
+    Lookup L[kChunk];
+    bool pending[kChunk];  // Cover: no face has taken the point yet
+    bool hit[kChunk];
+    const bool average = map.combine == DeepShadowMap::Combine::Average;
+    for (size_t i = 0; i < n; ++i) {
+        out[i] = average ? 0.f : 1.f;
+        pending[i] = true;
+    }
+    for (const ShadowMapFace& f : faces) {
+        const size_t w = size_t(f.view.width);
+        // stage 1: project, and prefetch the offsets of the filter's two rows
+        for (size_t i = 0; i < n; ++i) {
+            hit[i] = false;
+            if (!pending[i]) continue;
+            const size_t k = i * stride;
+            const Vec3 p{P[0][k], P[1][k], P[2][k]};
+            const Vec3 d = D[0] ? Vec3{D[0][k], D[1][k], D[2][k]} : Vec3{};
+            hit[i] = setup(f, map.bias, p, d, receiver, L[i]);
+            if (!hit[i]) continue;
+            const size_t x = size_t(std::clamp(L[i].x0, 0, f.view.width - 1));
+            const size_t y = size_t(std::clamp(L[i].y0, 0, f.view.height - 1));
+            const size_t y1 = size_t(std::clamp(L[i].y0 + 1, 0, f.view.height - 1));
+            prefetch(f.start.data() + y * w + x);
+            prefetch(f.start.data() + y1 * w + x);
+        }
+        // stage 2: the pixels' vertex ranges, and prefetch each row's vertices
+        for (size_t i = 0; i < n; ++i) {
+            if (!hit[i]) continue;
+            locate(f, L[i]);
+            prefetch(f.nodes.data() + L[i].begin[0]);
+            prefetch(f.nodes.data() + L[i].begin[2]);
+        }
+        // stage 3: filter
+        for (size_t i = 0; i < n; ++i) {
+            if (average) {
+                out[i] += hit[i] ? filtered(f, L[i]) : 1.f;
+            } else if (hit[i]) {
+                out[i] = filtered(f, L[i]);
+                pending[i] = false;
+            }
+        }
+    }
+    if (average)
+        for (size_t i = 0; i < n; ++i) out[i] /= float(faces.size());
+}
+
+}  // namespace
 
 float DeepShadowMap::light_fraction(Vec3 p, Vec3 direction, Receiver receiver) const {
     if (faces_.empty()) return 1.f;
@@ -82,25 +179,47 @@ float DeepShadowMap::light_fraction(Vec3 p, Vec3 direction, Receiver receiver) c
         float sum = 0.f;
         for (const ShadowMapFace& f : faces_) {
             float t = 1.f;
-            face_fraction(f, p, direction, receiver, t);
+            face_fraction(f, bias, p, direction, receiver, t);
             sum += t;
         }
         return sum / float(faces_.size());
     }
     for (const ShadowMapFace& f : faces_) {
         float t;
-        if (face_fraction(f, p, direction, receiver, t)) return t;
+        if (face_fraction(f, bias, p, direction, receiver, t)) return t;
     }
     return 1.f;  // outside every face: nothing that casts lies between the point and the light
 }
 
+void DeepShadowMap::light_fraction_batch(const float* px, const float* py, const float* pz, const float* tx,
+                                         const float* ty, const float* tz, size_t n, float* out,
+                                         Receiver receiver) const {
+    if (faces_.empty()) {
+        std::fill(out, out + n, 1.f);
+        return;
+    }
+    const float* const P[3] = {px, py, pz};
+    const float* const D[3] = {tx, ty, tz};
+    for (size_t b = 0; b < n; b += kChunk) {
+        const float* const Pb[3] = {P[0] + b, P[1] + b, P[2] + b};
+        const float* const Db[3] = {D[0] ? D[0] + b : nullptr, D[1] ? D[1] + b : nullptr, D[2] ? D[2] + b : nullptr};
+        fraction_chunk(*this, Pb, Db, 1, std::min(kChunk, n - b), D[0] ? receiver : Receiver::Point, out + b);
+    }
+}
+
 void DeepShadowMap::light_fractions(const float* points, const float* directions, size_t n, Receiver receiver,
                                     float* out) const {
+    if (faces_.empty()) {
+        std::fill(out, out + n, 1.f);
+        return;
+    }
     parallel_for(n, [&](size_t b, size_t e, unsigned) {
-        for (size_t i = b; i < e; ++i) {
-            const float* p = points + 3 * i;
-            const Vec3 d = directions ? Vec3{directions[3 * i], directions[3 * i + 1], directions[3 * i + 2]} : Vec3{};
-            out[i] = light_fraction({p[0], p[1], p[2]}, d, directions ? receiver : Receiver::Point);
+        for (size_t c = b; c < e; c += kChunk) {
+            const float* p = points + 3 * c;
+            const float* d = directions ? directions + 3 * c : nullptr;
+            const float* const P[3] = {p, p + 1, p + 2};
+            const float* const D[3] = {d, d ? d + 1 : nullptr, d ? d + 2 : nullptr};
+            fraction_chunk(*this, P, D, 3, std::min(kChunk, e - c), directions ? receiver : Receiver::Point, out + c);
         }
     }, 1024);
 }

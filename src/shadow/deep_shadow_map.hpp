@@ -65,13 +65,16 @@ public:
     // Per point of (n, 3) arrays, on the workers; directions may be null (Receiver::Point).
     void light_fractions(const float* points, const float* directions, size_t n, Receiver receiver,
                          float* out) const;
+    // Per point of a batch's coordinate arrays (p: points, t: directions, null for Receiver::Point), on
+    // the calling thread, as light_fraction gives them: the points go through the lookup in chunks, so
+    // that the map reads of a chunk overlap (the vertex shading's lookups fall at random map pixels).
+    void light_fraction_batch(const float* px, const float* py, const float* pz, const float* tx, const float* ty,
+                              const float* tz, size_t n, float* out, Receiver receiver = Receiver::Fibre) const;
 
     int64_t node_count() const;
     int64_t bytes() const;  // the map's memory: per pixel an offset, per vertex a depth and a value
 
 private:
-    // the face's lookup; false where p is outside the face's view
-    bool face_fraction(const ShadowMapFace& f, Vec3 p, Vec3 direction, Receiver receiver, float& out) const;
     std::vector<ShadowMapFace> faces_;
 };
 
