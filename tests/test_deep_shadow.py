@@ -309,3 +309,23 @@ def test_an_area_lights_samples_share_one_map_from_their_centre():
     maps = maps_for([straight_hairs(y, np.full(len(y), 0.5), 0.01, points=9)], lights)
     assert len(maps.maps) == 3 and maps.light_map == map_of
     assert [st["samples"] for st in maps.stats["per_light"]] == [1, 8, 1]
+
+
+def test_a_domes_thinned_hairs_cast_the_same_ambient_shadow(monkeypatch):
+    """A dome's maps draw every k-th hair at k times its width: inside a slab of random hairs the dome's
+    light fraction stays that of all the hairs, and below the slab it is darker than above."""
+    rng = np.random.default_rng(9)
+    n = 2000
+    y, z = rng.uniform(-1.0, 1.0, n), rng.uniform(-0.2, 0.2, n)
+    hairs = [straight_hairs(y, z, 0.002, points=5)]
+    dome = dict(kind=4, direction=[0, 0, 1], position=[0.0] * 3, radiance=[1.0] * 3, area=1.0)
+    full = maps_for(hairs, [dome]).maps[0]
+    monkeypatch.setattr(sm, "DSM_DOME_HAIRS", 400)  # every 5th hair, 5 times as wide
+    thin = maps_for(hairs, [dome]).maps[0]
+    assert thin.node_count < full.node_count  # fewer hairs drawn
+    pts = np.c_[rng.uniform(-0.7, 0.7, 4000), rng.uniform(-0.7, 0.7, 4000), rng.uniform(-0.3, 0.3, 4000)]
+    pts = pts.astype(np.float32)
+    a, b = full.light_fraction(pts, None, "point"), thin.light_fraction(pts, None, "point")
+    assert a.std() > 0.05  # the slab shadows: the points are not all lit alike
+    # the mean to within 0.01; per point within the noise of drawing 400 of 2000 hairs
+    assert abs(a.mean() - b.mean()) < 0.01 and np.abs(a - b).mean() < 0.06, (a.mean(), b.mean(), np.abs(a - b).mean())

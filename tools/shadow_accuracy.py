@@ -58,8 +58,9 @@ def sphere_model(normal: np.ndarray, depth: np.ndarray, scale: float, hair, sel:
     return np.array(out)
 
 
-def dsm_maps(scene, directions: np.ndarray) -> list:
-    """A deep shadow map per world direction of every hair prim and mesh, as --self-shadow dsm builds them."""
+def dsm_maps(scene, directions: np.ndarray, max_resolution: int | None = None) -> list:
+    """A deep shadow map per world direction of every hair prim and mesh, as --self-shadow dsm builds them
+    (at most max_resolution a side, as a render's image size caps them; None: the builder's own cap)."""
     from hairusd.render import shadow_maps as sm
     from hairusd.render.delegate import RenderOptions, hair_batch, hairtype_tables
     from hairusd.render.shadow_oracle import mesh_triangles
@@ -82,7 +83,8 @@ def dsm_maps(scene, directions: np.ndarray) -> list:
                          sm.median_hair_width(prims))
     lights = [dict(kind=0, direction=[float(v) for v in d], position=[0.0] * 3, path=f"dir{k}")
               for k, d in enumerate(directions)]
-    return sm.build_shadow_maps(lights, casters, RenderOptions()).maps
+    cap = sm.DSM_MAX_RESOLUTION if max_resolution is None else max_resolution
+    return sm.build_shadow_maps(lights, casters, RenderOptions(), max_resolution=cap).maps
 
 
 def dsm_fractions(maps, points: np.ndarray, tangents: np.ndarray | None) -> np.ndarray:
@@ -125,8 +127,9 @@ def skin_points(scene, hair, count: int, seed: int) -> tuple[np.ndarray, np.ndar
     return verts[idx], normals[idx]
 
 
-def mode_fractions(scene, hair, sel, directions) -> dict[str, np.ndarray]:
-    """(D, P) light fractions of every mode at the selected control points."""
+def mode_fractions(scene, hair, sel, directions, resolutions=(None,)) -> dict[str, np.ndarray]:
+    """(D, P) light fractions of every mode at the selected control points (dsm once per map size cap:
+    ``dsm`` for None, else ``dsm@N``)."""
     from hairusd.bake.selfshadow import bake_scene
     from hairusd.render.skin_shadow import skin_self_shadow
 
@@ -138,12 +141,13 @@ def mode_fractions(scene, hair, sel, directions) -> dict[str, np.ndarray]:
     out["bake"] = sphere_model(prim.normal, prim.depth, bake.scale, hair, sel, directions)
     from hairusd.render.shadow_oracle import control_point_params
 
-    t0 = time.perf_counter()
-    maps = dsm_maps(scene, directions)
     curve, u = control_point_params(hair)
     pos, tangent, _ = evaluate_world(hair, curve[sel], u[sel])
-    out["dsm"] = dsm_fractions(maps, pos, tangent)
-    out["dsm_s"] = time.perf_counter() - t0
+    for res in resolutions:
+        t0 = time.perf_counter()
+        name = "dsm" if res is None else f"dsm@{res}"
+        out[name] = dsm_fractions(dsm_maps(scene, directions, res), pos, tangent)
+        out[name + "_s"] = time.perf_counter() - t0
     return out
 
 
@@ -164,7 +168,7 @@ def compare(mode: np.ndarray, exact: np.ndarray) -> dict:
     return {"pearson": pearson, "mae": float(np.abs(m - e).mean()), "mean": float(m.mean()), "exact_mean": float(e.mean())}
 
 
-def skin_fractions(scene, hair, directions, count: int, seed: int) -> dict | None:
+def skin_fractions(scene, hair, directions, count: int, seed: int, max_resolution: int | None = None) -> dict | None:
     """Mean light fraction of skin points under the hair: dsm (surface lookups) against exact (one ray
     each, from just off the surface), counting only directions that light the point's side."""
     pts, normals = skin_points(scene, hair, count, seed)
@@ -172,7 +176,7 @@ def skin_fractions(scene, hair, directions, count: int, seed: int) -> dict | Non
         return None
     oracle = ShadowOracle.from_prims(scene.hair_prims(), scene.meshes())
     lift = 1e-4 * float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)) or 1.0)
-    maps = dsm_maps(scene, directions)
+    maps = dsm_maps(scene, directions, max_resolution)
     exact, dsm = [], []
     p32, n32 = np.ascontiguousarray(pts, np.float32), np.ascontiguousarray(normals, np.float32)
     for L, m in zip(directions, maps):
@@ -186,7 +190,8 @@ def skin_fractions(scene, hair, directions, count: int, seed: int) -> dict | Non
             "mae": float(np.abs(d - e).mean())}
 
 
-def measure(stage: Path, points: int, directions: np.ndarray, seed: int, skin: int = 0) -> dict:
+def measure(stage: Path, points: int, directions: np.ndarray, seed: int, skin: int = 0,
+            resolutions=(None,)) -> dict:
     from hairusd.scene.pipeline import build_scene
 
     t0 = time.perf_counter()
@@ -195,12 +200,12 @@ def measure(stage: Path, points: int, directions: np.ndarray, seed: int, skin: i
     sel = np.sort(np.random.default_rng(seed).choice(hair.point_count, min(points, hair.point_count), replace=False))
     exact = exact_fractions(scene, hair, sel, directions)
     t_exact = time.perf_counter() - t0
-    modes = mode_fractions(scene, hair, sel, directions)
-    dsm_s = modes.pop("dsm_s")
+    modes = mode_fractions(scene, hair, sel, directions, resolutions)
+    dsm_s = {k[:-2]: modes.pop(k) for k in [k for k in modes if k.endswith("_s")]}
     result = {"stage": str(stage), "hairs": hair.curve_count, "points": int(len(sel)), "exact_s": t_exact,
               "dsm_s": dsm_s, "total_s": time.perf_counter() - t0, "directions": directions.tolist(), "modes": {}}
     if skin:
-        result["skin"] = skin_fractions(scene, hair, directions, skin, seed)
+        result["skin"] = skin_fractions(scene, hair, directions, skin, seed, resolutions[0])
     for name, frac in modes.items():
         entry = compare(frac, exact)
         entry["per_direction"] = [compare(frac[k], exact[k]) for k in range(len(directions))]
@@ -232,12 +237,16 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skin", type=int, default=0, metavar="N",
                     help="also N skin points under the hair: mean light fraction, dsm against exact")
+    ap.add_argument("--max-resolution", type=int, nargs="+", metavar="N",
+                    help="dsm with its maps capped at N a side (a render caps them at the image's longer side), "
+                         "once per N; the skin figures use the first")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
     directions = dome_directions(args.directions)
     results = {}
     for name in args.only or GROOMS:
-        results[name] = measure(args.grooms / f"{name}.usdc", args.points, directions, args.seed, args.skin)
+        results[name] = measure(args.grooms / f"{name}.usdc", args.points, directions, args.seed, args.skin,
+                                tuple(args.max_resolution or (None,)))
         print(f"{name}: {results[name]['total_s']:.1f} s (exact {results[name]['exact_s']:.1f} s)", flush=True)
     print(table(results))
     if args.json:

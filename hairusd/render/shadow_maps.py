@@ -14,7 +14,8 @@ The light views, all in camera space:
   cube map (six 90-degree views) when the light is inside or close to the bound; the samples of one such
   light (render/lights.py spreads it over several) share one map from their mean position;
 - dome: ``DSM_DOME_DIRECTIONS`` orthographic views over the sphere at low resolution, averaged (the
-  dome shades as ambient light: the mean visibility over the directions, unweighted).
+  dome shades as ambient light: the mean visibility over the directions, unweighted), of a prim's
+  hairs thinned to about ``DSM_DOME_HAIRS`` at the same coverage.
 
 A map pixel is ``DSM_TEXELS_PER_WIDTH`` x the hair's median width as the light sees it at the bound's
 centre, capped at ``DSM_MAX_RESOLUTION`` a side (in a render also at ``DSM_CAMERA_FACTOR`` x the image's
@@ -38,6 +39,9 @@ DSM_CAMERA_FACTOR = 1  # in a render, a map's side is also at most this many tim
 DSM_MIN_RESOLUTION = 32
 DSM_DOME_DIRECTIONS = 4  # a few directions: the dome shades as smooth ambient light
 DSM_DOME_RESOLUTION = 128  # the dome is ambient and smooth: coarse maps, small enough to stay in the cache
+# a dome's maps draw about this many hairs of a prim (every k-th hair, wider: the same coverage, and
+# at the dome's coarse resolution every map pixel still sees many hairs)
+DSM_DOME_HAIRS = 25000
 DSM_MEMORY_CAP = 1 << 30  # bytes, all maps of a frame together
 # the lookup's depth bias: this many hair radii, plus DSM_BIAS_TEXELS map pixels x the receiver's depth
 # slope across the map (at most DSM_MAX_SLOPE), so that a fibre or the skin does not shadow itself
@@ -206,6 +210,20 @@ def median_hair_width(hair_prims) -> float:
     return float(np.median(w)) if w.size else 0.0
 
 
+def thin_batch(batch, hair, keep_every: int) -> None:
+    """Draw every ``keep_every``-th curve of the core batch at ``keep_every`` times its width (the same
+    coverage), over the scene filters' weights and width scales of ``hair`` (may be None)."""
+    n = batch.curves
+    weight = np.ones(n, np.float32) if getattr(hair, "curve_weight", None) is None else \
+        np.asarray(hair.curve_weight, np.float32).copy()
+    scale = np.ones(n, np.float32) if getattr(hair, "curve_width_scale", None) is None else \
+        np.asarray(hair.curve_width_scale, np.float32).copy()
+    keep = np.arange(n) % keep_every == 0
+    weight[~keep] = 0.0
+    scale *= np.float32(keep_every)
+    batch.set_curve_weights(np.ascontiguousarray(weight), np.ascontiguousarray(scale))
+
+
 def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_options, raster_options) -> tuple:
     """One light's DeepShadowMap from its faces: (map, stats)."""
     dsm = _core.DeepShadowMap(DSM_EPS, bias_constant=DSM_BIAS_RADII * 0.5 * casters.median_width,
@@ -224,6 +242,8 @@ def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_opt
         ribbons = _core.Ribbons()
         for hair, to_camera, make_batch, min_width in casters.hair:
             batch = make_batch(np.ascontiguousarray(to_camera @ face.to_light))
+            if average and batch.curves >= 2 * DSM_DOME_HAIRS:
+                thin_batch(batch, hair, batch.curves // DSM_DOME_HAIRS)
             options = _core.TessellateOptions(tolerance_px=tessellate_options.tolerance_px,
                                               max_piece_px=tessellate_options.max_piece_px, min_width_px=min_width,
                                               adaptive=tessellate_options.adaptive,
