@@ -81,10 +81,11 @@ nb::tuple face_nodes_py(const DeepShadowMap& map, size_t index) {
     require(index < map.faces().size(), "face_nodes: no such face");
     const ShadowMapFace& f = map.faces()[index];
     std::vector<int64_t> start(f.start.begin(), f.start.end());
-    std::vector<float> depth(f.nodes.size()), t(f.nodes.size());
-    for (size_t i = 0; i < f.nodes.size(); ++i) depth[i] = f.nodes[i].depth, t[i] = f.nodes[i].transmittance;
-    const size_t n = start.size(), k = depth.size();
-    return nb::make_tuple(to_numpy(std::move(start), {n}), to_numpy(std::move(depth), {k}), to_numpy(std::move(t), {k}));
+    const size_t n = start.size(), k = f.nodes.size();
+    std::vector<float> depth(k), before(k), after(k);
+    for (size_t i = 0; i < k; ++i) depth[i] = f.nodes[i].depth, before[i] = f.nodes[i].before, after[i] = f.nodes[i].after;
+    return nb::make_tuple(to_numpy(std::move(start), {n}), to_numpy(std::move(depth), {k}), to_numpy(std::move(before), {k}),
+                          to_numpy(std::move(after), {k}));
 }
 
 nb::tuple compress_py(In<float> depth, In<float> t, float eps) {
@@ -180,7 +181,8 @@ void bind_shadow(nb::module_& m) {
              "go through the lookup in chunks (as the hair's shading looks them up), or with one_at_a_time "
              "one by one (as the meshes' per-pixel shading does); the two agree exactly.")
         .def("face_nodes", &face_nodes_py, nb::arg("index"),
-             "Face index's (start (pixels + 1,), depth, transmittance): each pixel's compressed vertices.")
+             "Face index's (start (pixels + 1,), depth, before, after): each pixel's compressed vertices, the "
+             "value arriving at each vertex's depth and the value behind it (they differ at a jump).")
         .def_prop_ro("face_count", [](const DeepShadowMap& d) { return d.faces().size(); })
         .def_prop_ro("node_count", &DeepShadowMap::node_count, "compressed vertices over all faces")
         .def_prop_ro("bytes", &DeepShadowMap::bytes, "the map's memory in bytes")

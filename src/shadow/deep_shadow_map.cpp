@@ -30,10 +30,9 @@ float eval_nodes(const ShadowNode* n, size_t count, float z) {
     } else {
         k = size_t(std::upper_bound(n + 1, n + count, z, [](float v, const ShadowNode& a) { return v < a.depth; }) - n);
     }
-    if (k == count) return n[count - 1].transmittance;
-    const ShadowNode a = n[k - 1], b = n[k];
-    const float dz = b.depth - a.depth;
-    return dz > 0.f ? a.transmittance + (z - a.depth) / dz * (b.transmittance - a.transmittance) : b.transmittance;
+    if (k == count) return n[count - 1].after;
+    const ShadowNode a = n[k - 1], b = n[k];  // b.depth > a.depth
+    return a.after + (z - a.depth) / (b.depth - a.depth) * (b.before - a.after);
 }
 
 // One point's lookup in one face, between its stages: the lookup depth, the filter's 2 x 2 pixels
@@ -241,14 +240,33 @@ void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const Ras
                         ShadowMapFace& face, RasterStats& stats) {
     DeepTransmittance d;
     raster_transmittance(ribbons, face.view.width, face.view.height, mesh, opt, d, stats, eps);
-    if (d.depth.size() >= size_t(UINT32_MAX)) throw std::length_error("a deep shadow map face has too many vertices");
-    face.start.resize(d.start.size());
-    face.nodes.resize(d.depth.size());
-    parallel_for(d.start.size(), [&](size_t b, size_t e, unsigned) {
-        for (size_t i = b; i < e; ++i) face.start[i] = uint32_t(d.start[i]);
+    // each pixel's vertices with the vertices at one depth (a jump) merged into one
+    const size_t pixels = d.start.size() - 1;
+    std::vector<uint32_t> merged(pixels);
+    parallel_for(pixels, [&](size_t b, size_t e, unsigned) {
+        for (size_t p = b; p < e; ++p) {
+            uint32_t m = 0;
+            for (int64_t i = d.start[p]; i < d.start[p + 1]; ++i) m += (i == d.start[p] || d.depth[i] != d.depth[i - 1]);
+            merged[p] = m;
+        }
     });
-    parallel_for(d.depth.size(), [&](size_t b, size_t e, unsigned) {
-        for (size_t i = b; i < e; ++i) face.nodes[i] = ShadowNode{d.depth[i], d.transmittance[i]};
+    face.start.resize(pixels + 1);
+    face.start[0] = 0;
+    uint64_t total = 0;
+    for (size_t p = 0; p < pixels; ++p) {
+        total += merged[p];
+        if (total >= uint64_t(UINT32_MAX)) throw std::length_error("a deep shadow map face has too many vertices");
+        face.start[p + 1] = uint32_t(total);
+    }
+    face.nodes.resize(total);
+    parallel_for(pixels, [&](size_t b, size_t e, unsigned) {
+        for (size_t p = b; p < e; ++p) {
+            ShadowNode* out = face.nodes.data() + face.start[p];
+            for (int64_t i = d.start[p]; i < d.start[p + 1]; ++i) {
+                if (i == d.start[p] || d.depth[i] != d.depth[i - 1]) *out++ = ShadowNode{d.depth[i], d.transmittance[i], 0.f};
+                out[-1].after = d.transmittance[i];
+            }
+        }
     });
 }
 

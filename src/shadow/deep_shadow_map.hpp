@@ -17,14 +17,16 @@
 
 namespace hairusd {
 
-// One vertex of a map pixel's compressed function.
+// One vertex of a map pixel's compressed function: the value arriving at its depth from in front and
+// the value behind it (they differ at a jump, which the compression's output spells as two vertices
+// at one depth: here one vertex, so that a pixel's vertices have increasing depths).
 struct ShadowNode {
-    float depth, transmittance;
+    float depth, before, after;
 };
 
 // One view of the light: its projection, camera space -> its view space (row vectors, rigid), and
 // per pixel the vertices of the compressed function: pixel y * width + x has nodes[start[p],
-// start[p + 1]) (depth and value side by side, offsets in 32 bits: a lookup touches few cache lines).
+// start[p + 1]) (depth and values side by side, offsets in 32 bits: a lookup touches few cache lines).
 struct ShadowMapFace {
     ViewParams view;
     double to_light[16];
@@ -72,7 +74,7 @@ public:
                               const float* tz, size_t n, float* out, Receiver receiver = Receiver::Fibre) const;
 
     int64_t node_count() const;
-    int64_t bytes() const;  // the map's memory: per pixel an offset, per vertex a depth and a value
+    int64_t bytes() const;  // the map's memory: per pixel an offset, per vertex a depth and two values
 
 private:
     std::vector<ShadowMapFace> faces_;
