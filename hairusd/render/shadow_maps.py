@@ -290,7 +290,7 @@ def build_shadow_maps(lights: list[dict], casters: Casters, tessellate_options, 
     """Every light's map (lights: delegate.camera_space_lights' records), within memory_cap bytes and
     max_resolution a side."""
     t0 = time.perf_counter()
-    raster_options = raster_options or _core.RasterOptions(opaque_threshold=0.25 * DSM_EPS)
+    raster_options = raster_options or _core.RasterOptions(opaque_threshold=DSM_EPS)
     out = ShadowMaps(light_map=[-1] * len(lights))
     if casters.corners is None or not casters.hair:
         out.stats = dict(maps=0, bytes=0, time_s=time.perf_counter() - t0, memory_cap=memory_cap)
