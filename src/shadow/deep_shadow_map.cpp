@@ -77,7 +77,7 @@ float filtered(const ShadowMapFace& f, const Lookup& L) {
 
 // Points in chunks of this many go through each lookup stage together, so that the memory reads of a
 // chunk's points overlap (prefetched one stage ahead) instead of waiting one after another.
-constexpr size_t kChunk = 64;
+constexpr size_t kChunk = 256;
 
 // Stage 1: where p falls in the face and the lookup depth; false where p is outside the face's view.
 bool setup(const ShadowMapFace& f, const ShadowBias& bias, Vec3 p, Vec3 dir, Receiver receiver, Lookup& L) {
