@@ -11,9 +11,11 @@ The light views, all in camera space:
 
 - distant: orthographic along the light, fitted to the casters' bound as the light sees it;
 - sphere, disk, rect, cylinder: a perspective view from the light's position towards the bound, or a
-  cube map (six 90-degree views) when the light is inside or close to the bound;
+  cube map (six 90-degree views) when the light is inside or close to the bound; the samples of one such
+  light (render/lights.py spreads it over several) share one map from their mean position;
 - dome: ``DSM_DOME_DIRECTIONS`` orthographic views over the sphere at low resolution, averaged (the
-  dome shades as ambient light: the mean visibility over the directions, unweighted).
+  dome shades as ambient light: the mean visibility over the directions, unweighted), of a prim's
+  hairs thinned to about ``DSM_DOME_HAIRS`` at the same coverage.
 
 A map pixel is ``DSM_TEXELS_PER_WIDTH`` x the hair's median width as the light sees it at the bound's
 centre, capped at ``DSM_MAX_RESOLUTION`` a side (in a render also at ``DSM_CAMERA_FACTOR`` x the image's
@@ -37,6 +39,9 @@ DSM_CAMERA_FACTOR = 1  # in a render, a map's side is also at most this many tim
 DSM_MIN_RESOLUTION = 32
 DSM_DOME_DIRECTIONS = 4  # a few directions: the dome shades as smooth ambient light
 DSM_DOME_RESOLUTION = 128  # the dome is ambient and smooth: coarse maps, small enough to stay in the cache
+# a dome's maps draw about this many hairs of a prim (every k-th hair, wider: the same coverage, and
+# at the dome's coarse resolution every map pixel still sees many hairs)
+DSM_DOME_HAIRS = 25000
 DSM_MEMORY_CAP = 1 << 30  # bytes, all maps of a frame together
 # the lookup's depth bias: this many hair radii, plus DSM_BIAS_TEXELS map pixels x the receiver's depth
 # slope across the map (at most DSM_MAX_SLOPE), so that a fibre or the skin does not shadow itself
@@ -205,6 +210,20 @@ def median_hair_width(hair_prims) -> float:
     return float(np.median(w)) if w.size else 0.0
 
 
+def thin_batch(batch, hair, keep_every: int) -> None:
+    """Draw every ``keep_every``-th curve of the core batch at ``keep_every`` times its width (the same
+    coverage), over the scene filters' weights and width scales of ``hair`` (may be None)."""
+    n = batch.curves
+    weight = np.ones(n, np.float32) if getattr(hair, "curve_weight", None) is None else \
+        np.asarray(hair.curve_weight, np.float32).copy()
+    scale = np.ones(n, np.float32) if getattr(hair, "curve_width_scale", None) is None else \
+        np.asarray(hair.curve_width_scale, np.float32).copy()
+    keep = np.arange(n) % keep_every == 0
+    weight[~keep] = 0.0
+    scale *= np.float32(keep_every)
+    batch.set_curve_weights(np.ascontiguousarray(weight), np.ascontiguousarray(scale))
+
+
 def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_options, raster_options) -> tuple:
     """One light's DeepShadowMap from its faces: (map, stats)."""
     dsm = _core.DeepShadowMap(DSM_EPS, bias_constant=DSM_BIAS_RADII * 0.5 * casters.median_width,
@@ -223,6 +242,8 @@ def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_opt
         ribbons = _core.Ribbons()
         for hair, to_camera, make_batch, min_width in casters.hair:
             batch = make_batch(np.ascontiguousarray(face.to_light))
+            if average and batch.curves >= 2 * DSM_DOME_HAIRS:
+                thin_batch(batch, hair, batch.curves // DSM_DOME_HAIRS)
             options = _core.TessellateOptions(tolerance_px=tessellate_options.tolerance_px,
                                               max_piece_px=tessellate_options.max_piece_px, min_width_px=min_width,
                                               adaptive=tessellate_options.adaptive,
@@ -239,12 +260,37 @@ def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_opt
     return dsm, st
 
 
+def map_lights(lights: list[dict]) -> tuple[list[dict], list[int]]:
+    """The lights that get a map, and which of them each light takes: the samples of one area light (the
+    sphere, rect, disk and cylinder samples of one ``group``) share one map from their mean position
+    (a map's cost is its view of all the hair; the filter softens the shadow), every other light has its own."""
+    mapped: list[dict] = []
+    map_of: list[int] = []
+    by_group: dict[int, int] = {}
+    members: dict[int, list[dict]] = {}
+    for light in lights:
+        group = light.get("group")
+        if light["kind"] in (_DISTANT, _DOME) or group is None:
+            map_of.append(len(mapped))
+            mapped.append(light)
+            continue
+        if group not in by_group:
+            by_group[group] = len(mapped)
+            mapped.append(dict(light))
+            members[group] = []
+        members[group].append(light)
+        map_of.append(by_group[group])
+    for group, samples in members.items():
+        mapped[by_group[group]]["position"] = [float(v) for v in np.mean([m["position"] for m in samples], axis=0)]
+    return mapped, map_of
+
+
 def build_shadow_maps(lights: list[dict], casters: Casters, tessellate_options, raster_options=None,
                       memory_cap: int = DSM_MEMORY_CAP, max_resolution: int = DSM_MAX_RESOLUTION) -> ShadowMaps:
     """Every light's map (lights: delegate.camera_space_lights' records), within memory_cap bytes and
     max_resolution a side."""
     t0 = time.perf_counter()
-    raster_options = raster_options or _core.RasterOptions(opaque_threshold=0.25 * DSM_EPS)
+    raster_options = raster_options or _core.RasterOptions(opaque_threshold=DSM_EPS)
     out = ShadowMaps(light_map=[-1] * len(lights))
     if casters.corners is None or not casters.hair:
         out.stats = dict(maps=0, bytes=0, time_s=time.perf_counter() - t0, memory_cap=memory_cap)
@@ -252,10 +298,11 @@ def build_shadow_maps(lights: list[dict], casters: Casters, tessellate_options, 
     extent = float(np.linalg.norm(casters.corners.max(axis=0) - casters.corners.min(axis=0)))
     width = casters.median_width if casters.median_width > 0 else extent / max_resolution
     texel = DSM_TEXELS_PER_WIDTH * width
-    caps = [max(DSM_MIN_RESOLUTION, min(int(max_resolution), DSM_MAX_RESOLUTION))] * len(lights)
-    built: list = [None] * len(lights)
+    mapped, map_of = map_lights(lights)
+    caps = [max(DSM_MIN_RESOLUTION, min(int(max_resolution), DSM_MAX_RESOLUTION))] * len(mapped)
+    built: list = [None] * len(mapped)
     while True:
-        for i, light in enumerate(lights):
+        for i, light in enumerate(mapped):
             if built[i] is None:
                 faces, average = light_faces(light, casters.corners, texel, caps[i])
                 built[i] = build_map(faces, average, casters, tessellate_options, raster_options)
@@ -268,9 +315,10 @@ def build_shadow_maps(lights: list[dict], casters: Casters, tessellate_options, 
         caps[big] = max(DSM_MIN_RESOLUTION, caps[big] // 2)
         built[big] = None
     for i, (dsm, st) in enumerate(built):
-        out.light_map[i] = len(out.maps)
         out.maps.append(dsm)
-        st["light"] = lights[i].get("path")
+        st["light"] = mapped[i].get("path")
+        st["samples"] = map_of.count(i)
+    out.light_map = list(map_of)
     out.stats = dict(maps=len(out.maps), bytes=int(sum(m.bytes for m in out.maps)), memory_cap=memory_cap,
                      eps=DSM_EPS, time_s=time.perf_counter() - t0, per_light=[st for _, st in built])
     return out

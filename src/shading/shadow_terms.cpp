@@ -58,8 +58,7 @@ void unshadowed(size_t n, float* att, float* tau) {
 // the bias), and its optical depth.
 void map_attenuation(const DeepShadowMap& map, const ShadowInputs& in, size_t n, float* __restrict att,
                      float* __restrict tau) {
-    for (size_t i = 0; i < n; ++i)
-        att[i] = map.light_fraction({in.px[i], in.py[i], in.pz[i]}, {in.tx[i], in.ty[i], in.tz[i]}, Receiver::Fibre);
+    map.light_fraction_batch(in.px, in.py, in.pz, in.tx, in.ty, in.tz, n, att, Receiver::Fibre);
     if (tau)
         for (size_t i = 0; i < n; ++i) tau[i] = -std::log(std::max(att[i], 1e-30f));
 }

@@ -17,14 +17,16 @@
 
 namespace hairusd {
 
-// One vertex of a map pixel's compressed function.
+// One vertex of a map pixel's compressed function: the value arriving at its depth from in front and
+// the value behind it (they differ at a jump, which the compression's output spells as two vertices
+// at one depth: here one vertex, so that a pixel's vertices have increasing depths).
 struct ShadowNode {
-    float depth, transmittance;
+    float depth, before, after;
 };
 
 // One view of the light: its projection, camera space -> its view space (row vectors, rigid), and
 // per pixel the vertices of the compressed function: pixel y * width + x has nodes[start[p],
-// start[p + 1]) (depth and value side by side, offsets in 32 bits: a lookup touches few cache lines).
+// start[p + 1]) (depth and values side by side, offsets in 32 bits: a lookup touches few cache lines).
 struct ShadowMapFace {
     ViewParams view;
     double to_light[16];
@@ -65,13 +67,16 @@ public:
     // Per point of (n, 3) arrays, on the workers; directions may be null (Receiver::Point).
     void light_fractions(const float* points, const float* directions, size_t n, Receiver receiver,
                          float* out) const;
+    // Per point of a batch's coordinate arrays (p: points, t: directions, null for Receiver::Point), on
+    // the calling thread, as light_fraction gives them: the points go through the lookup in chunks, so
+    // that the map reads of a chunk overlap (the vertex shading's lookups fall at random map pixels).
+    void light_fraction_batch(const float* px, const float* py, const float* pz, const float* tx, const float* ty,
+                              const float* tz, size_t n, float* out, Receiver receiver = Receiver::Fibre) const;
 
     int64_t node_count() const;
-    int64_t bytes() const;  // the map's memory: per pixel an offset, per vertex a depth and a value
+    int64_t bytes() const;  // the map's memory: per pixel an offset, per vertex a depth and two values
 
 private:
-    // the face's lookup; false where p is outside the face's view
-    bool face_fraction(const ShadowMapFace& f, Vec3 p, Vec3 direction, Receiver receiver, float& out) const;
     std::vector<ShadowMapFace> faces_;
 };
 
