@@ -16,7 +16,7 @@ per group). The quantities follow UsdLux (OpenUSD's usdLux schema and its refere
   emitting along the light's -Z with the cosine at the emitter;
 - cylinder: AREA_SAMPLES points along its X axis, projected area 2 r l sin(angle to the axis) (the
   lateral surface; the caps are not counted);
-- an area light small from what it lights (its samples' spread under POINT_LIKE_ANGLE seen from the nearest
+- an area light small from what it lights (its samples' spread under POINT_LIKE_ANGLE, 0.1 rad, seen from the nearest
   point of the hair and meshes' world box) is one sample at its centre with all of its power;
 - shaping (ShapingAPI, sphere/rect/disk): the cone where its angle is authored, softened by
   cone:softness, and rect/disk focus as |cos|^focus (the core's light_at; see ``shaping``);
@@ -50,9 +50,10 @@ LIGHT_CODES = {"distant": 0, "sphere": 1, "rect": 2, "disk": 3, "dome": 4, "cyli
 DISTANT, SPHERE, RECT, DISK, DOME, CYLINDER = range(6)
 AREA_SAMPLES = 8  # per sphere / rect / disk / cylinder light
 # an area light whose extent seen from the nearest point of what it lights subtends less than this (radians,
-# half-angle) is one sample at its centre with all of its power: far below the fibre lobes' widths (several
-# degrees at the least rough fibre) and the shadow maps' texels, so that the samples would add nothing
-POINT_LIKE_ANGLE = 0.05
+# half-angle) is one sample at its centre with all of its power: a third of the R lobe's longitudinal spread
+# at the default roughness (0.29 rad), and a sphere's irradiance outside it is the point's exactly, so that
+# the samples would change a highlight's shape little and cost a light evaluation each
+POINT_LIKE_ANGLE = 0.1
 DOME_SAMPLES = 16  # shadowed directions of a textured dome (a power of two: median cut halves regions)
 DOME_MAP_WIDTH = 256  # a dome texture is box-filtered down to at most this many columns before the cut
 SPHERE_SHELL = 0.5  # a sphere light's samples lie on a shell of this fraction of its radius
