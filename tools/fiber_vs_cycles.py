@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import subprocess
 import sys
@@ -131,26 +130,9 @@ def blender_main(job_path: str, out_path: str) -> int:
     sun.matrix_world = Matrix([list(lx), list(ly), list(lz)]).transposed().to_4x4()
     scene.collection.objects.link(sun)
 
-    mat = bpy.data.materials.new("hair")
-    mat.use_nodes = True
-    nodes = mat.node_tree.nodes
-    nodes.clear()
-    hair = nodes.new("ShaderNodeBsdfHairPrincipled")
-    hair.model = "CHIANG"
-    hair.parametrization = "MELANIN"
-    p = job["params"]
-    hair.inputs["Melanin"].default_value = p["melanin"]
-    hair.inputs["Melanin Redness"].default_value = p["melanin_redness"]
-    hair.inputs["Tint"].default_value = (1.0, 1.0, 1.0, 1.0)
-    hair.inputs["Roughness"].default_value = p["roughness"]
-    hair.inputs["Radial Roughness"].default_value = p["radial_roughness"]
-    hair.inputs["Coat"].default_value = 0.0
-    hair.inputs["IOR"].default_value = p["eta"]
-    hair.inputs["Offset"].default_value = math.radians(p["alpha"])
-    hair.inputs["Random Color"].default_value = 0.0
-    hair.inputs["Random Roughness"].default_value = 0.0
-    out = nodes.new("ShaderNodeOutputMaterial")
-    mat.node_tree.links.new(hair.outputs[0], out.inputs["Surface"])
+    from cycles_hair import principled_hair_material  # tools/, this script's folder
+
+    mat = principled_hair_material(bpy, job["params"])
 
     for k, (t, c) in enumerate(zip(tangents, centres)):
         curves = bpy.data.hair_curves.new(f"fibre{k}")
