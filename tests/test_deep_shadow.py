@@ -329,3 +329,17 @@ def test_a_domes_thinned_hairs_cast_the_same_ambient_shadow(monkeypatch):
     assert a.std() > 0.05  # the slab shadows: the points are not all lit alike
     # the mean to within 0.01; per point within the noise of drawing 400 of 2000 hairs
     assert abs(a.mean() - b.mean()) < 0.01 and np.abs(a - b).mean() < 0.06, (a.mean(), b.mean(), np.abs(a - b).mean())
+
+
+def test_a_faces_direction_points_towards_its_light():
+    """face_direction (the fibre model's dome term weights the dome's faces by it along each fibre's
+    specular cone): a distant light's face points at the light; a dome's faces are its directions."""
+    rng = np.random.default_rng(8)
+    hairs = straight_hairs(rng.uniform(-0.5, 0.5, 50), rng.uniform(0.0, 0.5, 50), 0.01)
+    towards = np.array([0.2, -0.4, 1.0]) / np.linalg.norm([0.2, -0.4, 1.0])
+    dsm = maps_for([hairs], [distant(towards)]).maps[0]
+    np.testing.assert_allclose(dsm.face_direction(0), towards, atol=1e-5)
+    dome = maps_for([hairs], [dict(kind=4, direction=[0, 0, 1], position=[0, 0, 0], radiance=[1.0] * 3,
+                                   area=1.0)]).maps[0]
+    dirs = np.array([dome.face_direction(f) for f in range(dome.face_count)])
+    np.testing.assert_allclose(dirs, sm.fibonacci_directions(dome.face_count), atol=1e-5)

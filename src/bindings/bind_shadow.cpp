@@ -1,10 +1,12 @@
 // Bindings for the deep shadow maps (src/shadow) and the mesh shading that reads them
 // (shading/mesh_shading.hpp): the map class (faces rendered from light-view ribbons, batch lookup),
 // the compression on its own for its tests, and the per-triangle and per-pixel mesh shading.
+#include <nanobind/stl/array.h>
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <optional>
@@ -184,6 +186,11 @@ void bind_shadow(nb::module_& m) {
              "Face index's (start (pixels + 1,), depth, before, after): each pixel's compressed vertices, the "
              "value arriving at each vertex's depth and the value behind it (they differ at a jump).")
         .def_prop_ro("face_count", [](const DeepShadowMap& d) { return d.faces().size(); })
+        .def("face_direction", [](const DeepShadowMap& d, size_t f) {
+            require(f < d.faces().size(), "DeepShadowMap.face_direction: no face " + std::to_string(f));
+            const Vec3 v = d.face_direction(f);
+            return std::array<float, 3>{v.x, v.y, v.z};
+        }, nb::arg("face"), "Face f's unit direction towards the light, camera space.")
         .def_prop_ro("node_count", &DeepShadowMap::node_count, "compressed vertices over all faces")
         .def_prop_ro("bytes", &DeepShadowMap::bytes, "the map's memory in bytes")
         .def_prop_ro("eps", [](const DeepShadowMap& d) { return d.eps; });

@@ -174,19 +174,19 @@ void FiberBatch::shade_light(const VertexBatch::Context& ctx, const std::vector<
     }
 }
 
-void FiberBatch::cone_visibility(const VertexBatch::Context& ctx) {
+void FiberBatch::cone_visibility(const VertexBatch::Context& ctx, const LightParams& dome) {
     const ShadowInputs sh{field(PX), field(PY), field(PZ), field(NX), field(NY), field(NZ), field(DEPTH),
                           field(OPTICAL), field(DENSITY), field(TX), field(TY), field(TZ)};
     const float* t[3] = {field(TX), field(TY), field(TZ)};
     const float* e[3] = {scratch(EX), scratch(EY), scratch(EZ)};
-    cone_attenuation(ctx.shadow, sh, t, e, n_, scratch(ATT), scratch(V));
+    cone_attenuation(ctx.shadow, dome, sh, t, e, n_, scratch(ATT), scratch(V));
 }
 
 void FiberBatch::shade_dome(const VertexBatch::Context& ctx, const LightParams& Lp) {
     const ShadowInputs sh{field(PX), field(PY), field(PZ), field(NX), field(NY), field(NZ), field(DEPTH),
                           field(OPTICAL), field(DENSITY), field(TX), field(TY), field(TZ)};
     dome_attenuation(ctx.shadow, Lp, sh, n_, scratch(ATT));
-    cone_visibility(ctx);
+    cone_visibility(ctx, Lp);
     const float* __restrict vis = scratch(V);
     const float* alb[3] = {scratch(AR), scratch(AG), scratch(AB)};
     const float* mass[3] = {scratch(MR), scratch(MG), scratch(MB)};

@@ -104,7 +104,7 @@ private:
     void light_directions(const LightParams& Lp);
     void shade_light(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp);
     void shade_dome(const VertexBatch::Context& ctx, const LightParams& Lp);
-    void cone_visibility(const VertexBatch::Context& ctx);
+    void cone_visibility(const VertexBatch::Context& ctx, const LightParams& dome);
 
     std::vector<float> in_;
     struct Model {

@@ -63,6 +63,48 @@ void map_attenuation(const DeepShadowMap& map, const ShadowInputs& in, size_t n,
         for (size_t i = 0; i < n; ++i) tau[i] = -std::log(std::max(att[i], 1e-30f));
 }
 
+// The specular cone theta_i = -theta_o around unit tangent T for unit eye direction E: its four
+// directions at phi = 0, pi / 2, pi, 3 pi / 2 (the cone: -(E.T) T + cos theta_o (cos phi u + sin phi w)).
+void cone_directions(Vec3 T, Vec3 E, Vec3 out[4]) {
+    const float so = clamp_unit(dot(E, T));
+    const Vec3 En = E - T * so;
+    const float co = length(En);
+    const Vec3 u = normalize_or(En, normalize_or(cross(T, Vec3{0.f, 0.f, 1.f}), Vec3{1.f, 0.f, 0.f}));
+    const Vec3 w = cross(T, u), along = T * -so;
+    for (int k = 0; k < 4; ++k) {
+        const float cu = k == 0 ? 1.f : k == 2 ? -1.f : 0.f, cw = k == 1 ? 1.f : k == 3 ? -1.f : 0.f;
+        out[k] = along + (u * cu + w * cw) * co;
+    }
+}
+
+// The dome's visibility on each vertex's specular cone from its map's faces: per cone direction, the
+// faces' light fractions weighted by max(0, cos)^2 to the face's direction (the faces' mean where no
+// face is within 90 degrees), averaged over the four directions.
+void map_cone_attenuation(const DeepShadowMap& map, const ShadowInputs& in, const float* const t[3],
+                          const float* const e[3], size_t n, float* __restrict vis) {
+    const size_t F = std::min<size_t>(map.faces().size(), 16);
+    Vec3 dirs[16];
+    for (size_t f = 0; f < F; ++f) dirs[f] = map.face_direction(f);
+    for (size_t i = 0; i < n; ++i) {
+        const Vec3 P{in.px[i], in.py[i], in.pz[i]}, T{t[0][i], t[1][i], t[2][i]}, E{e[0][i], e[1][i], e[2][i]};
+        float frac[16], mean = 0.f;
+        for (size_t f = 0; f < F; ++f) mean += frac[f] = map.face_light_fraction(f, P, T, Receiver::Fibre);
+        mean /= float(F);
+        Vec3 cone[4];
+        cone_directions(T, E, cone);
+        float sum = 0.f;
+        for (const Vec3& d : cone) {
+            float num = 0.f, den = 0.f;
+            for (size_t f = 0; f < F; ++f) {
+                const float c = std::max(0.f, dot(d, dirs[f]));
+                num += c * c * frac[f], den += c * c;
+            }
+            sum += den > 0.f ? num / den : mean;
+        }
+        vis[i] = 0.25f * sum;
+    }
+}
+
 }  // namespace
 
 const DeepShadowMap* ShadowContext::map_of(const LightParams& Lp) const {
@@ -120,8 +162,14 @@ void dome_attenuation(const ShadowContext& ctx, const LightParams& dome, const S
     }
 }
 
-void cone_attenuation(const ShadowContext& ctx, const ShadowInputs& in, const float* const t[3],
-                      const float* const e[3], size_t n, const float* dome_att, float* __restrict vis) {
+void cone_attenuation(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in,
+                      const float* const t[3], const float* const e[3], size_t n, const float* dome_att,
+                      float* __restrict vis) {
+    const DeepShadowMap* map = dome.shadow ? ctx.map_of(dome) : nullptr;
+    if (map && !map->faces().empty()) {
+        map_cone_attenuation(*map, in, t, e, n, vis);
+        return;
+    }
     if (!ctx.baked || ctx.volume) {
         std::copy_n(dome_att, n, vis);
         return;

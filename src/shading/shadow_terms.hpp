@@ -56,7 +56,9 @@ void dome_attenuation(const ShadowContext& ctx, const LightParams& dome, const S
 // direction e (rows of stride 1): the sphere model's transmittance averaged over four directions on the
 // cone, into vis; where the model is not the sphere model (the reference volume, none), the dome's
 // occlusion dome_att (dome_attenuation's) instead. For the fibre model's dome term.
-void cone_attenuation(const ShadowContext& ctx, const ShadowInputs& in, const float* const t[3],
-                      const float* const e[3], size_t n, const float* dome_att, float* vis);
+// With the dome's deep shadow map (its directions' faces), each cone direction's visibility is its faces'
+// light fractions weighted by the squared cosine between the direction and each face's.
+void cone_attenuation(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in,
+                      const float* const t[3], const float* const e[3], size_t n, const float* dome_att, float* vis);
 
 }  // namespace hairusd
