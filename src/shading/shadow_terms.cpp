@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "common/fastmath.hpp"
 #include "shading/kajiya_kay.hpp"
@@ -79,17 +80,23 @@ void cone_directions(Vec3 T, Vec3 E, Vec3 out[4]) {
 
 // The dome's visibility on each vertex's specular cone from its map's faces: per cone direction, the
 // faces' light fractions weighted by max(0, cos)^2 to the face's direction (the faces' mean where no
-// face is within 90 degrees), averaged over the four directions.
+// face is within 90 degrees), averaged over the four directions. The faces' values come from the
+// map's chunked lookup, kMaxConeFaces at most (more: the mean).
+constexpr size_t kMaxConeFaces = 16;
+
 void map_cone_attenuation(const DeepShadowMap& map, const ShadowInputs& in, const float* const t[3],
                           const float* const e[3], size_t n, float* __restrict vis) {
-    const size_t F = std::min<size_t>(map.faces().size(), 16);
-    Vec3 dirs[16];
+    const size_t F = map.faces().size();
+    if (F > kMaxConeFaces || map.combine != DeepShadowMap::Combine::Average) {
+        map.light_fraction_batch(in.px, in.py, in.pz, t[0], t[1], t[2], n, vis);
+        return;
+    }
+    std::vector<float> per_face(F * n), mean(n);
+    map.face_fractions_batch(in.px, in.py, in.pz, t[0], t[1], t[2], n, mean.data(), per_face.data());
+    Vec3 dirs[kMaxConeFaces];
     for (size_t f = 0; f < F; ++f) dirs[f] = map.face_direction(f);
     for (size_t i = 0; i < n; ++i) {
-        const Vec3 P{in.px[i], in.py[i], in.pz[i]}, T{t[0][i], t[1][i], t[2][i]}, E{e[0][i], e[1][i], e[2][i]};
-        float frac[16], mean = 0.f;
-        for (size_t f = 0; f < F; ++f) mean += frac[f] = map.face_light_fraction(f, P, T, Receiver::Fibre);
-        mean /= float(F);
+        const Vec3 T{t[0][i], t[1][i], t[2][i]}, E{e[0][i], e[1][i], e[2][i]};
         Vec3 cone[4];
         cone_directions(T, E, cone);
         float sum = 0.f;
@@ -97,9 +104,9 @@ void map_cone_attenuation(const DeepShadowMap& map, const ShadowInputs& in, cons
             float num = 0.f, den = 0.f;
             for (size_t f = 0; f < F; ++f) {
                 const float c = std::max(0.f, dot(d, dirs[f]));
-                num += c * c * frac[f], den += c * c;
+                num += c * c * per_face[f * n + i], den += c * c;
             }
-            sum += den > 0.f ? num / den : mean;
+            sum += den > 0.f ? num / den : mean[i];
         }
         vis[i] = 0.25f * sum;
     }

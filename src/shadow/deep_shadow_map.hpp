@@ -73,6 +73,10 @@ public:
     void light_fraction_batch(const float* px, const float* py, const float* pz, const float* tx, const float* ty,
                               const float* tz, size_t n, float* out, Receiver receiver = Receiver::Fibre) const;
 
+    // An Average map (a dome's directions), fibre receivers: the mean into mean[0, n) and each face's own
+    // value into per_face[f * n + i] (F x n), chunked as light_fraction_batch. Other maps: the mean only.
+    void face_fractions_batch(const float* px, const float* py, const float* pz, const float* tx, const float* ty,
+                              const float* tz, size_t n, float* mean, float* per_face) const;
     // Face f's direction towards the light, camera space (unit: its view's +Z).
     Vec3 face_direction(size_t f) const;
     // The light fraction through face f alone (1 where p is outside it), as light_fraction takes it.
