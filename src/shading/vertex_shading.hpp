@@ -1,7 +1,7 @@
 // Shading of ribbon vertices in batches: Kajiya-Kay diffuse and specular for every light (the
 // seed's model, `--shading kajiya-kay`), attenuated by the shadow terms (shading/shadow_terms.hpp:
-// the sphere self-shadow model, or for --reference a shadow volume of the actual strands); the dome
-// light is ambient, occluded by the baked depth.
+// the sphere self-shadow model, the deep shadow maps, or for --reference a shadow volume of the actual
+// strands); the dome light is ambient, occluded as the shadow terms say.
 //
 // The tessellator's strips (tessellate/strips.cpp) evaluate each vertex's position, tangent, colour
 // and self-shadow normal/depth, and its shading step (tessellate/shade_step.hpp) pushes them here; a

@@ -3,7 +3,7 @@
 // map pixel, the compressed transmittance function (shadow/compress.hpp) that the raster's
 // transmittance resolve produced (raster/resolve_transmittance.hpp). Built by
 // hairusd/render/shadow_maps.py (light views, tessellation facing the light, raster); looked up by the
-// vertex shading (shading/vertex_shading.cpp) and the mesh shading (shading/mesh_shading.cpp) at
+// hair's shadow terms (shading/shadow_terms.cpp) and the mesh shading (shading/mesh_shading.cpp) at
 // camera-space points: percentage-closer filtering over the function (bilinear over the 2 x 2 map
 // pixels around the point, each evaluated at the point's depth minus a bias).
 #pragma once
