@@ -360,3 +360,31 @@ def test_fiber_attributes_are_hairtype_schema_attributes_without_fallbacks():
         assert hasattr(FIBER_DEFAULTS, field)
     tokens = definition.GetPropertyMetadata(FIBER_ATTRIBUTES["absorption"], "allowedTokens")
     assert sorted(tokens) == sorted(FIBER_ABSORPTION)
+
+
+def test_an_exact_bake_is_read_as_given_under_the_dome():
+    """exact_self_shadow (the reference's encoding of exact light fractions as a bake): the fibre model's
+    dome term takes the encoded fraction v = exp(-optical x depth) as the sky's visibility, so it is affine
+    in v, A (v + (1 - v) c); read as a sphere model it takes the visibility along the specular cone, which is
+    not."""
+    from helpers import hair_batch
+
+    pts = np.array([[-30, 0, -10], [30, 0, -10]], np.float32)
+    model = _core.FiberModel(_core.FiberParams(melanin=0.5))
+    normal = np.tile(np.float32([0.0, 0.6, 0.8]), (2, 1))
+    light = _core.Light(kind=4, direction=(0.0, 0.0, 1.0), position=(0.0, 0.0, 0.0), radiance=(1.0, 1.0, 1.0),
+                        area=1.0)
+    optical, depths = 3.0, (0.1, 0.4, 0.9)
+
+    def shade(depth, exact):
+        batch = hair_batch(pts, [2], 0, widths=np.float32([6.0]))
+        batch.set_fiber([model], [False])
+        batch.set_self_shadow(normal, np.full(2, depth, np.float32), optical)
+        batch.exact_self_shadow = exact
+        return _strip_rgb(batch, light)[0]
+
+    v = np.exp(-optical * np.array(depths))
+    for exact, affine in ((True, True), (False, False)):
+        o = [shade(d, exact) for d in depths]
+        slope_a, slope_b = (o[1] - o[0]) / (v[1] - v[0]), (o[2] - o[1]) / (v[2] - v[1])
+        assert np.allclose(slope_a, slope_b, rtol=1e-3) == affine, (exact, slope_a, slope_b)

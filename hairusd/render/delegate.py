@@ -58,6 +58,9 @@ class RenderOptions:
     motion_max_copies: int = 16
     motion_step_px: float = 1.0
     motion_budget: float = 2.0
+    # the bake's normal and depth carry exact light fractions (the reference's encoding,
+    # render/reference.py): the shading reads them as given (no dome visibility along the specular cone)
+    exact_self_shadow: bool = False
     # the hair shading model: "fiber" (Chiang et al. 2016 with dual scattering, shading/fiber_shading.hpp)
     # or "kajiya-kay" (the seed's)
     shading: str = "fiber"
@@ -455,6 +458,7 @@ class HairRenderDelegate:
         if method == "bake":
             batch.set_self_shadow(hair.self_shadow_normal, hair.self_shadow_depth,
                                   float(hair.self_shadow_scale or SELF_SHADOW_SCALE))
+            batch.exact_self_shadow = bool(opt.exact_self_shadow)
         elif method == "skin":
             skin = skin_self_shadow(hair, self.skin)
             batch.set_self_shadow(skin.normal, skin.depth, skin.scale)

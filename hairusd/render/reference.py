@@ -175,7 +175,7 @@ def render_reference(scene, view: View, options: RenderOptions | None = None, sp
 
     options = reference_options(options)
     pieces = max(1, int(options.fixed_subdivisions))
-    options = dataclasses.replace(options, fixed_subdivisions=1, self_shadow="bake")
+    options = dataclasses.replace(options, fixed_subdivisions=1, self_shadow="bake", exact_self_shadow=True)
     t0 = time.perf_counter()
     oracle = oracle_for(scene)
     prims = scene.hair_prims()

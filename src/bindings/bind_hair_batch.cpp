@@ -322,6 +322,9 @@ void bind_hair_batch(nb::module_& m) {
         .def("set_fiber", &HairBatch::set_fiber, nb::arg("models"), nb::arg("from_color"),
              "Shade with the fibre model: one FiberModel per hairtype row (or one for every curve) and per row\n"
              "whether the vertex colour gives the absorption (Chiang's inversion); [] and []: Kajiya-Kay.")
+        .def_prop_rw("exact_self_shadow", [](const HairBatch& b) { return b.raw().exact_self_shadow; },
+                     [](HairBatch& b, bool v) { b.raw().exact_self_shadow = v; },
+                     "The self-shadow normal and depth carry exact light fractions (the reference's encoding).")
         .def_prop_rw("width_scale", [](const HairBatch& b) { return b.raw().width_scale; },
                      [](HairBatch& b, float v) { b.raw().width_scale = v; }, "The prim's width multiplier.")
         .def_prop_rw("fallback_width", [](const HairBatch& b) { return b.raw().fallback_width; },

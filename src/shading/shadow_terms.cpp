@@ -177,7 +177,7 @@ void cone_attenuation(const ShadowContext& ctx, const LightParams& dome, const S
         map_cone_attenuation(*map, in, t, e, n, vis);
         return;
     }
-    if (!ctx.baked || ctx.volume) {
+    if (!ctx.baked || ctx.volume || ctx.exact) {
         std::copy_n(dome_att, n, vis);
         return;
     }

@@ -22,6 +22,7 @@ class DeepShadowMap;
 // How a call's vertices are shadowed, shared by its workers.
 struct ShadowContext {
     bool baked = false;                    // the sphere model from (normal, depth)
+    bool exact = false;                    // baked with exact fractions (HairInput.exact_self_shadow)
     const ShadowVolume* volume = nullptr;  // reference: through this volume instead
     float volume_skip = 0.f;               // world units of the shading point's own strand not counted
     const std::vector<Vec3>* dome_dirs = nullptr;  // reference: the dome's occlusion directions
@@ -54,8 +55,8 @@ void dome_attenuation(const ShadowContext& ctx, const LightParams& dome, const S
 
 // The dome's visibility on the specular cone theta_i = -theta_o of each vertex's unit tangent t and eye
 // direction e (rows of stride 1): the sphere model's transmittance averaged over four directions on the
-// cone, into vis; where the model is not the sphere model (the reference volume, none), the dome's
-// occlusion dome_att (dome_attenuation's) instead. For the fibre model's dome term.
+// cone, into vis; where the model is not the sphere model (the reference volume, none, a bake of exact
+// fractions), the dome's occlusion dome_att (dome_attenuation's) instead. For the fibre model's dome term.
 // With the dome's deep shadow map (its directions' faces), each cone direction's visibility is its faces'
 // light fractions weighted by the squared cosine between the direction and each face's.
 void cone_attenuation(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in,

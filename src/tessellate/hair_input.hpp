@@ -89,6 +89,9 @@ struct HairInput {
     float fallback_width = 0.f;  // world width when none is authored (0: min_width_px applies)
     int32_t id_base = 0;         // hair ids are id_base + curve index
     HairMotion motion;           // motion blur (keys == 0: none)
+    // the bake's normal and depth carry exact light fractions towards one light (the reference's
+    // encoding, render/reference.py): the attenuation reads them as given, never along other directions
+    bool exact_self_shadow = false;
 
     bool baked() const { return ss_normal && ss_depth; }
 };

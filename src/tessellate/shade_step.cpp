@@ -23,6 +23,7 @@ ShadeSetup::ShadeSetup(const HairInput& in, const ViewParams& view, const std::v
     ctx_.lights = &lights;
     ctx_.ortho = view.ortho;
     ctx_.shadow.baked = in.baked();
+    ctx_.shadow.exact = in.exact_self_shadow;
     ctx_.shadow.volume = in.shadow_volume;
     ctx_.shadow.volume_skip = skip;
     ctx_.shadow.dome_dirs = &dome_dirs_;
