@@ -5,9 +5,11 @@ Authored on HairType prims through the ``HairLobesAPI`` schema (schemas/schema.u
 physical model's); materials set the lobe colours their shaders carry (``scene.shader_networks``: MaterialX
 tint_R / tint_TT / tint_TRT, Arnold specular_tint / transmission_tint / specular2_tint). This module reads
 them (``read_artist_controls``: the stage reader gives every HairType record its ``controls``) and defines
-what they mean for the fibre model (``lobe_terms``): what the fibre shading (src/shading, the fibre
-model's per-lobe terms S_p = M_p N_p A_p) applies. ``render.lobe_maps`` looks a lobe's colour map up at
-each hair's root uv, as the hairtype's colour maps are.
+what they mean for the fibre model (``lobe_terms``), for the fibre shading (src/shading, the fibre
+model's per-lobe terms S_p = M_p N_p A_p) to apply. Not yet applied: the renderer reads the controls
+and ``info`` reports them, but the shader renders the physical model whatever they say (issue 16).
+``render.lobe_maps`` looks a lobe's colour map up at each hair's root uv, as the hairtype's colour maps
+are.
 
 The mapping, for lobe p with colour c_p, intensity i_p, shift s_p (degrees) and width w_p:
 - S_p -> c_p i_p S_p (colour and intensity scale the lobe alone);

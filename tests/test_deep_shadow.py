@@ -169,11 +169,10 @@ def test_a_shadowed_vertex_is_never_brighter():
     to_cam[3, 2] = -3.0  # the camera above, looking down
     core_lights = [_core.Light(**{k: v for k, v in li.items()}) for li in lights]
     out = {}
-    for name, kw in (("none", {}), ("dsm", dict(shadow_maps=maps.maps, light_map=maps.light_map))):
-        ribbons = _core.Ribbons()
-        batch = hair_batch(hairs[0], hairs[1], to_camera=to_cam, widths=hairs[2])
-        _core.tessellate(ribbons, batch, view, core_lights, tess_options(), **kw)
-        out[name] = ribbons.arrays()["rgb"]
+    ribbons = _core.Ribbons()
+    _core.tessellate(ribbons, hair_batch(hairs[0], hairs[1], to_camera=to_cam, widths=hairs[2]), view, core_lights,
+                     tess_options())
+    out["none"] = ribbons.arrays()["rgb"]
     # the maps are in the hairs' space; the camera moved them by to_cam: build them there too
     cam_hairs = (hairs[0] + np.float32([0, 0, -3]), hairs[1], hairs[2])
     maps = maps_for([cam_hairs], lights)

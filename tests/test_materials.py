@@ -70,18 +70,20 @@ def rendered(name: str, diagnostics=None) -> np.ndarray:
 @pytest.mark.parametrize("name", ["arnold_standard_hair", "mtlx_chiang_melanin", "mtlx_chiang_color"])
 def test_the_fibre_shading_takes_the_materials_record(name):
     """Under the default fibre shading each row's model is built from the bound material's FiberParams."""
-    from hairusd.render.delegate import fiber_model, fiber_rows, hairtype_tables, material_color
+    from hairusd.render.delegate import fiber_model, fiber_rows, hairtype_tables
     from hairusd.scene.materials import prim_fiber_params
 
     scene = build_scene(stage(name), diagnostics=Diagnostics(echo=False))
+    checked = 0
     for hair in scene.hair_prims():
         if hair.material is None or not hair.material.is_understood:
             continue
-        tables = material_color(hair, hairtype_tables(hair))
-        models, _ = fiber_rows(hair, tables)
+        models, _ = fiber_rows(hair, hairtype_tables(hair))  # hairtype_tables applies material_color
         want = prim_fiber_params(hair, len(models))
         for model, params in zip(models, want):
             assert model is fiber_model(params)
+            checked += 1
+    assert checked >= 1
 
 
 def mean_color(rgba: np.ndarray, cols=slice(None), rows=slice(None)) -> np.ndarray:

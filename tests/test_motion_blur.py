@@ -133,7 +133,7 @@ def test_a_translating_hair_streaks_shutter_times_speed(tmp_path, shutter):
 def test_the_shutter_option_overrides_the_camera(tmp_path):
     path = _stage(tmp_path / "h.usda", shutter=(-0.25, 0.25))
     _, view = _render(path, motion_blur=False)
-    blurred, _ = _render(path, shutter=(0.0, 1.0, 0.0))
+    blurred, _ = _render(path, shutter=(0.0, 1.0))
     assert abs(len(_columns(blurred.rgba)) - SPEED * _px_per_unit(view)) <= 2.5
 
 
@@ -260,7 +260,9 @@ def test_deep_shadow_maps_see_the_hair_over_the_same_shutter(tmp_path):
     def map_segments(result):
         return [entry["segments"] for entry in result.stats["shadow_maps"]["per_light"]]
 
-    assert all(b > s for b, s in zip(map_segments(blurred), map_segments(sharp)))
+    sharp_segments, blurred_segments = map_segments(sharp), map_segments(blurred)
+    assert len(sharp_segments) == len(blurred_segments) >= 1  # the default key light's map at least
+    assert all(b > s for b, s in zip(blurred_segments, sharp_segments))
     still = _stage(tmp_path / "s.usda", motion="none", shutter=(-0.25, 0.25))
     a, _ = _render(still, self_shadow="dsm")
     b, _ = _render(still, motion_blur=False, self_shadow="dsm")

@@ -16,8 +16,8 @@ and rendered by ``hairusd render`` (each ``--shading`` asked for, ``--self-shado
 (every fibre a round tube of its drawn width: the curves evaluated densely by hairusd's own evaluator
 at 8 samples per segment, Catmull-Rom through them as Blender draws hair curves; a box filter of one pixel, as hairusd's coverage; the film
 transparent; ``--bounces`` glossy and transmission bounces so that light through many fibres is there).
-The key light's irradiance is what hairusd makes of the authored DistantLight (render/delegate.py's
-light records), so that this compares shading, not light units.
+The key light's irradiance is what hairusd makes of the authored DistantLight (render/lights.py's
+light samples), so that this compares shading, not light units.
 
 Prints, per case and shading, the mean FLIP (NVIDIA's flip-evaluator, LDR, the images over black in
 sRGB, as the bench's metrics.flip) and the image's light (sum of luminance) and alpha over Cycles';
@@ -173,17 +173,15 @@ def bpy_python() -> str:
 def color_for(params: dict) -> np.ndarray:
     """The colour whose Chiang inversion is the melanin's sigma_a: c = exp(-sqrt(sigma_a) x f(b_n))."""
     from hairusd import _core
+    from hairusd.scene.shader_networks import color_of_sigma
 
     sigma = np.asarray(_core.fiber_sigma_a_from_melanin(params["melanin"], params["melanin_redness"]), float)
-    b = params["radial_roughness"]
-    f = 5.969 - 0.215 * b + 2.532 * b ** 2 - 10.73 * b ** 3 + 5.574 * b ** 4 + 0.245 * b ** 5
-    return np.exp(-np.sqrt(sigma) * f)
+    return color_of_sigma(sigma, params["radial_roughness"])
 
 
 def fiber_defaults() -> dict:
-    from hairusd import _core
+    from hairusd.defaults import FIBER_DEFAULTS as d
 
-    d = _core.FiberParams()
     return dict(roughness=float(d.roughness), radial_roughness=float(d.radial_roughness), alpha=float(d.alpha),
                 eta=float(d.eta))
 

@@ -414,6 +414,7 @@ class HairRenderDelegate:
         self.ribbons = _core.Ribbons()
         self.mesh_layer = None  # _core.MeshLayer once sync_meshes has drawn any triangle
         self.lights: list[dict] = []
+        self.core_lights: list[_core.Light] = []  # the same samples as the core's records (sync_lights)
         self.skin: list[MeshPrim] = []  # the meshes, for the skin-normal self-shadow method
         self.stats = {"hairs_total": 0, "hairs_rendered": 0, "hairs_occluded": 0, "hairs_occluded_early": 0, "segments": 0, "samples": 0,
                       "self_shadow": {"bake": 0, "skin": 0, "dsm": 0, "none": 0}}  # prims by the method they got
@@ -437,6 +438,7 @@ class HairRenderDelegate:
                                 area=1.0, group=1, shadow=True, path="(default fill)")]
             if diagnostics is not None:
                 diagnostics.warn("the stage has no lights: using a default key light and fill")
+        self.core_lights = core_lights(self.lights)
 
     def sync_hair(self, hair: HairPrim, id_base: int, tables=None) -> None:
         """Tessellate and shade one prim into the ribbons. ``tables``: its hairtype_tables, or a future
@@ -472,7 +474,7 @@ class HairRenderDelegate:
         if set_batch_motion(batch, hair, self.view.world_to_camera, opt):  # motion blur
             self.stats["hairs_moving"] = self.stats.get("hairs_moving", 0) + hair.curve_count
         maps = self.shadow_maps if method == "dsm" else None
-        st = _core.tessellate(self.ribbons, batch, self.view.core_params(), core_lights(self.lights), options,
+        st = _core.tessellate(self.ribbons, batch, self.view.core_params(), self.core_lights, options,
                               shadow_volume=self.shadow_volume, occluder=occluder,
                               shadow_maps=maps.maps if maps else [], light_map=maps.light_map if maps else [])
         self._note_thin(hair, to_camera, width_scale)
@@ -526,7 +528,7 @@ class HairRenderDelegate:
         if self._mesh_tris and self.mesh_layer is not None:
             proj, cam, base = self._mesh_tris
             _core.shade_mesh_pixels(self.mesh_layer, proj, cam, base, self.view.core_params(),
-                                    core_lights(self.lights), self.shadow_maps.maps, self.shadow_maps.light_map)
+                                    self.core_lights, self.shadow_maps.maps, self.shadow_maps.light_map)
         self.times["shadow_maps"] = time.perf_counter() - t0
 
     def _note_thin(self, hair: HairPrim, to_camera: np.ndarray, width_scale: float) -> None:
@@ -573,7 +575,7 @@ class HairRenderDelegate:
             proj = np.ascontiguousarray(np.concatenate(tris))
             cam = np.ascontiguousarray(np.concatenate(cams))
             base = np.ascontiguousarray(np.concatenate(bases))
-            cols = _core.shade_mesh_triangles(cam, base, core_lights(self.lights))
+            cols = _core.shade_mesh_triangles(cam, base, self.core_lights)
             self.mesh_layer = _core.MeshLayer(proj, cols, self.view.width, self.view.height)
             self._mesh_tris = (proj, cam, base)
         self.times["meshes"] += time.perf_counter() - t0

@@ -26,12 +26,13 @@ import numpy as np
 from pxr import Usd, UsdShade
 
 from hairusd import _core
+from hairusd.defaults import FIBER_DEFAULTS
 from hairusd.errors import InputError
 from hairusd.prims import HairPrim
 from hairusd.lobes import ArtistControls
 from hairusd.scene.shader_networks import BadNetwork, Network, NotUnderstood, as_rgb, base_id, surface
 
-FIBER = _core.FiberParams()  # the record's defaults (defined once, in the core)
+FIBER = FIBER_DEFAULTS  # the record's defaults (defined once, in the core)
 RENDER_CONTEXTS = ("mtlx", "arnold", "")  # surface outputs tried in this order ("": universal)
 ABSORPTION_NAMES = {_core.FiberAbsorption.MELANIN: "melanin", _core.FiberAbsorption.COLOR: "color",
                     _core.FiberAbsorption.SIGMA_A: "sigma_a"}

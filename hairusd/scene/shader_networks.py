@@ -417,7 +417,7 @@ def _chiang_absorption(net: Network, shader: UsdShade.Shader, m) -> np.ndarray:
     elif kind == "ND_chiang_hair_absorption_from_color":
         color = np.clip(net.value(node, "color", (1.0, 1.0, 1.0)), 0.001, 1.0)
         b = _mean(net.value(node, "azimuthal_roughness", 0.2))
-        sigma = (np.log(color) / _color_scale(b)) ** 2
+        sigma = sigma_of_color(color, b)  # the colour is at least 0.001: the clamp at 1e-4 changes nothing
         if abs(b - m.radial_roughness) < 1e-6:  # the record's own inversion gives the same absorption
             m.absorption, m.color = _core.FiberAbsorption.COLOR, _mean(color)
             m.understood.insert(0, f"absorption from colour {_describe(color)}")

@@ -179,14 +179,10 @@ void FiberBatch::cone_visibility(const VertexBatch::Context& ctx, const LightPar
                           field(OPTICAL), field(DENSITY), field(TX), field(TY), field(TZ)};
     const float* t[3] = {field(TX), field(TY), field(TZ)};
     const float* e[3] = {scratch(EX), scratch(EY), scratch(EZ)};
-    cone_attenuation(ctx.shadow, dome, sh, t, e, n_, scratch(ATT), scratch(V));
+    cone_attenuation(ctx.shadow, dome, sh, t, e, n_, scratch(V));
 }
 
 void FiberBatch::shade_dome(const VertexBatch::Context& ctx, const LightParams& Lp) {
-    const ShadowInputs sh{field(PX), field(PY), field(PZ), field(NX), field(NY), field(NZ), field(DEPTH),
-                          field(OPTICAL), field(DENSITY), field(TX), field(TY), field(TZ)};
-    if (!Lp.shadow || !ctx.shadow.map_of(Lp))  // a dome map gives the cone's visibility by itself
-        dome_attenuation(ctx.shadow, Lp, sh, n_, scratch(ATT));
     cone_visibility(ctx, Lp);
     const float* __restrict vis = scratch(V);
     const float* alb[3] = {scratch(AR), scratch(AG), scratch(AB)};

@@ -95,6 +95,28 @@ inline FiberAngles fiber_angles(Vec3 t, Vec3 l, Vec3 e) {
     return a;
 }
 
+// A table lookup's cell along one axis: the lower index and the weight of the next.
+struct Cell {
+    int at;
+    float w;
+};
+
+// The theta cell of the angle between unit-ish a and t (normalised with the tables' fallbacks): the
+// tables are tabulated in cos(theta) = sqrt(1 - (a.t)^2) over nt rows.
+Cell theta_cell(Vec3 t, Vec3 a, int nt) {
+    const Vec3 tv = normalize_or(t, Vec3{1.f, 0.f, 0.f}), av = normalize_or(a, Vec3{0.f, 0.f, 1.f});
+    const float s = clamp_unit(dot(av, tv)), f = std::sqrt(std::max(0.f, 1.f - s * s)) * float(nt - 1);
+    const int i0 = std::min(std::max(int(f), 0), nt - 2);
+    return {i0, std::min(std::max(f - float(i0), 0.f), 1.f)};
+}
+
+// The absorption cell of sigma_a x over ns columns, tabulated in exp(-sigma_a).
+Cell sigma_cell(float x, int ns) {
+    const float fsig = fast_exp(-(x > 0.f ? x : 0.f)) * float(ns - 1);
+    const int s0 = std::min(int(fsig), ns - 2);
+    return {s0, std::min(fsig - float(s0), 1.f)};
+}
+
 }  // namespace
 
 FiberModel::FiberModel(const FiberParams& params, FiberTableSize size)
@@ -315,20 +337,17 @@ void FiberModel::evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, Rg
 
 void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma) const {
     const int nt = size_.n_theta, ns = size_.n_sigma;
-    const float sigma_scale = float(ns - 1);
     const bool own = !sigma.r;
     const float* channel[3] = {sigma.r, sigma.g, sigma.b};
     for (size_t i = 0; i < n; ++i) {
-        const Vec3 tv = normalize_or(load(t, i), Vec3{1.f, 0.f, 0.f}), ev = normalize_or(load(e, i), Vec3{0.f, 0.f, 1.f});
-        const float so = clamp_unit(dot(ev, tv)), f = std::sqrt(std::max(0.f, 1.f - so * so)) * float(nt - 1);
-        const int i0 = std::min(std::max(int(f), 0), nt - 2);
-        const float u = std::min(std::max(f - float(i0), 0.f), 1.f);
+        const Cell th = theta_cell(load(t, i), load(e, i), nt);
+        const int i0 = th.at;
+        const float u = th.w;
         float rgb[3] = {0.f, 0.f, 0.f};
         for (int c = 0; c < 3 && !own; ++c) {
-            const float x = channel[c][i * sigma.stride];
-            const float fsig = fast_exp(-(x > 0.f ? x : 0.f)) * sigma_scale;
-            const int s0 = std::min(int(fsig), ns - 2);
-            const float v = std::min(fsig - float(s0), 1.f);
+            const Cell sc = sigma_cell(channel[c][i * sigma.stride], ns);
+            const int s0 = sc.at;
+            const float v = sc.w;
             for (int p = 0; p < 4; ++p) {
                 if (!((lobes >> p) & 1)) continue;
                 const float* a0 = albedo_.data() + (size_t(i0) * 4 + p) * ns;
@@ -351,14 +370,12 @@ void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, 
 void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forward, RgbRows back,
                                    SigmaRows sigma) const {
     const int nt = size_.n_theta, ns = size_.n_sigma;
-    const float sigma_scale = float(ns - 1);
     const bool own = !sigma.r;
     const float* channel[3] = {sigma.r, sigma.g, sigma.b};
     for (size_t i = 0; i < n; ++i) {
-        const Vec3 tv = normalize_or(load(t, i), Vec3{1.f, 0.f, 0.f}), dv = normalize_or(load(d, i), Vec3{0.f, 0.f, 1.f});
-        const float sd = clamp_unit(dot(dv, tv)), f = std::sqrt(std::max(0.f, 1.f - sd * sd)) * float(nt - 1);
-        const int i0 = std::min(std::max(int(f), 0), nt - 2);
-        const float u = std::min(std::max(f - float(i0), 0.f), 1.f);
+        const Cell th = theta_cell(load(t, i), load(d, i), nt);
+        const int i0 = th.at;
+        const float u = th.w;
         float out[2][3];
         for (int k = 0; k < 2; ++k) {
             if (own) {
@@ -367,10 +384,9 @@ void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forwa
                 continue;
             }
             for (int c = 0; c < 3; ++c) {
-                const float x = channel[c][i * sigma.stride];
-                const float fsig = fast_exp(-(x > 0.f ? x : 0.f)) * sigma_scale;
-                const int s0 = std::min(int(fsig), ns - 2);
-                const float v = std::min(fsig - float(s0), 1.f);
+                const Cell sc = sigma_cell(channel[c][i * sigma.stride], ns);
+                const int s0 = sc.at;
+                const float v = sc.w;
                 const float* a0 = fraction_.data() + (size_t(i0) * 2 + k) * ns;
                 const float* a1 = a0 + size_t(2) * ns;
                 out[k][c] = (1.f - u) * ((1.f - v) * a0[s0] + v * a0[s0 + 1]) + u * ((1.f - v) * a1[s0] + v * a1[s0 + 1]);

@@ -91,7 +91,9 @@ void map_cone_attenuation(const DeepShadowMap& map, const ShadowInputs& in, cons
         map.light_fraction_batch(in.px, in.py, in.pz, t[0], t[1], t[2], n, vis);
         return;
     }
-    std::vector<float> per_face(F * n), mean(n);
+    thread_local std::vector<float> per_face, mean;  // a worker's scratch, kept between its batches
+    per_face.resize(F * n);
+    mean.resize(n);
     map.face_fractions_batch(in.px, in.py, in.pz, t[0], t[1], t[2], n, mean.data(), per_face.data());
     Vec3 dirs[kMaxConeFaces];
     for (size_t f = 0; f < F; ++f) dirs[f] = map.face_direction(f);
@@ -170,15 +172,14 @@ void dome_attenuation(const ShadowContext& ctx, const LightParams& dome, const S
 }
 
 void cone_attenuation(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in,
-                      const float* const t[3], const float* const e[3], size_t n, const float* dome_att,
-                      float* __restrict vis) {
+                      const float* const t[3], const float* const e[3], size_t n, float* __restrict vis) {
     const DeepShadowMap* map = dome.shadow ? ctx.map_of(dome) : nullptr;
     if (map && !map->faces().empty()) {
         map_cone_attenuation(*map, in, t, e, n, vis);
         return;
     }
-    if (!ctx.baked || ctx.volume || ctx.exact) {
-        std::copy_n(dome_att, n, vis);
+    if (!dome.shadow || !ctx.baked || ctx.volume || ctx.exact) {  // the dome's occlusion, as it stands
+        dome_attenuation(ctx, dome, in, n, vis);
         return;
     }
     const float* __restrict tx = t[0];
@@ -193,19 +194,11 @@ void cone_attenuation(const ShadowContext& ctx, const LightParams& dome, const S
     const float* __restrict depth = in.depth;
     const float* __restrict optical = in.optical;
     for (size_t i = 0; i < n; ++i) {
-        // the cone: -(E.T) T + cos theta_o (cos phi u + sin phi w), u along E's part normal to T, w = T x u;
-        // phi = 0, pi / 2, pi, 3 pi / 2
         const Vec3 T{tx[i], ty[i], tz[i]}, E{ex[i], ey[i], ez[i]}, nrm{nx[i], ny[i], nz[i]};
-        const float so = clamp_unit(dot(E, T));
-        const Vec3 En = E - T * so;
-        const float co = length(En);
-        const Vec3 u = normalize_or(En, normalize_or(cross(T, Vec3{0.f, 0.f, 1.f}), Vec3{1.f, 0.f, 0.f}));
-        const Vec3 w = cross(T, u), along = T * -so;
+        Vec3 cone[4];
+        cone_directions(T, E, cone);
         float sum = 0.f;
-        for (int k = 0; k < 4; ++k) {
-            const float cu = k == 0 ? 1.f : k == 2 ? -1.f : 0.f, cw = k == 1 ? 1.f : k == 3 ? -1.f : 0.f;
-            sum += fast_exp(-optical[i] * sphere_penetration(nrm, along + (u * cu + w * cw) * co, depth[i]));
-        }
+        for (const Vec3& d : cone) sum += fast_exp(-optical[i] * sphere_penetration(nrm, d, depth[i]));
         vis[i] = 0.25f * sum;
     }
 }

@@ -56,10 +56,11 @@ void dome_attenuation(const ShadowContext& ctx, const LightParams& dome, const S
 // The dome's visibility on the specular cone theta_i = -theta_o of each vertex's unit tangent t and eye
 // direction e (rows of stride 1): the sphere model's transmittance averaged over four directions on the
 // cone, into vis; where the model is not the sphere model (the reference volume, none, a bake of exact
-// fractions), the dome's occlusion dome_att (dome_attenuation's) instead. For the fibre model's dome term.
+// fractions; a dome whose shadows are off), the dome's occlusion (dome_attenuation's) instead. For the
+// fibre model's dome term.
 // With the dome's deep shadow map (its directions' faces), each cone direction's visibility is its faces'
 // light fractions weighted by the squared cosine between the direction and each face's.
 void cone_attenuation(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in,
-                      const float* const t[3], const float* const e[3], size_t n, const float* dome_att, float* vis);
+                      const float* const t[3], const float* const e[3], size_t n, float* vis);
 
 }  // namespace hairusd

@@ -245,12 +245,6 @@ Vec3 DeepShadowMap::face_direction(size_t f) const {
     return normalize_or(Vec3{float(M[2]), float(M[6]), float(M[10])}, Vec3{0.f, 0.f, 1.f});
 }
 
-float DeepShadowMap::face_light_fraction(size_t f, Vec3 p, Vec3 direction, Receiver receiver) const {
-    float t = 1.f;
-    face_fraction(faces_[f], bias, p, direction, receiver, t);
-    return t;
-}
-
 int64_t DeepShadowMap::node_count() const {
     int64_t n = 0;
     for (const ShadowMapFace& f : faces_) n += int64_t(f.nodes.size());

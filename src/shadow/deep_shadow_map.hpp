@@ -79,8 +79,6 @@ public:
                               const float* tz, size_t n, float* mean, float* per_face) const;
     // Face f's direction towards the light, camera space (unit: its view's +Z).
     Vec3 face_direction(size_t f) const;
-    // The light fraction through face f alone (1 where p is outside it), as light_fraction takes it.
-    float face_light_fraction(size_t f, Vec3 p, Vec3 direction, Receiver receiver) const;
 
     int64_t node_count() const;
     int64_t bytes() const;  // the map's memory: per pixel an offset, per vertex a depth and two values
