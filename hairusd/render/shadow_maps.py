@@ -210,10 +210,10 @@ def median_hair_width(hair_prims) -> float:
     return float(np.median(w)) if w.size else 0.0
 
 
-def thin_batch(batch, hair, keep_every: int) -> None:
-    """Draw every ``keep_every``-th curve of the core batch at ``keep_every`` times its width (the same
-    coverage), over the scene filters' weights and width scales of ``hair`` (may be None)."""
-    n = batch.curves
+def thinned_weights(n: int, hair, keep_every: int) -> tuple[np.ndarray, np.ndarray]:
+    """The curve weights and width scales that draw every ``keep_every``-th of n curves at ``keep_every``
+    times its width (the same coverage), over the scene filters' weights and width scales of ``hair``
+    (may be None); for HairBatch.set_curve_weights."""
     weight = np.ones(n, np.float32) if getattr(hair, "curve_weight", None) is None else \
         np.asarray(hair.curve_weight, np.float32).copy()
     scale = np.ones(n, np.float32) if getattr(hair, "curve_width_scale", None) is None else \
@@ -221,7 +221,15 @@ def thin_batch(batch, hair, keep_every: int) -> None:
     keep = np.arange(n) % keep_every == 0
     weight[~keep] = 0.0
     scale *= np.float32(keep_every)
-    batch.set_curve_weights(np.ascontiguousarray(weight), np.ascontiguousarray(scale))
+    return np.ascontiguousarray(weight), np.ascontiguousarray(scale)
+
+
+def tessellate_options_for(tessellate_options, min_width_px: float) -> _core.TessellateOptions:
+    """The render's tessellation options for a light's view, with a prim's minimum width."""
+    return _core.TessellateOptions(tolerance_px=tessellate_options.tolerance_px,
+                                   max_piece_px=tessellate_options.max_piece_px, min_width_px=min_width_px,
+                                   adaptive=tessellate_options.adaptive,
+                                   fixed_subdivisions=tessellate_options.fixed_subdivisions)
 
 
 def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_options, raster_options) -> tuple:
@@ -229,6 +237,8 @@ def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_opt
     dsm = _core.DeepShadowMap(DSM_EPS, bias_constant=DSM_BIAS_RADII * 0.5 * casters.median_width,
                               bias_texels=DSM_BIAS_TEXELS, max_slope=DSM_MAX_SLOPE, average=average)
     st = dict(segments=0, fragments=0, tessellate_s=0.0, raster_s=0.0)
+    options = [tessellate_options_for(tessellate_options, min_width) for _, _, _, min_width in casters.hair]
+    thinned: dict[int, tuple] = {}  # caster -> its dome thinning, computed at its first face
     for face in faces:
         t0 = time.perf_counter()
         v = face.view
@@ -240,15 +250,13 @@ def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_opt
                 tris = np.ascontiguousarray(tris[keep], np.float32)
                 layer = _core.MeshLayer(tris, np.zeros((len(tris), 3), np.float32), v.width, v.height)
         ribbons = _core.Ribbons()
-        for hair, to_camera, make_batch, min_width in casters.hair:
+        for k, (hair, _, make_batch, _) in enumerate(casters.hair):
             batch = make_batch(np.ascontiguousarray(face.to_light))
             if average and batch.curves >= 2 * DSM_DOME_HAIRS:
-                thin_batch(batch, hair, batch.curves // DSM_DOME_HAIRS)
-            options = _core.TessellateOptions(tolerance_px=tessellate_options.tolerance_px,
-                                              max_piece_px=tessellate_options.max_piece_px, min_width_px=min_width,
-                                              adaptive=tessellate_options.adaptive,
-                                              fixed_subdivisions=tessellate_options.fixed_subdivisions)
-            ts = _core.tessellate(ribbons, batch, v, [], options, occluder=layer)
+                if k not in thinned:
+                    thinned[k] = thinned_weights(batch.curves, hair, batch.curves // DSM_DOME_HAIRS)
+                batch.set_curve_weights(*thinned[k])
+            ts = _core.tessellate(ribbons, batch, v, [], options[k], occluder=layer)
             st["segments"] += ts.segments
         t1 = time.perf_counter()
         rs = dsm.add_face(ribbons, v, np.ascontiguousarray(face.to_light), layer, raster_options)
