@@ -240,7 +240,8 @@ def hairtype_tables(hair: HairPrim, diagnostics=None) -> HairtypeTables | None:
     plain = row == n - 1
     own_color = hair.display_color is not None and hair.display_color.interpolation != "constant" and plain.any()
     own_opacity = hair.display_opacity is not None and hair.display_opacity.interpolation != "constant" and plain.any()
-    if any(mapped) or own_color:
+    material_colors = hair.material is not None and hair.material.curve_color is not None  # material_color's
+    if (any(mapped) or own_color) and not material_colors:
         tables.curve_color = colors[row]
         if own_color:  # their own display colour, not the prim's first value
             tables.curve_color[plain] = _root_values(hair.display_color, hair, 3)[plain][:, None, :]
