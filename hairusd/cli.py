@@ -168,8 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
     cull = g.add_mutually_exclusive_group()
     cull.add_argument("--cull", action="store_true",
                       help="cull hair whose baked self-shadow normal faces away from the eye (the seed's culling; "
-                           "off by default: the exact occlusion test already drops what the meshes hide, and "
-                           "culling can remove hair that shows through gaps)")
+                           "only as far as the bake's sphere model says the hair in front hides it; off by "
+                           "default: the exact occlusion test already drops what the meshes hide, and culling "
+                           "can remove hair that shows through gaps)")
     cull.add_argument("--no-cull", action="store_true", help="no culling (the default)")
     g.add_argument("--no-lod", action="store_true", help="every hair at full count, whatever its screen size")
     g.add_argument("--cull-angles", type=float, nargs=2, metavar=("LO", "HI"),

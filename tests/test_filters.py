@@ -231,6 +231,26 @@ def test_cull_mean_or_root_normal_and_fallbacks():
     assert _cull([_dir(120)], weight=_f32([0.0]))[1].judged == 0
 
 
+def test_cull_only_as_far_as_the_hair_in_front_hides_it():
+    """With the bake's depth, a hair facing away is culled in proportion to how hidden it is: V, the sphere
+    model's transmittance towards the eye (t = 2 - d straight through, the normal facing away), gives
+    weight 1 - (1 - factor) clamp(2 (1 - V / Vmax), 0, 1)."""
+    away = [_dir(180)] * 4
+    depth = _f32(np.zeros(8))  # on the surface: the eye ray crosses the whole unit sphere, t = 2
+    optical = _f32([10.0, 1.0, -np.log(0.75 * 0.02) / 2, -np.log(0.5 * 0.02) / 2])  # V = e^-20, e^-2, .015, .01
+    weight, st = _cull(away, depth=depth, optical=optical, max_visibility=0.02)
+    assert weight == pytest.approx([0.0, 1.0, 0.5, 0.0], abs=1e-4)
+    assert st.dropped == 2 and st.faded == 1
+    # the culled hair never loses more than Vmax / 2 of its coverage under the model: V (1 - weight)
+    V = np.exp(-2 * optical)
+    assert np.all(V * (1 - weight) <= 0.01 + 1e-6)
+    # a hair facing the eye is left alone whatever its depth; without depth the angle alone decides
+    assert _cull([_dir(0)], depth=_f32([1, 1]), optical_const=50.0, max_visibility=0.02)[0][0] == 1.0
+    assert _cull(away)[0].tolist() == [0.0] * 4
+    with pytest.raises(ValueError, match="max_visibility"):
+        _cull(away, depth=depth, optical_const=1.0, max_visibility=0.0)
+
+
 def test_cull_transforms_normals_by_the_inverse_transpose():
     # object space squashed 10x along z: the surface normal (0, 1, 1) turns to (0, 1, 0.1) in camera space
     M = np.diag([1.0, 1.0, 10.0, 1.0])
@@ -547,7 +567,8 @@ def test_no_popping_over_a_camera_orbit_with_culling(furball):
     _, off = _animation(base, views, FilterSettings.off())
     _, on = _animation(base, views, FilterSettings(clip=False, lod=False, cull=True))  # hairtype angles: 60 -> 90
     assert on <= off + ORBIT_BOUND, (on, off)
-    _, hard = _animation(base, views, FilterSettings(clip=False, lod=False, cull=True, cull_angles=(60.0, 60.0)))
+    _, hard = _animation(base, views, FilterSettings(clip=False, lod=False, cull=True, cull_angles=(60.0, 60.0),
+                                                     cull_max_visibility=None))  # the angle alone: a hard cut
     assert hard > off + ORBIT_BOUND, "a hard cut at the fade angle pops: the bound would catch it"
 
 

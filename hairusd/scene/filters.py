@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hairusd import _core
-from hairusd.defaults import HAIR_TYPE
+from hairusd.defaults import HAIR_TYPE, SELF_SHADOW_SCALE
 from hairusd.errors import Diagnostics
 from hairusd.prims import HairPrim
 from hairusd.scene.validate import transform_width_scale
@@ -48,6 +48,10 @@ class FilterSettings:
     cull: bool = False
     cull_angles: tuple[float, float] | None = None  # overrides every hairtype's (fade, cull)
     cull_mean_normal: bool = True  # False: the root's normal
+    # culling applies only as far as a hair is hidden: fully where V, its sphere-model visibility towards
+    # the eye, is at most half this, not at all from this on (src/filters/filters.hpp); a culled hair loses
+    # at most half this of its coverage under the sphere model; None: the angles alone (the seed's culling)
+    cull_max_visibility: float | None = 0.02
     lod: bool = True
     lod_hairs_per_pixel: float = 16.0  # hairs kept through a pixel where they are denser than this
     lod_max_width_px: float = 1.0  # never boost a hair past this screen width
@@ -181,10 +185,11 @@ class CullFilter(_HairFilter):
     name = "cull"
 
     def __init__(self, source, diagnostics, view, angles: tuple[float, float] | None = None,
-                 mean_normal: bool = True):
+                 mean_normal: bool = True, max_visibility: float | None = FilterSettings.cull_max_visibility):
         super().__init__(source, diagnostics, view)
         self.angles = angles
         self.mean_normal = mean_normal
+        self.max_visibility = max_visibility
         self.unbaked: list[str] = []
         self.baked = 0
         self.no_normal = 0
@@ -217,10 +222,21 @@ class CullFilter(_HairFilter):
         normals = np.ascontiguousarray(hair.self_shadow_normal, np.float32).reshape(-1, 3)
         weight, st = _core.cull_curves(*self._camera(hair), normals, fade=fade_c, cull=cull_c,
                                        mean_normal=self.mean_normal, fade_deg=fade, cull_deg=cull,
-                                       weight=hair.curve_weight)
+                                       weight=hair.curve_weight, **self._visibility(hair))
         self._count(st)
         self.no_normal += int(st.no_data)
         return _copy(hair, curve_weight=weight)
+
+    def _visibility(self, hair: HairPrim) -> dict:
+        """cull_curves' visibility arguments: the bake's depth and the sphere model's optical depth scale
+        per curve (self-shadow scale x the hairtypes' shadow density); none with max_visibility None."""
+        if self.max_visibility is None:
+            return {}
+        scale = float(hair.self_shadow_scale or SELF_SHADOW_SCALE)
+        density = hairtype_values_per_curve(hair, "shadow_density")
+        return {"depth": np.ascontiguousarray(hair.self_shadow_depth, np.float32).reshape(-1),
+                "optical": None if density is None else np.ascontiguousarray(density * scale, np.float32),
+                "optical_const": scale * HAIR_TYPE.shadow_density, "max_visibility": self.max_visibility}
 
     def own_stats(self) -> dict:
         return {"hairs_culled": self.counts["dropped"], "hairs_cull_faded": self.counts["faded"],
@@ -274,7 +290,8 @@ def render_filters(view, settings: FilterSettings | None = None, options=None) -
         margin = s.clip_margin_px + 0.5 * max(min_w, fallback_px)
         out.append(lambda index, diag: ClipFilter(index, diag, view, margin))
     if s.cull:
-        out.append(lambda index, diag: CullFilter(index, diag, view, s.cull_angles, s.cull_mean_normal))
+        out.append(lambda index, diag: CullFilter(index, diag, view, s.cull_angles, s.cull_mean_normal,
+                                                  s.cull_max_visibility))
     if s.lod:
         out.append(lambda index, diag: LodFilter(index, diag, view, s, fallback_px))
     return out

@@ -61,7 +61,8 @@ nb::tuple clip_py(const HairBatch& hair, const ViewParams& view, double margin_p
 
 nb::tuple cull_py(const HairBatch& hair, const ViewParams& view, In<float> ss_normal, float fade, float cull,
                   bool mean_normal, std::optional<In<float>> fade_deg, std::optional<In<float>> cull_deg,
-                  std::optional<In<float>> weight) {
+                  std::optional<In<float>> weight, std::optional<In<float>> depth, std::optional<In<float>> optical,
+                  float optical_const, float max_visibility) {
     FilterCurves in = curves_of(hair, std::nullopt, 1.f);
     require(ss_normal.size() == in.point_count * 3, "cull_curves: ss_normal must be float32 (" +
                                                         std::to_string(in.point_count) + ", 3), one per control point");
@@ -72,6 +73,15 @@ nb::tuple cull_py(const HairBatch& hair, const ViewParams& view, In<float> ss_no
     p.fade_const = fade;
     p.cull_const = cull;
     p.mean_normal = mean_normal;
+    if (depth) {
+        require(depth->size() == in.point_count, "cull_curves: depth must be float32 (" +
+                                                     std::to_string(in.point_count) + ",), one per control point");
+        require(max_visibility > 0.f && max_visibility <= 1.f, "cull_curves: max_visibility must be in (0, 1]");
+        p.depth = depth->data();
+        p.optical = optional_per_curve(optical, in.curves, "optical");
+        p.optical_const = optical_const;
+        p.max_visibility = max_visibility;
+    }
     FilterStats st;
     {
         nb::gil_scoped_release release;
@@ -173,8 +183,13 @@ void bind_filters(nb::module_& m) {
     m.def("cull_curves", &cull_py, nb::arg("hair"), nb::arg("view"), nb::arg("ss_normal"), nb::arg("fade"),
           nb::arg("cull"), nb::arg("mean_normal"), nb::arg("fade_deg").none() = nb::none(),
           nb::arg("cull_deg").none() = nb::none(), nb::arg("weight").none() = nb::none(),
+          nb::arg("depth").none() = nb::none(), nb::arg("optical").none() = nb::none(),
+          nb::arg("optical_const") = 0.f, nb::arg("max_visibility") = 1.f,
           "Hair culling by the self-shadow normal against the view direction, two angles (per-curve fade_deg "
-          "and cull_deg where given, else fade and cull): (weight, FilterStats).");
+          "and cull_deg where given, else fade and cull): (weight, FilterStats). With depth (the baked depth "
+          "per point), only as far as the hair is hidden: the factor scales by max(0, 1 - V / max_visibility), "
+          "V the sphere model's mean transmittance towards the eye at optical depth scale optical (per curve) "
+          "or optical_const.");
     m.def("lod_curves", &lod_py, nb::arg("hair"), nb::arg("view"), nb::arg("params"), nb::arg("fallback_width_px"),
           nb::arg("width_scale").none() = nb::none(), nb::arg("weight").none() = nb::none(),
           "Hair-count LOD by projected density: (weight, width_scale, keep_fraction, FilterStats).");

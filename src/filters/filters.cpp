@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "common/parallel.hpp"
+#include "shading/kajiya_kay.hpp"
 
 namespace hairusd {
 namespace {
@@ -284,6 +285,31 @@ float cull_factor(float angle, float fade, float cull) {
     return std::clamp((cull - angle) / (cull - fade), 0.f, 1.f);
 }
 
+namespace {
+
+// The hair's visibility towards the eye (camera-space unit direction E from the hair) under the baked
+// sphere model: the mean over its points of exp(-optical t(n, E, depth)), n the point's escape normal
+// taken to camera space by to_cam (false: no usable normal, the point is skipped); 1 without any.
+template <class ToCam>
+float eye_visibility(const float* ss_normal, const float* depth, int64_t first, int n, float optical,
+                     const double E[3], ToCam to_cam) {
+    double sum = 0.0;
+    int used = 0;
+    const Vec3 eye{float(E[0]), float(E[1]), float(E[2])};
+    for (int i = 0; i < n; ++i) {
+        const float* nn = ss_normal + (first + i) * 3;
+        const double nd[3] = {nn[0], nn[1], nn[2]};
+        double nc[3];
+        if (!to_cam(nd, nc)) continue;
+        const float t = sphere_penetration({float(nc[0]), float(nc[1]), float(nc[2])}, eye, depth[first + i]);
+        sum += std::exp(-double(optical) * t);
+        ++used;
+    }
+    return used ? float(sum / used) : 1.f;
+}
+
+}  // namespace
+
 void cull_curves(const FilterCurves& in, const float* ss_normal, const ViewParams& view, const CullParams& p,
                  float* weight, FilterStats& stats) {
     const Offsets voff = prefix_offsets(in.counts, in.curves);
@@ -358,7 +384,13 @@ void cull_curves(const FilterCurves& in, const float* ss_normal, const ViewParam
             const float angle = float(std::acos(cosang) * kDeg);
             const float fade = p.fade_deg ? p.fade_deg[c] : p.fade_const;
             const float cull = p.cull_deg ? p.cull_deg[c] : p.cull_const;
-            const float fac = cull_factor(angle, fade, cull);
+            float fac = cull_factor(angle, fade, cull);
+            if (fac < 1.f && p.depth) {  // only as far as the hair in front hides it
+                const float optical = p.optical ? p.optical[c] : p.optical_const;
+                const float V = eye_visibility(ss_normal, p.depth, o, n, optical, E, cam_dir);
+                const float hidden = std::clamp(2.f * (1.f - V / p.max_visibility), 0.f, 1.f);
+                fac = 1.f - (1.f - fac) * hidden;
+            }
             weight[c] *= fac;
             if (fac <= 0.f) ++S.dropped;
             else if (fac < 1.f) ++S.faded;

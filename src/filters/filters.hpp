@@ -9,7 +9,14 @@
 //          largest width, lies outside one plane of the view frustum grown by a margin in pixels.
 //   cull   the hair's self-shadow normal (mean of its control points', or the root's) against the
 //          direction to the eye: weight 1 below the fade angle, 0 past the cull angle, linear in
-//          angle between (the seed's two angles: no popping).
+//          angle between (the seed's two angles: no popping). The seed assumes the hair in front hides
+//          what faces away; where it does not (a thin curtain seen through another), culling would punch
+//          holes. So the factor applies only in proportion to how hidden the hair is: its visibility V
+//          towards the eye, the mean over its points of the baked sphere model's transmittance
+//          exp(-optical t(E)) with the eye as the light, gives weight 1 - (1 - factor) h, hidden
+//          h = clamp(2 (1 - V / Vmax), 0, 1): fully culled where V <= Vmax / 2, not at all from Vmax. A
+//          culled hair loses at most V h <= Vmax / 2 of its coverage, under the sphere model (which
+//          underestimates how much of a thin curtain shows through another: docs/design.md §2).
 //   lod    hair count follows projected density: a coarse screen grid of hair length per pixel
 //          (bilinear splat, bilinear gather) gives each hair the number of hairs D that share its
 //          pixels; it keeps the fraction f = clamp(max(D_target / D, w_px / max_width_px), f_min, 1)
@@ -49,6 +56,13 @@ struct CullParams {
     const float* cull_deg = nullptr;  // optional (C,) per-curve cull angle, else cull_const
     float fade_const, cull_const;
     bool mean_normal;  // false: the root's normal
+    // The visibility bound: depth (N,) the baked normalised depth per point (nullptr: the angle alone
+    // decides, as the seed's culling), optical the sphere model's optical-depth scale per curve
+    // (nullptr: optical_const), max_visibility Vmax in (0, 1].
+    const float* depth = nullptr;
+    const float* optical = nullptr;
+    float optical_const = 0.f;
+    float max_visibility = 1.f;
 };
 
 struct LodParams {
