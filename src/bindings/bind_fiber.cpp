@@ -8,6 +8,8 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
+#include <utility>
 #include <optional>
 #include <string>
 
@@ -28,8 +30,10 @@ Rgb to_rgb(const float* v) { return {v[0], v[1], v[2]}; }
 void from_rgb(float* dst, const Rgb& v) { std::copy(v.begin(), v.end(), dst); }
 
 FiberParams make_params(FiberAbsorption absorption, float melanin, float melanin_redness, Rgb tint, Rgb color,
-                        Rgb sigma_a, float roughness, float radial_roughness, float alpha, float eta) {
+                        Rgb sigma_a, float roughness, float radial_roughness, float alpha, float eta,
+                        const std::optional<FiberControls>& controls) {
     FiberParams p;
+    if (controls) p.controls = *controls;
     p.absorption = absorption;
     p.melanin = melanin;
     p.melanin_redness = melanin_redness;
@@ -42,6 +46,36 @@ FiberParams make_params(FiberAbsorption absorption, float melanin, float melanin
     p.eta = eta;
     resolve_fiber(p);  // range checks: ValueError here rather than at the model's build
     return p;
+}
+
+// The record's every value, in field order, as a flat tuple of numbers: a key for caches and equality.
+nb::tuple controls_key(const FiberControls& c) {
+    nb::list out;
+    for (const FiberLobeControls& l : c.lobe) {
+        for (float v : l.color) out.append(v);
+        out.append(l.intensity), out.append(l.shift), out.append(l.width);
+    }
+    out.append(c.glint_intensity), out.append(c.glint_width), out.append(c.glint_variation);
+    return nb::tuple(out);
+}
+
+nb::tuple params_key(const FiberParams& p) {
+    nb::list out;
+    out.append(int(p.absorption)), out.append(p.melanin), out.append(p.melanin_redness);
+    for (const float* rgb : {p.tint, p.color, p.sigma_a})
+        for (int c = 0; c < 3; ++c) out.append(rgb[c]);
+    out.append(p.roughness), out.append(p.radial_roughness), out.append(p.alpha), out.append(p.eta);
+    out.append(controls_key(p.controls));
+    return nb::tuple(out);
+}
+
+// A strand's lobe colours for evaluate / albedo: float32[3, 3] (or [9]), R, TT, TRT RGB; absent: the
+// controls'.
+FiberStrand strand_of(const std::optional<In<float>>& colors, float random) {
+    require(!colors || colors->size() == 9, "FiberModel: lobe_colors must be float32[3, 3] (R, TT, TRT RGB)");
+    require(std::isfinite(random) && random >= -0.5f && random <= 0.5f,
+            "FiberModel: strand_random must be in [-1/2, 1/2]");
+    return FiberStrand{colors ? colors->data() : nullptr, random};
 }
 
 // A float32[N, 3] or float32[3] array as direction rows; a single row repeats (stride 0).
@@ -85,14 +119,15 @@ void check_lobes(int lobes) {
 }
 
 Out<float> evaluate_py(const FiberModel& m, In<float> tangents, In<float> lights, In<float> eyes, int lobes,
-                       std::optional<In<float>> sigma_a) {
+                       std::optional<In<float>> sigma_a, std::optional<In<float>> lobe_colors, float strand_random) {
     check_lobes(lobes);
     const Batch b = batch_of(tangents, lights, eyes);
     const SigmaRows sigma = sigma_of(sigma_a, b.n);
+    const FiberStrand strand = strand_of(lobe_colors, strand_random);
     std::vector<float> out(b.n * 3);
     {
         nb::gil_scoped_release release;
-        m.evaluate_parallel(b.t, b.l, b.e, b.n, RgbRows::of_rows(out.data()), lobes, sigma);
+        m.evaluate_parallel(b.t, b.l, b.e, b.n, RgbRows::of_rows(out.data()), lobes, sigma, strand);
     }
     return to_numpy(std::move(out), {b.n, size_t(3)});
 }
@@ -125,17 +160,18 @@ Out<float> evaluate_integrated_py(const FiberModel& m, In<float> tangents, In<fl
 }
 
 Out<float> albedo_py(const FiberModel& m, In<float> tangents, In<float> eyes, int lobes,
-                     std::optional<In<float>> sigma_a) {
+                     std::optional<In<float>> sigma_a, std::optional<In<float>> lobe_colors) {
     check_lobes(lobes);
     Batch b;
     b.t = rows_of(tangents, "tangents", b.n);
     b.e = rows_of(eyes, "eyes", b.n);
     if (b.n == 0) b.n = 1;
     const SigmaRows sigma = sigma_of(sigma_a, b.n);
+    const FiberStrand strand = strand_of(lobe_colors, 0.f);
     std::vector<float> out(b.n * 3);
     {
         nb::gil_scoped_release release;
-        m.albedo(b.t, b.e, b.n, RgbRows::of_rows(out.data()), lobes, sigma);
+        m.albedo(b.t, b.e, b.n, RgbRows::of_rows(out.data()), lobes, sigma, strand);
     }
     return to_numpy(std::move(out), {b.n, size_t(3)});
 }
@@ -197,11 +233,65 @@ FiberModel* make_model(const FiberParams& p, int n_theta, int n_phi, int n_sigma
     return new FiberModel(p, size);
 }
 
+void bind_controls(nb::module_& m) {
+    const FiberLobeControls dl;  // the defaults, defined once in shading/fiber_params.hpp
+    nb::class_<FiberLobeControls>(m, "FiberLobeControls",
+                                  "One lobe's artist controls (R, TT or TRT); the defaults are the physical model's.")
+        .def("__init__", [](FiberLobeControls* l, Rgb color, float intensity, float shift, float width) {
+            new (l) FiberLobeControls;
+            from_rgb(l->color, color);
+            l->intensity = intensity, l->shift = shift, l->width = width;
+        }, nb::arg("color") = to_rgb(dl.color), nb::arg("intensity") = dl.intensity, nb::arg("shift") = dl.shift,
+           nb::arg("width") = dl.width)
+        .def_prop_rw("color", [](const FiberLobeControls& l) { return to_rgb(l.color); },
+                     [](FiberLobeControls& l, Rgb v) { from_rgb(l.color, v); }, "multiplies the lobe's term, RGB")
+        .def_rw("intensity", &FiberLobeControls::intensity, "multiplies the lobe's term")
+        .def_rw("shift", &FiberLobeControls::shift, "degrees the highlight moves towards the root")
+        .def_rw("width", &FiberLobeControls::width, "multiplies the lobe's longitudinal width (standard deviation)");
+    const FiberControls d;
+    auto lobe = [](int p) {
+        return std::make_pair([p](const FiberControls& c) { return c.lobe[p]; },
+                              [p](FiberControls& c, const FiberLobeControls& l) { c.lobe[p] = l; });
+    };
+    const auto r = lobe(0), tt = lobe(1), trt = lobe(2);
+    nb::class_<FiberControls>(m, "FiberControls",
+                              "A hairtype's artist controls over the fibre model (hairusd.lobes reads them from\n"
+                              "HairLobesAPI): per lobe R, TT, TRT (FiberLobeControls) and the glints on TRT. The\n"
+                              "defaults are the physical model's; ranges are checked by FiberParams (ValueError).")
+        // (None for a default lobe: a bound instance as a default argument outlives the module)
+        .def("__init__", [](FiberControls* c, const std::optional<FiberLobeControls>& R,
+                            const std::optional<FiberLobeControls>& TT, const std::optional<FiberLobeControls>& TRT,
+                            float gi, float gw, float gv) {
+            new (c) FiberControls;
+            const std::optional<FiberLobeControls>* lobes[3] = {&R, &TT, &TRT};
+            for (int p = 0; p < 3; ++p)
+                if (*lobes[p]) c->lobe[p] = **lobes[p];
+            c->glint_intensity = gi, c->glint_width = gw, c->glint_variation = gv;
+        }, nb::arg("R").none() = nb::none(), nb::arg("TT").none() = nb::none(), nb::arg("TRT").none() = nb::none(),
+           nb::arg("glint_intensity") = d.glint_intensity, nb::arg("glint_width") = d.glint_width,
+           nb::arg("glint_variation") = d.glint_variation)
+        .def_prop_rw("R", r.first, r.second, "the R lobe's controls (a copy: set the whole lobe)")
+        .def_prop_rw("TT", tt.first, tt.second, "the TT lobe's controls (a copy)")
+        .def_prop_rw("TRT", trt.first, trt.second, "the TRT lobe's controls (a copy)")
+        .def_rw("glint_intensity", &FiberControls::glint_intensity, "the glints' height over TRT's azimuthal peak")
+        .def_rw("glint_width", &FiberControls::glint_width, "the glints' azimuthal standard deviation, degrees")
+        .def_rw("glint_variation", &FiberControls::glint_variation,
+                "per-strand spread of the glints' azimuth, a fraction of the caustic's")
+        .def_prop_ro("physical", &fiber_controls_physical, "every control at the physical model's default")
+        .def("key", &controls_key, "Every value as a flat tuple (R, TT, TRT: colour, intensity, shift, width; glints).");
+    m.def("fiber_glint_azimuth", &fiber_glint_azimuth, nb::arg("eta"),
+          "The TRT caustic azimuth (radians) of a smooth fibre of index eta at theta = 0, where the glints sit\n"
+          "(Marschner et al. 2003; 0 for eta >= 2).");
+    m.def("fiber_strand_random", &fiber_strand_random, nb::arg("id"),
+          "A hair's stable random number in [-1/2, 1/2) from its id: its glints' azimuth offset.");
+}
+
 void bind_params(nb::module_& m) {
     nb::enum_<FiberAbsorption>(m, "FiberAbsorption", "Where a hairtype's fibre absorption comes from.")
         .value("MELANIN", FiberAbsorption::Melanin, "melanin, melanin_redness and the dye tint (Cycles)")
         .value("COLOR", FiberAbsorption::Color, "the colour of a mass of fibres (Chiang 2016's inversion)")
         .value("SIGMA_A", FiberAbsorption::SigmaA, "sigma_a given, per unit radius");
+    bind_controls(m);
     const FiberParams d;  // the defaults, defined once in shading/fiber_params.hpp
     nb::class_<FiberParams>(m, "FiberParams",
                             "The fibre model's parameters for one hairtype. Defaults are Cycles' Principled Hair\n"
@@ -211,7 +301,8 @@ void bind_params(nb::module_& m) {
              nb::arg("melanin_redness") = d.melanin_redness, nb::arg("tint") = to_rgb(d.tint),
              nb::arg("color") = to_rgb(d.color), nb::arg("sigma_a") = to_rgb(d.sigma_a),
              nb::arg("roughness") = d.roughness, nb::arg("radial_roughness") = d.radial_roughness,
-             nb::arg("alpha") = d.alpha, nb::arg("eta") = d.eta)
+             nb::arg("alpha") = d.alpha, nb::arg("eta") = d.eta,
+             nb::arg("controls").none() = nb::none())
         .def_rw("absorption", &FiberParams::absorption)
         .def_rw("melanin", &FiberParams::melanin)
         .def_rw("melanin_redness", &FiberParams::melanin_redness)
@@ -225,6 +316,11 @@ void bind_params(nb::module_& m) {
         .def_rw("radial_roughness", &FiberParams::radial_roughness, "azimuthal roughness beta_n")
         .def_rw("alpha", &FiberParams::alpha, "cuticle tilt in degrees (R shifts towards the root)")
         .def_rw("eta", &FiberParams::eta, "index of refraction")
+        .def_prop_rw("controls", [](const FiberParams& p) { return p.controls; },
+                     [](FiberParams& p, const FiberControls& c) { p.controls = c; },
+                     "the artist controls (FiberControls; a copy: set the whole record)")
+        .def("key", &params_key, "Every value of the record as a flat tuple (a cache key).")
+        .def("__eq__", [](const FiberParams& a, const FiberParams& b) { return params_key(a).equal(params_key(b)); })
         .def("__repr__", [](const FiberParams& p) {
             static const char* names[] = {"MELANIN", "COLOR", "SIGMA_A"};
             auto rgb = [](const float* v) {
@@ -238,7 +334,8 @@ void bind_params(nb::module_& m) {
             return std::string("FiberParams(absorption=") + (a >= 0 && a <= 2 ? names[a] : "?") + ", " + source +
                    ", roughness=" + std::to_string(p.roughness) + ", radial_roughness=" +
                    std::to_string(p.radial_roughness) + ", alpha=" + std::to_string(p.alpha) +
-                   ", eta=" + std::to_string(p.eta) + ")";
+                   ", eta=" + std::to_string(p.eta) +
+                   (fiber_controls_physical(p.controls) ? std::string() : ", controls=(not the physical model's)") + ")";
         })
         .def("resolved_sigma_a", [](const FiberParams& p) { return to_rgb(resolve_fiber(p).sigma_a); },
              "The absorption the model uses, per unit radius, RGB.");
@@ -266,15 +363,20 @@ void bind_model(nb::module_& m) {
              nb::arg("n_sigma") = 0, nb::arg("h_samples") = 0)
         .def("evaluate", &evaluate_py, nb::arg("tangents"), nb::arg("lights"), nb::arg("eyes"),
              nb::arg("lobes") = int(fiber::kLobesAll), nb::arg("sigma_a").none() = nb::none(),
+             nb::arg("lobe_colors").none() = nb::none(), nb::arg("strand_random") = 0.f,
              "S (float32[N, 3], RGB, per steradian) for unit tangents, directions to the light and to the eye\n"
              "(each float32[N, 3], or float32[3] for one direction shared by all), from the tables: the\n"
              "radiance of a fully covering fibre is S x the light's irradiance normal to its direction.\n"
              "lobes: mask of R=1, TT=2, TRT=4, residual=8. sigma_a: each entry's absorption (float32[N, 3] or\n"
-             "[3], e.g. fiber_sigma_a_from_color of a colour ramp), else the hairtype's. GIL released; all cores.")
+             "[3], e.g. fiber_sigma_a_from_color of a colour ramp), else the hairtype's. With the params' artist\n"
+             "controls; lobe_colors (float32[3, 3], R, TT, TRT RGB): one strand's lobe colours in place of the\n"
+             "controls' (a lobe colour map), strand_random in [-1/2, 1/2]: its glints' azimuth offset (u).\n"
+             "GIL released; all cores.")
         .def("albedo", &albedo_py, nb::arg("tangents"), nb::arg("eyes"), nb::arg("lobes") = int(fiber::kLobesAll),
-             nb::arg("sigma_a").none() = nb::none(),
+             nb::arg("sigma_a").none() = nb::none(), nb::arg("lobe_colors").none() = nb::none(),
              "The integral of S over all light directions (float32[N, 3]): the fibre's albedo towards the\n"
-             "eye, the response to a uniform dome of radiance 1 (1 for a clear fibre).")
+             "eye, the response to a uniform dome of radiance 1 (1 for a clear fibre), each lobe weighted by\n"
+             "the artist controls (lobe_colors as in evaluate); the glints are left out.")
         .def("evaluate_integrated", &evaluate_integrated_py, nb::arg("tangents"), nb::arg("lights"),
              nb::arg("eyes"), nb::arg("samples") = 4096, nb::arg("lobes") = int(fiber::kLobesAll),
              nb::arg("sigma_a").none() = nb::none(),

@@ -244,6 +244,14 @@ void HairBatch::set_fiber(const nb::list& models, const std::vector<bool>& from_
     in_.fiber_rows = fiber_models_.size();
 }
 
+void HairBatch::set_lobe_colors(const std::optional<In<float>>& colors) {
+    const size_t C = in_.curves;
+    require(!colors || colors->size() == 0 || colors->size() == C * 9,
+            "HairBatch.set_lobe_colors: colors must be float32 " + shape_text({C, 3, 3}) + ", got " +
+                (colors ? got_text(nb::ndarray<>(*colors)) : std::string("None")));
+    in_.fiber_lobe_color = keep("fiber_lobe_color", colors);
+}
+
 HairInput HairBatch::input() const {
     require(has_shading_, "HairBatch: set_shading before tessellating (the prim's shading has no default in the core)");
     require(!in_.fiber_models || in_.fiber_rows == 1 || !in_.hairtype_row || in_.fiber_rows == table_rows_,
@@ -322,6 +330,9 @@ void bind_hair_batch(nb::module_& m) {
         .def("set_fiber", &HairBatch::set_fiber, nb::arg("models"), nb::arg("from_color"),
              "Shade with the fibre model: one FiberModel per hairtype row (or one for every curve) and per row\n"
              "whether the vertex colour gives the absorption (Chiang's inversion); [] and []: Kajiya-Kay.")
+        .def("set_lobe_colors", &HairBatch::set_lobe_colors, nb::arg("colors").none(),
+             "The fibre model's per-curve lobe colours (C, 3, 3): R, TT and TRT RGB of each curve (a lobe colour\n"
+             "map at its root), in place of its row model's controls' colours; None: the models' own.")
         .def_prop_rw("exact_self_shadow", [](const HairBatch& b) { return b.raw().exact_self_shadow; },
                      [](HairBatch& b, bool v) { b.raw().exact_self_shadow = v; },
                      "The self-shadow normal and depth carry exact light fractions (the reference's encoding).")

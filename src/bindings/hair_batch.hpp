@@ -38,6 +38,9 @@ public:
     // the fibre model's tables, one FiberModel per hairtype row (or one for every curve), and per row
     // whether the vertex colour gives the absorption; an empty list: Kajiya-Kay
     void set_fiber(const nanobind::list& models, const std::vector<bool>& from_color);
+    // the fibre model's per-curve lobe colours (C, 3, 3): R, TT, TRT RGB, a lobe colour map at each
+    // root (replacing the row model's controls' colours); None clears them
+    void set_lobe_colors(const std::optional<In<float>>& colors);
 
     // The input the tessellation takes: per-curve rows win over the hairtype tables.
     HairInput input() const;

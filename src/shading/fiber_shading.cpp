@@ -54,7 +54,7 @@ void FiberBatch::push(Vec3 p, Vec3 T, Vec3 n, float depth, Vec3 c, const VertexM
     a[DEPTH * C] = std::isfinite(depth) ? std::clamp(depth, 0.f, 1.f) : 0.f;  // as VertexBatch
     a[CR * C] = c.x, a[CG * C] = c.y, a[CB * C] = c.z;
     a[OPTICAL * C] = m.optical, a[DENSITY * C] = m.density;
-    model_.push_back({m.fiber, m.fiber_color});
+    model_.push_back({m.fiber, m.fiber_color, FiberStrand{m.fiber_lobe_color, m.fiber_random}});
     ++n_;
 }
 
@@ -62,8 +62,9 @@ std::vector<FiberBatch::Run> FiberBatch::runs() const {
     std::vector<Run> out;
     for (size_t i = 0; i < n_; ++i) {
         const Model& m = model_[i];
-        if (out.empty() || out.back().model != m.model || out.back().from_color != m.from_color)
-            out.push_back({i, i + 1, m.model, m.from_color});
+        if (out.empty() || out.back().model != m.model || out.back().from_color != m.from_color ||
+            out.back().strand != m.strand)
+            out.push_back({i, i + 1, m.model, m.from_color, m.strand});
         else
             out.back().end = i + 1;
     }
@@ -124,7 +125,7 @@ void FiberBatch::shade_light(const VertexBatch::Context& ctx, const std::vector<
                                                : SigmaRows{};
         const DirRows t = rows3(field(TX), field(TY), field(TZ), b), l = rows3(scratch(LX), scratch(LY), scratch(LZ), b);
         run.model->evaluate(t, l, rows3(scratch(EX), scratch(EY), scratch(EZ), b), len,
-                            rgb3(scratch(QR), scratch(QG), scratch(QB), b), fiber::kLobesAll, sigma);
+                            rgb3(scratch(QR), scratch(QG), scratch(QB), b), fiber::kLobesAll, sigma, run.strand);
         run.model->scatter_fractions(t, l, len, rgb3(scratch(FR), scratch(FG), scratch(FB), b),
                                      rgb3(scratch(BR), scratch(BG), scratch(BB), b), sigma);
     }
@@ -149,7 +150,7 @@ void FiberBatch::shade_light(const VertexBatch::Context& ctx, const std::vector<
     const float rad[3] = {Lp.radiance.x, Lp.radiance.y, Lp.radiance.z};
     float* __restrict spread = scratch(G);
     for (const Run& run : runs) {
-        const float v_f = run.model->lobes().v[1];
+        const float v_f = run.model->lobes().v_forward;
         for (size_t i = run.begin; i < run.end; ++i) {  // g(theta_i + theta_o; v_TT (1 + tau)) / (2 pi)
             const float si = clamp_unit(tx[i] * lx[i] + ty[i] * ly[i] + tz[i] * lz[i]);
             const float so = clamp_unit(tx[i] * ex[i] + ty[i] * ey[i] + tz[i] * ez[i]);
@@ -229,7 +230,8 @@ void FiberBatch::shade(const VertexBatch::Context& ctx) {
         const SigmaRows sigma = run.from_color ? SigmaRows{scratch(SR) + b, scratch(SG) + b, scratch(SB) + b, 1}
                                                : SigmaRows{};
         run.model->albedo(rows3(field(TX), field(TY), field(TZ), b), rows3(scratch(EX), scratch(EY), scratch(EZ), b),
-                          run.end - b, rgb3(scratch(AR), scratch(AG), scratch(AB), b), fiber::kLobesAll, sigma);
+                          run.end - b, rgb3(scratch(AR), scratch(AG), scratch(AB), b), fiber::kLobesAll, sigma,
+                          run.strand);
     }
     bool key_done = false;
     for (const LightParams& Lp : *ctx.lights) {

@@ -38,6 +38,10 @@
 //    down the fibre into the mass); for the reference volume, the dome's mean occlusion over the
 //    sphere; without a shadow model 1. Never more than A x radiance: a white fibre (c = 1) in a white
 //    furnace returns its albedo, at most 1.
+//  The artist controls (FiberParams::controls) change how the fibre scatters light towards the eye:
+//  S and the albedo A (its lobes' weights; glints in S only), in every term above; the light's
+//  transport through the mass (a_f, a_b, c, tau and the spread's v_TT) stays the physical model's, so
+//  that a control moves its highlight under every light and nothing else.
 //  Every vertex is taken to lie in a mass of hair for the back-scatter, also without a shadow model
 //  (where only the shadowing is off): hair renders its hairtype's colour, not a lone fibre's paler one.
 #pragma once
@@ -92,11 +96,12 @@ private:
     float* field(int f) { return in_.data() + size_t(f) * stride(); }
     float* scratch(int f) { return tmp_.data() + size_t(f) * (n_ + 16); }
     void grow();
-    // runs of consecutive vertices with the same model and absorption source
+    // runs of consecutive vertices with the same model, absorption source and strand controls
     struct Run {
         size_t begin, end;
         const FiberModel* model;
         bool from_color;
+        FiberStrand strand;
     };
     std::vector<Run> runs() const;
     void absorption_from_color(const std::vector<Run>& runs);
@@ -110,6 +115,7 @@ private:
     struct Model {
         const FiberModel* model;
         bool from_color;
+        FiberStrand strand;
     };
     std::vector<Model> model_;
     size_t n_ = 0, cap_ = 0;

@@ -140,6 +140,8 @@ void FiberModel::build() {
     own_albedo_.assign(size_t(nt) * 16, 0.f);
     fraction_.assign(size_t(nt) * 2 * ns, 0.f);
     own_fraction_.assign(size_t(nt) * 8, 0.f);
+    trt_peak_.assign(size_t(nt) * ns, 0.f);
+    own_trt_peak_.assign(size_t(nt) * 4, 0.f);
     const double s = lobes_.s, dphi = kPi / (np - 1), step = kPi / nh;
     // the absorption axis: x = exp(-sigma_a) uniform in [0, 1]; a crossing transmits x^length with
     // length >= 2 sqrt(1 - 1 / eta^2) > 1, so A_1..A_3 are smooth powers of x (zero slope at x = 0)
@@ -197,6 +199,12 @@ void FiberModel::build() {
                     for (int is = 0; is < ns; ++is) azimuthal_[row * ns + is] = float(cell[is]);
                     for (int c = 0; c < 3; ++c) own_azimuthal_[row * 4 + c] = float(cell[ns + c]);
                 }
+            for (int is = 0; is < nc; ++is) {  // TRT's peak over phi, per absorption
+                double peak = 0.0;
+                for (int j = 0; j < np; ++j) peak = std::max(peak, acc[(size_t(2) * np + j) * nc + is]);
+                if (is < ns) trt_peak_[it * ns + is] = float(peak);
+                else own_trt_peak_[it * 4 + (is - ns)] = float(peak);
+            }
             for (int is = 0; is < ns; ++is) residual_[it * ns + is] = float(res[is]);
             for (int c = 0; c < 3; ++c) own_residual_[it * 4 + c] = float(res[ns + c]);
             for (int p = 0; p < 4; ++p) {
@@ -233,15 +241,27 @@ void FiberModel::build() {
     }, 1);
 }
 
+void FiberModel::strand_weights(FiberStrand strand, float w[3][3]) const {
+    for (int p = 0; p < 3; ++p)
+        for (int c = 0; c < 3; ++c)
+            w[p][c] = strand.color ? strand.color[3 * p + c] * lobes_.intensity[p] : lobes_.weight[p][c];
+}
+
+template <bool Controlled>
 void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out,
-                                int lobes, SigmaRows sigma) const {
+                                int lobes, SigmaRows sigma, FiberStrand strand) const {
     constexpr size_t kChunk = 64;
     alignas(64) float si[kChunk], ci[kChunk], so[kChunk], co[kChunk], m[4][kChunk], ft[kChunk], fp[kChunk];
-    alignas(64) float fs[3][kChunk];
+    alignas(64) float fs[3][kChunk], glint[kChunk];
     const int nt = size_.n_theta, np = size_.n_phi, ns = size_.n_sigma;
     const float theta_scale = float(nt - 1), phi_scale = float((np - 1) / kPi);
     const float sigma_scale = float(ns - 1);
     const float* channel[3] = {sigma.r, sigma.g, sigma.b};
+    // the controls: each lobe's weight (RGB) and the glints' azimuth for this strand
+    float wt[3][3] = {{1.f, 1.f, 1.f}, {1.f, 1.f, 1.f}, {1.f, 1.f, 1.f}};
+    if (Controlled) strand_weights(strand, wt);
+    const bool glints = Controlled && lobes_.glint > 0.f && (lobes & fiber::kLobeTRT);
+    const float phi_g = lobes_.glint_phi * (1.f + lobes_.glint_variation * strand.random);
     for (size_t c0 = begin; c0 < end; c0 += kChunk) {
         const size_t n = std::min(kChunk, end - c0);
         // closed-form part, one simple loop per quantity so that each vectorises: the angles and
@@ -271,6 +291,14 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
                 mp[k] = on * longitudinal_fast(si[k], ci[k], sp, cp, inv_v, log_norm);
             }
         }
+        // the glints' azimuthal profile, g [G(phi - phi_g') + G(phi + phi_g')] (phi in [0, pi]; the
+        // second image at its distance around the circle)
+        for (size_t k = 0; k < n && glints; ++k) {
+            const float phi = fp[k] * (1.f / phi_scale), d1 = phi - phi_g;
+            const float d2 = std::min(phi + phi_g, float(2.0 * kPi) - phi - phi_g);
+            glint[k] = lobes_.glint * (fast_exp(-d1 * d1 * lobes_.glint_inv_2var) +
+                                       fast_exp(-d2 * d2 * lobes_.glint_inv_2var));
+        }
         if (!sigma.r) {  // the hairtype's own absorption: its RGB tables, bilinear in (cos theta_o, phi)
             for (size_t k = 0; k < n; ++k) {
                 const int i0 = std::min(std::max(int(ft[k]), 0), nt - 2), j0 = std::min(std::max(int(fp[k]), 0), np - 2);
@@ -283,8 +311,16 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
                 for (int p = 0; p < 3; ++p) {
                     const float* q = own_azimuthal_.data() + ((size_t(p) * nt + i0) * np + j0) * 4;
                     const float* q1 = q + size_t(np) * 4;
-                    for (int c = 0; c < 3; ++c)
-                        rgb[c] += m[p][k] * (w00 * q[c] + w01 * q[4 + c] + w10 * q1[c] + w11 * q1[4 + c]);
+                    for (int c = 0; c < 3; ++c) {
+                        float nb = w00 * q[c] + w01 * q[4 + c] + w10 * q1[c] + w11 * q1[4 + c];
+                        if (Controlled) {
+                            const float* pk = own_trt_peak_.data() + size_t(i0) * 4;
+                            if (p == 2 && glints) nb += glint[k] * ((1.f - u) * pk[c] + u * pk[4 + c]);
+                            rgb[c] += wt[p][c] * m[p][k] * nb;
+                        } else {
+                            rgb[c] += m[p][k] * nb;
+                        }
+                    }
                 }
                 const size_t o = (c0 + k) * out.stride;
                 out.r[o] = rgb[0];
@@ -310,7 +346,14 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
                 for (int p = 0; p < 3; ++p) {
                     const float* q = azimuthal_.data() + ((size_t(p) * nt + i0) * np + j0) * ns;
                     const float* q1 = q + size_t(np) * ns;
-                    sum += m[p][k] * (w00 * at(q) + w01 * at(q + ns) + w10 * at(q1) + w11 * at(q1 + ns));
+                    float nb = w00 * at(q) + w01 * at(q + ns) + w10 * at(q1) + w11 * at(q1 + ns);
+                    if (Controlled) {
+                        const float* pk = trt_peak_.data() + size_t(i0) * ns;
+                        if (p == 2 && glints) nb += glint[k] * ((1.f - u) * at(pk) + u * at(pk + ns));
+                        sum += wt[p][c] * m[p][k] * nb;
+                    } else {
+                        sum += m[p][k] * nb;
+                    }
                 }
                 rgb[c] = sum;
             }
@@ -322,23 +365,36 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
     }
 }
 
-void FiberModel::evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma) const {
+void FiberModel::evaluate_any(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out, int lobes,
+                              SigmaRows sigma, FiberStrand strand) const {
+    if (lobes_.controlled || strand.color)
+        evaluate_chunk<true>(t, l, e, begin, end, out, lobes, sigma, strand);
+    else
+        evaluate_chunk<false>(t, l, e, begin, end, out, lobes, sigma, strand);
+}
+
+void FiberModel::evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma,
+                          FiberStrand strand) const {
     FlushDenormals ftz;
-    evaluate_chunk(t, l, e, 0, n, out, lobes, sigma);
+    evaluate_any(t, l, e, 0, n, out, lobes, sigma, strand);
 }
 
 void FiberModel::evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes,
-                                   SigmaRows sigma) const {
+                                   SigmaRows sigma, FiberStrand strand) const {
     parallel_for_dynamic(n, 16384, [&](size_t b, size_t end, unsigned) {
         FlushDenormals ftz;
-        evaluate_chunk(t, l, e, b, end, out, lobes, sigma);
+        evaluate_any(t, l, e, b, end, out, lobes, sigma, strand);
     });
 }
 
-void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma) const {
+template <bool Weighted>
+void FiberModel::albedo_rows(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma,
+                             FiberStrand strand) const {
     const int nt = size_.n_theta, ns = size_.n_sigma;
     const bool own = !sigma.r;
     const float* channel[3] = {sigma.r, sigma.g, sigma.b};
+    float wt[4][3] = {{1.f, 1.f, 1.f}, {1.f, 1.f, 1.f}, {1.f, 1.f, 1.f}, {1.f, 1.f, 1.f}};  // the residual's: 1
+    if (Weighted) strand_weights(strand, wt);
     for (size_t i = 0; i < n; ++i) {
         const Cell th = theta_cell(load(t, i), load(e, i), nt);
         const int i0 = th.at;
@@ -352,19 +408,31 @@ void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, 
                 if (!((lobes >> p) & 1)) continue;
                 const float* a0 = albedo_.data() + (size_t(i0) * 4 + p) * ns;
                 const float* a1 = a0 + size_t(4) * ns;
-                rgb[c] += (1.f - u) * ((1.f - v) * a0[s0] + v * a0[s0 + 1]) + u * ((1.f - v) * a1[s0] + v * a1[s0 + 1]);
+                const float a = (1.f - u) * ((1.f - v) * a0[s0] + v * a0[s0 + 1]) + u * ((1.f - v) * a1[s0] + v * a1[s0 + 1]);
+                rgb[c] += Weighted ? wt[p][c] * a : a;
             }
         }
         for (int p = 0; p < 4 && own; ++p) {
             if (!((lobes >> p) & 1)) continue;
             const float* a = own_albedo_.data() + (size_t(i0) * 4 + p) * 4;
-            for (int c = 0; c < 3; ++c) rgb[c] += (1.f - u) * a[c] + u * a[16 + c];
+            for (int c = 0; c < 3; ++c) {
+                const float x = (1.f - u) * a[c] + u * a[16 + c];
+                rgb[c] += Weighted ? wt[p][c] * x : x;
+            }
         }
         const size_t o = i * out.stride;
         out.r[o] = rgb[0];
         out.g[o] = rgb[1];
         out.b[o] = rgb[2];
     }
+}
+
+void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma,
+                        FiberStrand strand) const {
+    if (lobes_.controlled || strand.color)
+        albedo_rows<true>(t, e, n, out, lobes, sigma, strand);
+    else
+        albedo_rows<false>(t, e, n, out, lobes, sigma, strand);
 }
 
 void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forward, RgbRows back,

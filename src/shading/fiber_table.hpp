@@ -10,6 +10,19 @@
 // form (d'Eon's lobe with Abramowitz & Stegun's I0). An evaluation is table lookups and four
 // closed-form lobes: no integration per shading sample.
 //
+// The artist controls (FiberParams::controls, resolved into FiberLobes) act on the single-scattering
+// lobes p < 3 only: the lobe's width and shift are its M_p's variance and tilt (resolve_fiber), its
+// colour x intensity w_p (RGB) weights its term, and glints add to TRT's azimuthal term
+//   Nbar_TRT(phi) -> Nbar_TRT(phi) + g max_phi(Nbar_TRT) [G(phi - phi_g') + G(phi + phi_g')]
+// (max over phi at the entry's cos theta_o and absorption; G a Gaussian of the glint width, 1 at its
+// centre; phi_g' = phi_g (1 + variation u), phi_g the smooth fibre's TRT caustic azimuth and u the
+// strand's random number, FiberStrand). The residual p >= 3 keeps the physical model's. With the
+// controls at their defaults the evaluation is the physical model's, bit for bit (its own code path).
+// Energy: the weights and glints are artist controls, not bounded: an intensity above 1 (or a colour
+// channel above 1, or any glint) can return more than the light brings; at weights <= 1 and no glints
+// the albedo (S integrated over the light's directions) is at most the physical model's, since width
+// and shift keep each M_p normalised.
+//
 // Units: S is per steradian; the radiance a fully covering fibre sends to the eye from a light of
 // radiance L over a small solid angle w is S L w (a distant light of irradiance E: S E), no cosine.
 #pragma once
@@ -47,6 +60,17 @@ struct SigmaRows {
     static SigmaRows of_rows(const float* rows, size_t stride = 3) { return {rows, rows + 1, rows + 2, stride}; }
 };
 
+// One strand's own controls where it has any: its lobe colours (a lobe colour map looked up at its
+// root: [R, TT, TRT][rgb], replacing the controls' colours, each times its lobe's intensity; null:
+// the controls'), and its random number u in [-1/2, 1/2) (fiber_strand_random of its id) for the
+// glints' azimuth.
+struct FiberStrand {
+    const float* color = nullptr;
+    float random = 0.f;
+    bool operator==(const FiberStrand& o) const { return color == o.color && random == o.random; }
+    bool operator!=(const FiberStrand& o) const { return !(*this == o); }
+};
+
 // The table's resolution. 0 picks it from the azimuthal roughness (fiber_table.cpp).
 struct FiberTableSize {
     int n_theta = 0;    // cos theta_o samples in [0, 1]
@@ -64,27 +88,34 @@ public:
     const FiberTableSize& size() const { return size_; }
     size_t table_bytes() const {
         return (azimuthal_.size() + residual_.size() + albedo_.size() + own_azimuthal_.size() + own_residual_.size() +
-                own_albedo_.size() + fraction_.size() + own_fraction_.size()) * sizeof(float);
+                own_albedo_.size() + fraction_.size() + own_fraction_.size() + trt_peak_.size() +
+                own_trt_peak_.size()) * sizeof(float);
     }
 
     // S (RGB) into out for entries i < n, for unit tangents t, directions to the light l and to the
     // eye e (normalised here; any frame, the same for all three). Sums the lobes in the mask
-    // (fiber::kLobeR | ...). Finite for every input; runs in the calling thread.
+    // (fiber::kLobeR | ...), with the artist controls (the strand's where given). Finite for every
+    // input; runs in the calling thread.
     void evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll,
-                  SigmaRows sigma = {}) const;
+                  SigmaRows sigma = {}, FiberStrand strand = {}) const;
     // The same over all the core's workers (common/parallel.hpp), for batches outside a parallel loop.
     void evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll,
-                           SigmaRows sigma = {}) const;
+                           SigmaRows sigma = {}, FiberStrand strand = {}) const;
 
     // The integral of S over all light directions, RGB: the fibre's albedo towards the eye, sum over
-    // the lobes in the mask of Abar_p(cos theta_o) (M_p integrates to 1, N_p to 1 over phi): the
-    // response to a uniform dome of radiance 1, and 1 for a clear fibre. Linear in cos theta_o.
-    void albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll, SigmaRows sigma = {}) const;
+    // the lobes in the mask of w_p Abar_p(cos theta_o) (M_p integrates to 1, N_p to 1 over phi; w_p
+    // the controls' weight of lobe p < 3, 1 for the residual): the response to a uniform dome of
+    // radiance 1, and 1 for a clear fibre at the default controls. Linear in cos theta_o. The glints
+    // are left out (a direct light's highlight): with glints S integrates to more than this.
+    void albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll, SigmaRows sigma = {},
+                FiberStrand strand = {}) const;
 
     // The albedo split by where the light goes, RGB: forward (|phi| > pi / 2 from the incoming
     // direction's side, the TT-dominated half) and back (the rest, R and TRT mostly), for light along
-    // d (its longitudinal angle; the residual p >= 3 is split evenly); forward + back = albedo(t, d).
-    // The dual-scattering approximation's a_f and a_b (shading/fiber_shading.hpp).
+    // d (its longitudinal angle; the residual p >= 3 is split evenly); forward + back = albedo(t, d)
+    // at the default controls. The dual-scattering approximation's a_f and a_b
+    // (shading/fiber_shading.hpp): the light's transport through the mass, the physical model's
+    // whatever the artist controls.
     void scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forward, RgbRows back, SigmaRows sigma = {}) const;
 
     // The same S by direct integration over h (fiber::fiber_integrated), for measuring the table.
@@ -93,8 +124,16 @@ public:
 
 private:
     void build();
+    // Controlled: the artist controls' weights and glints (else the physical model's exact path)
+    template <bool Controlled>
     void evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out, int lobes,
-                        SigmaRows sigma) const;
+                        SigmaRows sigma, FiberStrand strand) const;
+    void evaluate_any(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out, int lobes,
+                      SigmaRows sigma, FiberStrand strand) const;
+    template <bool Weighted>
+    void albedo_rows(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma, FiberStrand strand) const;
+    // the lobe weights w_p (RGB) for a strand: its colours x the intensities, else the controls'
+    void strand_weights(FiberStrand strand, float w[3][3]) const;
     SigmaRows own_or(SigmaRows sigma) const {
         return sigma.r ? sigma : SigmaRows{lobes_.sigma_a, lobes_.sigma_a + 1, lobes_.sigma_a + 2, 0};
     }
@@ -114,6 +153,10 @@ private:
     // hairtype's own [n_theta][forward, back][r, g, b, 0]
     std::vector<float> fraction_;
     std::vector<float> own_fraction_;
+    // the TRT term's peak over phi (the glints' scale): [n_theta][n_sigma] and the hairtype's own
+    // [n_theta][r, g, b, 0]
+    std::vector<float> trt_peak_;
+    std::vector<float> own_trt_peak_;
 };
 
 }  // namespace hairusd

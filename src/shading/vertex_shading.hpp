@@ -30,6 +30,10 @@ struct VertexMaterial {
     // colour gives the absorption (Chiang's inversion) rather than the model's own
     const FiberModel* fiber = nullptr;
     bool fiber_color = false;
+    // the fibre model's per-strand artist controls (FiberStrand): the strand's lobe colours (9 floats,
+    // R, TT, TRT RGB; null: the hairtype's) and its random number for the glints (0 without glints)
+    const float* fiber_lobe_color = nullptr;
+    float fiber_random = 0.f;
 };
 
 // Structure of arrays: one entry per vertex; outputs r, g, b (radiance) and key-light transmittance.

@@ -85,6 +85,9 @@ struct HairInput {
     const FiberModel* const* fiber_models = nullptr;
     const uint8_t* fiber_from_color = nullptr;
     size_t fiber_rows = 0;
+    // optional per-curve lobe colours of the fibre model's artist controls (a lobe colour map at the
+    // root): (C, 9), R, TT, TRT RGB each, replacing the row model's controls' colours
+    const float* fiber_lobe_color = nullptr;
     float width_scale = 1.f;     // the prim's width multiplier
     float fallback_width = 0.f;  // world width when none is authored (0: min_width_px applies)
     int32_t id_base = 0;         // hair ids are id_base + curve index

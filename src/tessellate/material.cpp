@@ -1,6 +1,8 @@
 // Tessellation stage 1, a curve's material (see material.hpp).
 #include "tessellate/material.hpp"
 
+#include "shading/fiber_table.hpp"
+
 namespace hairusd {
 
 bool curve_material(const HairInput& in, int32_t c, CurveMaterial& out) {
@@ -31,6 +33,11 @@ bool curve_material(const HairInput& in, int32_t c, CurveMaterial& out) {
         const size_t frow = in.hairtype_row && in.fiber_rows > 1 ? trow : 0;
         out.vertex.fiber = in.fiber_models[frow];
         out.vertex.fiber_color = in.fiber_from_color[frow] != 0;
+        // the strand's own artist controls: its lobe colours, and a random number where its glints vary
+        out.vertex.fiber_lobe_color = in.fiber_lobe_color ? in.fiber_lobe_color + size_t(c) * 9 : nullptr;
+        const FiberLobes& lobes = out.vertex.fiber->lobes();
+        out.vertex.fiber_random =
+            lobes.glint > 0.f && lobes.glint_variation > 0.f ? fiber_strand_random(in.id_base + c) : 0.f;
     }
     out.width_scale = wscale;
     out.weight = curve_weight;
