@@ -146,7 +146,8 @@ def format_info(info: dict) -> str:
         if h["hairtypes"]:
             out.append(f"    hairtypes: {', '.join(p or '(missing)' for p in h['hairtypes'])}")
         for path, changed in h["hairtype_controls"].items():
-            out.append(f"    hairtype {path}: artist controls {', '.join(changed)}")
+            out.append(f"    hairtype {path}: artist controls {', '.join(changed)} "
+                       "(applied by the fibre shading; --shading kajiya-kay ignores them)")
         if h["material"]:
             out.append(_material_line(h["material"]))
     for m in info["meshes"]:

@@ -2,44 +2,49 @@
 hairtype, per lobe (R, TT, TRT) a colour, an intensity, a shift and a width, plus glints on TRT.
 
 Authored on HairType prims through the ``HairLobesAPI`` schema (schemas/schema.usda, its fallbacks the
-physical model's); materials set the lobe colours their shaders carry (``scene.shader_networks``: MaterialX
-tint_R / tint_TT / tint_TRT, Arnold specular_tint / transmission_tint / specular2_tint). This module reads
-them (``read_artist_controls``: the stage reader gives every HairType record its ``controls``) and defines
-what they mean for the fibre model (``lobe_terms``), for the fibre shading (src/shading, the fibre
-model's per-lobe terms S_p = M_p N_p A_p) to apply. Not yet applied: the renderer reads the controls
-and ``info`` reports them, but the shader renders the physical model whatever they say (issue 16).
-``render.lobe_maps`` looks a lobe's colour map up at each hair's root uv, as the hairtype's colour maps
-are.
+physical model's: the core's default ``_core.FiberControls``, which the schema's fallbacks must equal);
+materials set the lobe colours their shaders carry (``scene.shader_networks``: MaterialX tint_R / tint_TT /
+tint_TRT, Arnold specular_tint / transmission_tint / specular2_tint), which multiply the hairtype's. This
+module reads them (``read_artist_controls``: the stage reader gives every HairType record its
+``controls``; a control out of the core's range warns, naming the file and prim, and takes its fallback)
+and turns them into the core's record (``core_controls``), which ``render.delegate.fiber_rows`` puts in
+each hairtype row's ``FiberParams``. ``render.lobe_maps`` looks a lobe's colour map up at each hair's root
+uv, per curve (``HairBatch.set_lobe_colors``). Applied by the fibre shading (src/shading/fiber_table.hpp,
+FiberModel::evaluate and albedo); ``--shading kajiya-kay`` ignores them.
 
-The mapping, for lobe p with colour c_p, intensity i_p, shift s_p (degrees) and width w_p:
-- S_p -> c_p i_p S_p (colour and intensity scale the lobe alone);
+What they mean for the fibre model's per-lobe terms S_p = M_p Nbar_p, for lobe p with colour c_p,
+intensity i_p, shift s_p (degrees) and width w_p (shading/fiber_params.hpp, resolve_fiber):
+- S_p -> c_p i_p S_p (colour and intensity scale the lobe alone), in the light's term and in the
+  fibre's albedo towards the eye (the dome's and the scattered light's last bounce);
 - the lobe's longitudinal variance v_p -> w_p^2 v_p (its width, the standard deviation, times w_p);
 - the eye's longitudinal tilt of the lobe (the model's 2 alpha, -alpha, -4 alpha for R, TT, TRT) ->
   that + 2 s_p: the highlight, at half the tilt, moves by s_p degrees towards the root;
-- glints: N_TRT(phi) -> N_TRT(phi) + g max(N_TRT) [G(phi - phi_g) + G(phi + phi_g)] / 2, with G a
-  Gaussian of standard deviation ``glint width`` normalised to 1 at its centre and phi_g the TRT caustic
-  azimuth of a smooth fibre (``glint_azimuth``; Marschner et al. 2003: h_c^2 = (4 - eta^2) / 3), varied
-  per strand by up to ``glint variation`` x phi_g (a stable per-hair random number in [-1/2, 1/2]).
-The residual lobe (p >= 3) and the multiple scattering keep the physical model's.
+- glints: Nbar_TRT(phi) -> Nbar_TRT(phi) + g max_phi(Nbar_TRT) [G(phi - phi_g') + G(phi + phi_g')], G a
+  Gaussian of standard deviation ``glint width``, 1 at its centre, phi_g the TRT caustic azimuth of a
+  smooth fibre (``_core.fiber_glint_azimuth``; Marschner et al. 2003: h_c^2 = (4 - eta^2) / 3) and
+  phi_g' = phi_g (1 + variation u), u a stable per-hair random number in [-1/2, 1/2)
+  (``_core.fiber_strand_random`` of the hair's id). Glints are a direct light's: the albedo leaves them out.
+The residual lobe (p >= 3) and the light's transport through the mass (dual scattering: the forward and
+back fractions, the mass colour, the spread) keep the physical model's, so a control moves its highlight
+under every light and nothing else. Energy: with the defaults the model is the physical one, bit for bit
+(white furnace bounded); colours and intensities are artist controls, not bounded: an intensity above 1
+(or glints) returns more light than arrives.
 """
 from __future__ import annotations
 
-import math
+import dataclasses
 from dataclasses import dataclass, field
 
-import numpy as np
 from pxr import Usd
 
-from hairusd import defaults, tokens
+from hairusd import _core, tokens
 
-
-def _fallback(name: str):
-    return defaults.HAIR_LOBES.value(name)
+CORE_DEFAULTS = _core.FiberControls()  # the controls' defaults, defined once in the core (read-only use)
 
 
 @dataclass
 class Lobe:
-    """One lobe's controls (HairLobesAPI's hairusd:lobe:<lobe>:*), the schema's fallbacks by default."""
+    """One lobe's controls (HairLobesAPI's hairusd:lobe:<lobe>:*), the core's defaults by default."""
 
     color: tuple
     intensity: float
@@ -49,10 +54,9 @@ class Lobe:
 
     @classmethod
     def default(cls, lobe: str) -> "Lobe":
-        return cls(color=tuple(float(c) for c in _fallback(tokens.lobe_attribute(lobe, "color"))),
-                   intensity=float(_fallback(tokens.lobe_attribute(lobe, "intensity"))),
-                   shift=float(_fallback(tokens.lobe_attribute(lobe, "shift"))),
-                   width=float(_fallback(tokens.lobe_attribute(lobe, "width"))))
+        d = getattr(CORE_DEFAULTS, lobe)
+        return cls(color=tuple(float(c) for c in d.color), intensity=float(d.intensity), shift=float(d.shift),
+                   width=float(d.width))
 
 
 def _lobes() -> dict:
@@ -64,12 +68,12 @@ class ArtistControls:
     """A hairtype's artist controls: ``lobes`` R, TT, TRT (Lobe), and the glints."""
 
     lobes: dict = field(default_factory=_lobes)
-    glint_intensity: float = float(_fallback(tokens.GLINT_INTENSITY))
-    glint_width: float = float(_fallback(tokens.GLINT_WIDTH))  # degrees
-    glint_variation: float = float(_fallback(tokens.GLINT_VARIATION))
+    glint_intensity: float = float(CORE_DEFAULTS.glint_intensity)
+    glint_width: float = float(CORE_DEFAULTS.glint_width)  # degrees
+    glint_variation: float = float(CORE_DEFAULTS.glint_variation)
 
     def is_physical(self) -> bool:
-        """True where every control is at the schema's fallback (the physical model)."""
+        """True where every control is at its default (the physical model)."""
         return self == ArtistControls()
 
     def changed(self) -> list[str]:
@@ -91,7 +95,8 @@ class ArtistControls:
 
 def read_artist_controls(prim: Usd.Prim, time, diagnostics=None) -> ArtistControls:
     """A HairType prim's controls: authored values, else the schema's fallbacks (whether or not the
-    prim applies HairLobesAPI); a colour map that does not resolve keeps the constant, with a warning."""
+    prim applies HairLobesAPI); a colour map that does not resolve keeps the constant, and a control out
+    of the core's range takes its fallback, each with a warning naming the file and prim."""
     def get(name, fallback):
         attr = prim.GetAttribute(name)
         value = attr.Get(time) if attr else None
@@ -111,46 +116,68 @@ def read_artist_controls(prim: Usd.Prim, time, diagnostics=None) -> ArtistContro
     controls.glint_intensity = float(get(tokens.GLINT_INTENSITY, controls.glint_intensity))
     controls.glint_width = float(get(tokens.GLINT_WIDTH, controls.glint_width))
     controls.glint_variation = float(get(tokens.GLINT_VARIATION, controls.glint_variation))
+    where = f"{prim.GetStage().GetRootLayer().identifier}: {prim.GetPath()}"
+    return checked(controls, where, diagnostics)
+
+
+# the core's names of the controls (FiberParams' range messages) -> the schema's attributes
+_ATTRIBUTES = {f"controls.{lobe}.{f}": tokens.lobe_attribute(lobe, f) for lobe in tokens.LOBES
+               for f in ("color", "intensity", "shift", "width")}
+_ATTRIBUTES.update({"controls.glint_intensity": tokens.GLINT_INTENSITY, "controls.glint_width": tokens.GLINT_WIDTH,
+                    "controls.glint_variation": tokens.GLINT_VARIATION})
+
+
+def _range_error(controls: _core.FiberControls) -> str | None:
+    """The core's range check of the controls (FiberParams' construction), in the schema's words; None
+    where every control is in range."""
+    try:
+        _core.FiberParams(controls=controls)
+    except ValueError as e:
+        text = str(e).replace("FiberParams.", "")
+        for field, attr in _ATTRIBUTES.items():
+            text = text.replace(field + " ", attr + " ")
+        return text
+    return None
+
+
+def checked(controls: ArtistControls, where: str, diagnostics=None) -> ArtistControls:
+    """The controls with each one outside the core's range at its fallback, with one warning per control
+    (``where``: "file: prim")."""
+    base = ArtistControls()
+
+    def problem(trial: ArtistControls) -> str | None:
+        return _range_error(core_controls(trial))
+
+    if problem(controls) is None:
+        return controls
+    for name, lobe in controls.lobes.items():
+        for f in ("color", "intensity", "shift", "width"):
+            trial = ArtistControls()
+            setattr(trial.lobes[name], f, getattr(lobe, f))
+            text = problem(trial)
+            if text is not None:
+                setattr(lobe, f, getattr(base.lobes[name], f))
+                if diagnostics is not None:
+                    diagnostics.warn(f"{where}: {text}; the fallback {getattr(base.lobes[name], f)} is used")
+    for f in ("glint_intensity", "glint_width", "glint_variation"):
+        text = problem(dataclasses.replace(base, **{f: getattr(controls, f)}))
+        if text is not None:
+            setattr(controls, f, getattr(base, f))
+            if diagnostics is not None:
+                diagnostics.warn(f"{where}: {text}; the fallback {getattr(base, f):g} is used")
     return controls
 
 
-def glint_azimuth(eta: float) -> float:
-    """The TRT caustic azimuth (radians, in (0, pi]) of a smooth fibre of index eta seen at theta = 0:
-    phi(h) = 4 gamma_t - 2 gamma_i + 2 pi at h_c = sqrt((4 - eta^2) / 3), where d phi / d h = 0; a fibre
-    with eta >= 2 has no TRT caustic (0)."""
-    if eta >= 2.0:
-        return 0.0
-    h = math.sqrt((4.0 - eta * eta) / 3.0)
-    phi = 4.0 * math.asin(h / eta) - 2.0 * math.asin(h) + 2.0 * math.pi
-    phi = math.remainder(phi, 2.0 * math.pi)
-    return abs(phi)
-
-
-@dataclass
-class LobeTerms:
-    """What the fibre shading applies for one hairtype (the module docstring's mapping), lobes R, TT, TRT
-    in that order."""
-
-    weight: np.ndarray  # (3, 3) RGB factor of each lobe: colour x intensity
-    variance_scale: np.ndarray  # (3,) factor of each lobe's longitudinal variance: width^2
-    eye_tilt_deg: np.ndarray  # (3,) the eye's longitudinal tilt of each lobe, degrees
-    glint_intensity: float
-    glint_width_rad: float
-    glint_azimuth_rad: float
-    glint_variation: float
-
-
-def lobe_terms(controls: ArtistControls, alpha_deg: float, eta: float) -> LobeTerms:
-    """The controls' terms for a fibre of cuticle tilt ``alpha_deg`` and index ``eta`` (FiberParams'
-    alpha and eta). The physical model's: weights 1, variance scales 1, tilts (2, -1, -4) x alpha, no glint."""
-    lobes = [controls.lobes[name] for name in tokens.LOBES]
-    model_tilt = np.array([2.0, -1.0, -4.0]) * alpha_deg
-    return LobeTerms(
-        weight=np.array([np.asarray(lb.color, np.float64) * lb.intensity for lb in lobes]),
-        variance_scale=np.array([lb.width ** 2 for lb in lobes]),
-        eye_tilt_deg=model_tilt + 2.0 * np.array([lb.shift for lb in lobes]),
-        glint_intensity=controls.glint_intensity,
-        glint_width_rad=math.radians(controls.glint_width),
-        glint_azimuth_rad=glint_azimuth(eta),
-        glint_variation=controls.glint_variation,
-    )
+def core_controls(controls: ArtistControls | None, tints: ArtistControls | None = None) -> _core.FiberControls:
+    """The core's record of a hairtype's controls (None: the defaults), each lobe's colour times the
+    bound material's tint for it (``tints``: HairMaterial.lobes, whose colours are the shader's tints)."""
+    controls = controls if controls is not None else ArtistControls()
+    lobes = {}
+    for name, lobe in controls.lobes.items():
+        color = tuple(float(c) for c in lobe.color)
+        if tints is not None:
+            color = tuple(c * float(t) for c, t in zip(color, tints.lobes[name].color))
+        lobes[name] = _core.FiberLobeControls(color=color, intensity=lobe.intensity, shift=lobe.shift,
+                                              width=lobe.width)
+    return _core.FiberControls(**lobes, glint_intensity=controls.glint_intensity,
+                               glint_width=controls.glint_width, glint_variation=controls.glint_variation)

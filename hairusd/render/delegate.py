@@ -12,14 +12,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hairusd import _core
+from hairusd import _core, lobes
 from hairusd.defaults import FIBER_ABSORPTION, FIBER_DEFAULTS, HAIR_TYPE, PLAIN_HAIR_COLOR, SELF_SHADOW_SCALE
 from hairusd.prims import HairPrim, LightPrim, MeshPrim
 from hairusd.render.lights import DOME, camera_space_lights, core_lights
+from hairusd.render.lobe_maps import curve_lobe_colors
 from hairusd.render.motion import set_batch_motion
 from hairusd.render.skin_shadow import skin_self_shadow
 from hairusd.render.view import View
-from hairusd.scene.materials import prim_fiber_params
+from hairusd.scene.materials import FIBER_FIELDS, prim_fiber_params
 from hairusd.scene.primvars import per_curve, strand_samples
 from hairusd.scene.shader_networks import STRAND_SAMPLES
 from hairusd.scene.validate import object_bounds, sample_rows, transform_width_scale
@@ -121,8 +122,9 @@ class HairtypeTables:
         return color, opacity, self.shading[self.row]
 
 
-_FIBER_SCALARS = ("melanin", "melanin_redness", "roughness", "radial_roughness", "alpha", "eta")
-_FIBER_RGB = ("tint", "sigma_a")
+# the fields a hairtype authors (HairType.fiber) over FIBER_DEFAULTS: FiberParams' own but the absorption
+# source and colour, which come from the token and the hairtype's colour
+_AUTHORED_FIBER_FIELDS = tuple(f for f in FIBER_FIELDS if f not in ("absorption", "color"))
 
 
 def fiber_params(authored: dict, color) -> _core.FiberParams:
@@ -130,10 +132,13 @@ def fiber_params(authored: dict, color) -> _core.FiberParams:
     field) over FIBER_DEFAULTS. The absorption is the authored token's, else melanin where melanin or
     its redness is authored, sigma_a where sigma_a is, else the colour ``color`` (RGB, clamped to
     [0, 1]) through Chiang's inversion. ValueError (naming the field) for a value out of range or an
-    unknown absorption token."""
+    unknown absorption token. The artist controls are the defaults' (fiber_rows sets them)."""
     d = FIBER_DEFAULTS
-    values = {k: float(authored.get(k, getattr(d, k))) for k in _FIBER_SCALARS}
-    values.update({k: tuple(float(v) for v in authored.get(k, getattr(d, k))) for k in _FIBER_RGB})
+    values = {}
+    for k in _AUTHORED_FIBER_FIELDS:
+        default = getattr(d, k)
+        value = authored.get(k, default)
+        values[k] = float(value) if isinstance(default, float) else tuple(float(v) for v in value)
     token = authored.get("absorption")
     if token is None:
         token = ("melanin" if "melanin" in authored or "melanin_redness" in authored
@@ -144,14 +149,20 @@ def fiber_params(authored: dict, color) -> _core.FiberParams:
     return _core.FiberParams(absorption=FIBER_ABSORPTION[token], color=tuple(float(c) for c in rgb), **values)
 
 
+def with_controls(params: _core.FiberParams, controls: _core.FiberControls) -> _core.FiberParams:
+    """A fresh record of ``params``' fields with these artist controls (ValueError where one is out of
+    range)."""
+    return _core.FiberParams(**{f: getattr(params, f) for f in FIBER_FIELDS}, controls=controls)
+
+
 _FIBER_MODELS: dict[tuple, _core.FiberModel] = {}  # the models built so far, by their parameters
 _FIBER_MODELS_KEPT = 64
 
 
 def fiber_model(params: _core.FiberParams) -> _core.FiberModel:
-    """The FiberModel (tables) of these parameters, built once per process and parameter set."""
-    key = (params.absorption, params.melanin, params.melanin_redness, tuple(params.tint), tuple(params.color),
-           tuple(params.sigma_a), params.roughness, params.radial_roughness, params.alpha, params.eta)
+    """The FiberModel (tables) of these parameters, artist controls included, built once per process and
+    parameter set."""
+    key = params.key()
     model = _FIBER_MODELS.get(key)
     if model is None:
         if len(_FIBER_MODELS) >= _FIBER_MODELS_KEPT:
@@ -160,13 +171,28 @@ def fiber_model(params: _core.FiberParams) -> _core.FiberModel:
     return model
 
 
+def _lobe_tints(hair: HairPrim):
+    """The bound material's per-lobe tints (HairMaterial.lobes) where it was understood, else None."""
+    m = hair.material
+    return m.lobes if m is not None and m.is_understood else None
+
+
 def fiber_rows(hair: HairPrim, tables: HairtypeTables | None, diagnostics=None) -> tuple[list, list[bool]]:
     """The prim's fibre models for HairBatch.set_fiber: one per hairtype row (one for the prim without
     hairtypes), and per row whether each vertex's colour gives the absorption. A row whose colour is
     one constant for every curve bakes that colour into its model's own tables (exact); a colour ramp,
     texture map or per-curve colour gives each vertex its own absorption (the tables' interpolation in
-    exp(-sigma_a)). A hairtype whose fibre attributes are out of range warns and takes the fallbacks."""
-    def row(authored: dict, colors: np.ndarray, per_curve: bool, where: str, material=None):
+    exp(-sigma_a)). A hairtype whose fibre attributes are out of range warns and takes the fallbacks.
+
+    Each row's model carries its hairtype's artist controls (``HairType.controls``, hairusd.lobes; the
+    defaults for curves without a hairtype), their lobe colours times the bound material's tints: this
+    is the one place the controls enter the fibre parameters, read afresh on every call (a changed
+    ``controls`` and a new call shade with the new values; models are cached by their parameters).
+    Controls the core refuses warn and take the physical model's. Lobe colour maps are per curve:
+    ``fiber_lobe_colors``."""
+    tints = _lobe_tints(hair)
+
+    def row(authored: dict, colors: np.ndarray, per_curve: bool, where: str, material=None, controls=None):
         colors = np.asarray(colors, np.float32).reshape(-1, 3)
         constant = not per_curve and bool(np.all(colors == colors[0]))
         if material is not None:  # the bound material's record (scene.materials) over the hairtype's
@@ -178,6 +204,11 @@ def fiber_rows(hair: HairPrim, tables: HairtypeTables | None, diagnostics=None) 
                 if diagnostics is not None:
                     diagnostics.warn(f"{hair.source}: {where}: fibre parameters: {e}; the fallbacks are used")
                 params = fiber_params({}, colors[0])
+        try:
+            params = with_controls(params, lobes.core_controls(controls, tints))
+        except ValueError as e:
+            if diagnostics is not None:
+                diagnostics.warn(f"{hair.source}: {where}: artist controls: {e}; the physical model's are used")
         return fiber_model(params), params.absorption == _core.FiberAbsorption.COLOR and not constant
 
     if tables is None:
@@ -192,10 +223,17 @@ def fiber_rows(hair: HairPrim, tables: HairtypeTables | None, diagnostics=None) 
     for i in range(len(tables.color)):
         ht = types[i] if i < len(types) else None
         model, from_color = row(ht.fiber if ht is not None else {}, tables.color[i], tables.curve_color is not None,
-                                ht.path if ht is not None else hair.path, materials[i])
+                                ht.path if ht is not None else hair.path, materials[i],
+                                ht.controls if ht is not None else None)
         models.append(model)
         flags.append(from_color)
     return models, flags
+
+
+def fiber_lobe_colors(hair: HairPrim, tables: HairtypeTables | None, diagnostics=None) -> np.ndarray | None:
+    """The per-curve lobe colours for HairBatch.set_lobe_colors (C, 3, 3), where a hairtype of the prim
+    maps a lobe colour at the root uv (render.lobe_maps), else None (nothing per curve or per vertex)."""
+    return curve_lobe_colors(hair, tables.row if tables is not None else None, _lobe_tints(hair), diagnostics)
 
 
 def hairtype_tables(hair: HairPrim, diagnostics=None) -> HairtypeTables | None:
@@ -456,6 +494,7 @@ class HairRenderDelegate:
         batch.id_base = id_base
         if shading_model(opt.shading) == "fiber":
             batch.set_fiber(*fiber_rows(hair, ht, self.diagnostics))
+            batch.set_lobe_colors(fiber_lobe_colors(hair, ht, self.diagnostics))
         method = self_shadow_method(opt.self_shadow, hair)
         self.stats["self_shadow"][method] += 1
         if method == "bake":

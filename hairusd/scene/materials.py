@@ -83,6 +83,8 @@ class HairMaterial:
         return f"{self.shader} ({self.shader_id}): " + "; ".join(self.understood)
 
 
+# _core.FiberParams' physical fields, in the record's order (the one list of them: the delegate builds
+# records from it; the artist controls are its further field ``controls``, hairusd.lobes)
 FIBER_FIELDS = ("absorption", "melanin", "melanin_redness", "tint", "color", "sigma_a", "roughness",
                 "radial_roughness", "alpha", "eta")
 
