@@ -69,8 +69,10 @@ def rendered(name: str, diagnostics=None) -> np.ndarray:
 
 @pytest.mark.parametrize("name", ["arnold_standard_hair", "mtlx_chiang_melanin", "mtlx_chiang_color"])
 def test_the_fibre_shading_takes_the_materials_record(name):
-    """Under the default fibre shading each row's model is built from the bound material's FiberParams."""
-    from hairusd.render.delegate import fiber_model, fiber_rows, hairtype_tables
+    """Under the default fibre shading each row's model is built from the bound material's FiberParams, with
+    its per-lobe tints as the lobe colours (hairusd.lobes)."""
+    from hairusd.lobes import core_controls
+    from hairusd.render.delegate import fiber_model, fiber_rows, hairtype_tables, with_controls
     from hairusd.scene.materials import prim_fiber_params
 
     scene = build_scene(stage(name), diagnostics=Diagnostics(echo=False))
@@ -81,7 +83,7 @@ def test_the_fibre_shading_takes_the_materials_record(name):
         models, _ = fiber_rows(hair, hairtype_tables(hair))  # hairtype_tables applies material_color
         want = prim_fiber_params(hair, len(models))
         for model, params in zip(models, want):
-            assert model is fiber_model(params)
+            assert model is fiber_model(with_controls(params, core_controls(None, hair.material.lobes)))
             checked += 1
     assert checked >= 1
 
