@@ -296,7 +296,8 @@ void bind_params(nb::module_& m) {
     nb::class_<FiberParams>(m, "FiberParams",
                             "The fibre model's parameters for one hairtype. Defaults are Cycles' Principled Hair\n"
                             "node's: melanin 0.8, redness 1, roughness 0.3, radial roughness 0.3, offset 2 degrees,\n"
-                            "IOR 1.55. Ranges are checked on construction and by FiberModel (ValueError).")
+                            "IOR 1.55; controls: the artist controls (FiberControls, the physical model's by default). Ranges\n"
+                            "are checked on construction and by FiberModel (ValueError).")
         .def(nb::new_(&make_params), nb::arg("absorption") = d.absorption, nb::arg("melanin") = d.melanin,
              nb::arg("melanin_redness") = d.melanin_redness, nb::arg("tint") = to_rgb(d.tint),
              nb::arg("color") = to_rgb(d.color), nb::arg("sigma_a") = to_rgb(d.sigma_a),

@@ -54,7 +54,13 @@ void FiberBatch::push(Vec3 p, Vec3 T, Vec3 n, float depth, Vec3 c, const VertexM
     a[DEPTH * C] = std::isfinite(depth) ? std::clamp(depth, 0.f, 1.f) : 0.f;  // as VertexBatch
     a[CR * C] = c.x, a[CG * C] = c.y, a[CB * C] = c.z;
     a[OPTICAL * C] = m.optical, a[DENSITY * C] = m.density;
-    model_.push_back({m.fiber, m.fiber_color, FiberStrand{m.fiber_lobe_color, m.fiber_random}});
+    uint32_t strand = 0;
+    if (m.fiber_lobe_color || m.fiber_random != 0.f) {  // a strand with its own controls
+        const FiberStrand s{m.fiber_lobe_color, m.fiber_random};
+        if (strands_.empty() || strands_.back() != s) strands_.push_back(s);
+        strand = uint32_t(strands_.size());
+    }
+    model_.push_back({m.fiber, strand, m.fiber_color});
     ++n_;
 }
 
@@ -63,8 +69,8 @@ std::vector<FiberBatch::Run> FiberBatch::runs() const {
     for (size_t i = 0; i < n_; ++i) {
         const Model& m = model_[i];
         if (out.empty() || out.back().model != m.model || out.back().from_color != m.from_color ||
-            out.back().strand != m.strand)
-            out.push_back({i, i + 1, m.model, m.from_color, m.strand});
+            model_[i - 1].strand != m.strand)
+            out.push_back({i, i + 1, m.model, m.from_color, m.strand ? strands_[m.strand - 1] : FiberStrand{}});
         else
             out.back().end = i + 1;
     }

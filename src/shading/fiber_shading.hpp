@@ -73,6 +73,7 @@ public:
     void clear() {
         n_ = 0;
         model_.clear();
+        strands_.clear();
     }
     size_t size() const { return n_; }
     const float* r() const { return r_.data(); }
@@ -114,10 +115,11 @@ private:
     std::vector<float> in_;
     struct Model {
         const FiberModel* model;
+        uint32_t strand;  // 1 + its index in strands_, 0: no strand controls (the model's own)
         bool from_color;
-        FiberStrand strand;
     };
     std::vector<Model> model_;
+    std::vector<FiberStrand> strands_;  // the strands with their own controls, one per run of their vertices
     size_t n_ = 0, cap_ = 0;
     std::vector<float> tmp_, r_, g_, b_, key_;
 };
