@@ -100,6 +100,28 @@ def test_default_controls_are_the_physical_model_bit_for_bit():
     assert default.v == plain.v and default.params.key() == plain.params.key()
 
 
+def test_a_model_with_other_controls_shares_the_tables_and_equals_a_fresh_build():
+    """FiberModel.with_controls (what fiber_model uses for a moved control: no table build) is bit for
+    bit the model built afresh with those controls: S, albedo and the scatter fractions; out of range: a
+    ValueError naming the control."""
+    from hairusd.render.delegate import fiber_model, with_controls
+
+    t, light, eye = random_directions(2000, 1), random_directions(2000, 2), random_directions(2000, 4)
+    c = controls(R=dict(width=1.5, color=(1.0, 0.5, 0.5)), TT=dict(shift=-2.0), glint_intensity=0.5)
+    params = _core.FiberParams(melanin=0.3, controls=c)
+    fresh, shared = _core.FiberModel(params), _core.FiberModel(_core.FiberParams(melanin=0.3)).with_controls(c)
+    cached = fiber_model(params)
+    for m in (shared, cached):
+        np.testing.assert_array_equal(m.evaluate(t, light, eye), fresh.evaluate(t, light, eye))
+        np.testing.assert_array_equal(m.albedo(t, eye), fresh.albedo(t, eye))
+        for got, want in zip(m.scatter_fractions(t, light), fresh.scatter_fractions(t, light)):
+            np.testing.assert_array_equal(got, want)
+        assert m.params.key() == params.key() and m.v == fresh.v and m.table_bytes == fresh.table_bytes
+    assert cached is fiber_model(with_controls(params, c))
+    with pytest.raises(ValueError, match="controls.TRT.width"):
+        fresh.with_controls(controls(TRT=dict(width=20.0)))
+
+
 # --- each control through the shader ---
 
 LIGHTS = random_directions(4000)

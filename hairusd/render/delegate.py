@@ -161,13 +161,18 @@ _FIBER_MODELS_KEPT = 64
 
 def fiber_model(params: _core.FiberParams) -> _core.FiberModel:
     """The FiberModel (tables) of these parameters, artist controls included, built once per process and
-    parameter set."""
+    parameter set. Parameters that differ only in their controls share one build of the tables (the
+    controls do not change them): a moved control costs no table build."""
     key = params.key()
     model = _FIBER_MODELS.get(key)
     if model is None:
+        if params.controls.physical:
+            model = _core.FiberModel(params)
+        else:
+            model = fiber_model(with_controls(params, _core.FiberControls())).with_controls(params.controls)
         if len(_FIBER_MODELS) >= _FIBER_MODELS_KEPT:
             _FIBER_MODELS.pop(next(iter(_FIBER_MODELS)))
-        model = _FIBER_MODELS[key] = _core.FiberModel(params)
+        _FIBER_MODELS[key] = model
     return model
 
 

@@ -388,6 +388,10 @@ void bind_model(nb::module_& m) {
              "(forward, back), each float32[N, 3]: the albedo for light along `directions` split into its\n"
              "forward and backward azimuthal halves (the dual scattering's a_f and a_b); forward + back is\n"
              "albedo(tangents, directions).")
+        .def("with_controls", [](const FiberModel& f, const FiberControls& c) { return FiberModel(f, c); },
+             nb::arg("controls"),
+             "The model of these parameters with other artist controls, sharing this model's tables (the\n"
+             "controls do not change them): the same as FiberModel(params with controls), without the build.")
         .def_prop_ro("params", [](const FiberModel& f) { return f.params(); })
         .def_prop_ro("sigma_a", [](const FiberModel& f) { return to_rgb(f.lobes().sigma_a); })
         .def_prop_ro("v", [](const FiberModel& f) {

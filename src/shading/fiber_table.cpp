@@ -121,27 +121,46 @@ Cell sigma_cell(float x, int ns) {
 
 FiberModel::FiberModel(const FiberParams& params, FiberTableSize size)
     : params_(params), lobes_(resolve_fiber(params)), size_(pick_size(size, lobes_.s)) {
+    derive();
+    build();
+}
+
+namespace {
+FiberParams with_controls(FiberParams p, const FiberControls& controls) {
+    p.controls = controls;
+    return p;
+}
+}  // namespace
+
+FiberModel::FiberModel(const FiberModel& base, const FiberControls& controls)
+    : params_(with_controls(base.params_, controls)), lobes_(resolve_fiber(params_)), size_(base.size_),
+      tables_(base.tables_) {
+    derive();
+}
+
+void FiberModel::derive() {
     for (int p = 0; p < 4; ++p) {
         const double v = lobes_.v[p];
         inv_v_[p] = float(1.0 / v);
         log_norm_[p] = float(-std::log(v) - std::log1p(-std::exp(-2.0 / v)));
     }
-    build();
 }
 
 void FiberModel::build() {
     const int nt = size_.n_theta, np = size_.n_phi, ns = size_.n_sigma, nh = size_.h_samples;
     const int nc = ns + 3;  // the absorption axis, then the hairtype's own three channels
-    azimuthal_.assign(size_t(3) * nt * np * ns, 0.f);
-    residual_.assign(size_t(nt) * ns, 0.f);
-    albedo_.assign(size_t(nt) * 4 * ns, 0.f);
-    own_azimuthal_.assign(size_t(3) * nt * np * 4, 0.f);
-    own_residual_.assign(size_t(nt) * 4, 0.f);
-    own_albedo_.assign(size_t(nt) * 16, 0.f);
-    fraction_.assign(size_t(nt) * 2 * ns, 0.f);
-    own_fraction_.assign(size_t(nt) * 8, 0.f);
-    trt_peak_.assign(size_t(nt) * ns, 0.f);
-    own_trt_peak_.assign(size_t(nt) * 4, 0.f);
+    const auto fresh = std::make_shared<FiberTables>();
+    FiberTables& tb = *fresh;
+    tb.azimuthal.assign(size_t(3) * nt * np * ns, 0.f);
+    tb.residual.assign(size_t(nt) * ns, 0.f);
+    tb.albedo.assign(size_t(nt) * 4 * ns, 0.f);
+    tb.own_azimuthal.assign(size_t(3) * nt * np * 4, 0.f);
+    tb.own_residual.assign(size_t(nt) * 4, 0.f);
+    tb.own_albedo.assign(size_t(nt) * 16, 0.f);
+    tb.fraction.assign(size_t(nt) * 2 * ns, 0.f);
+    tb.own_fraction.assign(size_t(nt) * 8, 0.f);
+    tb.trt_peak.assign(size_t(nt) * ns, 0.f);
+    tb.own_trt_peak.assign(size_t(nt) * 4, 0.f);
     const double s = lobes_.s, dphi = kPi / (np - 1), step = kPi / nh;
     // the absorption axis: x = exp(-sigma_a) uniform in [0, 1]; a crossing transmits x^length with
     // length >= 2 sqrt(1 - 1 / eta^2) > 1, so A_1..A_3 are smooth powers of x (zero slope at x = 0)
@@ -196,20 +215,20 @@ void FiberModel::build() {
                 for (int j = 0; j < np; ++j) {
                     const double* cell = acc.data() + (size_t(p) * np + j) * nc;
                     const size_t row = (size_t(p) * nt + it) * np + j;
-                    for (int is = 0; is < ns; ++is) azimuthal_[row * ns + is] = float(cell[is]);
-                    for (int c = 0; c < 3; ++c) own_azimuthal_[row * 4 + c] = float(cell[ns + c]);
+                    for (int is = 0; is < ns; ++is) tb.azimuthal[row * ns + is] = float(cell[is]);
+                    for (int c = 0; c < 3; ++c) tb.own_azimuthal[row * 4 + c] = float(cell[ns + c]);
                 }
             for (int is = 0; is < nc; ++is) {  // TRT's peak over phi, per absorption
                 double peak = 0.0;
                 for (int j = 0; j < np; ++j) peak = std::max(peak, acc[(size_t(2) * np + j) * nc + is]);
-                if (is < ns) trt_peak_[it * ns + is] = float(peak);
-                else own_trt_peak_[it * 4 + (is - ns)] = float(peak);
+                if (is < ns) tb.trt_peak[it * ns + is] = float(peak);
+                else tb.own_trt_peak[it * 4 + (is - ns)] = float(peak);
             }
-            for (int is = 0; is < ns; ++is) residual_[it * ns + is] = float(res[is]);
-            for (int c = 0; c < 3; ++c) own_residual_[it * 4 + c] = float(res[ns + c]);
+            for (int is = 0; is < ns; ++is) tb.residual[it * ns + is] = float(res[is]);
+            for (int c = 0; c < 3; ++c) tb.own_residual[it * 4 + c] = float(res[ns + c]);
             for (int p = 0; p < 4; ++p) {
-                for (int is = 0; is < ns; ++is) albedo_[(it * 4 + p) * ns + is] = float(alb[size_t(p) * nc + is]);
-                for (int c = 0; c < 3; ++c) own_albedo_[(it * 4 + p) * 4 + c] = float(alb[size_t(p) * nc + ns + c]);
+                for (int is = 0; is < ns; ++is) tb.albedo[(it * 4 + p) * ns + is] = float(alb[size_t(p) * nc + is]);
+                for (int c = 0; c < 3; ++c) tb.own_albedo[(it * 4 + p) * 4 + c] = float(alb[size_t(p) * nc + ns + c]);
             }
             // forward / back: each lobe's albedo split as its tabulated azimuthal profile splits at
             // pi / 2 (trapezoid weights), the residual evenly
@@ -230,15 +249,16 @@ void FiberModel::build() {
                     bwd += a * (1.0 - share);
                 }
                 if (is < ns) {
-                    fraction_[(it * 2 + 0) * ns + is] = float(fwd);
-                    fraction_[(it * 2 + 1) * ns + is] = float(bwd);
+                    tb.fraction[(it * 2 + 0) * ns + is] = float(fwd);
+                    tb.fraction[(it * 2 + 1) * ns + is] = float(bwd);
                 } else {
-                    own_fraction_[(it * 2 + 0) * 4 + (is - ns)] = float(fwd);
-                    own_fraction_[(it * 2 + 1) * 4 + (is - ns)] = float(bwd);
+                    tb.own_fraction[(it * 2 + 0) * 4 + (is - ns)] = float(fwd);
+                    tb.own_fraction[(it * 2 + 1) * 4 + (is - ns)] = float(bwd);
                 }
             }
         }
     }, 1);
+    tables_ = fresh;
 }
 
 void FiberModel::strand_weights(FiberStrand strand, float w[3][3]) const {
@@ -250,6 +270,7 @@ void FiberModel::strand_weights(FiberStrand strand, float w[3][3]) const {
 template <bool Controlled>
 void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out,
                                 int lobes, SigmaRows sigma, FiberStrand strand) const {
+    const FiberTables& tb = *tables_;
     constexpr size_t kChunk = 64;
     alignas(64) float si[kChunk], ci[kChunk], so[kChunk], co[kChunk], m[4][kChunk], ft[kChunk], fp[kChunk];
     alignas(64) float fs[3][kChunk], glint[kChunk];
@@ -306,15 +327,15 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
                 const float w = std::min(std::max(fp[k] - float(j0), 0.f), 1.f);
                 const float w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
                 float rgb[3];
-                const float* r0 = own_residual_.data() + size_t(i0) * 4;
+                const float* r0 = tb.own_residual.data() + size_t(i0) * 4;
                 for (int c = 0; c < 3; ++c) rgb[c] = m[3][k] * ((1.f - u) * r0[c] + u * r0[4 + c]);
                 for (int p = 0; p < 3; ++p) {
-                    const float* q = own_azimuthal_.data() + ((size_t(p) * nt + i0) * np + j0) * 4;
+                    const float* q = tb.own_azimuthal.data() + ((size_t(p) * nt + i0) * np + j0) * 4;
                     const float* q1 = q + size_t(np) * 4;
                     for (int c = 0; c < 3; ++c) {
                         float nb = w00 * q[c] + w01 * q[4 + c] + w10 * q1[c] + w11 * q1[4 + c];
                         if (Controlled) {
-                            const float* pk = own_trt_peak_.data() + size_t(i0) * 4;
+                            const float* pk = tb.own_trt_peak.data() + size_t(i0) * 4;
                             if (p == 2 && glints) nb += glint[k] * ((1.f - u) * pk[c] + u * pk[4 + c]);
                             rgb[c] += wt[p][c] * m[p][k] * nb;
                         } else {
@@ -341,14 +362,14 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
                 const int s0 = std::min(int(fs[c][k]), ns - 2);
                 const float v = std::min(fs[c][k] - float(s0), 1.f), v0 = 1.f - v;
                 auto at = [&](const float* q) { return v0 * q[s0] + v * q[s0 + 1]; };
-                const float* r0 = residual_.data() + size_t(i0) * ns;
+                const float* r0 = tb.residual.data() + size_t(i0) * ns;
                 float sum = m[3][k] * ((1.f - u) * at(r0) + u * at(r0 + ns));
                 for (int p = 0; p < 3; ++p) {
-                    const float* q = azimuthal_.data() + ((size_t(p) * nt + i0) * np + j0) * ns;
+                    const float* q = tb.azimuthal.data() + ((size_t(p) * nt + i0) * np + j0) * ns;
                     const float* q1 = q + size_t(np) * ns;
                     float nb = w00 * at(q) + w01 * at(q + ns) + w10 * at(q1) + w11 * at(q1 + ns);
                     if (Controlled) {
-                        const float* pk = trt_peak_.data() + size_t(i0) * ns;
+                        const float* pk = tb.trt_peak.data() + size_t(i0) * ns;
                         if (p == 2 && glints) nb += glint[k] * ((1.f - u) * at(pk) + u * at(pk + ns));
                         sum += wt[p][c] * m[p][k] * nb;
                     } else {
@@ -390,6 +411,7 @@ void FiberModel::evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, Rg
 template <bool Weighted>
 void FiberModel::albedo_rows(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma,
                              FiberStrand strand) const {
+    const FiberTables& tb = *tables_;
     const int nt = size_.n_theta, ns = size_.n_sigma;
     const bool own = !sigma.r;
     const float* channel[3] = {sigma.r, sigma.g, sigma.b};
@@ -406,7 +428,7 @@ void FiberModel::albedo_rows(DirRows t, DirRows e, size_t n, RgbRows out, int lo
             const float v = sc.w;
             for (int p = 0; p < 4; ++p) {
                 if (!((lobes >> p) & 1)) continue;
-                const float* a0 = albedo_.data() + (size_t(i0) * 4 + p) * ns;
+                const float* a0 = tb.albedo.data() + (size_t(i0) * 4 + p) * ns;
                 const float* a1 = a0 + size_t(4) * ns;
                 const float a = (1.f - u) * ((1.f - v) * a0[s0] + v * a0[s0 + 1]) + u * ((1.f - v) * a1[s0] + v * a1[s0 + 1]);
                 rgb[c] += Weighted ? wt[p][c] * a : a;
@@ -414,7 +436,7 @@ void FiberModel::albedo_rows(DirRows t, DirRows e, size_t n, RgbRows out, int lo
         }
         for (int p = 0; p < 4 && own; ++p) {
             if (!((lobes >> p) & 1)) continue;
-            const float* a = own_albedo_.data() + (size_t(i0) * 4 + p) * 4;
+            const float* a = tb.own_albedo.data() + (size_t(i0) * 4 + p) * 4;
             for (int c = 0; c < 3; ++c) {
                 const float x = (1.f - u) * a[c] + u * a[16 + c];
                 rgb[c] += Weighted ? wt[p][c] * x : x;
@@ -437,6 +459,7 @@ void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, 
 
 void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forward, RgbRows back,
                                    SigmaRows sigma) const {
+    const FiberTables& tb = *tables_;
     const int nt = size_.n_theta, ns = size_.n_sigma;
     const bool own = !sigma.r;
     const float* channel[3] = {sigma.r, sigma.g, sigma.b};
@@ -447,7 +470,7 @@ void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forwa
         float out[2][3];
         for (int k = 0; k < 2; ++k) {
             if (own) {
-                const float* a = own_fraction_.data() + (size_t(i0) * 2 + k) * 4;
+                const float* a = tb.own_fraction.data() + (size_t(i0) * 2 + k) * 4;
                 for (int c = 0; c < 3; ++c) out[k][c] = (1.f - u) * a[c] + u * a[8 + c];
                 continue;
             }
@@ -455,7 +478,7 @@ void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forwa
                 const Cell sc = sigma_cell(channel[c][i * sigma.stride], ns);
                 const int s0 = sc.at;
                 const float v = sc.w;
-                const float* a0 = fraction_.data() + (size_t(i0) * 2 + k) * ns;
+                const float* a0 = tb.fraction.data() + (size_t(i0) * 2 + k) * ns;
                 const float* a1 = a0 + size_t(2) * ns;
                 out[k][c] = (1.f - u) * ((1.f - v) * a0[s0] + v * a0[s0 + 1]) + u * ((1.f - v) * a1[s0] + v * a1[s0 + 1]);
             }

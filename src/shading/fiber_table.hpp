@@ -27,6 +27,7 @@
 // radiance L over a small solid angle w is S L w (a distant light of irradiance E: S E), no cosine.
 #pragma once
 #include <cstddef>
+#include <memory>
 #include <vector>
 
 #include "shading/fiber_bsdf.hpp"
@@ -79,17 +80,42 @@ struct FiberTableSize {
     int h_samples = 0;  // midpoint-rule samples over gamma_o when building
 };
 
+// A hairtype's tables (FiberModel): what its IOR, azimuthal roughness and absorption give; the artist
+// controls do not change them.
+struct FiberTables {
+    std::vector<float> azimuthal;  // [lobe 0..2][n_theta][n_phi][n_sigma]
+    std::vector<float> residual;   // [n_theta][n_sigma]: Abar_3 / (2 pi)
+    std::vector<float> albedo;     // [n_theta][lobe 0..3][n_sigma]: Abar_p
+    // the same for the hairtype's own sigma_a, exact (no interpolation in absorption), RGB
+    std::vector<float> own_azimuthal;  // [lobe 0..2][n_theta][n_phi][r, g, b, 0]
+    std::vector<float> own_residual;   // [n_theta][r, g, b, 0]
+    std::vector<float> own_albedo;     // [n_theta][lobe 0..3][r, g, b, 0]
+    // the albedo's forward and back parts (all lobes): [n_theta][forward, back][n_sigma], and the
+    // hairtype's own [n_theta][forward, back][r, g, b, 0]
+    std::vector<float> fraction;
+    std::vector<float> own_fraction;
+    // the TRT term's peak over phi (the glints' scale): [n_theta][n_sigma] and the hairtype's own
+    // [n_theta][r, g, b, 0]
+    std::vector<float> trt_peak;
+    std::vector<float> own_trt_peak;
+};
+
 class FiberModel {
 public:
     explicit FiberModel(const FiberParams& params, FiberTableSize size = {});
+    // The model of base's parameters with these artist controls, sharing base's tables (which the
+    // controls do not change): the same as FiberModel(params with controls, base.size()), without the
+    // build. std::invalid_argument for a control out of range.
+    FiberModel(const FiberModel& base, const FiberControls& controls);
 
     const FiberParams& params() const { return params_; }
     const FiberLobes& lobes() const { return lobes_; }
     const FiberTableSize& size() const { return size_; }
     size_t table_bytes() const {
-        return (azimuthal_.size() + residual_.size() + albedo_.size() + own_azimuthal_.size() + own_residual_.size() +
-                own_albedo_.size() + fraction_.size() + own_fraction_.size() + trt_peak_.size() +
-                own_trt_peak_.size()) * sizeof(float);
+        const FiberTables& t = *tables_;
+        return (t.azimuthal.size() + t.residual.size() + t.albedo.size() + t.own_azimuthal.size() +
+                t.own_residual.size() + t.own_albedo.size() + t.fraction.size() + t.own_fraction.size() +
+                t.trt_peak.size() + t.own_trt_peak.size()) * sizeof(float);
     }
 
     // S (RGB) into out for entries i < n, for unit tangents t, directions to the light l and to the
@@ -118,12 +144,14 @@ public:
     // whatever the artist controls.
     void scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forward, RgbRows back, SigmaRows sigma = {}) const;
 
-    // The same S by direct integration over h (fiber::fiber_integrated), for measuring the table.
+    // The same S by direct integration over h (fiber::fiber_integrated), for measuring the table: the
+    // lobes with the controls' widths and shifts, without their weights and glints.
     void evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int samples,
                              int lobes = fiber::kLobesAll, SigmaRows sigma = {}) const;
 
 private:
     void build();
+    void derive();  // inv_v_ and log_norm_ from lobes_
     // Controlled: the artist controls' weights and glints (else the physical model's exact path)
     template <bool Controlled>
     void evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out, int lobes,
@@ -142,21 +170,7 @@ private:
     FiberLobes lobes_;
     FiberTableSize size_;
     float inv_v_[4], log_norm_[4];
-    std::vector<float> azimuthal_;  // [lobe 0..2][n_theta][n_phi][n_sigma]
-    std::vector<float> residual_;   // [n_theta][n_sigma]: Abar_3 / (2 pi)
-    std::vector<float> albedo_;     // [n_theta][lobe 0..3][n_sigma]: Abar_p
-    // the same for the hairtype's own sigma_a, exact (no interpolation in absorption), RGB
-    std::vector<float> own_azimuthal_;  // [lobe 0..2][n_theta][n_phi][r, g, b, 0]
-    std::vector<float> own_residual_;   // [n_theta][r, g, b, 0]
-    std::vector<float> own_albedo_;     // [n_theta][lobe 0..3][r, g, b, 0]
-    // the albedo's forward and back parts (all lobes): [n_theta][forward, back][n_sigma], and the
-    // hairtype's own [n_theta][forward, back][r, g, b, 0]
-    std::vector<float> fraction_;
-    std::vector<float> own_fraction_;
-    // the TRT term's peak over phi (the glints' scale): [n_theta][n_sigma] and the hairtype's own
-    // [n_theta][r, g, b, 0]
-    std::vector<float> trt_peak_;
-    std::vector<float> own_trt_peak_;
+    std::shared_ptr<const FiberTables> tables_;  // shared by the models that differ only in their controls
 };
 
 }  // namespace hairusd
