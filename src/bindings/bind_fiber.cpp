@@ -321,7 +321,6 @@ void bind_params(nb::module_& m) {
                      [](FiberParams& p, const FiberControls& c) { p.controls = c; },
                      "the artist controls (FiberControls; a copy: set the whole record)")
         .def("key", &params_key, "Every value of the record as a flat tuple (a cache key).")
-        .def("__eq__", [](const FiberParams& a, const FiberParams& b) { return params_key(a).equal(params_key(b)); })
         .def("__repr__", [](const FiberParams& p) {
             static const char* names[] = {"MELANIN", "COLOR", "SIGMA_A"};
             auto rgb = [](const float* v) {
