@@ -121,25 +121,46 @@ Cell sigma_cell(float x, int ns) {
 
 FiberModel::FiberModel(const FiberParams& params, FiberTableSize size)
     : params_(params), lobes_(resolve_fiber(params)), size_(pick_size(size, lobes_.s)) {
+    derive();
+    build();
+}
+
+namespace {
+FiberParams with_controls(FiberParams p, const FiberControls& controls) {
+    p.controls = controls;
+    return p;
+}
+}  // namespace
+
+FiberModel::FiberModel(const FiberModel& base, const FiberControls& controls)
+    : params_(with_controls(base.params_, controls)), lobes_(resolve_fiber(params_)), size_(base.size_),
+      tables_(base.tables_) {
+    derive();
+}
+
+void FiberModel::derive() {
     for (int p = 0; p < 4; ++p) {
         const double v = lobes_.v[p];
         inv_v_[p] = float(1.0 / v);
         log_norm_[p] = float(-std::log(v) - std::log1p(-std::exp(-2.0 / v)));
     }
-    build();
 }
 
 void FiberModel::build() {
     const int nt = size_.n_theta, np = size_.n_phi, ns = size_.n_sigma, nh = size_.h_samples;
     const int nc = ns + 3;  // the absorption axis, then the hairtype's own three channels
-    azimuthal_.assign(size_t(3) * nt * np * ns, 0.f);
-    residual_.assign(size_t(nt) * ns, 0.f);
-    albedo_.assign(size_t(nt) * 4 * ns, 0.f);
-    own_azimuthal_.assign(size_t(3) * nt * np * 4, 0.f);
-    own_residual_.assign(size_t(nt) * 4, 0.f);
-    own_albedo_.assign(size_t(nt) * 16, 0.f);
-    fraction_.assign(size_t(nt) * 2 * ns, 0.f);
-    own_fraction_.assign(size_t(nt) * 8, 0.f);
+    const auto fresh = std::make_shared<FiberTables>();
+    FiberTables& tb = *fresh;
+    tb.azimuthal.assign(size_t(3) * nt * np * ns, 0.f);
+    tb.residual.assign(size_t(nt) * ns, 0.f);
+    tb.albedo.assign(size_t(nt) * 4 * ns, 0.f);
+    tb.own_azimuthal.assign(size_t(3) * nt * np * 4, 0.f);
+    tb.own_residual.assign(size_t(nt) * 4, 0.f);
+    tb.own_albedo.assign(size_t(nt) * 16, 0.f);
+    tb.fraction.assign(size_t(nt) * 2 * ns, 0.f);
+    tb.own_fraction.assign(size_t(nt) * 8, 0.f);
+    tb.trt_peak.assign(size_t(nt) * ns, 0.f);
+    tb.own_trt_peak.assign(size_t(nt) * 4, 0.f);
     const double s = lobes_.s, dphi = kPi / (np - 1), step = kPi / nh;
     // the absorption axis: x = exp(-sigma_a) uniform in [0, 1]; a crossing transmits x^length with
     // length >= 2 sqrt(1 - 1 / eta^2) > 1, so A_1..A_3 are smooth powers of x (zero slope at x = 0)
@@ -194,14 +215,20 @@ void FiberModel::build() {
                 for (int j = 0; j < np; ++j) {
                     const double* cell = acc.data() + (size_t(p) * np + j) * nc;
                     const size_t row = (size_t(p) * nt + it) * np + j;
-                    for (int is = 0; is < ns; ++is) azimuthal_[row * ns + is] = float(cell[is]);
-                    for (int c = 0; c < 3; ++c) own_azimuthal_[row * 4 + c] = float(cell[ns + c]);
+                    for (int is = 0; is < ns; ++is) tb.azimuthal[row * ns + is] = float(cell[is]);
+                    for (int c = 0; c < 3; ++c) tb.own_azimuthal[row * 4 + c] = float(cell[ns + c]);
                 }
-            for (int is = 0; is < ns; ++is) residual_[it * ns + is] = float(res[is]);
-            for (int c = 0; c < 3; ++c) own_residual_[it * 4 + c] = float(res[ns + c]);
+            for (int is = 0; is < nc; ++is) {  // TRT's peak over phi, per absorption
+                double peak = 0.0;
+                for (int j = 0; j < np; ++j) peak = std::max(peak, acc[(size_t(2) * np + j) * nc + is]);
+                if (is < ns) tb.trt_peak[it * ns + is] = float(peak);
+                else tb.own_trt_peak[it * 4 + (is - ns)] = float(peak);
+            }
+            for (int is = 0; is < ns; ++is) tb.residual[it * ns + is] = float(res[is]);
+            for (int c = 0; c < 3; ++c) tb.own_residual[it * 4 + c] = float(res[ns + c]);
             for (int p = 0; p < 4; ++p) {
-                for (int is = 0; is < ns; ++is) albedo_[(it * 4 + p) * ns + is] = float(alb[size_t(p) * nc + is]);
-                for (int c = 0; c < 3; ++c) own_albedo_[(it * 4 + p) * 4 + c] = float(alb[size_t(p) * nc + ns + c]);
+                for (int is = 0; is < ns; ++is) tb.albedo[(it * 4 + p) * ns + is] = float(alb[size_t(p) * nc + is]);
+                for (int c = 0; c < 3; ++c) tb.own_albedo[(it * 4 + p) * 4 + c] = float(alb[size_t(p) * nc + ns + c]);
             }
             // forward / back: each lobe's albedo split as its tabulated azimuthal profile splits at
             // pi / 2 (trapezoid weights), the residual evenly
@@ -222,26 +249,40 @@ void FiberModel::build() {
                     bwd += a * (1.0 - share);
                 }
                 if (is < ns) {
-                    fraction_[(it * 2 + 0) * ns + is] = float(fwd);
-                    fraction_[(it * 2 + 1) * ns + is] = float(bwd);
+                    tb.fraction[(it * 2 + 0) * ns + is] = float(fwd);
+                    tb.fraction[(it * 2 + 1) * ns + is] = float(bwd);
                 } else {
-                    own_fraction_[(it * 2 + 0) * 4 + (is - ns)] = float(fwd);
-                    own_fraction_[(it * 2 + 1) * 4 + (is - ns)] = float(bwd);
+                    tb.own_fraction[(it * 2 + 0) * 4 + (is - ns)] = float(fwd);
+                    tb.own_fraction[(it * 2 + 1) * 4 + (is - ns)] = float(bwd);
                 }
             }
         }
     }, 1);
+    tables_ = fresh;
 }
 
+void FiberModel::strand_weights(FiberStrand strand, float w[3][3]) const {
+    for (int p = 0; p < 3; ++p)
+        for (int c = 0; c < 3; ++c)
+            w[p][c] = strand.color ? strand.color[3 * p + c] * lobes_.intensity[p] : lobes_.weight[p][c];
+}
+
+template <bool Controlled>
 void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out,
-                                int lobes, SigmaRows sigma) const {
+                                int lobes, SigmaRows sigma, FiberStrand strand) const {
+    const FiberTables& tb = *tables_;
     constexpr size_t kChunk = 64;
     alignas(64) float si[kChunk], ci[kChunk], so[kChunk], co[kChunk], m[4][kChunk], ft[kChunk], fp[kChunk];
-    alignas(64) float fs[3][kChunk];
+    alignas(64) float fs[3][kChunk], glint[kChunk];
     const int nt = size_.n_theta, np = size_.n_phi, ns = size_.n_sigma;
     const float theta_scale = float(nt - 1), phi_scale = float((np - 1) / kPi);
     const float sigma_scale = float(ns - 1);
     const float* channel[3] = {sigma.r, sigma.g, sigma.b};
+    // the controls: each lobe's weight (RGB) and the glints' azimuth for this strand
+    float wt[3][3] = {{1.f, 1.f, 1.f}, {1.f, 1.f, 1.f}, {1.f, 1.f, 1.f}};
+    if (Controlled) strand_weights(strand, wt);
+    const bool glints = Controlled && lobes_.glint > 0.f && (lobes & fiber::kLobeTRT);
+    const float phi_g = lobes_.glint_phi * (1.f + lobes_.glint_variation * strand.random);
     for (size_t c0 = begin; c0 < end; c0 += kChunk) {
         const size_t n = std::min(kChunk, end - c0);
         // closed-form part, one simple loop per quantity so that each vectorises: the angles and
@@ -271,6 +312,14 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
                 mp[k] = on * longitudinal_fast(si[k], ci[k], sp, cp, inv_v, log_norm);
             }
         }
+        // the glints' azimuthal profile, g [G(phi - phi_g') + G(phi + phi_g')] (phi in [0, pi]; the
+        // second image at its distance around the circle)
+        for (size_t k = 0; k < n && glints; ++k) {
+            const float phi = fp[k] * (1.f / phi_scale), d1 = phi - phi_g;
+            const float d2 = std::min(phi + phi_g, float(2.0 * kPi) - phi - phi_g);
+            glint[k] = lobes_.glint * (fast_exp(-d1 * d1 * lobes_.glint_inv_2var) +
+                                       fast_exp(-d2 * d2 * lobes_.glint_inv_2var));
+        }
         if (!sigma.r) {  // the hairtype's own absorption: its RGB tables, bilinear in (cos theta_o, phi)
             for (size_t k = 0; k < n; ++k) {
                 const int i0 = std::min(std::max(int(ft[k]), 0), nt - 2), j0 = std::min(std::max(int(fp[k]), 0), np - 2);
@@ -278,13 +327,21 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
                 const float w = std::min(std::max(fp[k] - float(j0), 0.f), 1.f);
                 const float w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
                 float rgb[3];
-                const float* r0 = own_residual_.data() + size_t(i0) * 4;
+                const float* r0 = tb.own_residual.data() + size_t(i0) * 4;
                 for (int c = 0; c < 3; ++c) rgb[c] = m[3][k] * ((1.f - u) * r0[c] + u * r0[4 + c]);
                 for (int p = 0; p < 3; ++p) {
-                    const float* q = own_azimuthal_.data() + ((size_t(p) * nt + i0) * np + j0) * 4;
+                    const float* q = tb.own_azimuthal.data() + ((size_t(p) * nt + i0) * np + j0) * 4;
                     const float* q1 = q + size_t(np) * 4;
-                    for (int c = 0; c < 3; ++c)
-                        rgb[c] += m[p][k] * (w00 * q[c] + w01 * q[4 + c] + w10 * q1[c] + w11 * q1[4 + c]);
+                    for (int c = 0; c < 3; ++c) {
+                        float nb = w00 * q[c] + w01 * q[4 + c] + w10 * q1[c] + w11 * q1[4 + c];
+                        if (Controlled) {
+                            const float* pk = tb.own_trt_peak.data() + size_t(i0) * 4;
+                            if (p == 2 && glints) nb += glint[k] * ((1.f - u) * pk[c] + u * pk[4 + c]);
+                            rgb[c] += wt[p][c] * m[p][k] * nb;
+                        } else {
+                            rgb[c] += m[p][k] * nb;
+                        }
+                    }
                 }
                 const size_t o = (c0 + k) * out.stride;
                 out.r[o] = rgb[0];
@@ -305,12 +362,19 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
                 const int s0 = std::min(int(fs[c][k]), ns - 2);
                 const float v = std::min(fs[c][k] - float(s0), 1.f), v0 = 1.f - v;
                 auto at = [&](const float* q) { return v0 * q[s0] + v * q[s0 + 1]; };
-                const float* r0 = residual_.data() + size_t(i0) * ns;
+                const float* r0 = tb.residual.data() + size_t(i0) * ns;
                 float sum = m[3][k] * ((1.f - u) * at(r0) + u * at(r0 + ns));
                 for (int p = 0; p < 3; ++p) {
-                    const float* q = azimuthal_.data() + ((size_t(p) * nt + i0) * np + j0) * ns;
+                    const float* q = tb.azimuthal.data() + ((size_t(p) * nt + i0) * np + j0) * ns;
                     const float* q1 = q + size_t(np) * ns;
-                    sum += m[p][k] * (w00 * at(q) + w01 * at(q + ns) + w10 * at(q1) + w11 * at(q1 + ns));
+                    float nb = w00 * at(q) + w01 * at(q + ns) + w10 * at(q1) + w11 * at(q1 + ns);
+                    if (Controlled) {
+                        const float* pk = tb.trt_peak.data() + size_t(i0) * ns;
+                        if (p == 2 && glints) nb += glint[k] * ((1.f - u) * at(pk) + u * at(pk + ns));
+                        sum += wt[p][c] * m[p][k] * nb;
+                    } else {
+                        sum += m[p][k] * nb;
+                    }
                 }
                 rgb[c] = sum;
             }
@@ -322,23 +386,37 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
     }
 }
 
-void FiberModel::evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma) const {
+void FiberModel::evaluate_any(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out, int lobes,
+                              SigmaRows sigma, FiberStrand strand) const {
+    if (lobes_.controlled || strand.color)
+        evaluate_chunk<true>(t, l, e, begin, end, out, lobes, sigma, strand);
+    else
+        evaluate_chunk<false>(t, l, e, begin, end, out, lobes, sigma, strand);
+}
+
+void FiberModel::evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma,
+                          FiberStrand strand) const {
     FlushDenormals ftz;
-    evaluate_chunk(t, l, e, 0, n, out, lobes, sigma);
+    evaluate_any(t, l, e, 0, n, out, lobes, sigma, strand);
 }
 
 void FiberModel::evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes,
-                                   SigmaRows sigma) const {
+                                   SigmaRows sigma, FiberStrand strand) const {
     parallel_for_dynamic(n, 16384, [&](size_t b, size_t end, unsigned) {
         FlushDenormals ftz;
-        evaluate_chunk(t, l, e, b, end, out, lobes, sigma);
+        evaluate_any(t, l, e, b, end, out, lobes, sigma, strand);
     });
 }
 
-void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma) const {
+template <bool Weighted>
+void FiberModel::albedo_rows(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma,
+                             FiberStrand strand) const {
+    const FiberTables& tb = *tables_;
     const int nt = size_.n_theta, ns = size_.n_sigma;
     const bool own = !sigma.r;
     const float* channel[3] = {sigma.r, sigma.g, sigma.b};
+    float wt[4][3] = {{1.f, 1.f, 1.f}, {1.f, 1.f, 1.f}, {1.f, 1.f, 1.f}, {1.f, 1.f, 1.f}};  // the residual's: 1
+    if (Weighted) strand_weights(strand, wt);
     for (size_t i = 0; i < n; ++i) {
         const Cell th = theta_cell(load(t, i), load(e, i), nt);
         const int i0 = th.at;
@@ -350,15 +428,19 @@ void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, 
             const float v = sc.w;
             for (int p = 0; p < 4; ++p) {
                 if (!((lobes >> p) & 1)) continue;
-                const float* a0 = albedo_.data() + (size_t(i0) * 4 + p) * ns;
+                const float* a0 = tb.albedo.data() + (size_t(i0) * 4 + p) * ns;
                 const float* a1 = a0 + size_t(4) * ns;
-                rgb[c] += (1.f - u) * ((1.f - v) * a0[s0] + v * a0[s0 + 1]) + u * ((1.f - v) * a1[s0] + v * a1[s0 + 1]);
+                const float a = (1.f - u) * ((1.f - v) * a0[s0] + v * a0[s0 + 1]) + u * ((1.f - v) * a1[s0] + v * a1[s0 + 1]);
+                rgb[c] += Weighted ? wt[p][c] * a : a;
             }
         }
         for (int p = 0; p < 4 && own; ++p) {
             if (!((lobes >> p) & 1)) continue;
-            const float* a = own_albedo_.data() + (size_t(i0) * 4 + p) * 4;
-            for (int c = 0; c < 3; ++c) rgb[c] += (1.f - u) * a[c] + u * a[16 + c];
+            const float* a = tb.own_albedo.data() + (size_t(i0) * 4 + p) * 4;
+            for (int c = 0; c < 3; ++c) {
+                const float x = (1.f - u) * a[c] + u * a[16 + c];
+                rgb[c] += Weighted ? wt[p][c] * x : x;
+            }
         }
         const size_t o = i * out.stride;
         out.r[o] = rgb[0];
@@ -367,8 +449,17 @@ void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, 
     }
 }
 
+void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma,
+                        FiberStrand strand) const {
+    if (lobes_.controlled || strand.color)
+        albedo_rows<true>(t, e, n, out, lobes, sigma, strand);
+    else
+        albedo_rows<false>(t, e, n, out, lobes, sigma, strand);
+}
+
 void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forward, RgbRows back,
                                    SigmaRows sigma) const {
+    const FiberTables& tb = *tables_;
     const int nt = size_.n_theta, ns = size_.n_sigma;
     const bool own = !sigma.r;
     const float* channel[3] = {sigma.r, sigma.g, sigma.b};
@@ -379,7 +470,7 @@ void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forwa
         float out[2][3];
         for (int k = 0; k < 2; ++k) {
             if (own) {
-                const float* a = own_fraction_.data() + (size_t(i0) * 2 + k) * 4;
+                const float* a = tb.own_fraction.data() + (size_t(i0) * 2 + k) * 4;
                 for (int c = 0; c < 3; ++c) out[k][c] = (1.f - u) * a[c] + u * a[8 + c];
                 continue;
             }
@@ -387,7 +478,7 @@ void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forwa
                 const Cell sc = sigma_cell(channel[c][i * sigma.stride], ns);
                 const int s0 = sc.at;
                 const float v = sc.w;
-                const float* a0 = fraction_.data() + (size_t(i0) * 2 + k) * ns;
+                const float* a0 = tb.fraction.data() + (size_t(i0) * 2 + k) * ns;
                 const float* a1 = a0 + size_t(2) * ns;
                 out[k][c] = (1.f - u) * ((1.f - v) * a0[s0] + v * a0[s0 + 1]) + u * ((1.f - v) * a1[s0] + v * a1[s0 + 1]);
             }
