@@ -346,7 +346,7 @@ def test_light_direction_changes_attenuation_as_the_sphere_model_says(tmp_path):
     view = view_of(stage)
     seen = []
     for L in [(0, 0, 1), (1, 0, 0), (-1, 1, 1), (0, -1, 0.2)]:
-        stats, img = preview.screenshot(str(stage), None, size=SIZE, light=L, return_image=True)
+        stats, img = preview.screenshot(str(stage), None, size=SIZE, light=L, return_image=True, mode="shadow")
         assert stats["mode"] == "shadow"
         seen.append(_check_greys(img.astype(np.int32), hairs, view, L))
     seen = np.array(seen)
@@ -360,7 +360,7 @@ def test_stage_key_light_sets_the_direction(tmp_path):
     # a DistantLight shines down its -Z: rotated 90 degrees about Y, the light lies towards +X
     hairs, stage = _light_stage(tmp_path / "keyed.usda", light_rotate=(0, 90, 0))
     out = tmp_path / "keyed.png"
-    proc = hairusd_cli("preview", stage, "--screenshot", out, cwd=tmp_path)
+    proc = hairusd_cli("preview", stage, "--screenshot", out, "--mode", "shadow", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     _check_greys(read_png(out), hairs, view_of(stage), (1, 0, 0))
 
@@ -369,7 +369,7 @@ def test_light_option_sets_the_direction_by_its_angles_about_the_up_axis(tmp_pat
     # --light 90 0 on a Y-up stage: azimuth 90 from the front (+Z) is +X, on the horizon
     hairs, stage = _light_stage(tmp_path / "angles.usda", light_rotate=(0, 0, 0))
     out = tmp_path / "angles.png"
-    proc = hairusd_cli("preview", stage, "--screenshot", out, "--light", 90, 0, cwd=tmp_path)
+    proc = hairusd_cli("preview", stage, "--screenshot", out, "--light", 90, 0, "--mode", "shadow", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     _check_greys(read_png(out), hairs, view_of(stage), (1, 0, 0))
     stats = preview.screenshot(str(stage), None, size=SIZE, light_angles=(90.0, 0.0))
@@ -379,8 +379,8 @@ def test_light_option_sets_the_direction_by_its_angles_about_the_up_axis(tmp_pat
 def test_a_light_from_near_the_camera_says_that_little_shadow_shows(tmp_path):
     # the front camera looks down -Z: a light along +Z comes from the camera, one along +X from the side
     _, stage = _light_stage(tmp_path / "front.usda")
-    front = preview.screenshot(str(stage), None, size=SIZE, light=(0.1, 0.2, 1.0))
-    side = preview.screenshot(str(stage), None, size=SIZE, light=(1.0, 0.0, 0.2))
+    front = preview.screenshot(str(stage), None, size=SIZE, light=(0.1, 0.2, 1.0), mode="shadow")
+    side = preview.screenshot(str(stage), None, size=SIZE, light=(1.0, 0.0, 0.2), mode="shadow")
     assert any("little self-shadow shows" in m for m in front["messages"])
     assert not any("little self-shadow shows" in m for m in side["messages"])
 
@@ -388,7 +388,7 @@ def test_a_light_from_near_the_camera_says_that_little_shadow_shows(tmp_path):
 def test_turning_the_light_recolours_in_place(tmp_path):
     hairs, stage = _light_stage(tmp_path / "turn.usda", light_rotate=(0, 0, 0))  # towards +Z: azimuth 0
     view = view_of(stage)
-    win = preview.open_preview(str(stage), off_screen=True, size=SIZE)
+    win = preview.open_preview(str(stage), off_screen=True, size=SIZE, mode="shadow")
     try:
         assert np.allclose(angles_from_light(win.light, "Y"), (0.0, 0.0), atol=1e-6)
         win._turn(90.0, 0.0)  # the arrow keys' and sliders' path: azimuth +90 -> towards +X
@@ -445,7 +445,7 @@ def test_decimation_beyond_the_budget_shows_every_kth_hair_and_says_so(tmp_path)
         assert (h.step, h.hairs_total, h.hairs_shown, h.segments_shown) == (4, 100, 25, 100)
         assert np.allclose(h.points, np.concatenate(hairs[::4]))
         assert win.hair_poly.n_lines == 25 and win.hair_poly.n_points == 125  # one polyline dataset
-        assert any("every 4th hair drawn (25 hairs as 100 line segments; budget 100 line segments" in ln
+        assert any("every 4th hair drawn (25 of 100 hairs as 100 line segments; budget 100 line segments" in ln
                    for ln in win.info_lines())
         text = win.plotter.actors["info"]
         assert "every 4th hair" in text.GetText(2)  # the upper-left corner text in the window
@@ -469,11 +469,11 @@ def test_decimation_keeps_the_global_order_across_prims(tmp_path):
     assert buf.offsets.tolist() == [0, 3, 6, 10, 14]
 
 
-def test_unbaked_stage_opens_with_a_message_and_the_plain_view(tmp_path):
+def test_unbaked_stage_asked_for_the_shadow_view_opens_with_a_message_and_the_plain_view(tmp_path):
     hairs = straight_hairs(4, 6)
     stage = make_stage(tmp_path / "plain.usda", [dict(hairs=hairs, color=(0.8, 0.2, 0.1))])
     out = tmp_path / "plain.png"
-    proc = hairusd_cli("preview", stage, "--screenshot", out, "--depth-range", 0.2, 0.4, cwd=tmp_path)
+    proc = hairusd_cli("preview", stage, "--screenshot", out, "--mode", "shadow", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "no self-shadow bake" in proc.stderr and "hairusd bake" in proc.stderr
     img = read_png(out)
@@ -490,7 +490,7 @@ def test_partly_baked_stage_draws_unbaked_prims_plain(tmp_path):
     stage = make_stage(tmp_path / "part.usda", [dict(hairs=baked, normal=[(0, 0, 1)] * 2, depth=[0.2] * 2,
                                                      scale=2.0),
                                                 dict(hairs=plain, color=(0.1, 0.6, 0.2))])
-    stats, img = preview.screenshot(str(stage), None, size=SIZE, light=(0, 0, 1), return_image=True)
+    stats, img = preview.screenshot(str(stage), None, size=SIZE, light=(0, 0, 1), return_image=True, mode="shadow")
     img = img.astype(np.int32)
     assert stats["mode"] == "shadow" and stats["unbaked_prims"] == ["/W/Hair1"]
     view = view_of(stage)
@@ -505,7 +505,8 @@ def test_skin_meshes_are_drawn_behind_the_hair(tmp_path):
     hairs = straight_hairs(3, 5, spacing=2.0)
     stage = make_stage(tmp_path / "skin.usda", [dict(hairs=hairs, normal=[(0, 0, 1)] * 3, depth=[0.3] * 3)],
                        skin_z=-1.0)
-    stats, img = preview.screenshot(str(stage), None, size=SIZE, light=(0, 0, 1), return_image=True)
+    stats, img = preview.screenshot(str(stage), None, size=SIZE, light=(0, 0, 1), return_image=True,
+                                    mode="shadow")
     img = img.astype(np.int32)
     view = view_of(stage)
     x, y, _ = view.project(np.array([[0.0, 1.0, -1.0]]))[0]  # on the skin, between two hairs
@@ -574,7 +575,7 @@ def test_sample_stages_preview_after_a_bake(tmp_path, name):
     if name != "hardcases":
         proc = hairusd_cli("bake", work / f"{name}.usda", cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr
-    for extra in ([], ["--depth-range", "0.0", "0.5"]):
+    for extra in ([], ["--mode", "shadow"], ["--depth-range", "0.0", "0.5"]):
         out = tmp_path / f"{name}{len(extra)}.png"
         proc = hairusd_cli("preview", work / f"{name}.usda", "--screenshot", out, *extra, cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr

@@ -1,14 +1,19 @@
-"""`hairusd preview`: the seed's interactive self-shadow and depth-range viewer, built on pyvista.
+"""`hairusd preview`: the live lighting preview (the hair shaded as the render shades it, under a key
+light you turn) and the seed's self-shadow and depth-range views, built on pyvista.
 
 The Python API the command uses::
 
     from hairusd.preview import screenshot, show
-    stats = screenshot("stage.usda", "out.png", size=(1280, 720), depth_range=(0.2, 0.4))
+    stats = screenshot("stage.usda", "out.png", size=(1280, 720))           # the shaded view
+    stats = screenshot("stage.usda", "out.png", mode="depth", depth_range=(0.2, 0.4))
+    stats = screenshot("stage.usda", None, lobes=[("R.intensity", 1.5)], write_lobes=True)
     show("stage.usda")                      # the interactive window (needs a display)
 
 - ``data``: the scene's hair as one set of world-space polylines (decimated beyond a segment
-  budget), skin meshes, the key light; numpy only.
+  budget) with each point's curve, curve parameter and tangent, skin meshes, the key light.
+- ``shading``: the shaded view: the render's vertex shading of the drawn points (in the core).
 - ``colors``: the sphere self-shadow model, the cyan -> red depth ramp, depth-range clipping.
+- ``lobe_edits``: the artist controls the lobe panel edits, and their write-back to the stage.
 - ``viewer``: the pyvista window, its text and controls.
 - ``backend``: which OpenGL window VTK gets (X, EGL or OSMesa), probed before one exists.
 """
@@ -54,8 +59,12 @@ def _check_range(depth_range):
 
 
 def open_preview(stage, *, off_screen: bool, size=None, depth_range=None, light=None, budget=None,
-                 diagnostics: Diagnostics | None = None, light_angles=None):
-    """Reads the stage and builds the window (not yet rendered): a ``viewer.PreviewWindow``."""
+                 diagnostics: Diagnostics | None = None, light_angles=None, mode=None, shading="fiber",
+                 lobes=(), hairtype=None):
+    """Reads the stage and builds the window (not yet rendered): a ``viewer.PreviewWindow``. ``mode``:
+    "shaded" (the default where there is hair), "shadow" or "depth"; ``shading``: the render's model
+    ("fiber" or "kajiya-kay"); ``lobes``: (control, value) edits of ``hairtype``'s artist controls
+    (lobe_edits.CONTROL_NAMES; the first hairtype by default) applied before the first frame."""
     from hairusd.render.view import resolve_view
     from hairusd.scene.pipeline import build_scene
 
@@ -75,9 +84,25 @@ def open_preview(stage, *, off_screen: bool, size=None, depth_range=None, light=
     view = resolve_view(scene.cameras(), scene.render_settings(), diag, resolution=(w, h)) \
         if scene.cameras() else None
     win = PreviewWindow(scene, view, off_screen=off_screen, size=(w, h), depth_range=depth_range, light=light,
-                        budget=budget, stage_label=label, light_angles=light_angles)
+                        budget=budget, stage_label=label, light_angles=light_angles, mode=mode, shading=shading,
+                        diagnostics=diag)
     win.times["open"] = t_open
+    if lobes or hairtype is not None:
+        _select_hairtype(win, hairtype)
+    for name, value in lobes:
+        win.set_control(name, value, render=False)
     return win
+
+
+def _select_hairtype(win, hairtype) -> None:
+    names = list(win.hairtypes)
+    if not names:
+        raise InputError(f"{win.stage_path}: --lobe needs a HairType prim; the stage's hair has none")
+    if hairtype is not None:
+        if hairtype not in names:
+            raise InputError(f"{win.stage_path}: --hairtype {hairtype}: not a hairtype of the drawn hair "
+                             f"({', '.join(names)})")
+        win.hairtype_index = names.index(hairtype)
 
 
 def _write_png(path: str, rgb: np.ndarray) -> None:
@@ -93,7 +118,12 @@ def _write_png(path: str, rgb: np.ndarray) -> None:
 
 def stats_of(win, out: str | None = None) -> dict:
     h = win.hair
+    ps = win.point_shading
     return {
+        "shading": ps.model if ps else None, "lights": ps.light_paths() if ps and win.mode == "shaded" else [],
+        "key_light": ps.key_path if ps and win.mode == "shaded" else None,
+        "self_shadow": win.self_shadow_text() if ps else None, "points_drawn": int(len(h.points)),
+        "hairtype": win.hairtype, "lobes_written": list(win.lobes_written),
         "output": out, "size": list(win.size), "camera": win.view.camera_path if win.view else None,
         "mode": win.mode, "depth_range": list(win.depth_range) if win.mode == "depth" else None,
         "light": [round(float(v), 6) for v in win.light], "light_source": win.light_source,
@@ -105,17 +135,23 @@ def stats_of(win, out: str | None = None) -> dict:
 
 
 def screenshot(stage, out: str | None, *, size=None, depth_range=None, light=None, budget=None,
-               diagnostics: Diagnostics | None = None, return_image: bool = False, light_angles=None):
-    """Renders the preview offscreen into ``out`` (PNG); returns its stats (and the image if asked)."""
+               diagnostics: Diagnostics | None = None, return_image: bool = False, light_angles=None,
+               mode=None, shading="fiber", lobes=(), hairtype=None, write_lobes: bool = False):
+    """Renders the preview offscreen into ``out`` (PNG); returns its stats (and the image if asked).
+    ``write_lobes``: the hairtype's artist controls are then written back to the stage (stats'
+    ``lobes_written`` says what file and prim changed)."""
     t0 = time.perf_counter()
     if out is not None:
         folder = os.path.dirname(os.path.abspath(out))
         if not os.path.isdir(folder):
             raise InputError(f"{out}: output folder {folder} does not exist")
     win = open_preview(stage, off_screen=True, size=size, depth_range=depth_range, light=light, budget=budget,
-                       diagnostics=diagnostics, light_angles=light_angles)
+                       diagnostics=diagnostics, light_angles=light_angles, mode=mode, shading=shading, lobes=lobes,
+                       hairtype=hairtype)
     try:
         img = win.render_image()
+        if write_lobes:
+            win.write_lobes(strict=True)
         if out is not None:
             t1 = time.perf_counter()
             _write_png(out, img)
@@ -128,10 +164,10 @@ def screenshot(stage, out: str | None, *, size=None, depth_range=None, light=Non
 
 
 def show(stage, *, size=None, depth_range=None, light=None, budget=None,
-         diagnostics: Diagnostics | None = None) -> dict:
-    """Opens the interactive window; returns when it is closed."""
+         diagnostics: Diagnostics | None = None, **options) -> dict:
+    """Opens the interactive window; returns when it is closed (options: open_preview's)."""
     win = open_preview(stage, off_screen=False, size=size, depth_range=depth_range, light=light, budget=budget,
-                       diagnostics=diagnostics)
+                       diagnostics=diagnostics, **options)
     stats = stats_of(win)
     win.show()
     return stats

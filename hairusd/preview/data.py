@@ -34,6 +34,12 @@ class HairBuffers:
     depth: np.ndarray  # (P,) float32 normalised depth, NaN where unbaked
     optical: np.ndarray | float  # scale x density per point, or one value for all
     plain: np.ndarray  # (P, 3) uint8 sRGB plain colour
+    # for the shaded view: world tangents d/du (P, 3), each point's curve in its prim (P,) int32 and
+    # curve parameter (P,) float32, and per drawn prim (index into the gathered prims, first, end point)
+    tangents: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    curve: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    u: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    prim_ranges: list[tuple[int, int, int]] = field(default_factory=list)
     hairs_total: int = 0
     hairs_shown: int = 0
     segments_total: int = 0
@@ -158,12 +164,117 @@ def refinement(hair_prims: list[HairPrim], masks: list[np.ndarray], budget: int)
     return int(max(1, min(4, budget // max(shown, 1))))
 
 
+@dataclass
+class _PrimPart:
+    """One prim's drawn points (world space) and what the shading needs of them."""
+    points: np.ndarray
+    counts: np.ndarray  # drawn points per kept curve (nonzero)
+    normals: np.ndarray
+    depth: np.ndarray
+    optical: np.ndarray | float
+    plain: np.ndarray
+    baked: bool
+    tangents: np.ndarray  # world d/du
+    curve: np.ndarray  # (P,) int32 the prim's curve index
+    u: np.ndarray  # (P,) float32 curve parameter
+
+
+def _taker(counts: np.ndarray, kept: np.ndarray | None, n_pts: int):
+    """A function that picks the kept curves' rows out of a per-point array."""
+    C = len(counts)
+    if kept is None:
+        return lambda a: a
+    if C > 0 and bool(np.all(counts == counts[0])):
+        m = int(counts[0])
+        return lambda a: a.reshape(C, m, *a.shape[1:])[kept].reshape(n_pts, *a.shape[1:])
+    idx = _point_index(counts, kept)
+    return lambda a: a[idx]
+
+
+def _prim_part(hair: HairPrim, keep_mask: np.ndarray, refine: int) -> _PrimPart:
+    """The kept curves of one prim as drawn points, with their primvars (evaluated on cubic curves),
+    each point's curve, curve parameter and tangent (the core's evaluation, as the tessellator's)."""
+    counts = hair.counts.astype(np.int64)
+    whole = bool(keep_mask.all())
+    kept = None if whole else np.flatnonzero(keep_mask)
+    curve_ids = np.arange(len(counts), dtype=np.int32) if whole else kept.astype(np.int32)
+    kc = counts if whole else counts[kept]
+    n_pts = int(kc.sum())
+    take = _taker(counts, kept, n_pts)
+    # per-point arrays of the kept curves, object space
+    per_point = {"points": take(hair.points)}
+    if hair.baked:
+        per_point["normals"] = take(hair.self_shadow_normal)
+        per_point["depth"] = take(hair.self_shadow_depth)
+    dc = hair.display_color
+    vertex_color = (_curve_colors(hair) is None and dc is not None and dc.interpolation == "vertex"
+                    and len(dc.values) == hair.point_count)
+    if vertex_color:
+        per_point["color"] = take(dc.values.reshape(-1, 3))
+    t, b, w = hair.codes
+    kc32 = np.ascontiguousarray(kc, np.int32)
+    ctrl = np.ascontiguousarray(per_point["points"], np.float32)
+    if _evaluated(hair):  # points on the curve, primvars through the same basis (in the core)
+        per_seg = refine * (3 if hair.curve_type == "cubic" and hair.basis == "bezier" else 1)
+        cid, u = _core.uniform_samples(kc32, t, b, w, per_seg)
+        for key, arr in per_point.items():
+            per_point[key] = _core.evaluate(np.ascontiguousarray(arr, np.float32), 3, kc32, t, b, w, cid, u)[0]
+        kc = np.bincount(cid, minlength=len(kc)).astype(np.int64)
+        if hair.baked:
+            nrm = per_point["normals"]
+            per_point["normals"] = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)
+        n_pts = int(kc.sum())
+    else:  # linear: the points themselves, at u = their index along the curve
+        cid = np.repeat(np.arange(len(kc), dtype=np.int32), kc)
+        starts = np.cumsum(kc) - kc
+        u = (np.arange(n_pts, dtype=np.int64) - np.repeat(starts, kc)).astype(np.float32)
+    tangents = _core.evaluate(ctrl, 3, kc32, t, b, w, cid, u, True)[1]
+    M = hair.to_world
+    ident = _is_identity(M)
+    pts = per_point["points"]
+    if not ident:
+        pts = (pts.astype(np.float64) @ M[:3, :3] + M[3, :3]).astype(np.float32)
+        tangents = (tangents.astype(np.float64) @ M[:3, :3]).astype(np.float32)
+    if hair.baked:
+        nrm = per_point["normals"]
+        if not ident:
+            nrm = nrm.astype(np.float64) @ M[:3, :3]
+            nrm = (nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)).astype(np.float32)
+        dep = per_point["depth"]
+        dens = _curve_density(hair)
+        scale = float(hair.self_shadow_scale or SELF_SHADOW_SCALE)
+        optical = scale * dens if np.isscalar(dens) else np.repeat(scale * (dens if kept is None else dens[kept]), kc)
+    else:
+        nrm = np.zeros((n_pts, 3), np.float32)
+        dep = np.full(n_pts, np.nan, np.float32)
+        optical = 0.0
+    plain = linear_to_srgb8(per_point["color"]) if vertex_color else _plain_colors(hair, kept, kc)
+    return _PrimPart(pts, kc[kc > 0], nrm, dep, optical, plain, hair.baked, np.ascontiguousarray(tangents, np.float32),
+                     np.ascontiguousarray(curve_ids[cid], np.int32), np.ascontiguousarray(u, np.float32))
+
+
+def _joined(parts: list[_PrimPart], name: str, empty: np.ndarray) -> np.ndarray:
+    if not parts:
+        return empty
+    return getattr(parts[0], name) if len(parts) == 1 else np.concatenate([getattr(p, name) for p in parts])
+
+
+def _joined_optical(parts: list[_PrimPart]) -> np.ndarray | float:
+    """One scale x density for all drawn points where the baked prims agree on one, else per point."""
+    baked_scalars = {float(p.optical) for p in parts if p.baked and np.isscalar(p.optical)}
+    if all(np.isscalar(p.optical) for p in parts) and len(baked_scalars) <= 1:
+        return baked_scalars.pop() if baked_scalars else 0.0
+    return np.concatenate([np.full(len(p.depth), p.optical, np.float32) if np.isscalar(p.optical) else p.optical
+                           for p in parts]).astype(np.float32)
+
+
 def gather_hair(hair_prims: list[HairPrim], budget: int = DEFAULT_SEGMENT_BUDGET) -> HairBuffers:
     """All hair as one set of world-space polylines, every k-th hair beyond the segment budget.
 
     Linear curves are drawn through their points; cubic ones through points the core evaluates on
     the curve (as the renderer does), the baked normals and depths evaluated with the same basis, up
-    to 4 samples per control segment while the budget allows (1 at the 1M-hair scale).
+    to 4 samples per control segment while the budget allows (1 at the 1M-hair scale). Each point
+    keeps its prim, curve, curve parameter and tangent for the shaded view (preview/shading.py).
     """
     total_hairs = sum(h.curve_count for h in hair_prims)
     total_segments = int(sum(int(_segments(h.counts).sum()) for h in hair_prims))
@@ -171,98 +282,29 @@ def gather_hair(hair_prims: list[HairPrim], budget: int = DEFAULT_SEGMENT_BUDGET
     masks = _keep_masks(hair_prims, step)
     refine = refinement(hair_prims, masks, budget)
     dropped = sum(int((~f).sum()) for f in (_finite_curves(h) for h in hair_prims) if f is not None)
-    parts, unbaked = [], []
-    for hair, keep_mask in zip(hair_prims, masks):
+    parts, unbaked, ranges, start = [], [], [], 0
+    for i, (hair, keep_mask) in enumerate(zip(hair_prims, masks)):
         if not hair.baked:
             unbaked.append(hair.path)
         if not keep_mask.any():
             continue
-        C = hair.curve_count
-        counts = hair.counts.astype(np.int64)
-        whole = bool(keep_mask.all())
-        kept = None if whole else np.flatnonzero(keep_mask)
-        kc = counts if whole else counts[kept]
-        n_pts = int(kc.sum())
-        if whole:
-            take = lambda a: a  # noqa: E731
-        elif C > 0 and bool(np.all(counts == counts[0])):
-            m = int(counts[0])
-            take = lambda a: a.reshape(C, m, *a.shape[1:])[kept].reshape(n_pts, *a.shape[1:])  # noqa: E731
-        else:
-            idx = _point_index(counts, kept)
-            take = lambda a: a[idx]  # noqa: E731
-        # per-point arrays of the kept curves, object space
-        per_point = {"points": take(hair.points)}
-        if hair.baked:
-            per_point["normals"] = take(hair.self_shadow_normal)
-            per_point["depth"] = take(hair.self_shadow_depth)
-        dc = hair.display_color
-        vertex_color = (_curve_colors(hair) is None and dc is not None and dc.interpolation == "vertex"
-                        and len(dc.values) == hair.point_count)
-        if vertex_color:
-            per_point["color"] = take(dc.values.reshape(-1, 3))
-        if _evaluated(hair):  # points on the curve, primvars through the same basis (in the core)
-            t, b, w = hair.codes
-            per_seg = refine * (3 if hair.curve_type == "cubic" and hair.basis == "bezier" else 1)
-            kc32 = np.ascontiguousarray(kc, np.int32)
-            cid, u = _core.uniform_samples(kc32, t, b, w, per_seg)
-            for key, arr in per_point.items():
-                per_point[key] = _core.evaluate(np.ascontiguousarray(arr, np.float32), 3, kc32, t, b, w, cid, u)[0]
-            kc = np.bincount(cid, minlength=len(kc)).astype(np.int64)
-            if hair.baked:
-                nrm = per_point["normals"]
-                per_point["normals"] = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)
-            n_pts = int(kc.sum())
-        M = hair.to_world
-        ident = _is_identity(M)
-        pts = per_point["points"]
-        if not ident:
-            pts = (pts.astype(np.float64) @ M[:3, :3] + M[3, :3]).astype(np.float32)
-        if hair.baked:
-            nrm = per_point["normals"]
-            if not ident:
-                nrm = nrm.astype(np.float64) @ M[:3, :3]
-                nrm = (nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)).astype(np.float32)
-            dep = per_point["depth"]
-            dens = _curve_density(hair)
-            scale = float(hair.self_shadow_scale or SELF_SHADOW_SCALE)
-            optical = scale * dens if np.isscalar(dens) else np.repeat(
-                scale * (dens if kept is None else dens[kept]), kc)
-        else:
-            nrm = np.zeros((n_pts, 3), np.float32)
-            dep = np.full(n_pts, np.nan, np.float32)
-            optical = 0.0
-        if vertex_color:
-            plain = linear_to_srgb8(per_point["color"])
-        else:
-            plain = _plain_colors(hair, kept, kc)
-        nonempty = kc > 0
-        parts.append((pts, kc[nonempty], nrm, dep, optical, plain, hair.baked))
-    if parts:
-        one = len(parts) == 1
-        points = parts[0][0] if one else np.concatenate([p[0] for p in parts])
-        kcs = np.concatenate([p[1] for p in parts])
-        normals = parts[0][2] if one else np.concatenate([p[2] for p in parts])
-        depth = parts[0][3] if one else np.concatenate([p[3] for p in parts])
-        baked_scalars = {float(p[4]) for p in parts if p[6] and np.isscalar(p[4])}
-        if all(np.isscalar(p[4]) for p in parts) and len(baked_scalars) <= 1:
-            optical = baked_scalars.pop() if baked_scalars else 0.0
-        else:  # per point: prims (or hairtypes) differ in scale x density
-            optical = np.concatenate([np.full(len(p[3]), p[4], np.float32) if np.isscalar(p[4]) else p[4]
-                                      for p in parts]).astype(np.float32)
-        plain = np.concatenate([p[5] for p in parts])
-    else:
-        points = np.zeros((0, 3), np.float32)
-        kcs = np.zeros(0, np.int64)
-        normals = np.zeros((0, 3), np.float32)
-        depth = np.zeros(0, np.float32)
-        optical, plain = 0.0, np.zeros((0, 3), np.uint8)
+        part = _prim_part(hair, keep_mask, refine)
+        parts.append(part)
+        ranges.append((i, start, start + len(part.points)))
+        start += len(part.points)
+    kcs = _joined(parts, "counts", np.zeros(0, np.int64))
     offsets = np.zeros(len(kcs) + 1, np.int64)
     np.cumsum(kcs, out=offsets[1:])
-    return HairBuffers(points=np.ascontiguousarray(points, np.float32), offsets=offsets,
-                       normals=np.ascontiguousarray(normals, np.float32),
-                       depth=np.ascontiguousarray(depth, np.float32), optical=optical,
-                       plain=np.ascontiguousarray(plain), hairs_total=total_hairs, hairs_shown=len(kcs),
+    f3 = np.zeros((0, 3), np.float32)
+    return HairBuffers(points=np.ascontiguousarray(_joined(parts, "points", f3), np.float32), offsets=offsets,
+                       normals=np.ascontiguousarray(_joined(parts, "normals", f3), np.float32),
+                       depth=np.ascontiguousarray(_joined(parts, "depth", np.zeros(0, np.float32)), np.float32),
+                       optical=_joined_optical(parts) if parts else 0.0,
+                       plain=np.ascontiguousarray(_joined(parts, "plain", np.zeros((0, 3), np.uint8))),
+                       tangents=np.ascontiguousarray(_joined(parts, "tangents", f3), np.float32),
+                       curve=_joined(parts, "curve", np.zeros(0, np.int32)),
+                       u=_joined(parts, "u", np.zeros(0, np.float32)), prim_ranges=ranges,
+                       hairs_total=total_hairs, hairs_shown=len(kcs),
                        segments_total=total_segments, segments_shown=int(_segments(kcs).sum()), step=step,
                        budget=int(budget), prims=len(hair_prims), unbaked_prims=unbaked,
                        dropped_nonfinite=dropped, samples_per_segment=refine)

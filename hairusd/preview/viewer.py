@@ -1,14 +1,24 @@
-"""The pyvista window: one polyline dataset for all hair, skin meshes, text, light and depth controls.
+"""The pyvista window: one polyline dataset for all hair, skin meshes, text, light, depth and lobe controls.
 
-Two hair actors share the gathered points: the self-shadow view (every drawn hair as one polyline
-cell array, coloured per point by the transmittance towards the key light) and the depth-range view
-(2-point segments of the parts whose depth is in [low, high], coloured cyan 0 -> red 1), rebuilt
-when the range changes. Hair is drawn unlit with the colours as given, one pixel wide, so a
-screenshot's pixels are the model's values.
+Three views of the hair share the gathered points:
 
-Interactive controls: sliders for the light's azimuth and elevation (about the stage's up axis) and
-for the depth range; keys: m (self-shadow / depth mode), arrows (turn the light by 10 degrees),
-r (reset the camera), q (quit).
+- shaded (the default where the stage has hair): every drawn point shaded by the render's own vertex
+  shading (preview/shading.py: the fibre model, or Kajiya-Kay with ``--shading kajiya-kay``, with the
+  hairtypes' colours and the bound materials) under the stage's lights, the key light replaced by the
+  one the user turns, self-shadowed by the bake's sphere model where the stage is baked (else
+  unshadowed); reshaded when the light, a lobe control or the camera moves;
+- self-shadow: the transmittance towards the key light as a grey level (the seed's view);
+- depth range: 2-point segments of the parts whose depth is in [low, high], coloured cyan 0 -> red 1,
+  rebuilt when the range changes.
+
+Hair is drawn unlit with the colours as given, one pixel wide, so a screenshot's pixels are the
+points' colours. A recolouring writes the one uint8 colour array VTK draws from in place (the points,
+their tangents and curve parameters stay cached; nothing is gathered again).
+
+Interactive controls: sliders for the light's azimuth and elevation (about the stage's up axis), for
+the depth range, and (shaded view, fibre model) one artist control of one hairtype; keys: m (next
+view: shaded / self-shadow / depth), arrows (turn the light by 10 degrees), c (next artist control),
+t (next hairtype), w (write the hairtype's controls back to the stage), r (reset the camera), q (quit).
 """
 from __future__ import annotations
 
@@ -17,7 +27,7 @@ import time
 
 import numpy as np
 
-from hairusd.preview import backend
+from hairusd.preview import backend, lobe_edits
 from hairusd.preview.colors import attenuation, clip_segments, depth_rgb8, linear_to_srgb8, segment_starts
 from hairusd.preview.data import (
     DEFAULT_SEGMENT_BUDGET,
@@ -28,6 +38,7 @@ from hairusd.preview.data import (
     gather_meshes,
     key_light,
 )
+from hairusd.preview.shading import PointShading
 from hairusd.render.view import View
 
 BACKGROUND = (0.09, 0.10, 0.13)
@@ -35,6 +46,7 @@ TEXT_COLOR = (0.92, 0.92, 0.92)
 TEXT_BOX_OPACITY = 0.75  # the overlays' background box: hair shows faintly through, text stays legible
 DEFAULT_SIZE = (1280, 720)
 ALWAYS_UPDATE_SEGMENTS = 600_000  # below this, sliders update while dragging, above on release
+MODES = ("shaded", "shadow", "depth")  # what m cycles through (those the stage allows)
 DEFAULT_KEY_CAMERA = np.array([0.35, 0.6, 1.0]) / np.linalg.norm([0.35, 0.6, 1.0])  # as the renderer's
 
 
@@ -125,13 +137,20 @@ def _ordinal(k: int) -> str:
     return f"{k}{suffix}"
 
 
+def camera_matrix(camera) -> np.ndarray:
+    """A VTK camera's world -> camera transform as a row-vector 4x4 (the renderer's convention)."""
+    m = camera.GetViewTransformMatrix()
+    return np.array([[m.GetElement(r, c) for c in range(4)] for r in range(4)], np.float64).T
+
+
 class PreviewWindow:
     """Builds the plotter for a scene index; ``screenshot()`` or ``show()`` it."""
 
     def __init__(self, scene, view: View | None, *, off_screen: bool, size=DEFAULT_SIZE,
                  depth_range: tuple[float, float] | None = None, light: np.ndarray | None = None,
                  budget: int | None = None, stage_label: str = "",
-                 light_angles: tuple[float, float] | None = None):
+                 light_angles: tuple[float, float] | None = None, mode: str | None = None,
+                 shading: str = "fiber", diagnostics=None):
         import pyvista as pv
 
         self.pv = pv
@@ -161,24 +180,49 @@ class PreviewWindow:
         meshes = scene.meshes()
         lights = scene.lights()
         self.up_axis = getattr(scene, "up_axis", "Y")
+        self.stage_path = getattr(scene, "stage_path", None)
         self.times["read"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
         self.hair: HairBuffers = gather_hair(hair_prims, budget)
         self.meshes = gather_meshes(meshes)
         self.bounds = bounds_of(self.hair, self.meshes)
-        centre = None if self.bounds is None else self.bounds.mean(axis=0)
+        self.centre = None if self.bounds is None else self.bounds.mean(axis=0)
         self.stage_label = stage_label
         self.view = view
+        self._place_camera(view)
+        self._init_light(lights, light, light_angles)
+        self.times["gather"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        self.point_shading = None
+        if len(self.hair.points):
+            from hairusd.render.delegate import world_bound
 
-        # camera: the stage's, else a front view (about the up axis) that frames everything
+            self.point_shading = PointShading(hair_prims, self.hair, lights, world_bound(hair_prims, meshes),
+                                              shading=shading, diagnostics=diagnostics)
+        self._init_lobes(hair_prims)
+        self.times["shading_setup"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        self._init_mode(mode, depth_range)
+        self._shaded_key = None  # the camera the shaded colours were computed for
+        self._build_hair()
+        self._build_meshes()
+        self.times["build"] = time.perf_counter() - t0
+        self.plotter.ren_win.AddObserver("StartEvent", self._before_render)
+        self._text()
+        if not off_screen:
+            self._controls()
+
+    # -- set-up -----------------------------------------------------------------------------------
+    def _place_camera(self, view: View | None) -> None:
+        """The stage's camera, else a front view (about the up axis) that frames everything."""
         if view is not None:
-            apply_view(self.plotter.camera, view, centre)
+            apply_view(self.plotter.camera, view, self.centre)
             if abs(view.sx / view.sy - 1.0) > 1e-3:
                 self.messages.append("non-square pixels: the preview draws square pixels")
         else:
             right, up, front = up_frame(self.up_axis)
-            c = np.zeros(3) if centre is None else centre
+            c = np.zeros(3) if self.centre is None else self.centre
             radius = 1.0 if self.bounds is None else max(float(np.linalg.norm(self.bounds[1] - self.bounds[0])) / 2,
                                                          1e-6)
             direction = math.cos(math.radians(15)) * front + math.sin(math.radians(15)) * up
@@ -190,8 +234,9 @@ class PreviewWindow:
             self.plotter.renderer.ResetCamera()
         self.plotter.renderer.camera_set = True
 
-        # key light: given (a direction, or azimuth and elevation about the up axis), the stage's first
-        # non-dome light, else the renderer's default key
+    def _init_light(self, lights, light, light_angles) -> None:
+        """The key light: given (a direction, or azimuth and elevation about the up axis), the stage's first
+        non-dome light, else the renderer's default key."""
         if light_angles is not None:
             self.light = light_from_angles(*light_angles, self.up_axis)
             self.light_source = "--light"
@@ -199,7 +244,7 @@ class PreviewWindow:
             self.light = np.asarray(light, np.float64) / np.linalg.norm(light)
             self.light_source = "given direction"
         else:
-            found = key_light(lights, centre)
+            found = key_light(lights, self.centre)
             if found is not None:
                 self.light, self.light_source = found
             else:
@@ -210,7 +255,22 @@ class PreviewWindow:
                 L = DEFAULT_KEY_CAMERA @ np.stack([right, upv, -fwd])
                 self.light, self.light_source = L / np.linalg.norm(L), "default key light (the stage has none)"
 
-        self.mode = "shadow" if self.hair.any_baked else "plain"
+    def available_modes(self) -> list[str]:
+        if not len(self.hair.points):
+            return ["plain"]
+        return ["shaded", "shadow", "depth"] if self.hair.any_baked else ["shaded"]
+
+    def _init_mode(self, mode: str | None, depth_range) -> None:
+        baked = self.hair.any_baked
+        self.mode = "shaded" if len(self.hair.points) else "plain"
+        if mode is not None and mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
+        if mode in ("shadow", "depth") and len(self.hair.points):
+            if baked:
+                self.mode = mode
+            else:
+                self.mode = "plain"
+                self.messages.append(f"the {mode} view needs a bake: showing the plain view")
         note = front_lit_note(self.light, np.asarray(self.plotter.camera.GetDirectionOfProjection()))
         if note and self.mode == "shadow":
             self.messages.append(note)
@@ -218,17 +278,27 @@ class PreviewWindow:
         if depth_range is not None:
             lo, hi = float(depth_range[0]), float(depth_range[1])
             self.depth_range = (lo, hi)
-            if self.hair.any_baked:
+            if baked:
                 self.mode = "depth"
             else:
-                self.messages.append("--depth-range needs a bake: showing the plain view")
+                self.messages.append("--depth-range needs a bake: showing the shaded view")
 
-        self._build_hair()
-        self._build_meshes()
-        self.times["build"] = time.perf_counter() - t0
-        self._text()
-        if not off_screen:
-            self._controls()
+    def _init_lobes(self, hair_prims) -> None:
+        """The hairtypes whose artist controls the lobe panel edits: each path's records (a hairtype that
+        several prims use has a record per prim; an edit goes to all)."""
+        from hairusd.lobes import ArtistControls
+
+        self.hairtypes: dict[str, list] = {}
+        for hair in hair_prims:
+            for ht in hair.hair_types:
+                if ht is None:
+                    continue
+                if ht.controls is None:
+                    ht.controls = ArtistControls()
+                self.hairtypes.setdefault(ht.path, []).append(ht)
+        self.hairtype_index = 0
+        self.control_index = 0
+        self.lobes_written: list[str] = []
 
     # -- datasets ---------------------------------------------------------------------------------
     def _build_hair(self) -> None:
@@ -251,7 +321,7 @@ class PreviewWindow:
             self._baked = ~np.isnan(h.depth)
             self._all_baked = bool(self._baked.all())
             self._seg = segment_starts(h.offsets, len(h.points))
-            self.update_light(self.light, render=False)
+        self._recolour()
         self._show_mode()
 
     def _ensure_depth(self) -> None:
@@ -287,19 +357,50 @@ class PreviewWindow:
         poly.point_data["rgb"] = rgb
         poly.Modified()
 
-    def update_light(self, light: np.ndarray, render: bool = True) -> None:
-        """Recolours the self-shadow view for a light direction (world, towards the light)."""
-        self.light = np.asarray(light, np.float64) / np.linalg.norm(light)
+    # -- colours ----------------------------------------------------------------------------------
+    def _camera_key(self) -> tuple[np.ndarray, bool]:
+        cam = self.plotter.camera
+        return camera_matrix(cam), bool(cam.GetParallelProjection())
+
+    def _recolour(self) -> None:
+        """The hair's colours for the current view, light and camera, written into VTK's array in place."""
         h = self.hair
-        if self.hair_actor is None or not h.any_baked:
+        if self.hair_actor is None:
             return
-        att = attenuation(h.normals, h.depth, h.optical, self.light.astype(np.float32))
-        grey = linear_to_srgb8(att)
-        if self._all_baked:
-            self._rgb[:] = grey[:, None]
+        t0 = time.perf_counter()
+        if self.mode == "shaded":
+            w2c, ortho = self._shaded_key = self._camera_key()
+            lights = self.point_shading.light_records(w2c, ortho, self.light, self.centre)
+            self.point_shading.shade(w2c, ortho, lights, srgb8=self._rgb)
+        elif self.mode == "shadow" and h.any_baked:
+            att = attenuation(h.normals, h.depth, h.optical, self.light.astype(np.float32))
+            grey = linear_to_srgb8(att)
+            if self._all_baked:
+                self._rgb[:] = grey[:, None]
+            else:
+                self._rgb[:] = np.where(self._baked[:, None], grey[:, None], h.plain)
+        elif self.mode == "plain":
+            self._rgb[:] = h.plain
         else:
-            self._rgb[:] = np.where(self._baked[:, None], grey[:, None], h.plain)
+            return
+        self.times["shade"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
         self.hair_poly.GetPointData().GetArray("rgb").Modified()
+        self.times["mark"] = time.perf_counter() - t0
+
+    def _before_render(self, *_args) -> None:
+        """Reshades before a frame is drawn where the camera moved since the shaded colours were made."""
+        if self.mode != "shaded" or self.hair_actor is None or self._shaded_key is None:
+            return
+        w2c, ortho = self._camera_key()
+        if ortho != self._shaded_key[1] or not np.array_equal(w2c, self._shaded_key[0]):
+            self._recolour()
+
+    def update_light(self, light: np.ndarray, render: bool = True) -> None:
+        """Recolours the shaded or self-shadow view for a light direction (world, towards the light)."""
+        self.light = np.asarray(light, np.float64) / np.linalg.norm(light)
+        if self.mode in ("shaded", "shadow"):
+            self._recolour()
         self._text()
         if render:
             self.plotter.render()
@@ -313,15 +414,20 @@ class PreviewWindow:
             self.plotter.render()
 
     def set_mode(self, mode: str, render: bool = True) -> None:
-        if mode == "depth" and not self.hair.any_baked:
+        if mode not in self.available_modes():
             return
         self.mode = mode
+        self._recolour()
         self._show_mode()
         self._text()
         if not self.off_screen:
             self._show_widgets()
         if render:
             self.plotter.render()
+
+    def next_mode(self) -> None:
+        modes = self.available_modes()
+        self.set_mode(modes[(modes.index(self.mode) + 1) % len(modes)] if self.mode in modes else modes[0])
 
     def _show_mode(self) -> None:
         if self.mode == "depth":
@@ -330,6 +436,79 @@ class PreviewWindow:
             self.hair_actor.SetVisibility(self.mode != "depth")
         if self.depth_actor is not None:
             self.depth_actor.SetVisibility(self.mode == "depth")
+
+    # -- artist controls --------------------------------------------------------------------------
+    @property
+    def hairtype(self) -> str | None:
+        """The hairtype the lobe panel edits."""
+        names = list(self.hairtypes)
+        return names[self.hairtype_index % len(names)] if names else None
+
+    @property
+    def control(self) -> lobe_edits.Control:
+        return lobe_edits.CONTROLS[self.control_index % len(lobe_edits.CONTROLS)]
+
+    def controls_of(self, hairtype: str | None = None):
+        """The ArtistControls of a hairtype (the current one by default), as the shading reads them."""
+        return self.hairtypes[hairtype or self.hairtype][0].controls
+
+    def set_control(self, name: str, value, hairtype: str | None = None, render: bool = True) -> None:
+        """Edits one artist control of a hairtype (every record of it), rebuilds the fibre rows, reshades."""
+        path = hairtype or self.hairtype
+        if path not in self.hairtypes:
+            raise ValueError(f"{path}: not a hairtype of the drawn hair ({', '.join(self.hairtypes) or 'none'})")
+        for ht in self.hairtypes[path]:
+            lobe_edits.apply_edit(ht.controls, name, value)
+        if self.point_shading is not None:
+            self.point_shading.refresh()
+        if self.mode == "shaded":
+            self._recolour()
+        self._text()
+        if render:
+            self.plotter.render()
+
+    def write_lobes(self, hairtype: str | None = None, strict: bool = False) -> str:
+        """Writes the hairtype's controls back to the stage (lobe_edits.write_controls); the line saying
+        what changed, or why nothing did (strict: an InputError instead)."""
+        from hairusd.errors import InputError
+
+        path = hairtype or self.hairtype
+        try:
+            if path is None or self.stage_path is None:
+                raise InputError(f"{self.stage_path}: no HairType to write the lobe controls of")
+            line = lobe_edits.write_controls(self.stage_path, path, self.controls_of(path))
+        except InputError as e:
+            if strict:
+                raise
+            line = str(e)
+        self.lobes_written.append(line)
+        return line
+
+    def _cycle(self, hairtype: int = 0, control: int = 0) -> None:
+        self.hairtype_index += hairtype
+        self.control_index += control
+        w = self.widgets.get("lobe")
+        if w is not None:
+            rep = w.GetRepresentation()
+            rep.SetMinimumValue(self.control.lo)
+            rep.SetMaximumValue(self.control.hi)
+            rep.SetValue(float(lobe_edits.get_value(self.controls_of(), self.control.name)))
+            rep.SetTitleText(self._lobe_title())
+        self._text()
+        self.plotter.render()
+
+    def _lobe_title(self) -> str:
+        return f"{self.control.name} of {self.hairtype.rsplit('/', 1)[-1]}"
+
+    def _on_lobe(self, value: float) -> None:
+        if self.hairtype is not None:
+            self.set_control(self.control.name, float(value))
+
+    def _on_write(self) -> None:
+        self.messages = [m for m in self.messages if m not in self.lobes_written]
+        self.messages.append(self.write_lobes())
+        self._text()
+        self.plotter.render()
 
     # -- text and controls ------------------------------------------------------------------------
     def info_lines(self) -> list[str]:
@@ -345,13 +524,23 @@ class PreviewWindow:
         if h.samples_per_segment > 1:
             drawn += f", {h.samples_per_segment} per control segment"
         if h.step > 1:
-            lines.append(f"decimated: every {_ordinal(h.step)} hair drawn ({_fmt(h.hairs_shown)} hairs as {drawn}; "
-                         f"budget {_fmt(h.budget)} line segments{', software OpenGL' if self.software_gl else ''})")
+            lines.append(f"decimated: every {_ordinal(h.step)} hair drawn ({_fmt(h.hairs_shown)} of "
+                         f"{_fmt(h.hairs_total)} hairs as {drawn}; budget {_fmt(h.budget)} line segments"
+                         f"{', software OpenGL' if self.software_gl else ''})")
         else:
-            lines.append(f"all hair drawn ({_fmt(h.hairs_shown)} hairs as {drawn})")
+            lines.append(f"all hair drawn ({_fmt(h.hairs_shown)} of {_fmt(h.hairs_total)} hairs as {drawn})")
         if h.dropped_nonfinite:
             lines.append(f"{_fmt(h.dropped_nonfinite)} hairs with NaN/inf points not drawn")
         return lines
+
+    def self_shadow_text(self) -> str:
+        ps = self.point_shading
+        baked = sum(p.baked for p in ps.prims) if ps else 0
+        if not baked:
+            return "unshadowed (no self-shadow bake; run 'hairusd bake STAGE')"
+        if baked < len(ps.prims):
+            return f"the bake's sphere model ({len(ps.prims) - baked} prim(s) without a bake unshadowed)"
+        return "self-shadowed by the bake's sphere model"
 
     def mode_line(self) -> str:
         h = self.hair
@@ -363,36 +552,61 @@ class PreviewWindow:
             lo, hi = self.depth_range
             return f"depth {lo:.2f} .. {hi:.2f} drawn (cyan = depth 0 .. red = depth 1)"
         az, el = angles_from_light(self.light, self.up_axis)
+        if self.mode == "shaded":
+            ps = self.point_shading
+            model = "fibre model" if ps.model == "fiber" else "Kajiya-Kay"
+            others = [p for p in ps.light_paths() if p != ps.key_path]
+            return (f"shaded ({model}, as the render) by key {ps.key_path} turned to azimuth {az:.0f} deg, "
+                    f"elevation {el:.0f} deg{'; also ' + ', '.join(others) if others else ''}; "
+                    f"{self.self_shadow_text()}")
         return (f"self-shadow towards the key light ({self.light_source}): azimuth {az:.0f} deg, "
                 f"elevation {el:.0f} deg; grey = transmittance")
+
+    def lobe_line(self) -> str | None:
+        if self.mode != "shaded" or self.point_shading is None or self.point_shading.model != "fiber":
+            return None
+        if self.hairtype is None:
+            return "lobe controls: the stage has no HairType to edit"
+        value = lobe_edits.get_value(self.controls_of(), self.control.name)
+        return f"lobe control {self.control.name} = {value:g} of {self.hairtype}"
 
     def _text(self) -> None:
         lines = self.info_lines()
         extra = list(self.messages)
-        if self.mode != "plain" and self.hair.unbaked_prims:
+        if self.mode not in ("plain", "shaded") and self.hair.unbaked_prims:
             extra.append(f"{len(self.hair.unbaked_prims)} prim(s) without a bake drawn plain")
         _boxed(self.plotter.add_text("\n".join(lines + extra), position="upper_left", font_size=9,
                                      color=TEXT_COLOR, name="info", render=False))
         mode = self.mode_line()
-        if not self.off_screen:
-            mode += ("\nm: self-shadow / depth   arrows: turn the light   r: reset camera   q: quit"
-                     if self.hair.any_baked else "\nr: reset camera   q: quit")
+        lobe = self.lobe_line()
+        if lobe:
+            mode += "\n" + lobe
+        if not self.off_screen and len(self.hair.points):
+            keys = "m: next view   " if len(self.available_modes()) > 1 else ""
+            keys += "arrows: turn the light   "
+            if lobe and self.hairtype is not None:
+                keys += "c: next control   t: next hairtype   w: write to the stage   "
+            mode += "\n" + keys + "r: reset camera   q: quit"
+        elif not self.off_screen:
+            mode += "\nr: reset camera   q: quit"
         _boxed(self.plotter.add_text(mode, position="lower_left", font_size=9, color=TEXT_COLOR, name="mode",
                                      render=False))
 
     def _controls(self) -> None:
         pl = self.plotter
+        if not len(self.hair.points):
+            return
         live = "always" if self.hair.segments_shown <= ALWAYS_UPDATE_SEGMENTS else "end"
         style = dict(color=TEXT_COLOR, title_height=0.02, slider_width=0.01, tube_width=0.003,
                      interaction_event=live, pass_widget=False)
         az, el = angles_from_light(self.light, self.up_axis)
+        self.widgets["azimuth"] = pl.add_slider_widget(
+            lambda v: self._on_angles(az=v), (-180.0, 180.0), value=az, title="light azimuth",
+            pointa=(0.70, 0.92), pointb=(0.97, 0.92), fmt="%.0f", **style)
+        self.widgets["elevation"] = pl.add_slider_widget(
+            lambda v: self._on_angles(el=v), (-90.0, 90.0), value=el, title="light elevation",
+            pointa=(0.70, 0.80), pointb=(0.97, 0.80), fmt="%.0f", **style)
         if self.hair.any_baked:
-            self.widgets["azimuth"] = pl.add_slider_widget(
-                lambda v: self._on_angles(az=v), (-180.0, 180.0), value=az, title="light azimuth",
-                pointa=(0.70, 0.92), pointb=(0.97, 0.92), fmt="%.0f", **style)
-            self.widgets["elevation"] = pl.add_slider_widget(
-                lambda v: self._on_angles(el=v), (-90.0, 90.0), value=el, title="light elevation",
-                pointa=(0.70, 0.80), pointb=(0.97, 0.80), fmt="%.0f", **style)
             lo, hi = self.depth_range
             self.widgets["low"] = pl.add_slider_widget(
                 lambda v: self._on_depth(lo=v), (0.0, 1.0), value=lo, title="depth low",
@@ -400,17 +614,26 @@ class PreviewWindow:
             self.widgets["high"] = pl.add_slider_widget(
                 lambda v: self._on_depth(hi=v), (0.0, 1.0), value=min(max(hi, 0.0), 1.0), title="depth high",
                 pointa=(0.70, 0.18), pointb=(0.97, 0.18), fmt="%.2f", **style)
-            pl.add_key_event("m", lambda: self.set_mode("shadow" if self.mode == "depth" else "depth"))
-            pl.add_key_event("Left", lambda: self._turn(-10.0, 0.0))
-            pl.add_key_event("Right", lambda: self._turn(10.0, 0.0))
-            pl.add_key_event("Up", lambda: self._turn(0.0, 10.0))
-            pl.add_key_event("Down", lambda: self._turn(0.0, -10.0))
-            self._show_widgets()
+        if self.hairtype is not None and self.point_shading.model == "fiber":
+            c = self.control
+            self.widgets["lobe"] = pl.add_slider_widget(
+                self._on_lobe, (c.lo, c.hi), value=float(lobe_edits.get_value(self.controls_of(), c.name)),
+                title=self._lobe_title(), pointa=(0.70, 0.66), pointb=(0.97, 0.66), fmt="%.2f", **style)
+            pl.add_key_event("c", lambda: self._cycle(control=1))
+            pl.add_key_event("t", lambda: self._cycle(hairtype=1))
+            pl.add_key_event("w", self._on_write)
+        pl.add_key_event("m", self.next_mode)
+        pl.add_key_event("Left", lambda: self._turn(-10.0, 0.0))
+        pl.add_key_event("Right", lambda: self._turn(10.0, 0.0))
+        pl.add_key_event("Up", lambda: self._turn(0.0, 10.0))
+        pl.add_key_event("Down", lambda: self._turn(0.0, -10.0))
+        self._show_widgets()
 
     def _show_widgets(self) -> None:
-        depth = self.mode == "depth"
         for name, w in self.widgets.items():
-            w.SetEnabled(int(depth if name in ("low", "high") else not depth))
+            shown = {"low": self.mode == "depth", "high": self.mode == "depth",
+                     "lobe": self.mode == "shaded"}.get(name, self.mode in ("shaded", "shadow"))
+            w.SetEnabled(int(shown))
 
     def _on_angles(self, az: float | None = None, el: float | None = None) -> None:
         a0, e0 = angles_from_light(self.light, self.up_axis)

@@ -16,6 +16,7 @@ void bind_filters(nb::module_& m);
 void bind_skin_shadow(nb::module_& m);
 void bind_fiber(nb::module_& m);
 void bind_shadow(nb::module_& m);
+void bind_point_shading(nb::module_& m);
 
 NB_MODULE(_core, m) {
     m.doc() = "hairusd C++ core: curve evaluation, tessellation, shading, raster, bake, scene filters";
@@ -30,6 +31,7 @@ NB_MODULE(_core, m) {
     bind_tessellate_stages(m);
     bind_fiber(m);
     bind_shadow(m);
+    bind_point_shading(m);
     m.def("worker_count", &hairusd::worker_count,
           "Threads the core's parallel loops use: HAIRUSD_THREADS when set to a positive number, else one "
           "per hardware thread (read once per process).");

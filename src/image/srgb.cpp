@@ -38,7 +38,14 @@ struct SrgbThresholds {
     }
 };
 
+const SrgbThresholds& thresholds() {
+    static const SrgbThresholds table;
+    return table;
+}
+
 }  // namespace
+
+uint8_t srgb8_code(float x) { return thresholds().code(x); }
 
 float srgb_encode(float x) {
     x = x > 0.f ? std::min(x, 1.f) : 0.f;  // NaN fails the test: 0
@@ -46,7 +53,7 @@ float srgb_encode(float x) {
 }
 
 void srgb8_from_premultiplied(const float* rgba, size_t n, uint8_t* out) {
-    static const SrgbThresholds table;
+    const SrgbThresholds& table = thresholds();
     parallel_for(n, [&](size_t b, size_t e, unsigned) {
         for (size_t i = b; i < e; ++i) {
             const float* p = rgba + i * 4;

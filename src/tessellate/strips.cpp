@@ -5,26 +5,10 @@
 #include <cmath>
 
 #include "tessellate/projection.hpp"
+#include "tessellate/strand_sample.hpp"
 
 namespace hairusd {
 namespace {
-
-// Catmull-Rom through S equidistant samples (K components) from root (0) to tip (1),
-// end samples repeated: the seed's "spline-interpolated" hairtype attributes.
-inline void strand_sample(const float* v, int S, int K, float s, float* out) {
-    if (S <= 1) {
-        std::copy(v, v + K, out);
-        return;
-    }
-    const float x = std::clamp(std::isfinite(s) ? s : 0.f, 0.f, 1.f) * float(S - 1);
-    const int i = std::min(int(x), S - 2);
-    const float t = x - float(i), t2 = t * t, t3 = t2 * t;
-    const int i0 = std::max(0, i - 1), i3 = std::min(S - 1, i + 2);
-    for (int k = 0; k < K; ++k) {
-        const float p0 = v[i0 * K + k], p1 = v[i * K + k], p2 = v[(i + 1) * K + k], p3 = v[i3 * K + k];
-        out[k] = 0.5f * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t2 + (3 * p1 - p0 - 3 * p2 + p3) * t3);
-    }
-}
 
 // One curve's strips being written.
 class StripWriter {
@@ -95,14 +79,7 @@ void StripWriter::add_vertex(const Sample& smp) {
         alpha *= 2.f * radius / opt_.min_width_px;  // keep the visible thickness
         radius = 0.5f * opt_.min_width_px;
     }
-    Vec3 color = in_.shading.base_color;
-    if (m_.strand_color) {
-        strand_sample(m_.strand_color, in_.color_samples, 3, along, tmp);
-        color = {tmp[0], tmp[1], tmp[2]};
-    } else if (pv_.color.valid()) {
-        pv_.color.eval(c_, u, tmp);
-        color = {tmp[0], tmp[1], tmp[2]};
-    }
+    const Vec3 color = vertex_color(in_, m_, pv_.color, c_, u, along);
     const Vec3 T = normalize_or(Vec3{smp.d[0], smp.d[1], smp.d[2]}, prev_t_);
     prev_t_ = T;
     const Vec3 pf{float(pc.x), float(pc.y), float(pc.z)};

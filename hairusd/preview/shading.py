@@ -1,0 +1,173 @@
+"""The preview's shaded view: every drawn hair point shaded by the render's own vertex shading.
+
+Per prim a core HairBatch is built as the render delegate builds it (``delegate.hair_batch`` with the
+prim's ``hairtype_tables``, ``fiber_rows`` for the fibre model, the bake's self-shadow where the prim
+has one), and ``_core.shade_points`` (src/shading/point_shading.hpp) shades the gathered points
+(preview/data.py: positions, tangents, curve and curve parameter, baked normal and depth) for the
+preview camera under the stage's lights as the delegate's core records have them (``sync_lights``),
+with the key light replaced by the one the user moves. The points' linear radiance is encoded to
+8-bit sRGB as the render's PNG encodes an opaque pixel (clamped to [0, 1], exposure 1, no tone
+curve), straight into the drawn colour array. A hairtype's artist controls are edited on its record
+(``HairType.controls``) and reach the shading through ``fiber_rows`` again (``refresh``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from hairusd import _core
+from hairusd.defaults import SELF_SHADOW_SCALE
+from hairusd.preview.data import HairBuffers, key_light
+from hairusd.prims import HairPrim, LightPrim
+from hairusd.render.delegate import (
+    HairRenderDelegate,
+    fiber_rows,
+    hair_batch,
+    hairtype_tables,
+    self_shadow_method,
+    shading_model,
+)
+from hairusd.render.lights import core_lights
+from hairusd.render.view import View
+
+PREVIEW_KEY = "(preview key)"  # the key light the preview adds where the stage has only domes
+
+
+def _rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation (column vectors) taking unit a onto unit b, about their common perpendicular."""
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    if c < -1.0 + 1e-9:  # opposite: half a turn about any perpendicular
+        p = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        p /= np.linalg.norm(p)
+        return 2.0 * np.outer(p, p) - np.eye(3)
+    k = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + k + k @ k / (1.0 + c)
+
+
+def moved_key(lights: list[LightPrim], direction: np.ndarray, centre: np.ndarray | None) -> tuple[list, str | None]:
+    """The stage's lights with its key light (data.key_light's: the first non-dome light) turned about the
+    centre of what is drawn so that it lies in ``direction`` (world, towards the light): a distant light's
+    direction set, a positional light moved on its sphere about the centre and turned with it (its size,
+    intensity and shaping kept). A stage with lights but no key gets a distant one of radiance 1 (the
+    delegate's default key's). Returns (lights, the key's path); a stage without lights: ([], None), for
+    the delegate's default key and fill."""
+    if not lights:
+        return [], None
+    c = np.zeros(3) if centre is None else np.asarray(centre, np.float64)
+    d = np.asarray(direction, np.float64) / np.linalg.norm(direction)
+    found = key_light(lights, c)
+    if found is None:
+        right = np.cross(d, [0.0, 1.0, 0.0] if abs(d[1]) < 0.9 else [1.0, 0.0, 0.0])
+        right /= np.linalg.norm(right)
+        m = np.eye(4)
+        m[0, :3], m[1, :3], m[2, :3] = right, np.cross(d, right), d
+        key = LightPrim(path=PREVIEW_KEY, kind="distant", to_world=m, color=(1.0, 1.0, 1.0), intensity=1.0,
+                        exposure=0.0)
+        return [key, *lights], PREVIEW_KEY
+    old, path = found
+    R = _rotation(old, d).T  # row vectors: p' = (p - c) R^T + c
+    about = np.eye(4)
+    about[:3, :3] = R
+    about[3, :3] = c - c @ R
+    out = [dataclasses.replace(li, to_world=li.to_world @ about) if li.path == path else li for li in lights]
+    return out, path
+
+
+def camera_view(world_to_camera: np.ndarray, ortho: bool) -> View:
+    """A View carrying what the shading reads of a camera: its transform and kind."""
+    return View(width=1, height=1, world_to_camera=np.asarray(world_to_camera, np.float64), sx=1.0, sy=1.0, cx=0.0,
+                cy=0.0, ortho=bool(ortho), near=0.1, far=1e6, camera_path="(preview)")
+
+
+@dataclasses.dataclass
+class _Prim:
+    hair: HairPrim
+    tables: object
+    batch: _core.HairBatch
+    start: int
+    end: int
+    baked: bool
+
+
+class PointShading:
+    """The shaded view's state: a core batch per drawn prim, the stage's lights, the shading model."""
+
+    def __init__(self, hair_prims: list[HairPrim], buffers: HairBuffers, lights: list[LightPrim], bound,
+                 *, shading: str = "fiber", diagnostics=None):
+        self.model = shading_model(shading)
+        self.buffers = buffers
+        self.stage_lights = list(lights)
+        self.bound = bound
+        self.diagnostics = diagnostics
+        self.times: dict[str, float] = {}
+        self.prims: list[_Prim] = []
+        for index, start, end in buffers.prim_ranges:
+            hair = hair_prims[index]
+            tables = hairtype_tables(hair, diagnostics)
+            batch = hair_batch(hair, np.eye(4), tables)
+            baked = self_shadow_method("auto", hair) == "bake"
+            if baked:
+                batch.set_self_shadow(hair.self_shadow_normal, hair.self_shadow_depth,
+                                      float(hair.self_shadow_scale or SELF_SHADOW_SCALE))
+            self.prims.append(_Prim(hair, tables, batch, start, end, baked))
+            self._set_fiber(self.prims[-1])
+        self._delegate = HairRenderDelegate(camera_view(np.eye(4), False))
+        self.key_path: str | None = None
+
+    def _set_fiber(self, p: _Prim) -> None:
+        if self.model == "fiber":
+            p.batch.set_fiber(*fiber_rows(p.hair, p.tables, self.diagnostics))
+
+    def refresh(self) -> None:
+        """Rebuilds every prim's fibre rows from its hairtypes' records (after their controls changed)."""
+        for p in self.prims:
+            self._set_fiber(p)
+
+    @property
+    def any_baked(self) -> bool:
+        return any(p.baked for p in self.prims)
+
+    def light_records(self, world_to_camera: np.ndarray, ortho: bool, key_direction: np.ndarray,
+                      centre: np.ndarray | None) -> list:
+        """The core's camera-space light records of the stage's lights, key moved (moved_key), built
+        by the render delegate's sync_lights; for a stage without lights its default key (turned to
+        ``key_direction``) and fill."""
+        lights, self.key_path = moved_key(self.stage_lights, key_direction, centre)
+        d = self._delegate
+        d.view = camera_view(world_to_camera, ortho)
+        d.sync_lights(lights, bound=self.bound)
+        if not lights:  # the delegate's default key, in camera space: towards the user's key light
+            self.key_path = d.lights[0]["path"]
+            to_cam = np.asarray(world_to_camera, np.float64)[:3, :3]
+            k = np.asarray(key_direction, np.float64) @ to_cam
+            d.lights[0] = dict(d.lights[0], direction=(k / np.linalg.norm(k)).tolist())
+            d.core_lights = core_lights(d.lights)
+        return d.core_lights
+
+    def light_paths(self) -> list[str]:
+        """The lights shading the view (their paths, one per authored light, the key first)."""
+        seen = []
+        for li in self._delegate.lights:
+            if li.get("path") not in seen:
+                seen.append(li.get("path"))
+        return seen
+
+    def shade(self, world_to_camera: np.ndarray, ortho: bool, lights: list, srgb8: np.ndarray | None = None):
+        """Linear RGB (P, 3) of every drawn point; ``srgb8`` (P, 3) uint8, when given, takes the 8-bit
+        sRGB codes (each prim's slice written in place)."""
+        t0 = time.perf_counter()
+        h = self.buffers
+        w2c = np.ascontiguousarray(world_to_camera, np.float64)
+        parts = []
+        for p in self.prims:
+            s = slice(p.start, p.end)
+            parts.append(_core.shade_points(p.batch, h.points[s], h.tangents[s], h.curve[s], h.u[s], w2c, lights,
+                                            ortho=ortho, normals=h.normals[s] if p.baked else None,
+                                            depths=h.depth[s] if p.baked else None,
+                                            srgb8=srgb8[s] if srgb8 is not None else None))
+        rgb = parts[0] if len(parts) == 1 else (np.concatenate(parts) if parts else np.zeros((0, 3), np.float32))
+        self.times["shade"] = time.perf_counter() - t0
+        return rgb

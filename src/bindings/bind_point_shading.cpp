@@ -1,0 +1,68 @@
+// Binding of the preview's point shading (shading/point_shading.hpp): one prim's drawn points shaded
+// for one camera by the render's vertex shading, GIL released, all cores.
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/vector.h>
+
+#include <cstdint>
+#include <optional>
+#include <string>
+
+#include "bindings/hair_batch.hpp"
+#include "bindings/ndarray_util.hpp"
+#include "common/records.hpp"
+#include "common/uninit.hpp"
+#include "shading/point_shading.hpp"
+
+namespace nb = nanobind;
+using namespace hairusd;
+using namespace hairusd::bind;
+
+namespace {
+
+using Srgb8Out = nb::ndarray<uint8_t, nb::c_contig, nb::device::cpu>;
+
+Out<float> shade_points_py(const HairBatch& hair, In<float> positions, In<float> tangents, In<int32_t> curve,
+                           In<float> u, In<double> world_to_camera, const std::vector<LightParams>& lights, bool ortho,
+                           std::optional<In<float>> normals, std::optional<In<float>> depths,
+                           std::optional<Srgb8Out> srgb8) {
+    const size_t n = positions.size() / 3;
+    require(positions.size() == 3 * n && tangents.size() == 3 * n,
+            "shade_points: positions and tangents must be float32 (N, 3) alike");
+    require(curve.size() == n && u.size() == n, "shade_points: curve (int32) and u (float32) need one entry per point");
+    require(world_to_camera.size() == 16, "shade_points: world_to_camera must be float64 (4, 4)");
+    require(normals.has_value() == depths.has_value(), "shade_points: normals and depths go together");
+    require(!normals || (normals->size() == 3 * n && depths->size() == n),
+            "shade_points: normals must be float32 (N, 3) and depths (N,)");
+    require(!srgb8 || srgb8->size() == 3 * n, "shade_points: srgb8 must be uint8 (N, 3)");
+    const HairInput in = hair.input();
+    PointInputs pts;
+    pts.positions = positions.data();
+    pts.tangents = tangents.data();
+    pts.normals = normals ? normals->data() : nullptr;
+    pts.depths = depths ? depths->data() : nullptr;
+    pts.curve = curve.data();
+    pts.u = u.data();
+    pts.n = n;
+    UninitVector<float> rgb(3 * n);  // every value written by shade_points
+    {
+        nb::gil_scoped_release release;
+        shade_points(in, pts, world_to_camera.data(), ortho, lights, rgb.data(), srgb8 ? srgb8->data() : nullptr);
+    }
+    return to_numpy(std::move(rgb), {n, size_t(3)});
+}
+
+}  // namespace
+
+void bind_point_shading(nb::module_& m) {
+    m.def("shade_points", &shade_points_py, nb::arg("hair"), nb::arg("positions"), nb::arg("tangents"),
+          nb::arg("curve"), nb::arg("u"), nb::arg("world_to_camera"), nb::arg("lights"), nb::arg("ortho") = false,
+          nb::arg("normals").none() = nb::none(), nb::arg("depths").none() = nb::none(),
+          nb::arg("srgb8").none() = nb::none(),
+          "The render's vertex shading of points on one prim's curves (the preview's): world positions and\n"
+          "tangents (float32 (N, 3)), each point's curve (int32 (N,)) and curve parameter u (float32 (N,)), a\n"
+          "camera (world_to_camera float64 (4, 4), row vectors) and its lights (camera space, the render's\n"
+          "records); normals (N, 3) and depths (N,): the bake's self-shadow inputs where the batch is baked.\n"
+          "The batch gives each curve's material, colour and fibre model as the tessellator reads them.\n"
+          "Returns linear RGB radiance float32 (N, 3); srgb8, a writable uint8 (N, 3) array, also takes the\n"
+          "8-bit sRGB codes (the render's PNG encoding of an opaque pixel). GIL released; all cores.");
+}
