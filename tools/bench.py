@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""hairusd benchmarks: ``python tools/bench.py read|render|bake|preview|filters|tolerance|cull-lod|selfshadow|modes|report``.
+"""hairusd benchmarks: ``python tools/bench.py read|render|bake|preview|preview-light|filters|tolerance|cull-lod|selfshadow|modes|report``.
 
 A thin entry point: the benchmark is the package tools/bench/ (its __init__ describes the parts).
 """

@@ -39,7 +39,7 @@ def _controls() -> tuple[Control, ...]:
                 Control(f"{lobe}.shift", tokens.lobe_attribute(lobe, "shift"), -10.0, 10.0),
                 Control(f"{lobe}.width", tokens.lobe_attribute(lobe, "width"), 0.25, 4.0)]
     out += [Control("glint.intensity", tokens.GLINT_INTENSITY, 0.0, 4.0),
-            Control("glint.width", tokens.GLINT_WIDTH, 0.1, 30.0),
+            Control("glint.width", tokens.GLINT_WIDTH, 0.5, 30.0),
             Control("glint.variation", tokens.GLINT_VARIATION, 0.0, 1.0)]
     return tuple(out)
 

@@ -21,6 +21,7 @@ from hairusd import _core
 from hairusd.defaults import SELF_SHADOW_SCALE
 from hairusd.preview.data import HairBuffers, key_light
 from hairusd.prims import HairPrim, LightPrim
+from hairusd.render import delegate
 from hairusd.render.delegate import (
     HairRenderDelegate,
     fiber_rows,
@@ -116,25 +117,32 @@ class PointShading:
             self._set_fiber(self.prims[-1])
         self._delegate = HairRenderDelegate(camera_view(np.eye(4), False))
         self.key_path: str | None = None
+        self._version = 0  # bumped when the controls change: the cached other lights' share is stale
+        self._rest, self._rest_key = None, None
 
     def _set_fiber(self, p: _Prim) -> None:
+        """The prim's fibre rows as the delegate's sync_hair sets them (the artist controls enter there)."""
         if self.model == "fiber":
             p.batch.set_fiber(*fiber_rows(p.hair, p.tables, self.diagnostics))
+            lobe_colors = getattr(delegate, "fiber_lobe_colors", None)  # per-curve lobe colour maps, where built
+            if lobe_colors is not None:
+                p.batch.set_lobe_colors(lobe_colors(p.hair, p.tables, self.diagnostics))
 
     def refresh(self) -> None:
         """Rebuilds every prim's fibre rows from its hairtypes' records (after their controls changed)."""
         for p in self.prims:
             self._set_fiber(p)
+        self._version += 1
 
     @property
     def any_baked(self) -> bool:
         return any(p.baked for p in self.prims)
 
     def light_records(self, world_to_camera: np.ndarray, ortho: bool, key_direction: np.ndarray,
-                      centre: np.ndarray | None) -> list:
-        """The core's camera-space light records of the stage's lights, key moved (moved_key), built
-        by the render delegate's sync_lights; for a stage without lights its default key (turned to
-        ``key_direction``) and fill."""
+                      centre: np.ndarray | None) -> tuple[list, list]:
+        """The core's camera-space light records of the stage's lights, key moved (moved_key), built by
+        the render delegate's sync_lights (for a stage without lights its default key, turned to
+        ``key_direction``, and fill), split into (the key light's, the others')."""
         lights, self.key_path = moved_key(self.stage_lights, key_direction, centre)
         d = self._delegate
         d.view = camera_view(world_to_camera, ortho)
@@ -145,7 +153,8 @@ class PointShading:
             k = np.asarray(key_direction, np.float64) @ to_cam
             d.lights[0] = dict(d.lights[0], direction=(k / np.linalg.norm(k)).tolist())
             d.core_lights = core_lights(d.lights)
-        return d.core_lights
+        is_key = [li.get("path") == self.key_path for li in d.lights]
+        return ([c for c, k in zip(d.core_lights, is_key) if k], [c for c, k in zip(d.core_lights, is_key) if not k])
 
     def light_paths(self) -> list[str]:
         """The lights shading the view (their paths, one per authored light, the key first)."""
@@ -155,19 +164,42 @@ class PointShading:
                 seen.append(li.get("path"))
         return seen
 
-    def shade(self, world_to_camera: np.ndarray, ortho: bool, lights: list, srgb8: np.ndarray | None = None):
-        """Linear RGB (P, 3) of every drawn point; ``srgb8`` (P, 3) uint8, when given, takes the 8-bit
-        sRGB codes (each prim's slice written in place)."""
-        t0 = time.perf_counter()
+    def shade_with(self, world_to_camera: np.ndarray, ortho: bool, lights: list, base: list | None = None,
+                   srgb8: np.ndarray | None = None) -> list[np.ndarray]:
+        """Each drawn prim's linear RGB (its points, (n, 3)) under ``lights`` (core records), plus ``base``
+        (one array per prim) where given; ``srgb8`` (P, 3) uint8 takes the 8-bit sRGB codes in place."""
         h = self.buffers
         w2c = np.ascontiguousarray(world_to_camera, np.float64)
-        parts = []
-        for p in self.prims:
+        out = []
+        for i, p in enumerate(self.prims):
             s = slice(p.start, p.end)
-            parts.append(_core.shade_points(p.batch, h.points[s], h.tangents[s], h.curve[s], h.u[s], w2c, lights,
-                                            ortho=ortho, normals=h.normals[s] if p.baked else None,
-                                            depths=h.depth[s] if p.baked else None,
-                                            srgb8=srgb8[s] if srgb8 is not None else None))
-        rgb = parts[0] if len(parts) == 1 else (np.concatenate(parts) if parts else np.zeros((0, 3), np.float32))
+            out.append(_core.shade_points(p.batch, h.points[s], h.tangents[s], h.curve[s], h.u[s], w2c, lights,
+                                          ortho=ortho, normals=h.normals[s] if p.baked else None,
+                                          depths=h.depth[s] if p.baked else None,
+                                          srgb8=srgb8[s] if srgb8 is not None else None,
+                                          base=base[i] if base is not None else None))
+        return out
+
+    def shade(self, world_to_camera: np.ndarray, ortho: bool, key_direction: np.ndarray, centre: np.ndarray | None,
+              srgb8: np.ndarray | None = None) -> np.ndarray:
+        """Linear RGB (P, 3) of every drawn point under the stage's lights with the key turned to
+        ``key_direction``; ``srgb8`` (P, 3) uint8, when given, takes the 8-bit sRGB codes in place. The
+        shading is a sum over the lights: the other lights' share is shaded once per camera and
+        controls (cached), and each key move shades the key light alone on top of it."""
+        t0 = time.perf_counter()
+        key, rest = self.light_records(world_to_camera, ortho, key_direction, centre)
+        w2c = np.ascontiguousarray(world_to_camera, np.float64)
+        cache_key = (w2c.tobytes(), bool(ortho), self._version)
+        self.times["lights"] = time.perf_counter() - t0
+        if self._rest_key != cache_key:
+            t1 = time.perf_counter()
+            self._rest = self.shade_with(w2c, ortho, rest) if rest else None
+            self._rest_key = cache_key
+            self.times["others"] = time.perf_counter() - t1
+        t1 = time.perf_counter()
+        parts = self.shade_with(w2c, ortho, key, self._rest, srgb8)
+        self.times["key"] = time.perf_counter() - t1
         self.times["shade"] = time.perf_counter() - t0
-        return rgb
+        if not parts:
+            return np.zeros((0, 3), np.float32)
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)

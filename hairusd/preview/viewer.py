@@ -370,8 +370,7 @@ class PreviewWindow:
         t0 = time.perf_counter()
         if self.mode == "shaded":
             w2c, ortho = self._shaded_key = self._camera_key()
-            lights = self.point_shading.light_records(w2c, ortho, self.light, self.centre)
-            self.point_shading.shade(w2c, ortho, lights, srgb8=self._rgb)
+            self.point_shading.shade(w2c, ortho, self.light, self.centre, srgb8=self._rgb)
         elif self.mode == "shadow" and h.any_baked:
             att = attenuation(h.normals, h.depth, h.optical, self.light.astype(np.float32))
             grey = linear_to_srgb8(att)
@@ -659,6 +658,7 @@ class PreviewWindow:
         """Renders one frame offscreen; (H, W, 3) uint8 RGB, top row first."""
         t0 = time.perf_counter()
         self.plotter.renderer.ResetCameraClippingRange()
+        self.plotter.render()  # (pyvista's screenshot renders only the first frame itself)
         img = self.plotter.screenshot(None, return_img=True)
         self.times["first_frame"] = time.perf_counter() - t0
         return np.ascontiguousarray(img[..., :3])

@@ -24,7 +24,7 @@ using Srgb8Out = nb::ndarray<uint8_t, nb::c_contig, nb::device::cpu>;
 Out<float> shade_points_py(const HairBatch& hair, In<float> positions, In<float> tangents, In<int32_t> curve,
                            In<float> u, In<double> world_to_camera, const std::vector<LightParams>& lights, bool ortho,
                            std::optional<In<float>> normals, std::optional<In<float>> depths,
-                           std::optional<Srgb8Out> srgb8) {
+                           std::optional<Srgb8Out> srgb8, std::optional<In<float>> base) {
     const size_t n = positions.size() / 3;
     require(positions.size() == 3 * n && tangents.size() == 3 * n,
             "shade_points: positions and tangents must be float32 (N, 3) alike");
@@ -34,6 +34,7 @@ Out<float> shade_points_py(const HairBatch& hair, In<float> positions, In<float>
     require(!normals || (normals->size() == 3 * n && depths->size() == n),
             "shade_points: normals must be float32 (N, 3) and depths (N,)");
     require(!srgb8 || srgb8->size() == 3 * n, "shade_points: srgb8 must be uint8 (N, 3)");
+    require(!base || base->size() == 3 * n, "shade_points: base must be float32 (N, 3)");
     const HairInput in = hair.input();
     PointInputs pts;
     pts.positions = positions.data();
@@ -42,6 +43,7 @@ Out<float> shade_points_py(const HairBatch& hair, In<float> positions, In<float>
     pts.depths = depths ? depths->data() : nullptr;
     pts.curve = curve.data();
     pts.u = u.data();
+    pts.base = base ? base->data() : nullptr;
     pts.n = n;
     UninitVector<float> rgb(3 * n);  // every value written by shade_points
     {
@@ -57,12 +59,14 @@ void bind_point_shading(nb::module_& m) {
     m.def("shade_points", &shade_points_py, nb::arg("hair"), nb::arg("positions"), nb::arg("tangents"),
           nb::arg("curve"), nb::arg("u"), nb::arg("world_to_camera"), nb::arg("lights"), nb::arg("ortho") = false,
           nb::arg("normals").none() = nb::none(), nb::arg("depths").none() = nb::none(),
-          nb::arg("srgb8").none() = nb::none(),
+          nb::arg("srgb8").none() = nb::none(), nb::arg("base").none() = nb::none(),
           "The render's vertex shading of points on one prim's curves (the preview's): world positions and\n"
           "tangents (float32 (N, 3)), each point's curve (int32 (N,)) and curve parameter u (float32 (N,)), a\n"
           "camera (world_to_camera float64 (4, 4), row vectors) and its lights (camera space, the render's\n"
           "records); normals (N, 3) and depths (N,): the bake's self-shadow inputs where the batch is baked.\n"
           "The batch gives each curve's material, colour and fibre model as the tessellator reads them.\n"
           "Returns linear RGB radiance float32 (N, 3); srgb8, a writable uint8 (N, 3) array, also takes the\n"
-          "8-bit sRGB codes (the render's PNG encoding of an opaque pixel). GIL released; all cores.");
+          "8-bit sRGB codes (the render's PNG encoding of an opaque pixel). base (N, 3) float32: radiance added to\n"
+          "each point's before the encoding (the other lights' share while only the key light moves).\n"
+          "GIL released; all cores.");
 }

@@ -29,11 +29,10 @@ Vec3 to_direction(const double* M, Vec3 d) {
             float(d.x * M[2] + d.y * M[6] + d.z * M[10])};
 }
 
-// One worker's gathering and shading of points [b, e), kBatch at a time.
+// The gathering and shading of points [b, e) by one worker, with its batch, kBatch points at a time.
 template <class Batch>
 void shade_range(const HairInput& in, const PointInputs& pts, const double* M, bool ortho, const ShadeSetup& setup,
-                 const HairPrimvars& pv, size_t b, size_t e, float* rgb, uint8_t* srgb8) {
-    Batch batch;
+                 const HairPrimvars& pv, size_t b, size_t e, Batch& batch, float* rgb, uint8_t* srgb8) {
     CurveMaterial m{};
     int32_t loaded = -1;  // the curve whose material m holds
     bool drawn = false;
@@ -47,6 +46,10 @@ void shade_range(const HairInput& in, const PointInputs& pts, const double* M, b
         for (size_t k = 0; k < batch.size(); ++k) {
             float* o = rgb + 3 * slot[k];
             o[0] = r[k], o[1] = g[k], o[2] = bl[k];
+            if (pts.base) {
+                const float* a = pts.base + 3 * slot[k];
+                o[0] += a[0], o[1] += a[1], o[2] += a[2];
+            }
         }
         batch.clear();
         slot.clear();
@@ -59,7 +62,7 @@ void shade_range(const HairInput& in, const PointInputs& pts, const double* M, b
             nseg = drawn ? std::max(1, segment_count(in.topo, in.counts[c])) : 1;
         }
         if (!drawn) {
-            rgb[3 * i] = rgb[3 * i + 1] = rgb[3 * i + 2] = 0.f;
+            rgb[3 * i] = rgb[3 * i + 1] = rgb[3 * i + 2] = 0.f;  // not drawn by the render: black, base too
             continue;
         }
         const float u = pts.u[i];
@@ -92,10 +95,15 @@ void shade_points(const HairInput& in, const PointInputs& pts, const double worl
     view.ortho = ortho;
     const ShadeSetup setup(in, view, lights);  // the render's Context: lights, baked, exact fractions
     const HairPrimvars pv(in);
-    parallel_for(pts.n, [&](size_t b, size_t e, unsigned) {
-        if (setup.fiber()) shade_range<FiberBatch>(in, pts, world_to_camera, ortho, setup, pv, b, e, rgb, srgb8);
-        else shade_range<VertexBatch>(in, pts, world_to_camera, ortho, setup, pv, b, e, rgb, srgb8);
-    }, RibbonShader::kBatch);
+    // chunks taken as the workers go (a worker that loses its core on a shared machine leaves the rest
+    // to the others), each worker with its own batch
+    const unsigned workers = worker_count();
+    std::vector<FiberBatch> fiber(setup.fiber() ? workers : 0);
+    std::vector<VertexBatch> kk(setup.fiber() ? 0 : workers);
+    parallel_for_dynamic(pts.n, 4 * RibbonShader::kBatch, [&](size_t b, size_t e, unsigned w) {
+        if (setup.fiber()) shade_range(in, pts, world_to_camera, ortho, setup, pv, b, e, fiber[w], rgb, srgb8);
+        else shade_range(in, pts, world_to_camera, ortho, setup, pv, b, e, kk[w], rgb, srgb8);
+    });
 }
 
 }  // namespace hairusd

@@ -25,10 +25,13 @@ struct PointInputs {
     const float* depths = nullptr;     // (n,) normalised self-shadow depth, or null
     const int32_t* curve = nullptr;    // (n,) the point's curve in the prim
     const float* u = nullptr;          // (n,) its curve parameter (0 .. segments, as the strips')
+    // (n, 3) radiance added to each point's, or null: the other lights' share, shaded once for a camera
+    // while only the key light moves (the shading is a sum over the lights)
+    const float* base = nullptr;
     size_t n = 0;
 };
 
-// Shades the points into linear RGB radiance rgb (n, 3) as seen from a camera (world_to_camera:
+// Shades the points into linear RGB radiance rgb (n, 3) (plus pts.base where given) as seen from a camera (world_to_camera:
 // row-vector 4x4, ortho: an orthographic camera) under lights (camera space, the render's records).
 // srgb8 (n, 3), when not null, takes the 8-bit sRGB code of each value as the render's PNG encodes
 // an opaque pixel (clamped to [0, 1], no exposure). A point whose curve the scene filters drop

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import bench
-from bench import accuracy, bake, filters, modes, preview, read, render, report
+from bench import accuracy, bake, filters, modes, preview, preview_light, read, render, report
 from bench.harness import QUIET, snapshot_hairusd
 
 # name: (run(args) -> record, add_arguments(parser), help)
@@ -18,6 +18,7 @@ COMMANDS = {
     "bake": (bake.run, bake.add_arguments, bake.HELP),
     "report": (report.run, report.add_arguments, report.HELP),
     "preview": (preview.run, preview.add_arguments, preview.HELP),
+    "preview-light": (preview_light.run, preview_light.add_arguments, preview_light.HELP),
     "filters": (filters.run, filters.add_arguments, filters.HELP),
     "tolerance": (accuracy.run_tolerance, accuracy.add_arguments, accuracy.HELP["tolerance"]),
     "cull-lod": (accuracy.run_cull_lod, accuracy.add_arguments, accuracy.HELP["cull-lod"]),
