@@ -382,6 +382,20 @@ def test_written_controls_read_back_equal_and_the_rest_is_untouched(tmp_path):
     assert os.stat(stage).st_mtime_ns == mtime
 
 
+def test_writes_from_the_window_add_up(tmp_path):
+    stage = groom_stage(tmp_path / "groom.usda")
+    win = preview.open_preview(stage, off_screen=True, size=SIZE)
+    try:
+        win.set_control("R.intensity", 2.0, render=False)
+        assert win.write_lobes().startswith("wrote 1 lobe control(s) of /W/HairTypes/Plain")
+        win.set_control("TT.shift", 3.0, render=False)
+        assert win.write_lobes().startswith("wrote 1 lobe control(s) of /W/HairTypes/Plain")
+    finally:
+        win.close()
+    got = _read(stage, "/W/HairTypes/Plain")
+    assert got.lobes["R"].intensity == 2.0 and got.lobes["TT"].shift == 3.0
+
+
 def _layered(tmp_path) -> tuple[str, str]:
     """A root layer over a sublayer that defines the groom and its hairtypes."""
     sub = groom_stage(tmp_path / "groom_def.usda")

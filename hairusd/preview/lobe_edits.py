@@ -148,6 +148,7 @@ def write_controls(stage_path: str, hairtype: str, controls: ArtistControls) -> 
     stage = Usd.Stage.Open(stage_path)
     if stage is None:
         raise InputError(f"{stage_path}: cannot open the stage")
+    stage.Reload()  # the files as they are now (this process may hold the layers from before a write)
     prim = stage.GetPrimAtPath(hairtype)
     if not prim or prim.GetTypeName() != "HairType":
         raise InputError(f"{stage_path}: {hairtype}: no HairType prim there; the lobe controls are not written")
