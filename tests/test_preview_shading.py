@@ -314,6 +314,46 @@ def test_a_lobe_slider_changes_the_shaded_image(tmp_path):
         win.close()
 
 
+def test_the_window_controls_drive_the_view(tmp_path):
+    """The sliders and keys of the interactive window, driven as their callbacks are (an offscreen
+    plotter has the interactor and widgets, not a display)."""
+    stage = groom_stage(tmp_path / "groom.usda")
+    win = preview.open_preview(stage, off_screen=True, size=SIZE)
+    try:
+        win._controls()
+        assert sorted(win.widgets) == ["azimuth", "elevation", "high", "lobe", "low"]
+        enabled = lambda: {n: bool(w.GetEnabled()) for n, w in win.widgets.items()}  # noqa: E731
+        assert enabled() == dict(azimuth=True, elevation=True, low=False, high=False, lobe=True)
+        rep = win.widgets["lobe"].GetRepresentation()
+        assert (win.control.name, rep.GetMinimumValue(), rep.GetMaximumValue()) == ("R.intensity", 0.0, 4.0)
+        win._cycle(control=1)  # c
+        assert win.control.name == "R.shift" and rep.GetTitleText() == "R.shift of Plain"
+        assert (rep.GetMinimumValue(), rep.GetMaximumValue()) == (-10.0, 10.0)
+        win._on_lobe(2.5)  # the slider
+        assert win.controls_of("/W/HairTypes/Plain").lobes["R"].shift == 2.5
+        assert win.controls_of("/W/HairTypes/Ramp").lobes["R"].shift == 0.0
+        assert "lobe control R.shift = 2.5 of /W/HairTypes/Plain" in win.plotter.actors["mode"].GetText(0)
+        win._cycle(hairtype=1)  # t
+        assert win.hairtype == "/W/HairTypes/Ramp" and rep.GetValue() == 0.0
+        before = win.light.copy()
+        win._turn(90.0, 0.0)  # an arrow key
+        assert not np.allclose(win.light, before)
+        assert win.widgets["azimuth"].GetRepresentation().GetValue() == pytest.approx(
+            (math.degrees(math.atan2(before[0], before[2])) + 90.0 + 180.0) % 360.0 - 180.0)
+        win.next_mode()  # m
+        assert win.mode == "shadow" and not enabled()["lobe"]
+        win.next_mode()
+        assert win.mode == "depth" and enabled() == dict(azimuth=False, elevation=False, low=True, high=True,
+                                                          lobe=False)
+        win.next_mode()
+        win._cycle(hairtype=1)  # back to Plain, whose R shift moved
+        win._on_write()  # w
+        assert win.messages[-1].startswith("wrote 1 lobe control(s) of /W/HairTypes/Plain")
+    finally:
+        win.close()
+    assert _read(stage, "/W/HairTypes/Plain").lobes["R"].shift == 2.5
+
+
 def test_lobe_edits_parse_and_apply():
     c = ArtistControls()
     for text, check in (("R.intensity=1.5", lambda: c.lobes["R"].intensity == 1.5),

@@ -419,8 +419,7 @@ class PreviewWindow:
         self._recolour()
         self._show_mode()
         self._text()
-        if not self.off_screen:
-            self._show_widgets()
+        self._show_widgets()
         if render:
             self.plotter.render()
 
