@@ -142,37 +142,59 @@ def _render_vertices(stage_path: str, view, shading: str) -> dict:
     return out
 
 
+def _matches_the_render(stage: str, shading: str) -> int:
+    """Opens the preview and checks every render vertex's colour against the preview's point there (the
+    same curve, within a thousandth of a pixel; the render may merge straight runs into one piece, whose
+    ends are control points); returns the vertices compared."""
+    win = preview.open_preview(stage, off_screen=True, size=SIZE, shading=shading)
+    try:
+        view, ps, h = win.view, win.point_shading, win.hair
+        assert win.mode == "shaded" and ps.model == shading and win.hair.step == 1
+        mine = ps.shade(view.world_to_camera, view.ortho, win.light, win.centre)
+        rendered = _render_vertices(stage, view, shading)
+        proj = view.project(h.points)[:, :2]
+        compared = 0
+        for p in ps.prims:
+            r = rendered[p.hair.path]
+            s = slice(p.start, p.end)
+            theirs = np.stack([r["x"], r["y"]], 1)
+            for c in np.unique(r["id"]):
+                ours = np.flatnonzero(h.curve[s] == c)
+                at = np.flatnonzero(r["id"] == c)
+                d = np.linalg.norm(proj[s][ours][None, :, :] - theirs[at][:, None, :], axis=2)
+                nearest = d.argmin(axis=1)
+                assert d[np.arange(len(at)), nearest].max() < 1e-3  # the same points
+                got, want = mine[s][ours[nearest]], r["rgb"][at]
+                np.testing.assert_allclose(got, want, rtol=SAME_SHADING_RTOL, atol=1e-6 * float(r["rgb"].max()))
+                compared += len(at)
+            assert r["rgb"].max() > 0.02  # lit
+        # the colours drawn are those, as the render's PNG encodes them
+        srgb = _core.srgb8(np.concatenate([mine, np.ones((len(mine), 1), np.float32)], 1)[None])[0, :, :3]
+        np.testing.assert_array_equal(np.asarray(win._rgb), srgb)
+        return compared
+    finally:
+        win.close()
+
+
 @pytest.mark.parametrize("shading", ["fiber", "kajiya-kay"])
 def test_shaded_points_are_the_renders_shading_of_the_same_points(tmp_path, shading):
     stage = groom_stage(tmp_path / "groom.usda")
     win = preview.open_preview(stage, off_screen=True, size=SIZE, shading=shading)
     try:
-        view, ps, h = win.view, win.point_shading, win.hair
-        assert win.mode == "shaded" and ps.model == shading
+        ps = win.point_shading
         assert [p.baked for p in ps.prims] == [True, False]
-        key = moved_key(ps.stage_lights, win.light, win.centre)[1]
-        assert key == "/W/Key" and win.light_source == "/W/Key"  # the stage's key, where it is
-        mine = ps.shade(view.world_to_camera, view.ortho, win.light, win.centre)
-        rendered = _render_vertices(stage, view, shading)
-        proj = view.project(h.points)
-        compared = 0
-        for p in ps.prims:
-            r = rendered[p.hair.path]
-            s = slice(p.start, p.end)
-            assert len(r["x"]) == p.end - p.start  # a render vertex per drawn point
-            ours = np.lexsort((proj[s, 0], h.curve[s]))
-            theirs = np.lexsort((r["x"], r["id"]))
-            assert np.abs(proj[s][ours, :2] - np.stack([r["x"], r["y"]], 1)[theirs]).max() < 1e-3  # same points
-            got, want = mine[s][ours], r["rgb"][theirs]
-            assert want.max() > 0.05 and np.ptp(want) > 0.05  # lit, and not one colour
-            np.testing.assert_allclose(got, want, rtol=SAME_SHADING_RTOL, atol=1e-6 * float(want.max()))
-            compared += len(got)
-        assert compared == len(h.points)
-        # the colours drawn are those, as the render's PNG encodes them
-        srgb = _core.srgb8(np.concatenate([mine, np.ones((len(mine), 1), np.float32)], 1)[None])[0, :, :3]
-        np.testing.assert_array_equal(np.asarray(win._rgb), srgb)
+        assert moved_key(ps.stage_lights, win.light, win.centre)[1] == "/W/Key" == win.light_source
+        n_points = len(win.hair.points)
     finally:
         win.close()
+    assert _matches_the_render(stage, shading) == n_points  # no merged pieces on wavy hair: every point
+
+
+@pytest.mark.parametrize("name", ["arnold_ramp", "mtlx_chiang_melanin", "preview_surface"])
+def test_shaded_points_take_the_bound_materials_as_the_render_does(name):
+    from test_materials import stage
+
+    assert _matches_the_render(stage(name), "fiber") > 100
 
 
 def test_the_key_alone_over_the_cached_other_lights_is_all_the_lights_at_once(tmp_path):
@@ -186,6 +208,24 @@ def test_the_key_alone_over_the_cached_other_lights_is_all_the_lights_at_once(tm
         split = ps.shade(view.world_to_camera, view.ortho, win.light, win.centre)
         np.testing.assert_allclose(split, together, rtol=1e-6, atol=1e-7 * float(together.max()))
         assert set(ps.light_paths()) == {"/W/Key", "/W/Rim", "/W/Fill"}
+    finally:
+        win.close()
+
+
+def test_a_stage_lit_by_a_dome_alone_gains_a_key_when_the_light_is_turned():
+    from test_materials import stage
+
+    win = preview.open_preview(stage("preview_surface"), off_screen=True, size=SIZE)
+    try:
+        ps = win.point_shading
+        assert ps.key_path is None and ps.light_paths() == ["/World/Dome"]  # as the render lights it
+        assert "(no key light: turning the light adds one)" in win.mode_line()
+        before = np.asarray(win._rgb).astype(int)
+        win.update_light(light_from_angles(40.0, 30.0, win.up_axis), render=False)
+        assert ps.key_path == "(preview key)" and ps.light_paths() == ["(preview key)", "/World/Dome"]
+        assert "by key (preview key) turned to azimuth 40 deg, elevation 30 deg" in win.mode_line()
+        assert (np.asarray(win._rgb).astype(int) - before).sum(axis=1).min() >= 0  # a light added: never darker
+        assert (np.asarray(win._rgb).astype(int) - before).sum() > 0
     finally:
         win.close()
 

@@ -48,18 +48,22 @@ def _rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.eye(3) + k + k @ k / (1.0 + c)
 
 
-def moved_key(lights: list[LightPrim], direction: np.ndarray, centre: np.ndarray | None) -> tuple[list, str | None]:
+def moved_key(lights: list[LightPrim], direction: np.ndarray, centre: np.ndarray | None,
+              add: bool = True) -> tuple[list, str | None]:
     """The stage's lights with its key light (data.key_light's: the first non-dome light) turned about the
     centre of what is drawn so that it lies in ``direction`` (world, towards the light): a distant light's
     direction set, a positional light moved on its sphere about the centre and turned with it (its size,
-    intensity and shaping kept). A stage with lights but no key gets a distant one of radiance 1 (the
-    delegate's default key's). Returns (lights, the key's path); a stage without lights: ([], None), for
-    the delegate's default key and fill."""
+    intensity and shaping kept). A stage with lights but no key (domes only) gets, with ``add``, a
+    distant one of radiance 1 (the delegate's default key's), else none (lights unchanged, key None).
+    Returns (lights, the key's path); a stage without lights: ([], None), for the delegate's default key
+    and fill."""
     if not lights:
         return [], None
     c = np.zeros(3) if centre is None else np.asarray(centre, np.float64)
     d = np.asarray(direction, np.float64) / np.linalg.norm(direction)
     found = key_light(lights, c)
+    if found is None and not add:
+        return list(lights), None
     if found is None:
         right = np.cross(d, [0.0, 1.0, 0.0] if abs(d[1]) < 0.9 else [1.0, 0.0, 0.0])
         right /= np.linalg.norm(right)
@@ -117,6 +121,9 @@ class PointShading:
             self._set_fiber(self.prims[-1])
         self._delegate = HairRenderDelegate(camera_view(np.eye(4), False))
         self.key_path: str | None = None
+        # a stage whose lights are domes only: the preview adds a key light once the user turns one (until
+        # then it shades with the stage's lights, as the render does)
+        self.add_key = False
         self._version = 0  # bumped when the controls change: the cached other lights' share is stale
         self._rest, self._rest_key = None, None
 
@@ -143,7 +150,7 @@ class PointShading:
         """The core's camera-space light records of the stage's lights, key moved (moved_key), built by
         the render delegate's sync_lights (for a stage without lights its default key, turned to
         ``key_direction``, and fill), split into (the key light's, the others')."""
-        lights, self.key_path = moved_key(self.stage_lights, key_direction, centre)
+        lights, self.key_path = moved_key(self.stage_lights, key_direction, centre, add=self.add_key)
         d = self._delegate
         d.view = camera_view(world_to_camera, ortho)
         d.sync_lights(lights, bound=self.bound)

@@ -200,6 +200,7 @@ class PreviewWindow:
 
             self.point_shading = PointShading(hair_prims, self.hair, lights, world_bound(hair_prims, meshes),
                                               shading=shading, diagnostics=diagnostics)
+            self.point_shading.add_key = light is not None or light_angles is not None
         self._init_lobes(hair_prims)
         self.times["shading_setup"] = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -396,8 +397,11 @@ class PreviewWindow:
             self._recolour()
 
     def update_light(self, light: np.ndarray, render: bool = True) -> None:
-        """Recolours the shaded or self-shadow view for a light direction (world, towards the light)."""
+        """Recolours the shaded or self-shadow view for a light direction (world, towards the light); a stage
+        lit by domes alone gains the key light turned so."""
         self.light = np.asarray(light, np.float64) / np.linalg.norm(light)
+        if self.point_shading is not None:
+            self.point_shading.add_key = True
         if self.mode in ("shaded", "shadow"):
             self._recolour()
         self._text()
@@ -554,6 +558,9 @@ class PreviewWindow:
             ps = self.point_shading
             model = "fibre model" if ps.model == "fiber" else "Kajiya-Kay"
             others = [p for p in ps.light_paths() if p != ps.key_path]
+            if ps.key_path is None:
+                return (f"shaded ({model}, as the render) by {', '.join(others)} (no key light: turning the light "
+                        f"adds one); {self.self_shadow_text()}")
             return (f"shaded ({model}, as the render) by key {ps.key_path} turned to azimuth {az:.0f} deg, "
                     f"elevation {el:.0f} deg{'; also ' + ', '.join(others) if others else ''}; "
                     f"{self.self_shadow_text()}")
