@@ -4,7 +4,9 @@ All hair of all prims becomes one set of world-space polylines: points (P, 3) fl
 offsets (H + 1,). Linear curves are drawn through their points; cubic curves through points that the
 core evaluates on the curve (``_core.uniform_samples`` + ``_core.evaluate``, the renderer's own curve
 code), with the baked normal and depth evaluated through the same basis. Beside them, per point: the
-escape normal (world space) and depth, the optical depth scale x density, and the plain colour.
+escape normal (world space) and depth, the optical depth scale x density, the plain colour, and for
+the shaded view (preview/shading.py) the point's curve in its prim, its curve parameter and its
+tangent (the core's derivative there), each prim's points one contiguous range.
 
 Beyond a segment budget only every k-th hair is kept (every k-th of the global curve order across
 prims); only the kept hairs' points are ever copied or evaluated, so a 1M-hair stage costs what its
