@@ -85,9 +85,11 @@ def _hairtypes(stage) -> list[Sdf.Path]:
     return types
 
 
-def _curves(stage, path: str, hairs, baked: bool, types=None, color=(0.3, 0.5, 0.8)):
+def _curves(stage, path: str, hairs, baked: bool, types=None, color=(0.3, 0.5, 0.8), basis=None):
     curves = UsdGeom.BasisCurves.Define(stage, path)
-    curves.CreateTypeAttr("linear")
+    curves.CreateTypeAttr("linear" if basis is None else "cubic")
+    if basis is not None:
+        curves.CreateBasisAttr(basis)
     curves.CreateCurveVertexCountsAttr(Vt.IntArray([len(h) for h in hairs]))
     pts = np.concatenate(hairs).astype(np.float32)
     curves.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts))
@@ -188,6 +190,25 @@ def test_shaded_points_are_the_renders_shading_of_the_same_points(tmp_path, shad
     finally:
         win.close()
     assert _matches_the_render(stage, shading) == n_points  # no merged pieces on wavy hair: every point
+
+
+@pytest.mark.parametrize("basis", ["catmullRom", "bspline"])
+def test_points_on_cubic_curves_are_shaded_as_the_render_shades_them(tmp_path, basis):
+    """Cubic curves are drawn through points evaluated on the curve (several per control segment): the
+    render's vertices at the segments' ends are among them, their normal, depth, tangent and colour
+    evaluated through the same basis."""
+    stage = Usd.Stage.CreateNew(str(tmp_path / "cubic.usda"))
+    stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/W").GetPrim())
+    _curves(stage, "/W/Cubic", _curly(5, 8, -2.0), baked=True, types=_hairtypes(stage), basis=basis)
+    _camera(stage)
+    _lights(stage)
+    stage.GetRootLayer().Save()
+    win = preview.open_preview(str(tmp_path / "cubic.usda"), off_screen=True, size=SIZE)
+    try:
+        assert win.hair.samples_per_segment == 4 and len(win.hair.points) > 5 * 8
+    finally:
+        win.close()
+    assert _matches_the_render(str(tmp_path / "cubic.usda"), "fiber") >= 5 * 5
 
 
 @pytest.mark.parametrize("name", ["arnold_ramp", "mtlx_chiang_melanin", "preview_surface"])
