@@ -559,16 +559,19 @@ class PreviewWindow:
             model = "fibre model" if ps.model == "fiber" else "Kajiya-Kay"
             others = [p for p in ps.light_paths() if p != ps.key_path]
             if ps.key_path is None:
-                return (f"shaded ({model}, as the render) by {', '.join(others)} (no key light: turning the light "
+                return (f"shaded ({model}, as the render) by {', '.join(others)}\n(no key light: turning the light "
                         f"adds one); {self.self_shadow_text()}")
             return (f"shaded ({model}, as the render) by key {ps.key_path} turned to azimuth {az:.0f} deg, "
-                    f"elevation {el:.0f} deg{'; also ' + ', '.join(others) if others else ''}; "
+                    f"elevation {el:.0f} deg\n{'also lit by ' + ', '.join(others) + '; ' if others else ''}"
                     f"{self.self_shadow_text()}")
         return (f"self-shadow towards the key light ({self.light_source}): azimuth {az:.0f} deg, "
                 f"elevation {el:.0f} deg; grey = transmittance")
 
     def lobe_line(self) -> str | None:
+        """The lobe slider's control and hairtype (in a screenshot only where a control was moved)."""
         if self.mode != "shaded" or self.point_shading is None or self.point_shading.model != "fiber":
+            return None
+        if self.off_screen and (self.hairtype is None or self.controls_of().is_physical()):
             return None
         if self.hairtype is None:
             return "lobe controls: the stage has no HairType to edit"
