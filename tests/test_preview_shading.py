@@ -352,12 +352,6 @@ def test_the_overlay_says_what_is_shown(tmp_path):
 
 
 # -- the lobe controls ----------------------------------------------------------------------------
-SHADER_APPLIES_CONTROLS = hasattr(_core.FiberParams(), "controls")
-
-
-@pytest.mark.skipif(not SHADER_APPLIES_CONTROLS,
-                    reason="the fibre shader does not apply the artist controls yet (the lobes branch adds "
-                           "FiberParams.controls); the sliders' path to the image is written against it")
 def test_a_lobe_slider_changes_the_shaded_image(tmp_path):
     stage = groom_stage(tmp_path / "groom.usda")
     win = preview.open_preview(stage, off_screen=True, size=SIZE)

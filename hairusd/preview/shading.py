@@ -1,14 +1,14 @@
 """The preview's shaded view: every drawn hair point shaded by the render's own vertex shading.
 
 Per prim a core HairBatch is built as the render delegate builds it (``delegate.hair_batch`` with the
-prim's ``hairtype_tables``, ``fiber_rows`` for the fibre model, the bake's self-shadow where the prim
+prim's ``hairtype_tables``, ``set_fiber_shading`` for the fibre model, the bake's self-shadow where the prim
 has one), and ``_core.shade_points`` (src/shading/point_shading.hpp) shades the gathered points
 (preview/data.py: positions, tangents, curve and curve parameter, baked normal and depth) for the
 preview camera under the stage's lights as the delegate's core records have them (``sync_lights``),
 with the key light replaced by the one the user moves. The points' linear radiance is encoded to
 8-bit sRGB as the render's PNG encodes an opaque pixel (clamped to [0, 1], exposure 1, no tone
 curve), straight into the drawn colour array. A hairtype's artist controls are edited on its record
-(``HairType.controls``) and reach the shading through ``fiber_rows`` again (``refresh``).
+(``HairType.controls``) and reach the shading through ``set_fiber_shading`` again (``refresh``).
 """
 from __future__ import annotations
 
@@ -21,13 +21,12 @@ from hairusd import _core
 from hairusd.defaults import SELF_SHADOW_SCALE
 from hairusd.preview.data import HairBuffers, key_light
 from hairusd.prims import HairPrim, LightPrim
-from hairusd.render import delegate
 from hairusd.render.delegate import (
     HairRenderDelegate,
-    fiber_rows,
     hair_batch,
     hairtype_tables,
     self_shadow_method,
+    set_fiber_shading,
     shading_model,
 )
 from hairusd.render.lights import core_lights
@@ -130,10 +129,7 @@ class PointShading:
     def _set_fiber(self, p: _Prim) -> None:
         """The prim's fibre rows as the delegate's sync_hair sets them (the artist controls enter there)."""
         if self.model == "fiber":
-            p.batch.set_fiber(*fiber_rows(p.hair, p.tables, self.diagnostics))
-            lobe_colors = getattr(delegate, "fiber_lobe_colors", None)  # per-curve lobe colour maps, where built
-            if lobe_colors is not None:
-                p.batch.set_lobe_colors(lobe_colors(p.hair, p.tables, self.diagnostics))
+            set_fiber_shading(p.batch, p.hair, p.tables, self.diagnostics)
 
     def refresh(self) -> None:
         """Rebuilds every prim's fibre rows from its hairtypes' records (after their controls changed)."""

@@ -241,6 +241,13 @@ def fiber_lobe_colors(hair: HairPrim, tables: HairtypeTables | None, diagnostics
     return curve_lobe_colors(hair, tables.row if tables is not None else None, _lobe_tints(hair), diagnostics)
 
 
+
+def set_fiber_shading(batch: _core.HairBatch, hair: HairPrim, tables: HairtypeTables | None, diagnostics=None) -> None:
+    """Give a hair batch its fibre shading: the rows' models (the artist controls enter there) and the
+    per-curve lobe colours, for the render (Delegate.sync_hair) and the preview alike."""
+    batch.set_fiber(*fiber_rows(hair, tables, diagnostics))
+    batch.set_lobe_colors(fiber_lobe_colors(hair, tables, diagnostics))
+
 def hairtype_tables(hair: HairPrim, diagnostics=None) -> HairtypeTables | None:
     """The prim's hairtype attributes (HairtypeTables): colour and opacity samples root -> tip, shading.
 
@@ -498,8 +505,7 @@ class HairRenderDelegate:
         batch = hair_batch(hair, to_camera, ht)
         batch.id_base = id_base
         if shading_model(opt.shading) == "fiber":
-            batch.set_fiber(*fiber_rows(hair, ht, self.diagnostics))
-            batch.set_lobe_colors(fiber_lobe_colors(hair, ht, self.diagnostics))
+            set_fiber_shading(batch, hair, ht, self.diagnostics)
         method = self_shadow_method(opt.self_shadow, hair)
         self.stats["self_shadow"][method] += 1
         if method == "bake":
