@@ -13,8 +13,9 @@ The light views, all in camera space:
 - sphere, disk, rect, cylinder: a perspective view from the light's position towards the bound, or a
   cube map (six 90-degree views) when the light is inside or close to the bound; the samples of one such
   light (render/lights.py spreads it over several) share one map from their mean position;
-- dome: ``DSM_DOME_DIRECTIONS`` orthographic views over the sphere at low resolution, averaged (the
-  dome shades as ambient light: the mean visibility over the directions, unweighted), of a prim's
+- dome: ``DSM_DOME_DIRECTIONS`` orthographic views over the sphere at low resolution (the fibre shading
+  weights each direction by the fibre's response towards it; the mesh shading and Kajiya-Kay take the
+  mean visibility over the directions, unweighted), of a prim's
   hairs thinned to about ``DSM_DOME_HAIRS`` at the same coverage.
 
 A map pixel is ``DSM_TEXELS_PER_WIDTH`` x the hair's median width as the light sees it at the bound's
@@ -37,7 +38,7 @@ DSM_TEXELS_PER_WIDTH = 0.5  # a map pixel is this many hair widths
 DSM_MAX_RESOLUTION = 4096  # a map's side (a cube map's face: half)
 DSM_CAMERA_FACTOR = 1  # in a render, a map's side is also at most this many times the image's longer side
 DSM_MIN_RESOLUTION = 32
-DSM_DOME_DIRECTIONS = 4  # a few directions: the dome shades as smooth ambient light
+DSM_DOME_DIRECTIONS = 16  # directions over the sphere: the fibre shading weights them by its response
 DSM_DOME_RESOLUTION = 128  # the dome is ambient and smooth: coarse maps, small enough to stay in the cache
 # a dome's maps draw about this many hairs of a prim (every k-th hair, wider: the same coverage, and
 # at the dome's coarse resolution every map pixel still sees many hairs)

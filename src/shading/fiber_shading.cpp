@@ -174,17 +174,93 @@ void FiberBatch::shade_light(const VertexBatch::Context& ctx, const std::vector<
     }
 }
 
-void FiberBatch::cone_visibility(const VertexBatch::Context& ctx, const LightParams& dome) {
+void FiberBatch::crossing_transmittance(const std::vector<Run>& runs) {
+    // the mirrored eye direction E - 2 (E.T) T: on the cone, theta_i = -theta_o
+    float* __restrict lx = scratch(LX);
+    float* __restrict ly = scratch(LY);
+    float* __restrict lz = scratch(LZ);
+    const float* __restrict tx = field(TX);
+    const float* __restrict ty = field(TY);
+    const float* __restrict tz = field(TZ);
+    const float* __restrict ex = scratch(EX);
+    const float* __restrict ey = scratch(EY);
+    const float* __restrict ez = scratch(EZ);
+    for (size_t i = 0; i < n_; ++i) {
+        const float s2 = 2.f * (ex[i] * tx[i] + ey[i] * ty[i] + ez[i] * tz[i]);
+        lx[i] = ex[i] - s2 * tx[i], ly[i] = ey[i] - s2 * ty[i], lz[i] = ez[i] - s2 * tz[i];
+    }
+    for (const Run& run : runs) {
+        const size_t b = run.begin, len = run.end - run.begin;
+        run.model->scatter_fractions(rows3(field(TX), field(TY), field(TZ), b), rows3(lx, ly, lz, b), len,
+                                     rgb3(scratch(FR), scratch(FG), scratch(FB), b),
+                                     rgb3(scratch(BR), scratch(BG), scratch(BB), b), sigma_rows(run));
+    }
+    float* fwd[3] = {scratch(FR), scratch(FG), scratch(FB)};
+    const float* bwd[3] = {scratch(BR), scratch(BG), scratch(BB)};
+    const float* mass[3] = {scratch(MR), scratch(MG), scratch(MB)};
+    for (int c = 0; c < 3; ++c) {
+        float* __restrict a = fwd[c];
+        const float* __restrict ab = bwd[c];
+        const float* __restrict cm = mass[c];
+        for (size_t i = 0; i < n_; ++i) a[i] += ab[i] * cm[i];
+    }
+}
+
+void FiberBatch::dome_visibility(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& dome) {
     const ShadowInputs sh{field(PX), field(PY), field(PZ), field(NX), field(NY), field(NZ), field(DEPTH),
                           field(OPTICAL), field(DENSITY), field(TX), field(TY), field(TZ)};
     const float* t[3] = {field(TX), field(TY), field(TZ)};
     const float* e[3] = {scratch(EX), scratch(EY), scratch(EZ)};
-    cone_attenuation(ctx.shadow, dome, sh, t, e, n_, scratch(V));
+    dome_samples(ctx.shadow, dome, sh, t, e, n_, dome_);
+    const DomeSamples& d = dome_;
+    float* vis[3] = {scratch(VR), scratch(VG), scratch(VB)};
+    if (d.count == 0) {
+        for (float* v : vis) std::copy_n(d.mean.data(), n_, v);
+        return;
+    }
+    crossing_transmittance(runs);
+    const float* across[3] = {scratch(FR), scratch(FG), scratch(FB)};
+    // sum_k S(d_k, E) (V_k + T_k) / sum_k S(d_k, E) per channel, T_k the light scattered forward
+    // through the hair along d_k (shade_light's global term, tau_k = -ln V_k)
+    float* num[3] = {scratch(UR), scratch(UG), scratch(UB)};
+    float* den[3] = {scratch(WR), scratch(WG), scratch(WB)};
+    float* q[3] = {scratch(QR), scratch(QG), scratch(QB)};
+    for (int c = 0; c < 3; ++c) std::fill_n(num[c], n_, 0.f), std::fill_n(den[c], n_, 0.f);
+    const size_t n = n_;
+    float* __restrict tau = scratch(TAU);
+    for (size_t k = 0; k < d.count; ++k) {
+        const Vec3& dk = d.dirs[k];
+        for (const Run& run : runs) {
+            const size_t b = run.begin, len = run.end - run.begin;
+            run.model->evaluate(rows3(field(TX), field(TY), field(TZ), b), DirRows{&dk.x, &dk.y, &dk.z, 0},
+                                rows3(scratch(EX), scratch(EY), scratch(EZ), b), len, rgb3(q[0], q[1], q[2], b),
+                                fiber::kLobesAll, sigma_rows(run));
+        }
+        const float* __restrict vk = d.vis.data() + k * n;
+        for (size_t i = 0; i < n; ++i) tau[i] = -fast_log(std::max(vk[i], 1e-30f));
+        for (int c = 0; c < 3; ++c) {
+            const float* __restrict S = q[c];
+            const float* __restrict a = across[c];
+            float* __restrict nu = num[c];
+            float* __restrict de = den[c];
+            for (size_t i = 0; i < n; ++i) {
+                const float scattered = kFiberForwardDensity * std::max(0.f, fast_exp(-tau[i] * (1.f - a[i])) - vk[i]);
+                nu[i] += S[i] * (vk[i] + scattered), de[i] += S[i];
+            }
+        }
+    }
+    const float* __restrict mean = d.mean.data();
+    for (int c = 0; c < 3; ++c) {
+        const float* __restrict nu = num[c];
+        const float* __restrict de = den[c];
+        float* __restrict v = vis[c];
+        for (size_t i = 0; i < n; ++i) v[i] = de[i] > 0.f ? std::min(nu[i] / de[i], 1.f) : mean[i];
+    }
 }
 
-void FiberBatch::shade_dome(const VertexBatch::Context& ctx, const LightParams& Lp) {
-    cone_visibility(ctx, Lp);
-    const float* __restrict vis = scratch(V);
+void FiberBatch::shade_dome(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp) {
+    dome_visibility(ctx, runs, Lp);
+    const float* vis[3] = {scratch(VR), scratch(VG), scratch(VB)};
     const float* alb[3] = {scratch(AR), scratch(AG), scratch(AB)};
     const float* mass[3] = {scratch(MR), scratch(MG), scratch(MB)};
     float* out[3] = {r_.data(), g_.data(), b_.data()};
@@ -192,9 +268,10 @@ void FiberBatch::shade_dome(const VertexBatch::Context& ctx, const LightParams& 
     for (int c = 0; c < 3; ++c) {
         const float* __restrict A = alb[c];
         const float* __restrict cm = mass[c];
+        const float* __restrict v = vis[c];
         float* __restrict o = out[c];
         const float L = rad[c];
-        for (size_t i = 0; i < n_; ++i) o[i] += L * A[i] * (vis[i] + (1.f - vis[i]) * cm[i]);
+        for (size_t i = 0; i < n_; ++i) o[i] += L * A[i] * (v[i] + (1.f - v[i]) * cm[i]);
     }
 }
 
@@ -234,7 +311,7 @@ void FiberBatch::shade(const VertexBatch::Context& ctx) {
     bool key_done = false;
     for (const LightParams& Lp : *ctx.lights) {
         if (Lp.kind == LightKind::Dome) {
-            shade_dome(ctx, Lp);
+            shade_dome(ctx, rs, Lp);
             continue;
         }
         shade_light(ctx, rs, Lp);

@@ -31,13 +31,21 @@
 //    radiance c E / pi (the mass's colour is its reflectance), which the fibre, seeing it over half the
 //    sphere, scatters as S_b = d_b A c / (2 pi) per unit irradiance (in place of Zinke's two-term A_b
 //    series, which diverges as a_f -> 1), d_b Zinke's back-scatter density factor.
-//  - Dome: its uniform part is A(T, E) x radiance x (v + (1 - v) c): the fibre scatters the open sky's
-//    radiance and, from the directions the hair hides, the mass's. Every lobe gathers its light from
-//    the specular cone theta_i = -theta_o (M_p, the residual's too), so v is the sky's visibility
-//    through the sphere model along four directions on that cone (for fur seen end-on the cone points
-//    down the fibre into the mass); for the reference volume, the dome's mean occlusion over the
-//    sphere; without a shadow model 1. Never more than A x radiance: a white fibre (c = 1) in a white
-//    furnace returns its albedo, at most 1.
+//  - Dome: its uniform part is A(T, E) x radiance x (v + (1 - v) c): the fibre scatters the light that
+//    reaches it from the sky and, from the rest of the sphere, the mass's (c, as for S_b).
+//    - With the dome's deep shadow map, v is the sky's light along the map's faces d_k over the sphere,
+//      weighted by the fibre's response: v = sum_k S(d_k, E) (V_k + T_k) / sum_k S(d_k, E) per channel
+//      (the dome integral int S V / int S sampled at the faces; 1 for the open sky), V_k the face's
+//      light fraction and T_k the light scattered forward through the hair towards d_k: the global
+//      term above with tau_k = -ln V_k and a taken on the specular cone theta_i = -theta_o (where the
+//      response lies). V_k + T_k <= 1.
+//    - With the sphere model, v is its transmittance averaged over four directions on the specular cone
+//      (every lobe gathers its light there, M_p; the azimuth taken as uniform; for fur seen end-on the
+//      cone points down the fibre into the mass), without T_k: the sphere model's depth along a
+//      direction is not the hair's optical depth towards it.
+//    - For the reference volume or a bake of exact fractions, the dome's mean occlusion; without a
+//      shadow model 1.
+//    Never more than A x radiance: a white fibre (c = 1) in a white furnace returns its albedo, at most 1.
 //  Every vertex is taken to lie in a mass of hair for the back-scatter, also without a shadow model
 //  (where only the shadowing is off): hair renders its hairtype's colour, not a lone fibre's paler one.
 #pragma once
@@ -47,6 +55,7 @@
 
 #include "common/records.hpp"
 #include "shading/fiber_table.hpp"
+#include "shading/shadow_terms.hpp"
 #include "shading/vertex_shading.hpp"
 
 namespace hairusd {
@@ -85,9 +94,9 @@ private:
     // scratch arrays of shade(), one per name
     // (E: eye; L: light; S: sigma_a; A: albedo towards the eye; F, B: forward and back fractions towards
     // the light; Q: S; M: the mass colour c; G: the scattered light's longitudinal spread g / (2 pi);
-    // V: the dome's visibility on the specular cone)
+    // V: the dome's visibility as the fibre's response weights it)
     enum Scratch { EX, EY, EZ, LX, LY, LZ, FALL, ATT, TAU, SR, SG, SB, AR, AG, AB, FR, FG, FB, BR, BG, BB, QR, QG,
-                   QB, MR, MG, MB, G, V, kScratch };
+                   QB, MR, MG, MB, G, VR, VG, VB, UR, UG, UB, WR, WG, WB, kScratch };
     size_t stride() const { return cap_ + 16; }  // (see VertexBatch: no power-of-two stride)
     float* field(int f) { return in_.data() + size_t(f) * stride(); }
     float* scratch(int f) { return tmp_.data() + size_t(f) * (n_ + 16); }
@@ -103,8 +112,14 @@ private:
     void mass_color(const std::vector<Run>& runs);
     void light_directions(const LightParams& Lp);
     void shade_light(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp);
-    void shade_dome(const VertexBatch::Context& ctx, const LightParams& Lp);
-    void cone_visibility(const VertexBatch::Context& ctx, const LightParams& dome);
+    void shade_dome(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp);
+    void dome_visibility(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& dome);
+    void crossing_transmittance(const std::vector<Run>& runs);
+    // a run's per-vertex absorption, or the hairtype's own
+    SigmaRows sigma_rows(const Run& run) {
+        return run.from_color ? SigmaRows{scratch(SR) + run.begin, scratch(SG) + run.begin, scratch(SB) + run.begin, 1}
+                              : SigmaRows{};
+    }
 
     std::vector<float> in_;
     struct Model {
@@ -114,6 +129,7 @@ private:
     std::vector<Model> model_;
     size_t n_ = 0, cap_ = 0;
     std::vector<float> tmp_, r_, g_, b_, key_;
+    DomeSamples dome_;  // dome_visibility's scratch
 };
 
 }  // namespace hairusd

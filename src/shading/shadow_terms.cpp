@@ -78,38 +78,31 @@ void cone_directions(Vec3 T, Vec3 E, Vec3 out[4]) {
     }
 }
 
-// The dome's visibility on each vertex's specular cone from its map's faces: per cone direction, the
-// faces' light fractions weighted by max(0, cos)^2 to the face's direction (the faces' mean where no
-// face is within 90 degrees), averaged over the four directions. The faces' values come from the
-// map's chunked lookup, kMaxConeFaces at most (more: the mean).
-constexpr size_t kMaxConeFaces = 16;
-
-void map_cone_attenuation(const DeepShadowMap& map, const ShadowInputs& in, const float* const t[3],
-                          const float* const e[3], size_t n, float* __restrict vis) {
+// The dome map's faces: their directions and each face's light fraction (and the mean).
+void map_dome_samples(const DeepShadowMap& map, const ShadowInputs& in, size_t n, DomeSamples& out) {
     const size_t F = map.faces().size();
-    if (F > kMaxConeFaces || map.combine != DeepShadowMap::Combine::Average) {
-        map.light_fraction_batch(in.px, in.py, in.pz, t[0], t[1], t[2], n, vis);
-        return;
-    }
-    thread_local std::vector<float> per_face, mean;  // a worker's scratch, kept between its batches
-    per_face.resize(F * n);
-    mean.resize(n);
-    map.face_fractions_batch(in.px, in.py, in.pz, t[0], t[1], t[2], n, mean.data(), per_face.data());
-    Vec3 dirs[kMaxConeFaces];
-    for (size_t f = 0; f < F; ++f) dirs[f] = map.face_direction(f);
+    out.count = F;
+    out.dirs.resize(F);
+    for (size_t f = 0; f < F; ++f) out.dirs[f] = map.face_direction(f);
+    out.vis.resize(F * n);
+    map.face_fractions_batch(in.px, in.py, in.pz, in.tx, in.ty, in.tz, n, out.mean.data(), out.vis.data());
+}
+
+// The sphere model's transmittance averaged over four directions on each vertex's specular cone.
+void sphere_cone_visibility(const ShadowInputs& in, const float* const t[3], const float* const e[3], size_t n,
+                            float* __restrict vis) {
+    const float* __restrict tx = t[0];
+    const float* __restrict ty = t[1];
+    const float* __restrict tz = t[2];
+    const float* __restrict ex = e[0];
+    const float* __restrict ey = e[1];
+    const float* __restrict ez = e[2];
     for (size_t i = 0; i < n; ++i) {
-        const Vec3 T{t[0][i], t[1][i], t[2][i]}, E{e[0][i], e[1][i], e[2][i]};
+        const Vec3 T{tx[i], ty[i], tz[i]}, E{ex[i], ey[i], ez[i]}, nrm{in.nx[i], in.ny[i], in.nz[i]};
         Vec3 cone[4];
         cone_directions(T, E, cone);
         float sum = 0.f;
-        for (const Vec3& d : cone) {
-            float num = 0.f, den = 0.f;
-            for (size_t f = 0; f < F; ++f) {
-                const float c = std::max(0.f, dot(d, dirs[f]));
-                num += c * c * per_face[f * n + i], den += c * c;
-            }
-            sum += den > 0.f ? num / den : mean[i];
-        }
+        for (const Vec3& d : cone) sum += fast_exp(-in.optical[i] * sphere_penetration(nrm, d, in.depth[i]));
         vis[i] = 0.25f * sum;
     }
 }
@@ -171,35 +164,19 @@ void dome_attenuation(const ShadowContext& ctx, const LightParams& dome, const S
     }
 }
 
-void cone_attenuation(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in,
-                      const float* const t[3], const float* const e[3], size_t n, float* __restrict vis) {
+void dome_samples(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in, const float* const t[3],
+                  const float* const e[3], size_t n, DomeSamples& out) {
+    out.mean.resize(n);
     const DeepShadowMap* map = dome.shadow ? ctx.map_of(dome) : nullptr;
-    if (map && !map->faces().empty()) {
-        map_cone_attenuation(*map, in, t, e, n, vis);
-        return;
-    }
-    if (!dome.shadow || !ctx.baked || ctx.volume || ctx.exact) {  // the dome's occlusion, as it stands
-        dome_attenuation(ctx, dome, in, n, vis);
-        return;
-    }
-    const float* __restrict tx = t[0];
-    const float* __restrict ty = t[1];
-    const float* __restrict tz = t[2];
-    const float* __restrict ex = e[0];
-    const float* __restrict ey = e[1];
-    const float* __restrict ez = e[2];
-    const float* __restrict nx = in.nx;
-    const float* __restrict ny = in.ny;
-    const float* __restrict nz = in.nz;
-    const float* __restrict depth = in.depth;
-    const float* __restrict optical = in.optical;
-    for (size_t i = 0; i < n; ++i) {
-        const Vec3 T{tx[i], ty[i], tz[i]}, E{ex[i], ey[i], ez[i]}, nrm{nx[i], ny[i], nz[i]};
-        Vec3 cone[4];
-        cone_directions(T, E, cone);
-        float sum = 0.f;
-        for (const Vec3& d : cone) sum += fast_exp(-optical[i] * sphere_penetration(nrm, d, depth[i]));
-        vis[i] = 0.25f * sum;
+    if (map && !map->faces().empty() && map->faces().size() <= kMaxDomeFaces &&
+        map->combine == DeepShadowMap::Combine::Average) {
+        map_dome_samples(*map, in, n, out);
+    } else if (dome.shadow && ctx.baked && !ctx.volume && !ctx.exact && !map) {
+        out.count = 0;
+        sphere_cone_visibility(in, t, e, n, out.mean.data());
+    } else {  // the dome's occlusion, as it stands
+        out.count = 0;
+        dome_attenuation(ctx, dome, in, n, out.mean.data());
     }
 }
 

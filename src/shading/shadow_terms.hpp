@@ -53,14 +53,26 @@ void light_attenuation(const ShadowContext& ctx, const LightParams& Lp, const Sh
 void dome_attenuation(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in, size_t n, float* att,
                       float* tau = nullptr);
 
-// The dome's visibility on the specular cone theta_i = -theta_o of each vertex's unit tangent t and eye
-// direction e (rows of stride 1): the sphere model's transmittance averaged over four directions on the
-// cone, into vis; where the model is not the sphere model (the reference volume, none, a bake of exact
-// fractions; a dome whose shadows are off), the dome's occlusion (dome_attenuation's) instead. For the
-// fibre model's dome term.
-// With the dome's deep shadow map (its directions' faces), each cone direction's visibility is its faces'
-// light fractions weighted by the squared cosine between the direction and each face's.
-void cone_attenuation(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in,
-                      const float* const t[3], const float* const e[3], size_t n, float* vis);
+// The dome's visibility at each vertex along a few directions over the sphere, for a term that weights
+// them (the fibre model's dome term weights them by the fibre's response: shading/fiber_shading.hpp):
+// direction k (dirs[k], camera space, unit) has visibility vis[k * n + i] at vertex i, and mean[i] is
+// their mean. count 0: no directions, and mean is the dome's visibility as a whole.
+struct DomeSamples {
+    size_t count = 0;
+    std::vector<Vec3> dirs;
+    std::vector<float> vis, mean;
+};
+
+// Fills out for vertices with unit tangents t and eye directions e (rows of stride 1):
+//  - the dome's deep shadow map (at most kMaxDomeFaces faces, averaged): its faces' directions and each
+//    face's light fraction;
+//  - the sphere model: count 0, and in mean the sphere model's transmittance averaged over four
+//    directions on each vertex's specular cone theta_i = -theta_o (the fibre's response lies on the
+//    cone; its azimuth taken as uniform);
+//  - otherwise (the reference volume, none, a bake of exact fractions, a dome whose shadows are off, a
+//    map of more faces): count 0 and the dome's occlusion (dome_attenuation's) in mean.
+constexpr size_t kMaxDomeFaces = 16;
+void dome_samples(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in, const float* const t[3],
+                  const float* const e[3], size_t n, DomeSamples& out);
 
 }  // namespace hairusd
