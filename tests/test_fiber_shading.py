@@ -388,3 +388,69 @@ def test_an_exact_bake_is_read_as_given_under_the_dome():
         o = [shade(d, exact) for d in depths]
         slope_a, slope_b = (o[1] - o[0]) / (v[1] - v[0]), (o[2] - o[1]) / (v[2] - v[1])
         assert np.allclose(slope_a, slope_b, rtol=1e-3) == affine, (exact, slope_a, slope_b)
+
+
+# --- the dome under its deep shadow map ---
+
+def _dome_map_rgb(model, n_hairs, seed=3):
+    """The fibre rgb of a clump of straight hairs along x under a dome of radiance 1 (camera above,
+    looking down), without shadows and with the dome's deep shadow map: (none, dsm)."""
+    from helpers import hair_batch, tess_options
+
+    from hairusd.render import shadow_maps as sm
+
+    rng = np.random.default_rng(seed)
+    y, z = rng.uniform(-0.3, 0.3, n_hairs), rng.uniform(-0.15, 0.15, n_hairs)
+    xs = np.linspace(-1.0, 1.0, 4)
+    pts = np.array([[x, a, b] for a, b in zip(y, z) for x in xs], np.float32)
+    counts, widths = np.full(n_hairs, 4, np.int32), np.float32([0.01])
+    to_cam = np.eye(4)
+    to_cam[3, 2] = -3.0
+    dome_light = dict(kind=4, direction=[0.0, 0.0, 1.0], position=[0.0] * 3, radiance=[1.0] * 3, area=1.0)
+    cam_pts = pts + np.float32([0, 0, -3])
+
+    def make(camera_to_view):
+        return hair_batch(cam_pts, counts, to_camera=camera_to_view, widths=widths)
+
+    lo, hi = cam_pts.min(axis=0), cam_pts.max(axis=0)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    maps = sm.build_shadow_maps([dome_light], sm.Casters([(None, np.eye(4), make, 0.0)], np.zeros((0, 9)), corners,
+                                                         0.01), RenderOptions())
+    assert maps.maps[0].face_count == sm.DSM_DOME_DIRECTIONS
+    view = _core.View(width=200, height=200, sx=100.0, sy=100.0, cx=100.0, cy=100.0, ortho=False, near=0.1, far=100)
+    out = []
+    for kw in ({}, dict(shadow_maps=maps.maps, light_map=maps.light_map)):
+        batch = hair_batch(pts, counts, to_camera=to_cam, widths=widths)
+        batch.set_fiber([model], [False])
+        ribbons = _core.Ribbons()
+        _core.tessellate(ribbons, batch, view, [_core.Light(**dome_light)], tess_options(), **kw)
+        out.append(ribbons.arrays()["rgb"].astype(np.float64))
+    return out
+
+
+def test_a_lone_fibre_under_the_dome_map_sees_the_open_sky():
+    """One hair alone: every face sees the sky (V_k ~ 1, T_k ~ 0), so the response-weighted dome term is
+    the unshadowed A x radiance."""
+    none, dsm = _dome_map_rgb(_core.FiberModel(_core.FiberParams(melanin=0.5)), 1)
+    assert none.min() > 0
+    np.testing.assert_allclose(dsm, none, rtol=0.02)
+
+
+def test_white_furnace_under_the_dome_map():
+    """Clear fibres in a clump under the dome's map return their albedo, 1: V_k + T_k <= 1 and the rest
+    of the sphere is the white mass (c = 1)."""
+    _, dsm = _dome_map_rgb(_core.FiberModel(_core.FiberParams(**CLEAR)), 300)
+    assert dsm.max() <= 1.0 + 2e-3
+    np.testing.assert_allclose(dsm, 1.0, atol=2e-3)
+
+
+def test_the_dome_map_darkens_a_dark_clump_and_light_hair_keeps_more_through_scattering():
+    """Under the dome's map a clump of dark hair loses much of its dome light (the faces it scatters
+    from are hidden); light hair keeps more of it, through the light scattered forward along each face
+    (T_k) and the brighter mass."""
+    kept = {}
+    for name, melanin in (("blond", 0.15), ("black", 0.95)):
+        none, dsm = _dome_map_rgb(_core.FiberModel(_core.FiberParams(melanin=melanin)), 400)
+        assert (dsm <= none * (1 + 1e-4) + 1e-7).all() and dsm.min() >= 0
+        kept[name] = dsm.sum() / none.sum()
+    assert kept["black"] < 0.8 and kept["blond"] > kept["black"] + 0.1, kept

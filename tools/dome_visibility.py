@@ -14,12 +14,15 @@ sky's visibility on the fibre's specular cone. This measures v where the camera 
 - ``open``: the unweighted mean of V over the sphere (ambient occlusion), for scale;
 - ``cone4`` / ``cone16``: the oracle's V averaged over 4 / 16 directions on the specular cone
   theta_i = -theta_o (uniform in azimuth, as the shader takes them);
-- ``dsmF``: the shader's estimate from a dome map of F faces (Fibonacci directions, the dome's map
-  resolution, DSM_DOME_RESOLUTION): per cone direction the faces' light fractions weighted by
-  max(0, cos)^2 (shadow_terms.cpp's map_cone_attenuation), averaged over the 4 cone directions;
-  dsm4 is what a render does;
+- ``dsmF``: a dome map of F faces (Fibonacci directions, the dome's map resolution, DSM_DOME_RESOLUTION)
+  read as the shader read it before the response weighting: per cone direction the faces' light
+  fractions weighted by max(0, cos)^2, averaged over the 4 cone directions;
 - ``lobeF``: the same faces weighted by the fibre's response at each face's direction
-  (sum_f S(d_f, E) V_f / sum_f S(d_f, E)), i.e. the exact weighting sampled at the map's faces.
+  (sum_f S(d_f, E) V_f / sum_f S(d_f, E)): the exact weighting sampled at the map's faces, as the
+  shader weights them now (shading/fiber_shading.hpp; without its forward-scattered T_k);
+- ``olobeF``: the same with the oracle's V along the face directions (the weighting's own error,
+  without the map's); ``facemeanF`` / ``oraclemeanF``: the faces' plain means, the map's and the
+  oracle's (the map's own error).
 
 Prints, per groom and colour, the camera-weighted mean of each v, and of the dome term A x (v + (1 - v)
 c) relative to the exact one (A the fibre's albedo towards the eye, c the mass colour); ``--json``
