@@ -78,7 +78,7 @@ def blender_main(job_path: str, out_path: str) -> int:
     cy.samples = int(meta["spp"])
     cy.use_adaptive_sampling = False
     cy.use_denoising = False
-    cy.seed = 1
+    cy.seed = int(meta.get("seed", 1))
     cy.max_bounces = int(meta["bounces"])
     cy.glossy_bounces = int(meta["bounces"])
     cy.transmission_bounces = int(meta["bounces"])
@@ -212,7 +212,7 @@ def write_variant(groom: Path, out: Path, color: np.ndarray, light: str) -> None
     stage.GetRootLayer().Save()
 
 
-def cycles_job(stage_path: Path, params: dict, width: int, height: int, spp: int, bounces: int) -> dict:
+def cycles_job(stage_path: Path, params: dict, width: int, height: int, spp: int, bounces: int, seed: int = 1) -> dict:
     """Everything the Blender side needs, in world space, from hairusd's own reading of the stage."""
     from hairusd import _core
     from hairusd.errors import Diagnostics
@@ -243,6 +243,8 @@ def cycles_job(stage_path: Path, params: dict, width: int, height: int, spp: int
             dome = rad
     meta = dict(width=width, height=height, spp=spp, bounces=bounces, params=params, key=key, dome=dome,
                 aperture=cam.horizontal_aperture, focal=cam.focal_length)
+    if seed != 1:  # (seed 1 is left out of the job, so that the cached images of seed 1 keep their hashes)
+        meta["seed"] = seed
     return dict(meta=np.array(json.dumps(meta)), counts=per.astype(np.int32), positions=pos.astype(np.float32),
                 radii=radius.astype(np.float32), camera=np.asarray(cam.to_world, np.float64),
                 key_dir=key_dir, mesh_verts=np.concatenate(verts) if verts else np.zeros((0, 3)),
@@ -338,6 +340,7 @@ def main(argv=None) -> int:
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--spp", type=int, default=256)
     ap.add_argument("--bounces", type=int, default=32)
+    ap.add_argument("--seed", type=int, default=1, help="Cycles' sampling seed (another seed: the reference's own noise)")
     ap.add_argument("--cache", type=Path, default=Path("bench_out/cycles_cache"))
     ap.add_argument("--json", type=Path)
     ap.add_argument("--images", type=Path, help="write each case's images here as PNG (Cycles, then each shading)")
@@ -363,7 +366,7 @@ def main(argv=None) -> int:
                     height = int(round(args.width * 24.0 / 36.0))
                     if args.bake:
                         bake(variant)
-                    job = cycles_job(variant, params, args.width, height, args.spp, args.bounces)
+                    job = cycles_job(variant, params, args.width, height, args.spp, args.bounces, args.seed)
                     ref, t_cycles = render_cycles(job, args.cache, python)
                     for shading in args.shading:
                         img, t_ours = render_hairusd(variant, args.width, height, shading, args.self_shadow, tmp)
