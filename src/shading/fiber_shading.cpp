@@ -117,17 +117,51 @@ void FiberBatch::shade_light(const VertexBatch::Context& ctx, const std::vector<
                           field(OPTICAL), field(DENSITY), field(TX), field(TY), field(TZ)};
     light_attenuation(ctx.shadow, Lp, sh, n_, scratch(ATT), scratch(TAU));
     light_directions(Lp);
+    // nothing towards the light at any vertex (unshadowed: att 1, tau 0): no light is scattered on the way,
+    // T_s = 0, and the forward fractions and the spread are not needed
+    bool open = true;
+    {
+        const float* __restrict att = scratch(ATT);
+        const float* __restrict tau = scratch(TAU);
+        for (size_t i = 0; i < n_; ++i) open &= (att[i] == 1.f) & (tau[i] == 0.f);
+    }
     // S per run from its model's tables, and the forward / back fractions at the light's angle
     for (const Run& run : runs) {
         const size_t b = run.begin, len = run.end - run.begin;
-        const SigmaRows sigma = run.from_color ? SigmaRows{scratch(SR) + b, scratch(SG) + b, scratch(SB) + b, 1}
-                                               : SigmaRows{};
         const DirRows t = rows3(field(TX), field(TY), field(TZ), b), l = rows3(scratch(LX), scratch(LY), scratch(LZ), b);
         run.model->evaluate(t, l, rows3(scratch(EX), scratch(EY), scratch(EZ), b), len,
-                            rgb3(scratch(QR), scratch(QG), scratch(QB), b), fiber::kLobesAll, sigma);
-        run.model->scatter_fractions(t, l, len, rgb3(scratch(FR), scratch(FG), scratch(FB), b),
-                                     rgb3(scratch(BR), scratch(BG), scratch(BB), b), sigma);
+                            rgb3(scratch(QR), scratch(QG), scratch(QB), b), fiber::kLobesAll, sigma_rows(run));
+        if (!open)
+            run.model->scatter_fractions(t, l, len, rgb3(scratch(FR), scratch(FG), scratch(FB), b),
+                                         rgb3(scratch(BR), scratch(BG), scratch(BB), b), sigma_rows(run));
     }
+    if (open)
+        add_open_light(Lp);
+    else
+        add_scattered_light(runs, Lp);
+}
+
+void FiberBatch::add_open_light(const LightParams& Lp) {
+    const float* __restrict fall = scratch(FALL);
+    const float* q[3] = {scratch(QR), scratch(QG), scratch(QB)};
+    const float* alb[3] = {scratch(AR), scratch(AG), scratch(AB)};
+    const float* mass[3] = {scratch(MR), scratch(MG), scratch(MB)};
+    float* out[3] = {r_.data(), g_.data(), b_.data()};
+    const float rad[3] = {Lp.radiance.x, Lp.radiance.y, Lp.radiance.z};
+    for (int c = 0; c < 3; ++c) {
+        const float* __restrict S = q[c];
+        const float* __restrict A = alb[c];
+        const float* __restrict cm = mass[c];
+        float* __restrict o = out[c];
+        const float L = rad[c];
+        for (size_t i = 0; i < n_; ++i) {
+            const float back = kFiberBackDensity * A[i] * cm[i] * kInv2Pi;  // S_b
+            o[i] += L * fall[i] * (S[i] + back);
+        }
+    }
+}
+
+void FiberBatch::add_scattered_light(const std::vector<Run>& runs, const LightParams& Lp) {
     const float* __restrict tx = field(TX);
     const float* __restrict ty = field(TY);
     const float* __restrict tz = field(TZ);

@@ -112,6 +112,9 @@ private:
     void mass_color(const std::vector<Run>& runs);
     void light_directions(const LightParams& Lp);
     void shade_light(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp);
+    // shade_light's sums: a light nothing lies towards (att 1, tau 0 everywhere), or the general one
+    void add_open_light(const LightParams& Lp);
+    void add_scattered_light(const std::vector<Run>& runs, const LightParams& Lp);
     void shade_dome(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp);
     void dome_visibility(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& dome);
     void crossing_transmittance(const std::vector<Run>& runs);
