@@ -14,6 +14,8 @@ sky's visibility on the fibre's specular cone. This measures v where the camera 
 - ``open``: the unweighted mean of V over the sphere (ambient occlusion), for scale;
 - ``cone4`` / ``cone16``: the oracle's V averaged over 4 / 16 directions on the specular cone
   theta_i = -theta_o (uniform in azimuth, as the shader takes them);
+- ``bake``: the shader's dome visibility with the bake: the sphere model (``hairusd bake``'s normals and
+  depths) averaged over the 4 cone directions, as shadow_terms.cpp takes it;
 - ``dsmF``: a dome map of F faces (Fibonacci directions, the dome's map resolution, DSM_DOME_RESOLUTION)
   read as the shader read it before the response weighting: per cone direction the faces' light
   fractions weighted by max(0, cos)^2, averaged over the 4 cone directions;
@@ -24,9 +26,9 @@ sky's visibility on the fibre's specular cone. This measures v where the camera 
   without the map's); ``facemeanF`` / ``oraclemeanF``: the faces' plain means, the map's and the
   oracle's (the map's own error).
 
-Prints, per groom and colour, the camera-weighted mean of each v, and of the dome term A x (v + (1 - v)
-c) relative to the exact one (A the fibre's albedo towards the eye, c the mass colour); ``--json``
-writes them.
+Prints, per groom and colour, the camera-weighted mean of each v, and the dome term A x (v + (1 - v) c)
+of the bake's and of the largest map's shader estimate relative to the exact one (A the fibre's albedo
+towards the eye, c the mass colour); ``--json`` writes every estimate's.
 
     python tools/grooms.py --out grooms && python tools/dome_visibility.py --grooms grooms
 """
@@ -66,6 +68,21 @@ def cone_directions(T: np.ndarray, E: np.ndarray, count: int) -> np.ndarray:
     w = np.cross(T, u)
     phi = 2 * np.pi * np.arange(count) / count
     return np.stack([-so * T + co * (np.cos(p) * u + np.sin(p) * w) for p in phi])
+
+
+def bake_cone(scene, hair, sel: np.ndarray, cone: np.ndarray) -> np.ndarray:
+    """(N,) the shader's dome visibility with the bake (``hairusd bake``'s sphere model, as the shading
+    takes it: exp(-scale x density x penetration(n, d, depth)) averaged over the cone directions)."""
+    from hairusd.bake.selfshadow import bake_scene
+    from hairusd.render.reference import _receiver_density
+
+    prim = (bake := bake_scene(scene)).prims[0]
+    n = np.asarray(prim.normal, np.float64)[sel] @ hair.to_world[:3, :3]
+    n = np.ascontiguousarray(n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30), np.float32)
+    d = np.ascontiguousarray(np.asarray(prim.depth, np.float32)[sel])
+    optical = bake.scale * _receiver_density(hair)[np.repeat(np.arange(hair.curve_count), hair.counts)[sel]]
+    return np.mean([np.exp(-optical * _core.sphere_penetration(n, np.ascontiguousarray(c, np.float32), d))
+                    for c in cone], axis=0)
 
 
 def map_cone(face_dirs: np.ndarray, per_face: np.ndarray, cone: np.ndarray) -> np.ndarray:
@@ -122,6 +139,7 @@ def measure(stage: Path, points: int, directions: int, faces: tuple, seed: int) 
 
     vis = {"open": V.mean(axis=0), "cone4": oracle_cone(4), "cone16": oracle_cone(16)}
     cone4 = cone_directions(T, E, 4)
+    vis["bake"] = bake_cone(scene, hair, sel, cone4)
     per_face_maps = {}
     for F in faces:
         fd = fibonacci_directions(F)
@@ -147,8 +165,7 @@ def measure(stage: Path, points: int, directions: int, faces: tuple, seed: int) 
         c = float(color_of_sigma(sig, model.params.radial_roughness) @ LUMA)
         term = {name: float((w * A * (x + (1 - x) * c)).sum()) for name, x in v.items()}
         result["colors"][color] = {"mass_color": c, "mean_v": {name: float((w * x).sum()) for name, x in v.items()},
-                                   "term_over_exact": {name: t / term["exact"] for name, t in term.items()},
-                                   "sky_part": float((w * A * v["dsm4"]).sum()) / term["dsm4"]}
+                                   "term_over_exact": {name: t / term["exact"] for name, t in term.items()}}
     return result
 
 
@@ -164,14 +181,18 @@ def fraction_along(oracle, pos: np.ndarray, radius: np.ndarray, T: np.ndarray, d
 
 
 def table(results: dict) -> str:
-    names = list(next(iter(next(iter(results.values()))["colors"].values()))["mean_v"])
-    lines = ["| groom | colour | c | " + " | ".join(f"v {n}" for n in names) + " | term dsm4 / exact | sky part |",
-             "|---|---|---|" + "---|" * len(names) + "---|---|"]
+    first = next(iter(next(iter(results.values()))["colors"].values()))
+    names = list(first["mean_v"])
+    shader = [n for n in ("bake", *sorted((n for n in names if n.startswith("lobe")), key=lambda n: int(n[4:])))][::-1]
+    shader = ["bake"] + [n for n in shader if n != "bake"][:1]  # the bake, and the dsm with the most faces
+    lines = ["| groom | colour | c | " + " | ".join(f"v {n}" for n in names) + " | " +
+             " | ".join(f"term {n} / exact" for n in shader) + " |",
+             "|---|---|---|" + "---|" * (len(names) + len(shader))]
     for groom, res in results.items():
         for color, r in res["colors"].items():
             lines.append(f"| {groom} | {color} | {r['mass_color']:.3f} | " +
-                         " | ".join(f"{r['mean_v'][n]:.3f}" for n in names) +
-                         f" | {r['term_over_exact']['dsm4']:.2f} | {r['sky_part']:.2f} |")
+                         " | ".join(f"{r['mean_v'][n]:.3f}" for n in names) + " | " +
+                         " | ".join(f"{r['term_over_exact'][n]:.2f}" for n in shader) + " |")
     return "\n".join(lines)
 
 
