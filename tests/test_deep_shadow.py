@@ -70,6 +70,41 @@ def test_compression_stays_within_eps_and_drops_nodes(eps):
     assert len(d) < 40
 
 
+def test_the_maps_lookup_stays_within_eps_of_the_raw_function_at_every_depth():
+    """The evaluator the lookups use (the compressed vertices with each jump merged into one vertex, and
+    each pixel's first / last depth header) against the raster's uncompressed step function of the same
+    fragments: at a map pixel's centre (the filter's weight all on that pixel), without bias, the light
+    fraction is within eps of the raw function at every depth, in front of, between and behind the
+    fragments, for pixels of few vertices and of many (the scan and the binary search)."""
+    rng = np.random.default_rng(11)
+    W, H, n = 6, 5, 300
+    ribbons = _core.Ribbons()
+    for k in range(n):  # strips at random rows and depths: every 5th across the map at one of a few depths,
+        y = rng.uniform(0.0, H)  # the others over its left half only (the right half has few vertices)
+        z, x1 = (1.0 + 0.25 * (k % 3), W + 1.0) if k % 5 == 0 else (rng.uniform(1.0, 3.0), 0.5 * W)
+        _core.add_strips(ribbons, np.float32([[-1.0, y, z, 1.5], [x1, y, z, 1.5]]), np.array([0, 2], np.int64),
+                         alpha=np.float32([0.08, 0.08]))
+    opt, eps = _core.RasterOptions(opaque_threshold=1e-3), 0.002  # a tight bound: many vertices per pixel
+    raw = _core.raster_transmittance(ribbons, W, H, None, opt)
+    view = _core.View(width=W, height=H, sx=1.0, sy=1.0, cx=0.0, cy=0.0, ortho=True, near=0.0, far=100.0)
+    dsm = _core.DeepShadowMap(eps, bias_constant=0.0, bias_texels=0.0)
+    dsm.add_face(ribbons, view, np.eye(4), None, opt)
+    start, depth, _, _ = dsm.face_nodes(0)
+    counts = np.diff(start)
+    assert counts.min() >= 1 and counts.min() <= 16 < counts.max()
+    for p in range(W * H):
+        d, t = raw.depth[raw.start[p]:raw.start[p + 1]], raw.transmittance[raw.start[p]:raw.start[p + 1]]
+        assert np.all(np.diff(depth[start[p]:start[p + 1]]) > 0)  # one vertex per depth: the jumps merged
+        z = np.concatenate([d, np.nextafter(d, -np.inf), 0.5 * (d[1:] + d[:-1]), [0.0, d[0] - 0.1, d[-1] + 0.1, 9.0]])
+        z = z.astype(np.float32)
+        x, y = p % W, p // W
+        pts = np.c_[np.full(len(z), x + 0.5), np.full(len(z), -(y + 0.5)), -z].astype(np.float32)
+        got = dsm.light_fraction(pts, None, "point")
+        want = _core.eval_transmittance(d, t, z, step=True)
+        assert np.abs(got - want).max() <= eps * (1 + 1e-4) + 1e-6, p
+        assert got[-1] == pytest.approx(t[-1], abs=eps) and got[-4] == 1.0  # behind all, in front of all
+
+
 def test_random_slab_follows_exp_of_density_times_width():
     """Opaque straight hairs at random heights in a slab, lit from above: at depth h the light fraction
     is the fraction of y not covered by the hairs above (exactly), about exp(-sigma h) with
@@ -144,9 +179,11 @@ def test_a_hair_curtain_shadows_a_plane():
     # the maps were built in the plane's own space: move them to the camera's by building them there
     cam_curtain = (curtain[0] @ to_cam[:3, :3].astype(np.float32) + to_cam[3, :3].astype(np.float32), *curtain[1:])
     maps = maps_for([cam_curtain], [distant()], triangles=np.ascontiguousarray(cam.reshape(-1, 9)))
-    _core.shade_mesh_pixels(layer, proj32, np.ascontiguousarray(cam.reshape(-1, 9)), base, view,
+    _core.shade_mesh_pixels(layer, np.ascontiguousarray(cam.reshape(-1, 9)), base, view,
                             [_core.Light(kind=0, direction=[0, 0, 1], position=[0, 0, 0], radiance=[1, 1, 1], area=1)],
                             maps.maps, maps.light_map)
+    with pytest.raises(ValueError, match="drawn from 2 triangles"):  # not the triangles the layer shows
+        _core.shade_mesh_pixels(layer, np.zeros((3, 9)), np.zeros((3, 3)), view, [], [], [])
     shaded = _core.rasterize(_core.Ribbons(), side, side, mesh_layer=layer).rgba[..., 0]
     np.testing.assert_allclose(lit, 0.4, rtol=1e-6)  # 0.8 x |n.L| x 0.5
     middle, edge = shaded[24:40, 24:40], shaded[2:8, 2:8]
@@ -273,8 +310,8 @@ def test_a_light_inside_the_hair_gets_a_cube_map():
 
 @pytest.mark.parametrize("light", ["distant", "cube", "dome"])
 def test_chunked_lookups_equal_the_per_point_lookup(light):
-    """The hair's shading looks points up in chunks (the map reads of a chunk overlapping); the meshes one
-    by one: the same light fraction, bit for bit, for points on, off and between the faces."""
+    """The shading looks points up in chunks (the map reads of a chunk overlapping): the same light
+    fraction, bit for bit, as one point at a time, for points on, off and between the faces."""
     g = np.random.default_rng(8)
     y = np.sort(g.uniform(-1.0, 1.0, 80))
     sheets = [straight_hairs(y, g.uniform(-0.6, 0.6, len(y)), 0.01, points=9)]
@@ -308,6 +345,41 @@ def test_an_area_lights_samples_share_one_map_from_their_centre():
     maps = maps_for([straight_hairs(y, np.full(len(y), 0.5), 0.01, points=9)], lights)
     assert len(maps.maps) == 3 and maps.light_map == map_of
     assert [st["samples"] for st in maps.stats["per_light"]] == [1, 8, 1]
+
+
+def test_the_samples_of_one_map_are_each_shadowed_by_it():
+    """Sphere-light samples sharing one map (looked up once per vertex batch and reused for the others):
+    shaded together they give the sum of each shaded alone; the reuse follows the map, so that the same
+    vertices under another map, or under the first again, get that map's shadow."""
+    rng = np.random.default_rng(12)
+    n = 200
+    sheet = straight_hairs(rng.uniform(-0.5, 0.5, n), rng.uniform(0.2, 0.6, n), 0.01, points=5)
+    below = straight_hairs(rng.uniform(-0.5, 0.5, 50), np.full(50, -0.3), 0.01, points=5)
+    samples = [dict(kind=1, direction=[0, 0, -1], position=[0.05 * k, 0.0, 3.0], radiance=[1.0] * 3, area=1.0,
+                    group=0) for k in range(3)]
+    cam = lambda h: (h[0] + np.float32([0, 0, -3]), h[1], h[2])  # noqa: E731
+    shadowing = maps_for([cam(sheet), cam(below)], samples)
+    empty = maps_for([cam(below)], samples)  # nothing above the lower sheet
+    assert shadowing.light_map == [0, 0, 0] and len(shadowing.maps) == 1
+    view = _core.View(width=160, height=160, sx=80.0, sy=80.0, cx=80.0, cy=80.0, ortho=False, near=0.1, far=100)
+    to_cam = np.eye(4)
+    to_cam[3, 2] = -3.0
+    core = [_core.Light(**li) for li in samples]
+
+    def shade(lights, maps, light_map):
+        ribbons = _core.Ribbons()
+        _core.tessellate(ribbons, hair_batch(below[0], below[1], to_camera=to_cam, widths=below[2]), view, lights,
+                         tess_options(), shadow_maps=maps, light_map=light_map)
+        return ribbons.arrays()["rgb"].astype(np.float64)
+
+    together = shade(core, shadowing.maps, [0, 0, 0])
+    alone = sum(shade([c], shadowing.maps, [0]) for c in core)
+    np.testing.assert_allclose(together, alone, rtol=1e-5, atol=1e-7)
+    lit = shade(core, empty.maps, [0, 0, 0])
+    unshadowed = shade(core, [], [-1, -1, -1])
+    np.testing.assert_allclose(lit, unshadowed, rtol=1e-5, atol=1e-7)  # the other map's (no) shadow
+    assert together.mean() < 0.8 * lit.mean()
+    np.testing.assert_array_equal(shade(core, shadowing.maps, [0, 0, 0]), together)
 
 
 def test_a_domes_thinned_hairs_cast_the_same_ambient_shadow(monkeypatch):

@@ -527,8 +527,8 @@ class HairRenderDelegate:
         side = sm.DSM_CAMERA_FACTOR * max(self.view.width, self.view.height)
         self.shadow_maps = sm.build_shadow_maps(self.lights, casters, opt, max_resolution=side)
         if self._mesh_tris and self.mesh_layer is not None:
-            proj, cam, base = self._mesh_tris
-            _core.shade_mesh_pixels(self.mesh_layer, proj, cam, base, self.view.core_params(),
+            _, cam, base = self._mesh_tris
+            _core.shade_mesh_pixels(self.mesh_layer, cam, base, self.view.core_params(),
                                     self.core_lights, self.shadow_maps.maps, self.shadow_maps.light_map)
         self.times["shadow_maps"] = time.perf_counter() - t0
 

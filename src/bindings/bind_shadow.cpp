@@ -82,7 +82,8 @@ Out<float> light_fraction_py(const DeepShadowMap& map, In<float> points, std::op
 nb::tuple face_nodes_py(const DeepShadowMap& map, size_t index) {
     require(index < map.faces().size(), "face_nodes: no such face");
     const ShadowMapFace& f = map.faces()[index];
-    std::vector<int64_t> start(f.start.begin(), f.start.end());
+    std::vector<int64_t> start(f.pixels.size());
+    for (size_t p = 0; p < start.size(); ++p) start[p] = f.pixels[p].start;
     const size_t n = start.size(), k = f.nodes.size();
     std::vector<float> depth(k), before(k), after(k);
     for (size_t i = 0; i < k; ++i) depth[i] = f.nodes[i].depth, before[i] = f.nodes[i].before, after[i] = f.nodes[i].after;
@@ -129,27 +130,20 @@ Out<float> shade_triangles_py(In<double> cam, In<double> base, const std::vector
     return to_numpy(std::move(out), {n, size_t(3)});
 }
 
-void shade_pixels_py(MeshLayer& layer, In<float> triangles, In<double> cam, In<double> base, const ViewParams& view,
+void shade_pixels_py(MeshLayer& layer, In<double> cam, In<double> base, const ViewParams& view,
                      const std::vector<LightParams>& lights, const std::vector<const DeepShadowMap*>& maps,
                      const std::vector<int>& light_map) {
     const size_t n = checked_mesh(cam, base, "shade_mesh_pixels");
-    require(triangles.ndim() == 2 && triangles.shape(0) == n && triangles.shape(1) == 9,
-            "shade_mesh_pixels: triangles must have shape (T, 9) (x, y in pixels and depth per corner), as cam");
+    require(layer.triangle_count == n, "shade_mesh_pixels: the layer was drawn from " +
+                                           std::to_string(layer.triangle_count) + " triangles, cam has " +
+                                           std::to_string(n));
     require(layer.width == view.width && layer.height == view.height, "shade_mesh_pixels: the layer's size differs from the view");
     require(light_map.size() == lights.size(), "shade_mesh_pixels: light_map needs one entry per light");
     for (int m : light_map)
         require(m >= -1 && m < int(maps.size()) && (m < 0 || maps[size_t(m)]),
                 "shade_mesh_pixels: a light_map entry is not -1 or the index of one of maps");
     nb::gil_scoped_release release;
-    // the triangle drawn at each pixel: the same triangles z-buffered again, their index as colour
-    std::vector<float> index_color(3 * n);
-    for (size_t i = 0; i < n; ++i) index_color[3 * i] = float(i);
-    MeshLayer ids;
-    raster_meshes(triangles.data(), index_color.data(), n, layer.width, layer.height, ids);
-    const size_t pixels = size_t(layer.width) * size_t(layer.height);
-    std::vector<int32_t> tri(pixels);
-    for (size_t p = 0; p < pixels; ++p) tri[p] = std::isfinite(ids.depth[p]) ? int32_t(ids.rgb[3 * p]) : -1;
-    shade_mesh_pixels(layer, tri.data(), cam.data(), base.data(), n, view, lights, maps, light_map);
+    shade_mesh_pixels(layer, cam.data(), base.data(), n, view, lights, maps, light_map);
 }
 
 }  // namespace
@@ -180,8 +174,8 @@ void bind_shadow(nb::module_& m) {
              nb::arg("receiver") = "fibre", nb::arg("one_at_a_time") = false,
              "The light fraction at camera-space points (N, 3); directions (N, 3): the receivers' tangents "
              "(receiver 'fibre') or normals ('surface') for the slope bias; without them, 'point'. The points "
-             "go through the lookup in chunks (as the hair's shading looks them up), or with one_at_a_time "
-             "one by one (as the meshes' per-pixel shading does); the two agree exactly.")
+             "go through the lookup in chunks (as the hair's and the meshes' shading look them up), or with "
+             "one_at_a_time one by one; the two agree exactly.")
         .def("face_nodes", &face_nodes_py, nb::arg("index"),
              "Face index's (start (pixels + 1,), depth, before, after): each pixel's compressed vertices, the "
              "value arriving at each vertex's depth and the value behind it (they differ at a jump).")
@@ -203,8 +197,9 @@ void bind_shadow(nb::module_& m) {
     m.def("shade_mesh_triangles", &shade_triangles_py, nb::arg("cam"), nb::arg("base"), nb::arg("lights"),
           "Lambert per triangle at its centre, unshadowed: cam (T, 9) camera-space corners, base (T, 3) (float64), "
           "the core's lights; returns (T, 3) float32 colours.");
-    m.def("shade_mesh_pixels", &shade_pixels_py, nb::arg("layer"), nb::arg("triangles"), nb::arg("cam"),
-          nb::arg("base"), nb::arg("view"), nb::arg("lights"), nb::arg("maps"), nb::arg("light_map"),
-          "Reshade a mesh layer's pixels in place: Lambert at each pixel times each light's light fraction from "
-          "maps[light_map[l]] (-1: none); triangles (T, 9) as the layer was drawn from, cam (T, 9), base (T, 3).");
+    m.def("shade_mesh_pixels", &shade_pixels_py, nb::arg("layer"), nb::arg("cam"), nb::arg("base"),
+          nb::arg("view"), nb::arg("lights"), nb::arg("maps"), nb::arg("light_map"),
+          "Reshade a mesh layer's pixels in place: Lambert at each pixel (the flat normal of the triangle the "
+          "layer drew there) times each light's light fraction from maps[light_map[l]] (-1: none); cam (T, 9): "
+          "the camera-space corners of the T triangles the layer was drawn from, base (T, 3) their colours.");
 }

@@ -42,9 +42,12 @@ void raster_meshes(const float* tris, const float* colors, size_t count, int wid
     // cleared by the workers (filling the fresh pages on one core was most of the layer's time)
     out.depth.resize(n);
     out.rgb.resize(n * 3);
+    out.triangle.resize(n);
+    out.triangle_count = count;
     parallel_for(n, [&](size_t b, size_t e, unsigned) {
         std::fill(out.depth.begin() + b, out.depth.begin() + e, kInf);
         std::fill(out.rgb.begin() + b * 3, out.rgb.begin() + e * 3, 0.f);
+        std::fill(out.triangle.begin() + b, out.triangle.begin() + e, -1);
     }, 1 << 16);
     for (size_t t = 0; t < count; ++t) {
         const float* v = tris + t * 9;
@@ -73,6 +76,7 @@ void raster_meshes(const float* tris, const float* colors, size_t count, int wid
                     out.rgb[p * 3 + 0] = colors[t * 3 + 0];
                     out.rgb[p * 3 + 1] = colors[t * 3 + 1];
                     out.rgb[p * 3 + 2] = colors[t * 3 + 2];
+                    out.triangle[p] = int32_t(t);
                 }
             }
         }

@@ -3,6 +3,7 @@
 // (occlusion culling), through a coarse map of the farthest mesh depth per block of pixels.
 #pragma once
 #include <cstddef>
+#include <cstdint>
 #include <vector>
 
 #include "common/uninit.hpp"
@@ -13,6 +14,8 @@ struct MeshLayer {
     int width = 0, height = 0;
     UninitVector<float> depth;  // per pixel: nearest mesh depth (inf where empty)
     UninitVector<float> rgb;    // per pixel: the mesh's colour
+    UninitVector<int32_t> triangle;  // per pixel: the index of the triangle drawn there (-1 where empty)
+    size_t triangle_count = 0;       // the triangles it was drawn from
     static constexpr int kBlock = 8;
     int blocks_x = 0, blocks_y = 0;
     std::vector<float> block_far;  // per 8x8 block: its farthest mesh depth (inf if any pixel is empty)
@@ -25,7 +28,8 @@ struct MeshLayer {
 };
 
 // Rasterises triangles (camera-projected: x, y pixels, z depth, 9 floats each) with
-// per-triangle colour into a mesh layer: z-buffer, one sample at each pixel centre.
+// per-triangle colour into a mesh layer: z-buffer, one sample at each pixel centre (each pixel's colour
+// and the index of the triangle drawn there).
 void raster_meshes(const float* tris, const float* colors, size_t count, int width, int height, MeshLayer& out);
 
 }  // namespace hairusd

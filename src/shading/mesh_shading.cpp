@@ -64,28 +64,65 @@ void shade_mesh_triangles(const double* cam, const double* base, size_t count, c
     }, 4096);
 }
 
-void shade_mesh_pixels(MeshLayer& layer, const int32_t* tri_index, const double* cam, const double* base,
-                       size_t count, const ViewParams& view, const std::vector<LightParams>& lights,
-                       const std::vector<const DeepShadowMap*>& maps, const std::vector<int>& light_map) {
+void shade_mesh_pixels(MeshLayer& layer, const double* cam, const double* base, size_t count, const ViewParams& view,
+                       const std::vector<LightParams>& lights, const std::vector<const DeepShadowMap*>& maps,
+                       const std::vector<int>& light_map) {
     const size_t W = size_t(layer.width), n = W * size_t(layer.height);
-    parallel_for(n, [&](size_t b, size_t e, unsigned) {
-        for (size_t p = b; p < e; ++p) {
-            const int32_t t = tri_index[p];
-            const float depth = layer.depth[p];
-            if (t < 0 || size_t(t) >= count || !std::isfinite(depth)) continue;
+    // per triangle its flat normal, per light the index of its map (-1: unshadowed)
+    std::vector<Vec3> normals(count);
+    parallel_for(count, [&](size_t b, size_t e, unsigned) {
+        for (size_t t = b; t < e; ++t) {
             double nd[3];
-            flat_normal(cam + 9 * size_t(t), nd);
-            const Vec3 N{float(nd[0]), float(nd[1]), float(nd[2])};
-            // the pixel centre back to camera space at the layer's depth
-            const double qx = double(p % W) + 0.5, qy = double(p / W) + 0.5;
-            const double D = view.ortho ? 1.0 : double(depth);
-            const Vec3 P{float((qx - view.cx) / view.sx * D), float(-(qy - view.cy) / view.sy * D), -depth};
-            auto fraction = [&](size_t l) {
-                const int m = l < light_map.size() ? light_map[l] : -1;
-                const DeepShadowMap* map = m >= 0 && size_t(m) < maps.size() ? maps[size_t(m)] : nullptr;
-                return map && lights[l].shadow ? map->light_fraction(P, N, Receiver::Surface) : 1.f;
-            };
-            mesh_lambert(P, N, base + 3 * size_t(t), lights, fraction, layer.rgb.data() + 3 * p);
+            flat_normal(cam + 9 * t, nd);
+            normals[t] = Vec3{float(nd[0]), float(nd[1]), float(nd[2])};
+        }
+    }, 4096);
+    std::vector<int> map_of(lights.size(), -1);
+    for (size_t l = 0; l < lights.size(); ++l) {
+        const int m = l < light_map.size() ? light_map[l] : -1;
+        if (lights[l].shadow && m >= 0 && size_t(m) < maps.size() && maps[size_t(m)]) map_of[l] = m;
+    }
+    std::vector<int> used;  // the maps some light takes, each once
+    for (int m : map_of)
+        if (m >= 0 && std::find(used.begin(), used.end(), m) == used.end()) used.push_back(m);
+    parallel_for(n, [&](size_t b, size_t e, unsigned) {
+        // the range's mesh pixels in chunks: their points and normals, then each map's lookups over the
+        // chunk together (the map's chunked lookup overlaps their memory reads; the samples of one area
+        // light share one map, looked up once)
+        constexpr size_t kChunk = 1024;
+        std::vector<size_t> pix;
+        std::vector<float> soa[6];  // px, py, pz, nx, ny, nz
+        std::vector<float> frac(maps.size() * kChunk);
+        pix.reserve(kChunk);
+        for (std::vector<float>& a : soa) a.reserve(kChunk);
+        size_t p = b;
+        while (p < e) {
+            pix.clear();
+            for (std::vector<float>& a : soa) a.clear();
+            for (; p < e && pix.size() < kChunk; ++p) {
+                const int32_t t = layer.triangle[p];
+                const float depth = layer.depth[p];
+                if (t < 0 || size_t(t) >= count || !std::isfinite(depth)) continue;
+                const Vec3 N = normals[size_t(t)];
+                // the pixel centre back to camera space at the layer's depth
+                const double qx = double(p % W) + 0.5, qy = double(p / W) + 0.5;
+                const double D = view.ortho ? 1.0 : double(depth);
+                const Vec3 P{float((qx - view.cx) / view.sx * D), float(-(qy - view.cy) / view.sy * D), -depth};
+                pix.push_back(p);
+                const float v[6] = {P.x, P.y, P.z, N.x, N.y, N.z};
+                for (int c = 0; c < 6; ++c) soa[c].push_back(v[c]);
+            }
+            const size_t k = pix.size();
+            for (int m : used)
+                maps[size_t(m)]->light_fraction_batch(soa[0].data(), soa[1].data(), soa[2].data(), soa[3].data(),
+                                                      soa[4].data(), soa[5].data(), k,
+                                                      frac.data() + size_t(m) * kChunk, Receiver::Surface);
+            for (size_t i = 0; i < k; ++i) {
+                const Vec3 P{soa[0][i], soa[1][i], soa[2][i]}, N{soa[3][i], soa[4][i], soa[5][i]};
+                const size_t q = pix[i];
+                auto fraction = [&](size_t l) { return map_of[l] < 0 ? 1.f : frac[size_t(map_of[l]) * kChunk + i]; };
+                mesh_lambert(P, N, base + 3 * size_t(layer.triangle[q]), lights, fraction, layer.rgb.data() + 3 * q);
+            }
         }
     }, 4096);
 }

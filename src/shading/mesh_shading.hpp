@@ -24,11 +24,12 @@ void shade_mesh_triangles(const double* cam, const double* base, size_t count, c
                           float* out);
 
 // Replaces the colours of layer's mesh pixels with Lambert at the pixel (its camera-space position
-// from the view and the layer's depth, the flat normal of the triangle drawn there: tri_index, per
-// pixel, -1 where none) times each light's light fraction from maps[light_map[l]] (no map: 1;
-// the dome: its map's mean over its directions).
-void shade_mesh_pixels(MeshLayer& layer, const int32_t* tri_index, const double* cam, const double* base,
-                       size_t count, const ViewParams& view, const std::vector<LightParams>& lights,
-                       const std::vector<const DeepShadowMap*>& maps, const std::vector<int>& light_map);
+// from the view and the layer's depth, the flat normal of the triangle drawn there: the layer's
+// triangle index, the triangles of cam (count x 9 camera-space corners) being those the layer was
+// drawn from) times each light's light fraction from maps[light_map[l]] (no map: 1; the dome: its
+// map's mean over its directions).
+void shade_mesh_pixels(MeshLayer& layer, const double* cam, const double* base, size_t count, const ViewParams& view,
+                       const std::vector<LightParams>& lights, const std::vector<const DeepShadowMap*>& maps,
+                       const std::vector<int>& light_map);
 
 }  // namespace hairusd
