@@ -308,6 +308,27 @@ def test_a_light_inside_the_hair_gets_a_cube_map():
         assert abs(got.mean() - want) < 0.05, (z, got.mean())
 
 
+def test_a_cube_maps_faces_draw_the_part_of_a_mesh_in_front_of_them():
+    """A plane below a point light inside the bound, reaching past it on every side: each of the cube map's
+    side faces sees only part of each of its two triangles in front of it, which is clipped to its near
+    plane and drawn (a triangle crossing the plane was dropped), so that the plane shadows everything below
+    it, in every face, and nothing above it."""
+    y = np.arange(-1.0, 1.0, 0.02) + 0.0031
+    sheet = straight_hairs(y, np.full(len(y), 0.5), 0.01, points=9)
+    plane = np.array([[-3, -3, -0.3, 3, -3, -0.3, 3, 3, -0.3], [-3, -3, -0.3, 3, 3, -0.3, -3, 3, -0.3]], np.float64)
+    light = dict(kind=1, direction=[0, 0, 1], position=[0.0, 0.0, 0.0], radiance=[1.0] * 3, area=1.0)
+    dsm = maps_for([sheet], [light], triangles=plane).maps[0]
+    assert dsm.face_count == 6
+    g = np.random.default_rng(13)
+    for x, y0 in ((2.0, 0.0), (-2.0, 0.0), (0.0, 2.0), (0.0, -2.0), (0.0, 0.0)):  # the +-x, +-y and -z faces
+        for z, want in ((-0.6, 0.0), (-0.1, 1.0)):
+            pts = np.c_[g.uniform(x - 0.3, x + 0.3, 500), g.uniform(y0 - 0.3, y0 + 0.3, 500), np.full(500, z)]
+            got = dsm.light_fraction(pts.astype(np.float32), None, "point")
+            assert np.abs(got - want).max() < 1e-6, (x, y0, z, got.min(), got.max())
+    bits = sm.clip_to_near(plane, sm.perspective_faces([0, 0, 0], [0, 0, 0], 1.0, 0.01, 64)[0])
+    assert len(bits) == 3  # +x face: one triangle with one corner in front, one with two (a quad: two)
+
+
 @pytest.mark.parametrize("light", ["distant", "cube", "dome"])
 def test_chunked_lookups_equal_the_per_point_lookup(light):
     """The shading looks points up in chunks (the map reads of a chunk overlapping): the same light

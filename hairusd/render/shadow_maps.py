@@ -165,6 +165,41 @@ def project_to_face(points: np.ndarray, face: Face) -> np.ndarray:
         return np.stack([v.cx + v.sx * q[:, 0] / d, v.cy - v.sy * q[:, 1] / d, depth], axis=1)
 
 
+def clip_to_near(triangles: np.ndarray, face: Face) -> np.ndarray:
+    """(T, 9) camera-space triangles clipped to the part in front of a perspective face's near plane
+    (depth >= its near), each as 0, 1 or 2 triangles; (T', 9). An orthographic face's are returned as
+    they are (its view starts in front of everything it maps)."""
+    if face.view.ortho or not len(triangles):
+        return triangles
+    tri = np.asarray(triangles, np.float64).reshape(-1, 3, 3)
+    depth = -(tri @ face.to_light[:3, 2] + face.to_light[3, 2])  # (T, 3)
+    d = depth - face.view.near  # >= 0: in front of the plane
+    front = d >= 0
+    k = front.sum(axis=1)
+    out = [tri[k == 3]]
+
+    def crossing(a, b, da, db):  # where the edge a -> b meets the plane
+        return a + (b - a) * (da / (da - db))[:, None]
+
+    for inside in (1, 2):  # the corner that is alone on its side first, the others in their cyclic order
+        sel = np.flatnonzero(k == inside)
+        if not len(sel):
+            continue
+        alone = front[sel] if inside == 1 else ~front[sel]
+        first = np.argmax(alone, axis=1)
+        order = (first[:, None] + np.arange(3)) % 3
+        t = np.take_along_axis(tri[sel], order[:, :, None], axis=1)
+        dd = np.take_along_axis(d[sel], order, axis=1)
+        ab = crossing(t[:, 0], t[:, 1], dd[:, 0], dd[:, 1])
+        ac = crossing(t[:, 0], t[:, 2], dd[:, 0], dd[:, 2])
+        if inside == 1:  # the front corner and the two crossings
+            out.append(np.stack([t[:, 0], ab, ac], axis=1))
+        else:  # the quad of the two front corners and the crossings, as two triangles
+            out.append(np.stack([ab, t[:, 1], t[:, 2]], axis=1))
+            out.append(np.stack([ab, t[:, 2], ac], axis=1))
+    return np.concatenate(out).reshape(-1, 9)
+
+
 @dataclass
 class Casters:
     """What casts into the maps, in camera space: the hair prims (each with its object -> camera matrix and
@@ -243,8 +278,9 @@ def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_opt
         t0 = time.perf_counter()
         v = face.view
         layer = None
-        if len(casters.triangles):
-            tris = project_to_face(casters.triangles.reshape(-1, 3), face).reshape(-1, 9)
+        clipped = clip_to_near(casters.triangles, face)
+        if len(clipped):
+            tris = project_to_face(clipped.reshape(-1, 3), face).reshape(-1, 9)
             keep = np.isfinite(tris).all(axis=1)
             if keep.any():
                 tris = np.ascontiguousarray(tris[keep], np.float32)
