@@ -82,8 +82,7 @@ Out<float> light_fraction_py(const DeepShadowMap& map, In<float> points, std::op
 nb::tuple face_nodes_py(const DeepShadowMap& map, size_t index) {
     require(index < map.faces().size(), "face_nodes: no such face");
     const ShadowMapFace& f = map.faces()[index];
-    std::vector<int64_t> start(f.pixels.size());
-    for (size_t p = 0; p < start.size(); ++p) start[p] = f.pixels[p].start;
+    std::vector<int64_t> start(f.start.begin(), f.start.end());
     const size_t n = start.size(), k = f.nodes.size();
     std::vector<float> depth(k), before(k), after(k);
     for (size_t i = 0; i < k; ++i) depth[i] = f.nodes[i].depth, before[i] = f.nodes[i].before, after[i] = f.nodes[i].after;

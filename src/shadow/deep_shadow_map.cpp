@@ -5,7 +5,6 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
-#include <limits>
 #include <stdexcept>
 
 #include "common/parallel.hpp"
@@ -38,13 +37,11 @@ float eval_nodes(const ShadowNode* n, size_t count, float z) {
 }
 
 // One point's lookup in one face, between its stages: the lookup depth, the filter's 2 x 2 pixels
-// (x0, y0) .. (x0 + 1, y0 + 1) with weights fx, fy, and (after locate) each pixel's value where its
-// header gives it (in front of its first vertex or behind its last), else its vertex range.
+// (x0, y0) .. (x0 + 1, y0 + 1) with weights fx, fy, and (after locate) each pixel's vertex range.
 struct Lookup {
     float z, fx, fy;
     int x0, y0;
-    float t[4];                   // pixels (x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1)
-    uint32_t begin[4], count[4];  // count 0: t[j] is the value
+    uint32_t begin[4], count[4];  // pixels (x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1)
 };
 
 inline void prefetch(const void* p) {
@@ -55,34 +52,25 @@ inline void prefetch(const void* p) {
 #endif
 }
 
-// Stage 2 of a lookup: per pixel of the 2 x 2 its value from the header (1 off the map), or the
-// vertex range to evaluate; true when some pixel needs its vertices.
-bool locate(const ShadowMapFace& f, Lookup& L) {
-    bool any = false;
+// Stage 2 of a lookup: the vertex ranges of the 2 x 2 pixels (empty off the map).
+void locate(const ShadowMapFace& f, Lookup& L) {
     for (int j = 0; j < 4; ++j) {
         const int x = L.x0 + (j & 1), y = L.y0 + (j >> 1);
-        L.count[j] = 0;
-        L.t[j] = 1.f;
-        if (x < 0 || y < 0 || x >= f.view.width || y >= f.view.height) continue;
-        const size_t p = size_t(y) * size_t(f.view.width) + size_t(x);
-        const ShadowPixel& h = f.pixels[p];
-        if (!(L.z >= h.first)) continue;  // in front of every vertex (as eval_nodes: also NaN)
-        if (L.z >= h.last) {              // behind the last vertex
-            L.t[j] = h.tail;
+        if (x < 0 || y < 0 || x >= f.view.width || y >= f.view.height) {
+            L.begin[j] = L.count[j] = 0;
             continue;
         }
-        L.begin[j] = h.start;
-        L.count[j] = f.pixels[p + 1].start - h.start;
-        any = true;
+        const size_t p = size_t(y) * size_t(f.view.width) + size_t(x);
+        L.begin[j] = f.start[p];
+        L.count[j] = f.start[p + 1] - f.start[p];
     }
-    return any;
 }
 
 // Stage 3: bilinear percentage-closer filtering over the 2 x 2 pixels' functions at the lookup depth.
 float filtered(const ShadowMapFace& f, const Lookup& L) {
     const ShadowNode* nodes = f.nodes.data();
     float t[4];
-    for (int j = 0; j < 4; ++j) t[j] = L.count[j] ? eval_nodes(nodes + L.begin[j], L.count[j], L.z) : L.t[j];
+    for (int j = 0; j < 4; ++j) t[j] = eval_nodes(nodes + L.begin[j], L.count[j], L.z);
     const float fx = L.fx, fy = L.fy;
     const float v = (1.f - fy) * ((1.f - fx) * t[0] + fx * t[1]) + fy * ((1.f - fx) * t[2] + fx * t[3]);
     return std::clamp(v, 0.f, 1.f);
@@ -150,14 +138,15 @@ void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const flo
             const size_t x = size_t(std::clamp(L[i].x0, 0, f.view.width - 1));
             const size_t y = size_t(std::clamp(L[i].y0, 0, f.view.height - 1));
             const size_t y1 = size_t(std::clamp(L[i].y0 + 1, 0, f.view.height - 1));
-            prefetch(f.pixels.data() + y * w + x);
-            prefetch(f.pixels.data() + y1 * w + x);
+            prefetch(f.start.data() + y * w + x);
+            prefetch(f.start.data() + y1 * w + x);
         }
-        // stage 2: the pixels' headers, and prefetch the vertices of each pixel that needs them
+        // stage 2: the pixels' vertex ranges, and prefetch each row's vertices
         for (size_t i = 0; i < n; ++i) {
-            if (!hit[i] || !locate(f, L[i])) continue;
-            for (int j = 0; j < 4; ++j)
-                if (L[i].count[j]) prefetch(f.nodes.data() + L[i].begin[j]);
+            if (!hit[i]) continue;
+            locate(f, L[i]);
+            prefetch(f.nodes.data() + L[i].begin[0]);
+            prefetch(f.nodes.data() + L[i].begin[2]);
         }
         // stage 3: filter (and each face's own value, where asked for: per_face[face * face_stride + i])
         float* own = per_face ? per_face + size_t(&f - faces.data()) * face_stride : nullptr;
@@ -253,7 +242,7 @@ int64_t DeepShadowMap::node_count() const {
 int64_t DeepShadowMap::bytes() const {
     int64_t b = 0;
     for (const ShadowMapFace& f : faces_)
-        b += int64_t(f.pixels.size() * sizeof(ShadowPixel) + f.nodes.size() * sizeof(ShadowNode));
+        b += int64_t(f.start.size() * sizeof(uint32_t) + f.nodes.size() * sizeof(ShadowNode));
     return b;
 }
 
@@ -271,27 +260,22 @@ void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const Ras
             merged[p] = m;
         }
     });
-    face.pixels.resize(pixels + 1);
+    face.start.resize(pixels + 1);
+    face.start[0] = 0;
     uint64_t total = 0;
     for (size_t p = 0; p < pixels; ++p) {
-        face.pixels[p].start = uint32_t(total);
         total += merged[p];
         if (total >= uint64_t(UINT32_MAX)) throw std::length_error("a deep shadow map face has too many vertices");
+        face.start[p + 1] = uint32_t(total);
     }
-    constexpr float kInf = std::numeric_limits<float>::infinity();
-    face.pixels[pixels] = ShadowPixel{uint32_t(total), kInf, kInf, 1.f};
     face.nodes.resize(total);
     parallel_for(pixels, [&](size_t b, size_t e, unsigned) {
         for (size_t p = b; p < e; ++p) {
-            ShadowNode* const first = face.nodes.data() + face.pixels[p].start;
-            ShadowNode* out = first;
+            ShadowNode* out = face.nodes.data() + face.start[p];
             for (int64_t i = d.start[p]; i < d.start[p + 1]; ++i) {
                 if (i == d.start[p] || d.depth[i] != d.depth[i - 1]) *out++ = ShadowNode{d.depth[i], d.transmittance[i], 0.f};
                 out[-1].after = d.transmittance[i];
             }
-            ShadowPixel& h = face.pixels[p];
-            if (out == first) h.first = h.last = kInf, h.tail = 1.f;
-            else h.first = first->depth, h.last = out[-1].depth, h.tail = out[-1].after;
         }
     });
 }

@@ -24,23 +24,13 @@ struct ShadowNode {
     float depth, before, after;
 };
 
-// One map pixel's header: where its vertices start, and the depths outside which its function is
-// constant (1 in front of first; tail from last on; an empty pixel: first = last = inf, tail = 1), so
-// that a lookup in front of all the pixel's hair or behind its last vertex reads no vertex.
-struct ShadowPixel {
-    uint32_t start;
-    float first, last, tail;
-};
-
 // One view of the light: its projection, camera space -> its view space (row vectors, rigid), and
-// per pixel the vertices of the compressed function: pixel p = y * width + x has the header pixels[p]
-// and the vertices nodes[pixels[p].start, pixels[p + 1].start) (pixels has one entry more than the
-// view: its start is the vertex count; offsets in 32 bits, depth and values side by side: a lookup
-// touches few cache lines).
+// per pixel the vertices of the compressed function: pixel y * width + x has nodes[start[p],
+// start[p + 1]) (depth and values side by side, offsets in 32 bits: a lookup touches few cache lines).
 struct ShadowMapFace {
     ViewParams view;
     double to_light[16];
-    std::vector<ShadowPixel> pixels;
+    std::vector<uint32_t> start;
     std::vector<ShadowNode> nodes;
 };
 
@@ -98,7 +88,7 @@ public:
     Vec3 face_direction(size_t f) const;
 
     int64_t node_count() const;
-    int64_t bytes() const;  // the map's memory: per pixel its header, per vertex a depth and two values
+    int64_t bytes() const;  // the map's memory: per pixel an offset, per vertex a depth and two values
 
 private:
     static uint64_t next_version();
