@@ -71,9 +71,8 @@ def test_compression_stays_within_eps_and_drops_nodes(eps):
 
 
 def test_the_maps_lookup_stays_within_eps_of_the_raw_function_at_every_depth():
-    """The evaluator the lookups use (the compressed vertices with each jump merged into one vertex, and
-    each pixel's first / last depth header) against the raster's uncompressed step function of the same
-    fragments: at a map pixel's centre (the filter's weight all on that pixel), without bias, the light
+    """The evaluator the lookups use (the compressed vertices with each jump merged into one vertex)
+    against the raster's uncompressed step function of the same fragments: at a map pixel's centre (the filter's weight all on that pixel), without bias, the light
     fraction is within eps of the raw function at every depth, in front of, between and behind the
     fragments, for pixels of few vertices and of many (the scan and the binary search)."""
     rng = np.random.default_rng(11)
