@@ -58,35 +58,33 @@ void unshadowed(size_t n, float* att, float* tau) {
 
 // A worker's last map lookup: the samples of one area light share one map (render/shadow_maps.py
 // map_lights), and a shader asks for each sample in turn at the same vertices, so that a lookup
-// repeats the previous one exactly when the map (and its version), the vertices' positions and their tangents are the
-// same: it is then copied, not looked up again (the inputs are compared by value, not by address, as a
-// batch's arrays are reused for the next batch).
+// repeats the previous one exactly when the map (and its version), the vertices' positions and their
+// tangents are the same: it is then copied, not looked up again (the inputs are compared by value, not
+// by address, as a batch's arrays are reused for the next batch).
 class MapMemo {
 public:
-    // True (and att, tau filled) when map's lookup at in's n vertices is the one kept.
-    bool recall(const DeepShadowMap& map, const ShadowInputs& in, size_t n, float* att, float* tau) const {
+    // True (and att filled) when map's lookup at in's n vertices is the one kept.
+    bool recall(const DeepShadowMap& map, const ShadowInputs& in, size_t n, float* att) const {
         if (&map != map_ || map.version() != version_ || n != n_) return false;
         const float* const cur[6] = {in.px, in.py, in.pz, in.tx, in.ty, in.tz};
         for (int c = 0; c < 6; ++c)
             if (std::memcmp(cur[c], key_.data() + c * n, n * sizeof(float)) != 0) return false;
         std::copy_n(att_.data(), n, att);
-        if (tau) std::copy_n(tau_.data(), n, tau);
         return true;
     }
-    void keep(const DeepShadowMap& map, const ShadowInputs& in, size_t n, const float* att, const float* tau) {
+    void keep(const DeepShadowMap& map, const ShadowInputs& in, size_t n, const float* att) {
         map_ = &map, version_ = map.version(), n_ = n;
         key_.resize(6 * n);
         const float* const cur[6] = {in.px, in.py, in.pz, in.tx, in.ty, in.tz};
         for (int c = 0; c < 6; ++c) std::copy_n(cur[c], n, key_.data() + c * n);
         att_.assign(att, att + n);
-        tau_.assign(tau, tau + n);
     }
 
 private:
-    const DeepShadowMap* map_ = nullptr;
+    const DeepShadowMap* map_ = nullptr;  // compared, never read through
     uint64_t version_ = 0;
     size_t n_ = 0;
-    std::vector<float> key_, att_, tau_;
+    std::vector<float> key_, att_;
 };
 
 // The transmittance from a light's deep shadow map at each vertex (a fibre receiver: its tangent sets
@@ -94,15 +92,12 @@ private:
 void map_attenuation(const DeepShadowMap& map, const ShadowInputs& in, size_t n, float* __restrict att,
                      float* __restrict tau) {
     thread_local MapMemo memo;
-    if (memo.recall(map, in, n, att, tau)) return;
-    map.light_fraction_batch(in.px, in.py, in.pz, in.tx, in.ty, in.tz, n, att, Receiver::Fibre);
-    thread_local std::vector<float> own_tau;
-    if (!tau) {
-        own_tau.resize(n);
-        tau = own_tau.data();
+    if (!memo.recall(map, in, n, att)) {
+        map.light_fraction_batch(in.px, in.py, in.pz, in.tx, in.ty, in.tz, n, att, Receiver::Fibre);
+        memo.keep(map, in, n, att);
     }
-    for (size_t i = 0; i < n; ++i) tau[i] = -std::log(std::max(att[i], 1e-30f));
-    memo.keep(map, in, n, att, tau);
+    if (tau)
+        for (size_t i = 0; i < n; ++i) tau[i] = -std::log(std::max(att[i], 1e-30f));
 }
 
 // The specular cone theta_i = -theta_o around unit tangent T for unit eye direction E: its four
