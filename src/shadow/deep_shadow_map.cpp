@@ -141,12 +141,17 @@ void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const flo
             prefetch(f.start.data() + y * w + x);
             prefetch(f.start.data() + y1 * w + x);
         }
-        // stage 2: the pixels' vertex ranges, and prefetch each row's vertices
+        // stage 2: the pixels' vertex ranges, and prefetch each row's vertices (a row's two pixels' vertices
+        // are side by side: from the first's first to the second's last)
         for (size_t i = 0; i < n; ++i) {
             if (!hit[i]) continue;
             locate(f, L[i]);
-            prefetch(f.nodes.data() + L[i].begin[0]);
-            prefetch(f.nodes.data() + L[i].begin[2]);
+            for (int row = 0; row < 4; row += 2) {
+                const ShadowNode* a = f.nodes.data() + L[i].begin[row];
+                const ShadowNode* b = f.nodes.data() + L[i].begin[row + 1] + L[i].count[row + 1];
+                prefetch(a);
+                if (b > a + 1) prefetch(b - 1);
+            }
         }
         // stage 3: filter (and each face's own value, where asked for: per_face[face * face_stride + i])
         float* own = per_face ? per_face + size_t(&f - faces.data()) * face_stride : nullptr;
