@@ -2,6 +2,7 @@
 #include "shadow/deep_shadow_map.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <stdexcept>
@@ -110,15 +111,6 @@ bool setup(const ShadowMapFace& f, const ShadowBias& bias, Vec3 p, Vec3 dir, Rec
     return true;
 }
 
-// One face's lookup; false where p is outside the face's view.
-bool face_fraction(const ShadowMapFace& f, const ShadowBias& bias, Vec3 p, Vec3 dir, Receiver receiver, float& out) {
-    Lookup L;
-    if (!setup(f, bias, p, dir, receiver, L)) return false;
-    locate(f, L);
-    out = filtered(f, L);
-    return true;
-}
-
 // Up to kChunk points (coordinate c of point i at P[c][i * stride]; D[0] null: no directions) through
 // the lookup's stages together, face by face, combined as light_fraction combines them.
 void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const float* const D[3], size_t stride,
@@ -149,12 +141,17 @@ void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const flo
             prefetch(f.start.data() + y * w + x);
             prefetch(f.start.data() + y1 * w + x);
         }
-        // stage 2: the pixels' vertex ranges, and prefetch each row's vertices
+        // stage 2: the pixels' vertex ranges, and prefetch each row's vertices (a row's two pixels' vertices
+        // are side by side: from the first's first to the second's last)
         for (size_t i = 0; i < n; ++i) {
             if (!hit[i]) continue;
             locate(f, L[i]);
-            prefetch(f.nodes.data() + L[i].begin[0]);
-            prefetch(f.nodes.data() + L[i].begin[2]);
+            for (int row = 0; row < 4; row += 2) {
+                const ShadowNode* a = f.nodes.data() + L[i].begin[row];
+                const ShadowNode* b = f.nodes.data() + L[i].begin[row + 1] + L[i].count[row + 1];
+                prefetch(a);
+                if (b > a + 1) prefetch(b - 1);
+            }
         }
         // stage 3: filter (and each face's own value, where asked for: per_face[face * face_stride + i])
         float* own = per_face ? per_face + size_t(&f - faces.data()) * face_stride : nullptr;
@@ -175,22 +172,18 @@ void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const flo
 
 }  // namespace
 
+uint64_t DeepShadowMap::next_version() {
+    static std::atomic<uint64_t> counter{0};
+    return ++counter;
+}
+
 float DeepShadowMap::light_fraction(Vec3 p, Vec3 direction, Receiver receiver) const {
     if (faces_.empty()) return 1.f;
-    if (combine == Combine::Average) {
-        float sum = 0.f;
-        for (const ShadowMapFace& f : faces_) {
-            float t = 1.f;
-            face_fraction(f, bias, p, direction, receiver, t);
-            sum += t;
-        }
-        return sum / float(faces_.size());
-    }
-    for (const ShadowMapFace& f : faces_) {
-        float t;
-        if (face_fraction(f, bias, p, direction, receiver, t)) return t;
-    }
-    return 1.f;  // outside every face: nothing that casts lies between the point and the light
+    const float* const P[3] = {&p.x, &p.y, &p.z};
+    const float* const D[3] = {&direction.x, &direction.y, &direction.z};
+    float out;
+    fraction_chunk(*this, P, D, 1, 1, receiver, &out);  // a chunk of one point
+    return out;
 }
 
 void DeepShadowMap::light_fraction_batch(const float* px, const float* py, const float* pz, const float* tx,

@@ -58,8 +58,15 @@ public:
     ShadowBias bias;
     float eps = 0.f;  // the compression's bound on transmittance
 
-    void add_face(ShadowMapFace&& face) { faces_.push_back(std::move(face)); }
+    DeepShadowMap() : version_(next_version()) {}
+    void add_face(ShadowMapFace&& face) {
+        faces_.push_back(std::move(face));
+        version_ = next_version();
+    }
     const std::vector<ShadowMapFace>& faces() const { return faces_; }
+    // Unique to this map's faces as they stand (a new face, or another map at this address, has
+    // another): what a lookup kept for reuse is keyed by (shading/shadow_terms.cpp).
+    uint64_t version() const { return version_; }
 
     // The light fraction at camera-space point p (direction: the receiver's tangent or normal, camera
     // space, for the bias; ignored for Receiver::Point).
@@ -84,7 +91,9 @@ public:
     int64_t bytes() const;  // the map's memory: per pixel an offset, per vertex a depth and two values
 
 private:
+    static uint64_t next_version();
     std::vector<ShadowMapFace> faces_;
+    uint64_t version_;
 };
 
 // Rasterises ribbons (tessellated in the face's view, facing the light) over the face's mesh layer
