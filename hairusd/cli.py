@@ -79,6 +79,35 @@ def _version() -> str:
     return f"hairusd {__version__} (usd-core {'.'.join(map(str, Usd.GetVersion()[1:]))})"
 
 
+def _add_preview_args(p: argparse.ArgumentParser, default_size: tuple[int, int]) -> None:
+    """The preview command's arguments."""
+    p.add_argument("stage", help="the stage to show (baked, for self-shadowing and depth ranges)")
+    p.add_argument("--screenshot", metavar="OUT.png",
+                   help="render one frame offscreen to OUT.png and exit, instead of opening a window")
+    p.add_argument("--mode", choices=("shaded", "shadow", "depth"),
+                   help="the view: shaded (the default: the render's shading), shadow (transmittance towards the "
+                        "key light) or depth (the baked depths; both need a bake); the m key switches them")
+    p.add_argument("--shading", choices=("fiber", "kajiya-kay"), default="fiber",
+                   help="the shaded view's hair shading model, as 'hairusd render --shading' (default: fiber)")
+    p.add_argument("--depth-range", type=float, nargs=2, metavar=("LO", "HI"),
+                   help="show the depth view, baked depths from LO (cyan) to HI (red) within 0..1 (needs a bake)")
+    p.add_argument("--size", type=positive_int, nargs=2, metavar=("W", "H"),
+                   help="window or screenshot size in pixels (default: the render settings' resolution, else "
+                        f"{default_size[0]} {default_size[1]})")
+    p.add_argument("--light", type=float, nargs=2, metavar=("AZIMUTH", "ELEVATION"),
+                   help="the key light's direction in degrees about the stage's up axis (azimuth 0: from the "
+                        "front, +Z for Y up; elevation 90: from above) instead of the stage's key light's")
+    p.add_argument("--lobe", action="append", default=[], metavar="NAME=VALUE",
+                   help="set an artist control of the hairtype (--hairtype) before the first frame: "
+                        "R|TT|TRT.intensity|shift|width, R|TT|TRT.color=R,G,B, glint.intensity|width|variation "
+                        "(repeatable)")
+    p.add_argument("--hairtype", metavar="PATH",
+                   help="the HairType prim that --lobe, the lobe slider and --write-lobes edit (default: the first)")
+    p.add_argument("--write-lobes", action="store_true",
+                   help="with --screenshot: write the hairtype's artist controls back to the stage (the layer "
+                        "that defines the HairType prim where writable, else the root layer)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from hairusd.preview.viewer import DEFAULT_SIZE
     from hairusd.render.view import DEFAULT_RESOLUTION
@@ -189,31 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command("preview", "live lighting preview: the hair shaded as the render shades it, under a key light "
                            "you turn; self-shadow and depth-range views")
-    p.add_argument("stage", help="the stage to show (baked, for self-shadowing and depth ranges)")
-    p.add_argument("--screenshot", metavar="OUT.png",
-                   help="render one frame offscreen to OUT.png and exit, instead of opening a window")
-    p.add_argument("--mode", choices=("shaded", "shadow", "depth"),
-                   help="the view: shaded (the default: the render's shading), shadow (transmittance towards the "
-                        "key light) or depth (the baked depths; both need a bake); the m key switches them")
-    p.add_argument("--shading", choices=("fiber", "kajiya-kay"), default="fiber",
-                   help="the shaded view's hair shading model, as 'hairusd render --shading' (default: fiber)")
-    p.add_argument("--depth-range", type=float, nargs=2, metavar=("LO", "HI"),
-                   help="show the depth view, baked depths from LO (cyan) to HI (red) within 0..1 (needs a bake)")
-    p.add_argument("--size", type=positive_int, nargs=2, metavar=("W", "H"),
-                   help="window or screenshot size in pixels (default: the render settings' resolution, else "
-                        f"{DEFAULT_SIZE[0]} {DEFAULT_SIZE[1]})")
-    p.add_argument("--light", type=float, nargs=2, metavar=("AZIMUTH", "ELEVATION"),
-                   help="the key light's direction in degrees about the stage's up axis (azimuth 0: from the "
-                        "front, +Z for Y up; elevation 90: from above) instead of the stage's key light's")
-    p.add_argument("--lobe", action="append", default=[], metavar="NAME=VALUE",
-                   help="set an artist control of the hairtype (--hairtype) before the first frame: "
-                        "R|TT|TRT.intensity|shift|width, R|TT|TRT.color=R,G,B, glint.intensity|width|variation "
-                        "(repeatable)")
-    p.add_argument("--hairtype", metavar="PATH",
-                   help="the HairType prim that --lobe, the lobe slider and --write-lobes edit (default: the first)")
-    p.add_argument("--write-lobes", action="store_true",
-                   help="with --screenshot: write the hairtype's artist controls back to the stage (the layer "
-                        "that defines the HairType prim where writable, else the root layer)")
+    _add_preview_args(p, DEFAULT_SIZE)
 
     p = command("convert", "TressFX .tfx / cyHair .hair (or a DCC's USD) to clean BasisCurves")
     p.add_argument("input", metavar="IN", help=".tfx (TressFX 3.0/4.0), .hair (cyHair) or a USD stage")

@@ -486,8 +486,7 @@ def test_the_rows_take_the_hairtypes_controls_afresh_and_a_colour_map_per_curve(
         pytest.approx(0.3)
     assert all(m.params.controls.physical for m in moved[1:])
     assert moved[0].params.key()[:-1] == models[0].params.key()[:-1]  # the physical fields unchanged
-    if hair.root_uv is None:
-        pytest.skip("the furball has no root uv")
+    assert hair.root_uv is not None, "the colour map half needs the furball's root uv"
     ht.controls.lobes["TT"].color_map = str(_teal_png(tmp_path))
     ht.controls.lobes["TRT"].color = (0.5, 0.5, 0.5)
     per_curve = fiber_lobe_colors(hair, tables)

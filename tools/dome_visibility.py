@@ -3,7 +3,8 @@
 (issue 15's dome accuracy).
 
 The fibre shader's dome term is A x radiance x (v + (1 - v) c) (src/shading/fiber_shading.hpp), v the
-sky's visibility on the fibre's specular cone. This measures v where the camera sees the hair: at
+sky's visibility as the fibre sees it (under deep shadow maps weighted by its response over the dome map's
+faces; under the sphere model on its specular cone). This measures v where the camera sees the hair: at
 ``--points`` control points drawn at random (seeded), each weighted by its visibility from the camera
 (the oracle's light fraction towards the camera's position), with the eye direction towards the camera:
 

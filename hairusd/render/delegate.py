@@ -155,8 +155,8 @@ def with_controls(params: _core.FiberParams, controls: _core.FiberControls) -> _
     return _core.FiberParams(**{f: getattr(params, f) for f in FIBER_FIELDS}, controls=controls)
 
 
-_FIBER_MODELS: dict[tuple, _core.FiberModel] = {}  # the models built so far, by their parameters
-_FIBER_MODELS_KEPT = 64
+_FIBER_MODELS: dict[tuple, _core.FiberModel] = {}  # the models built so far, by their parameters, least
+_FIBER_MODELS_KEPT = 64                              # recently used first (a preview's slider makes many)
 
 
 def fiber_model(params: _core.FiberParams) -> _core.FiberModel:
@@ -164,8 +164,10 @@ def fiber_model(params: _core.FiberParams) -> _core.FiberModel:
     parameter set. Parameters that differ only in their controls share one build of the tables (the
     controls do not change them): a moved control costs no table build."""
     key = params.key()
-    model = _FIBER_MODELS.get(key)
-    if model is None:
+    model = _FIBER_MODELS.pop(key, None)
+    if model is not None:
+        _FIBER_MODELS[key] = model  # now the most recently used
+    else:
         if params.controls.physical:
             model = _core.FiberModel(params)
         else:

@@ -385,8 +385,9 @@ void bind_model(nb::module_& m) {
         .def("scatter_fractions", &scatter_fractions_py, nb::arg("tangents"), nb::arg("directions"),
              nb::arg("sigma_a").none() = nb::none(),
              "(forward, back), each float32[N, 3]: the albedo for light along `directions` split into its\n"
-             "forward and backward azimuthal halves (the dual scattering's a_f and a_b); forward + back is\n"
-             "albedo(tangents, directions).")
+             "forward and backward azimuthal halves (the dual scattering's a_f and a_b), the physical model's\n"
+             "(the artist controls do not change the transport); forward + back is albedo(tangents, directions)\n"
+             "at the default controls.")
         .def("with_controls", [](const FiberModel& f, const FiberControls& c) { return FiberModel(f, c); },
              nb::arg("controls"),
              "The model of these parameters with other artist controls, sharing this model's tables (the\n"

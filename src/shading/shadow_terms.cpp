@@ -204,10 +204,10 @@ void dome_samples(const ShadowContext& ctx, const LightParams& dome, const Shado
                   const float* const e[3], size_t n, DomeSamples& out) {
     out.mean.resize(n);
     const DeepShadowMap* map = dome.shadow ? ctx.map_of(dome) : nullptr;
-    if (map && !map->faces().empty() && map->faces().size() <= kMaxDomeFaces &&
-        map->combine == DeepShadowMap::Combine::Average) {
+    const bool faces = map && !map->faces().empty();
+    if (faces && map->combine == DeepShadowMap::Combine::Average) {
         map_dome_samples(*map, in, n, out);
-    } else if (dome.shadow && ctx.baked && !ctx.volume && !ctx.exact && !map) {
+    } else if (dome.shadow && ctx.baked && !ctx.volume && !ctx.exact && !faces) {
         out.count = 0;
         sphere_cone_visibility(in, t, e, n, out.mean.data());
     } else {  // the dome's occlusion, as it stands

@@ -64,14 +64,13 @@ struct DomeSamples {
 };
 
 // Fills out for vertices with unit tangents t and eye directions e (rows of stride 1):
-//  - the dome's deep shadow map (at most kMaxDomeFaces faces, averaged): its faces' directions and each
+//  - the dome's deep shadow map (its faces averaged): its faces' directions and each
 //    face's light fraction;
 //  - the sphere model: count 0, and in mean the sphere model's transmittance averaged over four
 //    directions on each vertex's specular cone theta_i = -theta_o (the fibre's response lies on the
 //    cone; its azimuth taken as uniform);
 //  - otherwise (the reference volume, none, a bake of exact fractions, a dome whose shadows are off, a
-//    map of more faces): count 0 and the dome's occlusion (dome_attenuation's) in mean.
-constexpr size_t kMaxDomeFaces = 16;
+//    map without faces): count 0 and the dome's occlusion (dome_attenuation's) in mean.
 void dome_samples(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in, const float* const t[3],
                   const float* const e[3], size_t n, DomeSamples& out);
 

@@ -37,7 +37,7 @@ bool curve_material(const HairInput& in, int32_t c, CurveMaterial& out) {
         out.vertex.fiber_lobe_color = in.fiber_lobe_color ? in.fiber_lobe_color + size_t(c) * 9 : nullptr;
         const FiberLobes& lobes = out.vertex.fiber->lobes();
         out.vertex.fiber_random =
-            lobes.glint > 0.f && lobes.glint_variation > 0.f ? fiber_strand_random(in.id_base + c) : 0.f;
+            lobes.glint > 0.f && lobes.glint_variation > 0.f ? fiber_strand_random(int32_t(uint32_t(in.id_base) + uint32_t(c))) : 0.f;
     }
     out.width_scale = wscale;
     out.weight = curve_weight;
