@@ -9,6 +9,9 @@ with the key light replaced by the one the user moves. The points' linear radian
 8-bit sRGB as the render's PNG encodes an opaque pixel (clamped to [0, 1], exposure 1, no tone
 curve), straight into the drawn colour array. A hairtype's artist controls are edited on its record
 (``HairType.controls``) and reach the shading through ``set_fiber_shading`` again (``refresh``).
+While the light is dragged the key is shaded at a stride along each hair (``DRAG_SHADE_STRIDE``: the
+points between take the radiance linear between their shaded neighbours, in the core), and the window
+may draw a thinner set of hairs (``for_buffers``: the same core batches over other drawn points).
 """
 from __future__ import annotations
 
@@ -33,6 +36,7 @@ from hairusd.render.lights import core_lights
 from hairusd.render.view import View
 
 PREVIEW_KEY = "(preview key)"  # the key light the preview adds where the stage has only domes
+DRAG_SHADE_STRIDE = 4  # while the light is dragged: every 4th point along a hair shaded, the rest interpolated
 
 
 def _rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -118,6 +122,9 @@ class PointShading:
                                       float(hair.self_shadow_scale or SELF_SHADOW_SCALE))
             self.prims.append(_Prim(hair, tables, batch, start, end, baked))
             self._set_fiber(self.prims[-1])
+        self._init_state()
+
+    def _init_state(self) -> None:
         self._delegate = HairRenderDelegate(camera_view(np.eye(4), False))
         self.key_path: str | None = None
         # a stage whose lights are domes only: the preview adds a key light once the user turns one (until
@@ -126,15 +133,30 @@ class PointShading:
         self._version = 0  # bumped when the controls change: the cached other lights' share is stale
         self._rest, self._rest_key = None, None
 
+    def for_buffers(self, buffers: HairBuffers) -> "PointShading":
+        """The same shading over other drawn points of the same prims (a thinner set of hairs): it shares
+        this one's core batches, lights and model, with its own cache of the other lights' share."""
+        other = object.__new__(PointShading)
+        other.model, other.buffers, other.stage_lights = self.model, buffers, self.stage_lights
+        other.bound, other.diagnostics, other.times = self.bound, self.diagnostics, {}
+        by_index = {index: p for p, (index, _, _) in zip(self.prims, self.buffers.prim_ranges)}
+        other.prims = [dataclasses.replace(by_index[index], start=start, end=end)
+                       for index, start, end in buffers.prim_ranges]
+        other._init_state()
+        other.add_key = self.add_key
+        return other
+
     def _set_fiber(self, p: _Prim) -> None:
         """The prim's fibre rows as the delegate's sync_hair sets them (the artist controls enter there)."""
         if self.model == "fiber":
             set_fiber_shading(p.batch, p.hair, p.tables, self.diagnostics)
 
-    def refresh(self) -> None:
-        """Rebuilds every prim's fibre rows from its hairtypes' records (after their controls changed)."""
-        for p in self.prims:
-            self._set_fiber(p)
+    def refresh(self, rebuild: bool = True) -> None:
+        """Rebuilds every prim's fibre rows from its hairtypes' records (after their controls changed);
+        ``rebuild=False``: only forgets the cached share (a view sharing batches that were rebuilt)."""
+        if rebuild:
+            for p in self.prims:
+                self._set_fiber(p)
         self._version += 1
 
     @property
@@ -168,9 +190,10 @@ class PointShading:
         return seen
 
     def shade_with(self, world_to_camera: np.ndarray, ortho: bool, lights: list, base: list | None = None,
-                   srgb8: np.ndarray | None = None) -> list[np.ndarray]:
+                   srgb8: np.ndarray | None = None, stride: int = 1) -> list[np.ndarray]:
         """Each drawn prim's linear RGB (its points, (n, 3)) under ``lights`` (core records), plus ``base``
-        (one array per prim) where given; ``srgb8`` (P, 3) uint8 takes the 8-bit sRGB codes in place."""
+        (one array per prim) where given; ``srgb8`` (P, 3) uint8 takes the 8-bit sRGB codes in place;
+        ``stride`` > 1 shades every stride-th point along each hair and interpolates the rest."""
         h = self.buffers
         w2c = np.ascontiguousarray(world_to_camera, np.float64)
         out = []
@@ -180,15 +203,16 @@ class PointShading:
                                           ortho=ortho, normals=h.normals[s] if p.baked else None,
                                           depths=h.depth[s] if p.baked else None,
                                           srgb8=srgb8[s] if srgb8 is not None else None,
-                                          base=base[i] if base is not None else None))
+                                          base=base[i] if base is not None else None, stride=stride))
         return out
 
     def shade(self, world_to_camera: np.ndarray, ortho: bool, key_direction: np.ndarray, centre: np.ndarray | None,
-              srgb8: np.ndarray | None = None) -> np.ndarray:
+              srgb8: np.ndarray | None = None, stride: int = 1) -> np.ndarray:
         """Linear RGB (P, 3) of every drawn point under the stage's lights with the key turned to
         ``key_direction``; ``srgb8`` (P, 3) uint8, when given, takes the 8-bit sRGB codes in place. The
         shading is a sum over the lights: the other lights' share is shaded once per camera and
-        controls (cached), and each key move shades the key light alone on top of it."""
+        controls (cached), and each key move shades the key light alone on top of it, at ``stride``
+        along each hair (shade_with)."""
         t0 = time.perf_counter()
         key, rest = self.light_records(world_to_camera, ortho, key_direction, centre)
         w2c = np.ascontiguousarray(world_to_camera, np.float64)
@@ -200,7 +224,7 @@ class PointShading:
             self._rest_key = cache_key
             self.times["others"] = time.perf_counter() - t1
         t1 = time.perf_counter()
-        parts = self.shade_with(w2c, ortho, key, self._rest, srgb8)
+        parts = self.shade_with(w2c, ortho, key, self._rest, srgb8, stride)
         self.times["key"] = time.perf_counter() - t1
         self.times["shade"] = time.perf_counter() - t0
         if not parts:

@@ -15,6 +15,10 @@ Hair is drawn unlit with the colours as given, one pixel wide, so a screenshot's
 points' colours. A recolouring writes the one uint8 colour array VTK draws from in place (the points,
 their tangents and curve parameters stay cached; nothing is gathered again).
 
+While a light slider is held the window shows a thinner hair (preview/drag.py: fewer hairs drawn, the
+key shaded at a stride along each) and updates it as the slider moves; on release the full view is
+shaded and drawn again.
+
 Interactive controls: sliders for the light's azimuth and elevation (about the stage's up axis), for
 the depth range, and (shaded view, fibre model) one artist control of one hairtype; keys: m (next
 view: shaded / self-shadow / depth), arrows (turn the light by 10 degrees), c (next artist control),
@@ -28,9 +32,11 @@ import time
 import numpy as np
 
 from hairusd.preview import backend, lobe_edits
+from hairusd.preview.drag import DragView, needs_drag_view
 from hairusd.preview.colors import attenuation, clip_segments, depth_rgb8, linear_to_srgb8, segment_starts
 from hairusd.preview.data import (
     DEFAULT_SEGMENT_BUDGET,
+    DRAG_SEGMENT_BUDGET,
     SOFTWARE_SEGMENT_BUDGET,
     HairBuffers,
     bounds_of,
@@ -38,7 +44,7 @@ from hairusd.preview.data import (
     gather_meshes,
     key_light,
 )
-from hairusd.preview.shading import PointShading
+from hairusd.preview.shading import DRAG_SHADE_STRIDE, PointShading
 from hairusd.render.view import View
 
 BACKGROUND = (0.09, 0.10, 0.13)
@@ -206,6 +212,10 @@ class PreviewWindow:
         t0 = time.perf_counter()
         self._init_mode(mode, depth_range)
         self._shaded_key = None  # the camera the shaded colours were computed for
+        self._hair_prims = hair_prims
+        self.dragging = False  # a light slider is held: the drag view is shown (begin_drag / end_drag)
+        self.drag_view: DragView | None = None  # built the first time a drag needs it
+        self.drag_budget = DRAG_SEGMENT_BUDGET  # segments a drag frame draws
         self._build_hair()
         self._build_meshes()
         self.times["build"] = time.perf_counter() - t0
@@ -369,9 +379,15 @@ class PreviewWindow:
         if self.hair_actor is None:
             return
         t0 = time.perf_counter()
+        if self.dragging and self.drag_view is not None and self.mode in ("shaded", "shadow"):
+            w2c, ortho = self._shaded_key = self._camera_key()
+            self.drag_view.recolour(self.mode, w2c, ortho, self.light, self.centre)
+            self.times["shade"] = time.perf_counter() - t0
+            return
         if self.mode == "shaded":
             w2c, ortho = self._shaded_key = self._camera_key()
-            self.point_shading.shade(w2c, ortho, self.light, self.centre, srgb8=self._rgb)
+            self.point_shading.shade(w2c, ortho, self.light, self.centre, srgb8=self._rgb,
+                                     stride=DRAG_SHADE_STRIDE if self.dragging else 1)
         elif self.mode == "shadow" and h.any_baked:
             att = attenuation(h.normals, h.depth, h.optical, self.light.astype(np.float32))
             grey = linear_to_srgb8(att)
@@ -405,6 +421,32 @@ class PreviewWindow:
         if self.mode in ("shaded", "shadow"):
             self._recolour()
         self._text()
+        if render:
+            self.plotter.render()
+
+    def begin_drag(self) -> None:
+        """A light slider is held: from now each light move shades the key at the drag stride, and where the
+        drawn hair has more segments than a drag frame draws, the thinner drag view is shown instead."""
+        if self.dragging or self.hair_actor is None or self.mode not in ("shaded", "shadow"):
+            return
+        self.dragging = True
+        if needs_drag_view(self.hair, self.drag_budget):
+            if self.drag_view is None:
+                self.drag_view = DragView(self.plotter, self._hair_prims, self.point_shading, _cells,
+                                          self.drag_budget)
+            self.hair_actor.SetVisibility(False)
+            self.drag_view.show(True)
+        self._recolour()
+
+    def end_drag(self, render: bool = True) -> None:
+        """The slider is let go: the full view shaded at every point and shown again."""
+        if not self.dragging:
+            return
+        self.dragging = False
+        if self.drag_view is not None:
+            self.drag_view.show(False)
+        self._show_mode()
+        self._recolour()
         if render:
             self.plotter.render()
 
@@ -463,6 +505,8 @@ class PreviewWindow:
             lobe_edits.apply_edit(ht.controls, name, value)
         if self.point_shading is not None:
             self.point_shading.refresh()
+        if self.drag_view is not None and self.drag_view.shading is not None:
+            self.drag_view.shading.refresh(rebuild=False)  # the same batches, rebuilt above
         if self.mode == "shaded":
             self._recolour()
         self._text()
@@ -607,13 +651,18 @@ class PreviewWindow:
         live = "always" if self.hair.segments_shown <= ALWAYS_UPDATE_SEGMENTS else "end"
         style = dict(color=TEXT_COLOR, title_height=0.02, slider_width=0.01, tube_width=0.003,
                      interaction_event=live, pass_widget=False)
+        # the light sliders update as they move: while held they show the drag view (begin_drag)
+        light_style = dict(style, interaction_event="always")
         az, el = angles_from_light(self.light, self.up_axis)
         self.widgets["azimuth"] = pl.add_slider_widget(
             lambda v: self._on_angles(az=v), (-180.0, 180.0), value=az, title="light azimuth",
-            pointa=(0.70, 0.92), pointb=(0.97, 0.92), fmt="%.0f", **style)
+            pointa=(0.70, 0.92), pointb=(0.97, 0.92), fmt="%.0f", **light_style)
         self.widgets["elevation"] = pl.add_slider_widget(
             lambda v: self._on_angles(el=v), (-90.0, 90.0), value=el, title="light elevation",
-            pointa=(0.70, 0.80), pointb=(0.97, 0.80), fmt="%.0f", **style)
+            pointa=(0.70, 0.80), pointb=(0.97, 0.80), fmt="%.0f", **light_style)
+        for name in ("azimuth", "elevation"):
+            self.widgets[name].AddObserver("StartInteractionEvent", lambda *_: self.begin_drag())
+            self.widgets[name].AddObserver("EndInteractionEvent", lambda *_: self.end_drag())
         if self.hair.any_baked:
             lo, hi = self.depth_range
             self.widgets["low"] = pl.add_slider_widget(

@@ -24,7 +24,7 @@ using Srgb8Out = nb::ndarray<uint8_t, nb::c_contig, nb::device::cpu>;
 Out<float> shade_points_py(const HairBatch& hair, In<float> positions, In<float> tangents, In<int32_t> curve,
                            In<float> u, In<double> world_to_camera, const std::vector<LightParams>& lights, bool ortho,
                            std::optional<In<float>> normals, std::optional<In<float>> depths,
-                           std::optional<Srgb8Out> srgb8, std::optional<In<float>> base) {
+                           std::optional<Srgb8Out> srgb8, std::optional<In<float>> base, int stride) {
     const size_t n = positions.size() / 3;
     require(positions.size() == 3 * n && tangents.size() == 3 * n,
             "shade_points: positions and tangents must be float32 (N, 3) alike");
@@ -35,6 +35,7 @@ Out<float> shade_points_py(const HairBatch& hair, In<float> positions, In<float>
             "shade_points: normals must be float32 (N, 3) and depths (N,)");
     require(!srgb8 || srgb8->size() == 3 * n, "shade_points: srgb8 must be uint8 (N, 3)");
     require(!base || base->size() == 3 * n, "shade_points: base must be float32 (N, 3)");
+    require(stride >= 1, "shade_points: stride must be at least 1");
     const HairInput in = hair.input();
     PointInputs pts;
     pts.positions = positions.data();
@@ -48,7 +49,7 @@ Out<float> shade_points_py(const HairBatch& hair, In<float> positions, In<float>
     UninitVector<float> rgb(3 * n);  // every value written by shade_points
     {
         nb::gil_scoped_release release;
-        shade_points(in, pts, world_to_camera.data(), ortho, lights, rgb.data(), srgb8 ? srgb8->data() : nullptr);
+        shade_points(in, pts, world_to_camera.data(), ortho, lights, rgb.data(), srgb8 ? srgb8->data() : nullptr, stride);
     }
     return to_numpy(std::move(rgb), {n, size_t(3)});
 }
@@ -59,7 +60,7 @@ void bind_point_shading(nb::module_& m) {
     m.def("shade_points", &shade_points_py, nb::arg("hair"), nb::arg("positions"), nb::arg("tangents"),
           nb::arg("curve"), nb::arg("u"), nb::arg("world_to_camera"), nb::arg("lights"), nb::arg("ortho") = false,
           nb::arg("normals").none() = nb::none(), nb::arg("depths").none() = nb::none(),
-          nb::arg("srgb8").none() = nb::none(), nb::arg("base").none() = nb::none(),
+          nb::arg("srgb8").none() = nb::none(), nb::arg("base").none() = nb::none(), nb::arg("stride") = 1,
           "The render's vertex shading of points on one prim's curves (the preview's): world positions and\n"
           "tangents (float32 (N, 3)), each point's curve (int32 (N,)) and curve parameter u (float32 (N,)), a\n"
           "camera (world_to_camera float64 (4, 4), row vectors) and its lights (camera space, the render's\n"
@@ -68,5 +69,7 @@ void bind_point_shading(nb::module_& m) {
           "Returns linear RGB radiance float32 (N, 3); srgb8, a writable uint8 (N, 3) array, also takes the\n"
           "8-bit sRGB codes (the render's PNG encoding of an opaque pixel). base (N, 3) float32: radiance added to\n"
           "each point's before the encoding (the other lights' share while only the key light moves).\n"
+          "stride > 1: along each run of one curve's points only its first, every stride-th and its last are\n"
+          "shaded, the points between linear in u between them (the preview while the light is dragged).\n"
           "GIL released; all cores.");
 }

@@ -29,16 +29,20 @@ Vec3 to_direction(const double* M, Vec3 d) {
             float(d.x * M[2] + d.y * M[6] + d.z * M[10])};
 }
 
-// The gathering and shading of points [b, e) by one worker, with its batch, kBatch points at a time.
+// The gathering and shading of points by one worker, with its batch, kBatch points at a time: the
+// entries [b, e) of at (the points shaded; null: the points [b, e) themselves). With `finish` each
+// point takes pts.base and its sRGB code here; otherwise the caller adds them (after interpolation).
 template <class Batch>
 void shade_range(const HairInput& in, const PointInputs& pts, const double* M, bool ortho, const ShadeSetup& setup,
-                 const HairPrimvars& pv, size_t b, size_t e, Batch& batch, float* rgb, uint8_t* srgb8) {
+                 const HairPrimvars& pv, const uint32_t* at, size_t b, size_t e, bool finish, Batch& batch, float* rgb,
+                 uint8_t* srgb8) {
     CurveMaterial m{};
     int32_t loaded = -1;  // the curve whose material m holds
     bool drawn = false;
     int nseg = 1;
     std::vector<size_t> slot;  // the point of each batch entry
     slot.reserve(RibbonShader::kBatch);
+    const float* base = finish ? pts.base : nullptr;
     auto flush = [&]() {
         if (batch.size() == 0) return;
         batch.shade(setup.context());
@@ -46,15 +50,16 @@ void shade_range(const HairInput& in, const PointInputs& pts, const double* M, b
         for (size_t k = 0; k < batch.size(); ++k) {
             float* o = rgb + 3 * slot[k];
             o[0] = r[k], o[1] = g[k], o[2] = bl[k];
-            if (pts.base) {
-                const float* a = pts.base + 3 * slot[k];
+            if (base) {
+                const float* a = base + 3 * slot[k];
                 o[0] += a[0], o[1] += a[1], o[2] += a[2];
             }
         }
         batch.clear();
         slot.clear();
     };
-    for (size_t i = b; i < e; ++i) {
+    for (size_t j = b; j < e; ++j) {
+        const size_t i = at ? at[j] : j;
         const int32_t c = pts.curve[i];
         if (c != loaded) {
             loaded = c;
@@ -83,27 +88,70 @@ void shade_range(const HairInput& in, const PointInputs& pts, const double* M, b
         if (batch.size() >= RibbonShader::kBatch) flush();
     }
     flush();
-    if (srgb8)
+    if (srgb8 && finish && !at)
         for (size_t k = 3 * b; k < 3 * e; ++k) srgb8[k] = srgb8_code(rgb[k]);
+}
+
+// The points shaded at a stride: along each run of one curve's consecutive points, its first, every
+// stride-th after it and its last.
+std::vector<uint32_t> stride_points(const PointInputs& pts, int stride) {
+    std::vector<uint32_t> at;
+    at.reserve(pts.n / size_t(stride) + 1024);
+    size_t start = 0;
+    for (size_t i = 0; i < pts.n; ++i) {
+        if (i > 0 && pts.curve[i] != pts.curve[i - 1]) start = i;
+        const bool last = i + 1 == pts.n || pts.curve[i + 1] != pts.curve[i];
+        if ((i - start) % size_t(stride) == 0 || last) at.push_back(uint32_t(i));
+    }
+    return at;
+}
+
+// The points between consecutive shaded ones of a curve, linear in the curve parameter u between them
+// (the radiance, before pts.base and the encoding), then every point's base and sRGB code.
+void fill_between(const PointInputs& pts, const std::vector<uint32_t>& at, float* rgb, uint8_t* srgb8) {
+    parallel_for_dynamic(at.size() > 0 ? at.size() - 1 : 0, 16 * RibbonShader::kBatch, [&](size_t b, size_t e, unsigned) {
+        for (size_t k = b; k < e; ++k) {
+            const size_t lo = at[k], hi = at[k + 1];
+            if (hi == lo + 1 || pts.curve[lo] != pts.curve[hi]) continue;
+            const float u0 = pts.u[lo], du = pts.u[hi] - u0;
+            for (size_t i = lo + 1; i < hi; ++i) {
+                const float t = du != 0.f ? std::clamp((pts.u[i] - u0) / du, 0.f, 1.f) : float(i - lo) / float(hi - lo);
+                for (int c = 0; c < 3; ++c) rgb[3 * i + c] = rgb[3 * lo + c] + t * (rgb[3 * hi + c] - rgb[3 * lo + c]);
+            }
+        }
+    });
+    parallel_for_dynamic(pts.n, 16 * RibbonShader::kBatch, [&](size_t b, size_t e, unsigned) {
+        if (pts.base)
+            for (size_t k = 3 * b; k < 3 * e; ++k) rgb[k] += pts.base[k];
+        if (srgb8)
+            for (size_t k = 3 * b; k < 3 * e; ++k) srgb8[k] = srgb8_code(rgb[k]);
+    });
 }
 
 }  // namespace
 
 void shade_points(const HairInput& in, const PointInputs& pts, const double world_to_camera[16], bool ortho,
-                  const std::vector<LightParams>& lights, float* rgb, uint8_t* srgb8) {
+                  const std::vector<LightParams>& lights, float* rgb, uint8_t* srgb8, int stride) {
     ViewParams view;
     view.ortho = ortho;
     const ShadeSetup setup(in, view, lights);  // the render's Context: lights, baked, exact fractions
     const HairPrimvars pv(in);
+    const std::vector<uint32_t> at = stride > 1 ? stride_points(pts, stride) : std::vector<uint32_t>{};
+    const uint32_t* idx = stride > 1 ? at.data() : nullptr;
+    const size_t count = stride > 1 ? at.size() : pts.n;
+    const bool finish = stride <= 1;
     // chunks taken as the workers go (a worker that loses its core on a shared machine leaves the rest
     // to the others), each worker with its own batch
     const unsigned workers = worker_count();
     std::vector<FiberBatch> fiber(setup.fiber() ? workers : 0);
     std::vector<VertexBatch> kk(setup.fiber() ? 0 : workers);
-    parallel_for_dynamic(pts.n, 4 * RibbonShader::kBatch, [&](size_t b, size_t e, unsigned w) {
-        if (setup.fiber()) shade_range(in, pts, world_to_camera, ortho, setup, pv, b, e, fiber[w], rgb, srgb8);
-        else shade_range(in, pts, world_to_camera, ortho, setup, pv, b, e, kk[w], rgb, srgb8);
+    parallel_for_dynamic(count, 4 * RibbonShader::kBatch, [&](size_t b, size_t e, unsigned w) {
+        if (setup.fiber())
+            shade_range(in, pts, world_to_camera, ortho, setup, pv, idx, b, e, finish, fiber[w], rgb, srgb8);
+        else
+            shade_range(in, pts, world_to_camera, ortho, setup, pv, idx, b, e, finish, kk[w], rgb, srgb8);
     });
+    if (!finish) fill_between(pts, at, rgb, srgb8);
 }
 
 }  // namespace hairusd

@@ -36,7 +36,10 @@ struct PointInputs {
 // srgb8 (n, 3), when not null, takes the 8-bit sRGB code of each value as the render's PNG encodes
 // an opaque pixel (clamped to [0, 1], no exposure). A point whose curve the scene filters drop
 // (weight 0) or whose curve is out of range is black.
+// stride > 1 (while the light is dragged): along each run of one curve's consecutive points only the
+// first, every stride-th after it and the last are shaded; the points between take the radiance linear
+// in u between their neighbours (as the drawn line interpolates colour), then pts.base and the encoding.
 void shade_points(const HairInput& in, const PointInputs& pts, const double world_to_camera[16], bool ortho,
-                  const std::vector<LightParams>& lights, float* rgb, uint8_t* srgb8);
+                  const std::vector<LightParams>& lights, float* rgb, uint8_t* srgb8, int stride = 1);
 
 }  // namespace hairusd

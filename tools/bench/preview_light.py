@@ -1,7 +1,9 @@
 """The live preview's frame rate: ``hairusd preview``'s shaded view of a baked furball offscreen, the key
 light turned over N frames (bench.children.preview_light_frames), each frame split into shade (the
 render's point shading of every drawn point, in the core), upload (VTK's copy of the changed colours)
-and draw (the rasterisation), with the frame rate with the light moving and the shade-only rate."""
+and draw (the rasterisation), with the frame rate with the light moving and the shade-only rate. With
+--drag the frames are those drawn while a light slider is held (preview/drag.py: fewer hairs drawn, the
+key shaded at a stride), with the stride's colour error and the release frame."""
 from __future__ import annotations
 
 import statistics
@@ -23,6 +25,8 @@ def add_arguments(p):
                    help="segments drawn before the preview decimates (default 0: the offscreen default, "
                         "hairusd.preview.data.DEFAULT_SEGMENT_BUDGET; the interactive window on software OpenGL "
                         "takes SOFTWARE_SEGMENT_BUDGET)")
+    p.add_argument("--drag", action="store_true",
+                   help="frames as while a light slider is held (the drag view), then the release frame")
 
 
 def _ms(values) -> float:
@@ -36,7 +40,7 @@ def run(args) -> dict:
     w, h = args.size
     runs = []
     for i in range(args.repeat):
-        r = run_child("preview_light_frames", path, work, args=(w, h, args.frames, args.budget))
+        r = run_child("preview_light_frames", path, work, args=(w, h, args.frames, args.budget, int(args.drag)))
         frame = [s + d for s, d in zip(r["shade_s"], r["draw_after_change_s"])]
         r["frame_s"] = frame
         runs.append(r)
@@ -57,11 +61,23 @@ def run(args) -> dict:
             f"| upload (VTK's copy of the changed colours: draw after the change - draw again) | {_ms(upload):.1f} |",
             f"| draw (the rasterisation: the same frame drawn again) | {_ms(second):.1f} |",
             f"| frame with the light moving (shade + draw after the change) | {_ms(frame):.1f} |"]
+    if args.drag:
+        release = [r["release_shade_s"] + r["release_draw_s"] for r in runs]
+        print(f"while dragging: {r0['drag_hairs_drawn']} hairs drawn, {r0['drag_segments_drawn']} segments, "
+              f"{r0['drag_points']} points, the key shaded at a stride (max sRGB code error against every point "
+              f"shaded: {max(r['stride_max_srgb_error'] for r in runs)}); on release the full view above: "
+              f"{_ms(release):.0f} ms\n")
     print("\n".join(rows))
     fps, shade_fps = 1000.0 / _ms(frame), 1000.0 / _ms(shade)
     print(f"\n{fps:.1f} frames per second with the light moving; the shading alone {shade_fps:.1f} per second")
-    return {"benchmark": "preview-light", "stage": str(path), "hairs": args.hairs, "size": [w, h],
-            "frames": args.frames, "budget": args.budget or None, "repeat": args.repeat, "hairs_drawn": r0["hairs_drawn"],
+    drag = {}
+    if args.drag:
+        drag = {key: r0[key] for key in ("drag_hairs_drawn", "drag_segments_drawn", "drag_points")}
+        drag["stride_max_srgb_error"] = max(r["stride_max_srgb_error"] for r in runs)
+        drag["release_ms_median"] = _ms(release)
+    return {**drag, "benchmark": "preview-light", "stage": str(path), "hairs": args.hairs, "size": [w, h],
+            "frames": args.frames, "budget": args.budget or None, "drag": bool(args.drag), "repeat": args.repeat,
+            "hairs_drawn": r0["hairs_drawn"],
             "points_shaded": r0["points_shaded"], "decimation": r0["decimation"], "gl_renderer": r0["gl_renderer"],
             "shade_ms_median": _ms(shade), "core_shade_ms_median": _ms(core), "upload_ms_median": _ms(upload),
             "draw_ms_median": _ms(second), "frame_ms_median": _ms(frame), "fps": fps, "shade_only_fps": shade_fps,
