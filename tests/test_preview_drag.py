@@ -105,7 +105,10 @@ def test_holding_a_light_slider_shows_every_kth_hair_and_letting_go_the_full_vie
         dv = win.drag_view
         assert dv.hair.step == 3 and dv.hair.hairs_shown == 3 < win.hair.hairs_shown == 9
         assert dv.actor.GetVisibility() and not win.hair_actor.GetVisibility()
+        overlay = lambda: win.plotter.actors["mode"].GetText(0)  # noqa: E731
+        before = overlay()
         win.update_light(light_from_angles(120.0, 20.0, win.up_axis), render=False)
+        assert overlay() == before  # the slider shows the angle while held
         np.testing.assert_array_equal(np.asarray(win._rgb), full_before)  # the hidden full view is left
         # the drag view's colours at its shaded points are the full view's at the same curve points
         w2c, ortho = win._camera_key()
@@ -118,6 +121,7 @@ def test_holding_a_light_slider_shows_every_kth_hair_and_letting_go_the_full_vie
         assert sum(mine[k] != _by_point(win, dv.hair, dv.hair.plain)[k] for k in keys) > 0  # shaded, not plain
         win.widgets["azimuth"].InvokeEvent("EndInteractionEvent")
         assert not win.dragging and win.hair_actor.GetVisibility() and not dv.actor.GetVisibility()
+        assert "turned to azimuth 120 deg, elevation 20 deg" in overlay() != before
         np.testing.assert_array_equal(np.asarray(win._rgb), full)  # every point, for where it was let go
     finally:
         win.close()

@@ -420,7 +420,8 @@ class PreviewWindow:
             self.point_shading.add_key = True
         if self.mode in ("shaded", "shadow"):
             self._recolour()
-        self._text()
+        if not self.dragging:  # while a slider is held it shows the angle; the overlay follows on release
+            self._text()
         if render:
             self.plotter.render()
 
@@ -447,6 +448,7 @@ class PreviewWindow:
             self.drag_view.show(False)
         self._show_mode()
         self._recolour()
+        self._text()
         if render:
             self.plotter.render()
 
