@@ -143,3 +143,21 @@ def test_a_drag_over_few_segments_keeps_every_hair_and_strides_the_key(tmp_path)
         np.testing.assert_array_equal(np.asarray(win._rgb), want)
     finally:
         win.close()
+
+
+def test_the_self_shadow_view_while_dragging_is_the_full_views_grey_at_the_same_points(tmp_path):
+    stage = groom_stage(tmp_path / "groom.usda")
+    win = preview.open_preview(stage, off_screen=True, size=SIZE, mode="shadow")
+    try:
+        win.drag_budget = 30
+        win.begin_drag()
+        win.update_light(light_from_angles(150.0, -10.0, win.up_axis), render=False)
+        dv = win.drag_view
+        win.end_drag(render=False)
+        theirs, mine = _by_point(win, win.hair, np.asarray(win._rgb)), _by_point(win, dv.hair, np.asarray(dv.rgb))
+        assert all(mine[k] == theirs[k] for k in mine)
+        baked = ~np.isnan(dv.hair.depth)
+        assert baked.any() and (~baked).any()  # a baked prim in grey, the unbaked one plain
+        assert (np.asarray(dv.rgb)[baked].min(axis=1) == np.asarray(dv.rgb)[baked].max(axis=1)).all()
+    finally:
+        win.close()

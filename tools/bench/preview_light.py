@@ -65,7 +65,8 @@ def run(args) -> dict:
         release = [r["release_shade_s"] + r["release_draw_s"] for r in runs]
         print(f"while dragging: {r0['drag_hairs_drawn']} hairs drawn, {r0['drag_segments_drawn']} segments, "
               f"{r0['drag_points']} points, the key shaded at a stride (max sRGB code error against every point "
-              f"shaded: {max(r['stride_max_srgb_error'] for r in runs)}); on release the full view above: "
+              f"shaded: {max(r['stride_max_srgb_error'] for r in runs)}); the first drag's start (the drag view built "
+              f"and drawn) {_ms([r['drag_start_s'] for r in runs]):.0f} ms; on release the full view above: "
               f"{_ms(release):.0f} ms\n")
     print("\n".join(rows))
     fps, shade_fps = 1000.0 / _ms(frame), 1000.0 / _ms(shade)
@@ -75,6 +76,7 @@ def run(args) -> dict:
         drag = {key: r0[key] for key in ("drag_hairs_drawn", "drag_segments_drawn", "drag_points")}
         drag["stride_max_srgb_error"] = max(r["stride_max_srgb_error"] for r in runs)
         drag["release_ms_median"] = _ms(release)
+        drag["drag_start_ms_median"] = _ms([r["drag_start_s"] for r in runs])
     return {**drag, "benchmark": "preview-light", "stage": str(path), "hairs": args.hairs, "size": [w, h],
             "frames": args.frames, "budget": args.budget or None, "drag": bool(args.drag), "repeat": args.repeat,
             "hairs_drawn": r0["hairs_drawn"],

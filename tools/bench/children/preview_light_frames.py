@@ -49,9 +49,11 @@ def main(stage: str, width: str, height: str, frames: str, budget: str, drag: st
     az, el = angles_from_light(win.light, win.up_axis)
     shade, core, first, second = [], [], [], []
     dragging = drag == "1"
+    drag_start = 0.0
     if dragging:
-        win.begin_drag()
-        _draw(win)  # the drag view's first upload: once per drag, not per light move
+        t1 = time.perf_counter()
+        win.begin_drag()  # the first drag builds the drag view
+        drag_start = time.perf_counter() - t1 + _draw(win)  # and its first upload: once, not per light move
     n = int(frames)
     for k in range(n):
         L = light_from_angles(az + 360.0 * (k + 1) / n, el, win.up_axis)
@@ -65,7 +67,7 @@ def main(stage: str, width: str, height: str, frames: str, budget: str, drag: st
     extra = {}
     if dragging:
         view = win.drag_view
-        extra = {"stride_max_srgb_error": _stride_error(win),
+        extra = {"stride_max_srgb_error": _stride_error(win), "drag_start_s": drag_start,
                  "drag_hairs_drawn": view.hair.hairs_shown if view else win.hair.hairs_shown,
                  "drag_segments_drawn": view.hair.segments_shown if view else win.hair.segments_shown,
                  "drag_points": int(len(view.hair.points)) if view else int(len(win.hair.points))}
