@@ -161,3 +161,49 @@ def test_the_self_shadow_view_while_dragging_is_the_full_views_grey_at_the_same_
         assert (np.asarray(dv.rgb)[baked].min(axis=1) == np.asarray(dv.rgb)[baked].max(axis=1)).all()
     finally:
         win.close()
+
+
+def test_a_prim_drawn_only_while_dragging_gets_its_own_batch_and_the_lobe_controls(tmp_path):
+    """Prims /W/A (3 hairs) and /W/B (1 hair, the 4th of the curve order): the full view at every 2nd hair
+    draws A's 1st and 3rd and no hair of B; the drag view at every 3rd draws A's 1st and B's. B's points
+    are shaded as a full view of every hair shades them, and a lobe control reaches them."""
+    from pxr import Usd, UsdGeom
+
+    from test_preview_shading import _camera, _curly, _curves, _hairtypes, _lights
+
+    path = tmp_path / "two.usda"
+    stage = Usd.Stage.CreateNew(str(path))
+    stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/W").GetPrim())
+    types = _hairtypes(stage)
+    _curves(stage, "/W/A", _curly(3, 7, -2.0), baked=True, types=types)
+    _curves(stage, "/W/B", _curly(1, 7, 2.0), baked=True, types=types[:1])
+    _camera(stage)
+    _lights(stage)
+    stage.GetRootLayer().Save()
+    every = preview.open_preview(str(path), off_screen=True, size=SIZE)  # every hair: the reference
+    win = preview.open_preview(str(path), off_screen=True, size=SIZE, budget=12)  # 24 segments: every 2nd
+    try:
+        assert win.hair.step == 2 and [r[0] for r in win.hair.prim_ranges] == [0]
+        win.drag_budget = 8  # every 3rd
+        win.begin_drag()
+        dv = win.drag_view
+        assert [r[0] for r in dv.hair.prim_ranges] == [0, 1] and [p.shared for p in dv.shading.prims] == [True, False]
+        light = light_from_angles(70.0, 30.0, win.up_axis)
+        for w in (win, every):
+            w.update_light(light, render=False)
+        w2c, ortho = win._camera_key()
+        mine = np.zeros_like(np.asarray(dv.rgb))
+        dv.shading.shade(w2c, ortho, win.light, win.centre, srgb8=mine)
+        want = _by_point(every, every.hair, np.asarray(every._rgb))
+        got = _by_point(win, dv.hair, mine)
+        assert all(got[k] == want[k] for k in got) and any(k[0] == 1 for k in got)
+        win.set_control("R.intensity", 3.0, hairtype=win.hairtype, render=False)
+        every.set_control("R.intensity", 3.0, hairtype=every.hairtype, render=False)
+        dv.shading.shade(w2c, ortho, win.light, win.centre, srgb8=mine)
+        changed = _by_point(win, dv.hair, mine)
+        want = _by_point(every, every.hair, np.asarray(every._rgb))
+        assert all(changed[k] == want[k] for k in changed)
+        assert any(changed[k] != got[k] for k in changed if k[0] == 1)  # B's hair took the control
+    finally:
+        win.close()
+        every.close()

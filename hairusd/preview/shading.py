@@ -98,6 +98,7 @@ class _Prim:
     start: int
     end: int
     baked: bool
+    shared: bool = False  # its batch is another PointShading's (for_buffers): that one rebuilds its rows
 
 
 class PointShading:
@@ -111,17 +112,8 @@ class PointShading:
         self.bound = bound
         self.diagnostics = diagnostics
         self.times: dict[str, float] = {}
-        self.prims: list[_Prim] = []
-        for index, start, end in buffers.prim_ranges:
-            hair = hair_prims[index]
-            tables = hairtype_tables(hair, diagnostics)
-            batch = hair_batch(hair, np.eye(4), tables)
-            baked = self_shadow_method("auto", hair) == "bake"
-            if baked:
-                batch.set_self_shadow(hair.self_shadow_normal, hair.self_shadow_depth,
-                                      float(hair.self_shadow_scale or SELF_SHADOW_SCALE))
-            self.prims.append(_Prim(hair, tables, batch, start, end, baked))
-            self._set_fiber(self.prims[-1])
+        self.hair_prims = hair_prims
+        self.prims = [self._new_prim(index, start, end) for index, start, end in buffers.prim_ranges]
         self._init_state()
 
     def _init_state(self) -> None:
@@ -133,15 +125,30 @@ class PointShading:
         self._version = 0  # bumped when the controls change: the cached other lights' share is stale
         self._rest, self._rest_key = None, None
 
+    def _new_prim(self, index: int, start: int, end: int) -> _Prim:
+        """A drawn prim's core batch as the delegate builds it, with the bake's self-shadow and fibre rows."""
+        hair = self.hair_prims[index]
+        tables = hairtype_tables(hair, self.diagnostics)
+        batch = hair_batch(hair, np.eye(4), tables)
+        baked = self_shadow_method("auto", hair) == "bake"
+        if baked:
+            batch.set_self_shadow(hair.self_shadow_normal, hair.self_shadow_depth,
+                                  float(hair.self_shadow_scale or SELF_SHADOW_SCALE))
+        p = _Prim(hair, tables, batch, start, end, baked)
+        self._set_fiber(p)
+        return p
+
     def for_buffers(self, buffers: HairBuffers) -> "PointShading":
         """The same shading over other drawn points of the same prims (a thinner set of hairs): it shares
         this one's core batches, lights and model, with its own cache of the other lights' share."""
         other = object.__new__(PointShading)
         other.model, other.buffers, other.stage_lights = self.model, buffers, self.stage_lights
         other.bound, other.diagnostics, other.times = self.bound, self.diagnostics, {}
+        other.hair_prims = self.hair_prims
         by_index = {index: p for p, (index, _, _) in zip(self.prims, self.buffers.prim_ranges)}
-        other.prims = [dataclasses.replace(by_index[index], start=start, end=end)
-                       for index, start, end in buffers.prim_ranges]
+        # (a prim with few hairs may be drawn at one decimation step and not at another: its own batch)
+        other.prims = [dataclasses.replace(by_index[index], start=start, end=end, shared=True) if index in by_index
+                       else other._new_prim(index, start, end) for index, start, end in buffers.prim_ranges]
         other._init_state()
         other.add_key = self.add_key
         return other
@@ -151,11 +158,11 @@ class PointShading:
         if self.model == "fiber":
             set_fiber_shading(p.batch, p.hair, p.tables, self.diagnostics)
 
-    def refresh(self, rebuild: bool = True) -> None:
-        """Rebuilds every prim's fibre rows from its hairtypes' records (after their controls changed);
-        ``rebuild=False``: only forgets the cached share (a view sharing batches that were rebuilt)."""
-        if rebuild:
-            for p in self.prims:
+    def refresh(self) -> None:
+        """Rebuilds every prim's fibre rows from its hairtypes' records (after their controls changed), the
+        shared batches' left to their owner, and forgets the cached other lights' share."""
+        for p in self.prims:
+            if not p.shared:
                 self._set_fiber(p)
         self._version += 1
 

@@ -508,7 +508,7 @@ class PreviewWindow:
         if self.point_shading is not None:
             self.point_shading.refresh()
         if self.drag_view is not None and self.drag_view.shading is not None:
-            self.drag_view.shading.refresh(rebuild=False)  # the same batches, rebuilt above
+            self.drag_view.shading.refresh()
         if self.mode == "shaded":
             self._recolour()
         self._text()
