@@ -233,6 +233,38 @@ def test_the_key_alone_over_the_cached_other_lights_is_all_the_lights_at_once(tm
         win.close()
 
 
+def test_the_eye_terms_kept_from_one_shading_give_the_next_the_same_colours(tmp_path):
+    """The terms that depend on the camera alone, written while the other lights are shaded, read back by
+    the key's shading (every point, and at a stride): bit for bit what computing them again gives."""
+    stage = groom_stage(tmp_path / "groom.usda")
+    win = preview.open_preview(stage, off_screen=True, size=SIZE)
+    try:
+        ps, view = win.point_shading, win.view
+        w2c = view.world_to_camera
+        key, rest = ps.light_records(w2c, view.ortho, win.light, win.centre)
+        terms = [np.full((p.end - p.start, _core.POINT_EYE_TERMS), np.nan, np.float32) for p in ps.prims]
+        others = ps.shade_with(w2c, view.ortho, rest, eye_terms=terms)
+        assert all(np.isfinite(t).all() for t in terms)  # every point's written
+        for a, b in zip(others, ps.shade_with(w2c, view.ortho, rest)):
+            np.testing.assert_array_equal(a, b)
+        for stride in (1, 4):
+            again = ps.shade_with(w2c, view.ortho, key, stride=stride)
+            kept = ps.shade_with(w2c, view.ortho, key, stride=stride, eye_terms=terms, reuse=True)
+            for a, b in zip(again, kept):
+                np.testing.assert_array_equal(a, b)
+        # read back they are what is used: other terms give other colours
+        wrong = [t * np.float32(0.5) for t in terms]
+        moved = ps.shade_with(w2c, view.ortho, key, eye_terms=wrong, reuse=True)
+        assert any(not np.array_equal(a, b) for a, b in zip(moved, again))
+        with pytest.raises(ValueError, match="reuse_eye_terms needs eye_terms"):
+            p, h = ps.prims[0], win.hair
+            s = slice(p.start, p.end)
+            _core.shade_points(p.batch, h.points[s], h.tangents[s], h.curve[s], h.u[s], w2c, key,
+                               reuse_eye_terms=True)
+    finally:
+        win.close()
+
+
 def test_a_stage_lit_by_a_dome_alone_gains_a_key_when_the_light_is_turned():
     from test_materials import stage
 

@@ -124,6 +124,10 @@ class PointShading:
         self.add_key = False
         self._version = 0  # bumped when the controls change: the cached other lights' share is stale
         self._rest, self._rest_key = None, None
+        # per prim (n, 12) float32: the eye terms for the camera of _rest_key, written at a stride (1: every
+        # point) or not yet (None)
+        self._terms: list | None = None
+        self._terms_stride: int | None = None
 
     def _new_prim(self, index: int, start: int, end: int) -> _Prim:
         """A drawn prim's core batch as the delegate builds it, with the bake's self-shadow and fibre rows."""
@@ -197,10 +201,13 @@ class PointShading:
         return seen
 
     def shade_with(self, world_to_camera: np.ndarray, ortho: bool, lights: list, base: list | None = None,
-                   srgb8: np.ndarray | None = None, stride: int = 1) -> list[np.ndarray]:
+                   srgb8: np.ndarray | None = None, stride: int = 1, eye_terms: list | None = None,
+                   reuse: bool = False) -> list[np.ndarray]:
         """Each drawn prim's linear RGB (its points, (n, 3)) under ``lights`` (core records), plus ``base``
         (one array per prim) where given; ``srgb8`` (P, 3) uint8 takes the 8-bit sRGB codes in place;
-        ``stride`` > 1 shades every stride-th point along each hair and interpolates the rest."""
+        ``stride`` > 1 shades every stride-th point along each hair and interpolates the rest;
+        ``eye_terms`` (one (n, _core.POINT_EYE_TERMS) float32 per prim, fibre model): the terms that depend on the camera and
+        not the lights, written, or read where ``reuse`` (see _core.shade_points)."""
         h = self.buffers
         w2c = np.ascontiguousarray(world_to_camera, np.float64)
         out = []
@@ -210,7 +217,9 @@ class PointShading:
                                           ortho=ortho, normals=h.normals[s] if p.baked else None,
                                           depths=h.depth[s] if p.baked else None,
                                           srgb8=srgb8[s] if srgb8 is not None else None,
-                                          base=base[i] if base is not None else None, stride=stride))
+                                          base=base[i] if base is not None else None, stride=stride,
+                                          eye_terms=eye_terms[i] if eye_terms is not None else None,
+                                          reuse_eye_terms=reuse and eye_terms is not None))
         return out
 
     def shade(self, world_to_camera: np.ndarray, ortho: bool, key_direction: np.ndarray, centre: np.ndarray | None,
@@ -219,7 +228,8 @@ class PointShading:
         ``key_direction``; ``srgb8`` (P, 3) uint8, when given, takes the 8-bit sRGB codes in place. The
         shading is a sum over the lights: the other lights' share is shaded once per camera and
         controls (cached), and each key move shades the key light alone on top of it, at ``stride``
-        along each hair (shade_with)."""
+        along each hair (shade_with), with the terms that depend on the camera alone kept from the
+        first shading for this camera (the same result, less work)."""
         t0 = time.perf_counter()
         key, rest = self.light_records(world_to_camera, ortho, key_direction, centre)
         w2c = np.ascontiguousarray(world_to_camera, np.float64)
@@ -227,11 +237,18 @@ class PointShading:
         self.times["lights"] = time.perf_counter() - t0
         if self._rest_key != cache_key:
             t1 = time.perf_counter()
-            self._rest = self.shade_with(w2c, ortho, rest) if rest else None
+            if self.model == "fiber" and self._terms is None:
+                self._terms = [np.empty((p.end - p.start, _core.POINT_EYE_TERMS), np.float32) for p in self.prims]
+            self._terms_stride = 1 if rest and self._terms is not None else None
+            self._rest = self.shade_with(w2c, ortho, rest, eye_terms=self._terms) if rest else None
             self._rest_key = cache_key
             self.times["others"] = time.perf_counter() - t1
         t1 = time.perf_counter()
-        parts = self.shade_with(w2c, ortho, key, self._rest, srgb8, stride)
+        # the eye terms of the points this shades were written for this camera: every point's, or this stride's
+        reuse = self._terms_stride in (1, stride)
+        parts = self.shade_with(w2c, ortho, key, self._rest, srgb8, stride, self._terms, reuse)
+        if not reuse and self._terms is not None:
+            self._terms_stride = stride
         self.times["key"] = time.perf_counter() - t1
         self.times["shade"] = time.perf_counter() - t0
         if not parts:

@@ -11,6 +11,7 @@
 #include "bindings/ndarray_util.hpp"
 #include "common/records.hpp"
 #include "common/uninit.hpp"
+#include "shading/fiber_shading.hpp"
 #include "shading/point_shading.hpp"
 
 namespace nb = nanobind;
@@ -20,11 +21,13 @@ using namespace hairusd::bind;
 namespace {
 
 using Srgb8Out = nb::ndarray<uint8_t, nb::c_contig, nb::device::cpu>;
+using TermsOut = nb::ndarray<float, nb::c_contig, nb::device::cpu>;
 
 Out<float> shade_points_py(const HairBatch& hair, In<float> positions, In<float> tangents, In<int32_t> curve,
                            In<float> u, In<double> world_to_camera, const std::vector<LightParams>& lights, bool ortho,
                            std::optional<In<float>> normals, std::optional<In<float>> depths,
-                           std::optional<Srgb8Out> srgb8, std::optional<In<float>> base, int stride) {
+                           std::optional<Srgb8Out> srgb8, std::optional<In<float>> base, int stride,
+                           std::optional<TermsOut> eye_terms, bool reuse_eye_terms) {
     const size_t n = positions.size() / 3;
     require(positions.size() == 3 * n && tangents.size() == 3 * n,
             "shade_points: positions and tangents must be float32 (N, 3) alike");
@@ -36,6 +39,9 @@ Out<float> shade_points_py(const HairBatch& hair, In<float> positions, In<float>
     require(!srgb8 || srgb8->size() == 3 * n, "shade_points: srgb8 must be uint8 (N, 3)");
     require(!base || base->size() == 3 * n, "shade_points: base must be float32 (N, 3)");
     require(stride >= 1, "shade_points: stride must be at least 1");
+    require(!eye_terms || eye_terms->size() == size_t(FiberBatch::kEyeTerms) * n,
+            "shade_points: eye_terms must be float32 (N, 12)");
+    require(eye_terms || !reuse_eye_terms, "shade_points: reuse_eye_terms needs eye_terms");
     const HairInput in = hair.input();
     PointInputs pts;
     pts.positions = positions.data();
@@ -45,6 +51,8 @@ Out<float> shade_points_py(const HairBatch& hair, In<float> positions, In<float>
     pts.curve = curve.data();
     pts.u = u.data();
     pts.base = base ? base->data() : nullptr;
+    pts.eye_terms = eye_terms ? eye_terms->data() : nullptr;
+    pts.reuse_eye_terms = reuse_eye_terms;
     pts.n = n;
     UninitVector<float> rgb(3 * n);  // every value written by shade_points
     {
@@ -57,10 +65,12 @@ Out<float> shade_points_py(const HairBatch& hair, In<float> positions, In<float>
 }  // namespace
 
 void bind_point_shading(nb::module_& m) {
+    m.attr("POINT_EYE_TERMS") = FiberBatch::kEyeTerms;  // shade_points' eye_terms per point
     m.def("shade_points", &shade_points_py, nb::arg("hair"), nb::arg("positions"), nb::arg("tangents"),
           nb::arg("curve"), nb::arg("u"), nb::arg("world_to_camera"), nb::arg("lights"), nb::arg("ortho") = false,
           nb::arg("normals").none() = nb::none(), nb::arg("depths").none() = nb::none(),
           nb::arg("srgb8").none() = nb::none(), nb::arg("base").none() = nb::none(), nb::arg("stride") = 1,
+          nb::arg("eye_terms").none() = nb::none(), nb::arg("reuse_eye_terms") = false,
           "The render's vertex shading of points on one prim's curves (the preview's): world positions and\n"
           "tangents (float32 (N, 3)), each point's curve (int32 (N,)) and curve parameter u (float32 (N,)), a\n"
           "camera (world_to_camera float64 (4, 4), row vectors) and its lights (camera space, the render's\n"
@@ -71,5 +81,8 @@ void bind_point_shading(nb::module_& m) {
           "each point's before the encoding (the other lights' share while only the key light moves).\n"
           "stride > 1: along each run of one curve's points only its first, every stride-th and its last are\n"
           "shaded, the points between linear in u between them (the preview while the light is dragged).\n"
+          "eye_terms, a writable float32 (N, 12): each point's terms that depend on the camera and not the\n"
+          "lights (fibre model), written; with reuse_eye_terms read instead (the same points and camera as the\n"
+          "call that wrote them, or a subset: a stride's points after every point's): the same radiance.\n"
           "GIL released; all cores.");
 }

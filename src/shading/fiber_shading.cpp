@@ -317,13 +317,8 @@ void FiberBatch::shade_dome(const VertexBatch::Context& ctx, const std::vector<R
     }
 }
 
-void FiberBatch::shade(const VertexBatch::Context& ctx) {
-    const FlushDenormals ftz;
+void FiberBatch::eye_terms(const VertexBatch::Context& ctx, const std::vector<Run>& rs) {
     const size_t n = n_;
-    tmp_.resize(size_t(kScratch) * (n + 16));
-    for (std::vector<float>* a : {&r_, &g_, &b_, &key_}) a->assign(n, 0.f);
-    std::fill(key_.begin(), key_.end(), 1.f);
-    if (n == 0) return;
     // the direction to the eye (orthographic: +Z everywhere)
     {
         const float* __restrict px = field(PX);
@@ -339,7 +334,6 @@ void FiberBatch::shade(const VertexBatch::Context& ctx) {
             ex[i] = e.x, ey[i] = e.y, ez[i] = e.z;
         }
     }
-    const std::vector<Run> rs = runs();
     absorption_from_color(rs);
     mass_color(rs);
     // the albedo towards the eye: the dome's and the scattered light's response
@@ -348,6 +342,36 @@ void FiberBatch::shade(const VertexBatch::Context& ctx) {
         run.model->albedo(rows3(field(TX), field(TY), field(TZ), b), rows3(scratch(EX), scratch(EY), scratch(EZ), b),
                           run.end - b, rgb3(scratch(AR), scratch(AG), scratch(AB), b), fiber::kLobesAll,
                           sigma_rows(run), run.strand);
+    }
+}
+
+void FiberBatch::copy_eye_terms(float* terms, bool load) {
+    static constexpr int kTerm[kEyeTerms] = {EX, EY, EZ, SR, SG, SB, MR, MG, MB, AR, AG, AB};
+    for (int f = 0; f < kEyeTerms; ++f) {
+        float* __restrict a = scratch(kTerm[f]);
+        for (size_t i = 0; i < n_; ++i) {
+            float& t = terms[i * kEyeTerms + f];
+            if (load) a[i] = t;
+            else t = a[i];
+        }
+    }
+}
+
+void FiberBatch::shade(const VertexBatch::Context& ctx) { shade(ctx, nullptr, false); }
+
+void FiberBatch::shade(const VertexBatch::Context& ctx, float* terms, bool reuse) {
+    const FlushDenormals ftz;
+    const size_t n = n_;
+    tmp_.resize(size_t(kScratch) * (n + 16));
+    for (std::vector<float>* a : {&r_, &g_, &b_, &key_}) a->assign(n, 0.f);
+    std::fill(key_.begin(), key_.end(), 1.f);
+    if (n == 0) return;
+    const std::vector<Run> rs = runs();
+    if (terms && reuse) {
+        copy_eye_terms(terms, true);
+    } else {
+        eye_terms(ctx, rs);
+        if (terms) copy_eye_terms(terms, false);
     }
     bool key_done = false;
     for (const LightParams& Lp : *ctx.lights) {

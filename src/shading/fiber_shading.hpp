@@ -93,6 +93,12 @@ public:
     // Shades every entry into r, g, b and the transmittance towards the first non-dome light (1
     // without one).
     void shade(const VertexBatch::Context& ctx);
+    // The terms of shade() that depend on the eye and not on the lights, kEyeTerms floats per entry (push
+    // order): the eye direction, the absorption from the colour, the mass colour, the albedo towards the
+    // eye. shade(ctx, terms, false) computes them and writes them to terms; shade(ctx, terms, true) reads
+    // them instead (the same entries from the same camera: the preview's key moves); the same result.
+    static constexpr int kEyeTerms = 12;
+    void shade(const VertexBatch::Context& ctx, float* terms, bool reuse);
 
 private:
     enum Field { PX, PY, PZ, TX, TY, TZ, NX, NY, NZ, DEPTH, CR, CG, CB, OPTICAL, DENSITY, kFields };
@@ -114,6 +120,8 @@ private:
         FiberStrand strand;
     };
     std::vector<Run> runs() const;
+    void eye_terms(const VertexBatch::Context& ctx, const std::vector<Run>& runs);
+    void copy_eye_terms(float* terms, bool load);  // terms <-> the scratch arrays
     void absorption_from_color(const std::vector<Run>& runs);
     void mass_color(const std::vector<Run>& runs);
     void light_directions(const LightParams& Lp);

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 
 #include "common/parallel.hpp"
 #include "common/view.hpp"
@@ -43,9 +44,26 @@ void shade_range(const HairInput& in, const PointInputs& pts, const double* M, b
     std::vector<size_t> slot;  // the point of each batch entry
     slot.reserve(RibbonShader::kBatch);
     const float* base = finish ? pts.base : nullptr;
+    std::vector<float> terms;  // the batch's eye terms, gathered from / scattered to pts.eye_terms
     auto flush = [&]() {
         if (batch.size() == 0) return;
-        batch.shade(setup.context());
+        if constexpr (std::is_same_v<Batch, FiberBatch>) {
+            if (pts.eye_terms) {
+                constexpr int K = FiberBatch::kEyeTerms;
+                terms.resize(batch.size() * K);
+                if (pts.reuse_eye_terms)
+                    for (size_t k = 0; k < batch.size(); ++k)
+                        std::copy_n(pts.eye_terms + slot[k] * K, K, terms.data() + k * K);
+                batch.shade(setup.context(), terms.data(), pts.reuse_eye_terms);
+                if (!pts.reuse_eye_terms)
+                    for (size_t k = 0; k < batch.size(); ++k)
+                        std::copy_n(terms.data() + k * K, K, pts.eye_terms + slot[k] * K);
+            } else {
+                batch.shade(setup.context());
+            }
+        } else {
+            batch.shade(setup.context());
+        }
         const float *r = batch.r(), *g = batch.g(), *bl = batch.b();
         for (size_t k = 0; k < batch.size(); ++k) {
             float* o = rgb + 3 * slot[k];

@@ -28,6 +28,11 @@ struct PointInputs {
     // (n, 3) radiance added to each point's, or null: the other lights' share, shaded once for a camera
     // while only the key light moves (the shading is a sum over the lights)
     const float* base = nullptr;
+    // (n, FiberBatch::kEyeTerms) or null: each point's terms that depend on the camera and not on the
+    // lights (fibre model only), written by a call, read back by the next from the same camera where
+    // reuse_eye_terms (the entries it reads must have been written: the same points, or a subset)
+    float* eye_terms = nullptr;
+    bool reuse_eye_terms = false;
     size_t n = 0;
 };
 
