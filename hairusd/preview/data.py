@@ -26,7 +26,7 @@ from hairusd.prims import HairPrim, LightPrim, MeshPrim
 
 DEFAULT_SEGMENT_BUDGET = 2_000_000  # segments drawn before decimation (hardware OpenGL; screenshots)
 SOFTWARE_SEGMENT_BUDGET = 500_000  # interactive on a software rasteriser (llvmpipe: ~2.3M segments/s)
-DRAG_SEGMENT_BUDGET = 100_000  # drawn while a light slider is held (preview/drag.py): ~45 ms on llvmpipe
+DRAG_SEGMENT_BUDGET = 100_000  # drawn while a light slider is held (preview/drag.py): 10+ frames/s in software
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """The preview's view while the light is dragged: fewer segments drawn and fewer points shaded.
 
-A software rasteriser draws ~2.3M segments a second, so a frame of 100k hairs cannot be drawn ten times a
-second. While a light slider is held, the window (preview/viewer.py) hides its hair and shows this view
+A software rasteriser cannot draw 100k hairs ten times a second, nor can two cores shade their points as
+often. While a light slider is held, the window (preview/viewer.py) hides its hair and shows this view
 instead: the hairs gathered again under the window's drag budget (``DRAG_SEGMENT_BUDGET`` by default,
 preview/data.py's every-k-th-hair decimation), shaded by the same core batches (``PointShading
 .for_buffers``) with the key at ``DRAG_SHADE_STRIDE`` along each hair. On release the full view is shaded

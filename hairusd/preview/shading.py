@@ -124,8 +124,8 @@ class PointShading:
         self.add_key = False
         self._version = 0  # bumped when the controls change: the cached other lights' share is stale
         self._rest, self._rest_key = None, None
-        # per prim (n, 12) float32: the eye terms for the camera of _rest_key, written at a stride (1: every
-        # point) or not yet (None)
+        # per prim (n, _core.POINT_EYE_TERMS) float32: the eye terms for the camera of _rest_key, written at
+        # a stride (1: every point) or not yet (None)
         self._terms: list | None = None
         self._terms_stride: int | None = None
 
@@ -151,8 +151,8 @@ class PointShading:
         other.hair_prims = self.hair_prims
         by_index = {index: p for p, (index, _, _) in zip(self.prims, self.buffers.prim_ranges)}
         # (a prim with few hairs may be drawn at one decimation step and not at another: its own batch)
-        other.prims = [dataclasses.replace(by_index[index], start=start, end=end, shared=True) if index in by_index
-                       else other._new_prim(index, start, end) for index, start, end in buffers.prim_ranges]
+        other.prims = [dataclasses.replace(by_index[i], start=start, end=end, shared=True) if i in by_index
+                       else other._new_prim(i, start, end) for i, start, end in buffers.prim_ranges]
         other._init_state()
         other.add_key = self.add_key
         return other
@@ -206,8 +206,8 @@ class PointShading:
         """Each drawn prim's linear RGB (its points, (n, 3)) under ``lights`` (core records), plus ``base``
         (one array per prim) where given; ``srgb8`` (P, 3) uint8 takes the 8-bit sRGB codes in place;
         ``stride`` > 1 shades every stride-th point along each hair and interpolates the rest;
-        ``eye_terms`` (one (n, _core.POINT_EYE_TERMS) float32 per prim, fibre model): the terms that depend on the camera and
-        not the lights, written, or read where ``reuse`` (see _core.shade_points)."""
+        ``eye_terms`` (one (n, _core.POINT_EYE_TERMS) float32 per prim, fibre model): the terms that
+        depend on the camera and not the lights, written, or read where ``reuse`` (_core.shade_points)."""
         h = self.buffers
         w2c = np.ascontiguousarray(world_to_camera, np.float64)
         out = []
@@ -238,13 +238,14 @@ class PointShading:
         if self._rest_key != cache_key:
             t1 = time.perf_counter()
             if self.model == "fiber" and self._terms is None:
-                self._terms = [np.empty((p.end - p.start, _core.POINT_EYE_TERMS), np.float32) for p in self.prims]
+                k = _core.POINT_EYE_TERMS
+                self._terms = [np.empty((p.end - p.start, k), np.float32) for p in self.prims]
             self._terms_stride = 1 if rest and self._terms is not None else None
             self._rest = self.shade_with(w2c, ortho, rest, eye_terms=self._terms) if rest else None
             self._rest_key = cache_key
             self.times["others"] = time.perf_counter() - t1
         t1 = time.perf_counter()
-        # the eye terms of the points this shades were written for this camera: every point's, or this stride's
+        # the eye terms of the points shaded here were written for this camera: every point's, or this stride's
         reuse = self._terms_stride in (1, stride)
         parts = self.shade_with(w2c, ortho, key, self._rest, srgb8, stride, self._terms, reuse)
         if not reuse and self._terms is not None:

@@ -32,7 +32,6 @@ import time
 import numpy as np
 
 from hairusd.preview import backend, lobe_edits
-from hairusd.preview.drag import DragView, needs_drag_view
 from hairusd.preview.colors import attenuation, clip_segments, depth_rgb8, linear_to_srgb8, segment_starts
 from hairusd.preview.data import (
     DEFAULT_SEGMENT_BUDGET,
@@ -44,6 +43,7 @@ from hairusd.preview.data import (
     gather_meshes,
     key_light,
 )
+from hairusd.preview.drag import DragView, needs_drag_view
 from hairusd.preview.shading import DRAG_SHADE_STRIDE, PointShading
 from hairusd.render.view import View
 

@@ -57,7 +57,8 @@ Out<float> shade_points_py(const HairBatch& hair, In<float> positions, In<float>
     UninitVector<float> rgb(3 * n);  // every value written by shade_points
     {
         nb::gil_scoped_release release;
-        shade_points(in, pts, world_to_camera.data(), ortho, lights, rgb.data(), srgb8 ? srgb8->data() : nullptr, stride);
+        shade_points(in, pts, world_to_camera.data(), ortho, lights, rgb.data(), srgb8 ? srgb8->data() : nullptr,
+                     stride);
     }
     return to_numpy(std::move(rgb), {n, size_t(3)});
 }

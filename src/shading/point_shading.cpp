@@ -3,7 +3,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <type_traits>
 
 #include "common/parallel.hpp"
 #include "common/view.hpp"
@@ -30,6 +29,27 @@ Vec3 to_direction(const double* M, Vec3 d) {
             float(d.x * M[2] + d.y * M[6] + d.z * M[10])};
 }
 
+// A batch's shading; the fibre batch's with the points' eye terms where given: gathered from
+// pts.eye_terms into terms (in batch order) and read, or computed and scattered back.
+void shade_batch(VertexBatch& batch, const VertexBatch::Context& ctx, const PointInputs&, const std::vector<size_t>&,
+                 std::vector<float>&) {
+    batch.shade(ctx);
+}
+void shade_batch(FiberBatch& batch, const VertexBatch::Context& ctx, const PointInputs& pts,
+                 const std::vector<size_t>& slot, std::vector<float>& terms) {
+    if (!pts.eye_terms) {
+        batch.shade(ctx);
+        return;
+    }
+    constexpr int K = FiberBatch::kEyeTerms;
+    terms.resize(batch.size() * K);
+    if (pts.reuse_eye_terms)
+        for (size_t k = 0; k < batch.size(); ++k) std::copy_n(pts.eye_terms + slot[k] * K, K, terms.data() + k * K);
+    batch.shade(ctx, terms.data(), pts.reuse_eye_terms);
+    if (!pts.reuse_eye_terms)
+        for (size_t k = 0; k < batch.size(); ++k) std::copy_n(terms.data() + k * K, K, pts.eye_terms + slot[k] * K);
+}
+
 // The gathering and shading of points by one worker, with its batch, kBatch points at a time: the
 // entries [b, e) of at (the points shaded; null: the points [b, e) themselves). With `finish` each
 // point takes pts.base and its sRGB code here; otherwise the caller adds them (after interpolation).
@@ -44,26 +64,10 @@ void shade_range(const HairInput& in, const PointInputs& pts, const double* M, b
     std::vector<size_t> slot;  // the point of each batch entry
     slot.reserve(RibbonShader::kBatch);
     const float* base = finish ? pts.base : nullptr;
-    std::vector<float> terms;  // the batch's eye terms, gathered from / scattered to pts.eye_terms
+    std::vector<float> terms;  // the batch's eye terms (shade_batch)
     auto flush = [&]() {
         if (batch.size() == 0) return;
-        if constexpr (std::is_same_v<Batch, FiberBatch>) {
-            if (pts.eye_terms) {
-                constexpr int K = FiberBatch::kEyeTerms;
-                terms.resize(batch.size() * K);
-                if (pts.reuse_eye_terms)
-                    for (size_t k = 0; k < batch.size(); ++k)
-                        std::copy_n(pts.eye_terms + slot[k] * K, K, terms.data() + k * K);
-                batch.shade(setup.context(), terms.data(), pts.reuse_eye_terms);
-                if (!pts.reuse_eye_terms)
-                    for (size_t k = 0; k < batch.size(); ++k)
-                        std::copy_n(terms.data() + k * K, K, pts.eye_terms + slot[k] * K);
-            } else {
-                batch.shade(setup.context());
-            }
-        } else {
-            batch.shade(setup.context());
-        }
+        shade_batch(batch, setup.context(), pts, slot, terms);
         const float *r = batch.r(), *g = batch.g(), *bl = batch.b();
         for (size_t k = 0; k < batch.size(); ++k) {
             float* o = rgb + 3 * slot[k];
@@ -127,7 +131,8 @@ std::vector<uint32_t> stride_points(const PointInputs& pts, int stride) {
 // The points between consecutive shaded ones of a curve, linear in the curve parameter u between them
 // (the radiance, before pts.base and the encoding), then every point's base and sRGB code.
 void fill_between(const PointInputs& pts, const std::vector<uint32_t>& at, float* rgb, uint8_t* srgb8) {
-    parallel_for_dynamic(at.size() > 0 ? at.size() - 1 : 0, 16 * RibbonShader::kBatch, [&](size_t b, size_t e, unsigned) {
+    const size_t gaps = at.size() > 0 ? at.size() - 1 : 0;
+    parallel_for_dynamic(gaps, 16 * RibbonShader::kBatch, [&](size_t b, size_t e, unsigned) {
         for (size_t k = b; k < e; ++k) {
             const size_t lo = at[k], hi = at[k + 1];
             if (hi == lo + 1 || pts.curve[lo] != pts.curve[hi]) continue;
