@@ -9,6 +9,9 @@ with the key light replaced by the one the user moves. The points' linear radian
 8-bit sRGB as the render's PNG encodes an opaque pixel (clamped to [0, 1], exposure 1, no tone
 curve), straight into the drawn colour array. A hairtype's artist controls are edited on its record
 (``HairType.controls``) and reach the shading through ``set_fiber_shading`` again (``refresh``).
+While the light is dragged the key is shaded at a stride along each hair (``DRAG_SHADE_STRIDE``: the
+points between take the radiance linear between their shaded neighbours, in the core), and the window
+may draw a thinner set of hairs (``for_buffers``: the same core batches over other drawn points).
 """
 from __future__ import annotations
 
@@ -33,6 +36,7 @@ from hairusd.render.lights import core_lights
 from hairusd.render.view import View
 
 PREVIEW_KEY = "(preview key)"  # the key light the preview adds where the stage has only domes
+DRAG_SHADE_STRIDE = 4  # while the light is dragged: every 4th point along a hair shaded, the rest interpolated
 
 
 def _rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -94,6 +98,7 @@ class _Prim:
     start: int
     end: int
     baked: bool
+    shared: bool = False  # its batch is another PointShading's (for_buffers): that one rebuilds its rows
 
 
 class PointShading:
@@ -107,17 +112,11 @@ class PointShading:
         self.bound = bound
         self.diagnostics = diagnostics
         self.times: dict[str, float] = {}
-        self.prims: list[_Prim] = []
-        for index, start, end in buffers.prim_ranges:
-            hair = hair_prims[index]
-            tables = hairtype_tables(hair, diagnostics)
-            batch = hair_batch(hair, np.eye(4), tables)
-            baked = self_shadow_method("auto", hair) == "bake"
-            if baked:
-                batch.set_self_shadow(hair.self_shadow_normal, hair.self_shadow_depth,
-                                      float(hair.self_shadow_scale or SELF_SHADOW_SCALE))
-            self.prims.append(_Prim(hair, tables, batch, start, end, baked))
-            self._set_fiber(self.prims[-1])
+        self.hair_prims = hair_prims
+        self.prims = [self._new_prim(index, start, end) for index, start, end in buffers.prim_ranges]
+        self._init_state()
+
+    def _init_state(self) -> None:
         self._delegate = HairRenderDelegate(camera_view(np.eye(4), False))
         self.key_path: str | None = None
         # a stage whose lights are domes only: the preview adds a key light once the user turns one (until
@@ -125,6 +124,38 @@ class PointShading:
         self.add_key = False
         self._version = 0  # bumped when the controls change: the cached other lights' share is stale
         self._rest, self._rest_key = None, None
+        # per prim (n, _core.POINT_EYE_TERMS) float32: the eye terms for the camera of _rest_key, written at
+        # a stride (1: every point) or not yet (None)
+        self._terms: list | None = None
+        self._terms_stride: int | None = None
+
+    def _new_prim(self, index: int, start: int, end: int) -> _Prim:
+        """A drawn prim's core batch as the delegate builds it, with the bake's self-shadow and fibre rows."""
+        hair = self.hair_prims[index]
+        tables = hairtype_tables(hair, self.diagnostics)
+        batch = hair_batch(hair, np.eye(4), tables)
+        baked = self_shadow_method("auto", hair) == "bake"
+        if baked:
+            batch.set_self_shadow(hair.self_shadow_normal, hair.self_shadow_depth,
+                                  float(hair.self_shadow_scale or SELF_SHADOW_SCALE))
+        p = _Prim(hair, tables, batch, start, end, baked)
+        self._set_fiber(p)
+        return p
+
+    def for_buffers(self, buffers: HairBuffers) -> "PointShading":
+        """The same shading over other drawn points of the same prims (a thinner set of hairs): it shares
+        this one's core batches, lights and model, with its own cache of the other lights' share."""
+        other = object.__new__(PointShading)
+        other.model, other.buffers, other.stage_lights = self.model, buffers, self.stage_lights
+        other.bound, other.diagnostics, other.times = self.bound, self.diagnostics, {}
+        other.hair_prims = self.hair_prims
+        by_index = {index: p for p, (index, _, _) in zip(self.prims, self.buffers.prim_ranges)}
+        # (a prim with few hairs may be drawn at one decimation step and not at another: its own batch)
+        other.prims = [dataclasses.replace(by_index[i], start=start, end=end, shared=True) if i in by_index
+                       else other._new_prim(i, start, end) for i, start, end in buffers.prim_ranges]
+        other._init_state()
+        other.add_key = self.add_key
+        return other
 
     def _set_fiber(self, p: _Prim) -> None:
         """The prim's fibre rows as the delegate's sync_hair sets them (the artist controls enter there)."""
@@ -132,9 +163,11 @@ class PointShading:
             set_fiber_shading(p.batch, p.hair, p.tables, self.diagnostics)
 
     def refresh(self) -> None:
-        """Rebuilds every prim's fibre rows from its hairtypes' records (after their controls changed)."""
+        """Rebuilds every prim's fibre rows from its hairtypes' records (after their controls changed), the
+        shared batches' left to their owner, and forgets the cached other lights' share."""
         for p in self.prims:
-            self._set_fiber(p)
+            if not p.shared:
+                self._set_fiber(p)
         self._version += 1
 
     @property
@@ -168,9 +201,13 @@ class PointShading:
         return seen
 
     def shade_with(self, world_to_camera: np.ndarray, ortho: bool, lights: list, base: list | None = None,
-                   srgb8: np.ndarray | None = None) -> list[np.ndarray]:
+                   srgb8: np.ndarray | None = None, stride: int = 1, eye_terms: list | None = None,
+                   reuse: bool = False) -> list[np.ndarray]:
         """Each drawn prim's linear RGB (its points, (n, 3)) under ``lights`` (core records), plus ``base``
-        (one array per prim) where given; ``srgb8`` (P, 3) uint8 takes the 8-bit sRGB codes in place."""
+        (one array per prim) where given; ``srgb8`` (P, 3) uint8 takes the 8-bit sRGB codes in place;
+        ``stride`` > 1 shades every stride-th point along each hair and interpolates the rest;
+        ``eye_terms`` (one (n, _core.POINT_EYE_TERMS) float32 per prim, fibre model): the terms that
+        depend on the camera and not the lights, written, or read where ``reuse`` (_core.shade_points)."""
         h = self.buffers
         w2c = np.ascontiguousarray(world_to_camera, np.float64)
         out = []
@@ -180,15 +217,19 @@ class PointShading:
                                           ortho=ortho, normals=h.normals[s] if p.baked else None,
                                           depths=h.depth[s] if p.baked else None,
                                           srgb8=srgb8[s] if srgb8 is not None else None,
-                                          base=base[i] if base is not None else None))
+                                          base=base[i] if base is not None else None, stride=stride,
+                                          eye_terms=eye_terms[i] if eye_terms is not None else None,
+                                          reuse_eye_terms=reuse and eye_terms is not None))
         return out
 
     def shade(self, world_to_camera: np.ndarray, ortho: bool, key_direction: np.ndarray, centre: np.ndarray | None,
-              srgb8: np.ndarray | None = None) -> np.ndarray:
+              srgb8: np.ndarray | None = None, stride: int = 1) -> np.ndarray:
         """Linear RGB (P, 3) of every drawn point under the stage's lights with the key turned to
         ``key_direction``; ``srgb8`` (P, 3) uint8, when given, takes the 8-bit sRGB codes in place. The
         shading is a sum over the lights: the other lights' share is shaded once per camera and
-        controls (cached), and each key move shades the key light alone on top of it."""
+        controls (cached), and each key move shades the key light alone on top of it, at ``stride``
+        along each hair (shade_with), with the terms that depend on the camera alone kept from the
+        first shading for this camera (the same result, less work)."""
         t0 = time.perf_counter()
         key, rest = self.light_records(world_to_camera, ortho, key_direction, centre)
         w2c = np.ascontiguousarray(world_to_camera, np.float64)
@@ -196,11 +237,19 @@ class PointShading:
         self.times["lights"] = time.perf_counter() - t0
         if self._rest_key != cache_key:
             t1 = time.perf_counter()
-            self._rest = self.shade_with(w2c, ortho, rest) if rest else None
+            if self.model == "fiber" and self._terms is None:
+                k = _core.POINT_EYE_TERMS
+                self._terms = [np.empty((p.end - p.start, k), np.float32) for p in self.prims]
+            self._terms_stride = 1 if rest and self._terms is not None else None
+            self._rest = self.shade_with(w2c, ortho, rest, eye_terms=self._terms) if rest else None
             self._rest_key = cache_key
             self.times["others"] = time.perf_counter() - t1
         t1 = time.perf_counter()
-        parts = self.shade_with(w2c, ortho, key, self._rest, srgb8)
+        # the eye terms of the points shaded here were written for this camera: every point's, or this stride's
+        reuse = self._terms_stride in (1, stride)
+        parts = self.shade_with(w2c, ortho, key, self._rest, srgb8, stride, self._terms, reuse)
+        if not reuse and self._terms is not None:
+            self._terms_stride = stride
         self.times["key"] = time.perf_counter() - t1
         self.times["shade"] = time.perf_counter() - t0
         if not parts:
