@@ -24,4 +24,15 @@ inline Vec3 normalize_or(Vec3 a, Vec3 fallback) {
     return {ok ? a.x * k : fallback.x, ok ? a.y * k : fallback.y, ok ? a.z * k : fallback.z};
 }
 
+// Row-vector transforms by a 4x4 double matrix (p' = [p, 1] M, d' = [d, 0] M), as the tessellator's
+// rows go to camera space and the shadow maps' to light space.
+inline Vec3 transform_point(const double* M, Vec3 p) {
+    return {float(p.x * M[0] + p.y * M[4] + p.z * M[8] + M[12]), float(p.x * M[1] + p.y * M[5] + p.z * M[9] + M[13]),
+            float(p.x * M[2] + p.y * M[6] + p.z * M[10] + M[14])};
+}
+inline Vec3 transform_direction(const double* M, Vec3 d) {
+    return {float(d.x * M[0] + d.y * M[4] + d.z * M[8]), float(d.x * M[1] + d.y * M[5] + d.z * M[9]),
+            float(d.x * M[2] + d.y * M[6] + d.z * M[10])};
+}
+
 }  // namespace hairusd

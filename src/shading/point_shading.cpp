@@ -19,16 +19,6 @@ namespace {
 
 Vec3 row3(const float* a, size_t i) { return {a[3 * i], a[3 * i + 1], a[3 * i + 2]}; }
 
-// row-vector transforms by a 4x4 (double), as the tessellator's rows go to camera space
-Vec3 to_point(const double* M, Vec3 p) {
-    return {float(p.x * M[0] + p.y * M[4] + p.z * M[8] + M[12]), float(p.x * M[1] + p.y * M[5] + p.z * M[9] + M[13]),
-            float(p.x * M[2] + p.y * M[6] + p.z * M[10] + M[14])};
-}
-Vec3 to_direction(const double* M, Vec3 d) {
-    return {float(d.x * M[0] + d.y * M[4] + d.z * M[8]), float(d.x * M[1] + d.y * M[5] + d.z * M[9]),
-            float(d.x * M[2] + d.y * M[6] + d.z * M[10])};
-}
-
 // A batch's shading; the fibre batch's with the points' eye terms where given: gathered from
 // pts.eye_terms into terms (in batch order) and read, or computed and scattered back.
 void shade_batch(VertexBatch& batch, const VertexBatch::Context& ctx, const PointInputs&, const std::vector<size_t>&,
@@ -94,13 +84,13 @@ void shade_range(const HairInput& in, const PointInputs& pts, const double* M, b
         }
         const float u = pts.u[i];
         const Vec3 color = vertex_color(in, m, pv.color, c, u, u / float(nseg));
-        const Vec3 pc = to_point(M, row3(pts.positions, i));
-        const Vec3 T = normalize_or(to_direction(M, row3(pts.tangents, i)), Vec3{0, 1, 0});
+        const Vec3 pc = transform_point(M, row3(pts.positions, i));
+        const Vec3 T = normalize_or(transform_direction(M, row3(pts.tangents, i)), Vec3{0, 1, 0});
         const Vec3 eye = ortho ? Vec3{0, 0, 1} : normalize_or(pc * -1.f, Vec3{0, 0, 1});
         Vec3 n{0, 0, 1};
         float depth = 0.f;
         if (pts.normals && pts.depths) {
-            const Vec3 nc = to_direction(M, row3(pts.normals, i));
+            const Vec3 nc = transform_direction(M, row3(pts.normals, i));
             const float l = length(nc);
             n = (l > 1e-20f && std::isfinite(l)) ? nc * (1.f / l) : eye;
             depth = pts.depths[i];

@@ -12,15 +12,6 @@
 namespace hairusd {
 namespace {
 
-Vec3 to_face(const double* M, Vec3 p) {
-    return {float(p.x * M[0] + p.y * M[4] + p.z * M[8] + M[12]), float(p.x * M[1] + p.y * M[5] + p.z * M[9] + M[13]),
-            float(p.x * M[2] + p.y * M[6] + p.z * M[10] + M[14])};
-}
-Vec3 to_face_dir(const double* M, Vec3 v) {
-    return {float(v.x * M[0] + v.y * M[4] + v.z * M[8]), float(v.x * M[1] + v.y * M[5] + v.z * M[9]),
-            float(v.x * M[2] + v.y * M[6] + v.z * M[10])};
-}
-
 // The function over a pixel's vertices n[0, count) at depth z (as eval_piecewise_linear).
 float eval_nodes(const ShadowNode* n, size_t count, float z) {
     if (count == 0 || !(z >= n[0].depth)) return 1.f;
@@ -83,7 +74,7 @@ constexpr size_t kChunk = 256;
 // Stage 1: where p falls in the face and the lookup depth; false where p is outside the face's view.
 bool setup(const ShadowMapFace& f, const ShadowBias& bias, Vec3 p, Vec3 dir, Receiver receiver, Lookup& L) {
     const ViewParams& v = f.view;
-    const Vec3 q = to_face(f.to_light, p);
+    const Vec3 q = transform_point(f.to_light, p);
     const float depth = -q.z;
     if (!std::isfinite(depth)) return false;
     if (!v.ortho && depth <= 0.f) return false;
@@ -94,7 +85,7 @@ bool setup(const ShadowMapFace& f, const ShadowBias& bias, Vec3 p, Vec3 dir, Rec
     float slope = 0.f;
     if (receiver != Receiver::Point) {
         const Vec3 ray = v.ortho ? Vec3{0.f, 0.f, 1.f} : normalize_or(q * -1.f, Vec3{0.f, 0.f, 1.f});
-        const Vec3 d = normalize_or(to_face_dir(f.to_light, dir), ray);
+        const Vec3 d = normalize_or(transform_direction(f.to_light, dir), ray);
         const float along = std::min(1.f, std::fabs(dot(d, ray)));
         const float across = std::sqrt(std::max(0.f, 1.f - along * along));
         // a fibre's depth changes by along/across per unit across the map; a surface's by across/along
