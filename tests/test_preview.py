@@ -546,6 +546,9 @@ def test_bad_arguments_and_no_display_exit_2_with_one_line(tmp_path):
     proc = hairusd_cli("preview", stage, "--screenshot", tmp_path / "x.png", "--depth-range", 0.6, 0.2,
                        cwd=tmp_path)
     assert proc.returncode == 2 and "--depth-range" in one_line(proc.stderr)
+    proc = hairusd_cli("preview", stage, "--screenshot", tmp_path / "x.png", "--depth-range", 0.2, 0.6,
+                       "--mode", "shadow", cwd=tmp_path)  # two views asked for: said, not one silently chosen
+    assert proc.returncode == 2 and "--mode shadow" in one_line(proc.stderr)
     proc = hairusd_cli("preview", stage, "--screenshot", tmp_path / "x.png", "--size", 0, 10, cwd=tmp_path)
     assert proc.returncode == 2 and "--size" in one_line(proc.stderr)
     proc = hairusd_cli("preview", stage, "--screenshot", tmp_path / "no" / "x.png", cwd=tmp_path)

@@ -509,6 +509,24 @@ def test_written_controls_read_back_equal_and_the_rest_is_untouched(tmp_path):
     assert os.stat(stage).st_mtime_ns == mtime
 
 
+def test_an_animated_control_is_not_overwritten_by_a_default(tmp_path):
+    """A default authored under time samples would not show at any time: the write is refused, one line
+    naming the file, the prim and the attribute, and the file is unchanged."""
+    stage = groom_stage(tmp_path / "groom.usda")
+    s = Usd.Stage.Open(stage)
+    name = tokens.lobe_attribute("R", "intensity")
+    attr = s.GetPrimAtPath("/W/HairTypes/Ramp").CreateAttribute(name, Sdf.ValueTypeNames.Float)
+    attr.Set(1.0, 1.0)
+    attr.Set(2.0, 10.0)
+    s.GetRootLayer().Save()
+    data = open(stage, "rb").read()
+    with pytest.raises(InputError) as e:
+        lobe_edits.write_controls(stage, "/W/HairTypes/Ramp", _edited())
+    msg = str(e.value)
+    assert "\n" not in msg and stage in msg and "/W/HairTypes/Ramp" in msg and name in msg
+    assert open(stage, "rb").read() == data
+
+
 def test_writes_from_the_window_add_up(tmp_path):
     stage = groom_stage(tmp_path / "groom.usda")
     win = preview.open_preview(stage, off_screen=True, size=SIZE)

@@ -37,6 +37,8 @@ def run(args) -> int:
     diag = Diagnostics()
     size = tuple(args.size) if args.size else None
     depth = tuple(args.depth_range) if args.depth_range else None
+    if depth is not None and args.mode not in (None, "depth"):
+        raise InputError(f"--depth-range shows the depth view: it cannot go with --mode {args.mode}")
     angles = tuple(args.light) if getattr(args, "light", None) else None
     lobes = [parse_edit(text) for text in getattr(args, "lobe", [])]
     options = dict(mode=getattr(args, "mode", None), shading=getattr(args, "shading", "fiber"), lobes=lobes,

@@ -159,6 +159,10 @@ def write_controls(stage_path: str, hairtype: str, controls: ArtistControls) -> 
     target = layer.realPath
     if not changed:
         return f"lobe controls of {hairtype} unchanged: nothing written"
+    animated = sorted(n for n in changed if prim.GetAttribute(n) and prim.GetAttribute(n).GetNumTimeSamples() > 0)
+    if animated:  # a default under time samples would not show at any time: refuse rather than write it
+        raise InputError(f"{stage_path}: {hairtype}: {', '.join(animated)} animated (time samples); the lobe "
+                         "controls are not written, nothing changed")
     if not _writable(layer):
         raise InputError(f"{target or layer.identifier}: cannot write the lobe controls of {hairtype}: "
                          "the file is not writable; nothing changed")
