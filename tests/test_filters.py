@@ -245,10 +245,10 @@ def test_cull_only_as_far_as_the_hair_in_front_hides_it():
     V = np.exp(-2 * optical)
     assert np.all(V * (1 - weight) <= 0.01 + 1e-6)
     # a hair facing the eye is left alone whatever its depth; without depth the angle alone decides
-    assert _cull([_dir(0)], depth=_f32([1, 1]), optical_const=50.0, max_visibility=0.02)[0][0] == 1.0
+    assert _cull([_dir(0)], depth=_f32([1, 1]), optical=50.0, max_visibility=0.02)[0][0] == 1.0
     assert _cull(away)[0].tolist() == [0.0] * 4
     with pytest.raises(ValueError, match="max_visibility"):
-        _cull(away, depth=depth, optical_const=1.0, max_visibility=0.0)
+        _cull(away, depth=depth, optical=1.0, max_visibility=0.0)
 
 
 def test_cull_transforms_normals_by_the_inverse_transpose():

@@ -257,10 +257,8 @@ def test_the_eye_terms_kept_from_one_shading_give_the_next_the_same_colours(tmp_
         moved = ps.shade_with(w2c, view.ortho, key, eye_terms=wrong, reuse=True)
         assert any(not np.array_equal(a, b) for a, b in zip(moved, again))
         with pytest.raises(ValueError, match="reuse_eye_terms needs eye_terms"):
-            p, h = ps.prims[0], win.hair
-            s = slice(p.start, p.end)
-            _core.shade_points(p.batch, h.points[s], h.tangents[s], h.curve[s], h.u[s], w2c, key,
-                               reuse_eye_terms=True)
+            p = ps.prims[0]
+            _core.shade_points(p.batch, p.points, w2c, key, reuse_eye_terms=True)
     finally:
         win.close()
 

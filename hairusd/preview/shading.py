@@ -98,7 +98,15 @@ class _Prim:
     start: int
     end: int
     baked: bool
+    points: _core.PointSet  # its drawn points [start, end) of the buffers, as shade_points takes them
     shared: bool = False  # its batch is another PointShading's (for_buffers): that one rebuilds its rows
+
+
+def _point_set(h: HairBuffers, start: int, end: int, baked: bool) -> _core.PointSet:
+    """The drawn points [start, end) of the buffers (views, not copies), with the bake's inputs where baked."""
+    s = slice(start, end)
+    return _core.PointSet(h.points[s], h.tangents[s], h.curve[s], h.u[s], normals=h.normals[s] if baked else None,
+                          depths=h.depth[s] if baked else None)
 
 
 class PointShading:
@@ -138,7 +146,7 @@ class PointShading:
         if baked:
             batch.set_self_shadow(hair.self_shadow_normal, hair.self_shadow_depth,
                                   float(hair.self_shadow_scale or SELF_SHADOW_SCALE))
-        p = _Prim(hair, tables, batch, start, end, baked)
+        p = _Prim(hair, tables, batch, start, end, baked, _point_set(self.buffers, start, end, baked))
         self._set_fiber(p)
         return p
 
@@ -151,7 +159,8 @@ class PointShading:
         other.hair_prims = self.hair_prims
         by_index = {index: p for p, (index, _, _) in zip(self.prims, self.buffers.prim_ranges)}
         # (a prim with few hairs may be drawn at one decimation step and not at another: its own batch)
-        other.prims = [dataclasses.replace(by_index[i], start=start, end=end, shared=True) if i in by_index
+        other.prims = [dataclasses.replace(by_index[i], start=start, end=end, shared=True,
+                                           points=_point_set(buffers, start, end, by_index[i].baked)) if i in by_index
                        else other._new_prim(i, start, end) for i, start, end in buffers.prim_ranges]
         other._init_state()
         other.add_key = self.add_key
@@ -208,14 +217,11 @@ class PointShading:
         ``stride`` > 1 shades every stride-th point along each hair and interpolates the rest;
         ``eye_terms`` (one (n, _core.POINT_EYE_TERMS) float32 per prim, fibre model): the terms that
         depend on the camera and not the lights, written, or read where ``reuse`` (_core.shade_points)."""
-        h = self.buffers
         w2c = np.ascontiguousarray(world_to_camera, np.float64)
         out = []
         for i, p in enumerate(self.prims):
             s = slice(p.start, p.end)
-            out.append(_core.shade_points(p.batch, h.points[s], h.tangents[s], h.curve[s], h.u[s], w2c, lights,
-                                          ortho=ortho, normals=h.normals[s] if p.baked else None,
-                                          depths=h.depth[s] if p.baked else None,
+            out.append(_core.shade_points(p.batch, p.points, w2c, lights, ortho=ortho,
                                           srgb8=srgb8[s] if srgb8 is not None else None,
                                           base=base[i] if base is not None else None, stride=stride,
                                           eye_terms=eye_terms[i] if eye_terms is not None else None,

@@ -234,9 +234,10 @@ class CullFilter(_HairFilter):
             return {}
         scale = float(hair.self_shadow_scale or SELF_SHADOW_SCALE)
         density = hairtype_values_per_curve(hair, "shadow_density")
-        return {"depth": np.ascontiguousarray(hair.self_shadow_depth, np.float32).reshape(-1),
-                "optical": None if density is None else np.ascontiguousarray(density * scale, np.float32),
-                "optical_const": scale * HAIR_TYPE.shadow_density, "max_visibility": self.max_visibility}
+        optical = scale * HAIR_TYPE.shadow_density if density is None else np.ascontiguousarray(density * scale,
+                                                                                                  np.float32)
+        return {"depth": np.ascontiguousarray(hair.self_shadow_depth, np.float32).reshape(-1), "optical": optical,
+                "max_visibility": self.max_visibility}
 
     def own_stats(self) -> dict:
         return {"hairs_culled": self.counts["dropped"], "hairs_cull_faded": self.counts["faded"],

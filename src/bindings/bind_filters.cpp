@@ -1,10 +1,12 @@
 // Bindings for the render-time scene filters and the texture lookups (src/filters).
 #include <nanobind/stl/optional.h>
+#include <nanobind/stl/variant.h>
 #include <nanobind/stl/pair.h>
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
 #include <optional>
+#include <variant>
 #include <string>
 
 #include "bindings/ndarray_util.hpp"
@@ -61,8 +63,8 @@ nb::tuple clip_py(const HairBatch& hair, const ViewParams& view, double margin_p
 
 nb::tuple cull_py(const HairBatch& hair, const ViewParams& view, In<float> ss_normal, float fade, float cull,
                   bool mean_normal, std::optional<In<float>> fade_deg, std::optional<In<float>> cull_deg,
-                  std::optional<In<float>> weight, std::optional<In<float>> depth, std::optional<In<float>> optical,
-                  float optical_const, float max_visibility) {
+                  std::optional<In<float>> weight, std::optional<In<float>> depth,
+                  std::variant<In<float>, float> optical, float max_visibility) {
     FilterCurves in = curves_of(hair, std::nullopt, 1.f);
     require(ss_normal.size() == in.point_count * 3, "cull_curves: ss_normal must be float32 (" +
                                                         std::to_string(in.point_count) + ", 3), one per control point");
@@ -78,8 +80,10 @@ nb::tuple cull_py(const HairBatch& hair, const ViewParams& view, In<float> ss_no
                                                      std::to_string(in.point_count) + ",), one per control point");
         require(max_visibility > 0.f && max_visibility <= 1.f, "cull_curves: max_visibility must be in (0, 1]");
         p.depth = depth->data();
-        p.optical = optional_per_curve(optical, in.curves, "optical");
-        p.optical_const = optical_const;
+        if (const float* one = std::get_if<float>(&optical))
+            p.optical_const = *one;
+        else
+            p.optical = optional_per_curve(std::optional<In<float>>(std::get<In<float>>(optical)), in.curves, "optical");
         p.max_visibility = max_visibility;
     }
     FilterStats st;
@@ -183,13 +187,12 @@ void bind_filters(nb::module_& m) {
     m.def("cull_curves", &cull_py, nb::arg("hair"), nb::arg("view"), nb::arg("ss_normal"), nb::arg("fade"),
           nb::arg("cull"), nb::arg("mean_normal"), nb::arg("fade_deg").none() = nb::none(),
           nb::arg("cull_deg").none() = nb::none(), nb::arg("weight").none() = nb::none(),
-          nb::arg("depth").none() = nb::none(), nb::arg("optical").none() = nb::none(),
-          nb::arg("optical_const") = 0.f, nb::arg("max_visibility") = 1.f,
+          nb::arg("depth").none() = nb::none(), nb::arg("optical") = 0.f, nb::arg("max_visibility") = 1.f,
           "Hair culling by the self-shadow normal against the view direction, two angles (per-curve fade_deg "
           "and cull_deg where given, else fade and cull): (weight, FilterStats). With depth (the baked depth "
           "per point), only as far as the hair is hidden: the factor scales by max(0, 1 - V / max_visibility), "
-          "V the sphere model's mean transmittance towards the eye at optical depth scale optical (per curve) "
-          "or optical_const.");
+          "V the sphere model's mean transmittance towards the eye at optical depth scale optical (per curve, "
+          "or one value for all).");
     m.def("lod_curves", &lod_py, nb::arg("hair"), nb::arg("view"), nb::arg("params"), nb::arg("fallback_width_px"),
           nb::arg("width_scale").none() = nb::none(), nb::arg("weight").none() = nb::none(),
           "Hair-count LOD by projected density: (weight, width_scale, keep_fraction, FilterStats).");

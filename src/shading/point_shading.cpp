@@ -40,13 +40,33 @@ void shade_batch(FiberBatch& batch, const VertexBatch::Context& ctx, const Point
         for (size_t k = 0; k < batch.size(); ++k) std::copy_n(terms.data() + k * K, K, pts.eye_terms + slot[k] * K);
 }
 
+// One shade_points call as its workers see it: the prim, the points, the camera (M: world -> camera, row
+// vectors), the render's setup, the points shaded (at; null: all) and where the radiance goes. With
+// `finish` each point takes pts.base and its sRGB code in shade_range; otherwise fill_between adds them.
+struct PointJob {
+    const HairInput& in;
+    const PointInputs& pts;
+    const double* M;
+    bool ortho;
+    const ShadeSetup& setup;
+    const HairPrimvars& pv;
+    const uint32_t* at;
+    bool finish;
+    float* rgb;
+    uint8_t* srgb8;
+};
+
 // The gathering and shading of points by one worker, with its batch, kBatch points at a time: the
-// entries [b, e) of at (the points shaded; null: the points [b, e) themselves). With `finish` each
-// point takes pts.base and its sRGB code here; otherwise the caller adds them (after interpolation).
+// entries [b, e) of job.at (or the points [b, e) themselves).
 template <class Batch>
-void shade_range(const HairInput& in, const PointInputs& pts, const double* M, bool ortho, const ShadeSetup& setup,
-                 const HairPrimvars& pv, const uint32_t* at, size_t b, size_t e, bool finish, Batch& batch, float* rgb,
-                 uint8_t* srgb8) {
+void shade_range(const PointJob& job, size_t b, size_t e, Batch& batch) {
+    const HairInput& in = job.in;
+    const PointInputs& pts = job.pts;
+    const double* M = job.M;
+    const ShadeSetup& setup = job.setup;
+    const uint32_t* at = job.at;
+    float* rgb = job.rgb;
+    const bool finish = job.finish;
     CurveMaterial m{};
     int32_t loaded = -1;  // the curve whose material m holds
     bool drawn = false;
@@ -83,10 +103,10 @@ void shade_range(const HairInput& in, const PointInputs& pts, const double* M, b
             continue;
         }
         const float u = pts.u[i];
-        const Vec3 color = vertex_color(in, m, pv.color, c, u, u / float(nseg));
+        const Vec3 color = vertex_color(in, m, job.pv.color, c, u, u / float(nseg));
         const Vec3 pc = transform_point(M, row3(pts.positions, i));
         const Vec3 T = normalize_or(transform_direction(M, row3(pts.tangents, i)), Vec3{0, 1, 0});
-        const Vec3 eye = ortho ? Vec3{0, 0, 1} : normalize_or(pc * -1.f, Vec3{0, 0, 1});
+        const Vec3 eye = job.ortho ? Vec3{0, 0, 1} : normalize_or(pc * -1.f, Vec3{0, 0, 1});
         Vec3 n{0, 0, 1};
         float depth = 0.f;
         if (pts.normals && pts.depths) {
@@ -100,8 +120,8 @@ void shade_range(const HairInput& in, const PointInputs& pts, const double* M, b
         if (batch.size() >= RibbonShader::kBatch) flush();
     }
     flush();
-    if (srgb8 && finish && !at)
-        for (size_t k = 3 * b; k < 3 * e; ++k) srgb8[k] = srgb8_code(rgb[k]);
+    if (job.srgb8 && finish && !at)
+        for (size_t k = 3 * b; k < 3 * e; ++k) job.srgb8[k] = srgb8_code(rgb[k]);
 }
 
 // The points shaded at a stride: along each run of one curve's consecutive points, its first, every
@@ -150,9 +170,9 @@ void shade_points(const HairInput& in, const PointInputs& pts, const double worl
     const ShadeSetup setup(in, view, lights);  // the render's Context: lights, baked, exact fractions
     const HairPrimvars pv(in);
     const std::vector<uint32_t> at = stride > 1 ? stride_points(pts, stride) : std::vector<uint32_t>{};
-    const uint32_t* idx = stride > 1 ? at.data() : nullptr;
     const size_t count = stride > 1 ? at.size() : pts.n;
     const bool finish = stride <= 1;
+    const PointJob job{in, pts, world_to_camera, ortho, setup, pv, stride > 1 ? at.data() : nullptr, finish, rgb, srgb8};
     // chunks taken as the workers go (a worker that loses its core on a shared machine leaves the rest
     // to the others), each worker with its own batch
     const unsigned workers = worker_count();
@@ -160,9 +180,9 @@ void shade_points(const HairInput& in, const PointInputs& pts, const double worl
     std::vector<VertexBatch> kk(setup.fiber() ? 0 : workers);
     parallel_for_dynamic(count, 4 * RibbonShader::kBatch, [&](size_t b, size_t e, unsigned w) {
         if (setup.fiber())
-            shade_range(in, pts, world_to_camera, ortho, setup, pv, idx, b, e, finish, fiber[w], rgb, srgb8);
+            shade_range(job, b, e, fiber[w]);
         else
-            shade_range(in, pts, world_to_camera, ortho, setup, pv, idx, b, e, finish, kk[w], rgb, srgb8);
+            shade_range(job, b, e, kk[w]);
     });
     if (!finish) fill_between(pts, at, rgb, srgb8);
 }
