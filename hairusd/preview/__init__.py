@@ -9,6 +9,7 @@ The Python API the command uses::
     stats = screenshot("stage.usda", None, lobes=[("R.intensity", 1.5)], write_lobes=True)
     show("stage.usda")                      # the interactive window (needs a display)
 
+- ``options``: what a preview shows (PreviewOptions: the keyword arguments above, defaults once).
 - ``data``: the scene's hair as one set of world-space polylines (decimated beyond a segment
   budget) with each point's curve, curve parameter and tangent, skin meshes, the key light.
 - ``shading``: the shaded view: the render's vertex shading of the drawn points (in the core).
@@ -19,6 +20,7 @@ The Python API the command uses::
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 
@@ -26,6 +28,7 @@ import numpy as np
 
 from hairusd.errors import Diagnostics, InputError
 from hairusd.preview import backend
+from hairusd.preview.options import PreviewOptions
 
 __all__ = ["open_preview", "screenshot", "show"]
 
@@ -58,18 +61,16 @@ def _check_range(depth_range):
     return lo, hi
 
 
-def open_preview(stage, *, off_screen: bool, size=None, depth_range=None, light=None, budget=None,
-                 diagnostics: Diagnostics | None = None, light_angles=None, mode=None, shading="fiber",
-                 lobes=(), hairtype=None):
-    """Reads the stage and builds the window (not yet rendered): a ``viewer.PreviewWindow``. ``mode``:
-    "shaded" (the default where there is hair), "shadow" or "depth"; ``shading``: the render's model
-    ("fiber" or "kajiya-kay"); ``lobes``: (control, value) edits of ``hairtype``'s artist controls
-    (lobe_edits.CONTROL_NAMES; the first hairtype by default) applied before the first frame."""
+def open_preview(stage, *, off_screen: bool, diagnostics: Diagnostics | None = None, **options):
+    """Reads the stage and builds the window (not yet rendered): a ``viewer.PreviewWindow``. ``options``:
+    PreviewOptions' fields (size, depth_range, light, light_angles, budget, mode, shading, lobes, hairtype);
+    ``lobes`` are applied to ``hairtype``'s artist controls before the first frame."""
     from hairusd.render.view import resolve_view
     from hairusd.scene.pipeline import build_scene
 
     t0 = time.perf_counter()
-    depth_range = _check_range(depth_range)
+    opts = PreviewOptions(**options)
+    opts = dataclasses.replace(opts, depth_range=_check_range(opts.depth_range))
     diag = diagnostics or Diagnostics()
     scene = build_scene(stage, diagnostics=diag)  # InputError: missing or unreadable stage
     label = os.path.basename(scene.stage_path) if hasattr(scene, "stage_path") else ""
@@ -80,16 +81,15 @@ def open_preview(stage, *, off_screen: bool, size=None, depth_range=None, light=
         backend.require_display()
     from hairusd.preview.viewer import PreviewWindow
 
-    w, h = _size(scene, size)
+    w, h = _size(scene, opts.size)
     view = resolve_view(scene.cameras(), scene.render_settings(), diag, resolution=(w, h)) \
         if scene.cameras() else None
-    win = PreviewWindow(scene, view, off_screen=off_screen, size=(w, h), depth_range=depth_range, light=light,
-                        budget=budget, stage_label=label, light_angles=light_angles, mode=mode, shading=shading,
+    win = PreviewWindow(scene, view, off_screen=off_screen, size=(w, h), options=opts, stage_label=label,
                         diagnostics=diag)
     win.times["open"] = t_open
-    if lobes or hairtype is not None:
-        _select_hairtype(win, hairtype)
-    for name, value in lobes:
+    if opts.lobes or opts.hairtype is not None:
+        _select_hairtype(win, opts.hairtype)
+    for name, value in opts.lobes:
         win.set_control(name, value, render=False)
     return win
 
@@ -134,20 +134,17 @@ def stats_of(win, out: str | None = None) -> dict:
     }
 
 
-def screenshot(stage, out: str | None, *, size=None, depth_range=None, light=None, budget=None,
-               diagnostics: Diagnostics | None = None, return_image: bool = False, light_angles=None,
-               mode=None, shading="fiber", lobes=(), hairtype=None, write_lobes: bool = False):
+def screenshot(stage, out: str | None, *, diagnostics: Diagnostics | None = None, return_image: bool = False,
+               write_lobes: bool = False, **options):
     """Renders the preview offscreen into ``out`` (PNG); returns its stats (and the image if asked).
-    ``write_lobes``: the hairtype's artist controls are then written back to the stage (stats'
-    ``lobes_written`` says what file and prim changed)."""
+    ``options``: open_preview's. ``write_lobes``: the hairtype's artist controls are then written back to
+    the stage (stats' ``lobes_written`` says what file and prim changed)."""
     t0 = time.perf_counter()
     if out is not None:
         folder = os.path.dirname(os.path.abspath(out))
         if not os.path.isdir(folder):
             raise InputError(f"{out}: output folder {folder} does not exist")
-    win = open_preview(stage, off_screen=True, size=size, depth_range=depth_range, light=light, budget=budget,
-                       diagnostics=diagnostics, light_angles=light_angles, mode=mode, shading=shading, lobes=lobes,
-                       hairtype=hairtype)
+    win = open_preview(stage, off_screen=True, diagnostics=diagnostics, **options)
     try:
         img = win.render_image()
         if write_lobes:
@@ -163,11 +160,9 @@ def screenshot(stage, out: str | None, *, size=None, depth_range=None, light=Non
     return (stats, img) if return_image else stats
 
 
-def show(stage, *, size=None, depth_range=None, light=None, budget=None,
-         diagnostics: Diagnostics | None = None, **options) -> dict:
+def show(stage, *, diagnostics: Diagnostics | None = None, **options) -> dict:
     """Opens the interactive window; returns when it is closed (options: open_preview's)."""
-    win = open_preview(stage, off_screen=False, size=size, depth_range=depth_range, light=light, budget=budget,
-                       diagnostics=diagnostics, **options)
+    win = open_preview(stage, off_screen=False, diagnostics=diagnostics, **options)
     stats = stats_of(win)
     win.show()
     return stats

@@ -32,6 +32,7 @@ import time
 import numpy as np
 
 from hairusd.preview import backend, lobe_edits
+from hairusd.preview.options import PreviewOptions
 from hairusd.preview.colors import attenuation, clip_segments, depth_rgb8, linear_to_srgb8, segment_starts
 from hairusd.preview.data import (
     DEFAULT_SEGMENT_BUDGET,
@@ -153,11 +154,10 @@ class PreviewWindow:
     """Builds the plotter for a scene index; ``screenshot()`` or ``show()`` it."""
 
     def __init__(self, scene, view: View | None, *, off_screen: bool, size=DEFAULT_SIZE,
-                 depth_range: tuple[float, float] | None = None, light: np.ndarray | None = None,
-                 budget: int | None = None, stage_label: str = "",
-                 light_angles: tuple[float, float] | None = None, mode: str | None = None,
-                 shading: str = "fiber", diagnostics=None):
+                 options: PreviewOptions = PreviewOptions(), stage_label: str = "", diagnostics=None):
         import pyvista as pv
+
+        light, light_angles, budget = options.light, options.light_angles, options.budget
 
         self.pv = pv
         self.times: dict[str, float] = {}
@@ -205,12 +205,12 @@ class PreviewWindow:
             from hairusd.render.delegate import world_bound
 
             self.point_shading = PointShading(hair_prims, self.hair, lights, world_bound(hair_prims, meshes),
-                                              shading=shading, diagnostics=diagnostics)
+                                              shading=options.shading, diagnostics=diagnostics)
             self.point_shading.add_key = light is not None or light_angles is not None
         self._init_lobes(hair_prims)
         self.times["shading_setup"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        self._init_mode(mode, depth_range)
+        self._init_mode(options.mode, options.depth_range)
         self._shaded_key = None  # the camera the shaded colours were computed for
         self._hair_prims = hair_prims
         self.dragging = False  # a light slider is held: the drag view is shown (begin_drag / end_drag)
