@@ -23,6 +23,7 @@ from hairusd.render.lobe_maps import lobe_colors
 from hairusd.scene.pipeline import build_scene
 
 from helpers import REPO
+from test_fiber_bsdf import furnace as fiber_furnace
 
 X = np.float32([1, 0, 0])  # the fibre's tangent
 MASK = {"R": 1, "TT": 2, "TRT": 4}
@@ -279,14 +280,9 @@ def test_glint_azimuth_is_the_trt_caustic():
 
 # --- energy ---
 
-def furnace(m, eye, n_theta=256, n_phi=256, lobes=15):
-    """The integral of S over light directions (Gauss-Legendre in theta, uniform in phi)."""
-    x, w = np.polynomial.legendre.leggauss(n_theta)
-    theta, phi = x * (np.pi / 2), (np.arange(n_phi) + 0.5) * (2 * np.pi / n_phi)
-    th, ph = np.meshgrid(theta, phi, indexing="ij")
-    lights = np.stack([np.sin(th), np.cos(th) * np.cos(ph), np.cos(th) * np.sin(ph)], -1).reshape(-1, 3)
-    weight = (w[:, None] * (np.pi / 2) * np.cos(th) * (2 * np.pi / n_phi)).reshape(-1)
-    return (m.evaluate(X, lights.astype(np.float32), np.asarray(eye, np.float32), lobes=lobes) * weight[:, None]).sum(0)
+def furnace(m, eye, lobes=15):
+    """The integral of S over light directions (test_fiber_bsdf's quadrature, 256 x 256)."""
+    return fiber_furnace(m, eye, lobes=lobes, n_theta=256, n_phi=256)
 
 
 CLEAR = dict(absorption=_core.FiberAbsorption.SIGMA_A, sigma_a=(0.0, 0.0, 0.0))

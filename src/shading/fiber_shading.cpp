@@ -36,23 +36,9 @@ RgbRows rgb3(float* r, float* g, float* b, size_t at) { return {r + at, g + at, 
 
 }  // namespace
 
-void FiberBatch::grow() {
-    const size_t cap = std::max<size_t>(1024, 2 * cap_), stride = cap + 16;
-    std::vector<float> in(size_t(kFields) * stride);
-    for (int f = 0; f < kFields; ++f) std::copy_n(field(f), n_, in.data() + size_t(f) * stride);
-    in_.swap(in);
-    cap_ = cap;
-}
-
 void FiberBatch::push(Vec3 p, Vec3 T, Vec3 n, float depth, Vec3 c, const VertexMaterial& m) {
-    if (n_ == cap_) grow();
-    float* a = in_.data() + n_;
-    const size_t C = stride();
-    a[PX * C] = p.x, a[PY * C] = p.y, a[PZ * C] = p.z;
-    a[TX * C] = T.x, a[TY * C] = T.y, a[TZ * C] = T.z;
-    a[NX * C] = n.x, a[NY * C] = n.y, a[NZ * C] = n.z;
-    a[DEPTH * C] = std::isfinite(depth) ? std::clamp(depth, 0.f, 1.f) : 0.f;  // as VertexBatch
-    a[CR * C] = c.x, a[CG * C] = c.y, a[CB * C] = c.z;
+    float* a = cols_.push_common(n_, p, T, n, depth, c);
+    const size_t C = cols_.stride();
     a[OPTICAL * C] = m.optical, a[DENSITY * C] = m.density;
     uint32_t strand = 0;
     if (m.fiber_lobe_color || m.fiber_random != 0.f) {  // a strand with its own controls

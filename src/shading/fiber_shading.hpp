@@ -60,6 +60,7 @@
 #include "common/records.hpp"
 #include "shading/fiber_table.hpp"
 #include "shading/shadow_terms.hpp"
+#include "shading/vertex_columns.hpp"
 #include "shading/vertex_shading.hpp"
 
 namespace hairusd {
@@ -108,10 +109,9 @@ private:
     // V: the dome's visibility as the fibre's response weights it)
     enum Scratch { EX, EY, EZ, LX, LY, LZ, FALL, ATT, TAU, SR, SG, SB, AR, AG, AB, FR, FG, FB, BR, BG, BB, QR, QG,
                    QB, MR, MG, MB, G, VR, VG, VB, UR, UG, UB, WR, WG, WB, kScratch };
-    size_t stride() const { return cap_ + 16; }  // (see VertexBatch: no power-of-two stride)
-    float* field(int f) { return in_.data() + size_t(f) * stride(); }
+    static_assert(CB == VertexColumns::CB && CB + 1 == VertexColumns::kCommon, "the common fields first");
+    float* field(int f) { return cols_.field(f); }
     float* scratch(int f) { return tmp_.data() + size_t(f) * (n_ + 16); }
-    void grow();
     // runs of consecutive vertices with the same model, absorption source and strand controls
     struct Run {
         size_t begin, end;
@@ -138,7 +138,7 @@ private:
                               : SigmaRows{};
     }
 
-    std::vector<float> in_;
+    VertexColumns cols_{kFields};  // the inputs (shading/vertex_columns.hpp)
     struct Model {
         const FiberModel* model;
         uint32_t strand;  // 1 + its index in strands_, 0: no strand controls (the model's own)
@@ -146,7 +146,7 @@ private:
     };
     std::vector<Model> model_;
     std::vector<FiberStrand> strands_;  // the strands with their own controls, one per run of their vertices
-    size_t n_ = 0, cap_ = 0;
+    size_t n_ = 0;
     std::vector<float> tmp_, r_, g_, b_, key_;
     DomeSamples dome_;  // dome_visibility's scratch
 };

@@ -86,24 +86,9 @@ void shade_dome(Vec3 rad, const Inputs& in, size_t n, const float* __restrict at
 
 }  // namespace
 
-void VertexBatch::grow() {
-    const size_t cap = std::max<size_t>(1024, 2 * cap_), stride = cap + 16;
-    std::vector<float> in(size_t(kFields) * stride);
-    for (int f = 0; f < kFields; ++f) std::copy_n(field(f), n_, in.data() + size_t(f) * stride);
-    in_.swap(in);
-    cap_ = cap;
-}
-
 void VertexBatch::push(Vec3 p, Vec3 T, Vec3 n, float depth, Vec3 c, const VertexMaterial& m) {
-    if (n_ == cap_) grow();
-    float* a = in_.data() + n_;
-    const size_t C = stride();
-    a[PX * C] = p.x, a[PY * C] = p.y, a[PZ * C] = p.z;
-    a[TX * C] = T.x, a[TY * C] = T.y, a[TZ * C] = T.z;
-    a[NX * C] = n.x, a[NY * C] = n.y, a[NZ * C] = n.z;
-    // the sphere model's depth: non-finite reads as the surface (0)
-    a[DEPTH * C] = std::isfinite(depth) ? std::clamp(depth, 0.f, 1.f) : 0.f;
-    a[CR * C] = c.x, a[CG * C] = c.y, a[CB * C] = c.z;
+    float* a = cols_.push_common(n_, p, T, n, depth, c);
+    const size_t C = cols_.stride();
     a[KD * C] = m.kd, a[KS * C] = m.ks, a[EXPONENT * C] = m.exponent;
     a[SR * C] = m.specular_color.x, a[SG * C] = m.specular_color.y, a[SB * C] = m.specular_color.z;
     a[OPTICAL * C] = m.optical, a[DENSITY * C] = m.density;

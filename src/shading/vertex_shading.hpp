@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "common/records.hpp"
+#include "shading/vertex_columns.hpp"
 #include "shading/kajiya_kay.hpp"
 #include "shading/shadow_terms.hpp"
 
@@ -60,18 +61,14 @@ public:
     void shade(const Context& ctx);
 
 private:
-    // the inputs, one array of capacity cap_ per field (in this order) in one buffer: a push checks
-    // the capacity once. Fields lie stride() floats apart, a cache line more than the capacity: at a
-    // power-of-two stride every field of one vertex would fall in the same cache set (and the
-    // shading ran 8% slower than with separate vectors)
+    // the inputs (shading/vertex_columns.hpp), the common fields first
     enum Field { PX, PY, PZ, TX, TY, TZ, NX, NY, NZ, DEPTH, CR, CG, CB, KD, KS, EXPONENT, SR, SG, SB, OPTICAL,
                  DENSITY, kFields };
-    size_t stride() const { return cap_ + 16; }
-    float* field(int f) { return in_.data() + size_t(f) * stride(); }
-    const float* field(int f) const { return in_.data() + size_t(f) * stride(); }
-    void grow();
-    std::vector<float> in_;
-    size_t n_ = 0, cap_ = 0;
+    static_assert(CB == VertexColumns::CB && CB + 1 == VertexColumns::kCommon, "the common fields first");
+    float* field(int f) { return cols_.field(f); }
+    const float* field(int f) const { return cols_.field(f); }
+    VertexColumns cols_{kFields};
+    size_t n_ = 0;
     // scratch and outputs, sized by shade()
     std::vector<float> te_, se_, att_, r_, g_, b_, key_;
 };
