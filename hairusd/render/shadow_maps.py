@@ -293,7 +293,7 @@ def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_opt
                 if k not in thinned:
                     thinned[k] = thinned_weights(batch.curves, hair, batch.curves // DSM_DOME_HAIRS)
                 batch.set_curve_weights(*thinned[k])
-            ts = _core.tessellate(ribbons, batch, v, [], options[k], occluder=layer)
+            ts = _core.tessellate(ribbons, batch, v, [], options[k], occluder=layer, shade=False)
             st["segments"] += ts.segments
         t1 = time.perf_counter()
         rs = dsm.add_face(ribbons, v, np.ascontiguousarray(face.to_light), layer, raster_options)

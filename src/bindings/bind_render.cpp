@@ -30,8 +30,10 @@ namespace {
 TessellateStats tessellate_py(Ribbons& out, const HairBatch& hair, const ViewParams& view,
                               const std::vector<LightParams>& lights, const TessellateOptions& options,
                               const ShadowVolume* shadow_volume, const MeshLayer* occluder,
-                              const std::vector<const DeepShadowMap*>& shadow_maps, const std::vector<int>& light_map) {
+                              const std::vector<const DeepShadowMap*>& shadow_maps, const std::vector<int>& light_map,
+                              bool shade) {
     HairInput in = hair.input();
+    in.shade = shade;
     require(light_map.empty() || light_map.size() == lights.size(), "tessellate: light_map needs one entry per light");
     for (int m : light_map)
         require(m >= -1 && m < int(shadow_maps.size()) && (m < 0 || shadow_maps[size_t(m)]),
@@ -222,7 +224,9 @@ void bind_render(nb::module_& m) {
     m.def("tessellate", &tessellate_py, nb::arg("out"), nb::arg("hair"), nb::arg("view"), nb::arg("lights"),
           nb::arg("options"), nb::arg("shadow_volume").none() = nb::none(), nb::arg("occluder").none() = nb::none(),
           nb::arg("shadow_maps") = std::vector<const DeepShadowMap*>(), nb::arg("light_map") = std::vector<int>(),
+          nb::arg("shade") = true,
           "Tessellate one prim's curves (HairBatch) into camera-facing ribbons, shaded per vertex, appended to "
           "`out`; returns the TessellateStats. shadow_maps / light_map (one entry per light, -1: none): each "
-          "light's deep shadow map (--self-shadow dsm).");
+          "light's deep shadow map (--self-shadow dsm). shade=False: a light's view for a shadow map, the "
+          "ribbons' geometry and opacity only (no colour, no shading; the same vertices).");
 }

@@ -64,24 +64,29 @@ void TransmittanceResolve::collect(DeepTransmittance& out) const {
     out.transmittance.resize(size_t(out.start[n]));
     parallel_for(n, [&](size_t b, size_t e, unsigned) {
         for (size_t p = b; p < e; ++p) {
-            const Worker& w = workers_[owner_of_[p]];
-            const size_t from = size_t(offset_[p]), to = size_t(out.start[p]), k = size_t(count_[p]);
-            if (k == 0) continue;
-            std::memcpy(out.depth.data() + to, w.depth_.data() + from, k * sizeof(float));
-            std::memcpy(out.transmittance.data() + to, w.transmittance_.data() + from, k * sizeof(float));
+            const PixelNodes q = nodes_of(p);
+            if (q.count == 0) continue;
+            const size_t to = size_t(out.start[p]);
+            std::memcpy(out.depth.data() + to, q.depth, q.count * sizeof(float));
+            std::memcpy(out.transmittance.data() + to, q.transmittance, q.count * sizeof(float));
         }
     });
+}
+
+void raster_transmittance(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt,
+                          TransmittanceResolve& resolve, RasterStats& stats) {
+    const TileGrid grid(resolve.width(), resolve.height(), opt.tile);
+    Bins bins;
+    bin_segments(ribbons, grid, opt, bins);
+    if (bins.per_tile) stats.bin_entries += int64_t(bins.entries.size());
+    raster_tiles(bins, grid, mesh, opt, resolve, stats);
 }
 
 void raster_transmittance(const Ribbons& ribbons, int width, int height, const MeshLayer* mesh,
                           const RasterOptions& opt, DeepTransmittance& out, RasterStats& stats,
                           float compress_eps) {
-    const TileGrid grid(width, height, opt.tile);
-    Bins bins;
-    bin_segments(ribbons, grid, opt, bins);
-    if (bins.per_tile) stats.bin_entries += int64_t(bins.entries.size());
     TransmittanceResolve resolve(width, height, mesh, opt, compress_eps);
-    raster_tiles(bins, grid, mesh, opt, resolve, stats);
+    raster_transmittance(ribbons, mesh, opt, resolve, stats);
     resolve.collect(out);
 }
 

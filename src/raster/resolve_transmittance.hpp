@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "common/ribbon_buffer.hpp"
+#include "common/uninit.hpp"
 #include "raster/mesh_layer.hpp"
 #include "raster/pixel_sort.hpp"
 #include "raster/raster_options.hpp"
@@ -49,10 +50,27 @@ public:
         std::vector<float> raw_depth_, raw_transmittance_;  // one pixel's nodes before compression
     };
 
+    // One pixel's nodes where a worker left them: count (depth, transmittance) pairs.
+    struct PixelNodes {
+        const float* depth;
+        const float* transmittance;
+        size_t count;
+    };
+
     // For a width x height raster over mesh (may be null; else that size); compress_eps > 0 compresses.
     TransmittanceResolve(int width, int height, const MeshLayer* mesh, const RasterOptions& opt,
                          float compress_eps = 0.f);
     Worker& worker(unsigned w) { return workers_[w]; }
+    int width() const { return width_; }
+    int height() const { return height_; }
+    size_t pixels() const { return count_.size(); }
+    // Pixel p = y * width + x's nodes (after raster_tiles), valid while the resolve lives: read in
+    // place, so that a deep shadow map packs its face straight from them.
+    PixelNodes nodes_of(size_t p) const {
+        const Worker& w = workers_[owner_of_[p]];
+        const size_t at = size_t(offset_[p]);
+        return PixelNodes{w.depth_.data() + at, w.transmittance_.data() + at, size_t(count_[p])};
+    }
     // The nodes of every pixel, in pixel order (after raster_tiles).
     void collect(DeepTransmittance& out) const;
 
@@ -64,15 +82,19 @@ private:
     float eps_;
     std::vector<Worker> workers_;
     // per pixel: the worker that resolved it, and where its nodes start in that worker's arrays and
-    // how many there are
-    std::vector<uint16_t> owner_of_;
-    std::vector<int64_t> offset_;
-    std::vector<int32_t> count_;
+    // how many there are (every pixel is resolved once, so they start unwritten)
+    UninitVector<uint16_t> owner_of_;
+    UninitVector<int64_t> offset_;
+    UninitVector<int32_t> count_;
 };
 
-// The ribbons' transmittance functions over a width x height raster, through the same stages as
-// raster_hair (binning, tiles, span walk, cuts, per-pixel sort), compressed when compress_eps > 0;
-// adds to stats.
+// The ribbons' transmittance functions over resolve's raster (its size and mesh), through the same
+// stages as raster_hair (binning, tiles, span walk, cuts, per-pixel sort), left in the resolve's
+// workers (nodes_of); adds to stats.
+void raster_transmittance(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt,
+                          TransmittanceResolve& resolve, RasterStats& stats);
+
+// The same over a width x height raster, compressed when compress_eps > 0, collected into out.
 void raster_transmittance(const Ribbons& ribbons, int width, int height, const MeshLayer* mesh,
                           const RasterOptions& opt, DeepTransmittance& out, RasterStats& stats,
                           float compress_eps = 0.f);

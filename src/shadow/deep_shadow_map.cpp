@@ -244,15 +244,17 @@ int64_t DeepShadowMap::bytes() const {
 
 void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt, float eps,
                         ShadowMapFace& face, RasterStats& stats) {
-    DeepTransmittance d;
-    raster_transmittance(ribbons, face.view.width, face.view.height, mesh, opt, d, stats, eps);
-    // each pixel's vertices with the vertices at one depth (a jump) merged into one
-    const size_t pixels = d.start.size() - 1;
+    TransmittanceResolve resolve(face.view.width, face.view.height, mesh, opt, eps);
+    raster_transmittance(ribbons, mesh, opt, resolve, stats);
+    // each pixel's vertices, read where the raster's workers left them, with the vertices at one depth
+    // (a jump) merged into one
+    const size_t pixels = resolve.pixels();
     std::vector<uint32_t> merged(pixels);
     parallel_for(pixels, [&](size_t b, size_t e, unsigned) {
         for (size_t p = b; p < e; ++p) {
+            const TransmittanceResolve::PixelNodes q = resolve.nodes_of(p);
             uint32_t m = 0;
-            for (int64_t i = d.start[p]; i < d.start[p + 1]; ++i) m += (i == d.start[p] || d.depth[i] != d.depth[i - 1]);
+            for (size_t i = 0; i < q.count; ++i) m += (i == 0 || q.depth[i] != q.depth[i - 1]);
             merged[p] = m;
         }
     });
@@ -267,10 +269,11 @@ void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const Ras
     face.nodes.resize(total);
     parallel_for(pixels, [&](size_t b, size_t e, unsigned) {
         for (size_t p = b; p < e; ++p) {
+            const TransmittanceResolve::PixelNodes q = resolve.nodes_of(p);
             ShadowNode* out = face.nodes.data() + face.start[p];
-            for (int64_t i = d.start[p]; i < d.start[p + 1]; ++i) {
-                if (i == d.start[p] || d.depth[i] != d.depth[i - 1]) *out++ = ShadowNode{d.depth[i], d.transmittance[i], 0.f};
-                out[-1].after = d.transmittance[i];
+            for (size_t i = 0; i < q.count; ++i) {
+                if (i == 0 || q.depth[i] != q.depth[i - 1]) *out++ = ShadowNode{q.depth[i], q.transmittance[i], 0.f};
+                out[-1].after = q.transmittance[i];
             }
         }
     });

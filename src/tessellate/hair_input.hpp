@@ -95,6 +95,9 @@ struct HairInput {
     // the bake's normal and depth carry exact light fractions towards one light (the reference's
     // encoding, render/reference.py): the attenuation reads them as given, never along other directions
     bool exact_self_shadow = false;
+    // false: a light's view for a shadow map, which reads the ribbons' geometry and opacity only: the
+    // vertices get no colour, and nothing goes to the shader (their rgb and transmittance are left unset)
+    bool shade = true;
 
     bool baked() const { return ss_normal && ss_depth; }
 };

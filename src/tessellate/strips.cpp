@@ -54,7 +54,7 @@ void StripWriter::close_strip() {
         drew_ = true;
     } else if (cnt == 1) {  // a lone vertex draws nothing
         R_.v.pop_back();
-        shader_.pop();
+        if (in_.shade) shader_.pop();
     }
 }
 
@@ -79,7 +79,6 @@ void StripWriter::add_vertex(const Sample& smp) {
         alpha *= 2.f * radius / opt_.min_width_px;  // keep the visible thickness
         radius = 0.5f * opt_.min_width_px;
     }
-    const Vec3 color = vertex_color(in_, m_, pv_.color, c_, u, along);
     const Vec3 T = normalize_or(Vec3{smp.d[0], smp.d[1], smp.d[2]}, prev_t_);
     prev_t_ = T;
     const Vec3 pf{float(pc.x), float(pc.y), float(pc.z)};
@@ -92,6 +91,12 @@ void StripWriter::add_vertex(const Sample& smp) {
         const float ae = dot(axis, E);
         if (length(axis) > 0.f) radius *= std::sqrt(std::max(0.f, 1.f - ae * ae));
     }
+    if (!in_.shade) {  // a light's view: the geometry and opacity only
+        R_.v.push_back(RibbonVertex{float(px), float(py), float(depth), radius, {0.f, 0.f, 0.f}, alpha, 1.f, 1.f,
+                                    0.f, in_.id_base + c_, 0u});
+        return;
+    }
+    const Vec3 color = vertex_color(in_, m_, pv_.color, c_, u, along);
     Vec3 ssn{0, 0, 1};
     if (in_.baked()) {
         const Vec3 n{smp.shadow[0], smp.shadow[1], smp.shadow[2]};
