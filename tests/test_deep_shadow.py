@@ -434,3 +434,56 @@ def test_a_faces_direction_points_towards_its_light():
                                    area=1.0)]).maps[0]
     dirs = np.array([dome.face_direction(f) for f in range(dome.face_count)])
     np.testing.assert_allclose(dirs, sm.fibonacci_directions(dome.face_count), atol=1e-5)
+
+
+def test_the_light_view_tessellation_draws_the_same_ribbons_unshaded():
+    # curved cubic hairs with varying widths, opacities and authored normals (which narrow the ribbon),
+    # some thinner than min_width_px: shade=False must leave every vertex's geometry and opacity as is
+    rng = np.random.default_rng(11)
+    n, k = 60, 6
+    roots = rng.uniform(-0.5, 0.5, (n, 3)) * [1, 1, 0.2]
+    bend = rng.normal(0, 0.1, (n, 1, 3))
+    s = np.linspace(0, 1, k)[None, :, None]
+    points = (roots[:, None, :] + s * [0.5, 0.3, 0.3] + s * s * bend).reshape(-1, 3).astype(np.float32)
+    widths = rng.uniform(0.001, 0.02, n * k).astype(np.float32)
+    opacity = rng.uniform(0.2, 1.0, n * k).astype(np.float32)
+    normals = rng.normal(0, 1, (n * k, 3)).astype(np.float32)
+    view = _core.View(width=160, height=120, sx=80.0, sy=80.0, cx=80.0, cy=60.0, ortho=True, near=0.0, far=100.0)
+    to_view = np.eye(4)
+    to_view[3, 2] = -5.0
+    arrays = {}
+    for shade in (True, False):
+        batch = hair_batch(points, np.full(n, k, np.int32), type_=1, to_camera=to_view, widths=widths,
+                           widths_interp=3, opacity=opacity, opacity_interp=3, normals=normals, normals_interp=3)
+        ribbons = _core.Ribbons()
+        _core.tessellate(ribbons, batch, view, [_core.Light(**distant([0.3, 0.2, 1.0]))], tess_options(min_width_px=1.0),
+                         shade=shade)
+        arrays[shade] = ribbons.arrays()
+    shaded, lean = arrays[True], arrays[False]
+    assert len(lean["x"]) > 2 * n  # bent: more than one piece per hair
+    for key in ("x", "y", "z", "r", "alpha", "id", "strip_start"):
+        np.testing.assert_array_equal(lean[key], shaded[key], err_msg=key)
+    assert (shaded["rgb"] > 0).any() and not lean["rgb"].any()  # nothing was shaded
+
+
+def test_a_mesh_layer_drawn_in_bands_keeps_the_triangles_order():
+    # a tall layer (many bands of rows on the workers): a rectangle of two triangles over every band, and
+    # a copy of it at the same depth later in the list, which must lose everywhere (the first drawn wins)
+    W, H = 40, 700
+
+    def rect(x0, y0, x1, y1, z):
+        return [[x0, y0, z, x1, y0, z, x1, y1, z], [x0, y0, z, x1, y1, z, x0, y1, z]]
+
+    tris = np.float32(rect(5.0, 3.0, 35.0, 690.0, 2.0) + rect(0.0, 300.0, 40.0, 400.0, 3.0)
+                      + rect(5.0, 3.0, 35.0, 690.0, 2.0))
+    cols = np.float32([[0.2] * 3] * 2 + [[0.5] * 3] * 2 + [[0.9] * 3] * 2)
+    layer = _core.MeshLayer(tris, cols, W, H)
+    rgba = _core.rasterize(_core.Ribbons(), W, H, mesh_layer=layer).rgba
+    front = np.zeros((H, W), bool)
+    front[3:690, 5:35] = True  # pixel centres inside the rectangle
+    np.testing.assert_allclose(rgba[..., 0][front], 0.2)
+    behind = np.zeros((H, W), bool)
+    behind[300:400] = True
+    behind &= ~front
+    np.testing.assert_allclose(rgba[..., 0][behind], 0.5)
+    assert rgba[..., 3][~(front | behind)].max() == 0.0

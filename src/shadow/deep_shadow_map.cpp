@@ -249,20 +249,19 @@ void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const Ras
     // each pixel's vertices, read where the raster's workers left them, with the vertices at one depth
     // (a jump) merged into one
     const size_t pixels = resolve.pixels();
-    std::vector<uint32_t> merged(pixels);
+    face.start.resize(pixels + 1);  // each pixel's count of merged vertices at p + 1, then their offsets
+    face.start[0] = 0;
     parallel_for(pixels, [&](size_t b, size_t e, unsigned) {
         for (size_t p = b; p < e; ++p) {
             const TransmittanceResolve::PixelNodes q = resolve.nodes_of(p);
             uint32_t m = 0;
             for (size_t i = 0; i < q.count; ++i) m += (i == 0 || q.depth[i] != q.depth[i - 1]);
-            merged[p] = m;
+            face.start[p + 1] = m;
         }
     });
-    face.start.resize(pixels + 1);
-    face.start[0] = 0;
     uint64_t total = 0;
     for (size_t p = 0; p < pixels; ++p) {
-        total += merged[p];
+        total += face.start[p + 1];
         if (total >= uint64_t(UINT32_MAX)) throw std::length_error("a deep shadow map face has too many vertices");
         face.start[p + 1] = uint32_t(total);
     }
