@@ -29,25 +29,23 @@ int64_t TransmittanceResolve::Worker::resolve_pixel(int px, int py, Fragment* fi
     const TransmittanceResolve& o = *owner_;
     const size_t pix = size_t(py) * size_t(o.width_) + size_t(px);
     const size_t at = depth_.size();
+    // compressed: the raw nodes go to the pixel's scratch, and only their compression to the worker's arrays
+    const bool compress = o.eps_ > 0.f;
+    std::vector<float>& zs = compress ? raw_depth_ : depth_;
+    std::vector<float>& ts = compress ? raw_transmittance_ : transmittance_;
+    if (compress) zs.clear(), ts.clear();
     float T = 1.f;
     const int64_t used = in_depth_order(first, last, o.early_ ? 16 : 0, [&](const Fragment& f) {
         T *= (1.f - f.a);
-        depth_.push_back(f.z);
-        transmittance_.push_back(T);
+        zs.push_back(f.z);
+        ts.push_back(T);
         return !(o.early_ && T < o.threshold_);
     });
     if (o.mesh_ && std::isfinite(o.mesh_->depth[pix])) {  // every fragment is in front of the mesh
-        depth_.push_back(o.mesh_->depth[pix]);
-        transmittance_.push_back(0.f);
+        zs.push_back(o.mesh_->depth[pix]);
+        ts.push_back(0.f);
     }
-    if (o.eps_ > 0.f && depth_.size() > at) {  // the pixel's nodes, compressed in place
-        raw_depth_.assign(depth_.begin() + std::ptrdiff_t(at), depth_.end());
-        raw_transmittance_.assign(transmittance_.begin() + std::ptrdiff_t(at), transmittance_.end());
-        depth_.resize(at);
-        transmittance_.resize(at);
-        compress_transmittance(raw_depth_.data(), raw_transmittance_.data(), raw_depth_.size(), o.eps_, depth_,
-                               transmittance_);
-    }
+    if (compress && !zs.empty()) compress_transmittance(zs.data(), ts.data(), zs.size(), o.eps_, depth_, transmittance_);
     owner_->owner_of_[pix] = index_;
     owner_->offset_[pix] = int64_t(at);
     owner_->count_[pix] = int32_t(depth_.size() - at);
