@@ -91,11 +91,9 @@ void StripWriter::add_vertex(const Sample& smp) {
         const float ae = dot(axis, E);
         if (length(axis) > 0.f) radius *= std::sqrt(std::max(0.f, 1.f - ae * ae));
     }
-    if (!in_.shade) {  // a light's view: the geometry and opacity only
-        R_.v.push_back(RibbonVertex{float(px), float(py), float(depth), radius, {0.f, 0.f, 0.f}, alpha, 1.f, 1.f,
-                                    0.f, in_.id_base + c_, 0u});
-        return;
-    }
+    R_.v.push_back(RibbonVertex{float(px), float(py), float(depth), radius, {0.f, 0.f, 0.f}, alpha, 1.f, 1.f,
+                                0.f, in_.id_base + c_, 0u});
+    if (!in_.shade) return;  // a light's view: the geometry and opacity only
     const Vec3 color = vertex_color(in_, m_, pv_.color, c_, u, along);
     Vec3 ssn{0, 0, 1};
     if (in_.baked()) {
@@ -103,8 +101,6 @@ void StripWriter::add_vertex(const Sample& smp) {
         const float l = length(n);
         ssn = (l > 1e-20f && std::isfinite(l)) ? n * (1.f / l) : eye();  // normalize_or(n, E)
     }
-    R_.v.push_back(RibbonVertex{float(px), float(py), float(depth), radius, {0.f, 0.f, 0.f}, alpha, 1.f, 1.f,
-                                0.f, in_.id_base + c_, 0u});
     shader_.push(pf, T, ssn, smp.shadow[3], color, m_.vertex);
 }
 

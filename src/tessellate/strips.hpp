@@ -1,7 +1,7 @@
 // Tessellation stage 4: strips. Each sample of a curve is projected to a screen-space ribbon vertex
 // (pixels, depth, half-width) with its opacity (strand or primvar, the filters' weight, thinner than
 // min_width_px: widened and fainter), and its shading inputs go to the shader (shade_step.hpp): the
-// colour, the tangent and the self-shadow normal. A sample that fails to project ends the strip; a
+// colour, the tangent and the self-shadow normal (none in a light's view, HairInput::shade false). A sample that fails to project ends the strip; a
 // segment crossing the near plane is cut on it (a vertex at the plane, evaluated from the rows), not
 // dropped. Strips of fewer than two vertices draw nothing. The samples come in evaluated (their
 // positions, widths and shadow values): samples at another shutter time make that time's strips (a
