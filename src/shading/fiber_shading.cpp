@@ -22,6 +22,11 @@ constexpr float kInv2Pi = 0.159154943f;
 inline float fast_asin(float x) { return 1.57079633f - fiber::fast_acos(x); }
 
 // the normalised Gaussian of variance v at x
+// The dome's faces that the fibre's response weighs at each vertex: the ones nearest the vertex's
+// specular cone theta_i = -theta_o (in |theta_i + theta_o|), where its lobes gather their light; the
+// response of the others is taken as 0 (FiberBatch::dome_faces).
+constexpr size_t kDomeResponseFaces = 4;
+
 inline float gauss(float x, float v) { return fast_exp(-0.5f * x * x / v) * (1.f / std::sqrt(6.28318531f * v)); }
 
 template <bool Positional>
@@ -234,6 +239,34 @@ void FiberBatch::crossing_transmittance(const std::vector<Run>& runs) {
     }
 }
 
+void FiberBatch::dome_faces(const DomeSamples& d) {
+    const size_t n = n_, K = d.count, M = std::min(K, kDomeResponseFaces);
+    dome_face_.resize(M * n);
+    const float* __restrict tx = field(TX);
+    const float* __restrict ty = field(TY);
+    const float* __restrict tz = field(TZ);
+    const float* __restrict ex = scratch(EX);
+    const float* __restrict ey = scratch(EY);
+    const float* __restrict ez = scratch(EZ);
+    uint16_t* __restrict sel = dome_face_.data();
+    for (size_t i = 0; i < n; ++i) {
+        const float theta_o = fast_asin(clamp_unit(tx[i] * ex[i] + ty[i] * ey[i] + tz[i] * ez[i]));
+        float best[kDomeResponseFaces];
+        uint16_t which[kDomeResponseFaces];
+        size_t kept = 0;
+        for (size_t k = 0; k < K; ++k) {  // insertion into the M nearest so far, nearest first
+            const Vec3& dk = d.dirs[k];
+            const float x = std::fabs(fast_asin(clamp_unit(tx[i] * dk.x + ty[i] * dk.y + tz[i] * dk.z)) + theta_o);
+            size_t j = kept < M ? kept++ : M;
+            if (j == M && !(x < best[M - 1])) continue;
+            if (j == M) j = M - 1;
+            for (; j > 0 && x < best[j - 1]; --j) best[j] = best[j - 1], which[j] = which[j - 1];
+            best[j] = x, which[j] = uint16_t(k);
+        }
+        for (size_t m = 0; m < M; ++m) sel[m * n + i] = which[m];
+    }
+}
+
 void FiberBatch::dome_visibility(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& dome) {
     const ShadowInputs sh{field(PX), field(PY), field(PZ), field(NX), field(NY), field(NZ), field(DEPTH),
                           field(OPTICAL), field(DENSITY), field(TX), field(TY), field(TZ)};
@@ -247,24 +280,35 @@ void FiberBatch::dome_visibility(const VertexBatch::Context& ctx, const std::vec
         return;
     }
     crossing_transmittance(runs);
+    dome_faces(d);
     const float* across[3] = {scratch(FR), scratch(FG), scratch(FB)};
-    // sum_k S(d_k, E) (V_k + T_k) / sum_k S(d_k, E) per channel, T_k the light scattered forward
-    // through the hair along d_k (shade_light's global term, tau_k = -ln V_k)
+    // sum_k S(d_k, E) (V_k + T_k) / sum_k S(d_k, E) per channel over the vertex's faces nearest its
+    // specular cone (dome_faces), T_k the light scattered forward through the hair along d_k
+    // (shade_light's global term, tau_k = -ln V_k)
     float* num[3] = {scratch(UR), scratch(UG), scratch(UB)};
     float* den[3] = {scratch(WR), scratch(WG), scratch(WB)};
     float* q[3] = {scratch(QR), scratch(QG), scratch(QB)};
     for (int c = 0; c < 3; ++c) std::fill_n(num[c], n_, 0.f), std::fill_n(den[c], n_, 0.f);
-    const size_t n = n_;
+    const size_t n = n_, M = std::min(d.count, kDomeResponseFaces);
     float* __restrict tau = scratch(TAU);
-    for (size_t k = 0; k < d.count; ++k) {
-        const Vec3& dk = d.dirs[k];
+    float* __restrict vk = scratch(DV);
+    float* __restrict dx = scratch(LX);  // the faces' directions per vertex (LX..LZ are free here)
+    float* __restrict dy = scratch(LY);
+    float* __restrict dz = scratch(LZ);
+    for (size_t m = 0; m < M; ++m) {
+        const uint16_t* __restrict sel = dome_face_.data() + m * n;
+        const float* __restrict all = d.vis.data();
+        for (size_t i = 0; i < n; ++i) {
+            const Vec3& dk = d.dirs[sel[i]];
+            dx[i] = dk.x, dy[i] = dk.y, dz[i] = dk.z;
+            vk[i] = all[size_t(sel[i]) * n + i];
+        }
         for (const Run& run : runs) {
             const size_t b = run.begin, len = run.end - run.begin;
-            run.model->evaluate(rows3(field(TX), field(TY), field(TZ), b), DirRows{&dk.x, &dk.y, &dk.z, 0},
+            run.model->evaluate(rows3(field(TX), field(TY), field(TZ), b), rows3(dx, dy, dz, b),
                                 rows3(scratch(EX), scratch(EY), scratch(EZ), b), len, rgb3(q[0], q[1], q[2], b),
                                 fiber::kLobesAll, sigma_rows(run), run.strand);
         }
-        const float* __restrict vk = d.vis.data() + k * n;
         for (size_t i = 0; i < n; ++i) tau[i] = -fast_log(std::max(vk[i], 1e-30f));
         for (int c = 0; c < 3; ++c) {
             const float* __restrict S = q[c];

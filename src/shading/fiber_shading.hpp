@@ -38,7 +38,9 @@
 //      (the dome integral int S V / int S sampled at the faces; 1 for the open sky), V_k the face's
 //      light fraction and T_k the light scattered forward through the hair towards d_k: the global
 //      term above with tau_k = -ln V_k and a taken on the specular cone theta_i = -theta_o (where the
-//      response lies). V_k + T_k <= 1.
+//      response lies). V_k + T_k <= 1. The sum runs over the few faces nearest the vertex's specular
+//      cone (kDomeResponseFaces in fiber_shading.cpp, by |theta_i + theta_o|): the response of the
+//      faces farther from it is small and is taken as 0, which saves their fibre evaluations.
 //    - With the sphere model, v is its transmittance averaged over four directions on the specular cone
 //      (every lobe gathers its light there, M_p; the azimuth taken as uniform; for fur seen end-on the
 //      cone points down the fibre into the mass), without T_k: the sphere model's depth along a
@@ -108,7 +110,7 @@ private:
     // the light; Q: S; M: the mass colour c; G: the scattered light's longitudinal spread g / (2 pi);
     // V: the dome's visibility as the fibre's response weights it)
     enum Scratch { EX, EY, EZ, LX, LY, LZ, FALL, ATT, TAU, SR, SG, SB, AR, AG, AB, FR, FG, FB, BR, BG, BB, QR, QG,
-                   QB, MR, MG, MB, G, VR, VG, VB, UR, UG, UB, WR, WG, WB, kScratch };
+                   QB, MR, MG, MB, G, VR, VG, VB, UR, UG, UB, WR, WG, WB, DV, kScratch };
     static_assert(CB == VertexColumns::CB && CB + 1 == VertexColumns::kCommon, "the common fields first");
     float* field(int f) { return cols_.field(f); }
     float* scratch(int f) { return tmp_.data() + size_t(f) * (n_ + 16); }
@@ -132,6 +134,8 @@ private:
     void shade_dome(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp);
     void dome_visibility(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& dome);
     void crossing_transmittance(const std::vector<Run>& runs);
+    // per vertex the dome's faces nearest its specular cone, into dome_face_ (face index [slot][vertex])
+    void dome_faces(const DomeSamples& d);
     // a run's per-vertex absorption, or the hairtype's own
     SigmaRows sigma_rows(const Run& run) {
         return run.from_color ? SigmaRows{scratch(SR) + run.begin, scratch(SG) + run.begin, scratch(SB) + run.begin, 1}
@@ -148,7 +152,8 @@ private:
     std::vector<FiberStrand> strands_;  // the strands with their own controls, one per run of their vertices
     size_t n_ = 0;
     std::vector<float> tmp_, r_, g_, b_, key_;
-    DomeSamples dome_;  // dome_visibility's scratch
+    DomeSamples dome_;                // dome_visibility's scratch
+    std::vector<uint16_t> dome_face_;  // dome_faces'
 };
 
 }  // namespace hairusd
