@@ -434,3 +434,25 @@ def test_a_faces_direction_points_towards_its_light():
                                    area=1.0)]).maps[0]
     dirs = np.array([dome.face_direction(f) for f in range(dome.face_count)])
     np.testing.assert_allclose(dirs, sm.fibonacci_directions(dome.face_count), atol=1e-5)
+
+
+def test_a_fibres_own_dome_faces_read_as_the_averaged_lookup_does():
+    """The fibre shading looks up only the dome faces it weighs (face_fractions with faces): each point's
+    value in its face is that face's value among all faces, and the faces' mean is the averaged map's
+    light fraction (the mesh shading's and Kajiya-Kay's dome term)."""
+    rng = np.random.default_rng(12)
+    n = 600
+    hairs = straight_hairs(rng.uniform(-0.5, 0.5, n), rng.uniform(-0.2, 0.2, n), 0.01)
+    dome = dict(kind=4, direction=[0, 0, 1], position=[0.0] * 3, radiance=[1.0] * 3, area=1.0)
+    dsm = maps_for([hairs], [dome]).maps[0]
+    m = 3000
+    pts = np.c_[rng.uniform(-1, 1, m), rng.uniform(-0.6, 0.6, m), rng.uniform(-0.3, 0.3, m)].astype(np.float32)
+    tangents = np.c_[np.ones(m), rng.uniform(-0.3, 0.3, m), np.zeros(m)].astype(np.float32)
+    tangents /= np.linalg.norm(tangents, axis=1, keepdims=True)
+    every = dsm.face_fractions(pts, tangents)
+    assert every.shape == (dsm.face_count, m) and every.std() > 0.05  # the faces see the hair differently
+    np.testing.assert_allclose(every.mean(axis=0), dsm.light_fraction(pts, tangents, "fibre"), atol=1e-6)
+    faces = rng.integers(0, dsm.face_count, m).astype(np.int32)
+    np.testing.assert_array_equal(dsm.face_fractions(pts, tangents, faces), every[faces, np.arange(m)])
+    with pytest.raises(Exception, match="no face"):
+        dsm.face_fractions(pts[:1], tangents[:1], np.int32([dsm.face_count]))

@@ -56,6 +56,44 @@ RasterStats add_face_py(DeepShadowMap& map, const Ribbons& ribbons, const ViewPa
     return st;
 }
 
+// Fibre receivers (points, tangents (N, 3)): face i's value at every point (F, N), or with faces (N,)
+// point i's value in face faces[i] (DeepShadowMap::chosen_face_fractions).
+Out<float> face_fractions_py(const DeepShadowMap& map, In<float> points, In<float> tangents,
+                             std::optional<In<int32_t>> faces) {
+    require(points.ndim() == 2 && points.shape(1) == 3, "face_fractions: points must have shape (N, 3)");
+    const size_t n = points.shape(0), F = map.faces().size();
+    require_rows(tangents, n, "tangents");
+    require(F > 0, "face_fractions: the map has no faces");
+    std::vector<float> col(6 * n);
+    for (size_t i = 0; i < n; ++i)
+        for (int c = 0; c < 3; ++c) col[c * n + i] = points.data()[3 * i + c], col[(3 + c) * n + i] = tangents.data()[3 * i + c];
+    const float* p[6];
+    for (int c = 0; c < 6; ++c) p[c] = col.data() + c * n;
+    if (!faces) {
+        std::vector<float> out(F * n);
+        std::vector<uint16_t> face(n);
+        nb::gil_scoped_release release;
+        for (size_t f = 0; f < F; ++f) {
+            std::fill(face.begin(), face.end(), uint16_t(f));
+            map.chosen_face_fractions(face.data(), p[0], p[1], p[2], p[3], p[4], p[5], n, out.data() + f * n);
+        }
+        return to_numpy(std::move(out), {F, n});
+    }
+    require(faces->ndim() == 1 && faces->shape(0) == n, "face_fractions: faces must have shape (N,)");
+    std::vector<uint16_t> face(n);
+    for (size_t i = 0; i < n; ++i) {
+        const int32_t f = faces->data()[i];
+        require(f >= 0 && size_t(f) < F, "face_fractions: no face " + std::to_string(f));
+        face[i] = uint16_t(f);
+    }
+    std::vector<float> out(n);
+    {
+        nb::gil_scoped_release release;
+        map.chosen_face_fractions(face.data(), p[0], p[1], p[2], p[3], p[4], p[5], n, out.data());
+    }
+    return to_numpy(std::move(out), {n});
+}
+
 Out<float> light_fraction_py(const DeepShadowMap& map, In<float> points, std::optional<In<float>> directions,
                              const std::string& receiver, bool one_at_a_time) {
     require(points.ndim() == 2 && points.shape(1) == 3, "light_fraction: points must have shape (N, 3)");
@@ -175,6 +213,10 @@ void bind_shadow(nb::module_& m) {
              "(receiver 'fibre') or normals ('surface') for the slope bias; without them, 'point'. The points "
              "go through the lookup in chunks (as the hair's and the meshes' shading look them up), or with "
              "one_at_a_time one by one; the two agree exactly.")
+        .def("face_fractions", &face_fractions_py, nb::arg("points"), nb::arg("tangents"),
+             nb::arg("faces").none() = nb::none(),
+             "Fibre receivers at camera-space points with tangents (N, 3): every face's light fraction (F, N), "
+             "or with faces (N,) int32 point i's in face faces[i] (the dome's faces a fibre weighs).")
         .def("face_nodes", &face_nodes_py, nb::arg("index"),
              "Face index's (start (pixels + 1,), depth, before, after): each pixel's compressed vertices, the "
              "value arriving at each vertex's depth and the value behind it (they differ at a jump).")

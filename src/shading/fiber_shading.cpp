@@ -12,6 +12,7 @@
 #include "shading/kajiya_kay.hpp"
 #include "shading/light_at.hpp"
 #include "shading/shadow_terms.hpp"
+#include "shadow/deep_shadow_map.hpp"
 
 namespace hairusd {
 namespace {
@@ -239,8 +240,8 @@ void FiberBatch::crossing_transmittance(const std::vector<Run>& runs) {
     }
 }
 
-void FiberBatch::dome_faces(const DomeSamples& d) {
-    const size_t n = n_, K = d.count, M = std::min(K, kDomeResponseFaces);
+void FiberBatch::dome_faces(const std::vector<Vec3>& dirs) {
+    const size_t n = n_, K = dirs.size(), M = std::min(K, kDomeResponseFaces);
     dome_face_.resize(M * n);
     const float* __restrict tx = field(TX);
     const float* __restrict ty = field(TY);
@@ -255,7 +256,7 @@ void FiberBatch::dome_faces(const DomeSamples& d) {
         uint16_t which[kDomeResponseFaces];
         size_t kept = 0;
         for (size_t k = 0; k < K; ++k) {  // insertion into the M nearest so far, nearest first
-            const Vec3& dk = d.dirs[k];
+            const Vec3& dk = dirs[k];
             const float x = std::fabs(fast_asin(clamp_unit(tx[i] * dk.x + ty[i] * dk.y + tz[i] * dk.z)) + theta_o);
             size_t j = kept < M ? kept++ : M;
             if (j == M && !(x < best[M - 1])) continue;
@@ -268,48 +269,51 @@ void FiberBatch::dome_faces(const DomeSamples& d) {
 }
 
 void FiberBatch::dome_visibility(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& dome) {
-    const ShadowInputs sh{field(PX), field(PY), field(PZ), field(NX), field(NY), field(NZ), field(DEPTH),
-                          field(OPTICAL), field(DENSITY), field(TX), field(TY), field(TZ)};
-    const float* t[3] = {field(TX), field(TY), field(TZ)};
-    const float* e[3] = {scratch(EX), scratch(EY), scratch(EZ)};
-    dome_samples(ctx.shadow, dome, sh, t, e, n_, dome_);
-    const DomeSamples& d = dome_;
     float* vis[3] = {scratch(VR), scratch(VG), scratch(VB)};
-    if (d.count == 0) {
-        for (float* v : vis) std::copy_n(d.mean.data(), n_, v);
+    const DeepShadowMap* map = dome_face_map(ctx.shadow, dome);
+    if (!map) {  // no faces to weigh: the dome's visibility as a whole
+        const ShadowInputs sh{field(PX), field(PY), field(PZ), field(NX), field(NY), field(NZ), field(DEPTH),
+                              field(OPTICAL), field(DENSITY), field(TX), field(TY), field(TZ)};
+        const float* t[3] = {field(TX), field(TY), field(TZ)};
+        const float* e[3] = {scratch(EX), scratch(EY), scratch(EZ)};
+        dome_samples(ctx.shadow, dome, sh, t, e, n_, dome_);
+        for (float* v : vis) std::copy_n(dome_.mean.data(), n_, v);
         return;
     }
+    dome_dirs_.resize(map->faces().size());
+    for (size_t k = 0; k < dome_dirs_.size(); ++k) dome_dirs_[k] = map->face_direction(k);
     crossing_transmittance(runs);
-    dome_faces(d);
+    dome_faces(dome_dirs_);
     const float* across[3] = {scratch(FR), scratch(FG), scratch(FB)};
     // sum_k S(d_k, E) (V_k + T_k) / sum_k S(d_k, E) per channel over the vertex's faces nearest its
     // specular cone (dome_faces), T_k the light scattered forward through the hair along d_k
-    // (shade_light's global term, tau_k = -ln V_k)
+    // (shade_light's global term, tau_k = -ln V_k); where the response vanishes, their mean V_k
     float* num[3] = {scratch(UR), scratch(UG), scratch(UB)};
     float* den[3] = {scratch(WR), scratch(WG), scratch(WB)};
     float* q[3] = {scratch(QR), scratch(QG), scratch(QB)};
     for (int c = 0; c < 3; ++c) std::fill_n(num[c], n_, 0.f), std::fill_n(den[c], n_, 0.f);
-    const size_t n = n_, M = std::min(d.count, kDomeResponseFaces);
+    const size_t n = n_, M = std::min(dome_dirs_.size(), kDomeResponseFaces);
     float* __restrict tau = scratch(TAU);
     float* __restrict vk = scratch(DV);
+    float* __restrict mean = scratch(DM);
+    std::fill_n(mean, n, 0.f);
     float* __restrict dx = scratch(LX);  // the faces' directions per vertex (LX..LZ are free here)
     float* __restrict dy = scratch(LY);
     float* __restrict dz = scratch(LZ);
     for (size_t m = 0; m < M; ++m) {
         const uint16_t* __restrict sel = dome_face_.data() + m * n;
-        const float* __restrict all = d.vis.data();
         for (size_t i = 0; i < n; ++i) {
-            const Vec3& dk = d.dirs[sel[i]];
+            const Vec3& dk = dome_dirs_[sel[i]];
             dx[i] = dk.x, dy[i] = dk.y, dz[i] = dk.z;
-            vk[i] = all[size_t(sel[i]) * n + i];
         }
+        map->chosen_face_fractions(sel, field(PX), field(PY), field(PZ), field(TX), field(TY), field(TZ), n, vk);
         for (const Run& run : runs) {
             const size_t b = run.begin, len = run.end - run.begin;
             run.model->evaluate(rows3(field(TX), field(TY), field(TZ), b), rows3(dx, dy, dz, b),
                                 rows3(scratch(EX), scratch(EY), scratch(EZ), b), len, rgb3(q[0], q[1], q[2], b),
                                 fiber::kLobesAll, sigma_rows(run), run.strand);
         }
-        for (size_t i = 0; i < n; ++i) tau[i] = -fast_log(std::max(vk[i], 1e-30f));
+        for (size_t i = 0; i < n; ++i) tau[i] = -fast_log(std::max(vk[i], 1e-30f)), mean[i] += vk[i] / float(M);
         for (int c = 0; c < 3; ++c) {
             const float* __restrict S = q[c];
             const float* __restrict a = across[c];
@@ -321,7 +325,6 @@ void FiberBatch::dome_visibility(const VertexBatch::Context& ctx, const std::vec
             }
         }
     }
-    const float* __restrict mean = d.mean.data();
     for (int c = 0; c < 3; ++c) {
         const float* __restrict nu = num[c];
         const float* __restrict de = den[c];

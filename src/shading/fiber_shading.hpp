@@ -108,9 +108,10 @@ private:
     // scratch arrays of shade(), one per name
     // (E: eye; L: light; S: sigma_a; A: albedo towards the eye; F, B: forward and back fractions towards
     // the light; Q: S; M: the mass colour c; G: the scattered light's longitudinal spread g / (2 pi);
-    // V: the dome's visibility as the fibre's response weights it)
+    // V: the dome's visibility as the fibre's response weights it; U, W: its weighted sums; DV, DM: one
+    // dome face's light fraction and the weighed faces' mean)
     enum Scratch { EX, EY, EZ, LX, LY, LZ, FALL, ATT, TAU, SR, SG, SB, AR, AG, AB, FR, FG, FB, BR, BG, BB, QR, QG,
-                   QB, MR, MG, MB, G, VR, VG, VB, UR, UG, UB, WR, WG, WB, DV, kScratch };
+                   QB, MR, MG, MB, G, VR, VG, VB, UR, UG, UB, WR, WG, WB, DV, DM, kScratch };
     static_assert(CB == VertexColumns::CB && CB + 1 == VertexColumns::kCommon, "the common fields first");
     float* field(int f) { return cols_.field(f); }
     float* scratch(int f) { return tmp_.data() + size_t(f) * (n_ + 16); }
@@ -134,8 +135,8 @@ private:
     void shade_dome(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp);
     void dome_visibility(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& dome);
     void crossing_transmittance(const std::vector<Run>& runs);
-    // per vertex the dome's faces nearest its specular cone, into dome_face_ (face index [slot][vertex])
-    void dome_faces(const DomeSamples& d);
+    // per vertex the dome's faces (dirs) nearest its specular cone, into dome_face_ ([slot][vertex])
+    void dome_faces(const std::vector<Vec3>& dirs);
     // a run's per-vertex absorption, or the hairtype's own
     SigmaRows sigma_rows(const Run& run) {
         return run.from_color ? SigmaRows{scratch(SR) + run.begin, scratch(SG) + run.begin, scratch(SB) + run.begin, 1}
@@ -152,8 +153,11 @@ private:
     std::vector<FiberStrand> strands_;  // the strands with their own controls, one per run of their vertices
     size_t n_ = 0;
     std::vector<float> tmp_, r_, g_, b_, key_;
-    DomeSamples dome_;                // dome_visibility's scratch
-    std::vector<uint16_t> dome_face_;  // dome_faces'
+    // dome_visibility's scratch: the dome's visibility without faces, its faces' directions, and the
+    // faces each vertex weighs
+    DomeSamples dome_;
+    std::vector<Vec3> dome_dirs_;
+    std::vector<uint16_t> dome_face_;
 };
 
 }  // namespace hairusd

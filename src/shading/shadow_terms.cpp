@@ -200,13 +200,18 @@ void dome_attenuation(const ShadowContext& ctx, const LightParams& dome, const S
     }
 }
 
+const DeepShadowMap* dome_face_map(const ShadowContext& ctx, const LightParams& dome) {
+    const DeepShadowMap* map = dome.shadow ? ctx.map_of(dome) : nullptr;
+    return map && !map->faces().empty() && map->combine == DeepShadowMap::Combine::Average ? map : nullptr;
+}
+
 void dome_samples(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in, const float* const t[3],
                   const float* const e[3], size_t n, DomeSamples& out) {
     out.mean.resize(n);
     const DeepShadowMap* map = dome.shadow ? ctx.map_of(dome) : nullptr;
     const bool faces = map && !map->faces().empty();
-    if (faces && map->combine == DeepShadowMap::Combine::Average) {
-        map_dome_samples(*map, in, n, out);
+    if (const DeepShadowMap* averaged = dome_face_map(ctx, dome)) {
+        map_dome_samples(*averaged, in, n, out);
     } else if (dome.shadow && ctx.baked && !ctx.volume && !ctx.exact && !faces) {
         out.count = 0;
         sphere_cone_visibility(in, t, e, n, out.mean.data());

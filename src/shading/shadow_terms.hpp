@@ -74,4 +74,9 @@ struct DomeSamples {
 void dome_samples(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in, const float* const t[3],
                   const float* const e[3], size_t n, DomeSamples& out);
 
+// The dome's deep shadow map when dome_samples takes its faces (an averaged map with faces), else null:
+// a shader that weighs only some faces per vertex looks them up itself
+// (DeepShadowMap::chosen_face_fractions).
+const DeepShadowMap* dome_face_map(const ShadowContext& ctx, const LightParams& dome);
+
 }  // namespace hairusd

@@ -207,6 +207,39 @@ void DeepShadowMap::face_fractions_batch(const float* px, const float* py, const
     }
 }
 
+void DeepShadowMap::chosen_face_fractions(const uint16_t* face, const float* px, const float* py, const float* pz,
+                                          const float* tx, const float* ty, const float* tz, size_t n,
+                                          float* out) const {
+    // fraction_chunk's three stages, each point in its own face
+    Lookup L[kChunk];
+    bool hit[kChunk];
+    for (size_t b = 0; b < n; b += kChunk) {
+        const size_t m = std::min(kChunk, n - b);
+        for (size_t i = 0; i < m; ++i) {
+            const size_t k = b + i;
+            const ShadowMapFace& f = faces_[face[k]];
+            hit[i] = setup(f, bias, Vec3{px[k], py[k], pz[k]}, Vec3{tx[k], ty[k], tz[k]}, Receiver::Fibre, L[i]);
+            if (!hit[i]) continue;
+            const size_t w = size_t(f.view.width);
+            const size_t x = size_t(std::clamp(L[i].x0, 0, f.view.width - 1));
+            prefetch(f.start.data() + size_t(std::clamp(L[i].y0, 0, f.view.height - 1)) * w + x);
+            prefetch(f.start.data() + size_t(std::clamp(L[i].y0 + 1, 0, f.view.height - 1)) * w + x);
+        }
+        for (size_t i = 0; i < m; ++i) {
+            if (!hit[i]) continue;
+            const ShadowMapFace& f = faces_[face[b + i]];
+            locate(f, L[i]);
+            for (int row = 0; row < 4; row += 2) {
+                const ShadowNode* a = f.nodes.data() + L[i].begin[row];
+                const ShadowNode* e = f.nodes.data() + L[i].begin[row + 1] + L[i].count[row + 1];
+                prefetch(a);
+                if (e > a + 1) prefetch(e - 1);
+            }
+        }
+        for (size_t i = 0; i < m; ++i) out[b + i] = hit[i] ? filtered(faces_[face[b + i]], L[i]) : 1.f;
+    }
+}
+
 void DeepShadowMap::light_fractions(const float* points, const float* directions, size_t n, Receiver receiver,
                                     float* out) const {
     if (faces_.empty()) {
