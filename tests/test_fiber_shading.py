@@ -392,10 +392,10 @@ def test_an_exact_bake_is_read_as_given_under_the_dome():
 
 # --- the dome under its deep shadow map ---
 
-def _dome_map_rgb(model, n_hairs, seed=3):
-    """The fibre rgb of a clump of straight hairs along x under a dome of radiance 1 (camera above,
-    looking down), without shadows and with the dome's deep shadow map: (none, dsm)."""
-    from helpers import hair_batch, tess_options
+def _dome_clump(n_hairs, seed=3):
+    """A clump of straight linear hairs along x (4 points each, camera space 3 units in front of the
+    eye) and its dome's deep shadow map: (points, counts, widths, camera-space points, dome light, maps)."""
+    from helpers import hair_batch
 
     from hairusd.render import shadow_maps as sm
 
@@ -404,8 +404,6 @@ def _dome_map_rgb(model, n_hairs, seed=3):
     xs = np.linspace(-1.0, 1.0, 4)
     pts = np.array([[x, a, b] for a, b in zip(y, z) for x in xs], np.float32)
     counts, widths = np.full(n_hairs, 4, np.int32), np.float32([0.01])
-    to_cam = np.eye(4)
-    to_cam[3, 2] = -3.0
     dome_light = dict(kind=4, direction=[0.0, 0.0, 1.0], position=[0.0] * 3, radiance=[1.0] * 3, area=1.0)
     cam_pts = pts + np.float32([0, 0, -3])
 
@@ -417,15 +415,74 @@ def _dome_map_rgb(model, n_hairs, seed=3):
     maps = sm.build_shadow_maps([dome_light], sm.Casters([(None, np.eye(4), make, 0.0)], np.zeros((0, 9)), corners,
                                                          0.01), RenderOptions())
     assert maps.maps[0].face_count == sm.DSM_DOME_DIRECTIONS
+    return pts, counts, widths, cam_pts, dome_light, maps
+
+
+def _dome_map_rgb(model, n_hairs, seed=3, tess=None):
+    """The fibre rgb of a clump of straight hairs along x under a dome of radiance 1 (camera above,
+    looking down), without shadows and with the dome's deep shadow map: (none, dsm); tess: the
+    tessellation's options (the defaults: tess_options())."""
+    from helpers import hair_batch, tess_options
+
+    pts, counts, widths, _, dome_light, maps = _dome_clump(n_hairs, seed)
+    to_cam = np.eye(4)
+    to_cam[3, 2] = -3.0
     view = _core.View(width=200, height=200, sx=100.0, sy=100.0, cx=100.0, cy=100.0, ortho=False, near=0.1, far=100)
     out = []
     for kw in ({}, dict(shadow_maps=maps.maps, light_map=maps.light_map)):
         batch = hair_batch(pts, counts, to_camera=to_cam, widths=widths)
         batch.set_fiber([model], [False])
         ribbons = _core.Ribbons()
-        _core.tessellate(ribbons, batch, view, [_core.Light(**dome_light)], tess_options(), **kw)
+        _core.tessellate(ribbons, batch, view, [_core.Light(**dome_light)], tess or tess_options(), **kw)
         out.append(ribbons.arrays()["rgb"].astype(np.float64))
     return out
+
+
+def test_the_dome_map_term_weighs_the_faces_nearest_the_specular_cone():
+    """Under the dome's map each vertex weighs the 4 faces nearest its specular cone (in
+    |theta_i + theta_o|) by the fibre's response: rgb = A (v + (1 - v) c), v = sum S_k (V_k + T_k) / sum S_k
+    over those faces, recomputed here from the model's evaluate / albedo / scatter_fractions and the
+    map's per-face lookups at the hair's control points (linear hairs, one sample per segment)."""
+    from helpers import tess_options
+
+    model = _core.FiberModel(_core.FiberParams(melanin=0.6))
+    n_hairs = 300
+    _, dsm = _dome_map_rgb(model, n_hairs, tess=tess_options(adaptive=False, fixed_subdivisions=1))
+    _, _, _, p, _, maps = _dome_clump(n_hairs)
+    dmap = maps.maps[0]
+    assert len(dsm) == len(p)
+    n = len(p)
+    t = np.tile(np.float32([1.0, 0.0, 0.0]), (n, 1))
+    e = (-p / np.linalg.norm(p, axis=1, keepdims=True)).astype(np.float32)
+    dirs = np.array([dmap.face_direction(k) for k in range(dmap.face_count)], np.float32)
+    reach = np.abs(np.arcsin(np.clip(t @ dirs.T, -1, 1)) + np.arcsin(np.clip((t * e).sum(1), -1, 1))[:, None])
+    order = np.argsort(reach, axis=1)
+    # the mass colour c = exp(-k sqrt(sigma_a)) and the per-crossing transmittance on the cone
+    k = abs(np.log(0.5)) / np.sqrt(_core.fiber_sigma_a_from_color((0.5, 0.5, 0.5), model.params.radial_roughness)[0])
+    c = np.exp(-k * np.sqrt(np.asarray(model.sigma_a)))
+    mirror = (e - 2 * (e * t).sum(1, keepdims=True) * t).astype(np.float32)
+    fwd, back = model.scatter_fractions(t, mirror)
+    a = fwd + back * c
+
+    def visibility(faces):
+        num, den = 0.0, 0.0
+        for m in range(faces.shape[1]):
+            f = np.ascontiguousarray(faces[:, m], np.int32)
+            vk = dmap.face_fractions(p, t, f)[:, None].astype(np.float64)
+            s = model.evaluate(t, np.ascontiguousarray(dirs[f]), e)
+            tk = 0.7 * np.maximum(0.0, np.exp(np.log(np.maximum(vk, 1e-30)) * (1 - a)) - vk)
+            num, den = num + s * (vk + tk), den + s
+        return np.minimum(num / den, 1.0)
+
+    albedo = model.albedo(t, e)
+    want = albedo * (lambda v: v + (1 - v) * c)(visibility(order[:, :4]))
+    every = albedo * (lambda v: v + (1 - v) * c)(visibility(order))
+    rel = np.abs(dsm - want) / want
+    # float32 and the shader's fast log / exp / asin: a few 1e-7 (a face chosen otherwise at a near tie
+    # would differ by percent)
+    assert np.median(rel) < 1e-5 and np.quantile(rel, 0.99) < 1e-4, (np.median(rel), np.quantile(rel, 0.99))
+    # the faces left out change the result (by about 2% here): the comparison above tells the two apart
+    assert np.median(np.abs(every - want) / want) > 0.005
 
 
 def test_a_lone_fibre_under_the_dome_map_sees_the_open_sky():
