@@ -54,7 +54,8 @@ void dome_attenuation(const ShadowContext& ctx, const LightParams& dome, const S
                       float* tau = nullptr);
 
 // The dome's visibility at each vertex along a few directions over the sphere, for a term that weights
-// them (the fibre model's dome term weights them by the fibre's response: shading/fiber_shading.hpp):
+// them (the fibre model's dome term weighs a map's faces by the fibre's response, looking up only the
+// faces it weighs: dome_face_map below, shading/fiber_shading.hpp):
 // direction k (dirs[k], camera space, unit) has visibility vis[k * n + i] at vertex i, and mean[i] is
 // their mean. count 0: no directions, and mean is the dome's visibility as a whole.
 struct DomeSamples {
