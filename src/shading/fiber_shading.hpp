@@ -38,7 +38,9 @@
 //      (the dome integral int S V / int S sampled at the faces; 1 for the open sky), V_k the face's
 //      light fraction and T_k the light scattered forward through the hair towards d_k: the global
 //      term above with tau_k = -ln V_k and a taken on the specular cone theta_i = -theta_o (where the
-//      response lies). V_k + T_k <= 1.
+//      response lies). V_k + T_k <= 1. The sum runs over the few faces nearest the vertex's specular
+//      cone (kDomeResponseFaces in fiber_shading.cpp, by |theta_i + theta_o|): the response of the
+//      faces farther from it is small and is taken as 0, which saves their fibre evaluations.
 //    - With the sphere model, v is its transmittance averaged over four directions on the specular cone
 //      (every lobe gathers its light there, M_p; the azimuth taken as uniform; for fur seen end-on the
 //      cone points down the fibre into the mass), without T_k: the sphere model's depth along a
@@ -106,9 +108,10 @@ private:
     // scratch arrays of shade(), one per name
     // (E: eye; L: light; S: sigma_a; A: albedo towards the eye; F, B: forward and back fractions towards
     // the light; Q: S; M: the mass colour c; G: the scattered light's longitudinal spread g / (2 pi);
-    // V: the dome's visibility as the fibre's response weights it)
+    // V: the dome's visibility as the fibre's response weights it; U, W: its weighted sums; DV, DM: one
+    // dome face's light fraction and the weighed faces' mean)
     enum Scratch { EX, EY, EZ, LX, LY, LZ, FALL, ATT, TAU, SR, SG, SB, AR, AG, AB, FR, FG, FB, BR, BG, BB, QR, QG,
-                   QB, MR, MG, MB, G, VR, VG, VB, UR, UG, UB, WR, WG, WB, kScratch };
+                   QB, MR, MG, MB, G, VR, VG, VB, UR, UG, UB, WR, WG, WB, DV, DM, kScratch };
     static_assert(CB == VertexColumns::CB && CB + 1 == VertexColumns::kCommon, "the common fields first");
     float* field(int f) { return cols_.field(f); }
     float* scratch(int f) { return tmp_.data() + size_t(f) * (n_ + 16); }
@@ -132,6 +135,8 @@ private:
     void shade_dome(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp);
     void dome_visibility(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& dome);
     void crossing_transmittance(const std::vector<Run>& runs);
+    // per vertex the dome's faces (dirs) nearest its specular cone, into dome_face_ ([slot][vertex])
+    void dome_faces(const std::vector<Vec3>& dirs);
     // a run's per-vertex absorption, or the hairtype's own
     SigmaRows sigma_rows(const Run& run) {
         return run.from_color ? SigmaRows{scratch(SR) + run.begin, scratch(SG) + run.begin, scratch(SB) + run.begin, 1}
@@ -148,7 +153,11 @@ private:
     std::vector<FiberStrand> strands_;  // the strands with their own controls, one per run of their vertices
     size_t n_ = 0;
     std::vector<float> tmp_, r_, g_, b_, key_;
-    DomeSamples dome_;  // dome_visibility's scratch
+    // dome_visibility's scratch: the dome's visibility without faces, its faces' directions, and the
+    // faces each vertex weighs
+    DomeSamples dome_;
+    std::vector<Vec3> dome_dirs_;
+    std::vector<uint16_t> dome_face_;
 };
 
 }  // namespace hairusd
