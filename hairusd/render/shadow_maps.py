@@ -16,7 +16,7 @@ The light views, all in camera space:
 - dome: ``DSM_DOME_DIRECTIONS`` orthographic views over the sphere at low resolution (the fibre shading
   weights the few directions nearest each fibre's specular cone by its response towards them; the mesh
   shading and Kajiya-Kay take the mean visibility over the directions, unweighted), of a prim's hairs
-  thinned to about ``DSM_DOME_HAIRS`` at the same coverage (build_dome_map).
+  thinned to about ``DSM_DOME_HAIRS`` at the same coverage (build_map).
 
 A map pixel is ``DSM_TEXELS_PER_WIDTH`` x the hair's median width as the light sees it at the bound's
 centre, capped at ``DSM_MAX_RESOLUTION`` a side (in a render also at ``DSM_CAMERA_FACTOR`` x the image's
@@ -268,7 +268,7 @@ def tessellate_options_for(tessellate_options, min_width_px: float) -> _core.Tes
                                    fixed_subdivisions=tessellate_options.fixed_subdivisions)
 
 
-def _dome_mesh_layer(casters: Casters, face: Face):
+def face_mesh_layer(casters: Casters, face: Face):
     """The meshes as the face sees them (a MeshLayer of its view), or None without any in front of it."""
     clipped = clip_to_near(casters.triangles, face)
     if not len(clipped):
@@ -282,56 +282,22 @@ def _dome_mesh_layer(casters: Casters, face: Face):
 
 
 def build_map(faces: list[Face], average: bool, casters: Casters, tessellate_options, raster_options) -> tuple:
-    """One light's DeepShadowMap from its faces: (map, stats); a dome's (average) by build_dome_map."""
-    if average:
-        return build_dome_map(faces, casters, tessellate_options, raster_options)
+    """One light's DeepShadowMap from its faces: (map, stats). A dome's (average: the mean over its
+    directions) draws each prim of at least 2 x DSM_DOME_HAIRS hairs thinned to about DSM_DOME_HAIRS
+    (every k-th hair at k times its width: the same coverage; the thinning computed once for all faces)."""
     dsm = _core.DeepShadowMap(DSM_EPS, bias_constant=DSM_BIAS_RADII * 0.5 * casters.median_width,
                               bias_texels=DSM_BIAS_TEXELS, max_slope=DSM_MAX_SLOPE, average=average)
     st = dict(segments=0, fragments=0, tessellate_s=0.0, raster_s=0.0)
     options = [tessellate_options_for(tessellate_options, min_width) for _, _, _, min_width in casters.hair]
+    thinned: dict[int, tuple] = {}  # caster -> its dome thinning, computed at its first face
     for face in faces:
         t0 = time.perf_counter()
         v = face.view
-        layer = None
-        clipped = clip_to_near(casters.triangles, face)
-        if len(clipped):
-            tris = project_to_face(clipped.reshape(-1, 3), face).reshape(-1, 9)
-            keep = np.isfinite(tris).all(axis=1)
-            if keep.any():
-                tris = np.ascontiguousarray(tris[keep], np.float32)
-                layer = _core.MeshLayer(tris, np.zeros((len(tris), 3), np.float32), v.width, v.height)
+        layer = face_mesh_layer(casters, face)
         ribbons = _core.Ribbons()
         for k, (hair, _, make_batch, _) in enumerate(casters.hair):
             batch = make_batch(np.ascontiguousarray(face.to_light))
-            ts = _core.tessellate(ribbons, batch, v, [], options[k], occluder=layer)
-            st["segments"] += ts.segments
-        t1 = time.perf_counter()
-        rs = dsm.add_face(ribbons, v, np.ascontiguousarray(face.to_light), layer, raster_options)
-        st["fragments"] += rs.fragments
-        st["tessellate_s"] += t1 - t0
-        st["raster_s"] += time.perf_counter() - t1
-    st.update(faces=len(faces), resolution=[faces[0].view.width, faces[0].view.height], nodes=dsm.node_count,
-              bytes=dsm.bytes)
-    return dsm, st
-
-
-def build_dome_map(faces: list[Face], casters: Casters, tessellate_options, raster_options) -> tuple:
-    """A dome's averaged DeepShadowMap over its directions' faces: (map, stats). Each prim of at least
-    2 x DSM_DOME_HAIRS hairs is drawn thinned to about DSM_DOME_HAIRS (every k-th hair at k times its
-    width: the same coverage; the thinning computed once for all faces)."""
-    dsm = _core.DeepShadowMap(DSM_EPS, bias_constant=DSM_BIAS_RADII * 0.5 * casters.median_width,
-                              bias_texels=DSM_BIAS_TEXELS, max_slope=DSM_MAX_SLOPE, average=True)
-    st = dict(segments=0, fragments=0, tessellate_s=0.0, raster_s=0.0)
-    options = [tessellate_options_for(tessellate_options, min_width) for _, _, _, min_width in casters.hair]
-    thinned: dict[int, tuple] = {}  # caster -> its thinning, computed at its first face
-    for face in faces:
-        t0 = time.perf_counter()
-        v = face.view
-        layer = _dome_mesh_layer(casters, face)
-        ribbons = _core.Ribbons()
-        for k, (hair, _, make_batch, _) in enumerate(casters.hair):
-            batch = make_batch(np.ascontiguousarray(face.to_light))
-            if batch.curves >= 2 * DSM_DOME_HAIRS:
+            if average and batch.curves >= 2 * DSM_DOME_HAIRS:
                 if k not in thinned:
                     thinned[k] = thinned_weights(batch.curves, hair, batch.curves // DSM_DOME_HAIRS)
                 batch.set_curve_weights(*thinned[k])
