@@ -347,6 +347,42 @@ def test_big_batch_split_over_workers_matches_small_batches():
     np.testing.assert_array_equal(whole, parts)
 
 
+def bits(a):
+    return np.asarray(a, np.float32).view(np.uint32)
+
+
+@pytest.mark.parametrize("controls", [None, dict(lobe=(0.9, 0.6, 0.3), intensity=1.4, glint=0.6)])
+def test_eye_terms_give_the_same_values(controls):
+    """The shading computes the eye's half of an evaluation once per vertex (FiberModel::eye_terms) and
+    shares it between the lights: evaluate, albedo and scatter_fractions from it are the direct calls' values,
+    bit for bit, for unnormalised, zero and degenerate directions, per-entry and the hairtype's absorption,
+    one light for all (a dome face) and the artist controls."""
+    rng = np.random.default_rng(21)
+    n = 3000
+    m = _core.FiberModel(_core.FiberParams(melanin=0.4, alpha=3.0))
+    if controls:
+        lobe = _core.FiberLobeControls(controls["lobe"], controls["intensity"], 0.1, 1.2)
+        m = m.with_controls(_core.FiberControls(TRT=lobe, glint_intensity=controls["glint"]))
+    t = random_units(rng, n) * rng.uniform(0.1, 3.0, size=(n, 1)).astype(np.float32)
+    light, eye = random_units(rng, n) * 2.5, random_units(rng, n) * 0.2
+    t[:10] = 0.0
+    eye[10:20] = t[10:20]  # the eye along the tangent
+    light[20:30] = -t[20:30]
+    light[30:35] = np.nan
+    sigma = rng.uniform(0.0, 4.0, size=(n, 3)).astype(np.float32)
+    sigma[35:40] = [-1.0, np.nan, 30.0]
+    face = np.array([0.2, -0.9, 0.4], np.float32)
+    for s in (None, sigma):
+        for lights in (light, face):
+            assert np.array_equal(bits(m.evaluate(t, lights, eye, sigma_a=s, strand_random=0.3)),
+                                  bits(m.evaluate(t, lights, eye, sigma_a=s, strand_random=0.3, via_eye_terms=True)))
+        assert np.array_equal(bits(m.albedo(t, eye, sigma_a=s)), bits(m.albedo(t, eye, sigma_a=s, via_eye_terms=True)))
+        direct = m.scatter_fractions(t, light, sigma_a=s)
+        shared = m.scatter_fractions(t, light, sigma_a=s, eyes=eye)
+        for a, b in zip(direct, shared):
+            assert np.array_equal(bits(a), bits(b))
+
+
 @pytest.mark.parametrize("name", ["brown (defaults)", "blond", "clear", "rough, tilted"])
 def test_albedo_is_the_furnace(name):
     """FiberModel.albedo (the lobes' h-averaged attenuations) is the integral of S over light directions."""

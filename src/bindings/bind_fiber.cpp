@@ -118,8 +118,16 @@ void check_lobes(int lobes) {
     require(lobes >= 0 && lobes <= fiber::kLobesAll, "FiberModel.evaluate: lobes is a mask of R=1, TT=2, TRT=4, residual=8");
 }
 
+// FiberModel::eye_terms of n entries into fresh columns (for the calls from them, in one thread)
+std::vector<float> eye_terms_of(const FiberModel& m, DirRows t, DirRows e, size_t n, SigmaRows sigma) {
+    std::vector<float> cols(size_t(FiberEyeRows::kColumns) * n);
+    m.eye_terms(t, e, n, FiberEyeRows{cols.data(), n}, sigma);
+    return cols;
+}
+
 Out<float> evaluate_py(const FiberModel& m, In<float> tangents, In<float> lights, In<float> eyes, int lobes,
-                       std::optional<In<float>> sigma_a, std::optional<In<float>> lobe_colors, float strand_random) {
+                       std::optional<In<float>> sigma_a, std::optional<In<float>> lobe_colors, float strand_random,
+                       bool via_eye_terms) {
     check_lobes(lobes);
     const Batch b = batch_of(tangents, lights, eyes);
     const SigmaRows sigma = sigma_of(sigma_a, b.n);
@@ -127,7 +135,12 @@ Out<float> evaluate_py(const FiberModel& m, In<float> tangents, In<float> lights
     std::vector<float> out(b.n * 3);
     {
         nb::gil_scoped_release release;
-        m.evaluate_parallel(b.t, b.l, b.e, b.n, RgbRows::of_rows(out.data()), lobes, sigma, strand);
+        if (via_eye_terms) {
+            std::vector<float> eye = eye_terms_of(m, b.t, b.e, b.n, sigma);
+            m.evaluate(FiberEyeRows{eye.data(), b.n}, b.l, b.n, RgbRows::of_rows(out.data()), lobes, sigma, strand);
+        } else {
+            m.evaluate_parallel(b.t, b.l, b.e, b.n, RgbRows::of_rows(out.data()), lobes, sigma, strand);
+        }
     }
     return to_numpy(std::move(out), {b.n, size_t(3)});
 }
@@ -160,7 +173,7 @@ Out<float> evaluate_integrated_py(const FiberModel& m, In<float> tangents, In<fl
 }
 
 Out<float> albedo_py(const FiberModel& m, In<float> tangents, In<float> eyes, int lobes,
-                     std::optional<In<float>> sigma_a, std::optional<In<float>> lobe_colors) {
+                     std::optional<In<float>> sigma_a, std::optional<In<float>> lobe_colors, bool via_eye_terms) {
     check_lobes(lobes);
     Batch b;
     b.t = rows_of(tangents, "tangents", b.n);
@@ -171,22 +184,39 @@ Out<float> albedo_py(const FiberModel& m, In<float> tangents, In<float> eyes, in
     std::vector<float> out(b.n * 3);
     {
         nb::gil_scoped_release release;
-        m.albedo(b.t, b.e, b.n, RgbRows::of_rows(out.data()), lobes, sigma, strand);
+        if (via_eye_terms) {
+            std::vector<float> eye = eye_terms_of(m, b.t, b.e, b.n, sigma);
+            m.albedo(FiberEyeRows{eye.data(), b.n}, b.n, RgbRows::of_rows(out.data()), lobes, sigma, strand);
+        } else {
+            m.albedo(b.t, b.e, b.n, RgbRows::of_rows(out.data()), lobes, sigma, strand);
+        }
     }
     return to_numpy(std::move(out), {b.n, size_t(3)});
 }
 
 nb::tuple scatter_fractions_py(const FiberModel& m, In<float> tangents, In<float> directions,
-                               std::optional<In<float>> sigma_a) {
+                               std::optional<In<float>> sigma_a, std::optional<In<float>> eyes) {
     Batch b;
     b.t = rows_of(tangents, "tangents", b.n);
     b.e = rows_of(directions, "directions", b.n);
     if (b.n == 0) b.n = 1;
+    std::optional<DirRows> eye_dirs;
+    if (eyes) {
+        size_t rows = b.n;
+        eye_dirs = rows_of(*eyes, "eyes", rows);
+        require(rows == b.n, "FiberModel.scatter_fractions: eyes needs one row per entry");
+    }
     const SigmaRows sigma = sigma_of(sigma_a, b.n);
     std::vector<float> fwd(b.n * 3), back(b.n * 3);
     {
         nb::gil_scoped_release release;
-        m.scatter_fractions(b.t, b.e, b.n, RgbRows::of_rows(fwd.data()), RgbRows::of_rows(back.data()), sigma);
+        if (eye_dirs) {
+            std::vector<float> eye = eye_terms_of(m, b.t, *eye_dirs, b.n, sigma);
+            m.scatter_fractions(FiberEyeRows{eye.data(), b.n}, b.e, b.n, RgbRows::of_rows(fwd.data()),
+                                RgbRows::of_rows(back.data()), sigma);
+        } else {
+            m.scatter_fractions(b.t, b.e, b.n, RgbRows::of_rows(fwd.data()), RgbRows::of_rows(back.data()), sigma);
+        }
     }
     return nb::make_tuple(to_numpy(std::move(fwd), {b.n, size_t(3)}), to_numpy(std::move(back), {b.n, size_t(3)}));
 }
@@ -364,6 +394,7 @@ void bind_model(nb::module_& m) {
         .def("evaluate", &evaluate_py, nb::arg("tangents"), nb::arg("lights"), nb::arg("eyes"),
              nb::arg("lobes") = int(fiber::kLobesAll), nb::arg("sigma_a").none() = nb::none(),
              nb::arg("lobe_colors").none() = nb::none(), nb::arg("strand_random") = 0.f,
+             nb::arg("via_eye_terms") = false,
              "S (float32[N, 3], RGB, per steradian) for unit tangents, directions to the light and to the eye\n"
              "(each float32[N, 3], or float32[3] for one direction shared by all), from the tables: the\n"
              "radiance of a fully covering fibre is S x the light's irradiance normal to its direction.\n"
@@ -371,23 +402,27 @@ void bind_model(nb::module_& m) {
              "[3], e.g. fiber_sigma_a_from_color of a colour ramp), else the hairtype's. With the params' artist\n"
              "controls; lobe_colors (float32[3, 3], R, TT, TRT RGB): one strand's lobe colours in place of the\n"
              "controls' (a lobe colour map), strand_random in [-1/2, 1/2]: its glints' azimuth offset (u).\n"
-             "GIL released; all cores.")
+             "via_eye_terms: through the eye's half computed once (FiberModel::eye_terms, as the shading\n"
+             "does it; one core), the same values bit for bit. GIL released; all cores.")
         .def("albedo", &albedo_py, nb::arg("tangents"), nb::arg("eyes"), nb::arg("lobes") = int(fiber::kLobesAll),
              nb::arg("sigma_a").none() = nb::none(), nb::arg("lobe_colors").none() = nb::none(),
+             nb::arg("via_eye_terms") = false,
              "The integral of S over all light directions (float32[N, 3]): the fibre's albedo towards the\n"
              "eye, the response to a uniform dome of radiance 1 (1 for a clear fibre), each lobe weighted by\n"
-             "the artist controls (lobe_colors as in evaluate); the glints are left out.")
+             "the artist controls (lobe_colors as in evaluate); the glints are left out. via_eye_terms as in\n"
+             "evaluate.")
         .def("evaluate_integrated", &evaluate_integrated_py, nb::arg("tangents"), nb::arg("lights"),
              nb::arg("eyes"), nb::arg("samples") = 4096, nb::arg("lobes") = int(fiber::kLobesAll),
              nb::arg("sigma_a").none() = nb::none(),
              "The same S by direct numerical integration over h (midpoint rule, `samples` points, double):\n"
              "the reference the tables are measured against. Slow.")
         .def("scatter_fractions", &scatter_fractions_py, nb::arg("tangents"), nb::arg("directions"),
-             nb::arg("sigma_a").none() = nb::none(),
+             nb::arg("sigma_a").none() = nb::none(), nb::arg("eyes").none() = nb::none(),
              "(forward, back), each float32[N, 3]: the albedo for light along `directions` split into its\n"
              "forward and backward azimuthal halves (the dual scattering's a_f and a_b), the physical model's\n"
              "(the artist controls do not change the transport); forward + back is albedo(tangents, directions)\n"
-             "at the default controls.")
+             "at the default controls. eyes (float32[N, 3]): through the eye's half at these eye directions\n"
+             "(FiberModel::eye_terms, as the shading does it), the same values bit for bit.")
         .def("with_controls", [](const FiberModel& f, const FiberControls& c) { return FiberModel(f, c); },
              nb::arg("controls"),
              "The model of these parameters with other artist controls, sharing this model's tables (the\n"

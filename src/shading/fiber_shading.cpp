@@ -121,12 +121,11 @@ void FiberBatch::shade_light(const VertexBatch::Context& ctx, const std::vector<
     // S per run from its model's tables, and the forward / back fractions at the light's angle
     for (const Run& run : runs) {
         const size_t b = run.begin, len = run.end - run.begin;
-        const DirRows t = rows3(field(TX), field(TY), field(TZ), b), l = rows3(scratch(LX), scratch(LY), scratch(LZ), b);
-        run.model->evaluate(t, l, rows3(scratch(EX), scratch(EY), scratch(EZ), b), len,
-                            rgb3(scratch(QR), scratch(QG), scratch(QB), b), fiber::kLobesAll, sigma_rows(run),
-                            run.strand);
+        const DirRows l = rows3(scratch(LX), scratch(LY), scratch(LZ), b);
+        run.model->evaluate(eye_rows(run), l, len, rgb3(scratch(QR), scratch(QG), scratch(QB), b), fiber::kLobesAll,
+                            sigma_rows(run), run.strand);
         if (!open)
-            run.model->scatter_fractions(t, l, len, rgb3(scratch(FR), scratch(FG), scratch(FB), b),
+            run.model->scatter_fractions(eye_rows(run), l, len, rgb3(scratch(FR), scratch(FG), scratch(FB), b),
                                          rgb3(scratch(BR), scratch(BG), scratch(BB), b), sigma_rows(run));
     }
     if (open)
@@ -219,7 +218,7 @@ void FiberBatch::crossing_transmittance(const std::vector<Run>& runs) {
     }
     for (const Run& run : runs) {
         const size_t b = run.begin, len = run.end - run.begin;
-        run.model->scatter_fractions(rows3(field(TX), field(TY), field(TZ), b), rows3(lx, ly, lz, b), len,
+        run.model->scatter_fractions(eye_rows(run), rows3(lx, ly, lz, b), len,
                                      rgb3(scratch(FR), scratch(FG), scratch(FB), b),
                                      rgb3(scratch(BR), scratch(BG), scratch(BB), b), sigma_rows(run));
     }
@@ -260,8 +259,7 @@ void FiberBatch::dome_visibility(const VertexBatch::Context& ctx, const std::vec
         const Vec3& dk = d.dirs[k];
         for (const Run& run : runs) {
             const size_t b = run.begin, len = run.end - run.begin;
-            run.model->evaluate(rows3(field(TX), field(TY), field(TZ), b), DirRows{&dk.x, &dk.y, &dk.z, 0},
-                                rows3(scratch(EX), scratch(EY), scratch(EZ), b), len, rgb3(q[0], q[1], q[2], b),
+            run.model->evaluate(eye_rows(run), DirRows{&dk.x, &dk.y, &dk.z, 0}, len, rgb3(q[0], q[1], q[2], b),
                                 fiber::kLobesAll, sigma_rows(run), run.strand);
         }
         const float* __restrict vk = d.vis.data() + k * n;
@@ -322,12 +320,21 @@ void FiberBatch::eye_terms(const VertexBatch::Context& ctx, const std::vector<Ru
     }
     absorption_from_color(rs);
     mass_color(rs);
+    model_eye_terms(rs);
     // the albedo towards the eye: the dome's and the scattered light's response
     for (const Run& run : rs) {
         const size_t b = run.begin;
-        run.model->albedo(rows3(field(TX), field(TY), field(TZ), b), rows3(scratch(EX), scratch(EY), scratch(EZ), b),
-                          run.end - b, rgb3(scratch(AR), scratch(AG), scratch(AB), b), fiber::kLobesAll,
+        run.model->albedo(eye_rows(run), run.end - b, rgb3(scratch(AR), scratch(AG), scratch(AB), b), fiber::kLobesAll,
                           sigma_rows(run), run.strand);
+    }
+}
+
+void FiberBatch::model_eye_terms(const std::vector<Run>& rs) {
+    fiber_eye_.resize(size_t(FiberEyeRows::kColumns) * (n_ + 16));
+    for (const Run& run : rs) {
+        const size_t b = run.begin;
+        run.model->eye_terms(rows3(field(TX), field(TY), field(TZ), b), rows3(scratch(EX), scratch(EY), scratch(EZ), b),
+                             run.end - b, eye_rows(run), sigma_rows(run));
     }
 }
 
@@ -355,6 +362,7 @@ void FiberBatch::shade(const VertexBatch::Context& ctx, float* terms, bool reuse
     const std::vector<Run> rs = runs();
     if (terms && reuse) {
         copy_eye_terms(terms, true);
+        model_eye_terms(rs);
     } else {
         eye_terms(ctx, rs);
         if (terms) copy_eye_terms(terms, false);

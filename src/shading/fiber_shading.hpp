@@ -132,6 +132,9 @@ private:
     void shade_dome(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp);
     void dome_visibility(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& dome);
     void crossing_transmittance(const std::vector<Run>& runs);
+    // the fibre model's eye half of each run (FiberModel::eye_terms), shared by the lights' evaluations
+    void model_eye_terms(const std::vector<Run>& runs);
+    FiberEyeRows eye_rows(const Run& run) { return FiberEyeRows{fiber_eye_.data(), n_ + 16}.offset(run.begin); }
     // a run's per-vertex absorption, or the hairtype's own
     SigmaRows sigma_rows(const Run& run) {
         return run.from_color ? SigmaRows{scratch(SR) + run.begin, scratch(SG) + run.begin, scratch(SB) + run.begin, 1}
@@ -148,6 +151,7 @@ private:
     std::vector<FiberStrand> strands_;  // the strands with their own controls, one per run of their vertices
     size_t n_ = 0;
     std::vector<float> tmp_, r_, g_, b_, key_;
+    std::vector<float> fiber_eye_;  // FiberEyeRows::kColumns columns of n_ + 16
     DomeSamples dome_;  // dome_visibility's scratch
 };
 

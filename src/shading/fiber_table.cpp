@@ -78,6 +78,15 @@ struct FiberAngles {
     float si, ci, so, co, phi;
 };
 
+// phi from the longitudinal angles' sines and cosines and the unit directions' dot product: the
+// projections on the normal plane have lengths ci and co; phi is arbitrary (0) when either direction
+// lies along the tangent
+inline float angle_phi(float si, float ci, float so, float co, float l_dot_e) {
+    const float den = ci * co;
+    const float cos_phi = clamp_unit((l_dot_e - si * so) / std::max(den, 1e-12f));
+    return fast_acos(den > 1e-12f ? cos_phi : 1.f);
+}
+
 inline FiberAngles fiber_angles(Vec3 t, Vec3 l, Vec3 e) {
     t = normalize_or(t, Vec3{1.f, 0.f, 0.f});
     l = normalize_or(l, Vec3{0.f, 0.f, 1.f});
@@ -87,11 +96,7 @@ inline FiberAngles fiber_angles(Vec3 t, Vec3 l, Vec3 e) {
     a.so = clamp_unit(dot(e, t));
     a.ci = std::sqrt(std::max(0.f, 1.f - a.si * a.si));
     a.co = std::sqrt(std::max(0.f, 1.f - a.so * a.so));
-    // the projections on the normal plane have lengths ci and co; phi is arbitrary (0) when either
-    // direction lies along the tangent
-    const float den = a.ci * a.co;
-    const float cos_phi = clamp_unit((dot(l, e) - a.si * a.so) / std::max(den, 1e-12f));
-    a.phi = fast_acos(den > 1e-12f ? cos_phi : 1.f);
+    a.phi = angle_phi(a.si, a.ci, a.so, a.co, dot(l, e));
     return a;
 }
 
@@ -101,14 +106,17 @@ struct Cell {
     float w;
 };
 
-// The theta cell of the angle between unit-ish a and t (normalised with the tables' fallbacks): the
-// tables are tabulated in cos(theta) = sqrt(1 - (a.t)^2) over nt rows.
-Cell theta_cell(Vec3 t, Vec3 a, int nt) {
-    const Vec3 tv = normalize_or(t, Vec3{1.f, 0.f, 0.f}), av = normalize_or(a, Vec3{0.f, 0.f, 1.f});
+// The theta cell of the angle between unit-ish a and unit tv (normalised with the tables' fallback):
+// the tables are tabulated in cos(theta) = sqrt(1 - (a.t)^2) over nt rows.
+Cell theta_cell_unit(Vec3 tv, Vec3 a, int nt) {
+    const Vec3 av = normalize_or(a, Vec3{0.f, 0.f, 1.f});
     const float s = clamp_unit(dot(av, tv)), f = std::sqrt(std::max(0.f, 1.f - s * s)) * float(nt - 1);
     const int i0 = std::min(std::max(int(f), 0), nt - 2);
     return {i0, std::min(std::max(f - float(i0), 0.f), 1.f)};
 }
+
+// The same for a unit-ish tangent t.
+Cell theta_cell(Vec3 t, Vec3 a, int nt) { return theta_cell_unit(normalize_or(t, Vec3{1.f, 0.f, 0.f}), a, nt); }
 
 // The absorption cell of sigma_a x over ns columns, tabulated in exp(-sigma_a).
 Cell sigma_cell(float x, int ns) {
@@ -267,13 +275,47 @@ void FiberModel::strand_weights(FiberStrand strand, float w[3][3]) const {
             w[p][c] = strand.color ? strand.color[3 * p + c] * lobes_.intensity[p] : lobes_.weight[p][c];
 }
 
-template <bool Controlled>
-void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out,
-                                int lobes, SigmaRows sigma, FiberStrand strand) const {
+void FiberModel::eye_terms(DirRows t, DirRows e, size_t n, FiberEyeRows out, SigmaRows sigma) const {
+    using C = FiberEyeRows;
+    const float theta_scale = float(size_.n_theta - 1), sigma_scale = float(size_.n_sigma - 1);
+    float* __restrict col[C::kColumns];
+    for (int c = 0; c < C::kColumns; ++c) col[c] = out.col(c);
+    // the same expressions as fiber_angles and evaluate_chunk's, so that an evaluation from these is
+    // the same bit for bit
+    for (size_t i = 0; i < n; ++i) {
+        const Vec3 tv = normalize_or(load(t, i), Vec3{1.f, 0.f, 0.f});
+        const Vec3 ev = normalize_or(load(e, i), Vec3{0.f, 0.f, 1.f});
+        const float so = clamp_unit(dot(ev, tv)), co = std::sqrt(std::max(0.f, 1.f - so * so));
+        col[C::TX][i] = tv.x, col[C::TY][i] = tv.y, col[C::TZ][i] = tv.z;
+        col[C::EX][i] = ev.x, col[C::EY][i] = ev.y, col[C::EZ][i] = ev.z;
+        col[C::SO][i] = so, col[C::CO][i] = co, col[C::FT][i] = co * theta_scale;
+    }
+    for (int p = 0; p < 4; ++p) {  // the residual (p = 3) sees the eye untilted
+        const float st = p < 3 ? lobes_.sin_tilt[p] : 0.f, ct = p < 3 ? lobes_.cos_tilt[p] : 1.f;
+        const float* __restrict so = col[C::SO];
+        const float* __restrict co = col[C::CO];
+        float* __restrict sp = col[C::SP + p];
+        float* __restrict cp = col[C::CP + p];
+        for (size_t i = 0; i < n; ++i) sp[i] = so[i] * ct + co[i] * st, cp[i] = std::fabs(co[i] * ct - so[i] * st);
+    }
+    const float* channel[3] = {sigma.r, sigma.g, sigma.b};
+    for (int c = 0; c < 3 && sigma.r; ++c) {
+        float* __restrict fs = col[C::FS + c];
+        for (size_t i = 0; i < n; ++i) {
+            const float x = channel[c][i * sigma.stride];  // NaN and negatives: no absorption
+            fs[i] = fast_exp(-(x > 0.f ? x : 0.f)) * sigma_scale;
+        }
+    }
+}
+
+template <bool Controlled, bool Eye>
+void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, FiberEyeRows eye, size_t begin, size_t end,
+                                RgbRows out, int lobes, SigmaRows sigma, FiberStrand strand) const {
+    using C = FiberEyeRows;
     const FiberTables& tb = *tables_;
     constexpr size_t kChunk = 64;
-    alignas(64) float si[kChunk], ci[kChunk], so[kChunk], co[kChunk], m[4][kChunk], ft[kChunk], fp[kChunk];
-    alignas(64) float fs[3][kChunk], glint[kChunk];
+    alignas(64) float si[kChunk], ci[kChunk], so_own[kChunk], co_own[kChunk], m[4][kChunk], ft_own[kChunk];
+    alignas(64) float fp[kChunk], fs_own[3][kChunk], glint[kChunk];
     const int nt = size_.n_theta, np = size_.n_phi, ns = size_.n_sigma;
     const float theta_scale = float(nt - 1), phi_scale = float((np - 1) / kPi);
     const float sigma_scale = float(ns - 1);
@@ -283,33 +325,63 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
     if (Controlled) strand_weights(strand, wt);
     const bool glints = Controlled && lobes_.glint > 0.f && (lobes & fiber::kLobeTRT);
     const float phi_g = lobes_.glint_phi * (1.f + lobes_.glint_variation * strand.random);
+    // one light direction for all (a dome face): normalised once
+    const Vec3 l_one = normalize_or(load(l, 0), Vec3{0.f, 0.f, 1.f});
     for (size_t c0 = begin; c0 < end; c0 += kChunk) {
         const size_t n = std::min(kChunk, end - c0);
+        const float* so = Eye ? eye.col(C::SO) + c0 : so_own;
+        const float* co = Eye ? eye.col(C::CO) + c0 : co_own;
+        const float* ft = Eye ? eye.col(C::FT) + c0 : ft_own;
+        const float* fs[3] = {fs_own[0], fs_own[1], fs_own[2]};
         // closed-form part, one simple loop per quantity so that each vectorises: the angles and
         // table coordinates, then the four longitudinal lobes
-        for (size_t k = 0; k < n; ++k) {
-            const size_t i = c0 + k;
-            const FiberAngles a = fiber_angles(load(t, i), load(l, i), load(e, i));
-            si[k] = a.si;
-            ci[k] = a.ci;
-            so[k] = a.so;
-            co[k] = a.co;
-            ft[k] = a.co * theta_scale;
-            fp[k] = a.phi * phi_scale;
-        }
-        for (int c = 0; c < 3 && sigma.r; ++c)
+        if constexpr (Eye) {
+            const float* __restrict tx = eye.col(C::TX) + c0;
+            const float* __restrict ty = eye.col(C::TY) + c0;
+            const float* __restrict tz = eye.col(C::TZ) + c0;
+            const float* __restrict ex = eye.col(C::EX) + c0;
+            const float* __restrict ey = eye.col(C::EY) + c0;
+            const float* __restrict ez = eye.col(C::EZ) + c0;
             for (size_t k = 0; k < n; ++k) {
-                const float x = channel[c][(c0 + k) * sigma.stride];  // NaN and negatives: no absorption
-                fs[c][k] = fast_exp(-(x > 0.f ? x : 0.f)) * sigma_scale;
+                const Vec3 lv = l.stride ? normalize_or(load(l, c0 + k), Vec3{0.f, 0.f, 1.f}) : l_one;
+                const float s_i = clamp_unit(dot(lv, Vec3{tx[k], ty[k], tz[k]}));
+                const float c_i = std::sqrt(std::max(0.f, 1.f - s_i * s_i));
+                fp[k] = angle_phi(s_i, c_i, so[k], co[k], dot(lv, Vec3{ex[k], ey[k], ez[k]})) * phi_scale;
+                si[k] = s_i;
+                ci[k] = c_i;
             }
+            for (int c = 0; c < 3; ++c) fs[c] = eye.col(C::FS + c) + c0;
+        } else {
+            for (size_t k = 0; k < n; ++k) {
+                const size_t i = c0 + k;
+                const FiberAngles a = fiber_angles(load(t, i), load(l, i), load(e, i));
+                si[k] = a.si;
+                ci[k] = a.ci;
+                so_own[k] = a.so;
+                co_own[k] = a.co;
+                ft_own[k] = a.co * theta_scale;
+                fp[k] = a.phi * phi_scale;
+            }
+            for (int c = 0; c < 3 && sigma.r; ++c)
+                for (size_t k = 0; k < n; ++k) {
+                    const float x = channel[c][(c0 + k) * sigma.stride];  // NaN and negatives: no absorption
+                    fs_own[c][k] = fast_exp(-(x > 0.f ? x : 0.f)) * sigma_scale;
+                }
+        }
         for (int p = 0; p < 4; ++p) {
             // the residual (p = 3) sees the eye untilted
             const float st = p < 3 ? lobes_.sin_tilt[p] : 0.f, ct = p < 3 ? lobes_.cos_tilt[p] : 1.f;
             const float inv_v = inv_v_[p], log_norm = log_norm_[p], on = (lobes >> p) & 1 ? 1.f : 0.f;
-            float* mp = m[p];
-            for (size_t k = 0; k < n; ++k) {
-                const float sp = so[k] * ct + co[k] * st, cp = std::fabs(co[k] * ct - so[k] * st);
-                mp[k] = on * longitudinal_fast(si[k], ci[k], sp, cp, inv_v, log_norm);
+            float* __restrict mp = m[p];
+            if constexpr (Eye) {
+                const float* __restrict sp = eye.col(C::SP + p) + c0;
+                const float* __restrict cp = eye.col(C::CP + p) + c0;
+                for (size_t k = 0; k < n; ++k) mp[k] = on * longitudinal_fast(si[k], ci[k], sp[k], cp[k], inv_v, log_norm);
+            } else {
+                for (size_t k = 0; k < n; ++k) {
+                    const float sp = so[k] * ct + co[k] * st, cp = std::fabs(co[k] * ct - so[k] * st);
+                    mp[k] = on * longitudinal_fast(si[k], ci[k], sp, cp, inv_v, log_norm);
+                }
             }
         }
         // the glints' azimuthal profile, g [G(phi - phi_g') + G(phi + phi_g')] (phi in [0, pi]; the
@@ -386,31 +458,56 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, s
     }
 }
 
-void FiberModel::evaluate_any(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out, int lobes,
-                              SigmaRows sigma, FiberStrand strand) const {
+template <bool Eye>
+void FiberModel::evaluate_any(DirRows t, DirRows l, DirRows e, FiberEyeRows eye, size_t begin, size_t end,
+                              RgbRows out, int lobes, SigmaRows sigma, FiberStrand strand) const {
     if (lobes_.controlled || strand.color)
-        evaluate_chunk<true>(t, l, e, begin, end, out, lobes, sigma, strand);
+        evaluate_chunk<true, Eye>(t, l, e, eye, begin, end, out, lobes, sigma, strand);
     else
-        evaluate_chunk<false>(t, l, e, begin, end, out, lobes, sigma, strand);
+        evaluate_chunk<false, Eye>(t, l, e, eye, begin, end, out, lobes, sigma, strand);
 }
 
 void FiberModel::evaluate(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma,
                           FiberStrand strand) const {
     FlushDenormals ftz;
-    evaluate_any(t, l, e, 0, n, out, lobes, sigma, strand);
+    evaluate_any<false>(t, l, e, {}, 0, n, out, lobes, sigma, strand);
+}
+
+void FiberModel::evaluate(FiberEyeRows eye, DirRows l, size_t n, RgbRows out, int lobes, SigmaRows sigma,
+                          FiberStrand strand) const {
+    FlushDenormals ftz;
+    evaluate_any<true>({}, l, {}, eye, 0, n, out, lobes, sigma, strand);
 }
 
 void FiberModel::evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes,
                                    SigmaRows sigma, FiberStrand strand) const {
     parallel_for_dynamic(n, 16384, [&](size_t b, size_t end, unsigned) {
         FlushDenormals ftz;
-        evaluate_any(t, l, e, b, end, out, lobes, sigma, strand);
+        evaluate_any<false>(t, l, e, {}, b, end, out, lobes, sigma, strand);
     });
 }
 
-template <bool Weighted>
-void FiberModel::albedo_rows(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma,
-                             FiberStrand strand) const {
+namespace {
+// The theta and absorption cells from eye_terms' coordinates: theta_cell's and sigma_cell's, the same
+// expressions.
+Cell eye_theta_cell(const FiberEyeRows& eye, size_t i, int nt) {
+    const float f = eye.col(FiberEyeRows::FT)[i];
+    const int i0 = std::min(std::max(int(f), 0), nt - 2);
+    return {i0, std::min(std::max(f - float(i0), 0.f), 1.f)};
+}
+Cell eye_sigma_cell(const FiberEyeRows& eye, size_t i, int c, int ns) {
+    const float fsig = eye.col(FiberEyeRows::FS + c)[i];
+    const int s0 = std::min(int(fsig), ns - 2);
+    return {s0, std::min(fsig - float(s0), 1.f)};
+}
+Vec3 eye_tangent(const FiberEyeRows& eye, size_t i) {
+    return {eye.col(FiberEyeRows::TX)[i], eye.col(FiberEyeRows::TY)[i], eye.col(FiberEyeRows::TZ)[i]};
+}
+}  // namespace
+
+template <bool Weighted, bool Eye>
+void FiberModel::albedo_rows(DirRows t, DirRows e, FiberEyeRows eye, size_t n, RgbRows out, int lobes,
+                             SigmaRows sigma, FiberStrand strand) const {
     const FiberTables& tb = *tables_;
     const int nt = size_.n_theta, ns = size_.n_sigma;
     const bool own = !sigma.r;
@@ -418,12 +515,12 @@ void FiberModel::albedo_rows(DirRows t, DirRows e, size_t n, RgbRows out, int lo
     float wt[4][3] = {{1.f, 1.f, 1.f}, {1.f, 1.f, 1.f}, {1.f, 1.f, 1.f}, {1.f, 1.f, 1.f}};  // the residual's: 1
     if (Weighted) strand_weights(strand, wt);
     for (size_t i = 0; i < n; ++i) {
-        const Cell th = theta_cell(load(t, i), load(e, i), nt);
+        const Cell th = Eye ? eye_theta_cell(eye, i, nt) : theta_cell(load(t, i), load(e, i), nt);
         const int i0 = th.at;
         const float u = th.w;
         float rgb[3] = {0.f, 0.f, 0.f};
         for (int c = 0; c < 3 && !own; ++c) {
-            const Cell sc = sigma_cell(channel[c][i * sigma.stride], ns);
+            const Cell sc = Eye ? eye_sigma_cell(eye, i, c, ns) : sigma_cell(channel[c][i * sigma.stride], ns);
             const int s0 = sc.at;
             const float v = sc.w;
             for (int p = 0; p < 4; ++p) {
@@ -452,19 +549,28 @@ void FiberModel::albedo_rows(DirRows t, DirRows e, size_t n, RgbRows out, int lo
 void FiberModel::albedo(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma,
                         FiberStrand strand) const {
     if (lobes_.controlled || strand.color)
-        albedo_rows<true>(t, e, n, out, lobes, sigma, strand);
+        albedo_rows<true, false>(t, e, {}, n, out, lobes, sigma, strand);
     else
-        albedo_rows<false>(t, e, n, out, lobes, sigma, strand);
+        albedo_rows<false, false>(t, e, {}, n, out, lobes, sigma, strand);
 }
 
-void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forward, RgbRows back,
-                                   SigmaRows sigma) const {
+void FiberModel::albedo(FiberEyeRows eye, size_t n, RgbRows out, int lobes, SigmaRows sigma,
+                        FiberStrand strand) const {
+    if (lobes_.controlled || strand.color)
+        albedo_rows<true, true>({}, {}, eye, n, out, lobes, sigma, strand);
+    else
+        albedo_rows<false, true>({}, {}, eye, n, out, lobes, sigma, strand);
+}
+
+template <bool Eye>
+void FiberModel::fraction_rows(DirRows t, DirRows d, FiberEyeRows eye, size_t n, RgbRows forward, RgbRows back,
+                               SigmaRows sigma) const {
     const FiberTables& tb = *tables_;
     const int nt = size_.n_theta, ns = size_.n_sigma;
     const bool own = !sigma.r;
     const float* channel[3] = {sigma.r, sigma.g, sigma.b};
     for (size_t i = 0; i < n; ++i) {
-        const Cell th = theta_cell(load(t, i), load(d, i), nt);
+        const Cell th = Eye ? theta_cell_unit(eye_tangent(eye, i), load(d, i), nt) : theta_cell(load(t, i), load(d, i), nt);
         const int i0 = th.at;
         const float u = th.w;
         float out[2][3];
@@ -475,7 +581,7 @@ void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forwa
                 continue;
             }
             for (int c = 0; c < 3; ++c) {
-                const Cell sc = sigma_cell(channel[c][i * sigma.stride], ns);
+                const Cell sc = Eye ? eye_sigma_cell(eye, i, c, ns) : sigma_cell(channel[c][i * sigma.stride], ns);
                 const int s0 = sc.at;
                 const float v = sc.w;
                 const float* a0 = tb.fraction.data() + (size_t(i0) * 2 + k) * ns;
@@ -487,6 +593,16 @@ void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forwa
         forward.r[of] = out[0][0], forward.g[of] = out[0][1], forward.b[of] = out[0][2];
         back.r[ob] = out[1][0], back.g[ob] = out[1][1], back.b[ob] = out[1][2];
     }
+}
+
+void FiberModel::scatter_fractions(DirRows t, DirRows d, size_t n, RgbRows forward, RgbRows back,
+                                   SigmaRows sigma) const {
+    fraction_rows<false>(t, d, {}, n, forward, back, sigma);
+}
+
+void FiberModel::scatter_fractions(FiberEyeRows eye, DirRows d, size_t n, RgbRows forward, RgbRows back,
+                                   SigmaRows sigma) const {
+    fraction_rows<true>({}, d, eye, n, forward, back, sigma);
 }
 
 void FiberModel::evaluate_integrated(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int samples,

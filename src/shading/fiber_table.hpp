@@ -61,6 +61,18 @@ struct SigmaRows {
     static SigmaRows of_rows(const float* rows, size_t stride = 3) { return {rows, rows + 1, rows + 2, stride}; }
 };
 
+// The eye's half of an evaluation at each entry, the same for every light direction (FiberModel::eye_terms):
+// the unit tangent and eye direction, sin and cos theta_o, the tables' cos theta_o coordinate, each lobe's
+// tilted sin and cos theta_o (the residual's untilted) and, for per-entry absorption, each channel's
+// absorption coordinate. Column c of entry i at data[c * stride + i] (a batch's scratch columns).
+struct FiberEyeRows {
+    enum Column { TX, TY, TZ, EX, EY, EZ, SO, CO, FT, SP, CP = SP + 4, FS = CP + 4, kColumns = FS + 3 };
+    float* data = nullptr;
+    size_t stride = 0;  // between columns, at least the entries
+    float* col(int c) const { return data + size_t(c) * stride; }
+    FiberEyeRows offset(size_t i) const { return {data + i, stride}; }
+};
+
 // One strand's own controls where it has any: its lobe colours (a lobe colour map looked up at its
 // root: [R, TT, TRT][rgb], replacing the controls' colours, each times its lobe's intensity; null:
 // the controls'), and its random number u in [-1/2, 1/2) (fiber_strand_random of its id) for the
@@ -128,6 +140,20 @@ public:
     void evaluate_parallel(DirRows t, DirRows l, DirRows e, size_t n, RgbRows out, int lobes = fiber::kLobesAll,
                            SigmaRows sigma = {}, FiberStrand strand = {}) const;
 
+    // The eye's half of evaluate for entries i < n (tangents t, directions to the eye e, absorption
+    // sigma as evaluate's), into out: computed once, shared by the evaluations of every light at those
+    // entries. Runs in the calling thread.
+    void eye_terms(DirRows t, DirRows e, size_t n, FiberEyeRows out, SigmaRows sigma = {}) const;
+    // evaluate, albedo and scatter_fractions from eye_terms (the same t, e and sigma: sigma.r tells
+    // per-entry absorption from the hairtype's own; its values are read from eye), bit for bit the same
+    // results as from t and e.
+    void evaluate(FiberEyeRows eye, DirRows l, size_t n, RgbRows out, int lobes = fiber::kLobesAll,
+                  SigmaRows sigma = {}, FiberStrand strand = {}) const;
+    void albedo(FiberEyeRows eye, size_t n, RgbRows out, int lobes = fiber::kLobesAll, SigmaRows sigma = {},
+                FiberStrand strand = {}) const;
+    void scatter_fractions(FiberEyeRows eye, DirRows d, size_t n, RgbRows forward, RgbRows back,
+                           SigmaRows sigma = {}) const;
+
     // The integral of S over all light directions, RGB: the fibre's albedo towards the eye, sum over
     // the lobes in the mask of w_p Abar_p(cos theta_o) (M_p integrates to 1, N_p to 1 over phi; w_p
     // the controls' weight of lobe p < 3, 1 for the residual): the response to a uniform dome of
@@ -152,14 +178,20 @@ public:
 private:
     void build();
     void derive();  // inv_v_ and log_norm_ from lobes_
-    // Controlled: the artist controls' weights and glints (else the physical model's exact path)
-    template <bool Controlled>
-    void evaluate_chunk(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out, int lobes,
-                        SigmaRows sigma, FiberStrand strand) const;
-    void evaluate_any(DirRows t, DirRows l, DirRows e, size_t begin, size_t end, RgbRows out, int lobes,
-                      SigmaRows sigma, FiberStrand strand) const;
-    template <bool Weighted>
-    void albedo_rows(DirRows t, DirRows e, size_t n, RgbRows out, int lobes, SigmaRows sigma, FiberStrand strand) const;
+    // Controlled: the artist controls' weights and glints (else the physical model's exact path); Eye:
+    // the eye's half from eye (else from t and e)
+    template <bool Controlled, bool Eye>
+    void evaluate_chunk(DirRows t, DirRows l, DirRows e, FiberEyeRows eye, size_t begin, size_t end, RgbRows out,
+                        int lobes, SigmaRows sigma, FiberStrand strand) const;
+    template <bool Eye>
+    void evaluate_any(DirRows t, DirRows l, DirRows e, FiberEyeRows eye, size_t begin, size_t end, RgbRows out,
+                      int lobes, SigmaRows sigma, FiberStrand strand) const;
+    template <bool Weighted, bool Eye>
+    void albedo_rows(DirRows t, DirRows e, FiberEyeRows eye, size_t n, RgbRows out, int lobes, SigmaRows sigma,
+                     FiberStrand strand) const;
+    template <bool Eye>
+    void fraction_rows(DirRows t, DirRows d, FiberEyeRows eye, size_t n, RgbRows forward, RgbRows back,
+                       SigmaRows sigma) const;
     // the lobe weights w_p (RGB) for a strand: its colours x the intensities, else the controls'
     void strand_weights(FiberStrand strand, float w[3][3]) const;
     SigmaRows own_or(SigmaRows sigma) const {

@@ -6,6 +6,7 @@
     python tools/bench.py preview [--hairs N] [--size W H]
     python tools/bench.py preview-light [--hairs N] [--size W H] [--frames F]
     python tools/bench.py filters [--stages S ...] [--hairs N] [--resolution W H]
+    python tools/bench.py fiber-eval [--vertices N] [--repeat R]
     python tools/bench.py tolerance|cull-lod|selfshadow [--stages S ...] [--repeat R] [--work DIR]
     python tools/bench.py report [--quick] [--repeat R] [--work DIR] [--out docs/bench] [--sections A,B]
 
@@ -20,7 +21,7 @@ The package (tools/bench/, run through the thin tools/bench.py or ``python -m be
   children/      the child programs, one module each, run as ``python -m bench.children.NAME``
   ground_truth   the bake's ray-marched ground truth through the actual strands
   metrics        a bake against the ground truth; an image against a reference (MAE, FLIP)
-  read, render, bake, preview, preview_light, filters, accuracy
+  read, render, bake, preview, preview_light, filters, accuracy, modes, fiber_eval
                  the sections: what each measures, and its tables in the report
   plots, report  docs/bench/README.md, results.json and the plots
 

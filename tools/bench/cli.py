@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import bench
-from bench import accuracy, bake, filters, modes, preview, preview_light, read, render, report
+from bench import accuracy, bake, fiber_eval, filters, modes, preview, preview_light, read, render, report
 from bench.harness import QUIET, snapshot_hairusd
 
 # name: (run(args) -> record, add_arguments(parser), help)
@@ -24,6 +24,7 @@ COMMANDS = {
     "cull-lod": (accuracy.run_cull_lod, accuracy.add_arguments, accuracy.HELP["cull-lod"]),
     "selfshadow": (accuracy.run_selfshadow, accuracy.add_arguments, accuracy.HELP["selfshadow"]),
     "modes": (modes.run, modes.add_arguments, modes.HELP),
+    "fiber-eval": (fiber_eval.run, fiber_eval.add_arguments, fiber_eval.HELP),
 }
 SNAPSHOTTED = ("read", "render", "bake", "report", "tolerance", "cull-lod", "selfshadow", "modes")
 
