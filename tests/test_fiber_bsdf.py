@@ -383,6 +383,49 @@ def test_eye_terms_give_the_same_values(controls):
             assert np.array_equal(bits(a), bits(b))
 
 
+SIMD_CHILD = """
+import sys
+import numpy as np
+from hairusd import _core
+d = np.load(sys.argv[1])
+m = _core.FiberModel(_core.FiberParams(melanin=0.4, alpha=3.0))
+c = m.with_controls(_core.FiberControls(R=_core.FiberLobeControls((0.9, 0.6, 0.3), 1.4, 0.1, 1.2),
+                                        glint_intensity=0.6))
+out = [m.evaluate(d["t"], d["l"], d["e"]), m.evaluate(d["t"], d["l"], d["e"], sigma_a=d["s"]),
+       m.evaluate(d["t"], d["l"][0], d["e"], sigma_a=d["s"], via_eye_terms=True),
+       c.evaluate(d["t"], d["l"], d["e"], sigma_a=d["s"], strand_random=0.2)]
+np.save(sys.argv[2], np.stack(out))
+"""
+
+
+def test_the_wide_instruction_copy_gives_the_same_values(tmp_path):
+    """On x86 evaluate runs an AVX2 copy of its loops where the CPU has AVX2 (shading/fiber_table.cpp);
+    HAIRUSD_SIMD=sse2 keeps the default build's. Both give the same values bit for bit (on a CPU without
+    AVX2 both runs take the default: the test still holds)."""
+    import os
+    import subprocess
+    import sys
+    rng = np.random.default_rng(31)
+    n = 5000
+    t = random_units(rng, n) * rng.uniform(0.1, 3.0, size=(n, 1)).astype(np.float32)
+    light, eye = random_units(rng, n) * 2.5, random_units(rng, n) * 0.2
+    t[:10] = 0.0
+    eye[10:20] = t[10:20]
+    light[20:30] = -t[20:30]
+    light[30:35] = np.nan
+    sigma = rng.uniform(0.0, 4.0, size=(n, 3)).astype(np.float32)
+    sigma[35:40] = [-1.0, np.nan, 30.0]
+    np.savez(tmp_path / "in.npz", t=t, l=light.astype(np.float32), e=eye.astype(np.float32), s=sigma)
+    runs = {}
+    for simd in ("sse2", "auto"):
+        env = {**os.environ, "HAIRUSD_SIMD": simd}
+        subprocess.run([sys.executable, "-c", SIMD_CHILD, str(tmp_path / "in.npz"), str(tmp_path / f"{simd}.npy")],
+                       env=env, check=True, cwd=tmp_path)
+        runs[simd] = np.load(tmp_path / f"{simd}.npy")
+    assert np.isfinite(runs["auto"]).all()
+    assert np.array_equal(bits(runs["sse2"]), bits(runs["auto"]))
+
+
 @pytest.mark.parametrize("name", ["brown (defaults)", "blond", "clear", "rough, tilted"])
 def test_albedo_is_the_furnace(name):
     """FiberModel.albedo (the lobes' h-averaged attenuations) is the integral of S over light directions."""

@@ -118,7 +118,10 @@ inline float fast_acos(float x) {
     p = p * ax + 0.0889789874f;
     p = p * ax - 0.2145988016f;
     p = p * ax + 1.5707963050f;
-    const float r = std::sqrt(std::fmax(0.f, 1.f - ax)) * p;
+    // a comparison, not std::fmax (which does not vectorise without -ffinite-math-only): the same
+    // value, NaN included (0)
+    const float rest = 1.f - ax;
+    const float r = std::sqrt(rest > 0.f ? rest : 0.f) * p;
     return x < 0.f ? float(kPi) - r : r;
 }
 

@@ -3,6 +3,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <string>
 
 #include "common/parallel.hpp"
 #include "shading/kajiya_kay.hpp"
@@ -308,14 +310,28 @@ void FiberModel::eye_terms(DirRows t, DirRows e, size_t n, FiberEyeRows out, Sig
     }
 }
 
+// x86 builds target SSE2 (CMakeLists.txt sets no -march); evaluate_chunk's closed-form loops vectorise
+// twice as wide with AVX2, so an AVX2 copy of it is compiled beside the default one and picked at run
+// time on CPUs that have it (HAIRUSD_SIMD=sse2 in the environment keeps the default). Without FMA the
+// copy does the same operations in the same order: the same values bit for bit.
+#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__)) && !defined(__AVX2__)
+#define HAIRUSD_AVX2_COPY 1
+#define HAIRUSD_INLINE_BODY __attribute__((always_inline)) inline
+#else
+#define HAIRUSD_AVX2_COPY 0
+#define HAIRUSD_INLINE_BODY inline
+#endif
+
 template <bool Controlled, bool Eye>
-void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, FiberEyeRows eye, size_t begin, size_t end,
+HAIRUSD_INLINE_BODY void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, FiberEyeRows eye, size_t begin, size_t end,
                                 RgbRows out, int lobes, SigmaRows sigma, FiberStrand strand) const {
     using C = FiberEyeRows;
     const FiberTables& tb = *tables_;
     constexpr size_t kChunk = 64;
     alignas(64) float si[kChunk], ci[kChunk], so_own[kChunk], co_own[kChunk], m[4][kChunk], ft_own[kChunk];
     alignas(64) float fp[kChunk], fs_own[3][kChunk], glint[kChunk];
+    alignas(64) float lx[kChunk], ly[kChunk], lz[kChunk], tx_own[kChunk], ty_own[kChunk], tz_own[kChunk];
+    alignas(64) float ex_own[kChunk], ey_own[kChunk], ez_own[kChunk];
     const int nt = size_.n_theta, np = size_.n_phi, ns = size_.n_sigma;
     const float theta_scale = float(nt - 1), phi_scale = float((np - 1) / kPi);
     const float sigma_scale = float(ns - 1);
@@ -325,16 +341,22 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, FiberEyeRows ey
     if (Controlled) strand_weights(strand, wt);
     const bool glints = Controlled && lobes_.glint > 0.f && (lobes & fiber::kLobeTRT);
     const float phi_g = lobes_.glint_phi * (1.f + lobes_.glint_variation * strand.random);
-    // one light direction for all (a dome face): normalised once
-    const Vec3 l_one = normalize_or(load(l, 0), Vec3{0.f, 0.f, 1.f});
     for (size_t c0 = begin; c0 < end; c0 += kChunk) {
         const size_t n = std::min(kChunk, end - c0);
         const float* so = Eye ? eye.col(C::SO) + c0 : so_own;
         const float* co = Eye ? eye.col(C::CO) + c0 : co_own;
         const float* ft = Eye ? eye.col(C::FT) + c0 : ft_own;
         const float* fs[3] = {fs_own[0], fs_own[1], fs_own[2]};
-        // closed-form part, one simple loop per quantity so that each vectorises: the angles and
-        // table coordinates, then the four longitudinal lobes
+        // closed-form part, one simple loop per quantity so that each vectorises: the directions copied
+        // into the chunk's arrays (strided loads), the angles and table coordinates, then the four
+        // longitudinal lobes
+        const auto gather = [&](const DirRows& d, float* x, float* y, float* z) {
+            for (size_t k = 0; k < n; ++k) {
+                const size_t j = (c0 + k) * d.stride;
+                x[k] = d.x[j], y[k] = d.y[j], z[k] = d.z[j];
+            }
+        };
+        gather(l, lx, ly, lz);
         if constexpr (Eye) {
             const float* __restrict tx = eye.col(C::TX) + c0;
             const float* __restrict ty = eye.col(C::TY) + c0;
@@ -343,7 +365,7 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, FiberEyeRows ey
             const float* __restrict ey = eye.col(C::EY) + c0;
             const float* __restrict ez = eye.col(C::EZ) + c0;
             for (size_t k = 0; k < n; ++k) {
-                const Vec3 lv = l.stride ? normalize_or(load(l, c0 + k), Vec3{0.f, 0.f, 1.f}) : l_one;
+                const Vec3 lv = normalize_or(Vec3{lx[k], ly[k], lz[k]}, Vec3{0.f, 0.f, 1.f});
                 const float s_i = clamp_unit(dot(lv, Vec3{tx[k], ty[k], tz[k]}));
                 const float c_i = std::sqrt(std::max(0.f, 1.f - s_i * s_i));
                 fp[k] = angle_phi(s_i, c_i, so[k], co[k], dot(lv, Vec3{ex[k], ey[k], ez[k]})) * phi_scale;
@@ -352,9 +374,11 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, FiberEyeRows ey
             }
             for (int c = 0; c < 3; ++c) fs[c] = eye.col(C::FS + c) + c0;
         } else {
+            gather(t, tx_own, ty_own, tz_own);
+            gather(e, ex_own, ey_own, ez_own);
             for (size_t k = 0; k < n; ++k) {
-                const size_t i = c0 + k;
-                const FiberAngles a = fiber_angles(load(t, i), load(l, i), load(e, i));
+                const FiberAngles a = fiber_angles(Vec3{tx_own[k], ty_own[k], tz_own[k]}, Vec3{lx[k], ly[k], lz[k]},
+                                                   Vec3{ex_own[k], ey_own[k], ez_own[k]});
                 si[k] = a.si;
                 ci[k] = a.ci;
                 so_own[k] = a.so;
@@ -458,10 +482,40 @@ void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, FiberEyeRows ey
     }
 }
 
+#if HAIRUSD_AVX2_COPY
+// evaluate_chunk compiled for AVX2 (its body inlined here)
+struct FiberModel::Wide {
+    template <bool Controlled, bool Eye>
+    __attribute__((target("avx2"))) static void chunk(const FiberModel& m, DirRows t, DirRows l, DirRows e,
+                                                      FiberEyeRows eye, size_t begin, size_t end, RgbRows out,
+                                                      int lobes, SigmaRows sigma, FiberStrand strand) {
+        m.evaluate_chunk<Controlled, Eye>(t, l, e, eye, begin, end, out, lobes, sigma, strand);
+    }
+};
+
+namespace {
+bool use_avx2() {
+    static const bool yes = [] {
+        const char* simd = std::getenv("HAIRUSD_SIMD");
+        return __builtin_cpu_supports("avx2") && !(simd && std::string(simd) == "sse2");
+    }();
+    return yes;
+}
+}  // namespace
+#endif
+
 template <bool Eye>
 void FiberModel::evaluate_any(DirRows t, DirRows l, DirRows e, FiberEyeRows eye, size_t begin, size_t end,
                               RgbRows out, int lobes, SigmaRows sigma, FiberStrand strand) const {
-    if (lobes_.controlled || strand.color)
+    const bool controlled = lobes_.controlled || strand.color;
+#if HAIRUSD_AVX2_COPY
+    if (use_avx2()) {
+        if (controlled) Wide::chunk<true, Eye>(*this, t, l, e, eye, begin, end, out, lobes, sigma, strand);
+        else Wide::chunk<false, Eye>(*this, t, l, e, eye, begin, end, out, lobes, sigma, strand);
+        return;
+    }
+#endif
+    if (controlled)
         evaluate_chunk<true, Eye>(t, l, e, eye, begin, end, out, lobes, sigma, strand);
     else
         evaluate_chunk<false, Eye>(t, l, e, eye, begin, end, out, lobes, sigma, strand);

@@ -183,6 +183,7 @@ private:
     template <bool Controlled, bool Eye>
     void evaluate_chunk(DirRows t, DirRows l, DirRows e, FiberEyeRows eye, size_t begin, size_t end, RgbRows out,
                         int lobes, SigmaRows sigma, FiberStrand strand) const;
+    struct Wide;  // evaluate_chunk for a wider instruction set, where the build and the CPU have one
     template <bool Eye>
     void evaluate_any(DirRows t, DirRows l, DirRows e, FiberEyeRows eye, size_t begin, size_t end, RgbRows out,
                       int lobes, SigmaRows sigma, FiberStrand strand) const;

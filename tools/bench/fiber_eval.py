@@ -1,6 +1,6 @@
 """The fiber-eval benchmark: the fibre model's per-vertex calls (FiberModel.evaluate, albedo,
 scatter_fractions, shading/fiber_table.hpp) and the batch fibre shading (fiber_shade_vertices) on N random
-vertices, in one core thread, in ns per evaluation (process CPU time, the median over --repeat calls in one
+vertices, in one core thread, in ns per evaluation (process CPU time, the fastest of --repeat calls in one
 fresh process): the micro-benchmark of the fibre shading's per-vertex cost.
 
     python tools/bench.py fiber-eval [--vertices N] [--repeat R] [--seed S]

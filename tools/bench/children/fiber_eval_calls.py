@@ -1,12 +1,11 @@
 """The fiber-eval benchmark's child: times FiberModel.evaluate / albedo / scatter_fractions and the batch
 shading (fiber_shade_vertices) on N random vertices, in one thread (the parent sets HAIRUSD_THREADS=1),
-and prints ns per evaluation (the median over the repeats, process CPU time; null for a call this build
-lacks) as one JSON line. Between the shading cases' 1 and 3 lights lie two lights' evaluations.
+and prints ns per evaluation (the fastest of the repeats, the least disturbed by other processes; process
+CPU time; null for a call this build lacks) as one JSON line. Between the shading cases' 1 and 3 lights lie two lights' evaluations.
 
     python -m bench.children.fiber_eval_calls N REPEAT SEED
 """
 import json
-import statistics
 import sys
 import time
 
@@ -30,7 +29,7 @@ def _timed(call, n, repeat):
         t0 = time.process_time()
         call()
         ns.append((time.process_time() - t0) * 1e9 / n)
-    return statistics.median(ns)
+    return min(ns)
 
 
 def cases(n, seed):
