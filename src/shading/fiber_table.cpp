@@ -322,12 +322,22 @@ void FiberModel::eye_terms(DirRows t, DirRows e, size_t n, FiberEyeRows out, Sig
 #define HAIRUSD_INLINE_BODY inline
 #endif
 
+// One chunk's closed-form terms, for its table lookups (lookup_own, lookup_entry): the entries c0 ..
+// c0 + n, their table coordinates in cos theta_o and phi (and absorption per channel, for per-entry
+// absorption), each lobe's M_p (0 for a lobe left out), the glints' profile and the lobe weights.
+struct FiberModel::ChunkTerms {
+    size_t c0, n;
+    const float *ft, *fp, *fs[3];
+    const float (*m)[kChunk];
+    const float* glint;
+    bool glints;
+    const float (*wt)[3];
+};
+
 template <bool Controlled, bool Eye>
 HAIRUSD_INLINE_BODY void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRows e, FiberEyeRows eye, size_t begin, size_t end,
                                 RgbRows out, int lobes, SigmaRows sigma, FiberStrand strand) const {
     using C = FiberEyeRows;
-    const FiberTables& tb = *tables_;
-    constexpr size_t kChunk = 64;
     alignas(64) float si[kChunk], ci[kChunk], so_own[kChunk], co_own[kChunk], m[4][kChunk], ft_own[kChunk];
     alignas(64) float fp[kChunk], fs_own[3][kChunk], glint[kChunk];
     alignas(64) float lx[kChunk], ly[kChunk], lz[kChunk], tx_own[kChunk], ty_own[kChunk], tz_own[kChunk];
@@ -416,69 +426,95 @@ HAIRUSD_INLINE_BODY void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRow
             glint[k] = lobes_.glint * (fast_exp(-d1 * d1 * lobes_.glint_inv_2var) +
                                        fast_exp(-d2 * d2 * lobes_.glint_inv_2var));
         }
-        if (!sigma.r) {  // the hairtype's own absorption: its RGB tables, bilinear in (cos theta_o, phi)
-            for (size_t k = 0; k < n; ++k) {
-                const int i0 = std::min(std::max(int(ft[k]), 0), nt - 2), j0 = std::min(std::max(int(fp[k]), 0), np - 2);
-                const float u = std::min(std::max(ft[k] - float(i0), 0.f), 1.f);
-                const float w = std::min(std::max(fp[k] - float(j0), 0.f), 1.f);
-                const float w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
-                float rgb[3];
-                const float* r0 = tb.own_residual.data() + size_t(i0) * 4;
-                for (int c = 0; c < 3; ++c) rgb[c] = m[3][k] * ((1.f - u) * r0[c] + u * r0[4 + c]);
-                for (int p = 0; p < 3; ++p) {
-                    const float* q = tb.own_azimuthal.data() + ((size_t(p) * nt + i0) * np + j0) * 4;
-                    const float* q1 = q + size_t(np) * 4;
-                    for (int c = 0; c < 3; ++c) {
-                        float nb = w00 * q[c] + w01 * q[4 + c] + w10 * q1[c] + w11 * q1[4 + c];
-                        if (Controlled) {
-                            const float* pk = tb.own_trt_peak.data() + size_t(i0) * 4;
-                            if (p == 2 && glints) nb += glint[k] * ((1.f - u) * pk[c] + u * pk[4 + c]);
-                            rgb[c] += wt[p][c] * m[p][k] * nb;
-                        } else {
-                            rgb[c] += m[p][k] * nb;
-                        }
-                    }
-                }
-                const size_t o = (c0 + k) * out.stride;
-                out.r[o] = rgb[0];
-                out.g[o] = rgb[1];
-                out.b[o] = rgb[2];
-            }
-            continue;
-        }
-        // per-entry absorption: trilinear in (cos theta_o, phi, e^{-sigma_a}) for R, TT, TRT,
-        // bilinear in (cos theta_o, e^{-sigma_a}) for the rest, each channel at its own absorption
-        for (size_t k = 0; k < n; ++k) {
-            const int i0 = std::min(std::max(int(ft[k]), 0), nt - 2), j0 = std::min(std::max(int(fp[k]), 0), np - 2);
-            const float u = std::min(std::max(ft[k] - float(i0), 0.f), 1.f);
-            const float w = std::min(std::max(fp[k] - float(j0), 0.f), 1.f);
-            const float w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
-            float rgb[3];
+        const ChunkTerms terms{c0, n, ft, fp, {fs[0], fs[1], fs[2]}, m, glint, glints, wt};
+        if (sigma.r)
+            lookup_entry<Controlled>(terms, out);
+        else
+            lookup_own<Controlled>(terms, out);
+    }
+}
+
+// The hairtype's own absorption: its RGB tables, bilinear in (cos theta_o, phi).
+template <bool Controlled>
+HAIRUSD_INLINE_BODY void FiberModel::lookup_own(const ChunkTerms& terms, RgbRows out) const {
+    const FiberTables& tb = *tables_;
+    const int nt = size_.n_theta, np = size_.n_phi;
+    const size_t c0 = terms.c0, n = terms.n;
+    const float *ft = terms.ft, *fp = terms.fp, *glint = terms.glint;
+    const float(*m)[kChunk] = terms.m;
+    const float(*wt)[3] = terms.wt;
+    const bool glints = terms.glints;
+    for (size_t k = 0; k < n; ++k) {
+        const int i0 = std::min(std::max(int(ft[k]), 0), nt - 2), j0 = std::min(std::max(int(fp[k]), 0), np - 2);
+        const float u = std::min(std::max(ft[k] - float(i0), 0.f), 1.f);
+        const float w = std::min(std::max(fp[k] - float(j0), 0.f), 1.f);
+        const float w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
+        float rgb[3];
+        const float* r0 = tb.own_residual.data() + size_t(i0) * 4;
+        for (int c = 0; c < 3; ++c) rgb[c] = m[3][k] * ((1.f - u) * r0[c] + u * r0[4 + c]);
+        for (int p = 0; p < 3; ++p) {
+            const float* q = tb.own_azimuthal.data() + ((size_t(p) * nt + i0) * np + j0) * 4;
+            const float* q1 = q + size_t(np) * 4;
             for (int c = 0; c < 3; ++c) {
-                const int s0 = std::min(int(fs[c][k]), ns - 2);
-                const float v = std::min(fs[c][k] - float(s0), 1.f), v0 = 1.f - v;
-                auto at = [&](const float* q) { return v0 * q[s0] + v * q[s0 + 1]; };
-                const float* r0 = tb.residual.data() + size_t(i0) * ns;
-                float sum = m[3][k] * ((1.f - u) * at(r0) + u * at(r0 + ns));
-                for (int p = 0; p < 3; ++p) {
-                    const float* q = tb.azimuthal.data() + ((size_t(p) * nt + i0) * np + j0) * ns;
-                    const float* q1 = q + size_t(np) * ns;
-                    float nb = w00 * at(q) + w01 * at(q + ns) + w10 * at(q1) + w11 * at(q1 + ns);
-                    if (Controlled) {
-                        const float* pk = tb.trt_peak.data() + size_t(i0) * ns;
-                        if (p == 2 && glints) nb += glint[k] * ((1.f - u) * at(pk) + u * at(pk + ns));
-                        sum += wt[p][c] * m[p][k] * nb;
-                    } else {
-                        sum += m[p][k] * nb;
-                    }
+                float nb = w00 * q[c] + w01 * q[4 + c] + w10 * q1[c] + w11 * q1[4 + c];
+                if (Controlled) {
+                    const float* pk = tb.own_trt_peak.data() + size_t(i0) * 4;
+                    if (p == 2 && glints) nb += glint[k] * ((1.f - u) * pk[c] + u * pk[4 + c]);
+                    rgb[c] += wt[p][c] * m[p][k] * nb;
+                } else {
+                    rgb[c] += m[p][k] * nb;
                 }
-                rgb[c] = sum;
             }
-            const size_t o = (c0 + k) * out.stride;
-            out.r[o] = rgb[0];
-            out.g[o] = rgb[1];
-            out.b[o] = rgb[2];
         }
+        const size_t o = (c0 + k) * out.stride;
+        out.r[o] = rgb[0];
+        out.g[o] = rgb[1];
+        out.b[o] = rgb[2];
+    }
+}
+
+// Per-entry absorption: trilinear in (cos theta_o, phi, e^{-sigma_a}) for R, TT, TRT, bilinear in
+// (cos theta_o, e^{-sigma_a}) for the rest, each channel at its own absorption.
+template <bool Controlled>
+HAIRUSD_INLINE_BODY void FiberModel::lookup_entry(const ChunkTerms& terms, RgbRows out) const {
+    const FiberTables& tb = *tables_;
+    const int nt = size_.n_theta, np = size_.n_phi, ns = size_.n_sigma;
+    const size_t c0 = terms.c0, n = terms.n;
+    const float *ft = terms.ft, *fp = terms.fp, *glint = terms.glint;
+    const float* const* fs = terms.fs;
+    const float(*m)[kChunk] = terms.m;
+    const float(*wt)[3] = terms.wt;
+    const bool glints = terms.glints;
+    for (size_t k = 0; k < n; ++k) {
+        const int i0 = std::min(std::max(int(ft[k]), 0), nt - 2), j0 = std::min(std::max(int(fp[k]), 0), np - 2);
+        const float u = std::min(std::max(ft[k] - float(i0), 0.f), 1.f);
+        const float w = std::min(std::max(fp[k] - float(j0), 0.f), 1.f);
+        const float w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
+        float rgb[3];
+        for (int c = 0; c < 3; ++c) {
+            const int s0 = std::min(int(fs[c][k]), ns - 2);
+            const float v = std::min(fs[c][k] - float(s0), 1.f), v0 = 1.f - v;
+            auto at = [&](const float* q) { return v0 * q[s0] + v * q[s0 + 1]; };
+            const float* r0 = tb.residual.data() + size_t(i0) * ns;
+            float sum = m[3][k] * ((1.f - u) * at(r0) + u * at(r0 + ns));
+            for (int p = 0; p < 3; ++p) {
+                const float* q = tb.azimuthal.data() + ((size_t(p) * nt + i0) * np + j0) * ns;
+                const float* q1 = q + size_t(np) * ns;
+                float nb = w00 * at(q) + w01 * at(q + ns) + w10 * at(q1) + w11 * at(q1 + ns);
+                if (Controlled) {
+                    const float* pk = tb.trt_peak.data() + size_t(i0) * ns;
+                    if (p == 2 && glints) nb += glint[k] * ((1.f - u) * at(pk) + u * at(pk + ns));
+                    sum += wt[p][c] * m[p][k] * nb;
+                } else {
+                    sum += m[p][k] * nb;
+                }
+            }
+            rgb[c] = sum;
+        }
+        const size_t o = (c0 + k) * out.stride;
+        out.r[o] = rgb[0];
+        out.g[o] = rgb[1];
+        out.b[o] = rgb[2];
     }
 }
 

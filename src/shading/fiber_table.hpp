@@ -184,6 +184,13 @@ private:
     void evaluate_chunk(DirRows t, DirRows l, DirRows e, FiberEyeRows eye, size_t begin, size_t end, RgbRows out,
                         int lobes, SigmaRows sigma, FiberStrand strand) const;
     struct Wide;  // evaluate_chunk for a wider instruction set, where the build and the CPU have one
+    static constexpr size_t kChunk = 64;  // evaluate_chunk's entries per pass
+    struct ChunkTerms;
+    // evaluate_chunk's table lookups: the hairtype's own absorption, or each entry's
+    template <bool Controlled>
+    void lookup_own(const ChunkTerms& terms, RgbRows out) const;
+    template <bool Controlled>
+    void lookup_entry(const ChunkTerms& terms, RgbRows out) const;
     template <bool Eye>
     void evaluate_any(DirRows t, DirRows l, DirRows e, FiberEyeRows eye, size_t begin, size_t end, RgbRows out,
                       int lobes, SigmaRows sigma, FiberStrand strand) const;
