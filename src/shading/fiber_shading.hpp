@@ -137,6 +137,9 @@ private:
     void crossing_transmittance(const std::vector<Run>& runs);
     // per vertex the dome's faces (dirs) nearest its specular cone, into dome_face_ ([slot][vertex])
     void dome_faces(const std::vector<Vec3>& dirs);
+    // the fibre model's eye half of each run (FiberModel::eye_terms), shared by the lights' evaluations
+    void model_eye_terms(const std::vector<Run>& runs);
+    FiberEyeRows eye_rows(const Run& run) { return FiberEyeRows{fiber_eye_.data(), n_ + 16}.offset(run.begin); }
     // a run's per-vertex absorption, or the hairtype's own
     SigmaRows sigma_rows(const Run& run) {
         return run.from_color ? SigmaRows{scratch(SR) + run.begin, scratch(SG) + run.begin, scratch(SB) + run.begin, 1}
@@ -153,6 +156,7 @@ private:
     std::vector<FiberStrand> strands_;  // the strands with their own controls, one per run of their vertices
     size_t n_ = 0;
     std::vector<float> tmp_, r_, g_, b_, key_;
+    std::vector<float> fiber_eye_;  // FiberEyeRows::kColumns columns of n_ + 16
     // dome_visibility's scratch: the dome's visibility without faces, its faces' directions, and the
     // faces each vertex weighs
     DomeSamples dome_;
