@@ -12,27 +12,33 @@
 namespace hairusd {
 namespace {
 
-// The function over a pixel's vertices n[0, count) at depth z (as eval_piecewise_linear).
-float eval_nodes(const ShadowNode* n, size_t count, float z) {
-    if (count == 0 || !(z >= n[0].depth)) return 1.f;
-    // the first vertex behind z: a scan over the few vertices of most pixels, a binary search over many
+// Pixel px's function at depth z, its vertices but the deepest in inner[0, m) (as eval_piecewise_linear
+// over all of them): the deepest vertex first, since most lookups fall behind it.
+float eval_pixel(const ShadowPixel& px, const ShadowNode* inner, size_t m, float z) {
+    if (z >= px.depth) return px.after;  // behind every vertex (an empty pixel's depth is +inf)
+    if (m == 0 || !(z >= inner[0].depth)) return 1.f;
+    // the first vertex behind z (index m: the deepest, which is behind z): a scan over the few vertices
+    // of most pixels, a binary search over many
     size_t k = 1;
-    if (count <= 16) {
-        while (k < count && n[k].depth <= z) ++k;
+    if (m <= 16) {
+        while (k < m && inner[k].depth <= z) ++k;
     } else {
-        k = size_t(std::upper_bound(n + 1, n + count, z, [](float v, const ShadowNode& a) { return v < a.depth; }) - n);
+        k = size_t(std::upper_bound(inner + 1, inner + m, z, [](float v, const ShadowNode& a) { return v < a.depth; }) -
+                   inner);
     }
-    if (k == count) return n[count - 1].after;
-    const ShadowNode a = n[k - 1], b = n[k];  // b.depth > a.depth
-    return a.after + (z - a.depth) / (b.depth - a.depth) * (b.before - a.after);
+    const ShadowNode a = inner[k - 1], b = k < m ? inner[k] : ShadowNode{px.depth, px.before, px.after};
+    return a.after + (z - a.depth) / (b.depth - a.depth) * (b.before - a.after);  // b.depth > a.depth
 }
 
 // One point's lookup in one face, between its stages: the lookup depth, the filter's 2 x 2 pixels
-// (x0, y0) .. (x0 + 1, y0 + 1) with weights fx, fy, and (after locate) each pixel's vertex range.
+// (x0, y0) .. (x0 + 1, y0 + 1) with weights fx, fy, and (after locate) each pixel's value, or (open[j])
+// its pixel index, where the value needs the pixel's other vertices.
 struct Lookup {
     float z, fx, fy;
     int x0, y0;
-    uint32_t begin[4], count[4];  // pixels (x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1)
+    float t[4];       // pixels (x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1)
+    uint32_t open;    // bit j: t[j] is still to be evaluated over pixel[j]'s nodes
+    size_t pixel[4];
 };
 
 inline void prefetch(const void* p) {
@@ -43,25 +49,36 @@ inline void prefetch(const void* p) {
 #endif
 }
 
-// Stage 2 of a lookup: the vertex ranges of the 2 x 2 pixels (empty off the map).
+// Stage 2 of a lookup: each pixel's value where the point is behind its vertices (or the pixel is off
+// the map, or empty), else its index, and a prefetch of its nodes.
 void locate(const ShadowMapFace& f, Lookup& L) {
+    L.open = 0;
     for (int j = 0; j < 4; ++j) {
         const int x = L.x0 + (j & 1), y = L.y0 + (j >> 1);
         if (x < 0 || y < 0 || x >= f.view.width || y >= f.view.height) {
-            L.begin[j] = L.count[j] = 0;
+            L.t[j] = 1.f;
             continue;
         }
         const size_t p = size_t(y) * size_t(f.view.width) + size_t(x);
-        L.begin[j] = f.start[p];
-        L.count[j] = f.start[p + 1] - f.start[p];
+        const ShadowPixel& px = f.pixels[p];
+        if (L.z >= px.depth) {
+            L.t[j] = px.after;
+            continue;
+        }
+        L.open |= 1u << j;
+        L.pixel[j] = p;
+        prefetch(f.nodes.data() + px.begin);
     }
 }
 
 // Stage 3: bilinear percentage-closer filtering over the 2 x 2 pixels' functions at the lookup depth.
-float filtered(const ShadowMapFace& f, const Lookup& L) {
-    const ShadowNode* nodes = f.nodes.data();
-    float t[4];
-    for (int j = 0; j < 4; ++j) t[j] = eval_nodes(nodes + L.begin[j], L.count[j], L.z);
+float filtered(const ShadowMapFace& f, Lookup& L) {
+    for (uint32_t open = L.open; open; open &= open - 1) {
+        const int j = __builtin_ctz(open);
+        const ShadowPixel* px = f.pixels.data() + L.pixel[j];
+        L.t[j] = eval_pixel(px[0], f.nodes.data() + px[0].begin, px[1].begin - px[0].begin, L.z);
+    }
+    const float* t = L.t;
     const float fx = L.fx, fy = L.fy;
     const float v = (1.f - fy) * ((1.f - fx) * t[0] + fx * t[1]) + fy * ((1.f - fx) * t[2] + fx * t[3]);
     return std::clamp(v, 0.f, 1.f);
@@ -129,21 +146,15 @@ void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const flo
             const size_t x = size_t(std::clamp(L[i].x0, 0, f.view.width - 1));
             const size_t y = size_t(std::clamp(L[i].y0, 0, f.view.height - 1));
             const size_t y1 = size_t(std::clamp(L[i].y0 + 1, 0, f.view.height - 1));
-            prefetch(f.start.data() + y * w + x);
-            prefetch(f.start.data() + y1 * w + x);
-        }
-        // stage 2: the pixels' vertex ranges, and prefetch each row's vertices (a row's two pixels' vertices
-        // are side by side: from the first's first to the second's last)
-        for (size_t i = 0; i < n; ++i) {
-            if (!hit[i]) continue;
-            locate(f, L[i]);
-            for (int row = 0; row < 4; row += 2) {
-                const ShadowNode* a = f.nodes.data() + L[i].begin[row];
-                const ShadowNode* b = f.nodes.data() + L[i].begin[row + 1] + L[i].count[row + 1];
+            for (const size_t row : {y, y1}) {  // a row's two pixels (and the next's offset) side by side
+                const ShadowPixel* a = f.pixels.data() + row * w + x;
                 prefetch(a);
-                if (b > a + 1) prefetch(b - 1);
+                prefetch(a + 2);
             }
         }
+        // stage 2: the pixels behind whose vertices the point lies, and a prefetch of the others' nodes
+        for (size_t i = 0; i < n; ++i)
+            if (hit[i]) locate(f, L[i]);
         // stage 3: filter (and each face's own value, where asked for: per_face[face * face_stride + i])
         float* own = per_face ? per_face + size_t(&f - faces.data()) * face_stride : nullptr;
         for (size_t i = 0; i < n; ++i) {
@@ -229,16 +240,29 @@ Vec3 DeepShadowMap::face_direction(size_t f) const {
     return normalize_or(Vec3{float(M[2]), float(M[6]), float(M[10])}, Vec3{0.f, 0.f, 1.f});
 }
 
+size_t ShadowMapFace::vertex_count(size_t p) const {
+    return pixels[p + 1].begin - pixels[p].begin + (std::isinf(pixels[p].depth) ? 0 : 1);
+}
+
+void ShadowMapFace::vertices(size_t p, ShadowNode* out) const {
+    const ShadowPixel& px = pixels[p];
+    out = std::copy(nodes.data() + px.begin, nodes.data() + pixels[p + 1].begin, out);
+    if (!std::isinf(px.depth)) *out = ShadowNode{px.depth, px.before, px.after};
+}
+
 int64_t DeepShadowMap::node_count() const {
     int64_t n = 0;
-    for (const ShadowMapFace& f : faces_) n += int64_t(f.nodes.size());
+    for (const ShadowMapFace& f : faces_) {
+        n += int64_t(f.nodes.size());
+        for (size_t p = 0; p + 1 < f.pixels.size(); ++p) n += !std::isinf(f.pixels[p].depth);
+    }
     return n;
 }
 
 int64_t DeepShadowMap::bytes() const {
     int64_t b = 0;
     for (const ShadowMapFace& f : faces_)
-        b += int64_t(f.start.size() * sizeof(uint32_t) + f.nodes.size() * sizeof(ShadowNode));
+        b += int64_t(f.pixels.size() * sizeof(ShadowPixel) + f.nodes.size() * sizeof(ShadowNode));
     return b;
 }
 
@@ -256,22 +280,27 @@ void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const Ras
             merged[p] = m;
         }
     });
-    face.start.resize(pixels + 1);
-    face.start[0] = 0;
+    // each pixel's deepest vertex into its record, the others into nodes
+    face.pixels.resize(pixels + 1);
     uint64_t total = 0;
     for (size_t p = 0; p < pixels; ++p) {
-        total += merged[p];
+        face.pixels[p].begin = uint32_t(total);
+        total += merged[p] ? merged[p] - 1 : 0;
         if (total >= uint64_t(UINT32_MAX)) throw std::length_error("a deep shadow map face has too many vertices");
-        face.start[p + 1] = uint32_t(total);
     }
+    face.pixels[pixels] = ShadowPixel{INFINITY, 1.f, 1.f, uint32_t(total)};
     face.nodes.resize(total);
     parallel_for(pixels, [&](size_t b, size_t e, unsigned) {
         for (size_t p = b; p < e; ++p) {
-            ShadowNode* out = face.nodes.data() + face.start[p];
+            ShadowPixel& px = face.pixels[p];
+            ShadowNode* out = face.nodes.data() + px.begin;
+            ShadowNode cur{INFINITY, 1.f, 1.f};
             for (int64_t i = d.start[p]; i < d.start[p + 1]; ++i) {
-                if (i == d.start[p] || d.depth[i] != d.depth[i - 1]) *out++ = ShadowNode{d.depth[i], d.transmittance[i], 0.f};
-                out[-1].after = d.transmittance[i];
+                if (i > d.start[p] && d.depth[i] != d.depth[i - 1]) *out++ = cur;
+                if (i == d.start[p] || d.depth[i] != d.depth[i - 1]) cur = ShadowNode{d.depth[i], d.transmittance[i], 0.f};
+                cur.after = d.transmittance[i];
             }
+            px.depth = cur.depth, px.before = cur.before, px.after = cur.after;
         }
     });
 }

@@ -24,14 +24,28 @@ struct ShadowNode {
     float depth, before, after;
 };
 
+// A map pixel: its deepest vertex (an empty pixel: depth +inf, values 1) and where its other vertices
+// begin in the face's nodes. Most lookups fall behind all of a pixel's vertices, so that the value is
+// read here, beside the neighbouring pixels' (the filter's 2 x 2 pixels are two such pairs), and the
+// nodes are read only for a point within the hair the pixel sees.
+struct ShadowPixel {
+    float depth, before, after;
+    uint32_t begin;
+};
+
 // One view of the light: its projection, camera space -> its view space (row vectors, rigid), and
-// per pixel the vertices of the compressed function: pixel y * width + x has nodes[start[p],
-// start[p + 1]) (depth and values side by side, offsets in 32 bits: a lookup touches few cache lines).
+// per pixel the vertices of the compressed function: pixel p = y * width + x has its deepest vertex in
+// pixels[p] and the others, in increasing depth, in nodes[pixels[p].begin, pixels[p + 1].begin) (one
+// more pixel closes the last range; offsets in 32 bits).
 struct ShadowMapFace {
     ViewParams view;
     double to_light[16];
-    std::vector<uint32_t> start;
+    std::vector<ShadowPixel> pixels;
     std::vector<ShadowNode> nodes;
+
+    // Pixel p's vertex count and its vertices in increasing depth (out: vertex_count(p) entries).
+    size_t vertex_count(size_t p) const;
+    void vertices(size_t p, ShadowNode* out) const;
 };
 
 // The depth bias of a lookup, so that a fibre or a surface does not shadow itself: the lookup
@@ -88,7 +102,7 @@ public:
     Vec3 face_direction(size_t f) const;
 
     int64_t node_count() const;
-    int64_t bytes() const;  // the map's memory: per pixel an offset, per vertex a depth and two values
+    int64_t bytes() const;  // the map's memory: per pixel its record, per other vertex a depth and two values
 
 private:
     static uint64_t next_version();
