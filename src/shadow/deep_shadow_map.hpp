@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/huge_pages.hpp"
 #include "common/vec3.hpp"
 #include "common/view.hpp"
 #include "raster/resolve_transmittance.hpp"
@@ -40,8 +41,8 @@ struct ShadowPixel {
 struct ShadowMapFace {
     ViewParams view;
     double to_light[16];
-    std::vector<ShadowPixel> pixels;
-    std::vector<ShadowNode> nodes;
+    HugeVector<ShadowPixel> pixels;  // a lookup reads a map at random: on huge pages, fewer TLB misses
+    HugeVector<ShadowNode> nodes;
 
     // Pixel p's vertex count and its vertices in increasing depth (out: vertex_count(p) entries).
     size_t vertex_count(size_t p) const;
