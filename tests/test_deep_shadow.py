@@ -104,6 +104,52 @@ def test_the_maps_lookup_stays_within_eps_of_the_raw_function_at_every_depth():
         assert got[-1] == pytest.approx(t[-1], abs=eps) and got[-4] == 1.0  # behind all, in front of all
 
 
+def _eval_vertices(depth, before, after, z):
+    """A pixel's compressed function at depths z (NumPy, float64), as the map evaluates it."""
+    out = np.ones(len(z))
+    for i, zz in enumerate(z):
+        if len(depth) == 0 or zz < depth[0]:
+            continue
+        k = int(np.searchsorted(depth, zz, side="right"))
+        out[i] = after[-1] if k == len(depth) else \
+            after[k - 1] + (zz - depth[k - 1]) / (depth[k] - depth[k - 1]) * (before[k] - after[k - 1])
+    return out
+
+
+def test_empty_single_and_many_vertex_pixels_read_as_their_vertices():
+    # rows 0-1 empty, rows 2-3 one strip (one vertex: its jump), rows 5-7 strips at several depths over
+    # the left half: the lookup at every pixel and depth (in front of, between, at and behind the
+    # vertices) equals the pixel's function, and the map's memory is a record per pixel plus each
+    # pixel's other vertices
+    W, H = 10, 8
+    ribbons = _core.Ribbons()
+    _core.add_strips(ribbons, np.float32([[-1.0, 3.0, 1.0, 1.0], [W + 1.0, 3.0, 1.0, 1.0]]), np.array([0, 2], np.int64),
+                     alpha=np.float32([0.3, 0.3]))
+    for k, z in enumerate([1.0, 1.5, 2.0, 2.25, 3.0]):
+        y = 5.0 + 0.5 * k
+        _core.add_strips(ribbons, np.float32([[-1.0, y, z, 1.5], [0.5 * W, y, z + 0.3, 1.5]]), np.array([0, 2], np.int64),
+                         alpha=np.float32([0.2, 0.2]))
+    opt = _core.RasterOptions(opaque_threshold=1e-3)
+    view = _core.View(width=W, height=H, sx=1.0, sy=1.0, cx=0.0, cy=0.0, ortho=True, near=0.0, far=100.0)
+    dsm = _core.DeepShadowMap(0.002, bias_constant=0.0, bias_texels=0.0)
+    dsm.add_face(ribbons, view, np.eye(4), None, opt)
+    start, depth, before, after = dsm.face_nodes(0)
+    counts = np.diff(start)
+    assert counts[:2 * W].max() == 0 and counts[2 * W:4 * W].min() == 1 and counts[5 * W:].max() > 2
+    assert dsm.node_count == start[-1]
+    assert dsm.bytes == 16 * (W * H + 1) + 12 * (start[-1] - np.count_nonzero(counts))
+    for p in range(W * H):
+        d = depth[start[p]:start[p + 1]].astype(np.float64)
+        z = np.concatenate([d, np.nextafter(d, -np.inf), 0.5 * (d[1:] + d[:-1]), [0.0, 0.5, 4.0, 9.0]])
+        z = np.float32(z)
+        x, y = p % W, p // W
+        pts = np.c_[np.full(len(z), x + 0.5), np.full(len(z), -(y + 0.5)), -z].astype(np.float32)
+        want = _eval_vertices(d, before[start[p]:start[p + 1]], after[start[p]:start[p + 1]], z.astype(np.float64))
+        for one in (False, True):  # chunked, and the per-point lookup
+            got = dsm.light_fraction(pts, None, "point", one_at_a_time=one)
+            assert np.abs(got - want).max() <= 1e-6, (p, one)
+
+
 def test_random_slab_follows_exp_of_density_times_width():
     """Opaque straight hairs at random heights in a slab, lit from above: at depth h the light fraction
     is the fraction of y not covered by the hairs above (exactly), about exp(-sigma h) with
