@@ -117,27 +117,29 @@ def _eval_vertices(depth, before, after, z):
 
 
 def test_empty_single_and_many_vertex_pixels_read_as_their_vertices():
-    # rows 0-1 empty, rows 2-3 one strip (one vertex: its jump), rows 5-7 strips at several depths over
-    # the left half: the lookup at every pixel and depth (in front of, between, at and behind the
-    # vertices) equals the pixel's function, and the map's memory is a record per pixel plus each
-    # pixel's other vertices
-    W, H = 10, 8
+    # rows 0-1 empty, rows 2-3 one strip (one vertex: its jump) over the map's left half, rows 5-7 strips
+    # at several depths over its left quarter, the right of the map without hair (a tile of it stores no
+    # pixels): the lookup at every pixel and depth (in front of, between, at and behind the vertices)
+    # equals the pixel's function, and the map's memory is an offset per tile, a record per pixel of the
+    # tiles with hair and each pixel's other vertices
+    W, H, T = 20, 8, 8
     ribbons = _core.Ribbons()
-    _core.add_strips(ribbons, np.float32([[-1.0, 3.0, 1.0, 1.0], [W + 1.0, 3.0, 1.0, 1.0]]), np.array([0, 2], np.int64),
+    _core.add_strips(ribbons, np.float32([[-1.0, 3.0, 1.0, 1.0], [0.5 * W, 3.0, 1.0, 1.0]]), np.array([0, 2], np.int64),
                      alpha=np.float32([0.3, 0.3]))
     for k, z in enumerate([1.0, 1.5, 2.0, 2.25, 3.0]):
         y = 5.0 + 0.5 * k
-        _core.add_strips(ribbons, np.float32([[-1.0, y, z, 1.5], [0.5 * W, y, z + 0.3, 1.5]]), np.array([0, 2], np.int64),
-                         alpha=np.float32([0.2, 0.2]))
+        _core.add_strips(ribbons, np.float32([[-1.0, y, z, 1.5], [0.25 * W, y, z + 0.3, 1.5]]),
+                         np.array([0, 2], np.int64), alpha=np.float32([0.2, 0.2]))
     opt = _core.RasterOptions(opaque_threshold=1e-3)
     view = _core.View(width=W, height=H, sx=1.0, sy=1.0, cx=0.0, cy=0.0, ortho=True, near=0.0, far=100.0)
     dsm = _core.DeepShadowMap(0.002, bias_constant=0.0, bias_texels=0.0)
     dsm.add_face(ribbons, view, np.eye(4), None, opt)
     start, depth, before, after = dsm.face_nodes(0)
-    counts = np.diff(start)
-    assert counts[:2 * W].max() == 0 and counts[2 * W:4 * W].min() == 1 and counts[5 * W:].max() > 2
+    counts = np.diff(start).reshape(H, W)
+    assert counts[:2].max() == 0 and counts[2:4, :W // 2].min() == 1 and counts[5:].max() > 2
+    assert counts[:, 2 * T:].max() == 0  # the third tile: no hair
     assert dsm.node_count == start[-1]
-    assert dsm.bytes == 16 * (W * H + 1) + 12 * (start[-1] - np.count_nonzero(counts))
+    assert dsm.bytes == 4 * 3 + 16 * (2 * T * T + 1) + 12 * (start[-1] - np.count_nonzero(counts))
     for p in range(W * H):
         d = depth[start[p]:start[p + 1]].astype(np.float64)
         z = np.concatenate([d, np.nextafter(d, -np.inf), 0.5 * (d[1:] + d[:-1]), [0.0, 0.5, 4.0, 9.0]])

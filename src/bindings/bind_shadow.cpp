@@ -82,12 +82,13 @@ Out<float> light_fraction_py(const DeepShadowMap& map, In<float> points, std::op
 nb::tuple face_nodes_py(const DeepShadowMap& map, size_t index) {
     require(index < map.faces().size(), "face_nodes: no such face");
     const ShadowMapFace& f = map.faces()[index];
-    const size_t n = f.pixels.size();  // the pixels and one past the end
+    const int W = f.view.width;
+    const size_t n = size_t(W) * size_t(f.view.height) + 1;  // row-major pixels and one past the end
     std::vector<int64_t> start(n, 0);
-    for (size_t p = 0; p + 1 < n; ++p) start[p + 1] = start[p] + int64_t(f.vertex_count(p));
+    for (size_t p = 0; p + 1 < n; ++p) start[p + 1] = start[p] + int64_t(f.vertex_count(int(p % W), int(p / W)));
     const size_t k = size_t(start[n - 1]);
     std::vector<ShadowNode> nodes(k);
-    for (size_t p = 0; p + 1 < n; ++p) f.vertices(p, nodes.data() + start[p]);
+    for (size_t p = 0; p + 1 < n; ++p) f.vertices(int(p % W), int(p / W), nodes.data() + start[p]);
     std::vector<float> depth(k), before(k), after(k);
     for (size_t i = 0; i < k; ++i) depth[i] = nodes[i].depth, before[i] = nodes[i].before, after[i] = nodes[i].after;
     return nb::make_tuple(to_numpy(std::move(start), {n}), to_numpy(std::move(depth), {k}), to_numpy(std::move(before), {k}),

@@ -31,14 +31,15 @@ float eval_pixel(const ShadowPixel& px, const ShadowNode* inner, size_t m, float
 }
 
 // One point's lookup in one face, between its stages: the lookup depth, the filter's 2 x 2 pixels
-// (x0, y0) .. (x0 + 1, y0 + 1) with weights fx, fy, and (after locate) each pixel's value, or (open[j])
-// its pixel index, where the value needs the pixel's other vertices.
+// (x0, y0) .. (x0 + 1, y0 + 1) with weights fx, fy, their slots (SIZE_MAX: off the map or in a tile
+// without hair), and (after locate) each pixel's value, or (open bit j) none yet, where the value needs
+// the pixel's other vertices.
 struct Lookup {
     float z, fx, fy;
     int x0, y0;
     float t[4];       // pixels (x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1)
-    uint32_t open;    // bit j: t[j] is still to be evaluated over pixel[j]'s nodes
-    size_t pixel[4];
+    uint32_t open;    // bit j: t[j] is still to be evaluated over slot[j]'s nodes
+    size_t slot[4];
 };
 
 inline void prefetch(const void* p) {
@@ -50,23 +51,20 @@ inline void prefetch(const void* p) {
 }
 
 // Stage 2 of a lookup: each pixel's value where the point is behind its vertices (or the pixel is off
-// the map, or empty), else its index, and a prefetch of its nodes.
+// the map, or empty), else a prefetch of its nodes.
 void locate(const ShadowMapFace& f, Lookup& L) {
     L.open = 0;
     for (int j = 0; j < 4; ++j) {
-        const int x = L.x0 + (j & 1), y = L.y0 + (j >> 1);
-        if (x < 0 || y < 0 || x >= f.view.width || y >= f.view.height) {
+        if (L.slot[j] == SIZE_MAX) {
             L.t[j] = 1.f;
             continue;
         }
-        const size_t p = size_t(y) * size_t(f.view.width) + size_t(x);
-        const ShadowPixel& px = f.pixels[p];
+        const ShadowPixel& px = f.pixels[L.slot[j]];
         if (L.z >= px.depth) {
             L.t[j] = px.after;
             continue;
         }
         L.open |= 1u << j;
-        L.pixel[j] = p;
         prefetch(f.nodes.data() + px.begin);
     }
 }
@@ -75,7 +73,7 @@ void locate(const ShadowMapFace& f, Lookup& L) {
 float filtered(const ShadowMapFace& f, Lookup& L) {
     for (uint32_t open = L.open; open; open &= open - 1) {
         const int j = __builtin_ctz(open);
-        const ShadowPixel* px = f.pixels.data() + L.pixel[j];
+        const ShadowPixel* px = f.pixels.data() + L.slot[j];
         L.t[j] = eval_pixel(px[0], f.nodes.data() + px[0].begin, px[1].begin - px[0].begin, L.z);
     }
     const float* t = L.t;
@@ -133,8 +131,7 @@ void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const flo
         pending[i] = true;
     }
     for (const ShadowMapFace& f : faces) {
-        const size_t w = size_t(f.view.width);
-        // stage 1: project, and prefetch the offsets of the filter's two rows
+        // stage 1: project, and prefetch the records of the filter's four pixels
         for (size_t i = 0; i < n; ++i) {
             hit[i] = false;
             if (!pending[i]) continue;
@@ -143,13 +140,11 @@ void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const flo
             const Vec3 d = D[0] ? Vec3{D[0][k], D[1][k], D[2][k]} : Vec3{};
             hit[i] = setup(f, map.bias, p, d, receiver, L[i]);
             if (!hit[i]) continue;
-            const size_t x = size_t(std::clamp(L[i].x0, 0, f.view.width - 1));
-            const size_t y = size_t(std::clamp(L[i].y0, 0, f.view.height - 1));
-            const size_t y1 = size_t(std::clamp(L[i].y0 + 1, 0, f.view.height - 1));
-            for (const size_t row : {y, y1}) {  // a row's two pixels (and the next's offset) side by side
-                const ShadowPixel* a = f.pixels.data() + row * w + x;
-                prefetch(a);
-                prefetch(a + 2);
+            for (int j = 0; j < 4; ++j) {  // the slots, and a prefetch of their records
+                const int x = L[i].x0 + (j & 1), y = L[i].y0 + (j >> 1);
+                const bool on = x >= 0 && y >= 0 && x < f.view.width && y < f.view.height;
+                L[i].slot[j] = on ? f.slot(x, y) : SIZE_MAX;
+                if (L[i].slot[j] != SIZE_MAX) prefetch(f.pixels.data() + L[i].slot[j]);
             }
         }
         // stage 2: the pixels behind whose vertices the point lies, and a prefetch of the others' nodes
@@ -240,13 +235,17 @@ Vec3 DeepShadowMap::face_direction(size_t f) const {
     return normalize_or(Vec3{float(M[2]), float(M[6]), float(M[10])}, Vec3{0.f, 0.f, 1.f});
 }
 
-size_t ShadowMapFace::vertex_count(size_t p) const {
-    return pixels[p + 1].begin - pixels[p].begin + (std::isinf(pixels[p].depth) ? 0 : 1);
+size_t ShadowMapFace::vertex_count(int x, int y) const {
+    const size_t s = slot(x, y);
+    if (s == SIZE_MAX) return 0;
+    return pixels[s + 1].begin - pixels[s].begin + (std::isinf(pixels[s].depth) ? 0 : 1);
 }
 
-void ShadowMapFace::vertices(size_t p, ShadowNode* out) const {
-    const ShadowPixel& px = pixels[p];
-    out = std::copy(nodes.data() + px.begin, nodes.data() + pixels[p + 1].begin, out);
+void ShadowMapFace::vertices(int x, int y, ShadowNode* out) const {
+    const size_t s = slot(x, y);
+    if (s == SIZE_MAX) return;
+    const ShadowPixel& px = pixels[s];
+    out = std::copy(nodes.data() + px.begin, nodes.data() + pixels[s + 1].begin, out);
     if (!std::isinf(px.depth)) *out = ShadowNode{px.depth, px.before, px.after};
 }
 
@@ -262,9 +261,63 @@ int64_t DeepShadowMap::node_count() const {
 int64_t DeepShadowMap::bytes() const {
     int64_t b = 0;
     for (const ShadowMapFace& f : faces_)
-        b += int64_t(f.pixels.size() * sizeof(ShadowPixel) + f.nodes.size() * sizeof(ShadowNode));
+        b += int64_t(f.tiles.size() * sizeof(uint32_t) + f.pixels.size() * sizeof(ShadowPixel) +
+                     f.nodes.size() * sizeof(ShadowNode));
     return b;
 }
+
+namespace {
+
+// The raster's functions (pixel p's merged vertex count merged[p]) into face's tiles: each pixel's
+// deepest vertex into its record, the others into nodes, tile by tile.
+void pack_face(const DeepTransmittance& d, const std::vector<uint32_t>& merged, ShadowMapFace& face) {
+    const int W = face.view.width, H = face.view.height, T = kShadowTile;
+    const size_t tx = face.tiles_x(), ty = (size_t(H) + T - 1) / T;
+    auto raster_pixel = [&](size_t tile, int k) -> int64_t {  // tile's pixel k, -1 beyond the map
+        const int x = int(tile % tx) * T + k % T, y = int(tile / tx) * T + k / T;
+        return x < W && y < H ? int64_t(y) * W + x : -1;
+    };
+    face.tiles.assign(tx * ty, kNoTile);
+    std::vector<size_t> used;  // the tiles with hair, in order
+    for (size_t t = 0; t < tx * ty; ++t) {
+        bool any = false;
+        for (int k = 0; k < T * T && !any; ++k) {
+            const int64_t p = raster_pixel(t, k);
+            any = p >= 0 && merged[size_t(p)] > 0;
+        }
+        if (!any) continue;
+        face.tiles[t] = uint32_t(used.size() * size_t(T * T));
+        used.push_back(t);
+    }
+    const size_t slots = used.size() * size_t(T * T);
+    face.pixels.resize(slots + 1);
+    uint64_t total = 0;
+    for (size_t s = 0; s < slots; ++s) {
+        face.pixels[s].begin = uint32_t(total);
+        const int64_t p = raster_pixel(used[s / size_t(T * T)], int(s % size_t(T * T)));
+        total += p >= 0 && merged[size_t(p)] ? merged[size_t(p)] - 1 : 0;
+        if (total >= uint64_t(UINT32_MAX)) throw std::length_error("a deep shadow map face has too many vertices");
+    }
+    face.pixels[slots] = ShadowPixel{INFINITY, 1.f, 1.f, uint32_t(total)};
+    face.nodes.resize(total);
+    parallel_for(slots, [&](size_t b, size_t e, unsigned) {
+        for (size_t s = b; s < e; ++s) {
+            ShadowPixel& px = face.pixels[s];
+            ShadowNode* out = face.nodes.data() + px.begin;
+            ShadowNode cur{INFINITY, 1.f, 1.f};
+            const int64_t p = raster_pixel(used[s / size_t(T * T)], int(s % size_t(T * T)));
+            const int64_t from = p >= 0 ? d.start[size_t(p)] : 0, to = p >= 0 ? d.start[size_t(p) + 1] : 0;
+            for (int64_t i = from; i < to; ++i) {
+                if (i > from && d.depth[i] != d.depth[i - 1]) *out++ = cur;
+                if (i == from || d.depth[i] != d.depth[i - 1]) cur = ShadowNode{d.depth[i], d.transmittance[i], 0.f};
+                cur.after = d.transmittance[i];
+            }
+            px.depth = cur.depth, px.before = cur.before, px.after = cur.after;
+        }
+    });
+}
+
+}  // namespace
 
 void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt, float eps,
                         ShadowMapFace& face, RasterStats& stats) {
@@ -280,29 +333,7 @@ void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const Ras
             merged[p] = m;
         }
     });
-    // each pixel's deepest vertex into its record, the others into nodes
-    face.pixels.resize(pixels + 1);
-    uint64_t total = 0;
-    for (size_t p = 0; p < pixels; ++p) {
-        face.pixels[p].begin = uint32_t(total);
-        total += merged[p] ? merged[p] - 1 : 0;
-        if (total >= uint64_t(UINT32_MAX)) throw std::length_error("a deep shadow map face has too many vertices");
-    }
-    face.pixels[pixels] = ShadowPixel{INFINITY, 1.f, 1.f, uint32_t(total)};
-    face.nodes.resize(total);
-    parallel_for(pixels, [&](size_t b, size_t e, unsigned) {
-        for (size_t p = b; p < e; ++p) {
-            ShadowPixel& px = face.pixels[p];
-            ShadowNode* out = face.nodes.data() + px.begin;
-            ShadowNode cur{INFINITY, 1.f, 1.f};
-            for (int64_t i = d.start[p]; i < d.start[p + 1]; ++i) {
-                if (i > d.start[p] && d.depth[i] != d.depth[i - 1]) *out++ = cur;
-                if (i == d.start[p] || d.depth[i] != d.depth[i - 1]) cur = ShadowNode{d.depth[i], d.transmittance[i], 0.f};
-                cur.after = d.transmittance[i];
-            }
-            px.depth = cur.depth, px.before = cur.before, px.after = cur.after;
-        }
-    });
+    pack_face(d, merged, face);
 }
 
 }  // namespace hairusd

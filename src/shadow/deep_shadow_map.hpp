@@ -35,18 +35,32 @@ struct ShadowPixel {
 };
 
 // One view of the light: its projection, camera space -> its view space (row vectors, rigid), and
-// per pixel the vertices of the compressed function: pixel p = y * width + x has its deepest vertex in
-// pixels[p] and the others, in increasing depth, in nodes[pixels[p].begin, pixels[p + 1].begin) (one
-// more pixel closes the last range; offsets in 32 bits).
+// per pixel the vertices of the compressed function, in tiles of kShadowTile x kShadowTile pixels (a
+// tile without hair stores no pixels: most of a sparse map). Tile (tx, ty) (row-major) has its pixels'
+// records from pixels[tiles[ty * tiles_x + tx]] on, row-major within the tile, or kNoTile; the record
+// in slot s has the pixel's other vertices, in increasing depth, in nodes[pixels[s].begin,
+// pixels[s + 1].begin) (one more record closes the last range; offsets in 32 bits). A tile's pixels
+// beyond the map's edge are empty.
+constexpr int kShadowTile = 8;
+constexpr uint32_t kNoTile = UINT32_MAX;
+
 struct ShadowMapFace {
     ViewParams view;
     double to_light[16];
-    HugeVector<ShadowPixel> pixels;  // a lookup reads a map at random: on huge pages, fewer TLB misses
+    // a lookup reads a map at random: on huge pages, fewer TLB misses
+    HugeVector<uint32_t> tiles;
+    HugeVector<ShadowPixel> pixels;
     HugeVector<ShadowNode> nodes;
 
-    // Pixel p's vertex count and its vertices in increasing depth (out: vertex_count(p) entries).
-    size_t vertex_count(size_t p) const;
-    void vertices(size_t p, ShadowNode* out) const;
+    size_t tiles_x() const { return (size_t(view.width) + kShadowTile - 1) / kShadowTile; }
+    // Pixel (x, y)'s slot in pixels (0 <= x < width, 0 <= y < height), or SIZE_MAX in a tile without hair.
+    size_t slot(int x, int y) const {
+        const uint32_t t = tiles[size_t(y / kShadowTile) * tiles_x() + size_t(x / kShadowTile)];
+        return t == kNoTile ? SIZE_MAX : size_t(t) + size_t(y % kShadowTile) * kShadowTile + size_t(x % kShadowTile);
+    }
+    // Pixel (x, y)'s vertex count and its vertices in increasing depth (out: vertex_count entries).
+    size_t vertex_count(int x, int y) const;
+    void vertices(int x, int y, ShadowNode* out) const;
 };
 
 // The depth bias of a lookup, so that a fibre or a surface does not shadow itself: the lookup
@@ -103,7 +117,7 @@ public:
     Vec3 face_direction(size_t f) const;
 
     int64_t node_count() const;
-    int64_t bytes() const;  // the map's memory: per pixel its record, per other vertex a depth and two values
+    int64_t bytes() const;  // the map's memory: its tiles' offsets and records, per other vertex a depth and two values
 
 private:
     static uint64_t next_version();
