@@ -50,6 +50,22 @@ inline void prefetch(const void* p) {
 #endif
 }
 
+// Stage 1's end: the slots of the 2 x 2 pixels (one tile's offset read where they share a tile, as
+// most do).
+void slots(const ShadowMapFace& f, Lookup& L) {
+    const int x = L.x0, y = L.y0, T = kShadowTile;
+    if (x >= 0 && y >= 0 && x + 1 < f.view.width && y + 1 < f.view.height && x % T != T - 1 && y % T != T - 1) {
+        const size_t s = f.slot(x, y);
+        for (int j = 0; j < 4; ++j) L.slot[j] = s == SIZE_MAX ? s : s + size_t((j >> 1) * T + (j & 1));
+        return;
+    }
+    for (int j = 0; j < 4; ++j) {
+        const int xj = x + (j & 1), yj = y + (j >> 1);
+        const bool on = xj >= 0 && yj >= 0 && xj < f.view.width && yj < f.view.height;
+        L.slot[j] = on ? f.slot(xj, yj) : SIZE_MAX;
+    }
+}
+
 // Stage 2 of a lookup: each pixel's value where the point is behind its vertices (or the pixel is off
 // the map, or empty), else a prefetch of its nodes.
 void locate(const ShadowMapFace& f, Lookup& L) {
@@ -140,12 +156,9 @@ void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const flo
             const Vec3 d = D[0] ? Vec3{D[0][k], D[1][k], D[2][k]} : Vec3{};
             hit[i] = setup(f, map.bias, p, d, receiver, L[i]);
             if (!hit[i]) continue;
-            for (int j = 0; j < 4; ++j) {  // the slots, and a prefetch of their records
-                const int x = L[i].x0 + (j & 1), y = L[i].y0 + (j >> 1);
-                const bool on = x >= 0 && y >= 0 && x < f.view.width && y < f.view.height;
-                L[i].slot[j] = on ? f.slot(x, y) : SIZE_MAX;
+            slots(f, L[i]);
+            for (int j = 0; j < 4; ++j)
                 if (L[i].slot[j] != SIZE_MAX) prefetch(f.pixels.data() + L[i].slot[j]);
-            }
         }
         // stage 2: the pixels behind whose vertices the point lies, and a prefetch of the others' nodes
         for (size_t i = 0; i < n; ++i)
