@@ -87,8 +87,8 @@ void locate(const ShadowMapFace& f, Lookup& L) {
 
 // Stage 3: bilinear percentage-closer filtering over the 2 x 2 pixels' functions at the lookup depth.
 float filtered(const ShadowMapFace& f, Lookup& L) {
-    for (uint32_t open = L.open; open; open &= open - 1) {
-        const int j = __builtin_ctz(open);
+    for (int j = 0; j < 4; ++j) {
+        if (!(L.open >> j & 1u)) continue;
         const ShadowPixel* px = f.pixels.data() + L.slot[j];
         L.t[j] = eval_pixel(px[0], f.nodes.data() + px[0].begin, px[1].begin - px[0].begin, L.z);
     }
