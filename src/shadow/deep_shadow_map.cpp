@@ -12,27 +12,34 @@
 namespace hairusd {
 namespace {
 
-// The function over a pixel's vertices n[0, count) at depth z (as eval_piecewise_linear).
-float eval_nodes(const ShadowNode* n, size_t count, float z) {
-    if (count == 0 || !(z >= n[0].depth)) return 1.f;
-    // the first vertex behind z: a scan over the few vertices of most pixels, a binary search over many
+// Pixel px's function at depth z, its vertices but the deepest in inner[0, m) (as eval_piecewise_linear
+// over all of them): the deepest vertex first, since most lookups fall behind it.
+float eval_pixel(const ShadowPixel& px, const ShadowNode* inner, size_t m, float z) {
+    if (z >= px.depth) return px.after;  // behind every vertex (an empty pixel's depth is +inf)
+    if (m == 0 || !(z >= inner[0].depth)) return 1.f;
+    // the first vertex behind z (index m: the deepest, which is behind z): a scan over the few vertices
+    // of most pixels, a binary search over many
     size_t k = 1;
-    if (count <= 16) {
-        while (k < count && n[k].depth <= z) ++k;
+    if (m <= 16) {
+        while (k < m && inner[k].depth <= z) ++k;
     } else {
-        k = size_t(std::upper_bound(n + 1, n + count, z, [](float v, const ShadowNode& a) { return v < a.depth; }) - n);
+        k = size_t(std::upper_bound(inner + 1, inner + m, z, [](float v, const ShadowNode& a) { return v < a.depth; }) -
+                   inner);
     }
-    if (k == count) return n[count - 1].after;
-    const ShadowNode a = n[k - 1], b = n[k];  // b.depth > a.depth
-    return a.after + (z - a.depth) / (b.depth - a.depth) * (b.before - a.after);
+    const ShadowNode a = inner[k - 1], b = k < m ? inner[k] : ShadowNode{px.depth, px.before, px.after};
+    return a.after + (z - a.depth) / (b.depth - a.depth) * (b.before - a.after);  // b.depth > a.depth
 }
 
 // One point's lookup in one face, between its stages: the lookup depth, the filter's 2 x 2 pixels
-// (x0, y0) .. (x0 + 1, y0 + 1) with weights fx, fy, and (after locate) each pixel's vertex range.
+// (x0, y0) .. (x0 + 1, y0 + 1) with weights fx, fy, their slots (SIZE_MAX: off the map or in a tile
+// without hair), and (after locate) each pixel's value, or (open bit j) none yet, where the value needs
+// the pixel's other vertices.
 struct Lookup {
     float z, fx, fy;
     int x0, y0;
-    uint32_t begin[4], count[4];  // pixels (x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1)
+    float t[4];       // pixels (x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1)
+    uint32_t open;    // bit j: t[j] is still to be evaluated over slot[j]'s nodes
+    size_t slot[4];
 };
 
 inline void prefetch(const void* p) {
@@ -43,25 +50,49 @@ inline void prefetch(const void* p) {
 #endif
 }
 
-// Stage 2 of a lookup: the vertex ranges of the 2 x 2 pixels (empty off the map).
-void locate(const ShadowMapFace& f, Lookup& L) {
+// Stage 1's end: the slots of the 2 x 2 pixels (one tile's offset read where they share a tile, as
+// most do).
+void slots(const ShadowMapFace& f, Lookup& L) {
+    const int x = L.x0, y = L.y0, T = kShadowTile;
+    if (x >= 0 && y >= 0 && x + 1 < f.view.width && y + 1 < f.view.height && x % T != T - 1 && y % T != T - 1) {
+        const size_t s = f.slot(x, y);
+        for (int j = 0; j < 4; ++j) L.slot[j] = s == SIZE_MAX ? s : s + size_t((j >> 1) * T + (j & 1));
+        return;
+    }
     for (int j = 0; j < 4; ++j) {
-        const int x = L.x0 + (j & 1), y = L.y0 + (j >> 1);
-        if (x < 0 || y < 0 || x >= f.view.width || y >= f.view.height) {
-            L.begin[j] = L.count[j] = 0;
+        const int xj = x + (j & 1), yj = y + (j >> 1);
+        const bool on = xj >= 0 && yj >= 0 && xj < f.view.width && yj < f.view.height;
+        L.slot[j] = on ? f.slot(xj, yj) : SIZE_MAX;
+    }
+}
+
+// Stage 2 of a lookup: each pixel's value where the point is behind its vertices (or the pixel is off
+// the map, or empty), else a prefetch of its nodes.
+void locate(const ShadowMapFace& f, Lookup& L) {
+    L.open = 0;
+    for (int j = 0; j < 4; ++j) {
+        if (L.slot[j] == SIZE_MAX) {
+            L.t[j] = 1.f;
             continue;
         }
-        const size_t p = size_t(y) * size_t(f.view.width) + size_t(x);
-        L.begin[j] = f.start[p];
-        L.count[j] = f.start[p + 1] - f.start[p];
+        const ShadowPixel& px = f.pixels[L.slot[j]];
+        if (L.z >= px.depth) {
+            L.t[j] = px.after;
+            continue;
+        }
+        L.open |= 1u << j;
+        prefetch(f.nodes.data() + px.begin);
     }
 }
 
 // Stage 3: bilinear percentage-closer filtering over the 2 x 2 pixels' functions at the lookup depth.
-float filtered(const ShadowMapFace& f, const Lookup& L) {
-    const ShadowNode* nodes = f.nodes.data();
-    float t[4];
-    for (int j = 0; j < 4; ++j) t[j] = eval_nodes(nodes + L.begin[j], L.count[j], L.z);
+float filtered(const ShadowMapFace& f, Lookup& L) {
+    for (int j = 0; j < 4; ++j) {
+        if (!(L.open >> j & 1u)) continue;
+        const ShadowPixel* px = f.pixels.data() + L.slot[j];
+        L.t[j] = eval_pixel(px[0], f.nodes.data() + px[0].begin, px[1].begin - px[0].begin, L.z);
+    }
+    const float* t = L.t;
     const float fx = L.fx, fy = L.fy;
     const float v = (1.f - fy) * ((1.f - fx) * t[0] + fx * t[1]) + fy * ((1.f - fx) * t[2] + fx * t[3]);
     return std::clamp(v, 0.f, 1.f);
@@ -102,6 +133,13 @@ bool setup(const ShadowMapFace& f, const ShadowBias& bias, Vec3 p, Vec3 dir, Rec
     return true;
 }
 
+// After setup: the filter's four pixels' record slots, and a prefetch of those records.
+void slots_and_prefetch(const ShadowMapFace& f, Lookup& L) {
+    slots(f, L);
+    for (int j = 0; j < 4; ++j)
+        if (L.slot[j] != SIZE_MAX) prefetch(f.pixels.data() + L.slot[j]);
+}
+
 // Up to kChunk points (coordinate c of point i at P[c][i * stride]; D[0] null: no directions) through
 // the lookup's stages together, face by face, combined as light_fraction combines them.
 void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const float* const D[3], size_t stride,
@@ -116,8 +154,7 @@ void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const flo
         pending[i] = true;
     }
     for (const ShadowMapFace& f : faces) {
-        const size_t w = size_t(f.view.width);
-        // stage 1: project, and prefetch the offsets of the filter's two rows
+        // stage 1: project, and prefetch the records of the filter's four pixels
         for (size_t i = 0; i < n; ++i) {
             hit[i] = false;
             if (!pending[i]) continue;
@@ -126,24 +163,11 @@ void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const flo
             const Vec3 d = D[0] ? Vec3{D[0][k], D[1][k], D[2][k]} : Vec3{};
             hit[i] = setup(f, map.bias, p, d, receiver, L[i]);
             if (!hit[i]) continue;
-            const size_t x = size_t(std::clamp(L[i].x0, 0, f.view.width - 1));
-            const size_t y = size_t(std::clamp(L[i].y0, 0, f.view.height - 1));
-            const size_t y1 = size_t(std::clamp(L[i].y0 + 1, 0, f.view.height - 1));
-            prefetch(f.start.data() + y * w + x);
-            prefetch(f.start.data() + y1 * w + x);
+            slots_and_prefetch(f, L[i]);
         }
-        // stage 2: the pixels' vertex ranges, and prefetch each row's vertices (a row's two pixels' vertices
-        // are side by side: from the first's first to the second's last)
-        for (size_t i = 0; i < n; ++i) {
-            if (!hit[i]) continue;
-            locate(f, L[i]);
-            for (int row = 0; row < 4; row += 2) {
-                const ShadowNode* a = f.nodes.data() + L[i].begin[row];
-                const ShadowNode* b = f.nodes.data() + L[i].begin[row + 1] + L[i].count[row + 1];
-                prefetch(a);
-                if (b > a + 1) prefetch(b - 1);
-            }
-        }
+        // stage 2: the pixels behind whose vertices the point lies, and a prefetch of the others' nodes
+        for (size_t i = 0; i < n; ++i)
+            if (hit[i]) locate(f, L[i]);
         // stage 3: filter (and each face's own value, where asked for: per_face[face * face_stride + i])
         float* own = per_face ? per_face + size_t(&f - faces.data()) * face_stride : nullptr;
         for (size_t i = 0; i < n; ++i) {
@@ -220,22 +244,10 @@ void DeepShadowMap::chosen_face_fractions(const uint16_t* face, const float* px,
             const ShadowMapFace& f = faces_[face[k]];
             hit[i] = setup(f, bias, Vec3{px[k], py[k], pz[k]}, Vec3{tx[k], ty[k], tz[k]}, Receiver::Fibre, L[i]);
             if (!hit[i]) continue;
-            const size_t w = size_t(f.view.width);
-            const size_t x = size_t(std::clamp(L[i].x0, 0, f.view.width - 1));
-            prefetch(f.start.data() + size_t(std::clamp(L[i].y0, 0, f.view.height - 1)) * w + x);
-            prefetch(f.start.data() + size_t(std::clamp(L[i].y0 + 1, 0, f.view.height - 1)) * w + x);
+            slots_and_prefetch(f, L[i]);
         }
-        for (size_t i = 0; i < m; ++i) {
-            if (!hit[i]) continue;
-            const ShadowMapFace& f = faces_[face[b + i]];
-            locate(f, L[i]);
-            for (int row = 0; row < 4; row += 2) {
-                const ShadowNode* a = f.nodes.data() + L[i].begin[row];
-                const ShadowNode* e = f.nodes.data() + L[i].begin[row + 1] + L[i].count[row + 1];
-                prefetch(a);
-                if (e > a + 1) prefetch(e - 1);
-            }
-        }
+        for (size_t i = 0; i < m; ++i)
+            if (hit[i]) locate(faces_[face[b + i]], L[i]);
         for (size_t i = 0; i < m; ++i) out[b + i] = hit[i] ? filtered(faces_[face[b + i]], L[i]) : 1.f;
     }
 }
@@ -262,18 +274,90 @@ Vec3 DeepShadowMap::face_direction(size_t f) const {
     return normalize_or(Vec3{float(M[2]), float(M[6]), float(M[10])}, Vec3{0.f, 0.f, 1.f});
 }
 
+size_t ShadowMapFace::vertex_count(int x, int y) const {
+    const size_t s = slot(x, y);
+    if (s == SIZE_MAX) return 0;
+    return pixels[s + 1].begin - pixels[s].begin + (std::isinf(pixels[s].depth) ? 0 : 1);
+}
+
+void ShadowMapFace::vertices(int x, int y, ShadowNode* out) const {
+    const size_t s = slot(x, y);
+    if (s == SIZE_MAX) return;
+    const ShadowPixel& px = pixels[s];
+    out = std::copy(nodes.data() + px.begin, nodes.data() + pixels[s + 1].begin, out);
+    if (!std::isinf(px.depth)) *out = ShadowNode{px.depth, px.before, px.after};
+}
+
 int64_t DeepShadowMap::node_count() const {
     int64_t n = 0;
-    for (const ShadowMapFace& f : faces_) n += int64_t(f.nodes.size());
+    for (const ShadowMapFace& f : faces_) {
+        n += int64_t(f.nodes.size());
+        for (size_t p = 0; p + 1 < f.pixels.size(); ++p) n += !std::isinf(f.pixels[p].depth);
+    }
     return n;
 }
 
 int64_t DeepShadowMap::bytes() const {
     int64_t b = 0;
     for (const ShadowMapFace& f : faces_)
-        b += int64_t(f.start.size() * sizeof(uint32_t) + f.nodes.size() * sizeof(ShadowNode));
+        b += int64_t(f.tiles.size() * sizeof(uint32_t) + f.pixels.size() * sizeof(ShadowPixel) +
+                     f.nodes.size() * sizeof(ShadowNode));
     return b;
 }
+
+namespace {
+
+// The raster's functions, read where its workers left them (pixel p's merged vertex count merged[p]), into face's tiles: each pixel's
+// deepest vertex into its record, the others into nodes, tile by tile.
+void pack_face(const TransmittanceResolve& resolve, const std::vector<uint32_t>& merged, ShadowMapFace& face) {
+    const int W = face.view.width, H = face.view.height, T = kShadowTile;
+    const size_t tx = face.tiles_x(), ty = (size_t(H) + T - 1) / T;
+    auto raster_pixel = [&](size_t tile, int k) -> int64_t {  // tile's pixel k, -1 beyond the map
+        const int x = int(tile % tx) * T + k % T, y = int(tile / tx) * T + k / T;
+        return x < W && y < H ? int64_t(y) * W + x : -1;
+    };
+    face.tiles.assign(tx * ty, kNoTile);
+    std::vector<size_t> used;  // the tiles with hair, in order
+    for (size_t t = 0; t < tx * ty; ++t) {
+        bool any = false;
+        for (int k = 0; k < T * T && !any; ++k) {
+            const int64_t p = raster_pixel(t, k);
+            any = p >= 0 && merged[size_t(p)] > 0;
+        }
+        if (!any) continue;
+        face.tiles[t] = uint32_t(used.size() * size_t(T * T));
+        used.push_back(t);
+    }
+    const size_t slots = used.size() * size_t(T * T);
+    face.pixels.resize(slots + 1);
+    uint64_t total = 0;
+    for (size_t s = 0; s < slots; ++s) {
+        face.pixels[s].begin = uint32_t(total);
+        const int64_t p = raster_pixel(used[s / size_t(T * T)], int(s % size_t(T * T)));
+        total += p >= 0 && merged[size_t(p)] ? merged[size_t(p)] - 1 : 0;
+        if (total >= uint64_t(UINT32_MAX)) throw std::length_error("a deep shadow map face has too many vertices");
+    }
+    face.pixels[slots] = ShadowPixel{INFINITY, 1.f, 1.f, uint32_t(total)};
+    face.nodes.resize(total);
+    parallel_for(slots, [&](size_t b, size_t e, unsigned) {
+        for (size_t s = b; s < e; ++s) {
+            ShadowPixel& px = face.pixels[s];
+            ShadowNode* out = face.nodes.data() + px.begin;
+            ShadowNode cur{INFINITY, 1.f, 1.f};
+            const int64_t p = raster_pixel(used[s / size_t(T * T)], int(s % size_t(T * T)));
+            const TransmittanceResolve::PixelNodes q =
+                p >= 0 ? resolve.nodes_of(size_t(p)) : TransmittanceResolve::PixelNodes{nullptr, nullptr, 0};
+            for (size_t i = 0; i < q.count; ++i) {
+                if (i > 0 && q.depth[i] != q.depth[i - 1]) *out++ = cur;
+                if (i == 0 || q.depth[i] != q.depth[i - 1]) cur = ShadowNode{q.depth[i], q.transmittance[i], 0.f};
+                cur.after = q.transmittance[i];
+            }
+            px.depth = cur.depth, px.before = cur.before, px.after = cur.after;
+        }
+    });
+}
+
+}  // namespace
 
 void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt, float eps,
                         ShadowMapFace& face, RasterStats& stats) {
@@ -282,33 +366,16 @@ void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const Ras
     // each pixel's vertices, read where the raster's workers left them, with the vertices at one depth
     // (a jump) merged into one
     const size_t pixels = resolve.pixels();
-    face.start.resize(pixels + 1);  // each pixel's count of merged vertices at p + 1, then their offsets
-    face.start[0] = 0;
+    std::vector<uint32_t> merged(pixels);
     parallel_for(pixels, [&](size_t b, size_t e, unsigned) {
         for (size_t p = b; p < e; ++p) {
             const TransmittanceResolve::PixelNodes q = resolve.nodes_of(p);
             uint32_t m = 0;
             for (size_t i = 0; i < q.count; ++i) m += (i == 0 || q.depth[i] != q.depth[i - 1]);
-            face.start[p + 1] = m;
+            merged[p] = m;
         }
     });
-    uint64_t total = 0;
-    for (size_t p = 0; p < pixels; ++p) {
-        total += face.start[p + 1];
-        if (total >= uint64_t(UINT32_MAX)) throw std::length_error("a deep shadow map face has too many vertices");
-        face.start[p + 1] = uint32_t(total);
-    }
-    face.nodes.resize(total);
-    parallel_for(pixels, [&](size_t b, size_t e, unsigned) {
-        for (size_t p = b; p < e; ++p) {
-            const TransmittanceResolve::PixelNodes q = resolve.nodes_of(p);
-            ShadowNode* out = face.nodes.data() + face.start[p];
-            for (size_t i = 0; i < q.count; ++i) {
-                if (i == 0 || q.depth[i] != q.depth[i - 1]) *out++ = ShadowNode{q.depth[i], q.transmittance[i], 0.f};
-                out[-1].after = q.transmittance[i];
-            }
-        }
-    });
+    pack_face(resolve, merged, face);
 }
 
 }  // namespace hairusd

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/huge_pages.hpp"
 #include "common/vec3.hpp"
 #include "common/view.hpp"
 #include "raster/resolve_transmittance.hpp"
@@ -24,14 +25,42 @@ struct ShadowNode {
     float depth, before, after;
 };
 
+// A map pixel: its deepest vertex (an empty pixel: depth +inf, values 1) and where its other vertices
+// begin in the face's nodes. Most lookups fall behind all of a pixel's vertices, so that the value is
+// read here, beside the neighbouring pixels' (the filter's 2 x 2 pixels are two such pairs), and the
+// nodes are read only for a point within the hair the pixel sees.
+struct ShadowPixel {
+    float depth, before, after;
+    uint32_t begin;
+};
+
 // One view of the light: its projection, camera space -> its view space (row vectors, rigid), and
-// per pixel the vertices of the compressed function: pixel y * width + x has nodes[start[p],
-// start[p + 1]) (depth and values side by side, offsets in 32 bits: a lookup touches few cache lines).
+// per pixel the vertices of the compressed function, in tiles of kShadowTile x kShadowTile pixels (a
+// tile without hair stores no pixels: most of a sparse map). Tile (tx, ty) (row-major) has its pixels'
+// records from pixels[tiles[ty * tiles_x + tx]] on, row-major within the tile, or kNoTile; the record
+// in slot s has the pixel's other vertices, in increasing depth, in nodes[pixels[s].begin,
+// pixels[s + 1].begin) (one more record closes the last range; offsets in 32 bits). A tile's pixels
+// beyond the map's edge are empty.
+constexpr int kShadowTile = 8;
+constexpr uint32_t kNoTile = UINT32_MAX;
+
 struct ShadowMapFace {
     ViewParams view;
     double to_light[16];
-    std::vector<uint32_t> start;
-    std::vector<ShadowNode> nodes;
+    // a lookup reads a map at random: on huge pages, fewer TLB misses
+    HugeVector<uint32_t> tiles;
+    HugeVector<ShadowPixel> pixels;
+    HugeVector<ShadowNode> nodes;
+
+    size_t tiles_x() const { return (size_t(view.width) + kShadowTile - 1) / kShadowTile; }
+    // Pixel (x, y)'s slot in pixels (0 <= x < width, 0 <= y < height), or SIZE_MAX in a tile without hair.
+    size_t slot(int x, int y) const {
+        const uint32_t t = tiles[size_t(y / kShadowTile) * tiles_x() + size_t(x / kShadowTile)];
+        return t == kNoTile ? SIZE_MAX : size_t(t) + size_t(y % kShadowTile) * kShadowTile + size_t(x % kShadowTile);
+    }
+    // Pixel (x, y)'s vertex count and its vertices in increasing depth (out: vertex_count entries).
+    size_t vertex_count(int x, int y) const;
+    void vertices(int x, int y, ShadowNode* out) const;
 };
 
 // The depth bias of a lookup, so that a fibre or a surface does not shadow itself: the lookup
@@ -93,7 +122,7 @@ public:
     Vec3 face_direction(size_t f) const;
 
     int64_t node_count() const;
-    int64_t bytes() const;  // the map's memory: per pixel an offset, per vertex a depth and two values
+    int64_t bytes() const;  // the map's memory: its tiles' offsets and records, per other vertex a depth and two values
 
 private:
     static uint64_t next_version();
