@@ -240,7 +240,7 @@ def median_hair_width(hair_prims) -> float:
     for hair in hair_prims:
         if hair.widths is None or hair.widths.values.size == 0:
             continue
-        w = sample_rows(np.asarray(hair.widths.values, np.float64).reshape(-1)) * float(transform_width_scale(hair))
+        w = sample_rows(np.asarray(hair.widths.values).reshape(-1)).astype(np.float64) * float(transform_width_scale(hair))
         widths.append(w[np.isfinite(w) & (w > 0)])
     w = np.concatenate(widths) if widths else np.zeros(0)
     return float(np.median(w)) if w.size else 0.0
