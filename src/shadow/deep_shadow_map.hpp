@@ -11,7 +11,6 @@
 #include <cstdint>
 #include <vector>
 
-#include "common/huge_pages.hpp"
 #include "common/vec3.hpp"
 #include "common/view.hpp"
 #include "raster/resolve_transmittance.hpp"
@@ -47,10 +46,11 @@ constexpr uint32_t kNoTile = UINT32_MAX;
 struct ShadowMapFace {
     ViewParams view;
     double to_light[16];
-    // a lookup reads a map at random: on huge pages, fewer TLB misses
-    HugeVector<uint32_t> tiles;
-    HugeVector<ShadowPixel> pixels;
-    HugeVector<ShadowNode> nodes;
+    // plain heap pages: on huge pages the lookups missed the TLB less, but faulting the key map's
+    // huge pages in cost the build more than the lookups gained
+    std::vector<uint32_t> tiles;
+    std::vector<ShadowPixel> pixels;
+    std::vector<ShadowNode> nodes;
 
     size_t tiles_x() const { return (size_t(view.width) + kShadowTile - 1) / kShadowTile; }
     // Pixel (x, y)'s slot in pixels (0 <= x < width, 0 <= y < height), or SIZE_MAX in a tile without hair.
