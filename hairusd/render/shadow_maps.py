@@ -38,7 +38,7 @@ DSM_TEXELS_PER_WIDTH = 0.5  # a map pixel is this many hair widths
 DSM_MAX_RESOLUTION = 4096  # a map's side (a cube map's face: half)
 DSM_CAMERA_FACTOR = 1  # in a render, a map's side is also at most this many times the image's longer side
 DSM_MIN_RESOLUTION = 32
-DSM_DOME_DIRECTIONS = 8  # directions over the sphere: the fibre shading weights them by its response
+DSM_DOME_DIRECTIONS = 16  # directions over the sphere: the fibre shading weights them by its response
 DSM_DOME_RESOLUTION = 128  # the dome is ambient and smooth: coarse maps, small enough to stay in the cache
 # a dome's maps draw about this many hairs of a prim (every k-th hair, wider: the same coverage, and
 # at the dome's coarse resolution every map pixel still sees many hairs)
