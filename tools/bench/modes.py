@@ -17,7 +17,7 @@ from bench.harness import machine, medians, run_cli, say
 from bench.stages import ensure_sample_bench
 
 HELP = "one stage under several option sets, interleaved: time, memory and the ratio to the first"
-PHASES = ("read", "tessellate", "meshes", "raster", "write", "total")
+PHASES = ("read", "filter_lod", "tessellate", "meshes", "shadow_maps", "raster", "write", "total")  # None where a mode has no such phase
 PRESETS = {  # name: [(mode, extra CLI args)], the first the baseline
     "shading": [("kajiya-kay", "--shading kajiya-kay"), ("fiber", "--shading fiber")],
     "dsm": [("none", "--self-shadow none"), ("dsm", "--self-shadow dsm")],
