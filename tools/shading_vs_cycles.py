@@ -257,8 +257,9 @@ def render_cycles(job: dict, cache: Path, python: str) -> tuple[np.ndarray, floa
         digest.update(key.encode())
         digest.update(np.ascontiguousarray(job[key]).tobytes())
     out = cache / f"cycles_{digest.hexdigest()[:16]}.npy"
+    took = out.with_suffix(".json")  # the render's time, beside the cached image (nan where not recorded)
     if out.exists():
-        return np.load(out), float("nan")
+        return np.load(out), float(json.loads(took.read_text())["seconds"]) if took.exists() else float("nan")
     cache.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         job_path = Path(tmp) / "job.npz"
@@ -266,7 +267,9 @@ def render_cycles(job: dict, cache: Path, python: str) -> tuple[np.ndarray, floa
         t0 = time.perf_counter()
         subprocess.run([python, str(Path(__file__).resolve()), "--blender", str(job_path), str(out)], check=True,
                        stdout=subprocess.DEVNULL)
-        return np.load(out), time.perf_counter() - t0
+        seconds = time.perf_counter() - t0
+        took.write_text(json.dumps({"seconds": seconds}))
+        return np.load(out), seconds
 
 
 def bake(stage: Path) -> None:

@@ -224,7 +224,7 @@ void bind_render(nb::module_& m) {
     m.def("tessellate", &tessellate_py, nb::arg("out"), nb::arg("hair"), nb::arg("view"), nb::arg("lights"),
           nb::arg("options"), nb::arg("shadow_volume").none() = nb::none(), nb::arg("occluder").none() = nb::none(),
           nb::arg("shadow_maps") = std::vector<const DeepShadowMap*>(), nb::arg("light_map") = std::vector<int>(),
-          nb::arg("shade") = true,
+          nb::arg("shade") = HairInput{}.shade,
           "Tessellate one prim's curves (HairBatch) into camera-facing ribbons, shaded per vertex, appended to "
           "`out`; returns the TessellateStats. shadow_maps / light_map (one entry per light, -1: none): each "
           "light's deep shadow map (--self-shadow dsm). shade=False: a light's view for a shadow map, the "

@@ -71,20 +71,20 @@ void TransmittanceResolve::collect(DeepTransmittance& out) const {
     });
 }
 
-void raster_transmittance(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt,
-                          TransmittanceResolve& resolve, RasterStats& stats) {
+void raster_transmittance(const Ribbons& ribbons, const RasterOptions& opt, TransmittanceResolve& resolve,
+                          RasterStats& stats) {
     const TileGrid grid(resolve.width(), resolve.height(), opt.tile);
     Bins bins;
     bin_segments(ribbons, grid, opt, bins);
     if (bins.per_tile) stats.bin_entries += int64_t(bins.entries.size());
-    raster_tiles(bins, grid, mesh, opt, resolve, stats);
+    raster_tiles(bins, grid, resolve.mesh(), opt, resolve, stats);
 }
 
 void raster_transmittance(const Ribbons& ribbons, int width, int height, const MeshLayer* mesh,
                           const RasterOptions& opt, DeepTransmittance& out, RasterStats& stats,
                           float compress_eps) {
     TransmittanceResolve resolve(width, height, mesh, opt, compress_eps);
-    raster_transmittance(ribbons, mesh, opt, resolve, stats);
+    raster_transmittance(ribbons, opt, resolve, stats);
     resolve.collect(out);
 }
 

@@ -63,6 +63,7 @@ public:
     Worker& worker(unsigned w) { return workers_[w]; }
     int width() const { return width_; }
     int height() const { return height_; }
+    const MeshLayer* mesh() const { return mesh_; }
     size_t pixels() const { return count_.size(); }
     // Pixel p = y * width + x's nodes (after raster_tiles), valid while the resolve lives: read in
     // place, so that a deep shadow map packs its face straight from them.
@@ -91,10 +92,11 @@ private:
 // The ribbons' transmittance functions over resolve's raster (its size and mesh), through the same
 // stages as raster_hair (binning, tiles, span walk, cuts, per-pixel sort), left in the resolve's
 // workers (nodes_of); adds to stats.
-void raster_transmittance(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt,
-                          TransmittanceResolve& resolve, RasterStats& stats);
+void raster_transmittance(const Ribbons& ribbons, const RasterOptions& opt, TransmittanceResolve& resolve,
+                          RasterStats& stats);
 
-// The same over a width x height raster, compressed when compress_eps > 0, collected into out.
+// The same over a width x height raster, compressed when compress_eps > 0, collected into out (for the
+// binding, _core.raster_transmittance, which the tests read the raw functions through).
 void raster_transmittance(const Ribbons& ribbons, int width, int height, const MeshLayer* mesh,
                           const RasterOptions& opt, DeepTransmittance& out, RasterStats& stats,
                           float compress_eps = 0.f);

@@ -22,12 +22,12 @@ constexpr float kInv2Pi = 0.159154943f;
 // asin on [-1, 1], branch-free (fiber::fast_acos)
 inline float fast_asin(float x) { return 1.57079633f - fiber::fast_acos(x); }
 
-// the normalised Gaussian of variance v at x
 // The dome's faces that the fibre's response weighs at each vertex: the ones nearest the vertex's
 // specular cone theta_i = -theta_o (in |theta_i + theta_o|), where its lobes gather their light; the
 // response of the others is taken as 0 (FiberBatch::dome_faces).
 constexpr size_t kDomeResponseFaces = 4;
 
+// the normalised Gaussian of variance v at x
 inline float gauss(float x, float v) { return fast_exp(-0.5f * x * x / v) * (1.f / std::sqrt(6.28318531f * v)); }
 
 template <bool Positional>

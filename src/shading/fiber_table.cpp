@@ -2,6 +2,7 @@
 #include "shading/fiber_table.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdlib>
 #include <string>
@@ -310,11 +311,11 @@ void FiberModel::eye_terms(DirRows t, DirRows e, size_t n, FiberEyeRows out, Sig
     }
 }
 
-// x86 builds target SSE2 (CMakeLists.txt sets no -march); evaluate_chunk's closed-form loops vectorise
+// x86-64 builds target SSE2 (CMakeLists.txt sets no -march); evaluate_chunk's closed-form loops vectorise
 // twice as wide with AVX2, so an AVX2 copy of it is compiled beside the default one and picked at run
 // time on CPUs that have it (HAIRUSD_SIMD=sse2 in the environment keeps the default). Without FMA the
 // copy does the same operations in the same order: the same values bit for bit.
-#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__)) && !defined(__AVX2__)
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__AVX2__)
 #define HAIRUSD_AVX2_COPY 1
 #define HAIRUSD_INLINE_BODY __attribute__((always_inline)) inline
 #else
@@ -532,8 +533,10 @@ struct FiberModel::Wide {
 namespace {
 bool use_avx2() {
     static const bool yes = [] {
-        const char* simd = std::getenv("HAIRUSD_SIMD");
-        return __builtin_cpu_supports("avx2") && !(simd && std::string(simd) == "sse2");
+        __builtin_cpu_init();
+        std::string simd = std::getenv("HAIRUSD_SIMD") ? std::getenv("HAIRUSD_SIMD") : "";
+        for (char& ch : simd) ch = char(std::tolower(static_cast<unsigned char>(ch)));
+        return __builtin_cpu_supports("avx2") && simd != "sse2";
     }();
     return yes;
 }

@@ -277,7 +277,7 @@ Vec3 DeepShadowMap::face_direction(size_t f) const {
 size_t ShadowMapFace::vertex_count(int x, int y) const {
     const size_t s = slot(x, y);
     if (s == SIZE_MAX) return 0;
-    return pixels[s + 1].begin - pixels[s].begin + (std::isinf(pixels[s].depth) ? 0 : 1);
+    return pixels[s + 1].begin - pixels[s].begin + (pixels[s].empty() ? 0 : 1);
 }
 
 void ShadowMapFace::vertices(int x, int y, ShadowNode* out) const {
@@ -285,14 +285,14 @@ void ShadowMapFace::vertices(int x, int y, ShadowNode* out) const {
     if (s == SIZE_MAX) return;
     const ShadowPixel& px = pixels[s];
     out = std::copy(nodes.data() + px.begin, nodes.data() + pixels[s + 1].begin, out);
-    if (!std::isinf(px.depth)) *out = ShadowNode{px.depth, px.before, px.after};
+    if (!px.empty()) *out = ShadowNode{px.depth, px.before, px.after};
 }
 
 int64_t DeepShadowMap::node_count() const {
     int64_t n = 0;
     for (const ShadowMapFace& f : faces_) {
         n += int64_t(f.nodes.size());
-        for (size_t p = 0; p + 1 < f.pixels.size(); ++p) n += !std::isinf(f.pixels[p].depth);
+        for (size_t p = 0; p + 1 < f.pixels.size(); ++p) n += !f.pixels[p].empty();
     }
     return n;
 }
@@ -329,6 +329,7 @@ void pack_face(const TransmittanceResolve& resolve, const std::vector<uint32_t>&
         used.push_back(t);
     }
     const size_t slots = used.size() * size_t(T * T);
+    if (slots >= size_t(UINT32_MAX)) throw std::length_error("a deep shadow map face has too many pixels");
     face.pixels.resize(slots + 1);
     uint64_t total = 0;
     for (size_t s = 0; s < slots; ++s) {
@@ -337,13 +338,13 @@ void pack_face(const TransmittanceResolve& resolve, const std::vector<uint32_t>&
         total += p >= 0 && merged[size_t(p)] ? merged[size_t(p)] - 1 : 0;
         if (total >= uint64_t(UINT32_MAX)) throw std::length_error("a deep shadow map face has too many vertices");
     }
-    face.pixels[slots] = ShadowPixel{INFINITY, 1.f, 1.f, uint32_t(total)};
+    face.pixels[slots] = ShadowPixel{-INFINITY, 1.f, 1.f, uint32_t(total)};
     face.nodes.resize(total);
     parallel_for(slots, [&](size_t b, size_t e, unsigned) {
         for (size_t s = b; s < e; ++s) {
             ShadowPixel& px = face.pixels[s];
             ShadowNode* out = face.nodes.data() + px.begin;
-            ShadowNode cur{INFINITY, 1.f, 1.f};
+            ShadowNode cur{-INFINITY, 1.f, 1.f};  // an empty pixel's record
             const int64_t p = raster_pixel(used[s / size_t(T * T)], int(s % size_t(T * T)));
             const TransmittanceResolve::PixelNodes q =
                 p >= 0 ? resolve.nodes_of(size_t(p)) : TransmittanceResolve::PixelNodes{nullptr, nullptr, 0};
@@ -362,7 +363,7 @@ void pack_face(const TransmittanceResolve& resolve, const std::vector<uint32_t>&
 void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const RasterOptions& opt, float eps,
                         ShadowMapFace& face, RasterStats& stats) {
     TransmittanceResolve resolve(face.view.width, face.view.height, mesh, opt, eps);
-    raster_transmittance(ribbons, mesh, opt, resolve, stats);
+    raster_transmittance(ribbons, opt, resolve, stats);
     // each pixel's vertices, read where the raster's workers left them, with the vertices at one depth
     // (a jump) merged into one
     const size_t pixels = resolve.pixels();

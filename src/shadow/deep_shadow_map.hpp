@@ -7,6 +7,7 @@
 // camera-space points: percentage-closer filtering over the function (bilinear over the 2 x 2 map
 // pixels around the point, each evaluated at the point's depth minus a bias).
 #pragma once
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <vector>
@@ -24,14 +25,16 @@ struct ShadowNode {
     float depth, before, after;
 };
 
-// A map pixel: its deepest vertex (an empty pixel: depth +inf, values 1) and where its other vertices
-// begin in the face's nodes. Most lookups fall behind all of a pixel's vertices, so that the value is
+// A map pixel: its deepest vertex (an empty pixel: depth -inf, values 1, so that every lookup reads its
+// value from the record) and where its other vertices begin in the face's nodes. Most lookups fall behind all of a pixel's vertices, so that the value is
 // read here, beside the neighbouring pixels' (the filter's 2 x 2 pixels are two such pairs), and the
 // nodes are read only for a point within the hair the pixel sees.
 struct ShadowPixel {
     float depth, before, after;
     uint32_t begin;
+    bool empty() const { return depth == -INFINITY; }
 };
+static_assert(sizeof(ShadowPixel) == 16, "a pixel record is 16 bytes: a 2 x 2 footprint's pair shares a line");
 
 // One view of the light: its projection, camera space -> its view space (row vectors, rigid), and
 // per pixel the vertices of the compressed function, in tiles of kShadowTile x kShadowTile pixels (a
@@ -46,8 +49,6 @@ constexpr uint32_t kNoTile = UINT32_MAX;
 struct ShadowMapFace {
     ViewParams view;
     double to_light[16];
-    // plain heap pages: on huge pages the lookups missed the TLB less, but faulting the key map's
-    // huge pages in cost the build more than the lookups gained
     std::vector<uint32_t> tiles;
     std::vector<ShadowPixel> pixels;
     std::vector<ShadowNode> nodes;

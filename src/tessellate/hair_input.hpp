@@ -96,7 +96,7 @@ struct HairInput {
     // encoding, render/reference.py): the attenuation reads them as given, never along other directions
     bool exact_self_shadow = false;
     // false: a light's view for a shadow map, which reads the ribbons' geometry and opacity only: the
-    // vertices get no colour, and nothing goes to the shader (their rgb and transmittance are left unset)
+    // vertices keep the push defaults (rgb 0, transmittance 1), and nothing goes to the shader
     bool shade = true;
 
     bool baked() const { return ss_normal && ss_depth; }
