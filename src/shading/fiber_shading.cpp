@@ -270,13 +270,14 @@ void FiberBatch::dome_faces(const std::vector<Vec3>& dirs) {
 void FiberBatch::dome_visibility(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& dome) {
     float* vis[3] = {scratch(VR), scratch(VG), scratch(VB)};
     const DeepShadowMap* map = dome_face_map(ctx.shadow, dome);
+    const ShadowInputs sh{field(PX), field(PY), field(PZ), field(NX), field(NY), field(NZ), field(DEPTH),
+                          field(OPTICAL), field(DENSITY), field(TX), field(TY), field(TZ)};
     if (!map) {  // no faces to weigh: the dome's visibility as a whole
-        const ShadowInputs sh{field(PX), field(PY), field(PZ), field(NX), field(NY), field(NZ), field(DEPTH),
-                              field(OPTICAL), field(DENSITY), field(TX), field(TY), field(TZ)};
         const float* t[3] = {field(TX), field(TY), field(TZ)};
         const float* e[3] = {scratch(EX), scratch(EY), scratch(EZ)};
-        dome_samples(ctx.shadow, dome, sh, t, e, n_, dome_);
-        for (float* v : vis) std::copy_n(dome_.mean.data(), n_, v);
+        dome_visibility_whole(ctx.shadow, dome, sh, t, e, n_, vis[0]);
+        std::copy_n(vis[0], n_, vis[1]);
+        std::copy_n(vis[0], n_, vis[2]);
         return;
     }
     dome_dirs_.resize(map->faces().size());
@@ -305,7 +306,7 @@ void FiberBatch::dome_visibility(const VertexBatch::Context& ctx, const std::vec
             const Vec3& dk = dome_dirs_[sel[i]];
             dx[i] = dk.x, dy[i] = dk.y, dz[i] = dk.z;
         }
-        map->chosen_face_fractions(sel, field(PX), field(PY), field(PZ), field(TX), field(TY), field(TZ), n, vk);
+        dome_face_fractions(*map, sel, sh, n, vk);
         for (const Run& run : runs) {
             const size_t b = run.begin, len = run.end - run.begin;
             run.model->evaluate(eye_rows(run), rows3(dx, dy, dz, b), len, rgb3(q[0], q[1], q[2], b),

@@ -157,9 +157,7 @@ private:
     size_t n_ = 0;
     std::vector<float> tmp_, r_, g_, b_, key_;
     std::vector<float> fiber_eye_;  // FiberEyeRows::kColumns columns of n_ + 16
-    // dome_visibility's scratch: the dome's visibility without faces, its faces' directions, and the
-    // faces each vertex weighs
-    DomeSamples dome_;
+    // dome_visibility's scratch: the dome's faces' directions, and the faces each vertex weighs
     std::vector<Vec3> dome_dirs_;
     std::vector<uint16_t> dome_face_;
 };

@@ -114,16 +114,6 @@ void cone_directions(Vec3 T, Vec3 E, Vec3 out[4]) {
     }
 }
 
-// The dome map's faces: their directions and each face's light fraction (and the mean).
-void map_dome_samples(const DeepShadowMap& map, const ShadowInputs& in, size_t n, DomeSamples& out) {
-    const size_t F = map.faces().size();
-    out.count = F;
-    out.dirs.resize(F);
-    for (size_t f = 0; f < F; ++f) out.dirs[f] = map.face_direction(f);
-    out.vis.resize(F * n);
-    map.face_fractions_batch(in.px, in.py, in.pz, in.tx, in.ty, in.tz, n, out.mean.data(), out.vis.data());
-}
-
 // The sphere model's transmittance averaged over four directions on each vertex's specular cone.
 void sphere_cone_visibility(const ShadowInputs& in, const float* const t[3], const float* const e[3], size_t n,
                             float* __restrict vis) {
@@ -205,20 +195,18 @@ const DeepShadowMap* dome_face_map(const ShadowContext& ctx, const LightParams& 
     return map && !map->faces().empty() && map->combine == DeepShadowMap::Combine::Average ? map : nullptr;
 }
 
-void dome_samples(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in, const float* const t[3],
-                  const float* const e[3], size_t n, DomeSamples& out) {
-    out.mean.resize(n);
+void dome_visibility_whole(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in,
+                           const float* const t[3], const float* const e[3], size_t n, float* vis) {
     const DeepShadowMap* map = dome.shadow ? ctx.map_of(dome) : nullptr;
     const bool faces = map && !map->faces().empty();
-    if (const DeepShadowMap* averaged = dome_face_map(ctx, dome)) {
-        map_dome_samples(*averaged, in, n, out);
-    } else if (dome.shadow && ctx.baked && !ctx.volume && !ctx.exact && !faces) {
-        out.count = 0;
-        sphere_cone_visibility(in, t, e, n, out.mean.data());
-    } else {  // the dome's occlusion, as it stands
-        out.count = 0;
-        dome_attenuation(ctx, dome, in, n, out.mean.data());
-    }
+    if (dome.shadow && ctx.baked && !ctx.volume && !ctx.exact && !faces)
+        sphere_cone_visibility(in, t, e, n, vis);
+    else  // the dome's occlusion, as it stands
+        dome_attenuation(ctx, dome, in, n, vis);
+}
+
+void dome_face_fractions(const DeepShadowMap& map, const uint16_t* face, const ShadowInputs& in, size_t n, float* out) {
+    map.chosen_face_fractions(face, in.px, in.py, in.pz, in.tx, in.ty, in.tz, n, out);
 }
 
 }  // namespace hairusd

@@ -53,31 +53,20 @@ void light_attenuation(const ShadowContext& ctx, const LightParams& Lp, const Sh
 void dome_attenuation(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in, size_t n, float* att,
                       float* tau = nullptr);
 
-// The dome's visibility at each vertex along a few directions over the sphere, for a term that weights
-// them (the fibre model's dome term weighs a map's faces by the fibre's response, looking up only the
-// faces it weighs: dome_face_map below, shading/fiber_shading.hpp):
-// direction k (dirs[k], camera space, unit) has visibility vis[k * n + i] at vertex i, and mean[i] is
-// their mean. count 0: no directions, and mean is the dome's visibility as a whole.
-struct DomeSamples {
-    size_t count = 0;
-    std::vector<Vec3> dirs;
-    std::vector<float> vis, mean;
-};
-
-// Fills out for vertices with unit tangents t and eye directions e (rows of stride 1):
-//  - the dome's deep shadow map (its faces averaged): its faces' directions and each
-//    face's light fraction;
-//  - the sphere model: count 0, and in mean the sphere model's transmittance averaged over four
-//    directions on each vertex's specular cone theta_i = -theta_o (the fibre's response lies on the
-//    cone; its azimuth taken as uniform);
+// The dome's visibility as a whole at vertices with unit tangents t and eye directions e (rows of
+// stride 1), into vis, where no map faces are weighed (dome_face_map null):
+//  - the sphere model: its transmittance averaged over four directions on each vertex's specular cone
+//    theta_i = -theta_o (the fibre's response lies on the cone; its azimuth taken as uniform);
 //  - otherwise (the reference volume, none, a bake of exact fractions, a dome whose shadows are off, a
-//    map without faces): count 0 and the dome's occlusion (dome_attenuation's) in mean.
-void dome_samples(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in, const float* const t[3],
-                  const float* const e[3], size_t n, DomeSamples& out);
+//    map without faces): the dome's occlusion (dome_attenuation's).
+void dome_visibility_whole(const ShadowContext& ctx, const LightParams& dome, const ShadowInputs& in,
+                           const float* const t[3], const float* const e[3], size_t n, float* vis);
 
-// The dome's deep shadow map when dome_samples takes its faces (an averaged map with faces), else null:
-// a shader that weighs only some faces per vertex looks them up itself
-// (DeepShadowMap::chosen_face_fractions).
+// Each vertex's light fraction in one face of the dome's map (face[i], a fibre receiver), into out: the
+// faces that a shader weighs per vertex (the fibre model's dome term, shading/fiber_shading.hpp).
+void dome_face_fractions(const DeepShadowMap& map, const uint16_t* face, const ShadowInputs& in, size_t n, float* out);
+
+// The dome's deep shadow map when a shader can weigh its faces (an averaged map with faces), else null.
 const DeepShadowMap* dome_face_map(const ShadowContext& ctx, const LightParams& dome);
 
 }  // namespace hairusd

@@ -143,7 +143,7 @@ void slots_and_prefetch(const ShadowMapFace& f, Lookup& L) {
 // Up to kChunk points (coordinate c of point i at P[c][i * stride]; D[0] null: no directions) through
 // the lookup's stages together, face by face, combined as light_fraction combines them.
 void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const float* const D[3], size_t stride,
-                    size_t n, Receiver receiver, float* out, float* per_face = nullptr, size_t face_stride = 0) {
+                    size_t n, Receiver receiver, float* out) {
     const std::vector<ShadowMapFace>& faces = map.faces();
     Lookup L[kChunk];
     bool pending[kChunk];  // Cover: no face has taken the point yet
@@ -168,13 +168,10 @@ void fraction_chunk(const DeepShadowMap& map, const float* const P[3], const flo
         // stage 2: the pixels behind whose vertices the point lies, and a prefetch of the others' nodes
         for (size_t i = 0; i < n; ++i)
             if (hit[i]) locate(f, L[i]);
-        // stage 3: filter (and each face's own value, where asked for: per_face[face * face_stride + i])
-        float* own = per_face ? per_face + size_t(&f - faces.data()) * face_stride : nullptr;
+        // stage 3: filter
         for (size_t i = 0; i < n; ++i) {
             if (average) {
-                const float v = hit[i] ? filtered(f, L[i]) : 1.f;
-                out[i] += v;
-                if (own) own[i] = v;
+                out[i] += hit[i] ? filtered(f, L[i]) : 1.f;
             } else if (hit[i]) {
                 out[i] = filtered(f, L[i]);
                 pending[i] = false;
@@ -214,20 +211,6 @@ void DeepShadowMap::light_fraction_batch(const float* px, const float* py, const
         const float* const Pb[3] = {P[0] + b, P[1] + b, P[2] + b};
         const float* const Db[3] = {D[0] ? D[0] + b : nullptr, D[1] ? D[1] + b : nullptr, D[2] ? D[2] + b : nullptr};
         fraction_chunk(*this, Pb, Db, 1, std::min(kChunk, n - b), D[0] ? receiver : Receiver::Point, out + b);
-    }
-}
-
-void DeepShadowMap::face_fractions_batch(const float* px, const float* py, const float* pz, const float* tx,
-                                         const float* ty, const float* tz, size_t n, float* mean,
-                                         float* per_face) const {
-    if (faces_.empty() || combine != Combine::Average) {
-        light_fraction_batch(px, py, pz, tx, ty, tz, n, mean);
-        return;
-    }
-    for (size_t b = 0; b < n; b += kChunk) {
-        const float* const Pb[3] = {px + b, py + b, pz + b};
-        const float* const Db[3] = {tx + b, ty + b, tz + b};
-        fraction_chunk(*this, Pb, Db, 1, std::min(kChunk, n - b), Receiver::Fibre, mean + b, per_face + b, n);
     }
 }
 

@@ -110,13 +110,9 @@ public:
     void light_fraction_batch(const float* px, const float* py, const float* pz, const float* tx, const float* ty,
                               const float* tz, size_t n, float* out, Receiver receiver = Receiver::Fibre) const;
 
-    // An Average map (a dome's directions), fibre receivers: the mean into mean[0, n) and each face's own
-    // value into per_face[f * n + i] (F x n), chunked as light_fraction_batch. Other maps: the mean only.
-    void face_fractions_batch(const float* px, const float* py, const float* pz, const float* tx, const float* ty,
-                              const float* tz, size_t n, float* mean, float* per_face) const;
     // Fibre receivers, each looked up in one face of its own: point i's value in face face[i] (< the face
-    // count) into out[i], as face_fractions_batch's per_face[face[i] * n + i] (the dome's faces that a
-    // vertex weighs, shading/fiber_shading.cpp).
+    // count) into out[i], as that face alone gives it (the dome's faces that a vertex weighs,
+    // shading/fiber_shading.cpp), chunked as light_fraction_batch.
     void chosen_face_fractions(const uint16_t* face, const float* px, const float* py, const float* pz,
                                const float* tx, const float* ty, const float* tz, size_t n, float* out) const;
     // Face f's direction towards the light, camera space (unit: its view's +Z).
