@@ -290,6 +290,18 @@ int64_t DeepShadowMap::bytes() const {
 
 namespace {
 
+// Pixel q's vertices in increasing depth with the vertices at one depth (a jump) merged into one
+// (the value arriving from in front, and the value behind the last of them): emit(vertex) for each.
+template <class Emit>
+void for_each_merged(const TransmittanceResolve::PixelNodes& q, Emit&& emit) {
+    size_t i = 0;
+    while (i < q.count) {
+        ShadowNode v{q.depth[i], q.transmittance[i], q.transmittance[i]};
+        for (++i; i < q.count && q.depth[i] == v.depth; ++i) v.after = q.transmittance[i];
+        emit(v);
+    }
+}
+
 // The raster's functions, read where its workers left them (pixel p's merged vertex count merged[p]), into face's tiles: each pixel's
 // deepest vertex into its record, the others into nodes, tile by tile.
 void pack_face(const TransmittanceResolve& resolve, const std::vector<uint32_t>& merged, ShadowMapFace& face) {
@@ -299,15 +311,21 @@ void pack_face(const TransmittanceResolve& resolve, const std::vector<uint32_t>&
         const int x = int(tile % tx) * T + k % T, y = int(tile / tx) * T + k / T;
         return x < W && y < H ? int64_t(y) * W + x : -1;
     };
+    std::vector<uint8_t> has_hair(tx * ty);
+    parallel_for(tx * ty, [&](size_t b, size_t e, unsigned) {
+        for (size_t t = b; t < e; ++t) {
+            bool any = false;
+            for (int k = 0; k < T * T && !any; ++k) {
+                const int64_t p = raster_pixel(t, k);
+                any = p >= 0 && merged[size_t(p)] > 0;
+            }
+            has_hair[t] = any;
+        }
+    });
     face.tiles.assign(tx * ty, kNoTile);
     std::vector<size_t> used;  // the tiles with hair, in order
     for (size_t t = 0; t < tx * ty; ++t) {
-        bool any = false;
-        for (int k = 0; k < T * T && !any; ++k) {
-            const int64_t p = raster_pixel(t, k);
-            any = p >= 0 && merged[size_t(p)] > 0;
-        }
-        if (!any) continue;
+        if (!has_hair[t]) continue;
         face.tiles[t] = uint32_t(used.size() * size_t(T * T));
         used.push_back(t);
     }
@@ -327,16 +345,15 @@ void pack_face(const TransmittanceResolve& resolve, const std::vector<uint32_t>&
         for (size_t s = b; s < e; ++s) {
             ShadowPixel& px = face.pixels[s];
             ShadowNode* out = face.nodes.data() + px.begin;
-            ShadowNode cur{-INFINITY, 1.f, 1.f};  // an empty pixel's record
+            ShadowNode last{-INFINITY, 1.f, 1.f};  // an empty pixel's record
+            bool any = false;
             const int64_t p = raster_pixel(used[s / size_t(T * T)], int(s % size_t(T * T)));
-            const TransmittanceResolve::PixelNodes q =
-                p >= 0 ? resolve.nodes_of(size_t(p)) : TransmittanceResolve::PixelNodes{nullptr, nullptr, 0};
-            for (size_t i = 0; i < q.count; ++i) {
-                if (i > 0 && q.depth[i] != q.depth[i - 1]) *out++ = cur;
-                if (i == 0 || q.depth[i] != q.depth[i - 1]) cur = ShadowNode{q.depth[i], q.transmittance[i], 0.f};
-                cur.after = q.transmittance[i];
-            }
-            px.depth = cur.depth, px.before = cur.before, px.after = cur.after;
+            if (p >= 0)  // every vertex but the deepest into nodes, the deepest into the record
+                for_each_merged(resolve.nodes_of(size_t(p)), [&](const ShadowNode& v) {
+                    if (any) *out++ = last;
+                    last = v, any = true;
+                });
+            px.depth = last.depth, px.before = last.before, px.after = last.after;
         }
     });
 }
@@ -353,9 +370,8 @@ void render_shadow_face(const Ribbons& ribbons, const MeshLayer* mesh, const Ras
     std::vector<uint32_t> merged(pixels);
     parallel_for(pixels, [&](size_t b, size_t e, unsigned) {
         for (size_t p = b; p < e; ++p) {
-            const TransmittanceResolve::PixelNodes q = resolve.nodes_of(p);
             uint32_t m = 0;
-            for (size_t i = 0; i < q.count; ++i) m += (i == 0 || q.depth[i] != q.depth[i - 1]);
+            for_each_merged(resolve.nodes_of(p), [&](const ShadowNode&) { ++m; });
             merged[p] = m;
         }
     });
