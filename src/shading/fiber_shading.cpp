@@ -242,21 +242,30 @@ void FiberBatch::crossing_transmittance(const std::vector<Run>& runs) {
 void FiberBatch::dome_faces(const std::vector<Vec3>& dirs) {
     const size_t n = n_, K = dirs.size(), M = std::min(K, kDomeResponseFaces);
     dome_face_.resize(M * n);
+    dome_off_cone_.resize(K * n);
     const float* __restrict tx = field(TX);
     const float* __restrict ty = field(TY);
     const float* __restrict tz = field(TZ);
     const float* __restrict ex = scratch(EX);
     const float* __restrict ey = scratch(EY);
     const float* __restrict ez = scratch(EZ);
+    float* __restrict theta_o = scratch(TAU);  // free until dome_visibility's forward term
+    for (size_t i = 0; i < n; ++i) theta_o[i] = fast_asin(clamp_unit(tx[i] * ex[i] + ty[i] * ey[i] + tz[i] * ez[i]));
+    // each face's distance from each vertex's specular cone, |theta_i + theta_o|, face by face (vectorises)
+    for (size_t k = 0; k < K; ++k) {
+        const Vec3 dk = dirs[k];
+        float* __restrict x = dome_off_cone_.data() + k * n;
+        for (size_t i = 0; i < n; ++i)
+            x[i] = std::fabs(fast_asin(clamp_unit(tx[i] * dk.x + ty[i] * dk.y + tz[i] * dk.z)) + theta_o[i]);
+    }
     uint16_t* __restrict sel = dome_face_.data();
+    const float* __restrict off = dome_off_cone_.data();
     for (size_t i = 0; i < n; ++i) {
-        const float theta_o = fast_asin(clamp_unit(tx[i] * ex[i] + ty[i] * ey[i] + tz[i] * ez[i]));
         float best[kDomeResponseFaces];
         uint16_t which[kDomeResponseFaces];
         size_t kept = 0;
         for (size_t k = 0; k < K; ++k) {  // insertion into the M nearest so far, nearest first
-            const Vec3& dk = dirs[k];
-            const float x = std::fabs(fast_asin(clamp_unit(tx[i] * dk.x + ty[i] * dk.y + tz[i] * dk.z)) + theta_o);
+            const float x = off[k * n + i];
             size_t j = kept < M ? kept++ : M;
             if (j == M && !(x < best[M - 1])) continue;
             if (j == M) j = M - 1;

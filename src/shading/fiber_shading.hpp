@@ -160,6 +160,7 @@ private:
     // dome_visibility's scratch: the dome's faces' directions, and the faces each vertex weighs
     std::vector<Vec3> dome_dirs_;
     std::vector<uint16_t> dome_face_;
+    std::vector<float> dome_off_cone_;  // dome_faces' scratch: each face's distance from each cone
 };
 
 }  // namespace hairusd
