@@ -140,19 +140,23 @@ void FiberBatch::shade_light(const VertexBatch::Context& ctx, const std::vector<
         add_scattered_light(runs, Lp);
 }
 
+FiberBatch::LightChannel FiberBatch::light_channel(int c, const LightParams& Lp) {
+    static constexpr int kAlbedo[3] = {AR, AG, AB}, kMass[3] = {MR, MG, MB};
+    float* out[3] = {r_.data(), g_.data(), b_.data()};
+    const float radiance[3] = {Lp.radiance.x, Lp.radiance.y, Lp.radiance.z};
+    return LightChannel{scratch(kAlbedo[c]), scratch(kMass[c]), out[c], radiance[c]};
+}
+
 void FiberBatch::add_open_light(const LightParams& Lp) {
     const float* __restrict fall = scratch(FALL);
     const float* q[3] = {scratch(QR), scratch(QG), scratch(QB)};
-    const float* alb[3] = {scratch(AR), scratch(AG), scratch(AB)};
-    const float* mass[3] = {scratch(MR), scratch(MG), scratch(MB)};
-    float* out[3] = {r_.data(), g_.data(), b_.data()};
-    const float rad[3] = {Lp.radiance.x, Lp.radiance.y, Lp.radiance.z};
     for (int c = 0; c < 3; ++c) {
+        const LightChannel ch = light_channel(c, Lp);
         const float* __restrict S = q[c];
-        const float* __restrict A = alb[c];
-        const float* __restrict cm = mass[c];
-        float* __restrict o = out[c];
-        const float L = rad[c];
+        const float* __restrict A = ch.albedo;
+        const float* __restrict cm = ch.mass;
+        float* __restrict o = ch.out;
+        const float L = ch.radiance;
         for (size_t i = 0; i < n_; ++i) {
             const float back = kFiberBackDensity * A[i] * cm[i] * kInv2Pi;  // S_b
             o[i] += L * fall[i] * (S[i] + back);
@@ -174,12 +178,8 @@ void FiberBatch::add_scattered_light(const std::vector<Run>& runs, const LightPa
     const float* __restrict att = scratch(ATT);
     const float* __restrict tau = scratch(TAU);
     const float* q[3] = {scratch(QR), scratch(QG), scratch(QB)};
-    const float* alb[3] = {scratch(AR), scratch(AG), scratch(AB)};
     const float* fwd[3] = {scratch(FR), scratch(FG), scratch(FB)};
     const float* bwd[3] = {scratch(BR), scratch(BG), scratch(BB)};
-    const float* mass[3] = {scratch(MR), scratch(MG), scratch(MB)};
-    float* out[3] = {r_.data(), g_.data(), b_.data()};
-    const float rad[3] = {Lp.radiance.x, Lp.radiance.y, Lp.radiance.z};
     float* __restrict spread = scratch(G);
     for (const Run& run : runs) {
         const float v_f = run.model->lobes().v_forward;
@@ -191,13 +191,14 @@ void FiberBatch::add_scattered_light(const std::vector<Run>& runs, const LightPa
         }
     }
     for (int c = 0; c < 3; ++c) {
+        const LightChannel ch = light_channel(c, Lp);
         const float* __restrict S = q[c];
-        const float* __restrict A = alb[c];
+        const float* __restrict A = ch.albedo;
         const float* __restrict af = fwd[c];
         const float* __restrict ab = bwd[c];
-        const float* __restrict cm = mass[c];
-        float* __restrict o = out[c];
-        const float L = rad[c];
+        const float* __restrict cm = ch.mass;
+        float* __restrict o = ch.out;
+        const float L = ch.radiance;
         for (size_t i = 0; i < n_; ++i) {
             const float a = af[i] + ab[i] * cm[i];  // the per-crossing transmittance
             const float scattered = kFiberForwardDensity * std::max(0.f, fast_exp(-tau[i] * (1.f - a)) - att[i]);
@@ -344,16 +345,13 @@ void FiberBatch::dome_visibility(const VertexBatch::Context& ctx, const std::vec
 void FiberBatch::shade_dome(const VertexBatch::Context& ctx, const std::vector<Run>& runs, const LightParams& Lp) {
     dome_visibility(ctx, runs, Lp);
     const float* vis[3] = {scratch(VR), scratch(VG), scratch(VB)};
-    const float* alb[3] = {scratch(AR), scratch(AG), scratch(AB)};
-    const float* mass[3] = {scratch(MR), scratch(MG), scratch(MB)};
-    float* out[3] = {r_.data(), g_.data(), b_.data()};
-    const float rad[3] = {Lp.radiance.x, Lp.radiance.y, Lp.radiance.z};
     for (int c = 0; c < 3; ++c) {
-        const float* __restrict A = alb[c];
-        const float* __restrict cm = mass[c];
+        const LightChannel ch = light_channel(c, Lp);
+        const float* __restrict A = ch.albedo;
+        const float* __restrict cm = ch.mass;
         const float* __restrict v = vis[c];
-        float* __restrict o = out[c];
-        const float L = rad[c];
+        float* __restrict o = ch.out;
+        const float L = ch.radiance;
         for (size_t i = 0; i < n_; ++i) o[i] += L * A[i] * (v[i] + (1.f - v[i]) * cm[i]);
     }
 }

@@ -115,6 +115,15 @@ private:
     static_assert(CB == VertexColumns::CB && CB + 1 == VertexColumns::kCommon, "the common fields first");
     float* field(int f) { return cols_.field(f); }
     float* scratch(int f) { return tmp_.data() + size_t(f) * (n_ + 16); }
+    // Channel c's columns that every light's term reads and adds to: the albedo towards the eye, the mass
+    // colour, the radiance out, and the light's radiance in that channel.
+    struct LightChannel {
+        const float* albedo;
+        const float* mass;
+        float* out;
+        float radiance;
+    };
+    LightChannel light_channel(int c, const LightParams& Lp);
     // runs of consecutive vertices with the same model, absorption source and strand controls
     struct Run {
         size_t begin, end;
