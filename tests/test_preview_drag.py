@@ -16,7 +16,7 @@ from hairusd import _core, preview
 from hairusd.preview.shading import DRAG_SHADE_STRIDE
 from hairusd.preview.viewer import light_from_angles
 
-from test_preview_shading import SIZE, groom_stage
+from test_preview_shading import SIZE, groom_stage, opened_preview
 
 
 def _knots(curve: np.ndarray, stride: int) -> np.ndarray:
@@ -31,8 +31,7 @@ def _knots(curve: np.ndarray, stride: int) -> np.ndarray:
 @pytest.mark.parametrize("stride", [2, 4])
 def test_a_stride_shades_its_points_exactly_and_interpolates_the_rest_in_u(tmp_path, stride):
     stage = groom_stage(tmp_path / "groom.usda")
-    win = preview.open_preview(stage, off_screen=True, size=SIZE)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE) as win:
         ps, view, h = win.point_shading, win.view, win.hair
         key, _rest = ps.light_records(view.world_to_camera, view.ortho, win.light, win.centre)
         full = ps.shade_with(view.world_to_camera, view.ortho, key)
@@ -50,15 +49,12 @@ def test_a_stride_shades_its_points_exactly_and_interpolates_the_rest_in_u(tmp_p
                 np.testing.assert_allclose(s[i], f[lo] + t * (f[hi] - f[lo]), rtol=1e-6, atol=1e-7)
                 between += 1
         assert between > 0 and float(np.concatenate(full).max()) > 0.02  # lit, and points interpolated
-    finally:
-        win.close()
 
 
 def test_the_strided_key_over_the_other_lights_is_encoded_as_the_full_view(tmp_path):
     """shade(stride=k): the interpolated key plus the cached other lights, encoded as the render's PNG."""
     stage = groom_stage(tmp_path / "groom.usda")
-    win = preview.open_preview(stage, off_screen=True, size=SIZE)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE) as win:
         ps, view = win.point_shading, win.view
         key, rest = ps.light_records(view.world_to_camera, view.ortho, win.light, win.centre)
         key_only = np.concatenate(ps.shade_with(view.world_to_camera, view.ortho, key, stride=DRAG_SHADE_STRIDE))
@@ -68,20 +64,15 @@ def test_the_strided_key_over_the_other_lights_is_encoded_as_the_full_view(tmp_p
         np.testing.assert_allclose(got, key_only + others, rtol=1e-6, atol=1e-7 * float(got.max()))
         want = _core.srgb8(np.concatenate([got, np.ones((len(got), 1), np.float32)], 1)[None])[0, :, :3]
         np.testing.assert_array_equal(codes, want)
-    finally:
-        win.close()
 
 
 def test_a_stride_below_one_is_refused(tmp_path):
     stage = groom_stage(tmp_path / "groom.usda")
-    win = preview.open_preview(stage, off_screen=True, size=SIZE)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE) as win:
         ps, view = win.point_shading, win.view
         key, _ = ps.light_records(view.world_to_camera, view.ortho, win.light, win.centre)
         with pytest.raises(ValueError, match="stride must be at least 1"):
             ps.shade_with(view.world_to_camera, view.ortho, key, stride=0)
-    finally:
-        win.close()
 
 
 def _by_point(win, hair, rgb) -> dict:
@@ -95,8 +86,7 @@ def _by_point(win, hair, rgb) -> dict:
 
 def test_holding_a_light_slider_shows_every_kth_hair_and_letting_go_the_full_view(tmp_path):
     stage = groom_stage(tmp_path / "groom.usda")
-    win = preview.open_preview(stage, off_screen=True, size=SIZE)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE) as win:
         win._controls()
         win.drag_budget = 30  # 66 segments drawn: a drag frame draws every 3rd hair
         full_before = np.asarray(win._rgb).copy()
@@ -123,14 +113,11 @@ def test_holding_a_light_slider_shows_every_kth_hair_and_letting_go_the_full_vie
         assert not win.dragging and win.hair_actor.GetVisibility() and not dv.actor.GetVisibility()
         assert "turned to azimuth 120 deg, elevation 20 deg" in overlay() != before
         np.testing.assert_array_equal(np.asarray(win._rgb), full)  # every point, for where it was let go
-    finally:
-        win.close()
 
 
 def test_a_drag_over_few_segments_keeps_every_hair_and_strides_the_key(tmp_path):
     stage = groom_stage(tmp_path / "groom.usda")
-    win = preview.open_preview(stage, off_screen=True, size=SIZE)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE) as win:
         win.begin_drag()  # 66 segments: under the drag budget
         assert win.dragging and win.drag_view is None and win.hair_actor.GetVisibility()
         win.update_light(light_from_angles(-60.0, 10.0, win.up_axis), render=False)
@@ -141,14 +128,11 @@ def test_a_drag_over_few_segments_keeps_every_hair_and_strides_the_key(tmp_path)
         win.end_drag(render=False)
         win.point_shading.shade(w2c, ortho, win.light, win.centre, srgb8=want)
         np.testing.assert_array_equal(np.asarray(win._rgb), want)
-    finally:
-        win.close()
 
 
 def test_the_self_shadow_view_while_dragging_is_the_full_views_grey_at_the_same_points(tmp_path):
     stage = groom_stage(tmp_path / "groom.usda")
-    win = preview.open_preview(stage, off_screen=True, size=SIZE, mode="shadow")
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE, mode="shadow") as win:
         win.drag_budget = 30
         win.begin_drag()
         win.update_light(light_from_angles(150.0, -10.0, win.up_axis), render=False)
@@ -159,8 +143,6 @@ def test_the_self_shadow_view_while_dragging_is_the_full_views_grey_at_the_same_
         baked = ~np.isnan(dv.hair.depth)
         assert baked.any() and (~baked).any()  # a baked prim in grey, the unbaked one plain
         assert (np.asarray(dv.rgb)[baked].min(axis=1) == np.asarray(dv.rgb)[baked].max(axis=1)).all()
-    finally:
-        win.close()
 
 
 def test_a_prim_drawn_only_while_dragging_gets_its_own_batch_and_the_lobe_controls(tmp_path):

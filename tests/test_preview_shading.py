@@ -12,6 +12,7 @@ untouched; an unwritable file is one line naming it, nothing lost).
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import stat
@@ -34,6 +35,18 @@ from helpers import hairusd_script, one_line  # noqa: F401
 from test_preview import hairusd_cli, read_png
 
 SIZE = (320, 240)
+
+
+@contextlib.contextmanager
+def opened_preview(*args, **kwargs):
+    """preview.open_preview's window, closed on leaving (also when the test fails)."""
+    win = preview.open_preview(*args, **kwargs)
+    try:
+        yield win
+    finally:
+        win.close()
+
+
 # the point shading and the render's tessellator reach camera space by different products (world
 # points x world->camera in float32 here, object points x object->camera in double there): the
 # radiance differs by float rounding of the inputs, measured up to 4.4e-6 relative
@@ -148,8 +161,7 @@ def _matches_the_render(stage: str, shading: str) -> int:
     """Opens the preview and checks every render vertex's colour against the preview's point there (the
     same curve, within a thousandth of a pixel; the render may merge straight runs into one piece, whose
     ends are control points); returns the vertices compared."""
-    win = preview.open_preview(stage, off_screen=True, size=SIZE, shading=shading)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE, shading=shading) as win:
         view, ps, h = win.view, win.point_shading, win.hair
         assert win.mode == "shaded" and ps.model == shading and win.hair.step == 1
         mine = ps.shade(view.world_to_camera, view.ortho, win.light, win.centre)
@@ -174,21 +186,16 @@ def _matches_the_render(stage: str, shading: str) -> int:
         srgb = _core.srgb8(np.concatenate([mine, np.ones((len(mine), 1), np.float32)], 1)[None])[0, :, :3]
         np.testing.assert_array_equal(np.asarray(win._rgb), srgb)
         return compared
-    finally:
-        win.close()
 
 
 @pytest.mark.parametrize("shading", ["fiber", "kajiya-kay"])
 def test_shaded_points_are_the_renders_shading_of_the_same_points(tmp_path, shading):
     stage = groom_stage(tmp_path / "groom.usda")
-    win = preview.open_preview(stage, off_screen=True, size=SIZE, shading=shading)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE, shading=shading) as win:
         ps = win.point_shading
         assert [p.baked for p in ps.prims] == [True, False]
         assert moved_key(ps.stage_lights, win.light, win.centre)[1] == "/W/Key" == win.light_source
         n_points = len(win.hair.points)
-    finally:
-        win.close()
     assert _matches_the_render(stage, shading) == n_points  # no merged pieces on wavy hair: every point
 
 
@@ -203,11 +210,8 @@ def test_points_on_cubic_curves_are_shaded_as_the_render_shades_them(tmp_path, b
     _camera(stage)
     _lights(stage)
     stage.GetRootLayer().Save()
-    win = preview.open_preview(str(tmp_path / "cubic.usda"), off_screen=True, size=SIZE)
-    try:
+    with opened_preview(str(tmp_path / "cubic.usda"), off_screen=True, size=SIZE) as win:
         assert win.hair.samples_per_segment == 4 and len(win.hair.points) > 5 * 8
-    finally:
-        win.close()
     assert _matches_the_render(str(tmp_path / "cubic.usda"), "fiber") >= 5 * 5
 
 
@@ -220,8 +224,7 @@ def test_shaded_points_take_the_bound_materials_as_the_render_does(name):
 
 def test_the_key_alone_over_the_cached_other_lights_is_all_the_lights_at_once(tmp_path):
     stage = groom_stage(tmp_path / "groom.usda")
-    win = preview.open_preview(stage, off_screen=True, size=SIZE)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE) as win:
         ps, view = win.point_shading, win.view
         key, rest = ps.light_records(view.world_to_camera, view.ortho, win.light, win.centre)
         assert len(key) == 1 and len(rest) == 2  # the distant key; the rim (point-like from the hair), the dome
@@ -229,16 +232,13 @@ def test_the_key_alone_over_the_cached_other_lights_is_all_the_lights_at_once(tm
         split = ps.shade(view.world_to_camera, view.ortho, win.light, win.centre)
         np.testing.assert_allclose(split, together, rtol=1e-6, atol=1e-7 * float(together.max()))
         assert set(ps.light_paths()) == {"/W/Key", "/W/Rim", "/W/Fill"}
-    finally:
-        win.close()
 
 
 def test_the_eye_terms_kept_from_one_shading_give_the_next_the_same_colours(tmp_path):
     """The terms that depend on the camera alone, written while the other lights are shaded, read back by
     the key's shading (every point, and at a stride): bit for bit what computing them again gives."""
     stage = groom_stage(tmp_path / "groom.usda")
-    win = preview.open_preview(stage, off_screen=True, size=SIZE)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE) as win:
         ps, view = win.point_shading, win.view
         w2c = view.world_to_camera
         key, rest = ps.light_records(w2c, view.ortho, win.light, win.centre)
@@ -259,15 +259,12 @@ def test_the_eye_terms_kept_from_one_shading_give_the_next_the_same_colours(tmp_
         with pytest.raises(ValueError, match="reuse_eye_terms needs eye_terms"):
             p = ps.prims[0]
             _core.shade_points(p.batch, p.points, w2c, key, reuse_eye_terms=True)
-    finally:
-        win.close()
 
 
 def test_a_stage_lit_by_a_dome_alone_gains_a_key_when_the_light_is_turned():
     from test_materials import stage
 
-    win = preview.open_preview(stage("preview_surface"), off_screen=True, size=SIZE)
-    try:
+    with opened_preview(stage("preview_surface"), off_screen=True, size=SIZE) as win:
         ps = win.point_shading
         assert ps.key_path is None and ps.light_paths() == ["/World/Dome"]  # as the render lights it
         assert "(no key light: turning the light adds one)" in win.mode_line()
@@ -277,8 +274,6 @@ def test_a_stage_lit_by_a_dome_alone_gains_a_key_when_the_light_is_turned():
         assert "by key (preview key) turned to azimuth 40 deg, elevation 30 deg" in win.mode_line()
         assert (np.asarray(win._rgb).astype(int) - before).sum(axis=1).min() >= 0  # a light added: never darker
         assert (np.asarray(win._rgb).astype(int) - before).sum() > 0
-    finally:
-        win.close()
 
 
 # -- what the user moves --------------------------------------------------------------------------
@@ -301,8 +296,7 @@ def test_a_light_moved_to_the_back_darkens_the_front_and_lights_the_rim(tmp_path
     del stage  # (its layer, held open, would hide the bake's new sublayer from this process)
     proc = hairusd_cli("bake", path, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    win = preview.open_preview(str(path), off_screen=True, size=SIZE)
-    try:
+    with opened_preview(str(path), off_screen=True, size=SIZE) as win:
         p = win.hair.points
         assert win.point_shading.any_baked and "self-shadowed by the bake" in win.mode_line()
         front = p[:, 2] > 0.75  # the bundle's front
@@ -322,8 +316,6 @@ def test_a_light_moved_to_the_back_darkens_the_front_and_lights_the_rim(tmp_path
         assert back_lit_rim / back_lit > 2.0 * front_lit_rim / front_lit  # the rim gains on the front
         assert np.abs(img_front.astype(int) - img_back.astype(int)).sum(axis=2).max() > 60  # the image changed
         assert "azimuth 180 deg" in win.mode_line() and "/W/Key" in win.mode_line()
-    finally:
-        win.close()
 
 
 def test_unbaked_hair_is_shaded_unshadowed_and_says_so(tmp_path):
@@ -342,8 +334,7 @@ def test_unbaked_hair_is_shaded_unshadowed_and_says_so(tmp_path):
 
 def test_moving_the_camera_reshades_for_the_new_eye(tmp_path):
     stage = groom_stage(tmp_path / "groom.usda")
-    win = preview.open_preview(stage, off_screen=True, size=SIZE)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE) as win:
         win.render_image()
         before = np.asarray(win._rgb).copy()
         win.plotter.camera.Azimuth(40.0)  # what dragging the view does to the camera
@@ -355,8 +346,6 @@ def test_moving_the_camera_reshades_for_the_new_eye(tmp_path):
         srgb = _core.srgb8(np.concatenate([want, np.ones((len(want), 1), np.float32)], 1)[None])[0, :, :3]
         np.testing.assert_array_equal(after, srgb)  # shaded for the camera it is drawn from
         assert np.abs(after.astype(int) - before.astype(int)).max() > 10
-    finally:
-        win.close()
 
 
 def test_the_overlay_says_what_is_shown(tmp_path):
@@ -365,8 +354,7 @@ def test_the_overlay_says_what_is_shown(tmp_path):
     assert stats["mode"] == "shaded" and stats["shading"] == "fiber" and stats["key_light"] == "/W/Key"
     assert stats["hairs_drawn"] == stats["hairs_total"] == 9 and stats["points_drawn"] == 6 * 9 + 3 * 7
     assert "1 prim(s) without a bake unshadowed" in stats["self_shadow"]
-    win = preview.open_preview(stage, off_screen=True, size=SIZE, light_angles=(30.0, 10.0))
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE, light_angles=(30.0, 10.0)) as win:
         line = win.mode_line()
         assert line.startswith("shaded (fibre model, as the render) by key /W/Key turned to azimuth 30 deg")
         assert "/W/Rim" in line and "/W/Fill" in line and "without a bake unshadowed" in line
@@ -377,15 +365,12 @@ def test_the_overlay_says_what_is_shown(tmp_path):
         assert win.mode == "depth"
         win.next_mode()
         assert win.mode == "shaded"
-    finally:
-        win.close()
 
 
 # -- the lobe controls ----------------------------------------------------------------------------
 def test_a_lobe_slider_changes_the_shaded_image(tmp_path):
     stage = groom_stage(tmp_path / "groom.usda")
-    win = preview.open_preview(stage, off_screen=True, size=SIZE)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE) as win:
         assert win.hairtype == "/W/HairTypes/Plain"
         before = np.asarray(win._rgb).copy()
         plain = win.hair.curve % 2 == 0  # the groom's even curves are Plain's
@@ -395,16 +380,13 @@ def test_a_lobe_slider_changes_the_shaded_image(tmp_path):
         assert (after[plain].astype(int) - before[plain].astype(int)).sum() > 0  # brighter highlights
         others = ~plain
         np.testing.assert_array_equal(after[others], before[others])  # the other hairtype untouched
-    finally:
-        win.close()
 
 
 def test_the_window_controls_drive_the_view(tmp_path):
     """The sliders and keys of the interactive window, driven as their callbacks are (an offscreen
     plotter has the interactor and widgets, not a display)."""
     stage = groom_stage(tmp_path / "groom.usda")
-    win = preview.open_preview(stage, off_screen=True, size=SIZE)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE) as win:
         win._controls()
         assert sorted(win.widgets) == ["azimuth", "elevation", "high", "lobe", "low"]
         enabled = lambda: {n: bool(w.GetEnabled()) for n, w in win.widgets.items()}  # noqa: E731
@@ -434,8 +416,6 @@ def test_the_window_controls_drive_the_view(tmp_path):
         win._cycle(hairtype=1)  # back to Plain, whose R shift moved
         win._on_write()  # w
         assert win.messages[-1].startswith("wrote 1 lobe control(s) of /W/HairTypes/Plain")
-    finally:
-        win.close()
     assert _read(stage, "/W/HairTypes/Plain").lobes["R"].shift == 2.5
 
 
@@ -527,14 +507,11 @@ def test_an_animated_control_is_not_overwritten_by_a_default(tmp_path):
 
 def test_writes_from_the_window_add_up(tmp_path):
     stage = groom_stage(tmp_path / "groom.usda")
-    win = preview.open_preview(stage, off_screen=True, size=SIZE)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE) as win:
         win.set_control("R.intensity", 2.0, render=False)
         assert win.write_lobes().startswith("wrote 1 lobe control(s) of /W/HairTypes/Plain")
         win.set_control("TT.shift", 3.0, render=False)
         assert win.write_lobes().startswith("wrote 1 lobe control(s) of /W/HairTypes/Plain")
-    finally:
-        win.close()
     got = _read(stage, "/W/HairTypes/Plain")
     assert got.lobes["R"].intensity == 2.0 and got.lobes["TT"].shift == 3.0
 
@@ -588,13 +565,10 @@ def test_an_unwritable_stage_gives_one_line_naming_it_and_nothing_is_lost(tmp_pa
         lobe_edits.write_controls(stage, "/W/Groom", _edited())
     assert "no HairType prim" in str(e.value)
     # in the window: the line is shown, the window stays
-    win = preview.open_preview(stage, off_screen=True, size=SIZE)
-    try:
+    with opened_preview(stage, off_screen=True, size=SIZE) as win:
         win.set_control("R.intensity", 2.0, render=False)
         line = win.write_lobes()
         assert stage in line and "nothing changed" in line
-    finally:
-        win.close()
 
 
 def test_the_command_line_edits_and_writes_the_controls(tmp_path):
