@@ -435,6 +435,19 @@ HAIRUSD_INLINE_BODY void FiberModel::evaluate_chunk(DirRows t, DirRows l, DirRow
     }
 }
 
+// A chunk entry's cell of the (theta, phi) tables, fractional coordinates ft, fp clamped into the
+// nt x np grid: its corner (i0, j0), the theta fraction u and the four bilinear weights.
+struct ThetaPhiCell {
+    int i0, j0;
+    float u, w00, w01, w10, w11;
+    HAIRUSD_INLINE_BODY ThetaPhiCell(float ft, float fp, int nt, int np)
+        : i0(std::min(std::max(int(ft), 0), nt - 2)), j0(std::min(std::max(int(fp), 0), np - 2)) {
+        u = std::min(std::max(ft - float(i0), 0.f), 1.f);
+        const float w = std::min(std::max(fp - float(j0), 0.f), 1.f);
+        w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
+    }
+};
+
 // The hairtype's own absorption: its RGB tables, bilinear in (cos theta_o, phi).
 template <bool Controlled>
 HAIRUSD_INLINE_BODY void FiberModel::lookup_own(const ChunkTerms& terms, RgbRows out) const {
@@ -446,10 +459,9 @@ HAIRUSD_INLINE_BODY void FiberModel::lookup_own(const ChunkTerms& terms, RgbRows
     const float(*wt)[3] = terms.wt;
     const bool glints = terms.glints;
     for (size_t k = 0; k < n; ++k) {
-        const int i0 = std::min(std::max(int(ft[k]), 0), nt - 2), j0 = std::min(std::max(int(fp[k]), 0), np - 2);
-        const float u = std::min(std::max(ft[k] - float(i0), 0.f), 1.f);
-        const float w = std::min(std::max(fp[k] - float(j0), 0.f), 1.f);
-        const float w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
+        const ThetaPhiCell cell(ft[k], fp[k], nt, np);
+        const int i0 = cell.i0, j0 = cell.j0;
+        const float u = cell.u, w00 = cell.w00, w01 = cell.w01, w10 = cell.w10, w11 = cell.w11;
         float rgb[3];
         const float* r0 = tb.own_residual.data() + size_t(i0) * 4;
         for (int c = 0; c < 3; ++c) rgb[c] = m[3][k] * ((1.f - u) * r0[c] + u * r0[4 + c]);
@@ -487,10 +499,9 @@ HAIRUSD_INLINE_BODY void FiberModel::lookup_entry(const ChunkTerms& terms, RgbRo
     const float(*wt)[3] = terms.wt;
     const bool glints = terms.glints;
     for (size_t k = 0; k < n; ++k) {
-        const int i0 = std::min(std::max(int(ft[k]), 0), nt - 2), j0 = std::min(std::max(int(fp[k]), 0), np - 2);
-        const float u = std::min(std::max(ft[k] - float(i0), 0.f), 1.f);
-        const float w = std::min(std::max(fp[k] - float(j0), 0.f), 1.f);
-        const float w00 = (1.f - u) * (1.f - w), w01 = (1.f - u) * w, w10 = u * (1.f - w), w11 = u * w;
+        const ThetaPhiCell cell(ft[k], fp[k], nt, np);
+        const int i0 = cell.i0, j0 = cell.j0;
+        const float u = cell.u, w00 = cell.w00, w01 = cell.w01, w10 = cell.w10, w11 = cell.w11;
         float rgb[3];
         for (int c = 0; c < 3; ++c) {
             const int s0 = std::min(int(fs[c][k]), ns - 2);
